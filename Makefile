@@ -1,0 +1,44 @@
+# sbtwr: `make demo` and `make test` work on a fresh machine; both create .venv on first use.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-$(shell sha256sum pyproject.toml | cut -c1-12)
+
+.PHONY: help venv derive derive-if-stale demo test lint bench clean
+
+help:
+	@echo "make demo    derive if stale, run the paper's scenarios, write results/ (plots, metrics)"
+	@echo "make test    the whole test suite"
+	@echo "make derive  regenerate generated/ (equations, audit, CasADi and C code)"
+	@echo "make bench   benchmarks -> BENCHMARKS.md"
+	@echo "make lint    ruff"
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	rm -f $(VENV)/.installed-*
+	touch $@
+
+venv: $(STAMP)
+
+derive: $(STAMP)
+	$(PY) -m derive
+
+derive-if-stale: $(STAMP)
+	$(PY) -m derive --if-stale
+
+demo: derive-if-stale
+	$(PY) -m runtime demo --out results
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+lint: $(STAMP)
+	$(PY) -m ruff check derive runtime tests bench
+
+bench: derive-if-stale
+	$(PY) -m bench
+
+clean:
+	rm -rf results build .pytest_cache

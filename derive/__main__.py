@@ -1,0 +1,94 @@
+"""`python -m derive` (what `make derive` runs): derive, audit, generate everything.
+
+Stages, each timed: mechanics (Lagrange), model (form (2), groupings), controllers, audit,
+code generation, reports. Everything is written to a fresh temporary directory that then
+replaces ``generated/``, so a failed run leaves the previous output intact and a successful one
+leaves nothing stale. ``--if-stale`` skips the run when the manifest's input hashes match the
+sources and every recorded output is present and unmodified.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import TypeVar
+
+T = TypeVar("T")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _reexec_with_fixed_hash_seed() -> None:
+    # SymPy iterates sets of symbols in places; a fixed hash seed keeps the output byte-stable.
+    if os.environ.get("PYTHONHASHSEED") != "0":
+        env = dict(os.environ, PYTHONHASHSEED="0")
+        os.execve(sys.executable, [sys.executable, "-m", "derive", *sys.argv[1:]], env)
+
+
+def is_fresh(out: Path) -> tuple[bool, str]:
+    """Whether ``out`` holds what the current sources would generate (by recorded hashes)."""
+    from derive.output import hash_inputs
+
+    manifest = out / "MANIFEST.json"
+    if not manifest.exists():
+        return False, "no generated/MANIFEST.json"
+    data = json.loads(manifest.read_text())["data"]
+    if data["inputs"] != hash_inputs(ROOT):
+        return False, "derive/ or templates/ changed since the last `make derive`"
+    for rel, digest in data["outputs"].items():
+        path = out / rel
+        if not path.exists() or hashlib.sha256(path.read_bytes()).hexdigest() != digest:
+            return False, f"{rel} is missing or was modified"
+    return True, "generated/ is up to date"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m derive", description=__doc__)
+    parser.add_argument("--out", type=Path, default=ROOT / "generated")
+    parser.add_argument("--if-stale", action="store_true", help="do nothing if up to date")
+    parser.add_argument("--timings", type=Path, help="write stage timings (JSON) here")
+    args = parser.parse_args(argv)
+
+    if args.if_stale:
+        fresh, why = is_fresh(args.out)
+        print(f"derive: {why}")
+        if fresh:
+            return 0
+    _reexec_with_fixed_hash_seed()
+
+    from derive import pipeline
+
+    timings: dict[str, float] = {}
+
+    def stage(name: str, fn: Callable[[], T]) -> T:
+        t0 = time.perf_counter()
+        result = fn()
+        timings[name] = time.perf_counter() - t0
+        print(f"derive: {name:<12} {timings[name]:6.2f} s", flush=True)
+        return result
+
+    tmp = args.out.with_name(args.out.name + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    t_start = time.perf_counter()
+    summary = pipeline.run(tmp, stage)
+    if args.out.exists():
+        shutil.rmtree(args.out)
+    tmp.rename(args.out)
+    timings["total"] = time.perf_counter() - t_start
+    print(f"derive: {'total':<12} {timings['total']:6.2f} s")
+    print(summary)
+    if args.timings:
+        args.timings.write_text(json.dumps(timings, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Code generation: a backend-neutral ``Program`` and one backend per target."""

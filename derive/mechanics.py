@@ -1,0 +1,157 @@
+"""Lagrange's equations of the robot with its rolling constraints, from first principles.
+
+Three rigid bodies (see ``derive.symbols`` for the axes and signs): the pendulum body (mass Mb,
+central inertia diag(Ixx, Iyy, Izz) in its own frame, centre of mass c_z above the axle
+midpoint) and two wheels (mass Mw, inertia Iwa about the axle and Iwd about a diameter) at -b
+(right) and +b (left) along the axle. Each wheel rolls without slipping: its contact point has
+zero velocity, longitudinally (one constraint per wheel) and laterally (the same constraint for
+both wheels), so the six coordinates q = [x, y, theta, alpha, phi_r, phi_l] carry three
+nonholonomic constraints and three independent speeds nu = [omega_alpha, v, omega].
+
+``LagrangesMethod`` forms M(q) q_ddot = F(q, q_dot, tau) + A(q)^T lambda with the constraint
+multipliers lambda. The multipliers are eliminated exactly by projecting on the constraints'
+null space: with q_dot = S(q) nu (A S = 0), S^T A^T = 0, so
+
+    (S^T M S) nu_dot = S^T (F - M S_dot nu),
+
+a 3x3 system (block diagonal: pitch/forward 2x2, yaw 1x1). S is solved from the constraints and
+the definitions of nu, not written down by hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+from sympy.physics import mechanics as me
+
+from derive import symbols as s
+
+
+@dataclass(frozen=True)
+class Mechanics:
+    """Reduced equations of motion ``mass * nu_dot = forcing`` in plain (time-free) symbols.
+
+    mass: 3x3 in (alpha, parameters); forcing: 3x1 in (alpha, nu, tau_r, tau_l, parameters);
+    speeds: (x_dot, y_dot, theta_dot, alpha_dot, phi_r_dot, phi_l_dot) in terms of nu;
+    kinetic, potential: energies [J]; potential is measured from the ground.
+    """
+
+    mass: sp.Matrix
+    forcing: sp.Matrix
+    speeds: sp.Matrix
+    kinetic: sp.Expr
+    potential: sp.Expr
+    wheel_rates_relative: tuple[sp.Expr, sp.Expr]
+
+
+def _tidy(expr: sp.Expr) -> sp.Expr:
+    # Entries are small; a per-entry trigsimp keeps them readable without a global simplify.
+    return sp.trigsimp(sp.expand(expr))
+
+
+def derive_lagrange() -> Mechanics:
+    """Derive the reduced dynamics with ``LagrangesMethod`` and nonholonomic multipliers."""
+    t = me.dynamicsymbols._t
+    q = me.dynamicsymbols("x y theta alpha phi_r phi_l")
+    qx, qy, qth, qal, qpr, qpl = q
+    nu_t = me.dynamicsymbols("omega_alpha v omega")
+
+    N = me.ReferenceFrame("N")
+    A = N.orientnew("A", "Axis", [qth, N.z])
+    B = A.orientnew("B", "Axis", [qal, A.y])
+    WR = A.orientnew("WR", "Axis", [qpr, A.y])
+    WL = A.orientnew("WL", "Axis", [qpl, A.y])
+
+    O = me.Point("O")
+    O.set_vel(N, 0)
+    P = O.locatenew("P", qx * N.x + qy * N.y + s.R * N.z)
+    P.set_vel(N, P.pos_from(O).dt(N))
+    G = P.locatenew("G", s.cz * B.z)
+    G.v2pt_theory(P, N, B)
+    CR = P.locatenew("CR", -s.b * A.y)
+    CR.v2pt_theory(P, N, A)
+    CL = P.locatenew("CL", s.b * A.y)
+    CL.v2pt_theory(P, N, A)
+
+    body = me.RigidBody("body", G, B, s.Mb, (me.inertia(B, s.Ixx, s.Iyy, s.Izz), G))
+    wheel_r = me.RigidBody("wheel_r", CR, WR, s.Mw, (me.inertia(WR, s.Iwd, s.Iwa, s.Iwd), CR))
+    wheel_l = me.RigidBody("wheel_l", CL, WL, s.Mw, (me.inertia(WL, s.Iwd, s.Iwa, s.Iwd), CL))
+    body.potential_energy = s.Mb * s.g * G.pos_from(O).dot(N.z)
+    wheel_r.potential_energy = s.Mw * s.g * CR.pos_from(O).dot(N.z)
+    wheel_l.potential_energy = s.Mw * s.g * CL.pos_from(O).dot(N.z)
+
+    def contact_velocity(centre: me.Point, wheel: me.ReferenceFrame) -> me.Vector:
+        return centre.vel(N) + wheel.ang_vel_in(N).cross(-s.R * N.z)
+
+    v_cr, v_cl = contact_velocity(CR, WR), contact_velocity(CL, WL)
+    constraints = [v_cr.dot(A.x), v_cl.dot(A.x), v_cr.dot(A.y)]
+    lateral_left = v_cl.dot(A.y)
+
+    # Each motor acts between the body and its wheel: tau on the wheel, -tau on the body.
+    forces = [
+        (WR, s.tau_r * A.y),
+        (WL, s.tau_l * A.y),
+        (B, -(s.tau_r + s.tau_l) * A.y),
+    ]
+    lm = me.LagrangesMethod(
+        me.Lagrangian(N, body, wheel_r, wheel_l),
+        q,
+        nonhol_coneqs=constraints,
+        forcelist=forces,
+        frame=N,
+    )
+    lm.form_lagranges_equations()
+    n = len(q)
+    mass_q = lm.mass_matrix[:, :n]
+    mass_lambda = lm.mass_matrix[:, n:]
+
+    qd = sp.Matrix([qi.diff(t) for qi in q])
+    # nu is defined by omega_alpha = alpha_dot, omega = theta_dot and v = forward axle speed.
+    definitions = [
+        qal.diff(t) - nu_t[0],
+        qx.diff(t) * sp.cos(qth) + qy.diff(t) * sp.sin(qth) - nu_t[1],
+        qth.diff(t) - nu_t[2],
+    ]
+    solution = sp.solve(constraints + definitions, list(qd), dict=True)
+    if len(solution) != 1:
+        raise RuntimeError("rolling constraints do not determine q_dot from nu uniquely")
+    qd_of_nu = sp.Matrix([sp.simplify(solution[0][qi]) for qi in qd])
+    nu_vec = sp.Matrix(nu_t)
+    S = qd_of_nu.jacobian(nu_vec)
+    A_c = sp.Matrix(constraints).jacobian(qd)
+    if sp.simplify(A_c * S) != sp.zeros(3, 3):
+        raise RuntimeError("null-space basis S does not satisfy the constraints")
+    if sp.simplify(lateral_left.subs(dict(zip(qd, qd_of_nu, strict=True)))) != 0:
+        raise RuntimeError("left-wheel lateral constraint is not implied by the right one")
+    if sp.simplify(S.T * mass_lambda) != sp.zeros(3, mass_lambda.shape[1]):
+        raise RuntimeError("projection does not eliminate the multipliers")
+
+    to_nu = dict(zip(qd, qd_of_nu, strict=True))
+    qdd = S * nu_vec.diff(t) + S.diff(t).xreplace(to_nu) * nu_vec
+    residual = S.T * (mass_q * qdd - lm.forcing.xreplace(to_nu))
+    nud = nu_vec.diff(t)
+    mass = residual.jacobian(nud)
+    forcing = -(residual - mass * nud)
+
+    plain = {
+        qal: s.alpha,
+        qth: s.theta,
+        qx: s.x,
+        qy: s.y,
+        nu_t[0]: s.omega_alpha,
+        nu_t[1]: s.v,
+        nu_t[2]: s.omega,
+    }
+    inputs = {s.tau_r: s.tau_r, s.tau_l: s.tau_l}
+
+    def plainify(expr: sp.Expr) -> sp.Expr:
+        return expr.xreplace(to_nu).xreplace(plain).xreplace(inputs)
+
+    mass = mass.applyfunc(lambda e: _tidy(plainify(e)))
+    forcing = forcing.applyfunc(lambda e: _tidy(plainify(e)))
+    kinetic = _tidy(plainify(me.kinetic_energy(N, body, wheel_r, wheel_l)))
+    potential = _tidy(plainify(me.potential_energy(body, wheel_r, wheel_l)))
+    speeds = qd_of_nu.applyfunc(plainify)
+    rel = (speeds[4] - speeds[3], speeds[5] - speeds[3])
+    return Mechanics(mass, forcing, speeds, kinetic, potential, rel)

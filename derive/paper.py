@@ -1,0 +1,158 @@
+"""The paper's printed model expressions, transcribed literally, each with its equation number.
+
+Nothing here is used to build the model or a controller: these are the inputs of the audit
+(``derive.audit``), which compares each against its derived counterpart and computes a verdict.
+Transcription rules: operator precedence as printed (a bracket the print leaves open stays
+open), theta_dot is omega and alpha_dot is omega_alpha of the state (the print uses both), and the
+groupings D_alpha, G_alpha, K_alpha, H_bar appear as the symbols the print uses. ``latex`` is the
+printed form as it appears in the OCR'd text. ``marks`` flags what is garbled on the page itself.
+
+``derived`` names the derived counterpart: "f2:<row>:<monomial>" for a term of f2 (the monomials
+of ``derive.model.VELOCITY_MONOMIALS``), "g2:<i>,<j>", "grouping:<name>", "decoupled:<i>,<j>",
+"f1:<i>".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from derive import symbols as s
+from derive.symbols import (
+    D_alpha,
+    G_alpha,
+    Iwa,
+    Iwd,
+    Ixx,
+    Iyy,
+    Izz,
+    K_alpha,
+    Mb,
+    Mw,
+    R,
+    alpha,
+    alpha_dot,
+    b,
+    cz,
+    g,
+    theta,
+    theta_dot,
+    v,
+)
+
+half = sp.Rational(1, 2)
+sin, cos = sp.sin, sp.cos
+
+
+@dataclass(frozen=True)
+class Printed:
+    """One printed quantity: where it is, what it says, and what it should be compared with."""
+
+    equation: str
+    quantity: str
+    latex: str
+    expr: sp.Expr
+    derived: str
+    marks: tuple[str, ...] = field(default_factory=tuple)
+
+
+_g21 = (Mb * R**2 + 2 * Mw * R**2 + 2 * Iwa + Mb * cos(alpha) * cz * R) / D_alpha
+_g22 = R / D_alpha * (Mb * cos(alpha) * cz * R + Iyy + Mb * cz**2)
+_g23 = R * b / G_alpha
+_G21_LATEX = r"\frac{1}{D_\alpha}(M_bR^2 + 2M_wR^2 + 2I_{wa} + M_b\cos(\alpha)c_zR)"
+_NOTATION_G2 = (
+    "(2) labels g2 as the 2x2 block [[g21, g22], [g23, g24]] but prints a 3x2 matrix; (4) and "
+    "(6) use g21, g22, g23 for its three rows, which is the naming used here",
+)
+
+MODEL: tuple[Printed, ...] = (
+    Printed("(2)", "f1", r"[v\cos\theta, v\sin\theta, \dot\theta, \dot\alpha]^T",
+            sp.Matrix([v * cos(theta), v * sin(theta), theta_dot, alpha_dot]), "f1"),
+    Printed("(2)", "f21 term 1", r"\frac{1}{D_\alpha}(\sin(2\alpha)\dot\theta\dot\alpha)",
+            1 / D_alpha * (sin(2 * alpha) * theta_dot * alpha_dot), "f2:f21:omega^2",
+            ("dimensionally meaningless as printed: 1/D_alpha times a rate squared",)),
+    Printed("(2)", "f21 term 2",
+            r"\frac{1}{2D_\alpha}(M_b^2 c_z^2 R^2 \sin(2\alpha)\dot\alpha^2)",
+            1 / (2 * D_alpha) * (Mb**2 * cz**2 * R**2 * sin(2 * alpha) * alpha_dot**2),
+            "f2:f21:omega_alpha^2"),
+    Printed("(2)", "f21 term 3",
+            r"\frac{1}{2D_\alpha}(-2M_b^2R^2c_z - 4I_{wa}M_bc_z - 4M_wR^2M_bc_z) g\sin(\alpha)",
+            1 / (2 * D_alpha)
+            * (-2 * Mb**2 * R**2 * cz - 4 * Iwa * Mb * cz - 4 * Mw * R**2 * Mb * cz)
+            * g * sin(alpha),
+            "f2:f21:gravity"),
+    Printed("(2)", "f22 term 1", r"K_\alpha\dot\theta", K_alpha * theta_dot, "f2:f22:omega^2",
+            ("dimensionally meaningless as printed: K_alpha is a length (m), f22 an "
+             "acceleration (m/s^2)",)),
+    Printed("(2)", "f22 term 2", r"\frac{1}{2D_\alpha}(M_b^2c_z^2R^2 g\sin(2\alpha))",
+            1 / (2 * D_alpha) * (Mb**2 * cz**2 * R**2 * g * sin(2 * alpha)), "f2:f22:gravity"),
+    Printed("(2)", "f22 term 3",
+            r"\frac{1}{4D_\alpha}(-4I_{yy}M_bR^2c_z - 4R^2M_b^2c_z^3)\sin(\alpha)\dot\alpha^2",
+            1 / (4 * D_alpha) * (-4 * Iyy * Mb * R**2 * cz - 4 * R**2 * Mb**2 * cz**3)
+            * sin(alpha) * alpha_dot**2,
+            "f2:f22:omega_alpha^2"),
+    Printed("(2)", "f23 term 1",
+            r"\frac{1}{G_\alpha}(-I_{xx} - I_{yy})R^2 - M_b c_z^2 R^2 \sin(2\alpha)\dot\alpha",
+            1 / G_alpha * (-Ixx - Iyy) * R**2 - Mb * cz**2 * R**2 * sin(2 * alpha) * alpha_dot,
+            "f2:f23:omega_alpha*omega",
+            ("garbled on the page: a bracket is missing (1/G_alpha does not reach the second "
+             "part), no theta_dot, I_yy where a yaw term needs I_zz",)),
+    Printed("(2)", "f23 term 2",
+            r"-\frac{1}{G_\alpha}(\sin(\alpha) R^2 M_b c_z \dot\alpha)",
+            -1 / G_alpha * (sin(alpha) * R**2 * Mb * cz * alpha_dot), "f2:f23:v*omega"),
+    Printed("(2)", "g2 (1,1)", _G21_LATEX, _g21, "g2:0,0", _NOTATION_G2),
+    Printed("(2)", "g2 (1,2)", _G21_LATEX, _g21, "g2:0,1"),
+    Printed("(2)", "g2 (2,1)", r"\frac{R}{D_\alpha}(M_b\cos(\alpha)c_zR + I_{yy} + M_bc_z^2)",
+            _g22, "g2:1,0"),
+    Printed("(2)", "g2 (2,2)", r"\frac{R}{D_\alpha}(M_b\cos(\alpha)c_zR + I_{yy} + M_bc_z^2)",
+            _g22, "g2:1,1"),
+    Printed("(2)", "g2 (3,1)", r"\frac{Rb}{G_\alpha}", _g23, "g2:2,0"),
+    Printed("(2)", "g2 (3,2)", r"\frac{Rb}{G_\alpha}", _g23, "g2:2,1"),
+    Printed("(2)", "D_alpha",
+            r"M_b^2\cos^2(\alpha)c_z^2R^2 + ((-M_b^2 - 2M_wM_b)c_z^2 - 2I_{yy}M_w - I_{yy}M_b)R^2"
+            r" - 2M_bc_z^2I_{wa} - 2I_{yy}I_{wa}",
+            Mb**2 * cos(alpha) ** 2 * cz**2 * R**2
+            + ((-(Mb**2) - 2 * Mw * Mb) * cz**2 - 2 * Iyy * Mw - Iyy * Mb) * R**2
+            - 2 * Mb * cz**2 * Iwa - 2 * Iyy * Iwa,
+            "grouping:D_alpha"),
+    Printed("(2)", "G_alpha",
+            r"(-M_bc_z^2 + I_{xx} - I_{zz})R^2\cos^2(\alpha) + (M_bc_z^2 + I_{xx} + 2I_{wd}"
+            r" + 2b^2M_w)R^2 + 2b^2I_{wa}",
+            (-Mb * cz**2 + Ixx - Izz) * R**2 * cos(alpha) ** 2
+            + (Mb * cz**2 + Ixx + 2 * Iwd + 2 * b**2 * Mw) * R**2 + 2 * b**2 * Iwa,
+            "grouping:G_alpha"),
+    Printed("(2)", "K_alpha",
+            r"K_\alpha(4D_\alpha) = (-4I_{yy}M_bR^2c_z - 3R^2M_b^2c_z^3 + M_bR^2c_z(I_{xx}"
+            r" - I_{yy}))\sin(\alpha) + (M_bR^2c_z(I_{xx} - I_{zz}) + R^2M_b^2c_z^3)\sin(3\alpha)",
+            ((-4 * Iyy * Mb * R**2 * cz - 3 * R**2 * Mb**2 * cz**3 + Mb * R**2 * cz * (Ixx - Iyy))
+             * sin(alpha)
+             + (Mb * R**2 * cz * (Ixx - Izz) + R**2 * Mb**2 * cz**3) * sin(3 * alpha))
+            / (4 * D_alpha),
+            "grouping:K_alpha"),
+    Printed("(2)", "H_bar",
+            r"\frac12 M_bR^2I_{zz} + I_{wa}I_{zz} - M_wR^2I_{xx} - I_{wa}I_{xx} - M_bc_z^2M_wR^2"
+            r" - M_bc_z^2I_{wa} - \frac12 M_bR^2I_{xx} + M_wR^2I_{zz}",
+            half * Mb * R**2 * Izz + Iwa * Izz - Mw * R**2 * Ixx - Iwa * Ixx
+            - Mb * cz**2 * Mw * R**2 - Mb * cz**2 * Iwa - half * Mb * R**2 * Ixx + Mw * R**2 * Izz,
+            "grouping:H_bar",
+            ("defined but never used in the printed f2; it is the coefficient of "
+             "sin(2 alpha) theta_dot^2 / D_alpha that f21 term 1 lacks",)),
+    Printed("(6)", "(6) input (1,1)", "g_{21}(x)", _g21, "decoupled:0,0"),
+    Printed("(6)", "(6) input (1,2)", "0", sp.Integer(0), "decoupled:0,1"),
+    Printed("(6)", "(6) input (2,1)", "g_{22}(x)", _g22, "decoupled:1,0"),
+    Printed("(6)", "(6) input (2,2)", "0", sp.Integer(0), "decoupled:1,1"),
+    Printed("(6)", "(6) input (3,1)", "0", sp.Integer(0), "decoupled:2,0"),
+    Printed("(6)", "(6) input (3,2)", "g_{23}(x)", _g23, "decoupled:2,1"),
+)
+
+# (3) as printed: [tau_l; tau_r] = T [C_theta; C_y]. Rewritten for u = [tau_r; tau_l] of (2).
+EQ3_PRINTED_LHS = ("tau_l", "tau_r")
+EQ3_PRINTED_T = sp.Matrix([[half, half], [half, -half]])
+
+# (6) as printed, the 3x2 input matrix for [C_theta; C_y] (g's from (2)).
+EQ6_PRINTED = sp.Matrix([[_g21, 0], [_g22, 0], [0, _g23]])
+G2_PRINTED = sp.Matrix([[_g21, _g21], [_g22, _g22], [_g23, _g23]])
+
+GROUPING_SYMBOLS = {"D_alpha": s.D_alpha, "G_alpha": s.G_alpha, "K_alpha": s.K_alpha,
+                    "H_bar": s.H_bar}

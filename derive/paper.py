@@ -156,3 +156,62 @@ G2_PRINTED = sp.Matrix([[_g21, _g21], [_g22, _g22], [_g23, _g23]])
 
 GROUPING_SYMBOLS = {"D_alpha": s.D_alpha, "G_alpha": s.G_alpha, "K_alpha": s.K_alpha,
                     "H_bar": s.H_bar}
+
+
+# --- Section III: the tracking controller as printed ------------------------------------------
+
+_k = s  # shorthand for the controller symbols below
+_sgn1, _sgnE = s.sw_1, s.sw_eta
+_Dp = s.r1 * s.G22 + s.r2 * s.G21
+
+CONTROL: tuple[Printed, ...] = (
+    Printed("(12)", "e1_dot", r"\omega e_2 - v + v_r\cos e_3",
+            s.omega * s.e2 - s.v + s.v_r * cos(s.e3), "kin:de1"),
+    Printed("(12)", "e2_dot", r"-\omega e_1 + v_r\sin e_3",
+            -s.omega * s.e1 + s.v_r * sin(s.e3), "kin:de2"),
+    Printed("(12)", "e3_dot", r"\omega_r - \omega", s.omega_r - s.omega, "kin:de3"),
+    Printed("(13)", "ebar3", r"e_3 + \alpha e_2", s.e3 + alpha * s.e2, "kin:ebar3",
+            ("'alpha' here is not the tilt: (14) differentiates it with k3",)),
+    Printed("(14)", "ebar3_dot", r"\omega_r - \omega + k_3(-\omega e_1 + v_r\sin e_3)",
+            s.omega_r - s.omega + s.k3 * (-s.omega * s.e1 + s.v_r * sin(s.e3)), "kin:debar3"),
+    Printed("(15)", "v = phi2", r"k_1 e_1 + v_r\cos e_3", s.k1 * s.e1 + s.v_r * cos(s.e3),
+            "kin:phi2"),
+    Printed("(15)", "omega = phi3",
+            r"\frac{1}{1 + k_3 e_1}(k_2\bar e_3 + v_r\frac{\sin e_3}{\bar e_3}e_2"
+            r" + \alpha v_r\sin e_3 + \omega_r)",
+            1 / (1 + s.k3 * s.e1) * (s.k2 * s.ebar3 + s.v_r * sin(s.e3) / s.ebar3 * s.e2
+                                     + alpha * s.v_r * sin(s.e3) + s.omega_r),
+            "kin:phi3", ("'alpha' again stands for k3",)),
+    Printed("(17)", "S_eta_dot", r"f_{23}(x) + (R b/G_\alpha) C_y - \dot\phi_3",
+            s.F23 + (R * b / G_alpha) * s.C_y - s.dphi3, "sl:S_eta_rate"),
+    Printed("(18)", "C_y",
+            r"\frac{G_\alpha}{R b}[-f_{23}(x) + \dot\phi_3 - K_{\eta\omega1}\,sgn(S_\eta)"
+            r" - K_{\eta\omega2} S_\eta]",
+            G_alpha / (R * b) * (-s.F23 + s.dphi3 - s.K_eta1 * _sgnE - s.K_eta2 * s.S_eta),
+            "sl:C_y"),
+    Printed("(24)", "S_alpha_dot", r"f_{21}(x) + g_{21}(x)C_\theta + K_\alpha\dot\alpha",
+            s.F21 + s.G21 * s.C_theta + s.k_alpha * alpha_dot, "sl:S_alpha_rate"),
+    Printed("(25)", "S_v_dot", r"f_{22}(x) + g_{22}(x)C_\theta - \dot\phi_2",
+            s.F22 + s.G22 * s.C_theta - s.dphi2, "sl:S_v_rate"),
+    Printed("(27)", "S1_dot",
+            r"r_1[f_{22} + g_{22}C_\theta - \dot\phi_2] + r_2[f_{21} + g_{21}C_\theta"
+            r" + K_\alpha\dot\alpha]",
+            s.r1 * (s.F22 + s.G22 * s.C_theta - s.dphi2)
+            + s.r2 * (s.F21 + s.G21 * s.C_theta + s.k_alpha * alpha_dot), "sl:S1_rate"),
+    Printed("(28)", "C_theta (tau_p)",
+            r"\frac{1}{r_1 g_{21} + r_2 g_{22}}[-r_1 f_{21} - r_2 f_{22} - r_1 k_\alpha\dot\alpha"
+            r" + r_2\dot\phi_2 - K_{s1}\,sgn(S_1) - K_{s2} S_1]",
+            1 / (s.r1 * s.G21 + s.r2 * s.G22)
+            * (-s.r1 * s.F21 - s.r2 * s.F22 - s.r1 * s.k_alpha * alpha_dot + s.r2 * s.dphi2
+               - s.K_s1 * _sgn1 - s.K_s2 * s.S1),
+            "sl:C_theta", ("printed as tau_p; it is the law for C_theta",)),
+    Printed("(31)", "C_theta model term (-f_p)",
+            r"-\hat f_p,\ f_p = \frac{1}{r_1 g_{22} + r_2 g_{21}}[-r_1 f_{22} - r_2 f_{21}"
+            r" - r_2 K_\alpha\dot\alpha + r_1\dot\phi_2]",
+            -(1 / _Dp) * (-s.r1 * s.F22 - s.r2 * s.F21 - s.r2 * s.k_alpha * alpha_dot
+                          + s.r1 * s.dphi2),
+            "sl:C_theta_model"),
+    Printed("(31)", "C_theta robust term",
+            r"-K_{SS1}\,sgn(S_1) - K_{SS2}S_1,\ K_{SSi} = \frac{K_{Si}}{r_1 g_{22} + r_2 g_{21}}",
+            -(s.K_s1 / _Dp) * _sgn1 - (s.K_s2 / _Dp) * s.S1, "sl:C_theta_robust"),
+)

@@ -8,8 +8,14 @@ from pathlib import Path
 from typing import Any
 
 from derive import symbols as s
+from derive.audit_control import SECTION_INTRO as CONTROL_INTRO
+from derive.audit_control import audit_control
 from derive.audit_model import audit_model, consistency
+from derive.checks import control_checks
 from derive.codegen import casadi_backend
+from derive.control.kinematic import derive_kinematic
+from derive.control.laws import DIAG_NAMES, controller_program
+from derive.control.sliding import derive_sliding
 from derive.functions import model_programs
 from derive.mechanics import derive_lagrange
 from derive.model import build_model
@@ -55,38 +61,72 @@ def parameters_payload() -> dict[str, Any]:
     }
 
 
+def _controllers(model):
+    kin = derive_kinematic()
+    sliding = derive_sliding(model)
+    return kin, sliding, [controller_program(model, kin, sliding)]
+
+
+def controllers_payload() -> dict[str, Any]:
+    """Argument layouts of the generated controllers (the contract with runtime and C)."""
+    gains = [{"index": i, "name": gn.name, "default": gn.default, "unit": gn.unit,
+              "source": gn.source} for i, gn in enumerate(s.GAINS)]
+    ref = [{"index": i, "name": n, "unit": u}
+           for i, (n, u) in enumerate(zip(s.REF_NAMES, s.REF_UNITS, strict=True))]
+    return {
+        "controller": {
+            "signature": f"controller(x[7], ref[7], p[11], gains[{len(gains)}]) "
+                         f"-> (u[2], diag[{len(DIAG_NAMES)}])",
+            "ref": ref,
+            "gains": gains,
+            "diag": list(DIAG_NAMES),
+            "n_theta": 0,
+        },
+    }
+
+
 def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
     """Run every stage, write everything under ``out``; returns a printable summary."""
     mech = stage("mechanics", derive_lagrange)
     model = stage("model", lambda: build_model(mech))
+    kin, sliding, programs = stage("controllers", lambda: _controllers(model))
     records = stage("audit", lambda: audit_model(model))
+    control_records = stage("audit-ctl", lambda: audit_control(model, kin, sliding))
     checks = consistency(model)
+    extra_sections = control_checks(model, kin)
 
     writer = Writer(out)
 
     def codegen() -> None:
-        for prog in model_programs(model):
+        for prog in [*model_programs(model), *programs]:
             writer.binary(casadi_backend.save(prog, out / "casadi"))
 
     stage("codegen", codegen)
 
     def reports() -> None:
-        sections = [("Model (Section II)", MODEL_INTRO, records)]
-        writer.markdown("model_check.md", model_check_markdown(sections, checks),
-                        "derive/audit_model.py")
+        sections = [("Model (Section II)", MODEL_INTRO, records),
+                    ("Tracking controller (Section III)", CONTROL_INTRO, control_records)]
+        writer.markdown("model_check.md",
+                        model_check_markdown(sections, checks, [(t, b) for t, b, _ in
+                                                                extra_sections]),
+                        "derive/audit_model.py, derive/audit_control.py")
         writer.json("model_check.json", {
-            "records": [r.as_json() for r in records],
+            "records": [{"section": title, **r.as_json()} for title, _, recs in sections
+                        for r in recs],
             "consistency": checks,
-        }, "derive/audit_model.py")
+            "checks": {t: data for t, _, data in extra_sections},
+        }, "derive/audit_model.py, derive/audit_control.py")
         writer.markdown("equations.md", equations_markdown(model), "derive/model.py")
         writer.json("parameters.json", parameters_payload(), "derive/symbols.py")
+        writer.json("controllers.json", controllers_payload(), "derive/control/laws.py")
         writer.markdown("README.md", GENERATED_README, "derive/pipeline.py")
         writer.manifest(hash_inputs(ROOT))
 
     stage("reports", reports)
-    counts = Counter(r.verdict for r in records)
-    lines = ["audit of the printed model: " + ", ".join(f"{n} {v}" for v, n in counts.items())]
-    for r in records:
+    counts = Counter(r.verdict for r in records + control_records)
+    lines = ["audit of the printed equations: "
+             + ", ".join(f"{n} {v}" for v, n in counts.items())]
+    for r in records + control_records:
         if r.verdict != "matches":
             lines.append(f"  {r.equation:>5} {r.quantity:<18} {r.verdict:<15} {r.repair}")
     return "\n".join(lines)

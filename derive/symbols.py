@@ -104,3 +104,83 @@ DIMENSIONS.update(
         H_bar: (2, 4, 0),
     }
 )
+
+
+# --- Controllers (Sections III-IV) -------------------------------------------------------------
+
+# Reference (8): pose, speeds and their time derivatives. Layout of the controllers' `ref`.
+x_r, y_r, theta_r = sp.symbols("x_r y_r theta_r", real=True)
+v_r, omega_r, dv_r, domega_r = sp.symbols("v_r omega_r vdot_r omegadot_r", real=True)
+REF: tuple[sp.Symbol, ...] = (x_r, y_r, theta_r, v_r, omega_r, dv_r, domega_r)
+REF_NAMES: tuple[str, ...] = ("x_r", "y_r", "theta_r", "v_r", "omega_r", "vdot_r", "omegadot_r")
+REF_UNITS: tuple[str, ...] = ("m", "m", "rad", "m/s", "rad/s", "m/s^2", "rad/s^2")
+
+
+@dataclass(frozen=True)
+class Gain:
+    """One controller gain: symbol, default, unit, where it comes from."""
+
+    name: str
+    symbol: sp.Symbol
+    default: float
+    unit: str
+    dim: Dim
+    source: str
+
+
+def _g(name: str, latex: str, default: float, unit: str, dim: Dim, source: str) -> Gain:
+    return Gain(name, sp.Symbol(latex, real=True), default, unit, dim, source)
+
+
+# Units make S1 = r1 S_v + r2 S_alpha a rate (rad/s): r1 in rad/m, r2 dimensionless.
+GAINS: tuple[Gain, ...] = (
+    _g("k1", "k_1", 0.2, "1/s", (0, 0, -1), "Section V"),
+    _g("k2", "k_2", 0.3, "1/s", (0, 0, -1), "Section V"),
+    _g("k3", "k_3", 0.75, "rad/m", (0, -1, 0), "Section V"),
+    _g("k_alpha", "k_alpha", 2.0, "1/s", (0, 0, -1), "Section V (K_alpha of (9), (22))"),
+    _g("r1", "r_1", 1.0, "rad/m", (0, -1, 0), "Section V"),
+    _g("r2", "r_2", 0.35, "1", DIMLESS, "Section V"),
+    _g("K_eta1", "K_eta1", 10.0, "rad/s^2", (0, 0, -2), "Section V (K_eta_omega1)"),
+    _g("K_eta2", "K_eta2", 10.0, "1/s", (0, 0, -1), "Section V (K_eta_omega2)"),
+    _g("K_s1", "K_s1", 10.0, "rad/s^2", (0, 0, -2), "Section V"),
+    _g("K_s2", "K_s2", 10.0, "1/s", (0, 0, -1), "Section V"),
+    _g("phi_eta", "phi_eta", 0.05, "rad/s", (0, 0, -1),
+       "ours: boundary-layer width of sat(S_eta/phi_eta) replacing sgn (3.2.2.1)"),
+    _g("phi_s", "phi_s", 0.05, "rad/s", (0, 0, -1),
+       "ours: boundary-layer width of sat(S1/phi_s) replacing sgn"),
+    _g("eps_e3", "epsilon_e3", 0.05, "rad/m", (0, -1, 0),
+       "ours: 1/ebar3 in (15) -> ebar3/(ebar3^2 + (eps_e3 e2)^2 + eps_e3_floor^2)"),
+    _g("eps_e3_floor", "epsilon_e3f", 1e-6, "rad", DIMLESS,
+       "ours: floor of the 1/ebar3 regularisation (keeps e2 = ebar3 = 0 finite)"),
+    _g("eps_den", "epsilon_d", 0.01, "1", DIMLESS,
+       "ours: 1/(1 + k3 e1) in (15) -> d/(d^2 + eps_den^2)"),
+    _g("eps_delta", "epsilon_Delta", 1e-4, "1/(kg m^2)", (-1, -2, 0),
+       "ours: 1/Delta_p -> Delta_p/(Delta_p^2 + eps^2) (Delta_p = 0 only at |alpha| > 2 rad)"),
+    _g("tau_max", "tau_max", 50.0, "N m", (1, 2, -2), "ours: per-wheel torque saturation"),
+)
+GAIN_SYMBOLS: tuple[sp.Symbol, ...] = tuple(gn.symbol for gn in GAINS)
+(k1, k2, k3, k_alpha, r1, r2, K_eta1, K_eta2, K_s1, K_s2, phi_eta, phi_s, eps_e3, eps_e3_floor,
+ eps_den, eps_delta, tau_max) = GAIN_SYMBOLS
+
+# Intermediate quantities of the controllers (named as in the paper).
+e1, e2, e3, ebar3 = sp.symbols("e_1 e_2 e_3 ebar_3", real=True)
+phi2, phi3, dphi2, dphi3 = sp.symbols("phi_2 phi_3 phidot_2 phidot_3", real=True)
+S_alpha, S_v, S1, S_eta = sp.symbols("S_alpha S_v S_1 S_eta", real=True)
+# Opaque model entries, as the control laws name them: f21, f22, f23 and the per-wheel g's.
+F21, F22, F23, G21, G22, G23 = sp.symbols("f_21 f_22 f_23 g_21 g_22 g_23", real=True)
+# The switching function of a sliding surface: sgn(S) in the print, sat(S/phi) implemented.
+sw_1, sw_eta = sp.symbols("sgn(S_1) sgn(S_eta)", real=True)
+
+DIMENSIONS.update({gn.symbol: gn.dim for gn in GAINS})
+DIMENSIONS.update(
+    {
+        x_r: (0, 1, 0), y_r: (0, 1, 0), theta_r: DIMLESS,
+        v_r: (0, 1, -1), omega_r: (0, 0, -1), dv_r: (0, 1, -2), domega_r: (0, 0, -2),
+        e1: (0, 1, 0), e2: (0, 1, 0), e3: DIMLESS, ebar3: DIMLESS,
+        phi2: (0, 1, -1), phi3: (0, 0, -1), dphi2: (0, 1, -2), dphi3: (0, 0, -2),
+        S_alpha: (0, 0, -1), S_v: (0, 1, -1), S1: (0, 0, -1), S_eta: (0, 0, -1),
+        F21: (0, 0, -2), F22: (0, 1, -2), F23: (0, 0, -2),
+        G21: (-1, -2, 0), G22: (-1, -1, 0), G23: (-1, -2, 0),
+        sw_1: DIMLESS, sw_eta: DIMLESS,
+    }
+)

@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 import os
 import re
 import shutil
@@ -51,6 +50,8 @@ import time
 import types
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+
+from runtime.cache import cache_dir, new_tmp_dir, publish, sha256
 
 __all__ = [
     "CFLAGS_M4",
@@ -139,14 +140,6 @@ def toolchain_available() -> bool:
     return shutil.which(GCC) is not None and shutil.which(QEMU) is not None
 
 
-def cache_dir() -> Path:
-    """Root of the build cache: ``$SBTWR_CACHE`` or ``~/.cache/sbtwr`` (created)."""
-    root = os.environ.get("SBTWR_CACHE")
-    path = Path(root) if root else Path.home() / ".cache" / "sbtwr"
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
 def _require(tool: str) -> str:
     exe = shutil.which(tool)
     if exe is None:
@@ -162,15 +155,6 @@ def _tool_identity(tool: str) -> str:
     return f"{os.path.realpath(exe)}\n{out.stdout.splitlines()[0] if out.stdout else ''}"
 
 
-def _sha256(*parts: bytes | str) -> str:
-    h = hashlib.sha256()
-    for part in parts:
-        data = part.encode() if isinstance(part, str) else part
-        h.update(len(data).to_bytes(8, "little"))  # length prefix: unambiguous concatenation
-        h.update(data)
-    return h.hexdigest()
-
-
 def _run_tool(
     cmd: Sequence[str], what: str, *, cwd: Path | None = None
 ) -> subprocess.CompletedProcess[str]:
@@ -181,24 +165,6 @@ def _run_tool(
             f"$ {' '.join(cmd)}\n{proc.stdout}{proc.stderr}"
         )
     return proc
-
-
-def _publish(tmp: Path, final: Path) -> Path:
-    """Atomically move a freshly built cache entry into place (losing a race is fine)."""
-    final.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        os.rename(tmp, final)
-    except OSError:
-        if not final.is_dir():
-            raise
-        shutil.rmtree(tmp, ignore_errors=True)  # another process published the same key
-    return final
-
-
-def _new_tmp_dir() -> Path:
-    base = cache_dir() / "tmp"
-    base.mkdir(parents=True, exist_ok=True)
-    return Path(tempfile.mkdtemp(dir=base))
 
 
 # --------------------------------------------------------------------------
@@ -233,11 +199,11 @@ def _cached_object(source: Path, flags: Sequence[str]) -> tuple[Path, str]:
     pre = subprocess.run([gcc, *flags, "-E", str(source)], capture_output=True, check=False)
     if pre.returncode != 0:
         raise BuildError(f"preprocessing {source} failed:\n{pre.stderr.decode(errors='replace')}")
-    key = _sha256("obj-v1", _tool_identity(GCC), "\0".join(flags), str(source), pre.stdout)
+    key = sha256("obj-v1", _tool_identity(GCC), "\0".join(flags), str(source), pre.stdout)
     entry = cache_dir() / "obj" / key[:2] / key
     if (entry / "obj.o").is_file():
         return entry, key
-    tmp = _new_tmp_dir()
+    tmp = new_tmp_dir()
     try:
         _run_tool(
             [gcc, *flags, "-fstack-usage", "-c", str(source), "-o", str(tmp / "obj.o")],
@@ -246,7 +212,7 @@ def _cached_object(source: Path, flags: Sequence[str]) -> tuple[Path, str]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return _publish(tmp, entry), key
+    return publish(tmp, entry), key
 
 
 def compile_object(
@@ -322,13 +288,13 @@ def build_elf(
         objects.append((stem, entry, key))
 
     ldflags = [*CFLAGS_M4, opt, *LDFLAGS_M4, f"-T{LINKER_SCRIPT}", *extra_ldflags]
-    link_key = _sha256(
+    link_key = sha256(
         "elf-v1", _tool_identity(GCC), "\0".join(ldflags), LINKER_SCRIPT.read_bytes(),
         *[key for _, _, key in objects],
     )
     entry = cache_dir() / "elf" / link_key[:2] / link_key
     if not (entry / "firmware.elf").is_file():
-        tmp = _new_tmp_dir()
+        tmp = new_tmp_dir()
         try:
             _run_tool(
                 [gcc, *ldflags,
@@ -340,7 +306,7 @@ def build_elf(
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
-        entry = _publish(tmp, entry)
+        entry = publish(tmp, entry)
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -590,12 +556,12 @@ def _host_cc() -> str:
 def _plugin_path() -> Path:
     """Build (once, cached by source hash) and return the instruction-count plugin."""
     cc = _host_cc()
-    key = _sha256("plugin-v1", _tool_identity(cc), _tool_identity(QEMU), _PLUGIN_SOURCE)
+    key = sha256("plugin-v1", _tool_identity(cc), _tool_identity(QEMU), _PLUGIN_SOURCE)
     entry = cache_dir() / "plugin" / key[:16]
     so = entry / "sbtwr_icount.so"
     if so.is_file():
         return so
-    tmp = _new_tmp_dir()
+    tmp = new_tmp_dir()
     try:
         (tmp / "sbtwr_icount.c").write_text(_PLUGIN_SOURCE)
         _run_tool(
@@ -606,7 +572,7 @@ def _plugin_path() -> Path:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return _publish(tmp, entry) / "sbtwr_icount.so"
+    return publish(tmp, entry) / "sbtwr_icount.so"
 
 
 def _intervals_plugin(

@@ -6,7 +6,7 @@ import numpy as np
 import sympy as sp
 from conftest import random_params, random_states
 
-from derive.functions import model_programs
+from derive.functions import model_programs, model_reference
 from runtime import generated
 
 N = 1000
@@ -16,11 +16,13 @@ def test_every_model_function_matches_sympy(model, rng, p_table1):
     xs = random_states(rng, N)
     ps = random_params(rng, N, p_table1)
     us = rng.uniform(-40, 40, size=(N, 2))
+    references = model_reference(model)
     for prog in model_programs(model):
         fn = generated.function(prog.name)
         assert fn.name_in() == [a.name for a in prog.args]
+        # The reference is the expanded form (2), not the program's own compact expressions.
         symbolic = [sp.lambdify([a.symbols for a in prog.args], o, "numpy")
-                    for o in prog.inlined()]
+                    for o in references[prog.name]]
         for x, p, u in zip(xs, ps, us, strict=True):
             vals = {"x": x, "u": u, "p": p}
             args = [vals[a.name] for a in prog.args]

@@ -1,0 +1,72 @@
+"""Audit rows for the printed tracking controller of Section III, (12)-(31)."""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from derive import paper
+from derive import symbols as s
+from derive.audit import Probe, Record, classify, make_record
+from derive.audit_model import POOL as MODEL_POOL
+from derive.control.kinematic import Kinematic
+from derive.control.sliding import Sliding
+from derive.model import Model, grouping_values
+
+POOL: tuple[sp.Symbol, ...] = (
+    *MODEL_POOL, *s.GAIN_SYMBOLS[:10], *s.REF,
+    s.e1, s.e2, s.e3, s.ebar3, s.phi2, s.phi3, s.dphi2, s.dphi3,
+    s.S_alpha, s.S_v, s.S1, s.S_eta, s.F21, s.F22, s.F23, s.G21, s.G22, s.G23,
+    s.C_theta, s.C_y, s.sw_1, s.sw_eta,
+)
+CONTROL_SYMBOLS: tuple[sp.Symbol, ...] = tuple(
+    sym for sym in POOL if sym not in (*s.PARAM_SYMBOLS, *s.STATE, *s.INPUT, s.C_theta, s.C_y,
+                                       s.D_alpha, s.G_alpha, s.K_alpha, s.H_bar)
+)
+SECTION_INTRO = (
+    "Section III, (12)-(31), against the laws derived in `derive/control/` (kinematic.py: "
+    "(11) differentiated along (5) and (8), (15) solved from the Lyapunov design; sliding.py: "
+    "C_y and C_theta solved from the sliding conditions). sgn(S) stays symbolic here; the "
+    "implemented laws use sat(S/phi). The model entries f2i, g2i are the (6) entries, with "
+    "g23 = R b / G_alpha as derived."
+)
+
+
+def _split_robust(c_theta: sp.Expr) -> tuple[sp.Expr, sp.Expr]:
+    """C_theta = model term + robust term (the terms with K_s1, K_s2)."""
+    model_part = c_theta.xreplace({s.K_s1: 0, s.K_s2: 0})
+    return model_part, sp.simplify(c_theta - model_part)
+
+
+def derived_control(kin: Kinematic, sl: Sliding) -> dict[str, sp.Expr]:
+    g23 = {s.G23: s.R * s.b / s.G_alpha}
+    model_part, robust = _split_robust(sl.C_theta)
+    return {
+        "kin:de1": kin.error_rates[0], "kin:de2": kin.error_rates[1],
+        "kin:de3": kin.error_rates[2], "kin:ebar3": kin.ebar3, "kin:debar3": kin.ebar3_rate,
+        "kin:phi2": kin.phi2, "kin:phi3": kin.phi3,
+        "sl:S_eta_rate": sl.S_eta_rate.xreplace(g23), "sl:C_y": sl.C_y.xreplace(g23),
+        "sl:S_alpha_rate": sl.S_alpha_rate, "sl:S_v_rate": sl.S_v_rate,
+        "sl:S1_rate": sl.S1_rate, "sl:C_theta": sl.C_theta,
+        "sl:C_theta_model": model_part, "sl:C_theta_robust": robust,
+    }
+
+
+def audit_control(model: Model, kin: Kinematic, sl: Sliding) -> list[Record]:
+    """One record per printed control-law quantity, each with a computed verdict."""
+    groupings = grouping_values(model)
+    probe = Probe(groupings, extra_symbols=CONTROL_SYMBOLS)
+    # Values of the controller's own quantities at the sample states: the probe's first point.
+    extra = {sym: probe.points[0][sym] for sym in (*CONTROL_SYMBOLS, s.C_theta, s.C_y)}
+    derived = derived_control(kin, sl)
+
+    def expand(e: sp.Expr) -> sp.Expr:
+        return e.xreplace(groupings)
+
+    records = []
+    for item in paper.CONTROL:
+        d = derived[item.derived]
+        verdict = classify(item.expr, d, POOL, probe, expand)
+        records.append(make_record(item.equation, item.quantity, item.expr, d, verdict,
+                                   groupings, item.marks, extra={k: float(v)
+                                                                 for k, v in extra.items()}))
+    return records

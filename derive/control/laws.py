@@ -1,0 +1,100 @@
+"""The sliding-mode tracking controller of Section III as one ``Program``.
+
+controller(x[7], ref[7], p[11], gains[16]) -> (u[2], diag[12])
+
+* ref = [x_r, y_r, theta_r, v_r, omega_r, vdot_r, omegadot_r] (reference (8) and its rates);
+* gains in the order of ``derive.symbols.GAINS``;
+* u = [tau_r, tau_l] (N m), each saturated to +-tau_max;
+* diag = [e1, e2, e3, ebar3, phi2, phi3, S_alpha, S_v, S1, S_eta, C_theta, C_y] (C's before
+  the torque saturation).
+
+Each step names its source: (11)-(15) from ``derive.control.kinematic``, (16)-(28) from
+``derive.control.sliding``, the model entries from ``derive.model`` (derived (6)), the torque
+split from (3) as read in ``derive.model``. Deviations from the paper, all documented where they
+are made: sgn -> sat(S/phi); 1/ebar3, 1/(1 + k3 e1) and 1/Delta_p regularised (s/(s^2+eps^2));
+e3 wrapped to (-pi, pi] with atan2 so multi-turn references do not unwind; torque saturation.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from derive import symbols as s
+from derive.codegen.program import Arg, Out, Program
+from derive.control.kinematic import Kinematic, error_definitions, reg_inv
+from derive.control.sliding import Sliding, sat
+from derive.functions import P, X, compact_model
+from derive.model import T3, Model
+
+REF = Arg("ref", s.REF, "reference [x_r, y_r, theta_r, v_r, omega_r, vdot_r, omegadot_r]")
+GAINS = Arg("gains", s.GAIN_SYMBOLS, "gains in the order of parameters.json 'gains'")
+DIAG_NAMES = ("e1", "e2", "e3", "ebar3", "phi2", "phi3", "S_alpha", "S_v", "S1", "S_eta",
+              "C_theta", "C_y")
+
+_tau_r_raw, _tau_l_raw = sp.symbols("tau_r_raw tau_l_raw", real=True)
+
+
+def model_steps(model: Model) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """f21, f22, f23 and (6)'s g21, g22, g23 (derived), via the compact mass-matrix solve."""
+    cm = compact_model(model)
+    B = cm.decoupled
+    return [
+        *cm.steps,
+        (s.F21, cm.f2[0]),
+        (s.F22, cm.f2[1]),
+        (s.F23, cm.f2[2]),
+        (s.G21, B[0, 0]),
+        (s.G22, B[1, 0]),
+        (s.G23, B[2, 1]),
+    ]
+
+
+def kinematic_steps(kin: Kinematic) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """(11) with e3 wrapped, (13), (15) regularised, and the exact rates of phi2, phi3."""
+    e1, e2, e3 = error_definitions()
+    return [
+        (s.e1, e1),
+        (s.e2, e2),
+        (s.e3, sp.atan2(sp.sin(e3), sp.cos(e3))),  # wrap to (-pi, pi]; rate unchanged
+        (s.ebar3, kin.ebar3),
+        (s.phi2, kin.phi2),
+        (s.phi3, kin.phi3_regularised),
+        (s.dphi2, kin.dphi2),
+        (s.dphi3, kin.dphi3),
+    ]
+
+
+def surface_steps(sl: Sliding) -> list[tuple[sp.Symbol, sp.Expr]]:
+    return [(s.S_alpha, sl.S_alpha), (s.S_v, sl.S_v), (s.S1, sl.S1), (s.S_eta, sl.S_eta)]
+
+
+def law_steps(sl: Sliding) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """C_theta and C_y as solved, with sgn -> sat(S/phi) and 1/Delta_p regularised."""
+    num, den = sp.fraction(sp.together(sl.C_theta))
+    if sp.expand(den - sl.Delta_p) != 0:
+        raise RuntimeError("C_theta's denominator is not Delta_p")
+    implemented = {s.sw_1: sat(s.S1 / s.phi_s), s.sw_eta: sat(s.S_eta / s.phi_eta)}
+    c_theta = num.xreplace(implemented) * reg_inv(sl.Delta_p, s.eps_delta)
+    c_y = sl.C_y.xreplace(implemented)
+    tau = T3 * sp.Matrix([s.C_theta, s.C_y])
+    return [(s.C_theta, c_theta), (s.C_y, c_y), (_tau_r_raw, tau[0]), (_tau_l_raw, tau[1])]
+
+
+def clip(z: sp.Expr, limit: sp.Expr) -> sp.Expr:
+    return sp.Min(limit, sp.Max(-limit, z))
+
+
+def controller_program(model: Model, kin: Kinematic, sl: Sliding) -> Program:
+    """The backstepping sliding-mode controller (Section III), ready for every backend."""
+    steps = kinematic_steps(kin) + surface_steps(sl) + model_steps(model) + law_steps(sl)
+    u = sp.Matrix([clip(_tau_r_raw, s.tau_max), clip(_tau_l_raw, s.tau_max)])
+    diag = sp.Matrix([s.e1, s.e2, s.e3, s.ebar3, s.phi2, s.phi3, s.S_alpha, s.S_v, s.S1,
+                      s.S_eta, s.C_theta, s.C_y])
+    return Program(
+        "controller",
+        (X, REF, P, GAINS),
+        (Out("u", u, "wheel torques [tau_r, tau_l] (N m), saturated"),
+         Out("diag", diag, "[" + ", ".join(DIAG_NAMES) + "]")),
+        tuple(steps),
+        doc="backstepping sliding-mode tracking controller, Section III, derived",
+    )

@@ -1,0 +1,75 @@
+"""Compile C on demand into host shared libraries, cached by content hash.
+
+Used for CasADi-generated closed loops and (issue #5) the generated C controller. The cache key
+covers the compiler's identity, the flags and every source's text, so a change to any of them
+builds anew; an unchanged build is a file lookup.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import shutil
+import subprocess
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from runtime.cache import cache_dir, new_tmp_dir, publish, sha256
+
+DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-std=c99")
+
+
+class CompileError(RuntimeError):
+    """The host C compiler failed or is missing; the message has the command and its output."""
+
+
+def host_compiler() -> str:
+    """``$CC`` if set, else ``cc``; raises CompileError if neither is on PATH."""
+    cc = os.environ.get("CC", "cc")
+    if shutil.which(cc) is None:
+        raise CompileError(f"no C compiler: {cc!r} is not on PATH (set CC)")
+    return cc
+
+
+@functools.cache
+def _compiler_identity(cc: str) -> str:
+    out = subprocess.run([cc, "--version"], capture_output=True, text=True, check=False)
+    return f"{shutil.which(cc)}\n{out.stdout.splitlines()[0] if out.stdout else ''}"
+
+
+def build_shared(
+    sources: Mapping[str, str],
+    name: str,
+    *,
+    flags: Sequence[str] = DEFAULT_FLAGS,
+    extra_flags: Sequence[str] = (),
+    libs: Sequence[str] = ("-lm",),
+) -> Path:
+    """Compile ``sources`` (file name -> C text; headers included) into ``<name>.so``.
+
+    Returns the path of the cached library. Files ending in .c are compiled; the others are
+    written beside them so they can be included.
+    """
+    cc = host_compiler()
+    all_flags = [*flags, *extra_flags]
+    parts: list[str] = ["host-so-v1", _compiler_identity(cc), "\0".join(all_flags), *libs]
+    for fname in sorted(sources):
+        parts += [fname, sources[fname]]
+    key = sha256(*parts)
+    entry = cache_dir() / "host" / key[:2] / key
+    lib = entry / f"{name}.so"
+    if lib.is_file():
+        return lib
+    tmp = new_tmp_dir()
+    try:
+        for fname, text in sources.items():
+            (tmp / fname).write_text(text)
+        c_files = [str(tmp / f) for f in sorted(sources) if f.endswith(".c")]
+        cmd = [cc, *all_flags, "-I", str(tmp), *c_files, "-o", str(tmp / f"{name}.so"), *libs]
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            raise CompileError(f"compiling {name} failed:\n$ {' '.join(cmd)}\n{proc.stderr}")
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return publish(tmp, entry) / f"{name}.so"

@@ -1,0 +1,101 @@
+"""Figures of a run, laid out like the paper's Figs. 3-4 (matplotlib, headless)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from runtime.simulate import SimResult
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def summary(res: SimResult, title: str, path: Path) -> Path:
+    """XY path against the reference, e1..e3, alpha, v, omega and the torques; one PNG."""
+    plt = _plt()
+    t, x, r = res.t, res.x, res.ref
+    names = list(res.diag_names)
+    d = res.diag
+    td = t[:-1]
+    fig, ax = plt.subplots(3, 2, figsize=(11, 10), constrained_layout=True)
+    a = ax[0, 0]
+    a.plot(r[:, 0], r[:, 1], "k--", lw=1.2, label="reference")
+    a.plot(x[:, 0], x[:, 1], "C0", lw=1.5, label="robot")
+    a.plot(x[0, 0], x[0, 1], "C0o", ms=5)
+    a.set(xlabel="x [m]", ylabel="y [m]", title="path")
+    a.axis("equal")
+    a.legend(loc="best")
+    a = ax[0, 1]
+    for k, lab in ((names.index("e1"), "e1 [m]"), (names.index("e2"), "e2 [m]"),
+                   (names.index("e3"), "e3 [rad]")):
+        a.plot(td, d[:, k], label=lab)
+    a.set(xlabel="t [s]", title="tracking errors (11)")
+    a.legend(loc="best")
+    a.grid(alpha=0.3)
+    a = ax[1, 0]
+    a.plot(t, x[:, 3], "C3")
+    a.set(xlabel="t [s]", ylabel="alpha [rad]", title="tilt")
+    a.grid(alpha=0.3)
+    a = ax[1, 1]
+    a.plot(t, x[:, 5], "C0", label="v")
+    a.plot(t, r[:, 3], "k--", lw=1, label="v_r")
+    a.set(xlabel="t [s]", ylabel="[m/s]", title="linear velocity")
+    a.legend(loc="best")
+    a.grid(alpha=0.3)
+    a = ax[2, 0]
+    a.plot(t, x[:, 6], "C0", label="omega")
+    a.plot(t, r[:, 4], "k--", lw=1, label="omega_r")
+    a.set(xlabel="t [s]", ylabel="[rad/s]", title="angular velocity")
+    a.legend(loc="best")
+    a.grid(alpha=0.3)
+    a = ax[2, 1]
+    a.plot(td, res.u[:, 0], label="tau_r")
+    a.plot(td, res.u[:, 1], label="tau_l")
+    a.set(xlabel="t [s]", ylabel="[N m]", title="wheel torques")
+    a.legend(loc="best")
+    a.grid(alpha=0.3)
+    fig.suptitle(title)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def xy(res: SimResult, title: str, path: Path) -> Path:
+    """The path alone, larger."""
+    plt = _plt()
+    fig, a = plt.subplots(figsize=(6, 6), constrained_layout=True)
+    a.plot(res.ref[:, 0], res.ref[:, 1], "k--", lw=1.2, label="reference")
+    a.plot(res.x[:, 0], res.x[:, 1], "C0", lw=1.5, label="robot")
+    a.plot(res.x[0, 0], res.x[0, 1], "C0o", ms=5, label="start")
+    a.set(xlabel="x [m]", ylabel="y [m]", title=title)
+    a.axis("equal")
+    a.grid(alpha=0.3)
+    a.legend(loc="best")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def series(t: np.ndarray, ys: dict[str, np.ndarray], title: str, ylabel: str,
+           path: Path) -> Path:
+    """Several named series against time, one axis."""
+    plt = _plt()
+    fig, a = plt.subplots(figsize=(8, 4), constrained_layout=True)
+    for name, y in ys.items():
+        a.plot(t[: len(y)], y, label=name)
+    a.set(xlabel="t [s]", ylabel=ylabel, title=title)
+    a.grid(alpha=0.3)
+    if len(ys) > 1:
+        a.legend(loc="best")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,62 @@
+"""Running a scenario: the closed loop it describes, with the controller it names."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from runtime import controllers
+from runtime.scenarios import CONTROLLER_KINDS, Scenario
+from runtime.simulate import ClosedLoop, SimResult
+
+
+def gains_for(sc: Scenario, *, paper_gains: bool = False,
+              kind: str | None = None) -> np.ndarray:
+    """The gain vector: defaults (the paper's) with the scenario's overrides unless
+    ``paper_gains``."""
+    ctl = controllers.load(CONTROLLER_KINDS[kind or sc.controller_kind])
+    return ctl.gains({} if paper_gains else dict(sc.gains))
+
+
+def run_scenario(sc: Scenario, *, paper_gains: bool = False, kind: str | None = None,
+                 controller_params: np.ndarray | None = None) -> SimResult:
+    """Simulate a scenario. ``kind`` overrides its controller ("sliding" or "fbfn");
+    ``controller_params`` overrides the controller's model (p, 11)."""
+    kind = kind or sc.controller_kind
+    ctl = controllers.load(CONTROLLER_KINDS[kind])
+    loop = ClosedLoop(ctl, sc.sim)
+    pc = sc.controller_params.vector() if controller_params is None else controller_params
+    theta0 = controllers.initial_theta(ctl) if ctl.adaptive else None
+    return loop.run(sc.x0, sc.reference_samples(), sc.plant_schedule(), pc,
+                    gains_for(sc, paper_gains=paper_gains, kind=kind), theta0)
+
+
+def simulate_to_dir(sc: Scenario, out: Path, *, paper_gains: bool = False,
+                    kind: str | None = None, plots: bool = True) -> dict[str, Any]:
+    """Run a scenario, write time series, metrics.json and plots under ``out``; return the
+    metrics (with the scenario's name, controller and gains)."""
+    from runtime import metrics as metrics_mod
+    from runtime import plots as plots_mod
+    from runtime import results
+
+    res = run_scenario(sc, paper_gains=paper_gains, kind=kind)
+    kind = kind or sc.controller_kind
+    gains = gains_for(sc, paper_gains=paper_gains, kind=kind)
+    ctl = controllers.load(CONTROLLER_KINDS[kind])
+    m = metrics_mod.metrics(res, sc.sim.dt)
+    meta = {
+        "scenario": sc.name,
+        "source": sc.source,
+        "controller": kind,
+        "gains": dict(zip(ctl.gain_names, map(float, gains), strict=True)),
+        "gain_set": "paper" if paper_gains or not sc.gains else "scenario",
+        "targets": dict(sc.targets),
+    }
+    results.write(out, res, m, meta)
+    if plots:
+        title = f"{sc.name}: {kind} controller ({meta['gain_set']} gains)"
+        plots_mod.summary(res, title, out / "summary.png")
+        plots_mod.xy(res, title, out / "xy.png")
+    return {**m, **meta}

@@ -1,0 +1,276 @@
+"""Closed-loop simulation: RK4 plant, sampled controller with zero-order hold.
+
+The plant is the generated ``dynamics`` (form (2) of the derived model) integrated by fixed-step
+RK4 with ``substeps`` steps per control period; the controller is evaluated once per period and
+its torques held. The plant may differ from the controller's model: its own parameters (per
+step, so a payload can change mid-run), an actuator limit per wheel, and viscous friction at
+each wheel (torque -c times the wheel's spin rate relative to the body), which the controllers'
+model does not have.
+
+One control period is built as a CasADi expression graph (controller + saturation + RK4),
+generated as flat C by CasADi and driven by a small C loop (``csrc/closed_loop.c``) that writes
+each step's outputs in place; the library is compiled once and cached by content hash
+(``runtime.cbuild``). (A CasADi ``mapaccum`` over the run generates nested copies of the
+accumulated outputs and ran about 2x slower.) When the robot falls (|alpha| > ``fall_angle``)
+or the state or torque stops being finite, the step is flagged and the run stops there.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from runtime import cbuild, generated
+from runtime.controllers import Controller
+
+STATUS_COMPLETED, STATUS_FELL, STATUS_NONFINITE = "completed", "fell", "non-finite"
+
+
+class SimulationError(ValueError):
+    """Bad simulation input (names the bad value)."""
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Fixed settings of a closed loop (changing them compiles a new loop)."""
+
+    dt: float = 1e-3  # control period [s]
+    substeps: int = 1  # RK4 plant steps per control period
+    torque_limit: float = 50.0  # actuator limit per wheel [N m]
+    fall_angle: float = 1.0  # |alpha| beyond which the robot has fallen [rad]
+    friction: float = 0.0  # viscous friction per wheel [N m s/rad] (not in the model)
+    compiled: bool = True  # False: CasADi's virtual machine (no C compiler needed)
+
+    def validate(self) -> None:
+        checks = {
+            "dt": self.dt > 0 and np.isfinite(self.dt),
+            "substeps": isinstance(self.substeps, int) and self.substeps >= 1,
+            "torque_limit": self.torque_limit > 0,
+            "fall_angle": 0 < self.fall_angle,
+            "friction": self.friction >= 0 and np.isfinite(self.friction),
+        }
+        bad = [f"{k} = {getattr(self, k)!r}" for k, ok in checks.items() if not ok]
+        if bad:
+            raise SimulationError("invalid simulation settings: " + ", ".join(bad))
+
+
+@dataclass
+class SimResult:
+    """Time series of one run. Rows are time steps; t[k] is the time of x[k]."""
+
+    t: np.ndarray  # (n+1,) [s]
+    x: np.ndarray  # (n+1, 7)
+    u: np.ndarray  # (n, 2) torques applied over [t_k, t_k+1) [N m]
+    diag: np.ndarray  # (n, n_diag) controller diagnostics at t_k
+    ref: np.ndarray  # (n+1, 7) reference at t_k
+    theta: np.ndarray | None  # (n+1, n_theta) adaptive parameters, if any
+    status: str = STATUS_COMPLETED
+    message: str = ""
+    diag_names: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def fell(self) -> bool:
+        return self.status != STATUS_COMPLETED
+
+
+def _rk4(dyn: ca.Function, x: ca.SX, u: ca.SX, p: ca.SX, h: float) -> ca.SX:
+    k1 = dyn(x, u, p)
+    k2 = dyn(x + h / 2 * k1, u, p)
+    k3 = dyn(x + h / 2 * k2, u, p)
+    k4 = dyn(x + h * k3, u, p)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _friction_torque(x: ca.SX, p: ca.SX, c: float) -> ca.SX:
+    # Relative spin of each wheel: (v +- b omega)/R - omega_alpha (derive.mechanics).
+    R, b = p[3], p[9]
+    om_a, v, om = x[4], x[5], x[6]
+    return -c * ca.vertcat((v + b * om) / R - om_a, (v - b * om) / R - om_a)
+
+
+def build_step(controller: Controller, cfg: SimConfig) -> ca.Function:
+    """One control period as an SX Function.
+
+    (z[8 + n_theta], ref[7], p_plant[11], p_ctrl[11], gains) -> (z_next, log) with
+    z = [x; alive; theta] and log = [u_applied(2); diag; ok(1)].
+    """
+    dyn = generated.function("dynamics")
+    nt = controller.n_theta
+    z = ca.SX.sym("z", 8 + nt)
+    ref = ca.SX.sym("ref", 7)
+    pp = ca.SX.sym("p_plant", 11)
+    pc = ca.SX.sym("p_ctrl", 11)
+    gains = ca.SX.sym("gains", len(controller.gain_names))
+    x, alive, theta = z[:7], z[7], z[8:]
+    u, theta_next, diag = controller.step_sx(x, ref, pc, gains, theta)
+    u_act = ca.fmin(cfg.torque_limit, ca.fmax(-cfg.torque_limit, u))
+    h = cfg.dt / cfg.substeps
+    xn = x
+    for _ in range(cfg.substeps):
+        tau = u_act + _friction_torque(xn, pp, cfg.friction) if cfg.friction else u_act
+        xn = _rk4(dyn, xn, tau, pp, h)
+    # A NaN fails every comparison, so "|v| < 1e300" is false for NaN and for inf.
+    finite = ca.SX(1)
+    for k in range(7):
+        finite = ca.logic_and(finite, ca.fabs(xn[k]) < 1e300)
+    for k in range(2):
+        finite = ca.logic_and(finite, ca.fabs(u[k]) < 1e300)
+    standing = ca.fabs(xn[3]) < cfg.fall_angle
+    ok = ca.logic_and(alive > 0.5, ca.logic_and(finite, standing))
+    z_next = ca.if_else(ok, ca.vertcat(xn, 1, theta_next), ca.vertcat(x, 0, theta))
+    # Status code per step: 1 ok, 0 already stopped, -1 fell, -2 non-finite.
+    code = ca.if_else(alive < 0.5, 0, ca.if_else(ok, 1, ca.if_else(finite, -1, -2)))
+    log = ca.vertcat(u_act, diag, code)
+    return ca.Function("cl_step", [z, ref, pp, pc, gains], [z_next, log])
+
+
+_DRIVER = Path(__file__).resolve().parent / "csrc" / "closed_loop.c"
+
+
+@dataclass(frozen=True)
+class _Runner:
+    """The compiled loop ``cl_run`` (ctypes) or, without a compiler, the step in CasADi's VM."""
+
+    step: ca.Function
+    cl_run: ctypes._CFuncPtr | None
+
+    def __call__(self, z0: np.ndarray, ref: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+                 g: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        n = ref.shape[0]
+        nz, nlog = self.step.size1_out(0), self.step.size1_out(1)
+        Z = np.zeros((n, nz))
+        LOG = np.zeros((n, nlog))
+        if self.cl_run is not None:
+            ptr = ctypes.POINTER(ctypes.c_double)
+
+            def c(a: np.ndarray) -> ctypes._Pointer:
+                return a.ctypes.data_as(ptr)
+
+            stride = 11 if pp.ndim == 2 else 0
+            done = self.cl_run(c(z0), c(ref), c(pp), stride, c(pc), c(g), n, c(Z), c(LOG))
+            if done < 0:
+                raise RuntimeError("closed loop could not allocate its work arrays")
+            return Z, LOG, int(done)
+        z = z0
+        for k in range(n):
+            zn, log = self.step(z, ref[k], pp[k] if pp.ndim == 2 else pp, pc, g)
+            Z[k], LOG[k] = np.asarray(zn).ravel(), np.asarray(log).ravel()
+            z = Z[k]
+            if LOG[k, -1] < 0.5:
+                return Z, LOG, k + 1
+        return Z, LOG, n
+
+
+@functools.cache
+def compiled_runner(controller: Controller, cfg: SimConfig) -> _Runner:
+    """The step generated as C by CasADi plus ``csrc/closed_loop.c``, compiled and cached."""
+    step = build_step(controller, cfg)
+    if not cfg.compiled:
+        return _Runner(step, None)
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("cl_step.c", {"with_header": True})
+        cg.add(step)
+        cg.generate(tmp + "/")
+        sources = {name: Path(tmp, name).read_text() for name in ("cl_step.c", "cl_step.h")}
+    sources["closed_loop.c"] = _DRIVER.read_text()
+    lib = ctypes.CDLL(str(cbuild.build_shared(sources, "closed_loop")))
+    fn = lib.cl_run
+    dp = ctypes.POINTER(ctypes.c_double)
+    fn.argtypes = [dp, dp, dp, ctypes.c_int, dp, dp, ctypes.c_int, dp, dp]
+    fn.restype = ctypes.c_int
+    return _Runner(step, fn)
+
+
+class ClosedLoop:
+    """A compiled closed loop for one controller and one ``SimConfig``."""
+
+    def __init__(self, controller: Controller, cfg: SimConfig | None = None) -> None:
+        self.controller = controller
+        self.cfg = cfg or SimConfig()
+        self.cfg.validate()
+        self.runner = compiled_runner(controller, self.cfg)
+
+    def run(
+        self,
+        x0: np.ndarray,
+        ref: np.ndarray,
+        p_plant: np.ndarray,
+        p_ctrl: np.ndarray,
+        gains: np.ndarray,
+        theta0: np.ndarray | None = None,
+    ) -> SimResult:
+        """Simulate len(ref) - 1 control periods.
+
+        x0 (7,); ref (n+1, 7) sampled at k dt; p_plant (11,) or (n, 11) per period;
+        p_ctrl (11,) the controller's model; gains as the controller's layout; theta0 the
+        initial adaptive state (required if the controller is adaptive).
+        """
+        ctl, cfg = self.controller, self.cfg
+        x0 = _vector("x0", x0, 7)
+        ref = np.asarray(ref, dtype=float)
+        if ref.ndim != 2 or ref.shape[1] != 7 or ref.shape[0] < 2:
+            raise SimulationError(f"ref must have shape (n+1, 7), n >= 1; got {ref.shape}")
+        _finite("ref", ref)
+        n = ref.shape[0] - 1
+        pp = np.asarray(p_plant, dtype=float)
+        pp = np.tile(pp, (n, 1)) if pp.ndim == 1 else pp
+        if pp.shape != (n, 11):
+            raise SimulationError(f"p_plant must have shape (11,) or ({n}, 11); got {pp.shape}")
+        _finite("p_plant", pp)
+        pc = _vector("p_ctrl", p_ctrl, 11)
+        g = _vector("gains", gains, len(ctl.gain_names))
+        nt = ctl.n_theta
+        if nt:
+            if theta0 is None:
+                raise SimulationError(f"{ctl.name} is adaptive: theta0 ({nt},) is required")
+            th0 = _vector("theta0", theta0, nt)
+        else:
+            th0 = np.zeros(0)
+        z0 = np.concatenate([x0, [1.0], th0])
+        pp_arg = np.ascontiguousarray(pp[0] if np.all(pp == pp[0]) else pp)
+        Z, LOG, done = self.runner(z0, np.ascontiguousarray(ref[:n]), pp_arg, pc, g)
+        Z, LOG = Z[:done].T, LOG[:done].T
+        codes = LOG[-1]
+        bad = np.flatnonzero(codes < 0.5)
+        m = done if bad.size == 0 else int(bad[0])
+        status, message = STATUS_COMPLETED, ""
+        if bad.size:
+            status = STATUS_FELL if codes[m] == -1 else STATUS_NONFINITE
+            t_stop = (m + 1) * cfg.dt
+            message = (f"robot fell (|alpha| > {cfg.fall_angle} rad) at t = {t_stop:.3f} s"
+                       if status == STATUS_FELL else
+                       f"state or torque became non-finite at t = {t_stop:.3f} s")
+        x = np.vstack([x0, Z[:7, :m].T])
+        theta = np.vstack([th0, Z[8:, :m].T]) if nt else None
+        nd = len(ctl.diag_names)
+        return SimResult(
+            t=np.arange(m + 1) * cfg.dt,
+            x=x,
+            u=LOG[:2, :m].T,
+            diag=LOG[2:2 + nd, :m].T,
+            ref=ref[:m + 1],
+            theta=theta,
+            status=status,
+            message=message,
+            diag_names=ctl.diag_names,
+        )
+
+
+def _vector(name: str, val: np.ndarray, n: int) -> np.ndarray:
+    arr = np.asarray(val, dtype=float).ravel()
+    if arr.shape != (n,):
+        raise SimulationError(f"{name} must have {n} entries; got shape {np.shape(val)}")
+    _finite(name, arr)
+    return arr
+
+
+def _finite(name: str, arr: np.ndarray) -> None:
+    if not np.all(np.isfinite(arr)):
+        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise SimulationError(f"{name} has a non-finite entry {float(arr[idx])!r} at {idx}")

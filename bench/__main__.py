@@ -32,8 +32,9 @@ def main() -> int:
         lines.append(f"| {r['name']} | {r['wall_s'] * 1e3:.2f} | {r['sim_s'] / r['wall_s']:.0f}x "
                      f"| {r['wall_s'] / ours:.2f} | {r['spread']:.0%} |")
     target = ours < 0.020
-    lines += ["", f"Target (issue #3): under 20 ms once compiled: **{'met' if target else 'not met'}**"
-              f" ({ours * 1e3:.2f} ms).", ""]
+    verdict = "met" if target else "not met"
+    lines += ["", f"Target (issue #3): under 20 ms once compiled: **{verdict}** "
+              f"({ours * 1e3:.2f} ms).", ""]
     text = "\n".join(lines) + "\n"
     (ROOT / "BENCHMARKS.md").write_text(text)
     print(text)

@@ -12,7 +12,7 @@ from derive.audit_control import SECTION_INTRO as CONTROL_INTRO
 from derive.audit_control import audit_control
 from derive.audit_model import audit_model, consistency
 from derive.checks import control_checks
-from derive.codegen import casadi_backend
+from derive.codegen import c_backend, casadi_backend
 from derive.control.kinematic import derive_kinematic
 from derive.control.laws import DIAG_NAMES, controller_program
 from derive.control.sliding import derive_sliding
@@ -50,8 +50,8 @@ def parameters_payload() -> dict[str, Any]:
     return {
         "parameters": [
             {"index": i, "name": p.name, "symbol": str(p.symbol), "unit": p.unit,
-             "value": p.value, "description": p.description, "source": "Table I"
-             if p.name != "g" else "standard gravity (not in Table I)"}
+             "value": p.value, "positive": p.positive, "description": p.description,
+             "source": "Table I" if p.name != "g" else "standard gravity (not in Table I)"}
             for i, p in enumerate(s.PARAMS)
         ],
         "state": [{"index": i, "name": n, "unit": u}
@@ -70,7 +70,7 @@ def _controllers(model):
 def controllers_payload() -> dict[str, Any]:
     """Argument layouts of the generated controllers (the contract with runtime and C)."""
     gains = [{"index": i, "name": gn.name, "default": gn.default, "unit": gn.unit,
-              "source": gn.source} for i, gn in enumerate(s.GAINS)]
+              "positive": gn.positive, "source": gn.source} for i, gn in enumerate(s.GAINS)]
     ref = [{"index": i, "name": n, "unit": u}
            for i, (n, u) in enumerate(zip(s.REF_NAMES, s.REF_UNITS, strict=True))]
     return {
@@ -100,6 +100,7 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
     def codegen() -> None:
         for prog in [*model_programs(model), *programs]:
             writer.binary(casadi_backend.save(prog, out / "casadi"))
+        c_backend.write_c(writer, model, programs)
 
     stage("codegen", codegen)
 

@@ -41,6 +41,11 @@ class Param:
     dim: Dim
     description: str
 
+    @property
+    def positive(self) -> bool:
+        """Must be > 0 (masses, lengths, inertias, g); c_z may take any sign."""
+        return self.name != "cz"
+
 
 def _p(name: str, latex: str, unit: str, value: float, dim: Dim, description: str) -> Param:
     return Param(name, sp.Symbol(latex, positive=True), unit, value, dim, description)
@@ -126,10 +131,17 @@ class Gain:
     unit: str
     dim: Dim
     source: str
+    positive: bool  # must be > 0 (the runtime and the generated C both check it)
+
+
+# Gains that may be zero or negative: k3 (its sign picks the ebar3 mixing), r1, r2 (the surface
+# is checked by its zero dynamics instead).
+_SIGNED_GAINS = ("k3", "r1", "r2")
 
 
 def _g(name: str, latex: str, default: float, unit: str, dim: Dim, source: str) -> Gain:
-    return Gain(name, sp.Symbol(latex, real=True), default, unit, dim, source)
+    return Gain(name, sp.Symbol(latex, real=True), default, unit, dim, source,
+                name not in _SIGNED_GAINS)
 
 
 # Units make S1 = r1 S_v + r2 S_alpha a rate (rad/s): r1 in rad/m, r2 dimensionless.

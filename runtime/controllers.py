@@ -30,6 +30,7 @@ class Controller:
     function: ca.Function
     gain_names: tuple[str, ...]
     gain_defaults: tuple[float, ...]
+    gain_positive: tuple[str, ...]
     diag_names: tuple[str, ...]
     n_theta: int
 
@@ -64,19 +65,11 @@ class Controller:
                     problems.append(f"{k} = {v!r} is not a finite number")
                 else:
                     vals[k] = float(v)
-        problems += _gain_problems(vals)
+        problems += [f"{k} = {vals[k]!r} must be positive" for k in self.gain_positive
+                     if not vals[k] > 0]
         if problems:
             raise GainError("invalid gains: " + "; ".join(problems))
         return np.array([vals[n] for n in self.gain_names])
-
-
-_POSITIVE_GAINS = ("k1", "k2", "k_alpha", "K_eta1", "K_eta2", "K_s1", "K_s2", "phi_eta", "phi_s",
-                   "eps_e3", "eps_e3_floor", "eps_den", "eps_delta", "tau_max")
-
-
-def _gain_problems(vals: dict[str, float]) -> list[str]:
-    return [f"{k} = {vals[k]!r} must be positive" for k in _POSITIVE_GAINS
-            if k in vals and not vals[k] > 0]
 
 
 def initial_theta(ctl: Controller) -> np.ndarray:
@@ -97,6 +90,7 @@ def load(name: str = "controller") -> Controller:
         function=generated.function(name),
         gain_names=tuple(g["name"] for g in spec["gains"]),
         gain_defaults=tuple(float(g["default"]) for g in spec["gains"]),
+        gain_positive=tuple(g["name"] for g in spec["gains"] if g["positive"]),
         diag_names=tuple(spec["diag"]),
         n_theta=int(spec.get("n_theta", 0)),
     )

@@ -16,7 +16,6 @@ import numpy as np
 
 from runtime.generated import load_json
 
-POSITIVE = ("Ixx", "Iyy", "Izz", "R", "Iwa", "Iwd", "Mb", "Mw", "b", "g")
 # Table I's wheel (Iwa = 0.1563, Iwd = 0.0781) sits at the thin-disk limit Iwa = 2 Iwd; 0.0781 is
 # printed to 4 digits and 2 * 0.07815 = 0.1563, so the check allows the printed rounding (0.1 %).
 WHEEL_TRIANGLE_RTOL = 1e-3
@@ -76,6 +75,7 @@ def table_i() -> ParameterSet:
 def validate(raw: Mapping[str, object]) -> ParameterSet:
     """Check a mapping name -> value; raise ParameterError naming every problem at once."""
     expected = names()
+    positive = {str(p["name"]) for p in layout() if p["positive"]}
     problems: list[str] = []
     missing = [n for n in expected if n not in raw]
     unknown = sorted(k for k in raw if k not in expected)
@@ -95,7 +95,7 @@ def validate(raw: Mapping[str, object]) -> ParameterSet:
         if not math.isfinite(f):
             problems.append(f"{n} = {f!r} is not finite")
             continue
-        if n in POSITIVE and f <= 0:
+        if n in positive and f <= 0:
             problems.append(f"{n} = {f!r} must be positive")
             continue
         vals[n] = f

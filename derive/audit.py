@@ -6,8 +6,9 @@ For each printed quantity the audit decides, by computation only:
   angle reduced modulo sin^2 + cos^2 = 1, and numerically at random points);
 * ``sign error``: flipping the sign of the whole expression, or of one or two summands of one of
   its sums (as the print groups them), makes it match;
-* ``wrong symbol``: replacing one symbol by another (everywhere, as an exchange of two symbols,
-  or inside one summand of one of its sums) makes it match;
+* ``wrong symbol``: replacing one symbol by another that the derived expression uses
+  (everywhere, as an exchange of two symbols, or inside one summand of one of its sums) makes
+  it match;
 * ``missing factor``: multiplying the whole expression, or one term, by a monomial makes it match;
 * ``garbled``: no single such edit repairs it. When two edits (a wrong symbol of like dimension
   followed by a sign flip or a missing factor) repair it, the repair is reported; otherwise the
@@ -198,7 +199,10 @@ class _Search:
         self.target = probe.values(derived)
         self.dim, _ = dimension_or_none(derived)
         self.probe = probe
-        self.pool = sorted(set(pool), key=sp.default_sort_key)
+        # A wrong symbol is replaced by one the derived expression uses (or the print's own,
+        # for exchanges); the pool only limits that set.
+        near = derived.free_symbols | printed.free_symbols
+        self.pool = sorted(set(pool) & near, key=sp.default_sort_key)
         self.top_terms = list(sp.Add.make_args(printed))
 
     def ok(self, cand: sp.Expr) -> bool:

@@ -67,3 +67,31 @@ def control_checks(model: Model, kin: Kinematic) -> list[tuple[str, str, dict[st
             "printed_stable": bool(np.all(printed.real < 0)),
         }),
     ]
+
+
+def adaptive_checks(model: Model, sl) -> list[tuple[str, str, dict[str, Any]]]:
+    """The signs (40)-(42) and (56) assume: Delta_p < 0, Delta_y > 0, on the derived model."""
+    vals = {**s.TABLE_I, **{gn.symbol: gn.default for gn in s.GAINS}}
+    B = model.decoupled_input
+    dp = sl.Delta_p.xreplace({s.G21: B[0, 0], s.G22: B[1, 0]})
+    f_dp = sp.lambdify(s.alpha, dp.xreplace({k: sp.Float(v) for k, v in vals.items()}), "numpy")
+    f_dy = sp.lambdify(s.alpha, B[2, 1].xreplace({k: sp.Float(v) for k, v in vals.items()}),
+                       "numpy")
+    alphas = np.linspace(-np.pi, np.pi, 2001)
+    dps, dys = f_dp(alphas), f_dy(alphas)
+    neg = alphas[dps < 0]
+    bound = min(abs(neg.min()), neg.max())
+    upright = float(f_dp(0.0))
+    body = (
+        "On the derived model with Table I and r1 = 1, r2 = 0.35: Delta_p = r1 g22 + r2 g21 = "
+        f"{upright:.4g} 1/(kg m^2) upright, negative for |alpha| < {bound:.3f}"
+        f" rad (it changes sign only when the robot lies nearly flat), so the sign (40)-(42) "
+        f"assume holds wherever the robot can balance. Delta_y = R b / G_alpha lies in "
+        f"[{dys.min():.4g}, {dys.max():.4g}] > 0 for every alpha, as (56) says. The implemented "
+        "update laws carry Delta itself and need neither sign (`derive/control/fbfn.py`)."
+    )
+    return [("Signs of Delta_p and Delta_y", body, {
+        "delta_p_upright": upright,
+        "delta_p_negative_for_abs_alpha_below": float(bound),
+        "delta_y_min": float(dys.min()), "delta_y_max": float(dys.max()),
+    })]

@@ -215,3 +215,74 @@ CONTROL: tuple[Printed, ...] = (
             r"-K_{SS1}\,sgn(S_1) - K_{SS2}S_1,\ K_{SSi} = \frac{K_{Si}}{r_1 g_{22} + r_2 g_{21}}",
             -(s.K_s1 / _Dp) * _sgn1 - (s.K_s2 / _Dp) * s.S1, "sl:C_theta_robust"),
 )
+
+
+# --- Section IV: the adaptive laws as printed (one rule, scalar form) --------------------------
+
+from derive.control import fbfn as _fb  # noqa: E402
+
+_c = sp.symbols("c_1:6", real=True)
+_wi = sp.Symbol("omegahat_i", positive=True)
+_fp, _fhp, _fy, _fhy = sp.symbols("f_p fhat_p f_y fhat_y", real=True)
+_Dp_s, _Dy_s = _fb.Delta_sym, _fb.Delta_sym
+_KSS1, _KSS2 = s.K_s1 / _Dp, s.K_s2 / _Dp
+
+ADAPTIVE: tuple[Printed, ...] = (
+    Printed("(36)", "Phi_p (rule i)",
+            r"\exp\{-[(\alpha - c_1)^2 + (\omega_\alpha - c_2)^2 + (\dot\theta - c_3)^2"
+            r" + (\dot\phi_2 - c_4)^2]\hat\omega_i\}",
+            sp.exp(-((alpha - _c[0]) ** 2 + (s.omega_alpha - _c[1]) ** 2
+                     + (theta_dot - _c[2]) ** 2 + (s.dphi2 - _c[3]) ** 2) * _wi),
+            "ad:basis_p",
+            ("one width for inputs of different units: the implementation divides each input "
+             "by a scale sigma (a gain) first",)),
+    Printed("(52)", "Phi_y (rule i)",
+            r"\exp\{-(\alpha - c_1)^2 + (\omega_\alpha - c_2)^2 + (\theta - c_3)^2 + (v - c_4)^2"
+            r" + (\dot\phi_3 - c_5)^2\}\hat\omega_i",
+            sp.exp(-(alpha - _c[0]) ** 2 + (s.omega_alpha - _c[1]) ** 2 + (theta - _c[2]) ** 2
+                   + (v - _c[3]) ** 2 + (s.dphi3 - _c[4]) ** 2) * _wi,
+            "ad:basis_y",
+            ("bracket misplaced (only the first square is negated, the width multiplies the "
+             "exponential); theta where f_y depends on theta_dot",)),
+    Printed("(37)", "f_p expansion",
+            r"\tilde W\hat\Phi + \hat W\tilde\Phi + \tilde W\Phi^* + \tilde W\tilde\Phi"
+            r" + \epsilon^*",
+            _fb.W_tld * _fb.Phi_hat + _fb.W_hat * _fb.Phi_tld + _fb.W_tld * _fb.Phi_star
+            + _fb.W_tld * _fb.Phi_tld + _fb.eps_star,
+            "ad:f_expansion", ("printed as f-hat_p; the identity is for f_p",)),
+    Printed("(40)", "S1_dot (first line)",
+            r"\Delta_p[C_p + \frac{r_1 f_{22} + r_2 f_{21}}{\Delta_p} + \frac{r_1 K_\alpha\alpha"
+            r" - r_1\dot\phi_3}{\Delta_p}]",
+            _Dp * (s.C_theta + (s.r1 * s.F22 + s.r2 * s.F21) / _Dp
+                   + (s.r1 * s.k_alpha * alpha - s.r1 * s.dphi3) / _Dp),
+            "sl:S1_rate"),
+    Printed("(40)", "S1_dot under (32)",
+            r"\Delta_p[-\hat f_p - K_{SS1}\,sgn(S_1) - K_{SS2}S_1 + f_p]",
+            _Dp * (-_fhp - _KSS1 * s.sw_1 - _KSS2 * s.S1 + _fp), "ad:S1_rate_adaptive"),
+    Printed("(45)", "W_p rate", r"\lambda_{W_p}\Delta_p\hat\Phi_p S_1",
+            _fb.lam_W_sym * _Dp_s * _fb.Phi_hat * s.S1, "ad:W_rate_p"),
+    Printed("(45)", "c_p rate", r"\lambda_{C_p}A_p^T\tilde W_p S_1\Delta_p",
+            _fb.lam_C_sym * _fb.A_p * _fb.W_tld * s.S1 * _Dp_s, "ad:C_rate_p",
+            ("W-tilde = W* - W-hat contains the unknown ideal weights: not implementable",)),
+    Printed("(45)", "omega_p rate", r"\lambda_{\omega_p}B_p^T\tilde W_p S_1\Delta_p",
+            _fb.lam_w_sym * _fb.B_p * _fb.W_tld * s.S1 * _Dp_s, "ad:w_rate_p",
+            ("W-tilde again",)),
+    Printed("(47)", "C_y",
+            r"-f_y - \frac{G_\alpha K_{\eta\omega1}}{R b}sgn(S_\eta) - \frac{G_\alpha"
+            r" K_{\eta\omega2}}{R b}S_\eta,\ f_y = \frac{G_\alpha f_{23}}{R b}"
+            r" - \frac{G_\alpha\dot\phi_3}{R b}",
+            -(G_alpha * s.F23 / (R * b) - G_alpha * s.dphi3 / (R * b))
+            - G_alpha * s.K_eta1 / (R * b) * s.sw_eta - G_alpha * s.K_eta2 / (R * b) * s.S_eta,
+            "sl:C_y"),
+    Printed("(56)", "S_eta_dot", r"\frac{R b}{G_\alpha}[C_y + f_y]",
+            R * b / G_alpha * (s.C_y + (G_alpha * s.F23 / (R * b) - G_alpha * s.dphi3
+                                        / (R * b))), "sl:S_eta_rate"),
+    Printed("(60)", "W_y rate", r"\dot{\tilde W}_y = \lambda_{W_y}\Delta_y\hat\Phi_y S_\eta",
+            _fb.lam_W_sym * _Dy_s * _fb.Phi_hat * s.S_eta, "ad:Wtilde_rate_y",
+            ("the dot sits on W-tilde; read as the rate of W-hat it matches",)),
+    Printed("(60)", "c_y rate", r"\dot{\tilde C}_y = \lambda_{C_y}A_y^T\tilde W_y\Delta_y S_\eta",
+            _fb.lam_C_sym * _fb.A_p * _fb.W_tld * _Dy_s * s.S_eta, "ad:Ctilde_rate_y"),
+    Printed("(60)", "omega_y rate",
+            r"\dot{\tilde\omega}_y = \lambda_{\omega_y}B_y^T\tilde W_y\Delta_y S_\eta",
+            _fb.lam_w_sym * _fb.B_p * _fb.W_tld * _Dy_s * s.S_eta, "ad:wtilde_rate_y"),
+)

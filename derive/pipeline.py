@@ -8,11 +8,14 @@ from pathlib import Path
 from typing import Any
 
 from derive import symbols as s
+from derive.audit_adaptive import SECTION_INTRO as ADAPTIVE_INTRO
+from derive.audit_adaptive import audit_adaptive
 from derive.audit_control import SECTION_INTRO as CONTROL_INTRO
 from derive.audit_control import audit_control
 from derive.audit_model import audit_model, consistency
-from derive.checks import control_checks
+from derive.checks import adaptive_checks, control_checks
 from derive.codegen import c_backend, casadi_backend
+from derive.control.adaptive import FBFN_DIAG_NAMES, Adaptive, fbfn_program
 from derive.control.kinematic import derive_kinematic
 from derive.control.laws import DIAG_NAMES, controller_program
 from derive.control.sliding import derive_sliding
@@ -61,73 +64,108 @@ def parameters_payload() -> dict[str, Any]:
     }
 
 
+# Rule counts generated besides the default (for the rule-count sweeps of issues #4 and #6).
+RULE_VARIANTS = (9, 49, 81)
+
+
 def _controllers(model):
     kin = derive_kinematic()
     sliding = derive_sliding(model)
-    return kin, sliding, [controller_program(model, kin, sliding)]
+    adaptive = [fbfn_program(model, kin, sliding)]
+    adaptive += [fbfn_program(model, kin, sliding, n, f"fbfn_controller_r{n}")
+                 for n in RULE_VARIANTS]
+    return kin, sliding, (controller_program(model, kin, sliding), adaptive)
 
 
-def controllers_payload() -> dict[str, Any]:
+def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
     """Argument layouts of the generated controllers (the contract with runtime and C)."""
     gains = [{"index": i, "name": gn.name, "default": gn.default, "unit": gn.unit,
-              "positive": gn.positive, "source": gn.source} for i, gn in enumerate(s.GAINS)]
+              "positive": gn.positive, "source": gn.source}
+             for i, gn in enumerate((*s.GAINS, *s.FBFN_GAINS))]
     ref = [{"index": i, "name": n, "unit": u}
            for i, (n, u) in enumerate(zip(s.REF_NAMES, s.REF_UNITS, strict=True))]
-    return {
+    n_smc = len(s.GAINS)
+    out: dict[str, Any] = {
         "controller": {
-            "signature": f"controller(x[7], ref[7], p[11], gains[{len(gains)}]) "
+            "signature": f"controller(x[7], ref[7], p[11], gains[{n_smc}]) "
                          f"-> (u[2], diag[{len(DIAG_NAMES)}])",
             "ref": ref,
-            "gains": gains,
+            "gains": gains[:n_smc],
             "diag": list(DIAG_NAMES),
             "n_theta": 0,
         },
     }
+    for a in adaptive:
+        nt = a.theta0.size
+        net_p, net_y = a.networks
+        out[a.program.name] = {
+            "signature": f"{a.program.name}(x[7], ref[7], p[11], gains[{len(gains)}], "
+                         f"theta[{nt}]) -> (u[2], theta_next[{nt}], "
+                         f"diag[{len(FBFN_DIAG_NAMES)}])",
+            "ref": ref,
+            "gains": gains,
+            "diag": list(FBFN_DIAG_NAMES),
+            "n_theta": nt,
+            "n_rules": net_p.n_rules,
+            "networks": {net.name: {"inputs": list(net.input_names),
+                                    "scales": [str(g) for g in net.scales]}
+                         for net in (net_p, net_y)},
+            "theta_layout": "W_p[n], c_p[n][4], omega_p[n], W_y[n], c_y[n][5], omega_y[n]",
+            "theta_names": list(a.theta_names),
+            "theta0": [float(v) for v in a.theta0],
+        }
+    return out
 
 
 def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
     """Run every stage, write everything under ``out``; returns a printable summary."""
     mech = stage("mechanics", derive_lagrange)
     model = stage("model", lambda: build_model(mech))
-    kin, sliding, programs = stage("controllers", lambda: _controllers(model))
+    kin, sliding, (smc, adaptive) = stage("controllers", lambda: _controllers(model))
+    programs = [smc, *(a.program for a in adaptive)]
     records = stage("audit", lambda: audit_model(model))
     control_records = stage("audit-ctl", lambda: audit_control(model, kin, sliding))
+    adaptive_records = stage("audit-fbfn", lambda: audit_adaptive(model, kin, sliding))
     checks = consistency(model)
-    extra_sections = control_checks(model, kin)
+    extra_sections = control_checks(model, kin) + adaptive_checks(model, sliding)
 
     writer = Writer(out)
 
     def codegen() -> None:
         for prog in [*model_programs(model), *programs]:
             writer.binary(casadi_backend.save(prog, out / "casadi"))
-        c_backend.write_c(writer, model, programs)
+        c_backend.write_c(writer, model, [smc, adaptive[0].program])
 
     stage("codegen", codegen)
 
     def reports() -> None:
         sections = [("Model (Section II)", MODEL_INTRO, records),
-                    ("Tracking controller (Section III)", CONTROL_INTRO, control_records)]
+                    ("Tracking controller (Section III)", CONTROL_INTRO, control_records),
+                    ("Adaptive laws (Section IV)", ADAPTIVE_INTRO, adaptive_records)]
         writer.markdown("model_check.md",
                         model_check_markdown(sections, checks, [(t, b) for t, b, _ in
                                                                 extra_sections]),
-                        "derive/audit_model.py, derive/audit_control.py")
+                        "derive/audit_model.py, derive/audit_control.py, "
+                        "derive/audit_adaptive.py")
         writer.json("model_check.json", {
             "records": [{"section": title, **r.as_json()} for title, _, recs in sections
                         for r in recs],
             "consistency": checks,
             "checks": {t: data for t, _, data in extra_sections},
-        }, "derive/audit_model.py, derive/audit_control.py")
+        }, "derive/audit_model.py, derive/audit_control.py, derive/audit_adaptive.py")
         writer.markdown("equations.md", equations_markdown(model), "derive/model.py")
         writer.json("parameters.json", parameters_payload(), "derive/symbols.py")
-        writer.json("controllers.json", controllers_payload(), "derive/control/laws.py")
+        writer.json("controllers.json", controllers_payload(adaptive),
+                    "derive/control/laws.py, derive/control/adaptive.py")
         writer.markdown("README.md", GENERATED_README, "derive/pipeline.py")
         writer.manifest(hash_inputs(ROOT))
 
     stage("reports", reports)
-    counts = Counter(r.verdict for r in records + control_records)
+    all_records = records + control_records + adaptive_records
+    counts = Counter(r.verdict for r in all_records)
     lines = ["audit of the printed equations: "
              + ", ".join(f"{n} {v}" for v, n in counts.items())]
-    for r in records + control_records:
+    for r in all_records:
         if r.verdict != "matches":
             lines.append(f"  {r.equation:>5} {r.quantity:<18} {r.verdict:<15} {r.repair}")
     return "\n".join(lines)

@@ -135,8 +135,8 @@ class Gain:
 
 
 # Gains that may be zero or negative: k3 (its sign picks the ebar3 mixing), r1, r2 (the surface
-# is checked by its zero dynamics instead).
-_SIGNED_GAINS = ("k3", "r1", "r2")
+# is checked by its zero dynamics instead), nominal_weight (0 or 1).
+_SIGNED_GAINS = ("k3", "r1", "r2", "nominal_weight")
 
 
 def _g(name: str, latex: str, default: float, unit: str, dim: Dim, source: str) -> Gain:
@@ -196,3 +196,45 @@ DIMENSIONS.update(
         sw_1: DIMLESS, sw_eta: DIMLESS,
     }
 )
+
+
+# --- Section IV: the FBFN-adaptive controller ---------------------------------------------------
+
+# Gains of the adaptive controller beyond GAINS (its gain vector is GAINS + FBFN_GAINS).
+FBFN_GAINS: tuple[Gain, ...] = (
+    _g("lambda_Wp", "lambda_Wp", 0.04, "1", DIMLESS, "Section V"),
+    _g("lambda_Cp", "lambda_Cp", 0.04, "1", DIMLESS, "Section V"),
+    _g("lambda_wp", "lambda_omegap", 0.04, "1", DIMLESS, "Section V"),
+    _g("lambda_Wy", "lambda_Wy", 0.01, "1", DIMLESS, "Section V"),
+    _g("lambda_Cy", "lambda_Cy", 0.01, "1", DIMLESS, "Section V"),
+    _g("lambda_wy", "lambda_omegay", 0.01, "1", DIMLESS, "Section V"),
+    _g("dt", "T_s", 1e-3, "s", (0, 0, 1),
+       "ours: control period of the discretised update laws (must equal the sampling period)"),
+    _g("W_max", "W_max", 1000.0, "N m", DIMLESS, "ours: projection |W_i| <= W_max"),
+    _g("c_max", "c_max", 3.0, "1", DIMLESS,
+       "ours: projection |c_ij| <= c_max (centres in scaled input units)"),
+    _g("width_min", "omega_min", 0.05, "1", DIMLESS, "ours: projection omega_i >= width_min > 0"),
+    _g("width_max", "omega_max", 50.0, "1", DIMLESS, "ours: projection omega_i <= width_max"),
+    _g("nominal_weight", "w_nom", 0.0, "1", DIMLESS,
+       "ours: 0 = the paper (the FBFN replaces the model term); 1 = the FBFN learns only the "
+       "residual on top of the nominal model"),
+    _g("sigma_p1", "sigma_p1", 0.1, "rad", DIMLESS, "ours: input scale of f_p: alpha"),
+    _g("sigma_p2", "sigma_p2", 0.5, "rad/s", (0, 0, -1), "ours: input scale of f_p: omega_alpha"),
+    _g("sigma_p3", "sigma_p3", 0.5, "rad/s", (0, 0, -1), "ours: input scale of f_p: theta_dot"),
+    _g("sigma_p4", "sigma_p4", 0.5, "m/s^2", (0, 1, -2), "ours: input scale of f_p: phi2_dot"),
+    _g("sigma_y1", "sigma_y1", 0.1, "rad", DIMLESS, "ours: input scale of f_y: alpha"),
+    _g("sigma_y2", "sigma_y2", 0.5, "rad/s", (0, 0, -1), "ours: input scale of f_y: omega_alpha"),
+    _g("sigma_y3", "sigma_y3", 0.5, "rad/s", (0, 0, -1), "ours: input scale of f_y: theta_dot"),
+    _g("sigma_y4", "sigma_y4", 0.5, "m/s", (0, 1, -1), "ours: input scale of f_y: v"),
+    _g("sigma_y5", "sigma_y5", 0.5, "rad/s^2", (0, 0, -2), "ours: input scale of f_y: phi3_dot"),
+)
+FBFN_GAIN_SYMBOLS: tuple[sp.Symbol, ...] = tuple(gn.symbol for gn in FBFN_GAINS)
+(lambda_Wp, lambda_Cp, lambda_wp, lambda_Wy, lambda_Cy, lambda_wy, T_s, W_max, c_max, width_min,
+ width_max, nominal_weight) = FBFN_GAIN_SYMBOLS[:12]
+SIGMA_P: tuple[sp.Symbol, ...] = FBFN_GAIN_SYMBOLS[12:16]
+SIGMA_Y: tuple[sp.Symbol, ...] = FBFN_GAIN_SYMBOLS[16:21]
+DIMENSIONS.update({gn.symbol: gn.dim for gn in FBFN_GAINS})
+
+# Initial weights of the two networks (Section V) and the default number of rules (ours).
+W0_P, W0_Y = 0.0012, 0.0077
+N_RULES = 25

@@ -171,14 +171,42 @@ def _offset_state(where: str, raw: object, reference: Reference) -> np.ndarray:
                      0.0, 0.0, 0.0, 0.0])
 
 
-def load(name_or_file: str | Path) -> Scenario:
-    """Load and validate a scenario (bundled name or TOML path)."""
-    path = resolve(name_or_file)
+def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``: tables merged recursively, everything else replaced."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, Mapping) and isinstance(
+            out.get(k), Mapping) else v
+    return out
+
+
+def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The TOML data of a scenario with its ``base`` (a scenario name or file) merged under it."""
     where = str(path)
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{where} is not valid TOML: {err}") from None
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ScenarioError(f"{where}: base = {base!r} must be a scenario name or file")
+    base_path = resolve(base if (path.parent / base).suffix != ".toml"
+                        else path.parent / base)
+    if base_path.resolve() in seen:
+        raise ScenarioError(f"{where}: base = {base!r} makes a cycle")
+    inherited = _read(base_path, (*seen, path.resolve()))
+    inherited.pop("name", None)
+    inherited.pop("description", None)
+    return _merge(inherited, data)
+
+
+def load(name_or_file: str | Path) -> Scenario:
+    """Load and validate a scenario (bundled name or TOML path)."""
+    path = resolve(name_or_file)
+    where = str(path)
+    data = _read(path)
     top = {"name", "description", "duration", "reference", "initial", "plant", "controller",
            "simulation", "targets", "study"}
     unknown = sorted(set(data) - top)

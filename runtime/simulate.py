@@ -69,14 +69,22 @@ class SimResult:
     u: np.ndarray  # (n, 2) torques applied over [t_k, t_k+1) [N m]
     diag: np.ndarray  # (n, n_diag) controller diagnostics at t_k
     ref: np.ndarray  # (n+1, 7) reference at t_k
-    theta: np.ndarray | None  # (n+1, n_theta) adaptive parameters, if any
+    theta: np.ndarray | None  # (m, n_theta) adaptive parameters at theta_t, if any
     status: str = STATUS_COMPLETED
     message: str = ""
     diag_names: tuple[str, ...] = field(default_factory=tuple)
+    theta_every: int = 1
 
     @property
     def fell(self) -> bool:
         return self.status != STATUS_COMPLETED
+
+    @property
+    def theta_t(self) -> np.ndarray:
+        """Times of the rows of ``theta`` [s]."""
+        dt = self.t[1] - self.t[0] if self.t.size > 1 else 0.0
+        n = 0 if self.theta is None else self.theta.shape[0]
+        return np.arange(n) * self.theta_every * dt
 
 
 def _rk4(dyn: ca.Function, x: ca.SX, u: ca.SX, p: ca.SX, h: float) -> ca.SX:
@@ -141,30 +149,38 @@ class _Runner:
     cl_run: ctypes._CFuncPtr | None
 
     def __call__(self, z0: np.ndarray, ref: np.ndarray, pp: np.ndarray, pc: np.ndarray,
-                 g: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+                 g: np.ndarray, theta_every: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """(X (n, 8), LOG (n, nlog), TH (n // theta_every, n_theta), steps taken)."""
         n = ref.shape[0]
         nz, nlog = self.step.size1_out(0), self.step.size1_out(1)
-        Z = np.zeros((n, nz))
+        nt = nz - 8
+        X = np.zeros((n, 8))
         LOG = np.zeros((n, nlog))
+        TH = np.zeros((n // theta_every if nt else 0, nt))
         if self.cl_run is not None:
             ptr = ctypes.POINTER(ctypes.c_double)
 
             def c(a: np.ndarray) -> ctypes._Pointer:
                 return a.ctypes.data_as(ptr)
 
-            stride = 11 if pp.ndim == 2 else 0
-            done = self.cl_run(c(z0), c(ref), c(pp), stride, c(pc), c(g), n, c(Z), c(LOG))
+            done = self.cl_run(c(z0), c(ref), c(pp), 11 if pp.ndim == 2 else 0, c(pc),
+                               11 if pc.ndim == 2 else 0, c(g), n, theta_every, c(X), c(LOG),
+                               c(TH) if TH.size else None)
             if done < 0:
                 raise RuntimeError("closed loop could not allocate its work arrays")
-            return Z, LOG, int(done)
+            return X, LOG, TH, int(done)
         z = z0
         for k in range(n):
-            zn, log = self.step(z, ref[k], pp[k] if pp.ndim == 2 else pp, pc, g)
-            Z[k], LOG[k] = np.asarray(zn).ravel(), np.asarray(log).ravel()
-            z = Z[k]
+            zn, log = self.step(z, ref[k], pp[k] if pp.ndim == 2 else pp,
+                                pc[k] if pc.ndim == 2 else pc, g)
+            z = np.asarray(zn).ravel()
+            X[k], LOG[k] = z[:8], np.asarray(log).ravel()
+            if nt and (k + 1) % theta_every == 0:
+                TH[(k + 1) // theta_every - 1] = z[8:]
             if LOG[k, -1] < 0.5:
-                return Z, LOG, k + 1
-        return Z, LOG, n
+                return X, LOG, TH, k + 1
+        return X, LOG, TH, n
 
 
 @functools.cache
@@ -182,7 +198,8 @@ def compiled_runner(controller: Controller, cfg: SimConfig) -> _Runner:
     lib = ctypes.CDLL(str(cbuild.build_shared(sources, "closed_loop")))
     fn = lib.cl_run
     dp = ctypes.POINTER(ctypes.c_double)
-    fn.argtypes = [dp, dp, dp, ctypes.c_int, dp, dp, ctypes.c_int, dp, dp]
+    ci = ctypes.c_int
+    fn.argtypes = [dp, dp, dp, ci, dp, ci, dp, ci, ci, dp, dp, dp]
     fn.restype = ctypes.c_int
     return _Runner(step, fn)
 
@@ -204,12 +221,14 @@ class ClosedLoop:
         p_ctrl: np.ndarray,
         gains: np.ndarray,
         theta0: np.ndarray | None = None,
+        theta_every: int = 10,
     ) -> SimResult:
         """Simulate len(ref) - 1 control periods.
 
-        x0 (7,); ref (n+1, 7) sampled at k dt; p_plant (11,) or (n, 11) per period;
-        p_ctrl (11,) the controller's model; gains as the controller's layout; theta0 the
-        initial adaptive state (required if the controller is adaptive).
+        x0 (7,); ref (n+1, 7) sampled at k dt; p_plant and p_ctrl (11,) or (n, 11), one row
+        per period (a payload change mid-run; a controller told the truth); gains as the
+        controller's layout; theta0 the initial adaptive state (required if the controller is
+        adaptive), logged every ``theta_every`` periods (SimResult.theta_t gives the times).
         """
         ctl, cfg = self.controller, self.cfg
         x0 = _vector("x0", x0, 7)
@@ -218,13 +237,11 @@ class ClosedLoop:
             raise SimulationError(f"ref must have shape (n+1, 7), n >= 1; got {ref.shape}")
         _finite("ref", ref)
         n = ref.shape[0] - 1
-        pp = np.asarray(p_plant, dtype=float)
-        pp = np.tile(pp, (n, 1)) if pp.ndim == 1 else pp
-        if pp.shape != (n, 11):
-            raise SimulationError(f"p_plant must have shape (11,) or ({n}, 11); got {pp.shape}")
-        _finite("p_plant", pp)
-        pc = _vector("p_ctrl", p_ctrl, 11)
+        pp = _schedule("p_plant", p_plant, n)
+        pc = _schedule("p_ctrl", p_ctrl, n)
         g = _vector("gains", gains, len(ctl.gain_names))
+        if not isinstance(theta_every, int) or theta_every < 1:
+            raise SimulationError(f"theta_every = {theta_every!r} must be a positive integer")
         nt = ctl.n_theta
         if nt:
             if theta0 is None:
@@ -233,9 +250,9 @@ class ClosedLoop:
         else:
             th0 = np.zeros(0)
         z0 = np.concatenate([x0, [1.0], th0])
-        pp_arg = np.ascontiguousarray(pp[0] if np.all(pp == pp[0]) else pp)
-        Z, LOG, done = self.runner(z0, np.ascontiguousarray(ref[:n]), pp_arg, pc, g)
-        Z, LOG = Z[:done].T, LOG[:done].T
+        X, LOG, TH, done = self.runner(z0, np.ascontiguousarray(ref[:n]), pp, pc, g,
+                                       theta_every)
+        X, LOG = X[:done].T, LOG[:done].T
         codes = LOG[-1]
         bad = np.flatnonzero(codes < 0.5)
         m = done if bad.size == 0 else int(bad[0])
@@ -246,8 +263,8 @@ class ClosedLoop:
             message = (f"robot fell (|alpha| > {cfg.fall_angle} rad) at t = {t_stop:.3f} s"
                        if status == STATUS_FELL else
                        f"state or torque became non-finite at t = {t_stop:.3f} s")
-        x = np.vstack([x0, Z[:7, :m].T])
-        theta = np.vstack([th0, Z[8:, :m].T]) if nt else None
+        x = np.vstack([x0, X[:7, :m].T])
+        theta = np.vstack([th0, TH[: m // theta_every]]) if nt else None
         nd = len(ctl.diag_names)
         return SimResult(
             t=np.arange(m + 1) * cfg.dt,
@@ -259,7 +276,19 @@ class ClosedLoop:
             status=status,
             message=message,
             diag_names=ctl.diag_names,
+            theta_every=theta_every,
         )
+
+
+def _schedule(name: str, val: np.ndarray, n: int) -> np.ndarray:
+    """(11,) constant, or (n, 11) one row per period; C-contiguous."""
+    arr = np.asarray(val, dtype=float)
+    if arr.ndim == 2 and arr.shape[0] == n and np.all(arr == arr[0]):
+        arr = arr[0]
+    if arr.shape not in ((11,), (n, 11)):
+        raise SimulationError(f"{name} must have shape (11,) or ({n}, 11); got {arr.shape}")
+    _finite(name, arr)
+    return np.ascontiguousarray(arr)
 
 
 def _vector(name: str, val: np.ndarray, n: int) -> np.ndarray:

@@ -48,3 +48,30 @@ def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
 def random_params(rng: np.random.Generator, n: int, p0: np.ndarray) -> np.ndarray:
     """n parameter vectors within +-40 % of p0 (n x 11)."""
     return p0 * rng.uniform(0.6, 1.4, size=(n, p0.size))
+
+
+class ProgramEvaluator:
+    """Evaluates a ``Program`` with SymPy step by step (each assignment lambdified once), the
+    reference the generated functions are compared with; inlining would blow the tree up."""
+
+    def __init__(self, program) -> None:
+        import sympy as sp
+
+        self.program = program
+        self.steps = []
+        for sym, expr in program.steps:
+            free = sorted(expr.free_symbols, key=sp.default_sort_key)
+            self.steps.append((sym, free, sp.lambdify(free, expr, "math")))
+        self.outs = []
+        for out in program.outs:
+            free = sorted(out.exprs.free_symbols, key=sp.default_sort_key)
+            self.outs.append((free, sp.lambdify(free, list(out.exprs), "math"), out.exprs.shape))
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        env = {}
+        for arg, val in zip(self.program.args, args, strict=True):
+            env.update(zip(arg.symbols, (float(v) for v in np.ravel(val)), strict=True))
+        for sym, free, fn in self.steps:
+            env[sym] = fn(*(env[f] for f in free))
+        return [np.array(fn(*(env[f] for f in free)), dtype=float).reshape(shape, order="F")
+                for free, fn, shape in self.outs]

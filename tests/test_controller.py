@@ -7,6 +7,7 @@ import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import ProgramEvaluator
 
 from derive import symbols as s
 from derive.audit import is_zero_symbolic
@@ -52,14 +53,12 @@ def random_inputs(rng, n, p0, gains0):
 
 def test_casadi_controller_equals_the_sympy_law(program, ctl, rng, p_table1):
     """CasADi ``controller`` == the SymPy law (the same Program, inlined) at 1000 states."""
-    u_expr, diag_expr = program.inlined()
-    args = [a.symbols for a in program.args]
-    law = sp.lambdify(args, [u_expr, diag_expr], "numpy")
+    law = ProgramEvaluator(program)
     x, ref, p, g = random_inputs(rng, N, p_table1, ctl.gains())
     g[:, -1] = 1e6  # no torque saturation: compare the laws themselves
     for k in range(N):
         u_c, d_c = (np.asarray(o).ravel() for o in ctl.function(x[k], ref[k], p[k], g[k]))
-        u_s, d_s = (np.asarray(o, dtype=float).ravel() for o in law(x[k], ref[k], p[k], g[k]))
+        u_s, d_s = (o.ravel() for o in law(x[k], ref[k], p[k], g[k]))
         np.testing.assert_allclose(u_c, u_s, rtol=1e-10, atol=1e-9)
         np.testing.assert_allclose(d_c, d_s, rtol=1e-10, atol=1e-10)
 

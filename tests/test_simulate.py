@@ -101,7 +101,7 @@ def test_payload_changes_mid_run(ctl):
     [
         ({"x0": np.zeros(6)}, "x0 must have 7 entries"),
         ({"x0": np.array([0, 0, 0, np.nan, 0, 0, 0])}, "x0 has a non-finite entry nan"),
-        ({"p_ctrl": np.ones(10)}, "p_ctrl must have 11 entries"),
+        ({"p_ctrl": np.ones(10)}, r"p_ctrl must have shape \(11,\)"),
         ({"ref": np.zeros((1, 7))}, "ref must have shape"),
     ],
 )

@@ -81,7 +81,7 @@ def law_steps(sl: Sliding) -> list[tuple[sp.Symbol, sp.Expr]]:
 
 
 def clip(z: sp.Expr, limit: sp.Expr) -> sp.Expr:
-    return sp.Min(limit, sp.Max(-limit, z))
+    return sp.Min(limit, sp.Max(-limit, z, evaluate=False), evaluate=False)
 
 
 def controller_program(model: Model, kin: Kinematic, sl: Sliding) -> Program:

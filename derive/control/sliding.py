@@ -41,7 +41,7 @@ class Sliding:
 
 def sat(z: sp.Expr) -> sp.Expr:
     """Saturation: z clipped to [-1, 1]."""
-    return sp.Min(1, sp.Max(-1, z))
+    return sp.Min(1, sp.Max(-1, z, evaluate=False), evaluate=False)
 
 
 def check_decoupled_structure(model: Model) -> None:

@@ -1,0 +1,54 @@
+"""Self-check of the baselines (not timed; not part of `make test`, whose testpaths is tests/):
+
+    .venv/bin/python -m pytest bench/test_research_agreement.py
+
+The zero-order-hold RK4 variants (the Python RK4 loop and python-control's RK4-step nlsys) run
+the same algorithm as ours, so over the first 2 s of the circle they must agree with
+``runtime.run.run_scenario``'s compiled loop to 1e-9 in state; the solve_ivp ZOH variant
+(RK45 per period, rtol 1e-6) to its tolerance. Takes about 20 s, mostly the SymPy derivation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench import pycontrol, scipy_script
+from bench.research_setup import problem, research
+from runtime import scenarios
+from runtime.run import run_scenario
+
+STEPS = 2000  # 2 s at 1 kHz
+
+
+@pytest.fixture(scope="module")
+def x_ours() -> np.ndarray:
+    res = run_scenario(scenarios.load("circle").with_changes(duration=STEPS * 1e-3))
+    assert res.status == "completed"
+    return res.x
+
+
+@pytest.fixture(scope="module")
+def short():
+    return problem().shortened(STEPS)
+
+
+def test_problem_is_runtime_scenario(short, x_ours) -> None:
+    assert x_ours.shape == (STEPS + 1, 7)
+    np.testing.assert_array_equal(short.x0, x_ours[0])
+
+
+def test_python_rk4_loop_agrees(short, x_ours) -> None:
+    x = scipy_script.simulate_zoh_rk4(research(), short)
+    assert np.max(np.abs(x - x_ours)) < 1e-9
+
+
+def test_python_control_agrees(short, x_ours) -> None:
+    x = pycontrol.simulate(pycontrol.closed_loop(research(), short), short)
+    assert x.shape == x_ours.shape
+    assert np.max(np.abs(x - x_ours)) < 1e-9
+
+
+def test_solve_ivp_zoh_close(short, x_ours) -> None:
+    x, _ = scipy_script.simulate_zoh_ivp(research(), short)
+    assert np.max(np.abs(x - x_ours)) < 1e-6

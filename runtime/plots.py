@@ -99,3 +99,29 @@ def series(t: np.ndarray, ys: dict[str, np.ndarray], title: str, ylabel: str,
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def learned(res: SimResult, title: str, path: Path) -> Path:
+    """The adaptive controller's weights over time and its learned terms against the nominal
+    model's (FBFN runs)."""
+    plt = _plt()
+    assert res.theta is not None
+    nr = res.theta.shape[1] // 13
+    names = list(res.diag_names)
+    fig, ax = plt.subplots(2, 2, figsize=(11, 7), constrained_layout=True)
+    ax[0, 0].plot(res.theta_t, res.theta[:, :nr], lw=0.8)
+    ax[0, 0].set(title="W_p (posture/speed network)", xlabel="t [s]")
+    ax[0, 1].plot(res.theta_t, res.theta[:, 6 * nr:7 * nr], lw=0.8)
+    ax[0, 1].set(title="W_y (yaw network)", xlabel="t [s]")
+    td = res.t[:-1]
+    for k, (a, b) in enumerate((("fhat_p", "f_p_nominal"), ("fhat_y", "f_y_nominal"))):
+        axk = ax[1, k]
+        axk.plot(td, res.diag[:, names.index(a)], label=a)
+        axk.plot(td, res.diag[:, names.index(b)], "--", label=b + " (nominal model)")
+        axk.set(xlabel="t [s]", ylabel="[N m]")
+        axk.legend(loc="best")
+        axk.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -23,19 +23,21 @@ def columns(res: SimResult) -> tuple[list[str], np.ndarray]:
     d = np.vstack([res.diag, np.full((1, res.diag.shape[1]), np.nan)])
     names = ["t", *STATE_COLUMNS, *REF_COLUMNS, "tau_r", "tau_l", *res.diag_names]
     data = np.column_stack([res.t, res.x, res.ref, u, d])
-    if res.theta is not None:
-        names += [f"theta_{i}" for i in range(res.theta.shape[1])]
-        data = np.column_stack([data, res.theta])
     return names, data
 
 
 def write(out: Path, res: SimResult, metrics: dict[str, Any], meta: dict[str, Any]) -> None:
-    """out/timeseries.npz, out/timeseries.csv, out/metrics.json."""
+    """out/timeseries.npz, out/timeseries.csv, out/metrics.json.
+
+    The adaptive parameters (logged every ``res.theta_every`` periods) go to the npz only, as
+    ``theta`` with their times ``theta_t``.
+    """
     out.mkdir(parents=True, exist_ok=True)
     names, data = columns(res)
     np.savez_compressed(out / "timeseries.npz", columns=np.array(names), data=data,
                         t=res.t, x=res.x, u=res.u, diag=res.diag, ref=res.ref,
-                        **({"theta": res.theta} if res.theta is not None else {}))
+                        **({"theta": res.theta, "theta_t": res.theta_t}
+                           if res.theta is not None else {}))
     with (out / "timeseries.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(names)

@@ -59,4 +59,6 @@ def simulate_to_dir(sc: Scenario, out: Path, *, paper_gains: bool = False,
         title = f"{sc.name}: {kind} controller ({meta['gain_set']} gains)"
         plots_mod.summary(res, title, out / "summary.png")
         plots_mod.xy(res, title, out / "xy.png")
+        if res.theta is not None:
+            plots_mod.learned(res, title, out / "learned.png")
     return {**m, **meta}

@@ -126,30 +126,10 @@ def rule_sweep(name: str, rule_counts: Sequence[int], multiplier: float, phi: fl
 def learned_parameters_plot(sc: Scenario, v: Variant, extra: dict[str, float],
                             path: Path, title: str) -> None:
     """Weights of both networks over time and f_hat against the nominal model term."""
-    from runtime.plots import _plt
+    from runtime.plots import learned
 
     res, _ = run_variant(sc, v, extra)
-    assert res.theta is not None
-    plt = _plt()
-    nr = res.theta.shape[1] // 13
-    names = list(res.diag_names)
-    fig, ax = plt.subplots(2, 2, figsize=(11, 7), constrained_layout=True)
-    tt = res.theta_t
-    ax[0, 0].plot(tt, res.theta[:, :nr], lw=0.8)
-    ax[0, 0].set(title="W_p (posture/speed network)", xlabel="t [s]")
-    ax[0, 1].plot(tt, res.theta[:, 6 * nr:7 * nr], lw=0.8)
-    ax[0, 1].set(title="W_y (yaw network)", xlabel="t [s]")
-    td = res.t[:-1]
-    for k, (a, b) in enumerate((("fhat_p", "f_p_nominal"), ("fhat_y", "f_y_nominal"))):
-        axk = ax[1, k]
-        axk.plot(td, res.diag[:, names.index(a)], label=a)
-        axk.plot(td, res.diag[:, names.index(b)], "--", label=b + " (nominal model)")
-        axk.set(xlabel="t [s]", ylabel="[N m]")
-        axk.legend(loc="best")
-        axk.grid(alpha=0.3)
-    fig.suptitle(title)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    learned(res, title, path)
 
 
 def error_plot(sc: Scenario, extra: dict[str, float], path: Path, title: str) -> None:

@@ -45,7 +45,11 @@ input read and every file written; `make demo` regenerates only when they differ
   runtime.
 * `model_check.md` / `.json`: the audit of the printed equations.
 * `equations.md`: the derived equations in LaTeX.
-* `parameters.json`: layouts of p, x, u (and of the controllers' arguments).
+* `parameters.json`, `controllers.json`: layouts of p, x, u and of the controllers' arguments
+  (ref, gains with defaults, diag, theta and its initial value).
+* `c/`: the standalone C library (`sbtwr_controller.h/.c`, the plant `sbtwr_model.h/.c`), its
+  `README.md`, an embedding example, `REPORT.md` (size, stack, Cortex-M4F instructions) and
+  `MISRA.md` (the deviations).
 """
 
 
@@ -134,7 +138,8 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
     def codegen() -> None:
         for prog in [*model_programs(model), *programs]:
             writer.binary(casadi_backend.save(prog, out / "casadi"))
-        c_backend.write_c(writer, model, [smc, adaptive[0].program])
+        c_backend.write_c(writer, model, [smc, adaptive[0].program],
+                          theta0={adaptive[0].program.name: adaptive[0].theta0})
 
     stage("codegen", codegen)
 

@@ -76,5 +76,5 @@ def test_cli_writes_summary_and_plot(tmp_path):
 def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="unknown controller"):
         montecarlo.run(n=1, controllers=("pid",))
-    with pytest.raises(ValueError, match="spread = 1.5"):
+    with pytest.raises(ValueError, match=r"spread = 1\.5"):
         montecarlo.draw(3, 0, spread=1.5)

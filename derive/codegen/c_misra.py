@@ -1,0 +1,81 @@
+"""MISRA C:2012 deviations of the generated C, as data; rendered into ``generated/c/MISRA.md``.
+
+Every finding of ``cppcheck --addon=misra`` on the generated library that is not fixed in the
+printer or the templates must have a row here (``tests/test_c_misra.py`` checks both ways:
+no finding without a row, no row without a finding). Fixed on the way, for the record: operator
+precedence made explicit everywhere (12.1, in the printer), one exit per function (15.5),
+Boolean-typed conditions without casts (10.5, 14.4), loop counters in the loop scope, one
+typedef of ``sbtwr_real`` (5.6: ``sbtwr_model.h`` includes ``sbtwr_controller.h``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """One permitted deviation (MISRA Compliance:2020 style): rule, category, scope, reason."""
+
+    rule: str  # e.g. "2.5"
+    category: str  # advisory / required
+    title: str
+    where: str
+    reason: str
+
+
+DEVIATIONS: tuple[Deviation, ...] = (
+    Deviation(
+        "2.5", "advisory", "A project should not contain unused macro declarations",
+        "sbtwr_controller.h, sbtwr_model.h: the layout index macros (SBTWR_X_*, SBTWR_PARAM_*, "
+        "SBTWR_REF_*, SBTWR_<CTL>_GAIN_*, SBTWR_<CTL>_DIAG_*), the array sizes and the math "
+        "macros of the precision not selected",
+        "They are the library's interface: firmware names array entries through them "
+        "(state[SBTWR_X_alpha]); the library itself indexes by generated number. Any one "
+        "translation unit uses only a few of them."),
+    Deviation(
+        "8.7", "advisory",
+        "Functions and objects should not be defined with external linkage if they are "
+        "referenced in only one translation unit",
+        "sbtwr_controller.c: the exported constant tables (sbtwr_<ctl>_theta0, "
+        "sbtwr_<ctl>_default_gains, sbtwr_table1_params) and API functions",
+        "They are the library's interface, referenced by the integrating firmware and the "
+        "host tests (which the per-file analysis does not see)."),
+    Deviation(
+        "20.10", "advisory", "The # and ## preprocessor operators should not be used",
+        "sbtwr_controller.h: SBTWR_R(c), defined as (c##f) in the float build",
+        "Every literal must have the type of the selected precision so that the float build "
+        "never promotes to double (-Wdouble-promotion) and reads each constant as the float "
+        "nearest to its decimal value; a cast (float)0.1 would round twice. The operator is "
+        "applied only to the printer's own decimal literals, so the pasted token is always a "
+        "valid floating constant."),
+)
+
+
+def markdown() -> str:
+    """Body of ``generated/c/MISRA.md``."""
+    lines = [
+        "# MISRA C:2012 compliance of the generated C",
+        "",
+        "Checked with `cppcheck --addon=misra` (Debian's cppcheck; the addon checks the "
+        "decidable rules it implements) on `sbtwr_controller.c` and `sbtwr_model.c`, in the "
+        "float and the double configuration, by `tests/test_c_misra.py`. Findings are fixed in "
+        "the printer (`derive/codegen/c_printer.py`) or the templates (`templates/c/`) where "
+        "reasonable; what remains is listed here as a deviation with its reason, as MISRA "
+        "Compliance:2020 asks. The test fails on a finding without a row and on a row without a "
+        "finding. The table is generated from `derive/codegen/c_misra.py`.",
+        "",
+        "Fixed rather than deviated: explicit operator precedence in every generated "
+        "expression (12.1), a single exit per function (15.5), Boolean conditions without "
+        "casts (10.5, 14.4), one typedef of `sbtwr_real` (5.6).",
+        "",
+        "| rule | category | rule text | where | reason |",
+        "|---|---|---|---|---|",
+    ]
+    for d in DEVIATIONS:
+        lines.append(f"| {d.rule} | {d.category} | {d.title} | {d.where} | {d.reason} |")
+    lines += ["", "Not covered by the tool: the directives (Dir 4.x) and the undecidable "
+              "rules; the generated code is straight-line arithmetic on `sbtwr_real` with "
+              "bounded loops over fixed-size arrays, no recursion, no dynamic memory, no "
+              "library functions other than `<math.h>`."]
+    return "\n".join(lines) + "\n"

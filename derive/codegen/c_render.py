@@ -1,0 +1,290 @@
+"""Render contexts for the C templates, and the rendering itself (Jinja2, ``templates/c/``).
+
+The templates hold layout only; every arithmetic expression comes from ``c_lower`` (CSE,
+ordering) and ``c_printer`` (text). This module gathers what the templates show: layouts with
+units and sign constraints (from ``derive.symbols``), default values, the lowered bodies and
+their operation counts, and the C API manifest the runtime binds to (``sbtwr_c.json``).
+
+A controller Program must have the arguments ``x[7], ref[7], p[11], gains[G]`` and optionally
+``theta[T]`` (adaptive), and the outputs ``u[2]``, optionally ``diag[D]``, and ``theta_next[T]``
+exactly when it has ``theta``; any other name is an error, so a new Program either renders
+correctly or not at all.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jinja2
+import sympy as sp
+
+from derive import symbols as s
+from derive.codegen.c_config import CConfig
+from derive.codegen.c_lower import CBody, c_identifier, lower
+from derive.codegen.c_printer import MATH_MACROS, c_literal
+from derive.codegen.program import Program
+from derive.output import header_line
+
+TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "templates" / "c"
+
+CONTROLLER_ARGS = ("x", "ref", "p", "gains", "theta")
+CONTROLLER_OUTS = ("u", "diag", "theta_next")
+
+#: Status codes of every init/step function: (name, value, meaning). The header documents them.
+STATUS_CODES: tuple[tuple[str, int, str], ...] = (
+    ("SBTWR_OK", 0, "success: outputs written (and, for an adaptive step, theta updated)"),
+    ("SBTWR_ERR_NULL", 1, "a required pointer argument is NULL; u_out is zeroed if it is not"),
+    ("SBTWR_ERR_PARAM", 2,
+     "a parameter is NaN or infinite, or not > 0 where it must be positive"),
+    ("SBTWR_ERR_GAIN", 3, "a gain is NaN or infinite, or not > 0 where it must be positive"),
+    ("SBTWR_ERR_STATE", 4, "the state was not set up by a successful init"),
+    ("SBTWR_ERR_INPUT", 5, "an input (x, reference, or theta for set_theta) is NaN or infinite"),
+    ("SBTWR_ERR_NUMERIC", 6,
+     "the computation overflowed or produced a NaN (finite but extreme input)"),
+)
+
+
+@dataclass(frozen=True)
+class SymbolInfo:
+    """What the header says about one input entry."""
+
+    name: str
+    unit: str = ""
+    positive: bool = False
+    default: float | None = None
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One element of an input or output layout, ready for the templates."""
+
+    index: int
+    name: str
+    macro: str
+    unit: str
+    positive: bool
+    default: str  # C literal ("" if none)
+    description: str
+
+    @property
+    def positive_flag(self) -> str:
+        """``1u`` if init requires the entry > 0, else ``0u``."""
+        return "1u" if self.positive else "0u"
+
+
+def symbol_table() -> dict[sp.Symbol, SymbolInfo]:
+    """Parameters, gains (every tuple of ``Gain`` in ``derive.symbols``), state, reference."""
+    table: dict[sp.Symbol, SymbolInfo] = {}
+    for p in s.PARAMS:
+        table[p.symbol] = SymbolInfo(p.name, p.unit, p.positive, p.value, p.description)
+    for value in vars(s).values():
+        if isinstance(value, tuple) and value and all(isinstance(g, s.Gain) for g in value):
+            for g in value:
+                table.setdefault(g.symbol, SymbolInfo(g.name, g.unit, g.positive, g.default,
+                                                      g.source))
+    for sym, name, unit in zip(s.STATE, s.STATE_NAMES, s.STATE_UNITS, strict=True):
+        table[sym] = SymbolInfo(name, unit)
+    for sym, name, unit in zip(s.REF, s.REF_NAMES, s.REF_UNITS, strict=True):
+        table[sym] = SymbolInfo(name, unit)
+    return table
+
+
+def signed_literal(value: float) -> str:
+    """A C literal of any finite sign: -0.5 -> ``-SBTWR_R(0.5)``."""
+    v = float(value)
+    if v != v or v in (float("inf"), float("-inf")):
+        raise ValueError(f"non-finite constant {value!r}")
+    return "-" + c_literal(-v) if v < 0 else c_literal(v)
+
+
+def _macro(name: str) -> str:
+    """Macro suffix of a layout entry: its name as in the JSON layouts (case kept, since
+    e.g. lambda_Wp and lambda_wp are different gains)."""
+    return c_identifier(name)
+
+
+def _entries(symbols: Sequence[sp.Symbol], table: Mapping[sp.Symbol, SymbolInfo],
+             what: str, *, need_info: bool) -> tuple[Entry, ...]:
+    out = []
+    for i, sym in enumerate(symbols):
+        info = table.get(sym)
+        if info is None:
+            if need_info:
+                raise ValueError(f"{what}[{i}] = {sym} has no entry in derive.symbols (its "
+                                 "sign constraint is unknown); pass it in symbol_info")
+            info = SymbolInfo(str(sym))
+        out.append(Entry(i, info.name, _macro(info.name), info.unit, info.positive,
+                         "" if info.default is None else signed_literal(info.default),
+                         info.description))
+    macros = [e.macro for e in out]
+    dup = sorted({m for m in macros if macros.count(m) > 1})
+    if dup:
+        raise ValueError(f"{what}: entries map to the same C macro name: {dup}")
+    return tuple(out)
+
+
+def _listed_names(doc: str, n: int, fallback: str) -> tuple[str, ...]:
+    """``[a, b, c]`` in an Out's doc -> names; else ``fallback0..``."""
+    m = re.search(r"\[([^\]]*)\]", doc)
+    names = tuple(t.strip() for t in m.group(1).split(",")) if m else ()
+    if len(names) != n or not all(names):
+        names = tuple(f"{fallback}{k}" for k in range(n))
+    return names
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One controller as the templates see it."""
+
+    name: str  # Program name
+    prefix: str  # sbtwr_smc
+    upper: str  # SBTWR_SMC
+    title: str
+    source: str
+    doc: str
+    args: tuple[tuple[str, int], ...]  # Program args (name, length), in order
+    outs: tuple[tuple[str, int], ...]  # Program outs (name, length), in order
+    params: tuple[Entry, ...]
+    gains: tuple[Entry, ...]
+    diag: tuple[Entry, ...]
+    n_theta: int
+    theta0: tuple[str, ...]
+    body: CBody
+    magic: str
+
+    @property
+    def adaptive(self) -> bool:
+        return self.n_theta > 0
+
+    @property
+    def has_diag(self) -> bool:
+        return bool(self.diag)
+
+    @property
+    def ops(self) -> int:
+        return self.body.ops
+
+
+def _shape_of(program: Program) -> tuple[dict[str, int], dict[str, int]]:
+    args = {a.name: len(a.symbols) for a in program.args}
+    outs = {o.name: o.exprs.rows * o.exprs.cols for o in program.outs}
+    return args, outs
+
+
+def check_controller(program: Program) -> None:
+    """Raise ValueError unless ``program`` has the controller signature (module docstring)."""
+    args, outs = _shape_of(program)
+    bad = [n for n in args if n not in CONTROLLER_ARGS] + [
+        n for n in outs if n not in CONTROLLER_OUTS]
+    want = {"x": 7, "ref": 7, "p": len(s.PARAMS), "u": 2}
+    problems = [f"unknown argument/output {n!r}" for n in bad]
+    problems += [f"{n} must have {k} entries, has {args.get(n, outs.get(n))}"
+                 for n, k in want.items() if args.get(n, outs.get(n)) != k]
+    if "gains" not in args:
+        problems.append("no gains argument")
+    if ("theta" in args) != ("theta_next" in outs):
+        problems.append("theta and theta_next go together")
+    elif "theta" in args and args["theta"] != outs["theta_next"]:
+        problems.append("theta_next must have as many entries as theta")
+    if problems:
+        raise ValueError(f"Program {program.name!r} is not a controller: " + "; ".join(problems))
+
+
+def controller_spec(program: Program, config: CConfig, table: Mapping[sp.Symbol, SymbolInfo],
+                    theta0: Sequence[float] | None) -> ControllerSpec:
+    check_controller(program)
+    args = {a.name: a for a in program.args}
+    outs = {o.name: o for o in program.outs}
+    prefix = config.prefix(program.name)
+    n_theta = len(args["theta"].symbols) if "theta" in args else 0
+    if n_theta:
+        if theta0 is None or len(theta0) != n_theta:
+            raise ValueError(f"{program.name}: theta0 must have {n_theta} entries, got "
+                             f"{None if theta0 is None else len(theta0)}")
+        th0 = tuple(signed_literal(v) for v in theta0)
+    else:
+        th0 = ()
+    diag_names = ()
+    if "diag" in outs:
+        d = outs["diag"]
+        diag_names = _listed_names(d.doc, d.exprs.rows * d.exprs.cols, "diag")
+    body = lower(program, {n: n for n in args}, {n: n for n in outs})
+    magic = int(hashlib.sha256(prefix.encode()).hexdigest()[:8], 16) | 1
+    return ControllerSpec(
+        name=program.name,
+        prefix=prefix,
+        upper=prefix.upper(),
+        title=config.title(program.name, program.doc),
+        source=config.source(program.name),
+        doc=program.doc,
+        args=tuple((a.name, len(a.symbols)) for a in program.args),
+        outs=tuple((o.name, o.exprs.rows * o.exprs.cols) for o in program.outs),
+        params=_entries(args["p"].symbols, table, f"{program.name} p", need_info=True),
+        gains=_entries(args["gains"].symbols, table, f"{program.name} gains", need_info=True),
+        diag=tuple(Entry(i, n, _macro(n), "", False, "", "") for i, n in enumerate(diag_names)),
+        n_theta=n_theta,
+        theta0=th0,
+        body=body,
+        magic=f"0x{magic:08X}u",
+    )
+
+
+@dataclass(frozen=True)
+class ModelFunction:
+    """One pure model function (``sbtwr_model_<name>``)."""
+
+    name: str
+    c_name: str
+    doc: str
+    source: str
+    args: tuple[tuple[str, int, str], ...]  # (name, length, doc)
+    outs: tuple[tuple[str, int, str, str], ...]  # (name, length, doc, shape)
+    body: CBody
+
+
+def model_function(program: Program, config: CConfig) -> ModelFunction:
+    args = tuple((a.name, len(a.symbols), a.doc) for a in program.args)
+    outs = tuple((o.name, o.exprs.rows * o.exprs.cols, o.doc,
+                  f"{o.exprs.rows}x{o.exprs.cols}") for o in program.outs)
+    body = lower(program, {a.name: a.name for a in program.args},
+                 {o.name: o.name for o in program.outs})
+    return ModelFunction(program.name, f"sbtwr_model_{program.name}", program.doc,
+                         config.source(program.name), args, outs, body)
+
+
+def environment() -> jinja2.Environment:
+    return jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(TEMPLATE_DIR)),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        autoescape=False,
+    )
+
+
+def common_context(config: CConfig) -> dict[str, Any]:
+    """Names shared by every template: status codes, math macros, layouts of x, ref, u, p."""
+    table = symbol_table()
+    return {
+        "config": config,
+        "header_line": header_line,
+        "status_codes": STATUS_CODES,
+        "math_macros": MATH_MACROS,
+        "state": _entries(s.STATE, table, "x", need_info=False),
+        "ref": _entries(s.REF, table, "ref", need_info=False),
+        "params": _entries(s.PARAM_SYMBOLS, table, "p", need_info=True),
+        "inputs": (Entry(0, "tau_r", "tau_r", "N m", False, "", "right wheel torque"),
+                   Entry(1, "tau_l", "tau_l", "N m", False, "", "left wheel torque")),
+    }
+
+
+def render(env: jinja2.Environment, template: str, **context: Any) -> str:
+    text = env.get_template(template).render(**context)
+    return text.rstrip("\n") + "\n"

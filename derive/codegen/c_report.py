@@ -1,0 +1,220 @@
+"""``generated/c/REPORT.md``: the controllers on a Cortex-M4F, measured at ``make derive``.
+
+With ``arm-none-eabi-gcc`` and ``qemu-system-arm`` on PATH (``runtime.qemu``), for the float and
+the double build:
+
+* ``.text/.data/.bss`` of ``sbtwr_controller.o`` at -Os and -O2, and each controller's share
+  (``arm-none-eabi-nm -S``: its functions and constant tables);
+* stack: the frames GCC reports (``-fstack-usage``) along each step's call chain (step, eval,
+  the largest helper; libm not included), and the high-water mark measured under QEMU by
+  painting the stack before one step (libm included);
+* instructions per step on the M4 (``runtime.qemu.instruction_intervals``, exact), one step at
+  a fixed tracking input after init with Table I and the default gains.
+
+Everything reported is a deterministic function of the sources and the toolchain (whose
+versions the report records), so ``make derive`` stays byte-reproducible. Without the toolchain
+the report says so.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from derive.codegen import c_render
+from derive.codegen.c_render import signed_literal
+
+#: The step's input: on a 0.5 m/s line along +X, 0.3 m to its right, turned and tilted a little.
+BENCH_X = (0.0, -0.3, -0.2, 0.02, 0.1, 0.3, 0.05)
+BENCH_REF = (0.1, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0)
+HELPERS = ("sbtwr_all_finite", "sbtwr_copy")  # what a step calls besides its eval
+REALS = ("float", "double")
+OPTS = ("-Os", "-O2")
+
+
+def _first_line(cmd: Sequence[str]) -> str:
+    out = subprocess.run(list(cmd), capture_output=True, text=True, check=False).stdout
+    return out.splitlines()[0].strip() if out else "?"
+
+
+def _defines(real: str) -> dict[str, str | None]:
+    return {"SBTWR_DOUBLE": None} if real == "double" else {}
+
+
+def _symbol_sizes(obj: Path) -> dict[str, tuple[str, int]]:
+    """Symbol -> (nm type letter, size in bytes) of the sized symbols of an object."""
+    out = subprocess.run(["arm-none-eabi-nm", "-S", "--defined-only", str(obj)],
+                         capture_output=True, text=True, check=True).stdout
+    sizes: dict[str, tuple[str, int]] = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 4:
+            sizes[parts[3]] = (parts[2], int(parts[1], 16))
+    return sizes
+
+
+def _measure_object(work: Path, real: str, opt: str) -> dict[str, Any]:
+    from runtime import qemu
+
+    obj = qemu.compile_object(work / "sbtwr_controller.c",
+                              work / f"ctl-{real}{opt}.o", include_dirs=[work],
+                              defines=_defines(real), opt=opt)
+    su = qemu.stack_usage([obj.with_suffix(".su")])
+    return {"sections": qemu.section_sizes(obj), "symbols": _symbol_sizes(obj),
+            "stack": dict(su), "non_static": su.non_static}
+
+
+def _measure_target(work: Path, real: str) -> dict[str, Any]:
+    from runtime import qemu
+
+    elf = qemu.build_elf([work / "bench_main.c", work / "sbtwr_controller.c"],
+                         work / f"bench-{real}.elf", include_dirs=[work],
+                         defines=_defines(real), opt="-O2")
+    counts = qemu.instruction_intervals(elf, "bench_begin", "bench_end", timeout=120)
+    run = qemu.run_elf(elf, timeout=120)
+    if run.returncode != 0:
+        raise RuntimeError(f"benchmark firmware failed ({run.returncode}): {run.stderr}")
+    lines = dict(re.findall(r"^(\S+) (status=\S+ stack=\d+)$", run.stdout, re.M))
+    bad = [k for k, v in lines.items() if not v.startswith("status=0 ")]
+    if bad or not lines:
+        raise RuntimeError(f"benchmark step did not return SBTWR_OK: {run.stdout}")
+    return {"counts": counts, "lines": lines}
+
+
+def _stack_chain(stack: Mapping[str, int], prefix: str) -> tuple[int, str]:
+    """Frames along step -> eval -> largest helper (eval absent if inlined), in bytes."""
+    parts = [(f, stack[f]) for f in (f"{prefix}_step", f"{prefix}_eval") if f in stack]
+    helpers = [(f, stack[f]) for f in HELPERS if f in stack]
+    if helpers:
+        parts.append(max(helpers, key=lambda fh: fh[1]))
+    return sum(b for _, b in parts), " + ".join(f"{f} {b}" for f, b in parts)
+
+
+def _share(symbols: Mapping[str, tuple[str, int]], prefix: str) -> tuple[int, int]:
+    code = sum(n for s, (t, n) in symbols.items() if s.startswith(prefix + "_") and t in "Tt")
+    data = sum(n for s, (t, n) in symbols.items() if s.startswith(prefix + "_") and t in "Rr")
+    return code, data
+
+
+def absent_report(tools: Sequence[str]) -> str:
+    return ("# Embedded report\n\nNot measured: " + ", ".join(tools) + " not found on PATH "
+            "when `make derive` ran. Install `gcc-arm-none-eabi libnewlib-arm-none-eabi "
+            "qemu-system-arm` (as `.ci/run` does) and re-run `make derive`.\n")
+
+
+def report(files: Mapping[str, str], manifest: Mapping[str, Any]) -> str:
+    """Body of REPORT.md for the rendered ``files`` (relative path -> text)."""
+
+    missing = [t for t in ("arm-none-eabi-gcc", "arm-none-eabi-nm", "qemu-system-arm")
+               if shutil.which(t) is None]
+    if missing:
+        return absent_report(missing)
+    specs = list(manifest["controllers"].values())
+    env = c_render.environment()
+    bench = c_render.render(env, "target/bench_main.c.j2",
+                            controllers=_bench_specs(manifest),
+                            bench_x=[signed_literal(v) for v in BENCH_X],
+                            bench_ref=[signed_literal(v) for v in BENCH_REF])
+    with tempfile.TemporaryDirectory(prefix="sbtwr-report-") as td:
+        work = Path(td)
+        for name in ("sbtwr_controller.h", "sbtwr_controller.c"):
+            (work / name).write_text(files[name])
+        (work / "bench_main.c").write_text(bench)
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            objs = {(r, o): pool.submit(_measure_object, work, r, o) for r in REALS for o in OPTS}
+            targets = {r: pool.submit(_measure_target, work, r) for r in REALS}
+            objs_done = {k: f.result() for k, f in objs.items()}
+            targets_done = {k: f.result() for k, f in targets.items()}
+    return _markdown(specs, objs_done, targets_done)
+
+
+def _bench_specs(manifest: Mapping[str, Any]) -> list[dict[str, Any]]:
+    return [{"prefix": c["prefix"], "upper": c["prefix"].upper(), "has_diag": c["n_diag"] > 0}
+            for c in manifest["controllers"].values()]
+
+
+def _markdown(specs: list[dict[str, Any]], objs: Mapping[tuple[str, str], dict[str, Any]],
+              targets: Mapping[str, dict[str, Any]]) -> str:
+    from runtime import qemu
+
+    tools = [_first_line(["arm-none-eabi-gcc", "--version"]),
+             _first_line(["arm-none-eabi-nm", "--version"]),
+             _first_line(["qemu-system-arm", "--version"])]
+    flags = " ".join(qemu.CFLAGS_M4)
+    out = [
+        "# Embedded report: the generated controllers on a Cortex-M4F",
+        "",
+        "Measured by `make derive` (`derive/codegen/c_report.py`): `sbtwr_controller.c` "
+        f"cross-compiled with `{flags}` and run on `qemu-system-arm -M mps2-an386` "
+        "(`runtime/qemu.py`; newlib + libm, semihosting). Deterministic for a given toolchain:",
+        "",
+        *[f"* {t}" for t in tools],
+        "",
+        "## Instructions per step",
+        "",
+        "One `step` after `init` with Table I and the default gains, at x = "
+        f"{list(BENCH_X)}, reference = {list(BENCH_REF)} (status SBTWR_OK), -O2. Counted "
+        "exactly by a QEMU TCG plugin between two marker calls (included: 2 instructions of "
+        "marker overhead and the call's argument set-up). The M4's FPU is single precision: "
+        "in the double build every operation is a libgcc soft-float call.",
+        "",
+        "| controller | ops after CSE | float: instructions | double: instructions | "
+        "double / float |",
+        "|---|---|---|---|---|",
+    ]
+    for k, c in enumerate(specs):
+        f, d = targets["float"]["counts"][k], targets["double"]["counts"][k]
+        out.append(f"| `{c['prefix']}` | {c['ops']} | {f} | {d} | {d / f:.1f} |")
+    out += [
+        "",
+        "## Code size of sbtwr_controller.o (bytes)",
+        "",
+        "Berkeley sizes of the whole object (every controller; .text includes read-only data), "
+        "then each controller's share: its functions (code) and its constant tables (default "
+        "gains, theta0). Helpers shared by all controllers are in the totals only.",
+        "",
+        "| build | .text | .data | .bss | " + " | ".join(
+            f"`{c['prefix']}` code / const" for c in specs) + " |",
+        "|---|---|---|---|" + "---|" * len(specs),
+    ]
+    for real in REALS:
+        for opt in OPTS:
+            o = objs[(real, opt)]
+            sec = o["sections"]
+            shares = [_share(o["symbols"], c["prefix"]) for c in specs]
+            out.append(f"| {real} {opt} | {sec['text']} | {sec['data']} | {sec['bss']} | "
+                       + " | ".join(f"{a} / {b}" for a, b in shares) + " |")
+    out += [
+        "",
+        ".data and .bss are 0: the library has no mutable static state (the caller owns each "
+        "controller's state struct).",
+        "",
+        "## Stack (bytes)",
+        "",
+        "Static: GCC's `-fstack-usage` frames along the step's call chain (step, its eval if "
+        "not inlined, the largest helper), without libm's frames. Measured: the high-water mark "
+        "of one step under QEMU (stack painted before the call; libm included), -O2.",
+        "",
+        "| controller | build | static bound | chain | measured |",
+        "|---|---|---|---|---|",
+    ]
+    for c in specs:
+        for real in REALS:
+            for opt in OPTS:
+                total, chain = _stack_chain(objs[(real, opt)]["stack"], c["prefix"])
+                measured = ""
+                if opt == "-O2":
+                    line = targets[real]["lines"].get(c["prefix"], "")
+                    measured = line.split("stack=")[-1] if "stack=" in line else "?"
+                out.append(f"| `{c['prefix']}` | {real} {opt} | {total} | {chain} | "
+                           f"{measured} |")
+    dyn = sorted({f for o in objs.values() for f in o["non_static"]})
+    out += ["", "Every frame is static (no VLA, no alloca)." if not dyn else
+            "Frames that are not static: " + ", ".join(dyn) + "."]
+    return "\n".join(out) + "\n"

@@ -1,0 +1,202 @@
+"""Software-in-the-loop: the generated C controller driving the generated C plant.
+
+``SilLoop`` has the interface of ``runtime.simulate.ClosedLoop`` (same ``run`` arguments, a
+``SimResult`` out, the same status codes and stop rules) but runs nothing from CasADi: the
+controller is ``generated/c/sbtwr_controller.c`` (in float or double, as firmware would build
+it), the plant ``generated/c/sbtwr_model.c`` (always double: the plant is the world, not the
+firmware) integrated by RK4 in ``csrc/sil_plant.c``, and the loop ``csrc/sil_loop.c``. One
+period: the C step at the sampled state (zero-order hold over dt), torques clipped to
+``torque_limit``, ``substeps`` RK4 steps (with the optional wheel friction); the run stops at the
+first step that falls or whose state, torque or controller status is not finite / OK.
+
+The library is compiled once per (controller, precision, generated sources) and cached by content
+hash (``runtime.cbuild``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from runtime import cbuild, cctl
+from runtime.simulate import (
+    STATUS_COMPLETED,
+    STATUS_FELL,
+    STATUS_NONFINITE,
+    SimConfig,
+    SimResult,
+    SimulationError,
+)
+
+CSRC = Path(__file__).resolve().parent / "csrc"
+
+
+def _config_header(spec: dict[str, Any]) -> str:
+    p = spec["prefix"]
+    lines = [
+        "/* Written by runtime/sil.py: the controller the SIL loop drives. */",
+        f"#define SIL_STATE {spec['state_type']}",
+        f"#define SIL_INIT {spec['init']}",
+        f"#define SIL_SET_PARAMS {spec['set_params']}",
+        f"#define SIL_STEP {spec['step']}",
+        f"#define SIL_N_GAINS {spec['n_gains']}",
+        f"#define SIL_N_DIAG {spec['n_diag']}",
+        f"#define SIL_N_THETA {spec['n_theta']}",
+        "#define SIL_DIAG_ARG(d) , d" if spec["n_diag"] else "#define SIL_DIAG_ARG(d)",
+    ]
+    if spec["n_theta"]:
+        lines.append(f"#define SIL_SET_THETA {p}_set_theta")
+    return "\n".join(lines) + "\n"
+
+
+@functools.cache
+def _library(name: str, real: str, directory: str, stamp: float) -> ctypes._CFuncPtr:
+    d = Path(directory)
+    spec = cctl.manifest(d)["controllers"][name]
+    sources = {
+        "sbtwr_controller.h": (d / "sbtwr_controller.h").read_text(),
+        "sbtwr_controller.c": (d / "sbtwr_controller.c").read_text(),
+        "sbtwr_model.h": (d / "sbtwr_model.h").read_text(),
+        "sbtwr_model.c.inc": (d / "sbtwr_model.c").read_text(),  # compiled by sil_plant.c
+        "sil_config.h": _config_header(spec),
+        "sil_plant.h": (CSRC / "sil_plant.h").read_text(),
+        "sil_plant.c": (CSRC / "sil_plant.c").read_text(),
+        "sil_loop.c": (CSRC / "sil_loop.c").read_text(),
+    }
+    lib = ctypes.CDLL(str(cbuild.build_shared(sources, "sil_loop",
+                                              extra_flags=cctl.real_flags(real))))
+    fn = lib.sil_run
+    dp, ci, cd = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_double
+    fn.argtypes = [dp, dp, dp, dp, ci, dp, ci, dp, ci, ci, cd, ci, cd, cd, cd, dp, dp, dp]
+    fn.restype = ci
+    return fn
+
+
+class SilLoop:
+    """The C controller on the C plant, for one controller, one ``SimConfig``, one precision."""
+
+    def __init__(self, controller: Any = "controller", cfg: SimConfig | None = None, *,
+                 real: str = "double", directory: Path | None = None) -> None:
+        self.name = controller if isinstance(controller, str) else controller.name
+        self.cfg = cfg or SimConfig()
+        self.cfg.validate()
+        self.real = real
+        cctl.real_flags(real)
+        d = cctl.c_dir(directory)
+        api = cctl.manifest(d)
+        if self.name not in api["controllers"]:
+            raise KeyError(f"no generated C controller {self.name!r}")
+        self.spec = api["controllers"][self.name]
+        self.gain_names = tuple(self.spec["gains"])
+        self.diag_names = tuple(self.spec["diag"])
+        self.n_theta = int(self.spec["n_theta"])
+        self.status_codes: dict[str, int] = dict(api["status"])
+        stamp = max((d / f).stat().st_mtime for f in ("sbtwr_controller.c", "sbtwr_model.c"))
+        self._run = _library(self.name, real, str(d.resolve()), stamp)
+
+    def run(
+        self,
+        x0: np.ndarray,
+        ref: np.ndarray,
+        p_plant: np.ndarray,
+        p_ctrl: np.ndarray,
+        gains: np.ndarray,
+        theta0: np.ndarray | None = None,
+        theta_every: int = 10,
+    ) -> SimResult:
+        """Simulate len(ref) - 1 control periods (arguments as ``ClosedLoop.run``).
+
+        x0 (7,); ref (n+1, 7); p_plant, p_ctrl (11,) or (n, 11); gains in the controller's
+        layout; theta0 (n_theta,) for an adaptive controller; theta logged every
+        ``theta_every`` periods. Raises SimulationError on bad input, including parameters or
+        gains the C init refuses.
+        """
+        cfg = self.cfg
+        x0 = _vector("x0", x0, 7)
+        ref = np.asarray(ref, dtype=float)
+        if ref.ndim != 2 or ref.shape[1] != 7 or ref.shape[0] < 2:
+            raise SimulationError(f"ref must have shape (n+1, 7), n >= 1; got {ref.shape}")
+        _finite("ref", ref)
+        n = ref.shape[0] - 1
+        pp = _schedule("p_plant", p_plant, n)
+        pc = _schedule("p_ctrl", p_ctrl, n)
+        g = _vector("gains", gains, len(self.gain_names))
+        if not isinstance(theta_every, int) or theta_every < 1:
+            raise SimulationError(f"theta_every = {theta_every!r} must be a positive integer")
+        nt = self.n_theta
+        if nt:
+            if theta0 is None:
+                raise SimulationError(f"{self.name} is adaptive: theta0 ({nt},) is required")
+            th0 = _vector("theta0", theta0, nt)
+        else:
+            th0 = np.zeros(0)
+        nd = len(self.diag_names)
+        X = np.zeros((n, 8))
+        LOG = np.zeros((n, 2 + nd + 1))
+        TH = np.zeros((n // theta_every if nt else 0, nt))
+        refc = np.ascontiguousarray(ref[:n])
+        dp = ctypes.POINTER(ctypes.c_double)
+
+        def c(a: np.ndarray) -> Any:
+            return a.ctypes.data_as(dp) if a.size else None
+
+        done = self._run(c(x0), c(th0), c(refc), c(pp), 11 if pp.ndim == 2 else 0, c(pc),
+                         11 if pc.ndim == 2 else 0, c(g), n, theta_every, cfg.dt,
+                         cfg.substeps, cfg.torque_limit, cfg.fall_angle, cfg.friction,
+                         c(X), c(LOG), c(TH))
+        if done < 0:
+            code = -done - 100
+            label = next((k for k, v in self.status_codes.items() if v == code), str(code))
+            raise SimulationError(f"the C controller refused its parameters, gains or theta0: "
+                                  f"{label}")
+        X, LOG = X[:done].T, LOG[:done].T
+        codes = LOG[-1]
+        bad = np.flatnonzero(codes < 0.5)
+        m = done if bad.size == 0 else int(bad[0])
+        status, message = STATUS_COMPLETED, ""
+        if bad.size:
+            status = STATUS_FELL if codes[m] == -1 else STATUS_NONFINITE
+            t_stop = (m + 1) * cfg.dt
+            message = (f"robot fell (|alpha| > {cfg.fall_angle} rad) at t = {t_stop:.3f} s"
+                       if status == STATUS_FELL else
+                       f"state or torque became non-finite at t = {t_stop:.3f} s")
+        return SimResult(
+            t=np.arange(m + 1) * cfg.dt,
+            x=np.vstack([x0, X[:7, :m].T]),
+            u=LOG[:2, :m].T,
+            diag=LOG[2:2 + nd, :m].T,
+            ref=ref[:m + 1],
+            theta=np.vstack([th0, TH[: m // theta_every]]) if nt else None,
+            status=status,
+            message=message,
+            diag_names=self.diag_names,
+            theta_every=theta_every,
+        )
+
+
+def _schedule(name: str, val: Any, n: int) -> np.ndarray:
+    arr = np.asarray(val, dtype=float)
+    if arr.ndim == 2 and arr.shape[0] == n and np.all(arr == arr[0]):
+        arr = arr[0]
+    if arr.shape not in ((11,), (n, 11)):
+        raise SimulationError(f"{name} must have shape (11,) or ({n}, 11); got {arr.shape}")
+    _finite(name, arr)
+    return np.ascontiguousarray(arr)
+
+
+def _vector(name: str, val: Any, n: int) -> np.ndarray:
+    arr = np.asarray(val, dtype=float).ravel()
+    if arr.shape != (n,):
+        raise SimulationError(f"{name} must have {n} entries; got shape {np.shape(val)}")
+    _finite(name, arr)
+    return np.ascontiguousarray(arr)
+
+
+def _finite(name: str, arr: np.ndarray) -> None:
+    if not np.all(np.isfinite(arr)):
+        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise SimulationError(f"{name} has a non-finite entry {float(arr[idx])!r} at {idx}")

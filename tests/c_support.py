@@ -1,0 +1,63 @@
+"""Shared helpers of the C tests: where the generated C is, strict compiler flags, inputs."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runtime.generated import generated_dir
+
+STRICT = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion",
+          "-Wdouble-promotion", "-Wshadow")
+COMPILERS = ("gcc", "clang")
+REALS = ("float", "double")
+
+
+def cdir() -> Path:
+    d = generated_dir() / "c"
+    if not (d / "sbtwr_c.json").exists():
+        pytest.fail(f"{d} holds no generated C library: run `make derive`")
+    return d
+
+
+def need(tool: str) -> str:
+    path = shutil.which(tool)
+    if path is None:
+        pytest.skip(f"{tool} not on PATH")
+    return path
+
+
+def compile_c(cc: str, real: str, sources: list[Path], out: Path, *, include: Path,
+              extra: tuple[str, ...] = (), link: bool = False) -> subprocess.CompletedProcess:
+    flags = [*STRICT, *(("-DSBTWR_DOUBLE",) if real == "double" else ()), f"-I{include}"]
+    cmd = [need(cc), *flags, *extra, *map(str, sources), "-o", str(out)]
+    cmd += ["-lm"] if link else ["-c"]
+    return subprocess.run(cmd, capture_output=True, text=True, check=False)
+
+
+def random_inputs(rng: np.random.Generator, n: int, p0: np.ndarray, gains0: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """States over the operating envelope, references near the robot, parameters and gains
+    perturbed (the distribution of tests/test_controller.py)."""
+    x = np.column_stack([
+        rng.uniform(-3, 3, n), rng.uniform(-3, 3, n), rng.uniform(-np.pi, np.pi, n),
+        rng.uniform(-0.6, 0.6, n), rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n),
+        rng.uniform(-1.5, 1.5, n)])
+    ref = np.column_stack([
+        x[:, 0] + rng.uniform(-1, 1, n), x[:, 1] + rng.uniform(-1, 1, n),
+        x[:, 2] + rng.uniform(-1, 1, n), rng.uniform(-1, 1.5, n), rng.uniform(-1, 1, n),
+        rng.uniform(-0.5, 0.5, n), rng.uniform(-0.5, 0.5, n)])
+    p = p0 * rng.uniform(0.7, 1.3, (n, p0.size))
+    g = gains0 * rng.uniform(0.5, 2.0, (n, gains0.size))
+    return x, ref, p, g
+
+
+def random_theta(rng: np.random.Generator, theta0: np.ndarray, n: int) -> np.ndarray:
+    """Adapted parameters around theta0: each entry scaled by U(0.5, 1.5) and shifted by
+    U(-0.1, 0.1) (the FBFN widths, about 1, stay positive)."""
+    return (theta0 * rng.uniform(0.5, 1.5, (n, theta0.size))
+            + rng.uniform(-0.1, 0.1, (n, theta0.size)))

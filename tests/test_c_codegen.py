@@ -1,0 +1,234 @@
+"""The C backend's parts: printer, lowering (CSE, order, guards), rendering, golden files.
+
+Golden files (``tests/golden/c/``) are the toy adaptive controller's rendered C
+(``tests/c_toy.py``): the test compares byte for byte; ``SBTWR_UPDATE_GOLDEN=1`` rewrites them.
+The full generated/c is compared with a fresh ``make derive`` by ``test_generated.py``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import c_toy
+import pytest
+import sympy as sp
+
+from derive.codegen.c_lower import lower
+from derive.codegen.c_printer import SbtwrCPrinter, c_literal, is_atomic
+from derive.codegen.c_render import check_controller
+from derive.codegen.program import Arg, Out, Program
+from runtime.generated import generated_dir
+
+ROOT = Path(__file__).resolve().parent.parent
+GOLDEN = Path(__file__).resolve().parent / "golden" / "c"
+a, b, c, d = sp.symbols("a b c d", real=True)
+NAMES = {a: "a", b: "b", c: "c", d: "d"}
+
+
+def _print(expr: sp.Expr) -> tuple[str, int]:
+    return SbtwrCPrinter(NAMES).expression(expr)
+
+
+@pytest.mark.parametrize(("expr", "code", "ops"), [
+    (a + b * c, "a + (b * c)", 2),
+    (a - 2, "a - SBTWR_R(2.0)", 1),
+    (-a, "-a", 1),
+    (a / b, "a / b", 1),
+    (a * b / (c * d), "(a * b) / (c * d)", 3),
+    (a**2, "a * a", 1),
+    (a**-2, "SBTWR_R(1.0) / (a * a)", 2),
+    (sp.sqrt(a), "SBTWR_SQRT(a)", 1),
+    (1 / sp.sqrt(a), "SBTWR_R(1.0) / SBTWR_SQRT(a)", 2),
+    (sp.atan2(a, b), "SBTWR_ATAN2(a, b)", 1),
+    (sp.Rational(1, 2) * a, "SBTWR_R(0.5) * a", 1),
+    (sp.exp(-a**2), "SBTWR_EXP(-(a * a))", 3),
+    (sp.Min(a, sp.Max(b, c, evaluate=False), evaluate=False),
+     "SBTWR_FMIN(a, SBTWR_FMAX(b, c))", 2),
+    (sp.Piecewise((a, a > b), (b, True)), "(a > b) ? a : b", 0),
+])
+def test_printer_text_and_operation_count(expr, code, ops):
+    assert _print(expr) == (code, ops)
+
+
+def test_printer_parenthesises_every_mixed_operation():
+    """MISRA 12.1: an operand that is itself an operation of another kind is parenthesised."""
+    code, _ = _print((a + b) * (c - d) / (a * b + c) - sp.sin(a * b) * 3)
+    assert code == ("(((a + b) * (c - d)) / (c + (a * b))) - "
+                    "(SBTWR_R(3.0) * SBTWR_SIN(a * b))")
+    # no operator of one precedence level next to an unparenthesised one of another
+    flat = code
+    while "(" in flat:
+        flat = re.sub(r"\([^()]*\)", "_", flat)
+    assert len({op for op in re.findall(r" ([-+*/]) ", flat)} & {"+", "-"}) == 0 or not (
+        {op for op in re.findall(r" ([-+*/]) ", flat)} & {"*", "/"})
+
+
+def test_literals_round_trip_and_carry_the_precision_macro():
+    assert c_literal(0.1) == "SBTWR_R(0.1)" and c_literal(1e-6) == "SBTWR_R(1e-06)"
+    assert c_literal(2.0) == "SBTWR_R(2.0)"
+    assert float(c_literal(1 / 3)[8:-1]) == 1 / 3
+    with pytest.raises(ValueError):
+        c_literal(-1.0)
+    assert is_atomic("SBTWR_SIN(a + b)") and is_atomic("x[3]") and not is_atomic("-a")
+
+
+def test_printer_refuses_unknown_symbols_and_functions():
+    with pytest.raises(KeyError, match="no C name"):
+        _print(a + sp.Symbol("z"))
+    with pytest.raises(NotImplementedError, match="besselj"):
+        _print(sp.besselj(0, a))
+
+
+def _toy_body():
+    prog = c_toy.toy_program()
+    return prog, lower(prog, {x.name: x.name for x in prog.args})
+
+
+def test_lowering_defines_every_local_before_use_and_drops_dead_steps():
+    _, body = _toy_body()
+    defined: set[str] = set()
+    for st in body.statements:
+        used = set(re.findall(r"\b([A-Za-z_]\w*)\b", st.code))
+        locals_used = {u for u in used if u in {s.target for s in body.locals}}
+        assert locals_used <= defined, (st.target, locals_used - defined)
+        if st.local:
+            assert st.target not in defined
+            defined.add(st.target)
+    assert not any("LOG" in st.code or "unused" in st.target for st in body.statements)
+    assert body.unused_args == ("ref",)
+
+
+def test_lowering_guards_every_saturated_operand():
+    """Each non-input operand of fmin/fmax is a named guard, folded into the NaN check."""
+    _, body = _toy_body()
+    guards = set(body.guards)
+    assert {st.target for st in body.locals if st.guard} == guards
+    for st in body.statements:
+        for m in re.finditer(r"SBTWR_FM(?:IN|AX)\(([^(),]+), ([^(),]+)\)", st.code):
+            for operand in m.groups():
+                operand = operand.strip()
+                assert (operand in guards or operand.startswith(("SBTWR_R", "-SBTWR_R"))
+                        or re.fullmatch(r"(gains|p|x|ref|theta)\[\d+\]", operand)), operand
+
+
+def test_lowering_counts_operations_once_per_statement():
+    _, body = _toy_body()
+    assert body.ops == sum(st.ops for st in body.statements) > 0
+    shared = lower(Program("t", (Arg("in", (a, b)),),
+                           (Out("o", sp.Matrix([sp.sin(a + b) * 2, sp.sin(a + b) * 3])),)),
+                   {"in": "v"})
+    assert shared.ops == 2 + 2  # a + b and sin once (CSE), then two products
+
+
+def test_check_controller_rejects_unknown_signatures():
+    prog = c_toy.toy_program()
+    bad = Program("bad", (*prog.args[:4], Arg("weights", prog.args[4].symbols)), prog.outs,
+                  prog.steps)
+    with pytest.raises(ValueError, match="unknown argument/output 'weights'"):
+        check_controller(bad)
+    no_next = Program("bad2", prog.args, (prog.outs[0], prog.outs[2]), prog.steps)
+    with pytest.raises(ValueError, match="theta and theta_next go together"):
+        check_controller(no_next)
+
+
+@pytest.mark.parametrize("name", ["sbtwr_controller.h", "sbtwr_controller.c"])
+def test_toy_adaptive_controller_matches_its_golden_file(name):
+    text = c_toy.render_files()[name]
+    golden = GOLDEN / name
+    if os.environ.get("SBTWR_UPDATE_GOLDEN") == "1":
+        golden.parent.mkdir(parents=True, exist_ok=True)
+        golden.write_text(text)
+    assert golden.exists(), "no golden file: run with SBTWR_UPDATE_GOLDEN=1 once"
+    assert text == golden.read_text(), f"{name} differs from tests/golden/c/{name}"
+
+
+def test_rendering_does_not_depend_on_the_hash_seed():
+    code = ("import sys; sys.path.insert(0, 'tests'); import c_toy, hashlib; "
+            "print(hashlib.sha256(repr(sorted(c_toy.render_files().items())).encode())"
+            ".hexdigest())")
+    digests = set()
+    for seed in ("1", "2", "12345"):
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True,
+                             capture_output=True, text=True)
+        digests.add(out.stdout.strip())
+    assert len(digests) == 1
+
+
+# -- the generated directory ---------------------------------------------------------------
+
+C_FILES = ("sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_model.h", "sbtwr_model.c")
+
+
+@pytest.fixture(scope="module")
+def cdir() -> Path:
+    d = generated_dir() / "c"
+    assert (d / "sbtwr_c.json").exists(), f"{d} has no generated C: run make derive"
+    return d
+
+
+@pytest.mark.parametrize("name", C_FILES)
+def test_generated_c_headers_name_command_derivation_and_operation_count(cdir, name):
+    head = (cdir / name).read_text()[:1500]
+    assert "Generated by `make derive`" in head
+    assert "derive/" in head and "Do not edit" in head
+    assert re.search(r"Operations after CSE", head)
+    for line in re.findall(r"^ \*   (sbtwr_\w+) (\d+)", head, re.M):
+        assert int(line[1]) > 0
+
+
+def test_generated_header_op_counts_match_the_manifest(cdir):
+    import json
+
+    api = json.loads((cdir / "sbtwr_c.json").read_text())["data"]
+    head = (cdir / "sbtwr_controller.h").read_text()[:2000]
+    for spec in api["controllers"].values():
+        assert f" *   {spec['prefix']}_step {spec['ops']}\n" in head
+
+
+@pytest.mark.parametrize("name", C_FILES)
+def test_generated_c_uses_only_the_allowed_headers_and_no_heap(cdir, name):
+    text = (cdir / name).read_text()
+    includes = set(re.findall(r'^#include [<"]([^>"]+)[>"]', text, re.M))
+    assert includes <= {"math.h", "stdint.h", "stddef.h", "sbtwr_controller.h",
+                        "sbtwr_model.h"}
+    assert not re.search(r"\b(malloc|calloc|realloc|free|printf)\b", text)
+    # static only for functions and const tables: no static mutable state
+    for m in re.finditer(r"^\s*static (.*)$", text, re.M):
+        decl = m.group(1)
+        assert decl.startswith(("const ", "_Bool ", "void ")), decl
+    code = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    doubles = [ln.strip() for ln in code.splitlines() if re.search(r"\bdouble\b", ln)]
+    assert doubles in ([], ["#define SBTWR_REAL_TYPE double"])  # the type only via the macro
+
+
+def test_embedded_report_without_the_toolchain_says_so(monkeypatch):
+    from derive.codegen import c_report
+
+    monkeypatch.setattr(c_report.shutil, "which", lambda tool: None)
+    text = c_report.report({}, {"controllers": {}})
+    assert "Not measured" in text and "arm-none-eabi-gcc" in text and "qemu-system-arm" in text
+
+
+def test_embedded_report_has_every_controller_and_no_mutable_state(cdir):
+    import json
+
+    text = (cdir / "REPORT.md").read_text()
+    if "Not measured" in text:
+        pytest.skip("generated/c/REPORT.md was written without the ARM toolchain")
+    assert "arm-none-eabi-gcc" in text and "QEMU emulator version" in text
+    api = json.loads((cdir / "sbtwr_c.json").read_text())["data"]
+    for spec in api["controllers"].values():
+        row = re.search(rf"^\| `{spec['prefix']}` \| {spec['ops']} \| (\d+) \| (\d+) \|", text,
+                        re.M)
+        assert row, spec["prefix"]
+        f, d = int(row[1]), int(row[2])
+        assert 0 < f < d  # double is soft-float on the M4
+        assert re.search(rf"^\| `{spec['prefix']}` \| float -O2 \| \d+ \| .* \| \d+ \|$", text,
+                         re.M)
+    for m in re.finditer(r"^\| (float|double) -O[s2] \| (\d+) \| (\d+) \| (\d+) \|", text, re.M):
+        assert int(m[2]) > 0 and m[3] == "0" and m[4] == "0"  # no .data, no .bss

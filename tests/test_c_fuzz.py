@@ -1,0 +1,161 @@
+"""libFuzzer + AddressSanitizer + UndefinedBehaviorSanitizer on the generated controllers.
+
+``tests/csrc/fuzz_controller.c`` feeds arbitrary bytes as parameters, gains, theta, state and
+reference through init, set_theta, set_params and several steps, and aborts if a step returns
+SBTWR_OK with a non-finite or unsaturated torque (or non-finite diag / theta), or an error
+without zero torque and an untouched state. Every controller is fuzzed in float and in double,
+two at a time (one per core), sharing ``$SBTWR_FUZZ_SECONDS`` (default 60) of wall time.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import struct
+import subprocess
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import c_support
+import numpy as np
+import pytest
+
+from runtime import cctl
+from runtime.params import table_i
+
+HARNESS = Path(__file__).resolve().parent / "csrc" / "fuzz_controller.c"
+SANITIZE = ("-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all")
+
+
+def _libfuzzer_works(tmp: Path) -> str | None:
+    """None if clang can build a libFuzzer binary, else why not."""
+    if shutil.which("clang") is None:
+        return "clang not on PATH"
+    src = tmp / "probe.c"
+    src.write_text("#include <stdint.h>\n#include <stddef.h>\n"
+                   "int LLVMFuzzerTestOneInput(const uint8_t *d, size_t n)"
+                   "{(void)d; (void)n; return 0;}\n")
+    proc = subprocess.run(["clang", *SANITIZE, str(src), "-o", str(tmp / "probe")],
+                          capture_output=True, text=True, check=False)
+    return None if proc.returncode == 0 else f"libFuzzer unavailable: {proc.stderr[-300:]}"
+
+
+def _config(spec: dict) -> str:
+    tau = spec["gains"].index("tau_max") if "tau_max" in spec["gains"] else -1
+    lines = [f"#define F_STATE {spec['state_type']}", f"#define F_INIT {spec['init']}",
+             f"#define F_SET_PARAMS {spec['set_params']}", f"#define F_STEP {spec['step']}",
+             f"#define F_DEFAULT_GAINS {spec['default_gains']}",
+             f"#define F_N_GAINS {spec['n_gains']}", f"#define F_N_DIAG {spec['n_diag']}",
+             f"#define F_N_THETA {spec['n_theta']}", f"#define F_TAU_MAX {tau}",
+             "#define F_DIAG_ARG(d) , d" if spec["n_diag"] else "#define F_DIAG_ARG(d)"]
+    if spec["n_theta"]:
+        lines.append(f"#define F_SET_THETA {spec['set_theta']}")
+    return "\n".join(lines) + "\n"
+
+
+def _seeds(directory: Path, real: str, name: str) -> None:
+    """Valid inputs to start from: realistic states (int16/256), and raw Table I + defaults."""
+    directory.mkdir()
+    x = [0.0, -0.3, -0.2, 0.02, 0.1, 0.3, 0.05]
+    ref = [0.1, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0]
+    small = bytes([4 | (3 << 4)]) + b"".join(struct.pack("<h", int(v * 256)) for v in x + ref)
+    (directory / "small").write_bytes(small)
+    fmt = "<f" if real == "float" else "<d"
+    gains = cctl.library(real).controller(name).default_gains
+    raw = bytes([3]) + b"".join(struct.pack(fmt, v) for v in
+                                [*table_i().vector(), *gains, *x, *ref])
+    (directory / "raw").write_bytes(raw)
+
+
+def _library_object(tmp: Path, real: str) -> Path:
+    """sbtwr_controller.c instrumented, once per precision (shared by its controllers)."""
+    d = c_support.cdir()
+    obj = tmp / f"sbtwr_controller-{real}.o"
+    cmd = ["clang", "-gline-tables-only", "-O1", "-std=c99", *SANITIZE,
+           *(["-DSBTWR_DOUBLE"] if real == "double" else []), f"-I{d}", "-c",
+           str(d / "sbtwr_controller.c"), "-o", str(obj)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    return obj
+
+
+def _build(tmp: Path, name: str, spec: dict, real: str, obj: Path) -> Path:
+    d = c_support.cdir()
+    work = tmp / f"{name}-{real}"
+    work.mkdir()
+    (work / "fuzz_config.h").write_text(_config(spec))
+    exe = work / "fuzz"
+    cmd = ["clang", "-g", "-O1", "-std=c99", *SANITIZE,
+           *(["-DSBTWR_DOUBLE"] if real == "double" else []), f"-I{d}", f"-I{work}",
+           str(HARNESS), str(obj), "-lm", "-o", str(exe)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    _seeds(work / "seeds", real, name)
+    (work / "corpus").mkdir()
+    return exe
+
+
+def _fuzz(exe: Path, seconds: int) -> dict[str, object]:
+    work = exe.parent
+    proc = subprocess.run(
+        [str(exe), f"-max_total_time={seconds}", "-print_final_stats=1", "-timeout=10",
+         "-rss_limit_mb=2048", f"-artifact_prefix={work}/", str(work / "corpus"),
+         str(work / "seeds")],
+        capture_output=True, text=True, check=False, timeout=seconds + 120)
+    stats = dict(re.findall(r"^stat::(\w+):\s+(\d+)", proc.stderr, re.M))
+    return {"rc": proc.returncode, "tail": proc.stderr[-3000:],
+            "runs": int(stats.get("number_of_executed_units", 0)),
+            "per_s": int(stats.get("average_exec_per_sec", 0)),
+            "artifacts": sorted(p.name for p in work.glob("crash-*"))
+            + sorted(p.name for p in work.glob("leak-*"))}
+
+
+def test_fuzz_every_controller_in_float_and_double(tmp_path):
+    why = _libfuzzer_works(tmp_path)
+    if why:
+        pytest.skip(why)
+    api = cctl.manifest(c_support.cdir())
+    targets = [(name, spec, real) for name, spec in api["controllers"].items()
+               for real in c_support.REALS]
+    total = int(os.environ.get("SBTWR_FUZZ_SECONDS", "60"))
+    workers = max(1, min(2, os.cpu_count() or 1))
+    seconds = max(5, total * workers // len(targets))
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        objs = dict(zip(c_support.REALS, pool.map(lambda r: _library_object(tmp_path, r),
+                                                  c_support.REALS), strict=True))
+        exes = [_build(tmp_path, name, spec, real, objs[real]) for name, spec, real in targets]
+        results = list(pool.map(lambda e: _fuzz(e, seconds), exes))
+    for (name, _, real), res in zip(targets, results, strict=True):
+        print(f"fuzz {name} {real}: {res['runs']} runs in {seconds} s "
+              f"({res['per_s']}/s), artifacts {res['artifacts']}")
+        assert res["rc"] == 0 and not res["artifacts"], res["tail"]
+        assert res["runs"] > 100 * seconds  # it really ran
+
+
+def test_fuzz_harness_catches_a_broken_contract(tmp_path):
+    """The oracle is live: a copy of the generated C whose step ignores the finiteness check
+    returns SBTWR_OK with an overflowed diag at an overflowing state, and the harness aborts."""
+    why = _libfuzzer_works(tmp_path)
+    if why:
+        pytest.skip(why)
+    d = c_support.cdir()
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    text = (d / "sbtwr_controller.c").read_text()
+    text, n = re.subn(r"(\} else if \(!sbtwr_smc_eval\([^;{]*\))\) \{", r"\1 && (0 != 0)) {",
+                      text)
+    assert n == 1
+    (broken / "sbtwr_controller.c").write_text(text)
+    (broken / "sbtwr_controller.h").write_text((d / "sbtwr_controller.h").read_text())
+    spec = cctl.manifest(d)["controllers"]["controller"]
+    (tmp_path / "fuzz_config.h").write_text(_config(spec))
+    exe = tmp_path / "fuzz"
+    subprocess.run(["clang", "-O1", "-std=c99", *SANITIZE, f"-I{broken}", f"-I{tmp_path}",
+                    str(HARNESS), str(broken / "sbtwr_controller.c"), "-lm", "-o", str(exe)],
+                   check=True, capture_output=True)
+    x = np.array([0, 0, 0, 0, 0, 3e38, 3e38], dtype=np.float32)  # v * omega overflows
+    crash = tmp_path / "input"
+    crash.write_bytes(bytes([0]) + x.tobytes() + np.zeros(7, np.float32).tobytes())
+    proc = subprocess.run([str(exe), str(crash)], capture_output=True, text=True, check=False)
+    assert proc.returncode != 0 and "deadly signal" in proc.stderr

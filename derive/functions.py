@@ -46,6 +46,8 @@ def compact_model(model: Model) -> CompactModel:
     Fu = F.jacobian(u)
     if Fu.has(*s.STATE):
         raise RuntimeError("forcing is not affine in the torques with state-free coefficients")
+    # sin(2 alpha) -> 2 sin(alpha) cos(alpha): one pair of trigonometric calls for the model.
+    M, F0 = M.applyfunc(sp.expand_trig), F0.applyfunc(sp.expand_trig)
     steps = (
         (_m11, M[0, 0]), (_m12, M[0, 1]), (_m22, M[1, 1]), (_m33, M[2, 2]),
         (_idet, 1 / (_m11 * _m22 - _m12**2)),

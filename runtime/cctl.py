@@ -81,6 +81,17 @@ class State:
         """The struct's bytes (to check that a call left it untouched)."""
         return ctypes.string_at(ctypes.addressof(self.struct), ctypes.sizeof(self.struct))
 
+    def current(self) -> bytes:
+        """The bytes of the state's value: everything but the inactive half of the adaptive
+        controllers' theta double buffer, which a failed step may use as scratch."""
+        if not self.controller.n_theta:
+            return self.raw()
+        s = self.struct
+        active = int(s.active)
+        half = bytes(s.theta[active]) if active in (0, 1) else b"<bad active>"
+        return bytes(s.params) + bytes(s.gains) + half + bytes(ctypes.c_uint32(s.active)) + \
+            bytes(ctypes.c_uint32(s.magic))
+
     @property
     def params(self) -> np.ndarray:
         return np.array(self.struct.params[:], dtype=float)
@@ -93,7 +104,10 @@ class State:
     def theta(self) -> np.ndarray:
         if not self.controller.n_theta:
             return np.zeros(0)
-        return np.array(self.struct.theta[:], dtype=float)
+        active = int(self.struct.active)
+        if active not in (0, 1):
+            raise CControllerError(f"state.active = {active} (not 0 or 1): state not set up")
+        return np.array(self.struct.theta[active][:], dtype=float)
 
     @property
     def magic(self) -> int:
@@ -119,7 +133,8 @@ class CController:
         fields: list[tuple[str, Any]] = [("params", real * lib.api["n_params"]),
                                          ("gains", real * self.n_gains)]
         if self.n_theta:
-            fields.append(("theta", real * self.n_theta))
+            fields.append(("theta", (real * self.n_theta) * 2))  # double buffer
+            fields.append(("active", ctypes.c_uint32))
         fields.append(("magic", ctypes.c_uint32))
         self.struct_type = type(f"{self.prefix}_state", (ctypes.Structure,),
                                 {"_fields_": fields})

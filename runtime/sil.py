@@ -50,6 +50,7 @@ def _config_header(spec: dict[str, Any]) -> str:
     ]
     if spec["n_theta"]:
         lines.append(f"#define SIL_SET_THETA {p}_set_theta")
+        lines.append(f"#define SIL_THETA {p}_theta")
     return "\n".join(lines) + "\n"
 
 

@@ -200,7 +200,7 @@ def test_generated_c_uses_only_the_allowed_headers_and_no_heap(cdir, name):
     # static only for functions and const tables: no static mutable state
     for m in re.finditer(r"^\s*static (.*)$", text, re.M):
         decl = m.group(1)
-        assert decl.startswith(("const ", "_Bool ", "void ")), decl
+        assert decl.startswith(("const ", "_Bool ", "void ", "inline ")), decl
     code = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
     doubles = [ln.strip() for ln in code.splitlines() if re.search(r"\bdouble\b", ln)]
     assert doubles in ([], ["#define SBTWR_REAL_TYPE double"])  # the type only via the macro

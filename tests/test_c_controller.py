@@ -162,10 +162,10 @@ def test_toy_guard_reports_an_overflow_the_saturation_would_hide(tmp_path):
     th = np.array(c_toy.THETA0)
     th[0] = 1e307
     assert c.init(st, table_i().vector(), c_toy.GAINS0) == 0 and c.set_theta(st, th) == 0
-    before = st.raw()
+    before = st.current()  # numeric error: the inactive theta half is scratch
     status, u, diag = c.step(st, np.array([0, 0, 0, -0.5, 0, 0, 0.0]), np.zeros(7), 7.0)
     assert lib.status_name(status) == "SBTWR_ERR_NUMERIC"
-    assert np.all(u == 0) and np.all(diag == 7.0) and st.raw() == before
+    assert np.all(u == 0) and np.all(diag == 7.0) and st.current() == before
 
 
 # -- the error contract --------------------------------------------------------------------
@@ -204,10 +204,10 @@ def test_non_finite_input_gives_error_zero_torque_and_untouched_state(libs, real
 def test_overflow_gives_numeric_error_zero_torque_and_untouched_state(libs, real, name):
     lib, c, st, x, ref = _setup(libs, real, name)
     x[5] = x[6] = 3e38 if real == "float" else 1e300  # v * omega overflows
-    before = st.raw()
+    before = st.current()
     status, u, diag = c.step(st, x, ref, diag_init=-1.0)
     assert lib.status_name(status) == "SBTWR_ERR_NUMERIC"
-    assert np.all(u == 0.0) and np.all(diag == -1.0) and st.raw() == before
+    assert np.all(u == 0.0) and np.all(diag == -1.0) and st.current() == before
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)

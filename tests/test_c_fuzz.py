@@ -51,6 +51,7 @@ def _config(spec: dict) -> str:
              "#define F_DIAG_ARG(d) , d" if spec["n_diag"] else "#define F_DIAG_ARG(d)"]
     if spec["n_theta"]:
         lines.append(f"#define F_SET_THETA {spec['set_theta']}")
+        lines.append(f"#define F_THETA {spec['theta']}")
     return "\n".join(lines) + "\n"
 
 

@@ -82,6 +82,7 @@ def _golden_header(spec: dict, inputs, real: str) -> str:
            f"typedef {'uint32_t' if real == 'float' else 'uint64_t'} g_bits;"]
     if spec["n_theta"]:
         out.append(f"#define G_SET_THETA {spec['set_theta']}")
+        out.append(f"#define G_THETA {spec['theta']}")
     out += [_c_array("golden_x", x, real), _c_array("golden_ref", ref, real),
             _c_array("golden_p", p, real), _c_array("golden_gains", g, real)]
     if spec["n_theta"]:

@@ -78,7 +78,9 @@ def render_controllers(specs: Sequence[ControllerSpec], config: CConfig) -> dict
     """``sbtwr_controller.h`` and ``.c`` (paths relative to the C directory) -> text."""
     env = c_render.environment()
     sources = ", ".join(c.source for c in specs) + f"; rendered by {BACKEND}"
-    ctx = {**c_render.common_context(config), "controllers": specs, "sources": sources}
+    uses_clip = any("sbtwr_clip(" in st.code for c in specs for st in c.body.statements)
+    ctx = {**c_render.common_context(config), "controllers": specs, "sources": sources,
+           "uses_clip": uses_clip}
     return {name: c_render.render(env, f"{name}.j2", **ctx)
             for name in ("sbtwr_controller.h", "sbtwr_controller.c")}
 
@@ -128,6 +130,7 @@ def api_manifest(specs: Sequence[ControllerSpec], functions: Sequence[ModelFunct
                 "init": f"{c.prefix}_init",
                 "set_params": f"{c.prefix}_set_params",
                 "set_theta": f"{c.prefix}_set_theta" if c.adaptive else None,
+                "theta": f"{c.prefix}_theta" if c.adaptive else None,
                 "step": f"{c.prefix}_step",
                 "default_gains": f"{c.prefix}_default_gains",
                 "theta0": f"{c.prefix}_theta0" if c.adaptive else None,

@@ -197,16 +197,50 @@ def lower(program: Program, arg_names: Mapping[str, str],
         used.add(ident)
         names[sym] = ident
 
-    printer = SbtwrCPrinter(names)
+    # An input element used more than once is read into a local first: stores to the output
+    # arrays could alias the input arrays (both sbtwr_real pointers), so the compiler would
+    # otherwise reload it after every store.
+    uses: dict[sp.Symbol, int] = {}
+    for e in [*(assigned[sym] for sym in order), *reduced_out]:
+        for node in sp.preorder_traversal(e):
+            if isinstance(node, sp.Symbol) and node in inputs:
+                uses[node] = uses.get(node, 0) + 1
+    hoisted = [sym for arg in program.args for sym in arg.symbols if uses.get(sym, 0) > 1]
     statements: list[Statement] = []
+    element = {sym: names[sym] for sym in hoisted}
+    for sym in hoisted:
+        names[sym] = c_identifier(names[sym])
+    printer = SbtwrCPrinter(names)
+    loaded: set[sp.Symbol] = set()
+
+    def load_inputs(e: sp.Basic) -> None:
+        # The local copy of a repeated input goes just before its first use.
+        for sym in _ordered_symbols(e):
+            if sym in element and sym not in loaded:
+                loaded.add(sym)
+                statements.append(Statement(names[sym], element[sym], 0, True))
     step_set, guard_set = set(step_syms), set(guards)
-    for sym in order:
+    # Each output is written as soon as everything it uses is defined, so its value does not
+    # stay live (in a register or spilled) until the end of a long body.
+    position = {sym: k for k, sym in enumerate(order)}
+    after: dict[int, list[int]] = {}
+    for j, e in enumerate(reduced_out):
+        deps = [position[d] for d in e.free_symbols if d in position]
+        after.setdefault(max(deps, default=-1), []).append(j)
+
+    def emit_outputs(k: int) -> None:
+        for j in after.get(k, []):
+            load_inputs(reduced_out[j])
+            code, ops = printer.expression(reduced_out[j])
+            statements.append(Statement(outputs[j][0], code, ops, False))
+
+    emit_outputs(-1)
+    for k, sym in enumerate(order):
+        load_inputs(assigned[sym])
         code, ops = printer.expression(assigned[sym])
         comment = sym.name if sym in step_set and names[sym] != sym.name else ""
         statements.append(Statement(names[sym], code, ops, True, comment, sym in guard_set))
-    for (target, _), e in zip(outputs, reduced_out, strict=True):
-        code, ops = printer.expression(e)
-        statements.append(Statement(target, code, ops, False))
+        emit_outputs(k)
     referenced: set[sp.Symbol] = set()
     for e in [*(assigned[sym] for sym in order), *reduced_out]:
         referenced |= e.free_symbols
@@ -215,7 +249,7 @@ def lower(program: Program, arg_names: Mapping[str, str],
         statements=tuple(statements),
         guards=tuple(names[g] for g in guards),
         ops=sum(s.ops for s in statements),
-        n_locals=len(order),
+        n_locals=len(order) + len(hoisted),
         unused_args=unused,
     )
 

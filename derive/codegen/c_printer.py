@@ -250,6 +250,11 @@ class SbtwrCPrinter(C99CodePrinter):
     def _print_Max(self, expr: sp.Max) -> str:
         return self._minmax("SBTWR_FMAX", expr.args)
 
+    def _print_Clip(self, expr: sp.Basic) -> str:
+        # Two comparisons (templates/c: sbtwr_clip); a NaN first argument comes out unchanged.
+        self.ops += 2
+        return f"sbtwr_clip({', '.join(self._print(a) for a in expr.args)})"
+
     _print_FMin = _print_Min  # derive.codegen.c_lower's opaque Min/Max
     _print_FMax = _print_Max
 

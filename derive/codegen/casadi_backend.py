@@ -12,7 +12,7 @@ from pathlib import Path
 import casadi as ca
 import sympy as sp
 
-from derive.codegen.program import Program
+from derive.codegen.program import Clip, Program
 
 _UNARY: dict[type, Callable[[ca.SX], ca.SX]] = {
     sp.sin: ca.sin,
@@ -83,6 +83,9 @@ class SXBuilder:
             return self._fold(ca.fmin, e.args)
         if isinstance(e, sp.Max):
             return self._fold(ca.fmax, e.args)
+        if isinstance(e, Clip):
+            z, lo, hi = (self(a) for a in e.args)
+            return ca.fmin(hi, ca.fmax(lo, z))
         if isinstance(e, sp.Piecewise):
             return self._piecewise(e.args)
         if isinstance(e, sp.logic.boolalg.BooleanAtom):

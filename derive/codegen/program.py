@@ -47,3 +47,24 @@ class Program:
         for sym, expr in self.steps:
             env[sym] = expr.xreplace(env)
         return [o.exprs.xreplace(env) for o in self.outs]
+
+
+class Clip(sp.Function):
+    """clip(z, lo, hi) = min(hi, max(lo, z)): saturations and projections.
+
+    One node instead of Min(hi, Max(lo, z)), so each backend can print it well: CasADi as
+    fmin/fmax, C as two comparisons that pass a NaN z through (fmin/fmax would replace it by a
+    bound and hide it from the output check). lo and hi are constants or validated gains.
+    """
+
+    nargs = (3,)
+
+    @classmethod
+    def eval(cls, z: sp.Basic, lo: sp.Basic, hi: sp.Basic) -> sp.Basic | None:
+        if z.is_Number and lo.is_Number and hi.is_Number:
+            return sp.Min(hi, sp.Max(lo, z))
+        return None
+
+    @staticmethod
+    def _imp_(z: float, lo: float, hi: float) -> float:  # lambdify's implementation
+        return min(hi, max(lo, z))

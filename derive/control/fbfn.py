@@ -52,6 +52,7 @@ import numpy as np
 import sympy as sp
 
 from derive import symbols as s
+from derive.codegen.program import Clip
 
 
 @dataclass(frozen=True)
@@ -124,8 +125,7 @@ class NetworkSteps:
 
 
 def _clip(z: sp.Expr, lo: sp.Expr, hi: sp.Expr) -> sp.Expr:
-    # evaluate=False: SymPy's Min/Max otherwise try to order symbolic arguments (slow).
-    return sp.Min(hi, sp.Max(lo, z, evaluate=False), evaluate=False)
+    return Clip(z, lo, hi)
 
 
 def network_steps(net: Network, delta: sp.Expr, surface: sp.Symbol,
@@ -141,27 +141,41 @@ def network_steps(net: Network, delta: sp.Expr, surface: sp.Symbol,
     ]
     gain = sp.Symbol(f"adapt_{net.name}", real=True)
     steps.append((gain, s.T_s * delta * surface))
-    # One generic rule, differentiated once: A and B are Phi times a polynomial in (z - c).
+    # One generic rule, differentiated once: A and B are Phi times a polynomial in (z - c);
+    # B/Phi is minus the squared distance, which the basis computes anyway (a step of its own).
     c_gen = tuple(sp.Symbol(f"cgen_{j}", real=True) for j in range(net.d))
     w_gen = sp.Symbol("wgen", positive=True)
+    dist2 = sp.Add(*((zj - cj) ** 2 for zj, cj in zip(z_syms, c_gen, strict=True)))
     phi_gen = basis(z_syms, c_gen, w_gen)
     A_gen, B_gen = jacobians(phi_gen, c_gen, w_gen)
     A_gen = tuple(sp.simplify(a / phi_gen) for a in A_gen)
     B_gen = sp.simplify(B_gen / phi_gen)
+    if sp.expand(B_gen + dist2) != 0:
+        raise RuntimeError(f"dPhi/domega / Phi is not minus the squared distance: {B_gen}")
     phis = []
     theta_W, theta_C, theta_w = [], [], []
     for i in range(net.n_rules):
         rule = {**dict(zip(c_gen, net.C[i], strict=True)), w_gen: net.w[i]}
         phi_sym = sp.Symbol(f"Phi_{net.name}{i}", real=True)
-        steps.append((phi_sym, phi_gen.xreplace(rule)))
+        d2_sym = sp.Symbol(f"d2_{net.name}{i}", real=True)
+        steps.append((d2_sym, dist2.xreplace(rule)))
+        steps.append((phi_sym, sp.exp(-net.w[i] * d2_sym)))
         phis.append(phi_sym)
         A_i = tuple(a.xreplace(rule) * phi_sym for a in A_gen)
-        B_i = B_gen.xreplace(rule) * phi_sym
-        theta_W.append(_clip(net.W[i] + lam_W * gain * phi_sym, -s.W_max, s.W_max))
-        theta_C.extend(_clip(c + lam_C * gain * net.W[i] * a, -s.c_max, s.c_max)
-                       for c, a in zip(net.C[i], A_i, strict=True))
-        theta_w.append(_clip(net.w[i] + lam_w * gain * net.W[i] * B_i, s.width_min,
-                             s.width_max))
+        B_i = -d2_sym * phi_sym
+        # Each rule's updates are steps right after its basis value, so code generators can
+        # finish one rule before starting the next (short live ranges on a microcontroller).
+        new_W = sp.Symbol(f"Wnext_{net.name}{i}", real=True)
+        new_C = tuple(sp.Symbol(f"cnext_{net.name}{i}_{j}", real=True) for j in range(net.d))
+        new_w = sp.Symbol(f"wnext_{net.name}{i}", real=True)
+        steps.append((new_W, _clip(net.W[i] + lam_W * gain * phi_sym, -s.W_max, s.W_max)))
+        steps.extend((nc, _clip(c + lam_C * gain * net.W[i] * a, -s.c_max, s.c_max))
+                     for nc, c, a in zip(new_C, net.C[i], A_i, strict=True))
+        steps.append((new_w, _clip(net.w[i] + lam_w * gain * net.W[i] * B_i, s.width_min,
+                                   s.width_max)))
+        theta_W.append(new_W)
+        theta_C.extend(new_C)
+        theta_w.append(new_w)
     out = sp.Symbol(f"fhat_{net.name}_net", real=True)
     steps.append((out, sp.Add(*(W * ph for W, ph in zip(net.W, phis, strict=True)))))
     return NetworkSteps(tuple(steps), out, (*theta_W, *theta_C, *theta_w))

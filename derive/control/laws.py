@@ -20,7 +20,7 @@ from __future__ import annotations
 import sympy as sp
 
 from derive import symbols as s
-from derive.codegen.program import Arg, Out, Program
+from derive.codegen.program import Arg, Clip, Out, Program
 from derive.control.kinematic import Kinematic, error_definitions, reg_inv
 from derive.control.sliding import Sliding, sat
 from derive.functions import P, X, compact_model
@@ -49,18 +49,28 @@ def model_steps(model: Model) -> list[tuple[sp.Symbol, sp.Expr]]:
     ]
 
 
+_sin_e3, _cos_e3 = sp.symbols("sin_e3 cos_e3", real=True)
+
+
 def kinematic_steps(kin: Kinematic) -> list[tuple[sp.Symbol, sp.Expr]]:
-    """(11) with e3 wrapped, (13), (15) regularised, and the exact rates of phi2, phi3."""
+    """(11) with e3 wrapped, (13), (15) regularised, and the exact rates of phi2, phi3.
+
+    e3 = theta_r - theta wrapped to (-pi, pi] by atan2; its sine and cosine are those of the
+    unwrapped difference, computed once and reused wherever the laws have sin(e3), cos(e3).
+    """
     e1, e2, e3 = error_definitions()
+    trig = {sp.sin(s.e3): _sin_e3, sp.cos(s.e3): _cos_e3}
     return [
         (s.e1, e1),
         (s.e2, e2),
-        (s.e3, sp.atan2(sp.sin(e3), sp.cos(e3))),  # wrap to (-pi, pi]; rate unchanged
+        (_sin_e3, sp.sin(e3)),
+        (_cos_e3, sp.cos(e3)),
+        (s.e3, sp.atan2(_sin_e3, _cos_e3)),  # wrap to (-pi, pi]; rate unchanged
         (s.ebar3, kin.ebar3),
-        (s.phi2, kin.phi2),
-        (s.phi3, kin.phi3_regularised),
-        (s.dphi2, kin.dphi2),
-        (s.dphi3, kin.dphi3),
+        (s.phi2, kin.phi2.xreplace(trig)),
+        (s.phi3, kin.phi3_regularised.xreplace(trig)),
+        (s.dphi2, kin.dphi2.xreplace(trig)),
+        (s.dphi3, kin.dphi3.xreplace(trig)),
     ]
 
 
@@ -81,7 +91,7 @@ def law_steps(sl: Sliding) -> list[tuple[sp.Symbol, sp.Expr]]:
 
 
 def clip(z: sp.Expr, limit: sp.Expr) -> sp.Expr:
-    return sp.Min(limit, sp.Max(-limit, z, evaluate=False), evaluate=False)
+    return Clip(z, -limit, limit)
 
 
 def controller_program(model: Model, kin: Kinematic, sl: Sliding) -> Program:

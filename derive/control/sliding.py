@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from derive import symbols as s
+from derive.codegen.program import Clip
 from derive.model import Model
 
 
@@ -41,7 +42,7 @@ class Sliding:
 
 def sat(z: sp.Expr) -> sp.Expr:
     """Saturation: z clipped to [-1, 1]."""
-    return sp.Min(1, sp.Max(-1, z, evaluate=False), evaluate=False)
+    return Clip(z, -1, 1)
 
 
 def check_decoupled_structure(model: Model) -> None:

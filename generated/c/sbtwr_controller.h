@@ -6,8 +6,8 @@
  * derive/control/adaptive.py (fbfn_program), derive/control/fbfn.py; rendered by
  * derive/codegen/c_backend.py. Do not edit.
  * Operations after CSE (+ - * / and function calls, per step):
- *   sbtwr_smc_step 253
- *   sbtwr_fbfn_step 3294
+ *   sbtwr_smc_step 252
+ *   sbtwr_fbfn_step 2843
  *
  * Contract: C99; no heap, no static mutable state, re-entrant (the caller owns the state struct
  * and may run any number of controllers side by side); needs only <math.h>, <stdint.h> and
@@ -22,6 +22,7 @@
 #ifndef SBTWR_CONTROLLER_H
 #define SBTWR_CONTROLLER_H
 
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -64,13 +65,52 @@
 #define SBTWR_SINH(a) sinhf(a)
 #define SBTWR_COSH(a) coshf(a)
 #define SBTWR_TANH(a) tanhf(a)
-#define SBTWR_EXP(a) expf(a)
+#define SBTWR_EXP(a) sbtwr_expf(a)
 #define SBTWR_LOG(a) logf(a)
 #define SBTWR_FABS(a) fabsf(a)
 #define SBTWR_SQRT(a) sqrtf(a)
 #define SBTWR_POW(a, b) powf((a), (b))
 #define SBTWR_FMIN(a, b) fminf((a), (b))
 #define SBTWR_FMAX(a, b) fmaxf((a), (b))
+
+/* exp(x) for the float build. The adaptive controller evaluates 50 Gaussians per step and
+ * newlib's expf costs about 74 instructions on a Cortex-M4F; this one about a third of that.
+ * Cody-Waite reduction x = k ln2 + r (|r| <= ln2/2, ln2 split as 0.693359375 - 2.12194440e-4)
+ * and Cephes' degree-6 polynomial for e^r (about 1 ulp), then 2^k written into the exponent
+ * field. NaN passes through; +inf above ln(FLT_MAX), 0 below ln(FLT_MIN). The double build
+ * uses libm's exp. */
+static inline float sbtwr_expf(float x)
+{
+    float out;
+    if (isnan(x) != 0) {
+        out = x;
+    } else if (x > 88.72283f) {
+        out = HUGE_VALF;
+    } else if (x < -87.33654f) {
+        out = 0.0f;
+    } else {
+        const float kf = (x * 1.44269504f) + ((x < 0.0f) ? -0.5f : 0.5f);
+        const int32_t k = (int32_t)kf; /* truncating kf rounds x log2(e) to nearest */
+        const float kk = (float)k;
+        const float r = (x - (kk * 0.693359375f)) + (kk * 2.12194440e-4f);
+        const float p = ((((((((((((1.9875691500e-4f * r) + 1.3981999507e-3f) * r)
+            + 8.3334519073e-3f) * r) + 4.1665795894e-2f) * r) + 1.6666665459e-1f) * r)
+            + 5.0000001201e-1f) * (r * r)) + r) + 1.0f;
+        union {
+            float f;
+            uint32_t u;
+        } scale;
+        if (k > 127) { /* k = 128: 2^127 * 2 */
+            scale.u = (uint32_t)254u << 23u;
+            out = (p * scale.f) * 2.0f;
+        } else {
+            const int32_t biased = k + 127; /* k >= -126: a normal power of two */
+            scale.u = (uint32_t)biased << 23u;
+            out = p * scale.f;
+        }
+    }
+    return out;
+}
 #endif
 typedef SBTWR_REAL_TYPE sbtwr_real;
 
@@ -256,7 +296,12 @@ sbtwr_status sbtwr_smc_step(const sbtwr_smc_state *state, const sbtwr_real x[SBT
 typedef struct {
     sbtwr_real params[SBTWR_N_PARAMS]; /* the controller's model parameters (copied by init) */
     sbtwr_real gains[SBTWR_FBFN_N_GAINS]; /* gains (copied by init) */
-    sbtwr_real theta[SBTWR_FBFN_N_THETA]; /* adapted parameters: theta0 at init, then each OK step's theta_next */
+    /* Adapted parameters, double-buffered: theta[active] is the current theta (theta0 at init,
+     * then each OK step's theta_next); a step computes into the other half and, only if it
+     * succeeds, makes it current, so nothing is copied per step. Read it with
+     * sbtwr_fbfn_theta(). */
+    sbtwr_real theta[2][SBTWR_FBFN_N_THETA];
+    uint32_t active; /* 0 or 1 */
     uint32_t magic; /* 0x1D91907Du after a successful init, 0 after a failed one */
 } sbtwr_fbfn_state;
 
@@ -281,10 +326,15 @@ sbtwr_status sbtwr_fbfn_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
 sbtwr_status sbtwr_fbfn_set_theta(const sbtwr_real theta[SBTWR_FBFN_N_THETA],
     sbtwr_fbfn_state *state);
 
+/* The current adapted parameters (SBTWR_FBFN_N_THETA values), or NULL if state is NULL or
+ * not initialised. */
+const sbtwr_real *sbtwr_fbfn_theta(const sbtwr_fbfn_state *state);
+
 /* One control period: torques u_out = [tau_r, tau_l] (N m, saturated at +-tau_max), diag_out (may be NULL) and theta := theta_next.
  * Inputs x[SBTWR_N_X], reference[SBTWR_N_REF] must be finite (else SBTWR_ERR_INPUT). Every
  * output, theta_next and every pre-saturation value is checked for finiteness before anything
- * is written (else SBTWR_ERR_NUMERIC). On any error: u_out = 0, diag_out and state untouched. */
+ * is written (else SBTWR_ERR_NUMERIC). On any error: u_out = 0, diag_out and state untouched
+ * (the current theta; a numeric error may leave scratch values in the inactive half). */
 sbtwr_status sbtwr_fbfn_step(sbtwr_fbfn_state *state, const sbtwr_real x[SBTWR_N_X],
     const sbtwr_real reference[SBTWR_N_REF], sbtwr_real u_out[SBTWR_N_U],
     sbtwr_real diag_out[SBTWR_FBFN_N_DIAG]);

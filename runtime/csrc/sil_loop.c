@@ -96,7 +96,7 @@ int sil_run(const double *x0, const double *theta0, const double *ref, const dou
         if ((k + 1) % theta_every == 0)
             for (i = 0; i < SIL_N_THETA; ++i)
                 TH[(size_t)((k + 1) / theta_every - 1) * (size_t)SIL_N_THETA + (size_t)i] =
-                    (double)st.theta[i];
+                    (double)SIL_THETA(&st)[i];
 #else
         (void)TH;
         (void)theta_every;

@@ -12,7 +12,8 @@
  *
  * Checked (abort on violation): a step that returns SBTWR_OK writes finite torques within
  * +-tau_max, finite diag, and a finite theta; a step that does not returns zero torque and
- * leaves diag and the state byte for byte as they were; a failed set_params / set_theta leaves
+ * leaves diag and the state's value as they were (every byte but the inactive half of an
+ * adaptive controller's theta double buffer); a failed set_params / set_theta leaves
  * the state as it was. ASan/UBSan catch memory errors and undefined behaviour. */
 #include <math.h>
 #include <stddef.h>
@@ -63,6 +64,20 @@ static int all_finite(const sbtwr_real *v, size_t n)
         }
     }
     return 1;
+}
+
+/* A failed step must leave the state's value as it was: every byte, except (adaptive) the
+ * inactive half of the theta double buffer, which the step may have used as scratch. */
+static int same_current(const F_STATE *a, const F_STATE *b)
+{
+#if F_N_THETA > 0
+    return memcmp(a->params, b->params, sizeof a->params) == 0 &&
+           memcmp(a->gains, b->gains, sizeof a->gains) == 0 && a->active == b->active &&
+           a->magic == b->magic && a->active <= 1u &&
+           memcmp(a->theta[a->active], b->theta[b->active], sizeof a->theta[0]) == 0;
+#else
+    return memcmp(a, b, sizeof *a) == 0;
+#endif
 }
 
 #define CHECK(c)          \
@@ -140,12 +155,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             CHECK(fabs((double)u[1]) <= (double)st.gains[F_TAU_MAX]);
 #endif
 #if F_N_THETA > 0
-            CHECK(all_finite(st.theta, F_N_THETA));
+            CHECK(all_finite(F_THETA(&st), F_N_THETA));
 #endif
         } else {
             CHECK(u[0] == (sbtwr_real)0 && u[1] == (sbtwr_real)0);
             CHECK(memcmp(diag, diag_before, sizeof diag) == 0);
-            CHECK(memcmp(&before, &st, sizeof st) == 0);
+            CHECK(same_current(&before, &st));
         }
     }
     return 0;

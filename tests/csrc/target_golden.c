@@ -70,8 +70,12 @@ int main(void)
             put(diag[i]);
         }
 #if G_N_THETA > 0
-        for (unsigned i = 0u; i < G_N_THETA; i++) {
-            put(st.theta[i]);
+        {
+            /* the current theta; an uninitialised state has none: print the first half */
+            const sbtwr_real *t = G_THETA(&st);
+            for (unsigned i = 0u; i < G_N_THETA; i++) {
+                put(t != NULL ? t[i] : st.theta[0][i]);
+            }
         }
 #endif
         printf("\n");

@@ -1,43 +1,246 @@
-"""`python -m bench` (what `make bench` runs): measure, print, write BENCHMARKS.md."""
+"""`python -m bench` (what `make bench` runs): every benchmark in one run, BENCHMARKS.md.
+
+Timings are medians of at least 5 runs after a warm-up, and every ratio is between figures
+measured in this same run (the machine is shared and noisy). Instruction counts (callgrind,
+QEMU) are exact and repeatable. ``--quick`` skips the slow baselines (the research script and
+python-control, about 5 minutes) for a fast look; BENCHMARKS.md then says they were skipped.
+"""
 
 from __future__ import annotations
 
+import argparse
+import os
 import platform
+import subprocess
+import time
 from pathlib import Path
+from typing import Any
 
 import casadi
 import numpy as np
 
-from bench import closed_loop
+from bench import closed_loop, derivation, plain_c, rules, scaling, step_cost, throughput
+from runtime import controllers, scenarios
+from runtime.sil import SilLoop
+from runtime.simulate import ClosedLoop, SimConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def machine() -> str:
-    import os
+def _version(cmd: list[str]) -> str:
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False).stdout
+        return out.splitlines()[0] if out else "not found"
+    except OSError:
+        return "not found"
 
-    return (f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-            f"numpy {np.__version__}, casadi {casadi.__version__}")
+
+def machine() -> list[str]:
+    cpu = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import scipy
+    import sympy
+
+    try:
+        import control
+
+        pc = control.__version__
+    except ImportError:
+        pc = "not installed"
+    return [
+        f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}",
+        f"Python {platform.python_version()}, numpy {np.__version__}, scipy "
+        f"{scipy.__version__}, sympy {sympy.__version__}, casadi {casadi.__version__}, "
+        f"python-control {pc}",
+        f"{_version(['cc', '--version'])}; {_version(['valgrind', '--version'])}; "
+        f"{_version(['arm-none-eabi-gcc', '--version'])}; "
+        f"{_version(['qemu-system-arm', '--version'])}",
+    ]
 
 
-def main() -> int:
-    rows = closed_loop.run()
+def _met(ok: bool) -> str:
+    return "**met**" if ok else "**not met**"
+
+
+def closed_loop_section(quick: bool) -> tuple[list[str], dict[str, Any]]:
+    sc, ctl, p, ref, g = closed_loop.circle_20s()
+    rows = closed_loop.run()[:1]
+    x_ours = ClosedLoop(ctl, SimConfig()).run(sc.x0, ref, p, p, g).x
+    rows[0]["x"] = x_ours
+    sil = SilLoop("controller", SimConfig(), real="double")
+    from bench.timing import measure
+
+    t = measure(lambda: sil.run(sc.x0, ref, p, p, g), repeats=9)
+    rows.append({"name": "ours, the generated C controller in the loop (runtime.sil.SilLoop, "
+                         "double, C plant)",
+                 "command": "runtime.sil.SilLoop('controller').run(...)",
+                 "wall_s": t.median, "spread": t.spread, "sim_s": 20.0,
+                 "x": sil.run(sc.x0, ref, p, p, g).x})
+    plain = plain_c.run(sc.x0, p, g, ref)
+    rows.append(plain)
+    skipped = quick
+    if not quick:
+        from bench import pycontrol, scipy_script
+
+        rows += scipy_script.run(5) + pycontrol.run(5)
     ours = rows[0]["wall_s"]
-    lines = ["# Benchmarks", "", "Written by `make bench` (`python -m bench`); every figure below "
-             "was measured in the same run, medians after a warm-up.", "", f"Machine: {machine()}",
-             "", "## Closed-loop simulation: 20 s circle, 1 kHz ZOH controller, RK4 1 ms", "",
-             "| variant | wall [ms] | real-time factor | ratio to ours | spread |",
-             "|---|---|---|---|---|"]
+    lines = ["## 1. Closed-loop simulation: 20 s circle, 1 kHz ZOH controller, RK4 1 ms", "",
+             "The bundled `circle` scenario cut to 20 s; Table I plant = controller model; the "
+             "sliding-mode controller with the default (paper) gains; torques clipped at 50 N m. "
+             "Agreement is the largest |x - x_ours| over the whole trajectory (the plain C "
+             "program reports its final state only).", "",
+             "| variant | wall [ms] | real-time factor | ratio to ours | max abs(x - x_ours) | "
+             "spread |", "|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['name']} | {r['wall_s'] * 1e3:.2f} | {r['sim_s'] / r['wall_s']:.0f}x "
-                     f"| {r['wall_s'] / ours:.2f} | {r['spread']:.0%} |")
-    target = ours < 0.020
-    verdict = "met" if target else "not met"
-    lines += ["", f"Target (issue #3): under 20 ms once compiled: **{verdict}** "
-              f"({ours * 1e3:.2f} ms).", ""]
-    text = "\n".join(lines) + "\n"
-    (ROOT / "BENCHMARKS.md").write_text(text)
-    print(text)
+        if "x" in r:
+            dx = float(np.max(np.abs(np.asarray(r["x"]) - x_ours)))
+        else:
+            dx = float(np.max(np.abs(r["x_final"] - x_ours[-1])))
+        r["dx"] = dx
+        lines.append(f"| {r['name']} | {r['wall_s'] * 1e3:.2f} | {r['sim_s'] / r['wall_s']:.0f}x"
+                     f" | {r['wall_s'] / ours:.2f} | {dx:.1e} | {r['spread']:.0%} |")
+    lines += ["", "Commands:", ""] + [f"* {r['name']}: `{r['command']}`" for r in rows]
+    plain_ratio = ours / plain["wall_s"]
+    lines += ["", f"* ours within 1.5x of the plain C loop: {_met(plain_ratio <= 1.5)} "
+              f"(ours / plain C = {plain_ratio:.2f})"]
+    zoh = [r for r in rows if "ZOH" in r["name"] or "python-control" in r["name"]]
+    slow = [r for r in zoh if "solve_ivp" in r["name"] or "python-control" in r["name"]]
+    if skipped:
+        lines.append("* research-script and python-control baselines: skipped (`--quick`)")
+    else:
+        fastest = min(r["wall_s"] for r in slow)
+        lines.append(f"* at least 100x faster than the solve_ivp and python-control ZOH "
+                     f"variants: {_met(fastest / ours >= 100)} (the fastest of them is "
+                     f"{fastest / ours:.0f}x slower)")
+        same_alg = [r for r in rows[1:] if "ZOH" in r["name"] or "python-control" in r["name"]
+                    or "plain C" in r["name"] or "SilLoop" in r["name"]]
+        worst = max(same_alg, key=lambda r: r["dx"])
+        cont = next(r for r in rows if "continuous" in r["name"])
+        lines.append(f"* the ZOH variants agree with ours: largest difference {worst['dx']:.1e} "
+                     f"({worst['name']}), target 1e-9: {_met(worst['dx'] <= 1e-9)}. The "
+                     f"continuous-control solve_ivp run is {cont['dx']:.1e} away (the 1 kHz "
+                     "sampling, not the tolerance: see bench/README.md)")
+    return lines, {"ours": ours, "plain": plain["wall_s"]}
+
+
+def step_cost_section() -> list[str]:
+    host = step_cost.run()
+    from derive.codegen import c_report
+    from runtime import cctl
+
+    d = cctl.c_dir()
+    files = {n: (d / n).read_text() for n in ("sbtwr_controller.h", "sbtwr_controller.c")}
+    manifest = cctl.manifest(d)
+    m4 = c_report.instruction_counts(files, manifest)
+    lines = ["## 2. Controller step cost (instructions per step)", "", step_cost.__doc__ or "",
+             "| controller | ops after CSE (lower bound) | ours x86-64 double | ours x86-64 "
+             "float | CasADi Function.generate x86-64 double | ours / CasADi | M4 float | "
+             "M4 double |", "|---|---|---|---|---|---|---|---|"]
+    ok_casadi = True
+    targets = {"controller": 1000, "fbfn_controller": 10000}
+    m4_ok = []
+    for r in host:
+        prefix = manifest["controllers"][r["controller"]]["prefix"]
+        f, dd = m4["float"][prefix], m4["double"][prefix]
+        ratio = r["ours_double"] / r["casadi_generate_double"]
+        ok_casadi &= ratio <= 1.0
+        m4_ok.append((r["controller"], f, targets[r["controller"]]))
+        lines.append(f"| {r['controller']} | {r['ops_after_cse']} | {r['ours_double']} | "
+                     f"{r['ours_float']} | {r['casadi_generate_double']} | {ratio:.2f} | {f} | "
+                     f"{dd} |")
+    lines += ["", f"* ours at most CasADi's: {_met(ok_casadi)}"]
+    for name, f, target in m4_ok:
+        lines.append(f"* {name} under {target:,} instructions on the M4 in float: "
+                     f"{_met(f < target)} ({f:,})")
+    lines += ["", "Commands: `bench/step_cost.py` (callgrind `--toggle-collect=bench_region` "
+              "over 1000 calls after a warm-up call), `derive.codegen.c_report."
+              "instruction_counts` (QEMU mps2-an386, TCG plugin, -O2)."]
+    return lines
+
+
+def montecarlo_section() -> list[str]:
+    rows = throughput.run(n=60)
+    lines = ["## 3. Monte Carlo throughput (40 s circle runs, +-30 % plants)", "",
+             "| controller | workers | runs | wall [s] | runs / s |", "|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['controller']} | {r['workers']} | {r['runs']} | {r['wall_s']:.2f} |"
+                     f" {r['runs_per_s']:.1f} |")
+    lines += ["", "Command: `" + rows[-1]["command"] + "` (and the same with 1 worker). Wall "
+              "time includes starting the worker processes and their first load of the "
+              "compiled loop."]
+    return lines
+
+
+def derivation_section() -> list[str]:
+    d = derivation.run(3)
+    med = d["median_s"]
+    lines = ["## 4. Derivation (`make derive`)", "",
+             "| stage | wall [s] |", "|---|---|"]
+    lines += [f"| {k} | {v:.2f} |" for k, v in med.items()]
+    lines += ["", f"* under 60 s in total: {_met(med['total'] < 60)} ({med['total']:.1f} s; "
+              f"median of {d['repeats']} runs of `{d['command']}`). `codegen` includes the "
+              "Cortex-M4F builds and QEMU runs of generated/c/REPORT.md."]
+    return lines
+
+
+def scaling_section() -> list[str]:
+    r_rows = rules.run()
+    cl_rows = scaling.rule_scaling()
+    d_rows = scaling.duration_scaling()
+    slope_m4, r2_m4 = scaling.linear_fit(r_rows, "rules", "m4_float_instructions")
+    slope_t, r2_t = scaling.linear_fit(d_rows, "steps", "wall_s")
+    lines = ["## 5. Scaling", "", "### FBFN controller cost against its number of rules", "",
+             "| rules per network | adapted parameters | ops after CSE | x86-64 float "
+             "instructions | M4 float instructions | M4 double instructions | closed loop "
+             "(CasADi), us per step |", "|---|---|---|---|---|---|---|"]
+    by_n = {r["rules"]: r for r in cl_rows}
+    for r in r_rows:
+        lines.append(f"| {r['rules']} | {r['n_theta']} | {r['ops_after_cse']} | "
+                     f"{r['host_float_instructions']} | {r['m4_float_instructions']} | "
+                     f"{r['m4_double_instructions']} | {by_n[r['rules']]['us_per_step']:.2f} |")
+    lines += ["", f"Linear: {slope_m4:.0f} M4 instructions per rule (R^2 = {r2_m4:.4f}).", "",
+              "### Simulation cost against duration (compiled circle loop)", "",
+              "| simulated [s] | steps | wall [ms] | us per step | Python-side peak "
+              "allocation per step [B] |", "|---|---|---|---|---|"]
+    for r in d_rows:
+        lines.append(f"| {r['duration_s']:g} | {r['steps']} | {r['wall_s'] * 1e3:.2f} | "
+                     f"{r['us_per_step']:.3f} | {r['peak_alloc_bytes_per_step']:.0f} |")
+    lines += ["", f"Linear in the number of steps: {slope_t * 1e6:.3f} us per step "
+              f"(R^2 = {r2_t:.4f}). The C loop allocates its work arrays once per run; the "
+              "Python side allocates only the result arrays, a constant number of bytes per "
+              "step (the column above)."]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench", description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="skip the slow baselines")
+    ap.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    controllers.load("controller")
+    scenarios.load("circle")
+    sections = []
+    for fn in (lambda: closed_loop_section(args.quick)[0], step_cost_section,
+               montecarlo_section, derivation_section, scaling_section):
+        part = fn()
+        print("\n".join(part), flush=True)
+        sections.append(part)
+    head = ["# Benchmarks", "", "Written by `make bench` (`python -m bench"
+            + (" --quick" if args.quick else "") + "`): every figure below was measured in "
+            "one run on this machine; timings are medians of at least 5 runs after a warm-up, "
+            "ratios are between figures of the same run, instruction counts are exact.", "",
+            "Machine:", "", *[f"* {m}" for m in machine()], ""]
+    tail = ["", f"Total benchmark time: {time.perf_counter() - t0:.0f} s."]
+    text = "\n".join(head + [line for part in sections for line in [*part, ""]] + tail) + "\n"
+    args.out.write_text(text)
+    print(f"\nwrote {args.out}")
     return 0
 
 

@@ -87,11 +87,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if not args.quick:
         print("\nadaptive study (issue #4) ...")
         cmd_adaptive(argparse.Namespace(out=args.out / "adaptive", scenarios=None))
-        print("\nMonte Carlo (200 plants, both cores) ...")
-        cmd_montecarlo(argparse.Namespace(
-            n=200, seed=0, scenario="circle", controllers="smc_nominal,fbfn", workers=None,
-            scheduler=None, duration=None, spread=0.3, success_error=0.05, phi=None,
-            out=args.out / "montecarlo"))
+        for phi, sub_dir in ((None, "montecarlo"), (1.0, "montecarlo-wide")):
+            label = "default" if phi is None else f"{phi:g} rad/s"
+            print(f"\nMonte Carlo (200 plants, both cores, boundary layer {label}) ...")
+            cmd_montecarlo(argparse.Namespace(
+                n=200, seed=0, scenario="circle", controllers="smc_nominal,fbfn,fbfn_residual",
+                workers=None, scheduler=None, duration=None, spread=0.3, success_error=0.05,
+                phi=phi, out=args.out / sub_dir))
     print(f"\nresults, plots and metrics in {args.out}/")
     return 0
 

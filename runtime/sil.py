@@ -54,11 +54,12 @@ def _config_header(spec: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-@functools.cache
-def _library(name: str, real: str, directory: str, stamp: float) -> ctypes._CFuncPtr:
-    d = Path(directory)
+def sources(name: str, directory: Path | None = None) -> dict[str, str]:
+    """File name -> C text of the SIL loop for controller ``name`` (``sil_run`` in
+    ``sil_loop.c``); the benchmarks compile the same files into a plain C program."""
+    d = cctl.c_dir(directory)
     spec = cctl.manifest(d)["controllers"][name]
-    sources = {
+    return {
         "sbtwr_controller.h": (d / "sbtwr_controller.h").read_text(),
         "sbtwr_controller.c": (d / "sbtwr_controller.c").read_text(),
         "sbtwr_model.h": (d / "sbtwr_model.h").read_text(),
@@ -68,7 +69,11 @@ def _library(name: str, real: str, directory: str, stamp: float) -> ctypes._CFun
         "sil_plant.c": (CSRC / "sil_plant.c").read_text(),
         "sil_loop.c": (CSRC / "sil_loop.c").read_text(),
     }
-    lib = ctypes.CDLL(str(cbuild.build_shared(sources, "sil_loop",
+
+
+@functools.cache
+def _library(name: str, real: str, directory: str, stamp: float) -> ctypes._CFuncPtr:
+    lib = ctypes.CDLL(str(cbuild.build_shared(sources(name, Path(directory)), "sil_loop",
                                               extra_flags=cctl.real_flags(real))))
     fn = lib.sil_run
     dp, ci, cd = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_double

@@ -134,6 +134,27 @@ def report(files: Mapping[str, str], manifest: Mapping[str, Any]) -> str:
     return _markdown(specs, objs_done, targets_done)
 
 
+def instruction_counts(files: Mapping[str, str], manifest: Mapping[str, Any]
+                       ) -> dict[str, dict[str, int]]:
+    """{real: {prefix: instructions per step}} on the Cortex-M4F (-O2), as REPORT.md has them;
+    for the benchmarks, which also need them for controllers REPORT.md does not cover."""
+    env = c_render.environment()
+    bench = c_render.render(env, "target/bench_main.c.j2",
+                            controllers=_bench_specs(manifest),
+                            bench_x=[signed_literal(v) for v in BENCH_X],
+                            bench_ref=[signed_literal(v) for v in BENCH_REF])
+    prefixes = [c["prefix"] for c in manifest["controllers"].values()]
+    with tempfile.TemporaryDirectory(prefix="sbtwr-counts-") as td:
+        work = Path(td)
+        for name in ("sbtwr_controller.h", "sbtwr_controller.c"):
+            (work / name).write_text(files[name])
+        (work / "bench_main.c").write_text(bench)
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            runs = {r: pool.submit(_measure_target, work, r) for r in REALS}
+            return {r: dict(zip(prefixes, f.result()["counts"], strict=True))
+                    for r, f in runs.items()}
+
+
 def _bench_specs(manifest: Mapping[str, Any]) -> list[dict[str, Any]]:
     return [{"prefix": c["prefix"], "upper": c["prefix"].upper(), "has_diag": c["n_diag"] > 0}
             for c in manifest["controllers"].values()]

@@ -1,6 +1,4 @@
-"""Self-check of the baselines (not timed; not part of `make test`, whose testpaths is tests/):
-
-    .venv/bin/python -m pytest bench/test_research_agreement.py
+"""The benchmark baselines compute the same closed loop as ours (not timed).
 
 The zero-order-hold RK4 variants (the Python RK4 loop and python-control's RK4-step nlsys) run
 the same algorithm as ours, so over the first 2 s of the circle they must agree with

@@ -1,0 +1,93 @@
+"""The limit for this algorithm on this machine: the same closed loop as a plain C program.
+
+The generated C model (RK4, double) and the generated C controller (double) in
+``runtime/csrc/sil_loop.c``'s loop, called from a C ``main`` that times each run with
+``clock_gettime`` (no Python in the timed region). Compiled with the compiler and flags of the
+simulator's own library (``runtime.cbuild``: -O2 -std=c99).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from runtime import cbuild, sil
+
+MAIN = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+int sil_run(const double *x0, const double *theta0, const double *ref, const double *pp,
+            int pp_stride, const double *pc, int pc_stride, const double *gains, int n,
+            int theta_every, double dt, int substeps, double torque_limit, double fall_angle,
+            double friction, double *X, double *LOG, double *TH);
+
+/* argv: input file (x0[7], p[11], gains[G], ref[n*7]), n, G, nlog, repeats; prints the
+ * seconds of each run, then the final state. */
+int main(int argc, char **argv)
+{
+    int n = atoi(argv[2]), G = atoi(argv[3]), nlog = atoi(argv[4]), reps = atoi(argv[5]);
+    double x0[7], p[11], *g = malloc(sizeof(double) * (size_t)G);
+    double *ref = malloc(sizeof(double) * 7u * (size_t)n);
+    double *X = malloc(sizeof(double) * 8u * (size_t)n);
+    double *LOG = malloc(sizeof(double) * (size_t)nlog * (size_t)n);
+    FILE *f = fopen(argv[1], "rb");
+    int ok = f && fread(x0, sizeof(double), 7, f) == 7 && fread(p, sizeof(double), 11, f) == 11
+             && fread(g, sizeof(double), (size_t)G, f) == (size_t)G
+             && fread(ref, sizeof(double), 7u * (size_t)n, f) == 7u * (size_t)n;
+    if (f) fclose(f);
+    if (!ok || !g || !ref || !X || !LOG) return 2;
+    for (int r = 0; r <= reps; r++) {  /* run 0 is the warm-up */
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        int done = sil_run(x0, NULL, ref, p, 0, p, 0, g, n, 1, 1e-3, 1, 50.0, 1.0, 0.0,
+                           X, LOG, NULL);
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        if (done != n) return 3;
+        double sec = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
+        if (r > 0) printf("%.9f\n", sec);
+    }
+    for (int i = 0; i < 7; i++) printf("%.17g ", X[8 * (n - 1) + i]);
+    printf("\n");
+    return 0;
+}
+"""
+
+
+def run(x0: np.ndarray, p: np.ndarray, gains: np.ndarray, ref: np.ndarray,
+        repeats: int = 9) -> dict[str, Any]:
+    """Median wall time of the plain C loop over ``ref`` (n+1, 7) and its final state."""
+    srcs = sil.sources("controller")
+    n = ref.shape[0] - 1
+    cc = cbuild.host_compiler()
+    with tempfile.TemporaryDirectory() as td:
+        d = Path(td)
+        for name, text in srcs.items():
+            (d / name).write_text(text)
+        (d / "main.c").write_text(MAIN)
+        exe = d / "plain"
+        c_files = [str(d / f) for f in ("main.c", "sil_loop.c", "sil_plant.c",
+                                         "sbtwr_controller.c")]
+        subprocess.run([cc, "-O2", "-std=c99", "-DSBTWR_DOUBLE", "-I", str(d), *c_files,
+                        "-o", str(exe), "-lm"], check=True, capture_output=True)
+        inp = d / "in.bin"
+        inp.write_bytes(np.concatenate([x0, p, gains, ref[:n].ravel()]).astype("<f8").tobytes())
+        nlog = 2 + 12 + 1
+        out = subprocess.run([str(exe), str(inp), str(n), str(gains.size), str(nlog),
+                              str(repeats)], check=True, capture_output=True, text=True)
+    lines = out.stdout.split("\n")
+    times = [float(t) for t in lines[:repeats]]
+    x_final = np.array([float(v) for v in lines[repeats].split()])
+    med = float(np.median(times))
+    return {"name": "plain C loop: generated C model (RK4) + generated C controller, "
+                    "timed in C",
+            "command": f"{cc} -O2 -std=c99 -DSBTWR_DOUBLE main.c sil_loop.c sil_plant.c "
+                       "sbtwr_controller.c; clock_gettime around sil_run (bench/plain_c.py)",
+            "wall_s": med, "spread": (max(times) - min(times)) / med, "sim_s": n * 1e-3,
+            "x_final": x_final}

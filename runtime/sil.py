@@ -24,12 +24,11 @@ import numpy as np
 
 from runtime import cbuild, cctl
 from runtime.simulate import (
-    STATUS_COMPLETED,
-    STATUS_FELL,
-    STATUS_NONFINITE,
     SimConfig,
     SimResult,
     SimulationError,
+    assemble_result,
+    check_run_args,
 )
 
 CSRC = Path(__file__).resolve().parent / "csrc"
@@ -122,87 +121,26 @@ class SilLoop:
         gains the C init refuses.
         """
         cfg = self.cfg
-        x0 = _vector("x0", x0, 7)
-        ref = np.asarray(ref, dtype=float)
-        if ref.ndim != 2 or ref.shape[1] != 7 or ref.shape[0] < 2:
-            raise SimulationError(f"ref must have shape (n+1, 7), n >= 1; got {ref.shape}")
-        _finite("ref", ref)
-        n = ref.shape[0] - 1
-        pp = _schedule("p_plant", p_plant, n)
-        pc = _schedule("p_ctrl", p_ctrl, n)
-        g = _vector("gains", gains, len(self.gain_names))
-        if not isinstance(theta_every, int) or theta_every < 1:
-            raise SimulationError(f"theta_every = {theta_every!r} must be a positive integer")
-        nt = self.n_theta
-        if nt:
-            if theta0 is None:
-                raise SimulationError(f"{self.name} is adaptive: theta0 ({nt},) is required")
-            th0 = _vector("theta0", theta0, nt)
-        else:
-            th0 = np.zeros(0)
-        nd = len(self.diag_names)
+        args = check_run_args(self.name, len(self.gain_names), self.n_theta, x0, ref, p_plant,
+                              p_ctrl, gains, theta0, theta_every)
+        n, nt = args.n, self.n_theta
         X = np.zeros((n, 8))
-        LOG = np.zeros((n, 2 + nd + 1))
+        LOG = np.zeros((n, 2 + len(self.diag_names) + 1))
         TH = np.zeros((n // theta_every if nt else 0, nt))
-        refc = np.ascontiguousarray(ref[:n])
+        refc = np.ascontiguousarray(args.ref[:n])
         dp = ctypes.POINTER(ctypes.c_double)
 
         def c(a: np.ndarray) -> Any:
             return a.ctypes.data_as(dp) if a.size else None
 
-        done = self._run(c(x0), c(th0), c(refc), c(pp), 11 if pp.ndim == 2 else 0, c(pc),
-                         11 if pc.ndim == 2 else 0, c(g), n, theta_every, cfg.dt,
-                         cfg.substeps, cfg.torque_limit, cfg.fall_angle, cfg.friction,
+        pp, pc = args.pp, args.pc
+        done = self._run(c(args.x0), c(args.theta0), c(refc), c(pp), 11 if pp.ndim == 2 else 0,
+                         c(pc), 11 if pc.ndim == 2 else 0, c(args.gains), n, theta_every,
+                         cfg.dt, cfg.substeps, cfg.torque_limit, cfg.fall_angle, cfg.friction,
                          c(X), c(LOG), c(TH))
         if done < 0:
             code = -done - 100
             label = next((k for k, v in self.status_codes.items() if v == code), str(code))
             raise SimulationError(f"the C controller refused its parameters, gains or theta0: "
                                   f"{label}")
-        X, LOG = X[:done].T, LOG[:done].T
-        codes = LOG[-1]
-        bad = np.flatnonzero(codes < 0.5)
-        m = done if bad.size == 0 else int(bad[0])
-        status, message = STATUS_COMPLETED, ""
-        if bad.size:
-            status = STATUS_FELL if codes[m] == -1 else STATUS_NONFINITE
-            t_stop = (m + 1) * cfg.dt
-            message = (f"robot fell (|alpha| > {cfg.fall_angle} rad) at t = {t_stop:.3f} s"
-                       if status == STATUS_FELL else
-                       f"state or torque became non-finite at t = {t_stop:.3f} s")
-        return SimResult(
-            t=np.arange(m + 1) * cfg.dt,
-            x=np.vstack([x0, X[:7, :m].T]),
-            u=LOG[:2, :m].T,
-            diag=LOG[2:2 + nd, :m].T,
-            ref=ref[:m + 1],
-            theta=np.vstack([th0, TH[: m // theta_every]]) if nt else None,
-            status=status,
-            message=message,
-            diag_names=self.diag_names,
-            theta_every=theta_every,
-        )
-
-
-def _schedule(name: str, val: Any, n: int) -> np.ndarray:
-    arr = np.asarray(val, dtype=float)
-    if arr.ndim == 2 and arr.shape[0] == n and np.all(arr == arr[0]):
-        arr = arr[0]
-    if arr.shape not in ((11,), (n, 11)):
-        raise SimulationError(f"{name} must have shape (11,) or ({n}, 11); got {arr.shape}")
-    _finite(name, arr)
-    return np.ascontiguousarray(arr)
-
-
-def _vector(name: str, val: Any, n: int) -> np.ndarray:
-    arr = np.asarray(val, dtype=float).ravel()
-    if arr.shape != (n,):
-        raise SimulationError(f"{name} must have {n} entries; got shape {np.shape(val)}")
-    _finite(name, arr)
-    return np.ascontiguousarray(arr)
-
-
-def _finite(name: str, arr: np.ndarray) -> None:
-    if not np.all(np.isfinite(arr)):
-        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
-        raise SimulationError(f"{name} has a non-finite entry {float(arr[idx])!r} at {idx}")
+        return assemble_result(cfg, args, X[:done].T, LOG[:done].T, TH, self.diag_names)

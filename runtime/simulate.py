@@ -230,54 +230,84 @@ class ClosedLoop:
         controller's layout; theta0 the initial adaptive state (required if the controller is
         adaptive), logged every ``theta_every`` periods (SimResult.theta_t gives the times).
         """
-        ctl, cfg = self.controller, self.cfg
-        x0 = _vector("x0", x0, 7)
-        ref = np.asarray(ref, dtype=float)
-        if ref.ndim != 2 or ref.shape[1] != 7 or ref.shape[0] < 2:
-            raise SimulationError(f"ref must have shape (n+1, 7), n >= 1; got {ref.shape}")
-        _finite("ref", ref)
-        n = ref.shape[0] - 1
-        pp = _schedule("p_plant", p_plant, n)
-        pc = _schedule("p_ctrl", p_ctrl, n)
-        g = _vector("gains", gains, len(ctl.gain_names))
-        if not isinstance(theta_every, int) or theta_every < 1:
-            raise SimulationError(f"theta_every = {theta_every!r} must be a positive integer")
-        nt = ctl.n_theta
-        if nt:
-            if theta0 is None:
-                raise SimulationError(f"{ctl.name} is adaptive: theta0 ({nt},) is required")
-            th0 = _vector("theta0", theta0, nt)
-        else:
-            th0 = np.zeros(0)
-        z0 = np.concatenate([x0, [1.0], th0])
-        X, LOG, TH, done = self.runner(z0, np.ascontiguousarray(ref[:n]), pp, pc, g,
-                                       theta_every)
-        X, LOG = X[:done].T, LOG[:done].T
-        codes = LOG[-1]
-        bad = np.flatnonzero(codes < 0.5)
-        m = done if bad.size == 0 else int(bad[0])
-        status, message = STATUS_COMPLETED, ""
-        if bad.size:
-            status = STATUS_FELL if codes[m] == -1 else STATUS_NONFINITE
-            t_stop = (m + 1) * cfg.dt
-            message = (f"robot fell (|alpha| > {cfg.fall_angle} rad) at t = {t_stop:.3f} s"
-                       if status == STATUS_FELL else
-                       f"state or torque became non-finite at t = {t_stop:.3f} s")
-        x = np.vstack([x0, X[:7, :m].T])
-        theta = np.vstack([th0, TH[: m // theta_every]]) if nt else None
-        nd = len(ctl.diag_names)
-        return SimResult(
-            t=np.arange(m + 1) * cfg.dt,
-            x=x,
-            u=LOG[:2, :m].T,
-            diag=LOG[2:2 + nd, :m].T,
-            ref=ref[:m + 1],
-            theta=theta,
-            status=status,
-            message=message,
-            diag_names=ctl.diag_names,
-            theta_every=theta_every,
-        )
+        ctl = self.controller
+        args = check_run_args(ctl.name, len(ctl.gain_names), ctl.n_theta, x0, ref, p_plant,
+                              p_ctrl, gains, theta0, theta_every)
+        z0 = np.concatenate([args.x0, [1.0], args.theta0])
+        X, LOG, TH, done = self.runner(z0, np.ascontiguousarray(args.ref[:-1]), args.pp,
+                                       args.pc, args.gains, theta_every)
+        return assemble_result(self.cfg, args, X[:done].T, LOG[:done].T, TH, ctl.diag_names)
+
+
+@dataclass(frozen=True)
+class RunArgs:
+    """Validated arguments of a run (shared by ClosedLoop and runtime.sil.SilLoop)."""
+
+    x0: np.ndarray  # (7,)
+    ref: np.ndarray  # (n+1, 7)
+    pp: np.ndarray  # (11,) or (n, 11), C-contiguous
+    pc: np.ndarray  # (11,) or (n, 11), C-contiguous
+    gains: np.ndarray
+    theta0: np.ndarray  # (n_theta,), empty if not adaptive
+    theta_every: int
+
+    @property
+    def n(self) -> int:
+        return self.ref.shape[0] - 1
+
+
+def check_run_args(name: str, n_gains: int, n_theta: int, x0: np.ndarray, ref: np.ndarray,
+                   p_plant: np.ndarray, p_ctrl: np.ndarray, gains: np.ndarray,
+                   theta0: np.ndarray | None, theta_every: int) -> RunArgs:
+    """Shapes and finiteness of a run's inputs; SimulationError names the bad one."""
+    x0 = _vector("x0", x0, 7)
+    ref = np.asarray(ref, dtype=float)
+    if ref.ndim != 2 or ref.shape[1] != 7 or ref.shape[0] < 2:
+        raise SimulationError(f"ref must have shape (n+1, 7), n >= 1; got {ref.shape}")
+    _finite("ref", ref)
+    n = ref.shape[0] - 1
+    pp = _schedule("p_plant", p_plant, n)
+    pc = _schedule("p_ctrl", p_ctrl, n)
+    g = _vector("gains", gains, n_gains)
+    if not isinstance(theta_every, int) or theta_every < 1:
+        raise SimulationError(f"theta_every = {theta_every!r} must be a positive integer")
+    if n_theta:
+        if theta0 is None:
+            raise SimulationError(f"{name} is adaptive: theta0 ({n_theta},) is required")
+        th0 = _vector("theta0", theta0, n_theta)
+    else:
+        th0 = np.zeros(0)
+    return RunArgs(x0, ref, pp, pc, g, th0, theta_every)
+
+
+def assemble_result(cfg: SimConfig, args: RunArgs, X: np.ndarray, LOG: np.ndarray,
+                    TH: np.ndarray, diag_names: tuple[str, ...]) -> SimResult:
+    """A SimResult from a loop's outputs: X (8, done) = [x; alive], LOG (2 + n_diag + 1,
+    done) = [u; diag; code], TH (done // theta_every, n_theta); stops at the first bad code."""
+    codes = LOG[-1]
+    bad = np.flatnonzero(codes < 0.5)
+    m = codes.size if bad.size == 0 else int(bad[0])
+    status, message = STATUS_COMPLETED, ""
+    if bad.size:
+        status = STATUS_FELL if codes[m] == -1 else STATUS_NONFINITE
+        t_stop = (m + 1) * cfg.dt
+        message = (f"robot fell (|alpha| > {cfg.fall_angle} rad) at t = {t_stop:.3f} s"
+                   if status == STATUS_FELL else
+                   f"state or torque became non-finite at t = {t_stop:.3f} s")
+    nd = len(diag_names)
+    return SimResult(
+        t=np.arange(m + 1) * cfg.dt,
+        x=np.vstack([args.x0, X[:7, :m].T]),
+        u=LOG[:2, :m].T,
+        diag=LOG[2:2 + nd, :m].T,
+        ref=args.ref[:m + 1],
+        theta=np.vstack([args.theta0, TH[: m // args.theta_every]]) if args.theta0.size
+        else None,
+        status=status,
+        message=message,
+        diag_names=diag_names,
+        theta_every=args.theta_every,
+    )
 
 
 def _schedule(name: str, val: np.ndarray, n: int) -> np.ndarray:

@@ -108,7 +108,9 @@ def closed_loop_section(quick: bool) -> tuple[list[str], dict[str, Any]]:
     lines += ["", "Commands:", ""] + [f"* {r['name']}: `{r['command']}`" for r in rows]
     plain_ratio = ours / plain["wall_s"]
     lines += ["", f"* ours within 1.5x of the plain C loop: {_met(plain_ratio <= 1.5)} "
-              f"(ours / plain C = {plain_ratio:.2f})"]
+              f"(ours / plain C = {plain_ratio:.2f})",
+              f"* issue #3: a 20 s circle at 1 kHz in under 20 ms once compiled: "
+              f"{_met(ours < 0.020)} ({ours * 1e3:.2f} ms)"]
     zoh = [r for r in rows if "ZOH" in r["name"] or "python-control" in r["name"]]
     slow = [r for r in zoh if "solve_ivp" in r["name"] or "python-control" in r["name"]]
     if skipped:

@@ -209,9 +209,9 @@ def initial_theta(net: Network, weight0: float) -> np.ndarray:
 
 # --- The update laws, derived from the Lyapunov function (one rule, scalar form) -------------
 
-W_star, W_hat, W_tld = sp.symbols("W^* Whp Wtp", real=True)
-Phi_star, Phi_hat, Phi_tld = sp.symbols("Phi^* Phihp Phitp", real=True)
-C_tld, w_tld, h_rem, eps_star = sp.symbols("Ctp omegatp h_p epsilon^*", real=True)
+W_star, W_hat, W_tld = sp.symbols("W^* W_hat W_tilde", real=True)
+Phi_star, Phi_hat, Phi_tld = sp.symbols("Phi^* Phi_hat Phi_tilde", real=True)
+C_tld, w_tld, h_rem, eps_star = sp.symbols("c_tilde omega_tilde h_p epsilon^*", real=True)
 A_p, B_p = sp.symbols("A_p B_p", real=True)
 Delta_sym, lam_W_sym, lam_C_sym, lam_w_sym = sp.symbols("Delta lambda_W lambda_C lambda_omega",
                                                          real=True)

@@ -42,7 +42,7 @@ def compile_c(cc: str, real: str, sources: list[Path], out: Path, *, include: Pa
 def random_inputs(rng: np.random.Generator, n: int, p0: np.ndarray, gains0: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """States over the operating envelope, references near the robot, parameters and gains
-    perturbed (the distribution of tests/test_controller.py)."""
+    perturbed (shared by the CasADi and the C controller tests)."""
     x = np.column_stack([
         rng.uniform(-3, 3, n), rng.uniform(-3, 3, n), rng.uniform(-np.pi, np.pi, n),
         rng.uniform(-0.6, 0.6, n), rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n),

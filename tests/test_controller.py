@@ -7,6 +7,7 @@ import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
+from c_support import random_inputs
 from conftest import ProgramEvaluator
 
 from derive import symbols as s
@@ -33,22 +34,6 @@ def program(model, kin):
 @pytest.fixture(scope="module")
 def ctl():
     return controllers.load("controller")
-
-
-def random_inputs(rng, n, p0, gains0):
-    """States near the operating envelope, references near the robot, gains and parameters
-    perturbed."""
-    x = np.column_stack([
-        rng.uniform(-3, 3, n), rng.uniform(-3, 3, n), rng.uniform(-np.pi, np.pi, n),
-        rng.uniform(-0.6, 0.6, n), rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n),
-        rng.uniform(-1.5, 1.5, n)])
-    ref = np.column_stack([
-        x[:, 0] + rng.uniform(-1, 1, n), x[:, 1] + rng.uniform(-1, 1, n),
-        x[:, 2] + rng.uniform(-1, 1, n), rng.uniform(-1, 1.5, n), rng.uniform(-1, 1, n),
-        rng.uniform(-0.5, 0.5, n), rng.uniform(-0.5, 0.5, n)])
-    p = p0 * rng.uniform(0.7, 1.3, (n, p0.size))
-    g = gains0 * rng.uniform(0.5, 2.0, (n, gains0.size))
-    return x, ref, p, g
 
 
 def test_casadi_controller_equals_the_sympy_law(program, ctl, rng, p_table1):

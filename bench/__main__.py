@@ -70,7 +70,7 @@ def _met(ok: bool) -> str:
 
 def closed_loop_section(quick: bool) -> tuple[list[str], dict[str, Any]]:
     sc, ctl, p, ref, g = closed_loop.circle_20s()
-    rows = closed_loop.run()[:1]
+    rows = closed_loop.run()
     x_ours = ClosedLoop(ctl, SimConfig()).run(sc.x0, ref, p, p, g).x
     rows[0]["x"] = x_ours
     sil = SilLoop("controller", SimConfig(), real="double")

@@ -25,12 +25,4 @@ def run() -> list[dict[str, Any]]:
         "command": "runtime.simulate.ClosedLoop(controllers.load('controller')).run(...)",
         "wall_s": t.median, "spread": t.spread, "sim_s": 20.0,
     }]
-    vm = ClosedLoop(ctl, SimConfig(compiled=False))
-    short = ref[:2001]
-    tv = measure(lambda: vm.run(sc.x0, short, p, p, g), repeats=5)
-    rows.append({
-        "name": "ours without a compiler: CasADi virtual machine, step by step (2 s, scaled x10)",
-        "command": "ClosedLoop(..., SimConfig(compiled=False)).run(...)",
-        "wall_s": tv.median * 10, "spread": tv.spread, "sim_s": 20.0,
-    })
     return rows

@@ -31,6 +31,7 @@ import itertools
 import random
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import sympy as sp
 
@@ -348,3 +349,38 @@ def make_record(
         symbolic_difference_zero=verdict.symbolic_zero,
         marks=tuple(marks),
     )
+
+
+def audit_items(
+    items: Sequence[Any],
+    derived_of: Callable[[Any], sp.Expr],
+    groupings: Mapping[sp.Symbol, sp.Expr],
+    pool: Sequence[sp.Symbol],
+    extra_symbols: Sequence[sp.Symbol] = (),
+) -> list[Record]:
+    """One record per printed item (``derive.paper.Printed``), each with a computed verdict.
+
+    ``derived_of(item)`` is the derived counterpart; a matrix item (like f1) is compared as a
+    whole and reported entry by entry. ``extra_symbols`` are the controller quantities the
+    probe draws at random; their values at its first point are used at the sample states.
+    """
+    probe = Probe(groupings, extra_symbols=extra_symbols)
+    extra = {sym: float(probe.points[0][sym]) for sym in (*extra_symbols, s.C_theta, s.C_y)}
+
+    def expand(e: sp.Expr) -> sp.Expr:
+        return e.xreplace(groupings)
+
+    records = []
+    for item in items:
+        derived = derived_of(item)
+        if isinstance(item.expr, sp.MatrixBase):
+            ok = all(is_zero_symbolic(d) for d in (item.expr - derived).applyfunc(expand))
+            verdict = Verdict("matches" if ok else "garbled", "", derived, ok)
+            records += [make_record(item.equation, f"{item.quantity}[{k + 1}]", item.expr[k],
+                                    derived[k], verdict, groupings, item.marks, extra)
+                        for k in range(item.expr.shape[0])]
+            continue
+        verdict = classify(item.expr, derived, pool, probe, expand)
+        records.append(make_record(item.equation, item.quantity, item.expr, derived, verdict,
+                                   groupings, item.marks, extra))
+    return records

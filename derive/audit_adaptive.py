@@ -12,7 +12,7 @@ import sympy as sp
 
 from derive import paper
 from derive import symbols as s
-from derive.audit import Probe, Record, classify, make_record
+from derive.audit import Record, audit_items
 from derive.audit_control import CONTROL_SYMBOLS, derived_control
 from derive.audit_control import POOL as CONTROL_POOL
 from derive.control import fbfn as fb
@@ -57,20 +57,8 @@ def derived_adaptive(kin: Kinematic, sl: Sliding) -> dict[str, sp.Expr]:
 
 
 def audit_adaptive(model: Model, kin: Kinematic, sl: Sliding) -> list[Record]:
-    groupings = {**grouping_values(model), **fb.TILDES}
-    probe = Probe(groupings, extra_symbols=(*CONTROL_SYMBOLS, *FBFN_SYMBOLS))
-    extra = {sym: probe.points[0][sym]
-             for sym in (*CONTROL_SYMBOLS, *FBFN_SYMBOLS, s.C_theta, s.C_y)}
+    """One record per printed adaptive-law quantity, each with a computed verdict."""
     derived = derived_adaptive(kin, sl)
-
-    def expand(e: sp.Expr) -> sp.Expr:
-        return e.xreplace(groupings)
-
-    records = []
-    for item in paper.ADAPTIVE:
-        d = derived[item.derived]
-        verdict = classify(item.expr, d, POOL, probe, expand)
-        records.append(make_record(item.equation, item.quantity, item.expr, d, verdict,
-                                   groupings, item.marks,
-                                   extra={k: float(v) for k, v in extra.items()}))
-    return records
+    return audit_items(paper.ADAPTIVE, lambda item: derived[item.derived],
+                       {**grouping_values(model), **fb.TILDES}, POOL,
+                       (*CONTROL_SYMBOLS, *FBFN_SYMBOLS))

@@ -6,7 +6,7 @@ import sympy as sp
 
 from derive import paper
 from derive import symbols as s
-from derive.audit import Probe, Record, classify, make_record
+from derive.audit import Record, audit_items
 from derive.audit_model import POOL as MODEL_POOL
 from derive.control.kinematic import Kinematic
 from derive.control.sliding import Sliding
@@ -53,20 +53,6 @@ def derived_control(kin: Kinematic, sl: Sliding) -> dict[str, sp.Expr]:
 
 def audit_control(model: Model, kin: Kinematic, sl: Sliding) -> list[Record]:
     """One record per printed control-law quantity, each with a computed verdict."""
-    groupings = grouping_values(model)
-    probe = Probe(groupings, extra_symbols=CONTROL_SYMBOLS)
-    # Values of the controller's own quantities at the sample states: the probe's first point.
-    extra = {sym: probe.points[0][sym] for sym in (*CONTROL_SYMBOLS, s.C_theta, s.C_y)}
     derived = derived_control(kin, sl)
-
-    def expand(e: sp.Expr) -> sp.Expr:
-        return e.xreplace(groupings)
-
-    records = []
-    for item in paper.CONTROL:
-        d = derived[item.derived]
-        verdict = classify(item.expr, d, POOL, probe, expand)
-        records.append(make_record(item.equation, item.quantity, item.expr, d, verdict,
-                                   groupings, item.marks, extra={k: float(v)
-                                                                 for k, v in extra.items()}))
-    return records
+    return audit_items(paper.CONTROL, lambda item: derived[item.derived],
+                       grouping_values(model), POOL, CONTROL_SYMBOLS)

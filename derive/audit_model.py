@@ -6,7 +6,7 @@ import sympy as sp
 
 from derive import paper
 from derive import symbols as s
-from derive.audit import Probe, Record, Verdict, classify, is_zero_symbolic, make_record
+from derive.audit import Record, audit_items, is_zero_symbolic
 from derive.model import T3, Model, grouped_terms, grouping_forms, grouping_values
 
 POOL: tuple[sp.Symbol, ...] = (
@@ -48,32 +48,9 @@ def derived_counterpart(
 
 def audit_model(model: Model) -> list[Record]:
     """One record per printed quantity of Section II, each with a computed verdict."""
-    groupings = grouping_values(model)
-    probe = Probe(groupings)
-
-    def expand(e: sp.Expr) -> sp.Expr:
-        return e.xreplace(groupings)
-
     terms = grouped_terms(model)
-    records = []
-    for item in paper.MODEL:
-        derived = derived_counterpart(model, item.derived, terms)
-        if isinstance(item.expr, sp.MatrixBase):
-            diff = (item.expr - derived).applyfunc(expand)
-            ok = all(is_zero_symbolic(d) for d in diff)
-            verdict = Verdict("matches" if ok else "garbled", "", derived, ok)
-            for k in range(item.expr.shape[0]):
-                records.append(
-                    make_record(item.equation, f"{item.quantity}[{k + 1}]", item.expr[k],
-                                derived[k], verdict, groupings, item.marks)
-                )
-            continue
-        verdict = classify(item.expr, derived, POOL, probe, expand)
-        records.append(
-            make_record(item.equation, item.quantity, item.expr, derived, verdict, groupings,
-                        item.marks)
-        )
-    return records
+    return audit_items(paper.MODEL, lambda item: derived_counterpart(model, item.derived, terms),
+                       grouping_values(model), POOL)
 
 
 def consistency(model: Model) -> list[dict[str, object]]:

@@ -34,10 +34,7 @@ METRIC_COLUMNS = (
 
 def metrics_table(rows: list[dict[str, object]]) -> str:
     """A Markdown table of runs."""
-    head = "| " + " | ".join(c for c, _ in METRIC_COLUMNS) + " |"
-    sep = "|" + "---|" * len(METRIC_COLUMNS)
-    body = ["| " + " | ".join(f.format(r[c]) for c, f in METRIC_COLUMNS) + " |" for r in rows]
-    return "\n".join([head, sep, *body])
+    return table(rows, METRIC_COLUMNS)
 
 
 def _scenario_help() -> str:
@@ -107,6 +104,7 @@ STUDY_COLUMNS = (
 
 
 def table(rows: list[dict[str, object]], cols: tuple[tuple[str, str], ...]) -> str:
+    """A Markdown table: one row per dict, columns formatted; a missing value left empty."""
     head = "| " + " | ".join(c for c, _ in cols) + " |"
     sep = "|" + "---|" * len(cols)
     body = []

@@ -18,6 +18,8 @@ from sbtwr import cbuild, sil
 
 MAIN = r"""
 #define _POSIX_C_SOURCE 199309L
+#include "sbtwr_controller.h"
+#define NP ((size_t)SBTWR_N_PARAMS)
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
@@ -27,17 +29,17 @@ int sil_run(const double *x0, const double *theta0, const double *ref, const dou
             int theta_every, double dt, int substeps, double torque_limit, double fall_angle,
             double friction, double *X, double *LOG, double *TH);
 
-/* argv: input file (x0[7], p[11], gains[G], ref[n*7]), n, G, nlog, repeats; prints the
+/* argv: input file (x0[7], p[NP], gains[G], ref[n*7]), n, G, nlog, repeats; prints the
  * seconds of each run, then the final state. */
 int main(int argc, char **argv)
 {
     int n = atoi(argv[2]), G = atoi(argv[3]), nlog = atoi(argv[4]), reps = atoi(argv[5]);
-    double x0[7], p[11], *g = malloc(sizeof(double) * (size_t)G);
+    double x0[7], p[NP], *g = malloc(sizeof(double) * (size_t)G);
     double *ref = malloc(sizeof(double) * 7u * (size_t)n);
     double *X = malloc(sizeof(double) * 8u * (size_t)n);
     double *LOG = malloc(sizeof(double) * (size_t)nlog * (size_t)n);
     FILE *f = fopen(argv[1], "rb");
-    int ok = f && fread(x0, sizeof(double), 7, f) == 7 && fread(p, sizeof(double), 11, f) == 11
+    int ok = f && fread(x0, sizeof(double), 7, f) == 7 && fread(p, sizeof(double), NP, f) == NP
              && fread(g, sizeof(double), (size_t)G, f) == (size_t)G
              && fread(ref, sizeof(double), 7u * (size_t)n, f) == 7u * (size_t)n;
     if (f) fclose(f);

@@ -41,20 +41,25 @@ where the naive model adds only the (v, v) and (omega, omega) entries: it misses
 2 J_m (N - 1)^2 and the coupling -2 J_m N (N - 1)/R, both of the order of the reflected inertia
 itself.
 
-Generated (``motor_programs``), p the body's parameters as everywhere, m the motor vector in
-the order of ``MOTOR_PARAMS``:
+The rotors are part of the model every controller is derived from (``rotor_mechanics``):
+rotor_inertia (J_m) and gear_ratio (N) are the last two entries of p (``derive.symbols.PARAMS``,
+defaults 0 and 1), so the model, the controllers, their linearisation and the steady state all
+see the reflected inertia and its tilt coupling; with J_m = 0 every function is the paper's.
 
-* ``dynamics_motors(x[9], V[2], p[11], m[11]) -> xdot[9]``, x = [state (1), i_r, i_l] (L > 0);
-* ``dynamics_motors_l0(x[7], V[2], p[11], m[11]) -> (xdot[7], i[2])`` (L = 0, current algebraic);
-* ``energy_motors(x[9], p[11], m[11]) -> E[3]`` = [bodies (kinetic + potential), rotors
+Generated (``motor_programs``), p the parameters as everywhere (13, with J_m and N), m the
+motor vector (the electrical and friction side) in the order of ``MOTOR_PARAMS``:
+
+* ``dynamics_motors(x[9], V[2], p[13], m[9]) -> xdot[9]``, x = [state (1), i_r, i_l] (L > 0);
+* ``dynamics_motors_l0(x[7], V[2], p[13], m[9]) -> (xdot[7], i[2])`` (L = 0, current
+  algebraic);
+* ``energy_motors(x[9], p[13], m[9]) -> E[3]`` = [bodies (kinetic + potential), rotors
   (kinetic), windings (magnetic, L (i_r^2 + i_l^2)/2)] [J];
-* ``power_motors(x[9], V[2], p[11], m[11]) -> P[4]`` = [electrical in sum V i, resistive
+* ``power_motors(x[9], V[2], p[13], m[9]) -> P[4]`` = [electrical in sum V i, resistive
   sum R_a i^2, friction sum tau_f w, sum (k_e - k_t) N w i] [W]: d/dt sum(E) = P0 - P1 - P2 - P3
   (the last is 0 for k_e = k_t, the SI identity of an ideal machine);
-* ``wheel_rates(x[7], p[11]) -> w[2]``: the relative wheel rates;
-* ``output_stage(tau[2], w[2], m[11], drive[2]) -> (V[2], duty[2], i_expected[2],
-  tau_expected[2])``: torque
-  command to voltage and PWM duty (see ``output_stage_program``).
+* ``wheel_rates(x[7], p[13]) -> w[2]``: the relative wheel rates;
+* ``output_stage(tau[2], w[2], p[13], m[9], drive[2]) -> (V[2], duty[2], i_expected[2],
+  tau_expected[2])``: torque command to voltage and PWM duty (see ``output_stage_program``).
 """
 
 from __future__ import annotations
@@ -66,8 +71,9 @@ import sympy as sp
 
 from . import symbols as s
 from .codegen.program import Arg, Clip, Out, Program
-from .functions import P, X
+from .functions import P, X, compact_model
 from .mechanics import Mechanics, Rotors, derive_rotors
+from .model import Model
 
 
 @dataclass(frozen=True)
@@ -91,16 +97,15 @@ def _m(name: str, latex: str, unit: str, description: str, constraint: str = "po
                       default, key, example)
 
 
-# Order is the contract of every generated function's m argument; names and units of the first
-# ten are the [motors] table of issue #11, exactly.
+# Order is the contract of every generated function's m argument: the electrical and friction
+# side of the motors. The gear ratio and the rotor inertia are mechanics: they are entries of p
+# (``derive.symbols.PARAMS``), so every derived function that takes p (the model, the
+# controllers, their linearisation) sees the rotors.
 MOTOR_PARAMS: tuple[MotorParam, ...] = (
     _m("resistance", "R_a", "ohm", "winding (terminal) resistance", example=2.4),
     _m("torque_constant", "k_t", "N m/A", "torque per ampere, motor side", example=0.018),
     _m("back_emf_constant", "k_e", "V s/rad", "back-EMF per rad/s of the rotor, motor side",
        default="torque_constant", example=0.018),
-    _m("gear_ratio", "N", "1", "rotor turns per wheel turn, relative to the body", example=30.0),
-    _m("rotor_inertia", "J_m", "kg m^2", "rotor spin inertia, motor side", "nonnegative",
-       example=1.1e-6),
     _m("inductance", "L_a", "H", "winding inductance; 0 = neglected (dynamics_motors_l0)",
        "nonnegative", default=0.0, example=0.0),
     _m("voltage_max", "V_max", "V", "supply: the applied voltage is clipped to +-voltage_max",
@@ -115,7 +120,26 @@ MOTOR_PARAMS: tuple[MotorParam, ...] = (
        default=0.05, key=False, example=0.05),
 )
 MOTOR_SYMBOLS: tuple[sp.Symbol, ...] = tuple(mp.symbol for mp in MOTOR_PARAMS)
-R_a, k_t, k_e, N_g, J_m, L_a, V_max, i_max, c_v, c_c, w_s = MOTOR_SYMBOLS
+R_a, k_t, k_e, L_a, V_max, i_max, c_v, c_c, w_s = MOTOR_SYMBOLS
+J_m, N_g = s.J_m, s.N_g
+
+#: The [motors] table of a parameter file (issue #11), in the issue's order: key -> the vector
+#: it fills ("m" the motor vector, "p" the parameter vector) and its [motors] default (None:
+#: required; a name: that key's value).
+MOTOR_TABLE: tuple[tuple[str, str, float | str | None], ...] = (
+    ("resistance", "m", None),
+    ("torque_constant", "m", None),
+    ("back_emf_constant", "m", "torque_constant"),
+    ("gear_ratio", "p", None),
+    ("rotor_inertia", "p", None),
+    ("inductance", "m", 0.0),
+    ("voltage_max", "m", None),
+    ("current_max", "m", None),
+    ("viscous", "m", 0.0),
+    ("coulomb", "m", 0.0),
+)
+#: Example values of the p entries of the table (tests, audit points).
+ROTOR_EXAMPLE = {"gear_ratio": 30.0, "rotor_inertia": 1.1e-6}
 
 # Motor-side electromagnetic torques on the rotors, currents, voltages, relative wheel rates.
 tau_mr, tau_ml = sp.symbols("tau_mr tau_ml", real=True)
@@ -197,33 +221,36 @@ def derive_motor_model(plain: Mechanics) -> MotorModel:
 
 # --- Programs --------------------------------------------------------------------------------
 
-_mm = sp.symbols("mm_11 mm_12 mm_22 mm_33 mm_idet", real=True)
-_Fm = sp.symbols("Fm_1 Fm_2 Fm_3", real=True)
 _Va = sp.symbols("Va_r Va_l", real=True)
 _tf = sp.symbols("tauf_r tauf_l", real=True)
 _ia = sp.symbols("ia_r ia_l", real=True)
+_tw = sp.symbols("tauw_r tauw_l", real=True)
+
+
+def rotor_mechanics(mm: MotorModel) -> Mechanics:
+    """The controllers' model with the rotors (derived): the mass matrix with the rotors'
+    terms, the forcing in the wheel torques u = [tau_r, tau_l] that the gearboxes deliver
+    (N k_t i - tau_f; ``derive_motor_model`` checks that the rotors' forcing is the wheels'
+    with tau = N tau_m). With J_m = 0 it is the torque-input model exactly."""
+    plain = mm.plain
+    return Mechanics(
+        mass=mm.mech.mass, forcing=plain.forcing, speeds=plain.speeds,
+        kinetic=mm.mech.kinetic, potential=plain.potential,
+        wheel_rates_relative=plain.wheel_rates_relative,
+        rotor_kinetic=mm.mech.rotor_kinetic, rotor_rates=mm.mech.rotor_rates)
 
 
 def _wheel_rate_steps(plain: Mechanics) -> list[tuple[sp.Symbol, sp.Expr]]:
     return [(w, rate) for w, rate in zip(WHEEL_RATES, plain.wheel_rates_relative, strict=True)]
 
 
-def _mechanics_steps(mm: MotorModel, currents: tuple[sp.Expr, sp.Expr]
+def _mechanics_steps(model: Model, currents: tuple[sp.Expr, sp.Expr]
                      ) -> tuple[list[tuple[sp.Symbol, sp.Expr]], sp.Matrix]:
-    """Mass entries, forcing with tau_m = k_t i and the wheel torques -tau_f, and nu_dot by
-    Cramer's rule on the block-diagonal mass matrix (as ``derive.functions.compact_model``)."""
-    Mm = mm.mech.mass.applyfunc(sp.expand_trig)
-    if Mm[0, 2] != 0 or Mm[1, 2] != 0:
-        raise RuntimeError("mass matrix with rotors is not block diagonal")
-    torques = {s.tau_r: -_tf[0], s.tau_l: -_tf[1],
-               tau_mr: k_t * currents[0], tau_ml: k_t * currents[1]}
-    F = mm.mech.forcing.xreplace(torques).applyfunc(sp.expand_trig)
-    m11, m12, m22, m33, idet = _mm
-    steps = [(m11, Mm[0, 0]), (m12, Mm[0, 1]), (m22, Mm[1, 1]), (m33, Mm[2, 2]),
-             (idet, 1 / (m11 * m22 - m12**2)), (_Fm[0], F[0]), (_Fm[1], F[1]), (_Fm[2], F[2])]
-    nud = sp.Matrix([(m22 * _Fm[0] - m12 * _Fm[1]) * idet, (m11 * _Fm[1] - m12 * _Fm[0]) * idet,
-                     _Fm[2] / m33])
-    return steps, nud
+    """The rotor model's form (2) (``derive.functions.compact_model``: one Cramer solve for
+    the model and the motors) driven by the wheel torques N k_t i - tau_f."""
+    cm = compact_model(model)
+    steps = [(tw, N_g * k_t * i - tf) for tw, i, tf in zip(_tw, currents, _tf, strict=True)]
+    return [*steps, *cm.steps], cm.f2 + cm.g2 * sp.Matrix(_tw)
 
 
 def _common_steps(plain: Mechanics) -> list[tuple[sp.Symbol, sp.Expr]]:
@@ -248,13 +275,14 @@ def power_terms(currents: tuple[sp.Expr, sp.Expr], voltages: tuple[sp.Expr, sp.E
     ])
 
 
-def motor_programs(mm: MotorModel) -> list[Program]:
+def motor_programs(mm: MotorModel, model: Model) -> list[Program]:
     """dynamics_motors, dynamics_motors_l0, energy_motors, power_motors, wheel_rates,
-    output_stage: the motor functions ``generated/casadi/`` holds."""
+    output_stage: the motor functions ``generated/casadi/`` holds. ``model``: form (2) of
+    ``rotor_mechanics(mm)`` (``derive.model.build_model``)."""
     plain = mm.plain
     common = _common_steps(plain)
     # L > 0: the currents are states.
-    mech_steps, nud = _mechanics_steps(mm, CURRENTS)
+    mech_steps, nud = _mechanics_steps(model, CURRENTS)
     di = sp.Matrix([(va - R_a * i - k_e * N_g * w) / L_a
                     for va, i, w in zip(_Va, CURRENTS, WHEEL_RATES, strict=True)])
     xdot = sp.Matrix.vstack(_kinematics(plain), nud, di)
@@ -266,7 +294,7 @@ def motor_programs(mm: MotorModel) -> list[Program]:
     # L = 0: the currents are algebraic.
     static = [(ia, (va - k_e * N_g * w) / R_a) for ia, va, w in zip(_ia, _Va, WHEEL_RATES,
                                                                      strict=True)]
-    mech_steps0, nud0 = _mechanics_steps(mm, _ia)
+    mech_steps0, nud0 = _mechanics_steps(model, _ia)
     dyn0 = Program("dynamics_motors_l0", (X, VIN, P, M),
                    (Out("xdot", sp.Matrix.vstack(_kinematics(plain), nud0),
                         "derived: derive.actuators with L = 0"),
@@ -339,7 +367,7 @@ def output_stage_program() -> Program:
         outs_tau.append(N_g * k_t * ie - friction(w))
     duty = [sp.Piecewise((vc / supply, supply > 0), (0, True)) for vc in _V_cmd]
     return Program(
-        "output_stage", (TAU_CMD, W_MEAS, M, DRIVE),
+        "output_stage", (TAU_CMD, W_MEAS, P, M, DRIVE),
         (Out("V", sp.Matrix(_V_cmd), "motor voltages [V_r, V_l] (V), within the limits"),
          Out("duty", sp.Matrix(duty), "PWM duties [-1, 1] for the given supply"),
          Out("i_expected", sp.Matrix(outs_i), "expected currents at V (A)"),
@@ -361,9 +389,10 @@ def _random_points(rng: np.random.Generator, n: int) -> list[dict[sp.Symbol, sp.
     for _ in range(n):
         st = rng.uniform([-5, -5, -3, -1.2, -3, -3, -2, -5, -5], [5, 5, 3, 1.2, 3, 3, 2, 5, 5])
         pv = np.array([p.value for p in s.PARAMS]) * rng.uniform(0.5, 1.5, len(s.PARAMS))
+        pv[s.PARAM_SYMBOLS.index(J_m)] = rng.uniform(1e-6, 1e-4)
+        pv[s.PARAM_SYMBOLS.index(N_g)] = ROTOR_EXAMPLE["gear_ratio"] * rng.uniform(0.5, 1.5)
         mv = np.array([mp.example for mp in MOTOR_PARAMS]) * rng.uniform(0.5, 1.5,
                                                                           len(MOTOR_PARAMS))
-        mv[MOTOR_SYMBOLS.index(J_m)] = rng.uniform(1e-6, 1e-4)
         mv[MOTOR_SYMBOLS.index(L_a)] = rng.uniform(1e-4, 1e-2)
         mv[MOTOR_SYMBOLS.index(c_v)] = rng.uniform(0, 0.5)
         mv[MOTOR_SYMBOLS.index(c_c)] = rng.uniform(0, 0.5)
@@ -387,7 +416,7 @@ def _max_abs(exprs: list[sp.Expr], points: list[dict[sp.Symbol, sp.Float]]) -> f
     return float(worst)
 
 
-def audit_motors(mm: MotorModel, model_f: sp.Matrix, model_g: sp.Matrix,
+def audit_motors(mm: MotorModel, model: Model, model_f: sp.Matrix, model_g: sp.Matrix,
                  n_points: int = 8) -> dict[str, object]:
     """Numeric audit at random points with 30 significant digits (the symbolic versions are in
     tests/test_actuators.py):
@@ -398,7 +427,7 @@ def audit_motors(mm: MotorModel, model_f: sp.Matrix, model_g: sp.Matrix,
       N w i) along dynamics_motors;
     * l0_current: dynamics_motors_l0 equals dynamics_motors at i = (V - k_e N w)/R.
     """
-    progs = {p.name: p for p in motor_programs(mm)}
+    progs = {p.name: p for p in motor_programs(mm, model)}
     rng = np.random.default_rng(11)
     points = _random_points(rng, n_points)
     (xdot,) = _inline(progs["dynamics_motors"])
@@ -429,6 +458,42 @@ def audit_motors(mm: MotorModel, model_f: sp.Matrix, model_g: sp.Matrix,
 
 # --- What generated/motors.json and motors.md hold --------------------------------------------
 
+SIGNATURES = {
+    "dynamics_motors": "dynamics_motors(x[9], V[2], p[{NP}], m[{NM}]) -> xdot[9]; requires "
+                       "inductance > 0",
+    "dynamics_motors_l0": "dynamics_motors_l0(x[7], V[2], p[{NP}], m[{NM}]) -> (xdot[7], i[2]); "
+                          "inductance ignored (L = 0)",
+    "energy_motors": "energy_motors(x[9], p[{NP}], m[{NM}]) -> E[3] = [bodies, rotors, windings] "
+                     "(J)",
+    "power_motors": "power_motors(x[9], V[2], p[{NP}], m[{NM}]) -> P[4] = [electrical in, "
+                    "resistive, friction, (k_e - k_t) N w i] (W); d/dt sum(E) = P0 - P1 - P2 - P3",
+    "wheel_rates": "wheel_rates(x[7], p[{NP}]) -> w[2] (rad/s), relative to the body",
+    "output_stage": "output_stage(tau[2], w[2], p[{NP}], m[{NM}], drive[2]) -> (V[2], duty[2], "
+                    "i_expected[2], tau_expected[2])",
+}
+
+
+def _table_records() -> list[dict[str, object]]:
+    """The [motors] keys of a parameter file: where each goes (m or p), unit, constraint,
+    default and description."""
+    by_m = {mp.name: mp for mp in MOTOR_PARAMS}
+    by_p = {p.name: p for p in s.PARAMS}
+    out: list[dict[str, object]] = []
+    for name, vector, default in MOTOR_TABLE:
+        if vector == "m":
+            mp = by_m[name]
+            unit, constraint, desc = mp.unit, mp.constraint, mp.description
+            index = MOTOR_PARAMS.index(mp)
+        else:
+            pp = by_p[name]
+            unit, desc = pp.unit, pp.description
+            constraint = "nonnegative" if pp.nonnegative else "positive"
+            index = s.PARAMS.index(pp)
+        out.append({"name": name, "vector": vector, "index": index, "unit": unit,
+                    "constraint": constraint, "default": default, "description": desc})
+    return out
+
+
 def motors_payload(mm: MotorModel, audit: dict[str, object]) -> dict[str, object]:
     """Layouts (m, state, inputs), the derived rotor terms and the audit figures."""
     return {
@@ -448,20 +513,9 @@ def motors_payload(mm: MotorModel, audit: dict[str, object]) -> dict[str, object
                         {"index": 1, "name": "w_l", "unit": "rad/s"}],
         "drive": [{"index": 0, "name": "supply", "unit": "V"},
                   {"index": 1, "name": "friction_compensation", "unit": "1"}],
-        "functions": {
-            "dynamics_motors": "dynamics_motors(x[9], V[2], p[11], m[11]) -> xdot[9]; "
-                               "requires inductance > 0",
-            "dynamics_motors_l0": "dynamics_motors_l0(x[7], V[2], p[11], m[11]) -> "
-                                  "(xdot[7], i[2]); inductance ignored (L = 0)",
-            "energy_motors": "energy_motors(x[9], p[11], m[11]) -> E[3] = [bodies, rotors, "
-                             "windings] (J)",
-            "power_motors": "power_motors(x[9], V[2], p[11], m[11]) -> P[4] = [electrical in, "
-                            "resistive, friction, (k_e - k_t) N w i] (W); d/dt sum(E) = "
-                            "P0 - P1 - P2 - P3",
-            "wheel_rates": "wheel_rates(x[7], p[11]) -> w[2] (rad/s), relative to the body",
-            "output_stage": "output_stage(tau[2], w[2], m[11], drive[2]) -> (V[2], duty[2], "
-                            "i_expected[2], tau_expected[2])",
-        },
+        "table": _table_records(),
+        "functions": {name: sig.format(NP=len(s.PARAMS), NM=len(MOTOR_PARAMS))
+                      for name, sig in SIGNATURES.items()},
         "rotor": {
             "spin_rates": [str(r) for r in mm.mech.rotor_rates],
             "kinetic_energy_per_wheel": str(mm.rotor_kinetic_per_wheel.expand()),
@@ -545,7 +599,9 @@ def motors_markdown(mm: MotorModel, audit: dict[str, object]) -> str:
         "",
         "## Layouts (`motors.json`)",
         "",
-        "m = [" + ", ".join(mp.name for mp in MOTOR_PARAMS) + "]; the state of "
+        "m = [" + ", ".join(mp.name for mp in MOTOR_PARAMS) + "]; gear_ratio and "
+        "rotor_inertia are entries of p (the model's parameters, so that the controllers' model "
+        "has the rotors); the state of "
         "`dynamics_motors` is the state (1) followed by [i_r, i_l]; `dynamics_motors_l0` keeps "
         "the 7 states of (1) and returns the algebraic currents.",
         "",

@@ -129,8 +129,11 @@ class Probe:
         self.points: list[dict[sp.Symbol, sp.Float]] = []
         for _ in range(n_points):
             pt: dict[sp.Symbol, sp.Float] = {}
-            for p in s.PARAMS:
+            # The paper's parameters; the rotor entries at their defaults (J_m = 0: the paper).
+            for p in s.BODY_PARAMS:
                 pt[p.symbol] = sp.Float(p.value * rng.uniform(0.6, 1.7), 30)
+            for p in s.PARAMS[len(s.BODY_PARAMS):]:
+                pt[p.symbol] = sp.Float(p.value, 30)
             for sym in (*s.STATE, *s.INPUT, s.C_theta, s.C_y, *extra_symbols):
                 pt[sym] = sp.Float(rng.uniform(-1.3, 1.3), 30)
             for gsym, gexpr in groupings.items():

@@ -1,7 +1,8 @@
 """The model's generated functions (issue #2 contract), as backend-neutral ``Program``s.
 
 p is the parameter vector in the order of ``derive.symbols.PARAMS``:
-Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g.
+Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, gear_ratio (the last two: the
+motors' rotors, ``derive.actuators``; 0 and 1 give the paper's model exactly).
 
 For evaluation the model is not emitted in its expanded form (2) (every parameter product
 recomputed in every term) but as the solve of the 3x3 mass-matrix system it came from
@@ -22,7 +23,7 @@ from .model import T3, Model
 X = Arg("x", s.STATE,
         "state [x, y, theta, alpha, omega_alpha, v, omega] (m, m, rad, rad, rad/s, m/s, rad/s)")
 U = Arg("u", s.INPUT, "wheel torques [tau_r, tau_l] (N m), positive drives forward")
-P = Arg("p", s.PARAM_SYMBOLS, "parameters [Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g] (SI)")
+P = Arg("p", s.PARAM_SYMBOLS, "parameters [" + ", ".join(p.name for p in s.PARAMS) + "] (SI)")
 
 MODEL_SOURCE = "derive/functions.py (model_programs, compact_model) and derive/model.py"
 

@@ -1,6 +1,6 @@
 """Jacobians of the derived model and the kinematic law alone, as generated functions.
 
-* ``jacobians(x[7], u[2], p[11]) -> (A[7x7], B[7x2])``: A = d xdot/dx, B = d xdot/du of the
+* ``jacobians(x[7], u[2], p[13]) -> (A[7x7], B[7x2])``: A = d xdot/dx, B = d xdot/du of the
   derived model (2), exact. They are differentiated through the compact mass-matrix solve of
   ``derive.functions.compact_model`` by the chain rule (``jacobian_steps``), so the generated
   function is as compact as ``dynamics``; tests check it against the Jacobian of the expanded

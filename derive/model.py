@@ -77,8 +77,13 @@ def _split_terms(expr: sp.Expr) -> dict[str, sp.Expr]:
     return terms
 
 
-def build_model(mech: Mechanics) -> Model:
-    """Bring the reduced dynamics to form (2) and compute the groupings (derived)."""
+def build_model(mech: Mechanics, groupings: bool = True) -> Model:
+    """Bring the reduced dynamics to form (2) and compute the groupings (derived).
+
+    ``groupings=False``: skip D_alpha, ..., H_bar and the term split (the paper's groupings,
+    for the audit of the printed model; the model with the rotors, ``derive.actuators.
+    rotor_mechanics``, has terms the print's groupings do not, and is audited with J_m = 0).
+    """
     M = mech.mass
     if M[0, 2] != 0 or M[1, 2] != 0 or M[2, 0] != 0 or M[2, 1] != 0:
         raise RuntimeError("mass matrix is not block diagonal: yaw couples to pitch/forward")
@@ -109,25 +114,27 @@ def build_model(mech: Mechanics) -> Model:
             numerators[f"{row}_{wheel}"] = (num_gp[i, j], "D_alpha")
     numerators["g23_r"], numerators["g23_l"] = (num_gy[0], "G_alpha"), (num_gy[1], "G_alpha")
 
-    K_alpha = sp.factor(sp.diff(num_p[1], s.omega, 2) / 2) / D
-    H_bar = sp.simplify(sp.diff(num_p[0], s.omega, 2) / 2 / sp.sin(2 * s.alpha))
-    if H_bar.has(s.alpha):
-        raise RuntimeError(f"H_bar depends on alpha: {H_bar}")
-    H_bar = sp.expand(H_bar)
-
     f1 = sp.Matrix([mech.speeds[0], mech.speeds[1], mech.speeds[2], mech.speeds[3]])
     f = sp.Matrix.vstack(f1, f2)
     g = sp.Matrix.vstack(sp.zeros(4, 2), g2)
-    dens = {"D_alpha": D, "G_alpha": G}
-    terms = {name: {k: t / dens[den] for k, t in _split_terms(num).items()}
-             for name, (num, den) in numerators.items() if name.startswith("f")}
     decoupled = g2 * T3
+    found: dict[str, sp.Expr] = {}
+    terms: dict[str, dict[str, sp.Expr]] = {}
+    if groupings:
+        K_alpha = sp.factor(sp.diff(num_p[1], s.omega, 2) / 2) / D
+        H_bar = sp.simplify(sp.diff(num_p[0], s.omega, 2) / 2 / sp.sin(2 * s.alpha))
+        if H_bar.has(s.alpha):
+            raise RuntimeError(f"H_bar depends on alpha: {H_bar}")
+        found = {"D_alpha": D, "G_alpha": G, "K_alpha": K_alpha, "H_bar": sp.expand(H_bar)}
+        dens = {"D_alpha": D, "G_alpha": G}
+        terms = {name: {k: t / dens[den] for k, t in _split_terms(num).items()}
+                 for name, (num, den) in numerators.items() if name.startswith("f")}
     return Model(
         f=f,
         g=g,
         f2=f2,
         g2=g2,
-        groupings={"D_alpha": D, "G_alpha": G, "K_alpha": K_alpha, "H_bar": H_bar},
+        groupings=found,
         f2_terms=terms,
         numerators=numerators,
         decoupled_input=decoupled,

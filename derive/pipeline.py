@@ -14,6 +14,7 @@ from .actuators import (
     motor_programs,
     motors_markdown,
     motors_payload,
+    rotor_mechanics,
 )
 from .audit_adaptive import SECTION_INTRO as ADAPTIVE_INTRO
 from .audit_adaptive import audit_adaptive
@@ -73,8 +74,8 @@ def parameters_payload() -> dict[str, Any]:
     return {
         "parameters": [
             {"index": i, "name": p.name, "symbol": str(p.symbol), "unit": p.unit,
-             "value": p.value, "positive": p.positive, "description": p.description,
-             "source": "Table I" if p.name != "g" else "standard gravity (not in Table I)"}
+             "value": p.value, "positive": p.positive, "nonnegative": p.nonnegative,
+             "description": p.description, "source": p.source}
             for i, p in enumerate(s.PARAMS)
         ],
         "state": [{"index": i, "name": n, "unit": u}
@@ -107,7 +108,7 @@ def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
     n_smc = len(s.GAINS)
     out: dict[str, Any] = {
         "smc": {
-            "signature": f"smc(x[7], ref[7], p[11], gains[{n_smc}]) "
+            "signature": f"smc(x[7], ref[7], p[{len(s.PARAMS)}], gains[{n_smc}]) "
                          f"-> (u[2], diag[{len(DIAG_NAMES)}])",
             "ref": ref,
             "gains": gains[:n_smc],
@@ -120,7 +121,8 @@ def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
         nt = a.theta0.size
         net_p, net_y = a.networks
         out[a.program.name] = {
-            "signature": f"{a.program.name}(x[7], ref[7], p[11], gains[{len(gains)}], "
+            "signature": f"{a.program.name}(x[7], ref[7], p[{len(s.PARAMS)}], "
+                         f"gains[{len(gains)}], "
                          f"theta[{nt}]) -> (u[2], theta_next[{nt}], "
                          f"diag[{len(FBFN_DIAG_NAMES)}])",
             "ref": ref,
@@ -142,21 +144,26 @@ def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
 def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
     """Run every stage, write everything under ``out``; returns a printable summary."""
     mech = stage("mechanics", derive_lagrange)
-    model = stage("model", lambda: build_model(mech))
+    # The paper's model (no rotors): what the audits of the print and the reports compare.
+    paper = stage("model", lambda: build_model(mech))
+    # The model every generated function is derived from: the paper's plus the motors' rotors
+    # (p's rotor_inertia, gear_ratio; derive.actuators). At rotor_inertia = 0 it is the paper's.
+    motors = stage("motors", lambda: derive_motor_model(mech))
+    model = stage("model-rotors", lambda: build_model(rotor_mechanics(motors), groupings=False))
     kin, sliding, (smc, adaptive) = stage("controllers", lambda: _controllers(model))
     programs = [smc, *(a.program for a in adaptive)]
-    records = stage("audit", lambda: audit_model(model))
-    control_records = stage("audit-ctl", lambda: audit_control(model, kin, sliding))
-    adaptive_records = stage("audit-fbfn", lambda: audit_adaptive(model, kin, sliding))
-    checks = consistency(model)
-    motors = stage("motors", lambda: derive_motor_model(mech))
-    motor_audit = stage("audit-motors", lambda: audit_motors(motors, model.f, model.g))
-    extra_sections = control_checks(model, kin) + adaptive_checks(model, sliding)
+    records = stage("audit", lambda: audit_model(paper))
+    control_records = stage("audit-ctl", lambda: audit_control(paper, kin, sliding))
+    adaptive_records = stage("audit-fbfn", lambda: audit_adaptive(paper, kin, sliding))
+    checks = consistency(paper)
+    motor_audit = stage("audit-motors",
+                        lambda: audit_motors(motors, model, paper.f, paper.g))
+    extra_sections = control_checks(paper, kin) + adaptive_checks(paper, sliding)
 
     writer = Writer(out)
 
     def codegen() -> None:
-        extra = [*motor_programs(motors), rates_program(model, sliding),
+        extra = [*motor_programs(motors, model), rates_program(model, sliding),
                  jacobians_program(model), kinematic_program(kin)]
         emitted = [*model_programs(model), steady_program(model), *programs, *extra]
         for prog in emitted:
@@ -180,14 +187,14 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
             "consistency": checks,
             "checks": {t: data for t, _, data in extra_sections},
         }, "derive/audit_model.py, derive/audit_control.py, derive/audit_adaptive.py")
-        writer.markdown("equations.md", equations_markdown(model), "derive/model.py")
+        writer.markdown("equations.md", equations_markdown(paper), "derive/model.py")
         writer.json("parameters.json", parameters_payload(), "derive/symbols.py")
         writer.json("controllers.json", controllers_payload(adaptive),
                     "derive/control/laws.py, derive/control/adaptive.py")
         writer.json("motors.json", motors_payload(motors, motor_audit),
                     "derive/actuators.py")
         writer.markdown("motors.md", motors_markdown(motors, motor_audit), "derive/actuators.py")
-        writer.json("learning_rates.json", rates_payload(model, sliding),
+        writer.json("learning_rates.json", rates_payload(paper, sliding),
                     "derive/control/fbfn.py")
         writer.markdown("README.md", GENERATED_README, "derive/pipeline.py")
         writer.manifest(hash_inputs(ROOT))

@@ -14,7 +14,7 @@ da/dalpha = M_b R c_z g / (2 I_wa + (M_b + 2 M_w) R^2 + M_b R c_z) (4.43 m/s^2/r
 Table I). The yaw row gives the yaw torque for a yaw acceleration omega_dot: C_y = (omega_dot -
 f23)/g23, and (3) the wheel torques.
 
-steady(alpha[1], v[1], omega[1], omegadot[1], p[11]) -> (vdot[1], tau[2])
+steady(alpha[1], v[1], omega[1], omegadot[1], p[13]) -> (vdot[1], tau[2])
 """
 
 from __future__ import annotations

@@ -41,14 +41,24 @@ class Param:
     dim: Dim
     description: str
 
+    source: str = "Table I"
+
     @property
     def positive(self) -> bool:
-        """Must be > 0 (masses, lengths, inertias, g); c_z may take any sign."""
-        return self.name != "cz"
+        """Must be > 0 (masses, lengths, inertias, g, the gear ratio); c_z may take any sign,
+        the rotor inertia may be 0 (``nonnegative``)."""
+        return self.name not in ("cz", "rotor_inertia")
+
+    @property
+    def nonnegative(self) -> bool:
+        """Must be >= 0 (the rotor inertia: 0 is the paper's model, no rotors)."""
+        return self.name == "rotor_inertia"
 
 
-def _p(name: str, latex: str, unit: str, value: float, dim: Dim, description: str) -> Param:
-    return Param(name, sp.Symbol(latex, positive=True), unit, value, dim, description)
+def _p(name: str, latex: str, unit: str, value: float, dim: Dim, description: str,
+       source: str = "Table I") -> Param:
+    assumptions = {"nonnegative": True} if name == "rotor_inertia" else {"positive": True}
+    return Param(name, sp.Symbol(latex, **assumptions), unit, value, dim, description, source)
 
 
 # Order is the contract of every generated function's p argument (issue #2).
@@ -63,10 +73,21 @@ PARAMS: tuple[Param, ...] = (
     _p("Mb", "M_b", "kg", 70.0, (1, 0, 0), "mass of the pendulum body"),
     _p("Mw", "M_w", "kg", 4.0, (1, 0, 0), "mass of each wheel"),
     _p("b", "b", "m", 0.2, (0, 1, 0), "half the distance between the wheels"),
-    _p("g", "g", "m/s^2", 9.81, (0, 1, -2), "gravitational acceleration"),
+    _p("g", "g", "m/s^2", 9.81, (0, 1, -2), "gravitational acceleration",
+       "standard gravity (not in Table I)"),
+    # The motors' rotors as bodies of the model (issue #11, derive.actuators): the value is the
+    # default, 0 = no rotors, the paper's model exactly (whatever the gear ratio).
+    _p("rotor_inertia", "J_m", "kg m^2", 0.0, (1, 2, 0),
+       "spin inertia of each motor's rotor, motor side (0: no rotors, the paper's model)",
+       "ours: [motors] rotor_inertia (issue #11); 0 = the paper"),
+    _p("gear_ratio", "N", "1", 1.0, DIMLESS,
+       "rotor turns per wheel turn relative to the body (matters only with a rotor inertia)",
+       "ours: [motors] gear_ratio (issue #11); 1 = direct drive"),
 )
 
-Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g = (p.symbol for p in PARAMS)
+Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, J_m, N_g = (p.symbol for p in PARAMS)
+#: The body's parameters of the paper (Table I and g): p without the rotor entries.
+BODY_PARAMS: tuple[Param, ...] = PARAMS[:11]
 PARAM_SYMBOLS: tuple[sp.Symbol, ...] = tuple(p.symbol for p in PARAMS)
 TABLE_I: dict[sp.Symbol, float] = {p.symbol: p.value for p in PARAMS}
 

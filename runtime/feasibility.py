@@ -21,7 +21,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from . import artifacts
+from . import artifacts, layout
 from .errors import InputError
 
 #: Tilt bound of the tracking targets [rad]; the feasibility check's tilt limit.
@@ -47,11 +47,11 @@ def default_accel(p: np.ndarray) -> float:
 
 @cache
 def _solver(n: int) -> ca.Function:
-    """(v_dot[n], v[n], omega[n], omega_dot[n], p[11]) -> (alpha[n], residual[n], tau[2, n]):
+    """(v_dot[n], v[n], omega[n], omega_dot[n], p[n_params]) -> (alpha[n], residual[n], tau[2, n]):
     alpha from a(alpha, omega) = v_dot by Newton's method, then the steady torques."""
     steady = artifacts.function("steady")
     a_r, v, om, omd = (ca.SX.sym(k) for k in ("a_r", "v", "om", "omd"))
-    p = ca.SX.sym("p", 11)
+    p = ca.SX.sym("p", len(layout.parameters()))
     al = ca.SX.sym("al")
     acc = steady(al, v, om, omd, p)[0]
     acc_fn = ca.Function("acc", [al, v, om, omd, p], [acc, ca.jacobian(acc, al)])
@@ -75,7 +75,7 @@ def ref_columns() -> dict[str, int]:
 
 def requirements(ref: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Steady tilt (n,), its residual (n,; not ~0 where no tilt holds v_r_dot) and wheel
-    torques (n, 2) for reference rows ``ref`` (n, 7) and parameters p (11,)."""
+    torques (n, 2) for reference rows ``ref`` (n, 7) and parameters p (n_params,)."""
     col = ref_columns()
     rows = np.atleast_2d(ref)
     alpha, res, tau = _solver(rows.shape[0])(rows[:, col["vdot_r"]], rows[:, col["v_r"]],
@@ -89,7 +89,7 @@ def check(ref: np.ndarray, t: np.ndarray, p: np.ndarray, torque_limit: float,
           locate=None) -> None:
     """Raise ``FeasibilityError`` naming the sample that exceeds a limit the most.
 
-    ref (n, 7) reference rows at times t (n,) [s]; p (11,) the robot's parameters;
+    ref (n, 7) reference rows at times t (n,) [s]; p (n_params,) the robot's parameters;
     ``locate(k)`` an optional description of sample k's place (default its x_r, y_r)."""
     alpha, res, tau = requirements(ref, p)
     c = ref_columns()

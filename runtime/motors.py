@@ -1,13 +1,13 @@
 """Motor tables: the ``[motors]`` table of a parameter file, validated (issue #11).
 
 A parameter file may carry, beside its ``[parameters]``, a ``[motors]`` table (the same DC motor
-and gearbox on both wheels); without one the robot is torque-actuated, as before. The keys, their
-units, constraints and defaults are those of ``generated/motors.json`` ("parameters" with
-``toml_key``); ``MotorSet.vector()`` is the m argument of the generated motor functions
-(``dynamics_motors``, ``output_stage``, ...), in that file's order.
-
-This module only reads and validates; wiring it into ``sbtwr.params`` and the scenarios is phase
-2 of issue #11.
+and gearbox on both wheels); without one the robot is torque-actuated, as before.
+``sbtwr.params.load`` reads it: the mechanical keys (``gear_ratio``, ``rotor_inertia``) become
+entries of the parameter vector p (so the plant and every controller's model have the rotors),
+the rest is the motor vector m (``MotorSet.vector()``) of the generated motor functions
+(``dynamics_motors``, ``output_stage``, ...). The keys, their units, constraints, defaults and
+the vector each fills are ``generated/motors.json`` ``table``; m's order is its
+``parameters``.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .artifacts import load_json
-from .errors import InputError, describe
+from .errors import InputError, describe, did_you_mean, key
 
 ROBOT_DIR = Path(__file__).resolve().parent / "robots"
 
@@ -32,19 +32,32 @@ class MotorError(InputError):
 
 @dataclass(frozen=True)
 class MotorSet:
-    """A validated motor table (SI units) in the order of ``generated/motors.json``."""
+    """A validated motor table (SI units): ``values`` the motor vector m in the order of
+    ``generated/motors.json`` ``parameters``, ``rotor`` the table's p entries (gear_ratio,
+    rotor_inertia)."""
 
     values: tuple[tuple[str, float], ...]
+    rotor: tuple[tuple[str, float], ...] = ()
 
     def __getitem__(self, name: str) -> float:
-        return dict(self.values)[name]
+        return {**dict(self.values), **dict(self.rotor)}[name]
 
     def as_dict(self) -> dict[str, float]:
-        return dict(self.values)
+        """Every entry, m's and the rotor's."""
+        return {**dict(self.values), **dict(self.rotor)}
+
+    def table(self) -> dict[str, float]:
+        """The [motors] keys and their values (what a parameter file writes)."""
+        d = self.as_dict()
+        return {k: d[k] for k in keys()}
 
     def vector(self) -> np.ndarray:
-        """m, shape (11,), the generated motor functions' order."""
+        """m, shape (n_motor,), the generated motor functions' order."""
         return np.array([v for _, v in self.values], dtype=float)
+
+    def with_rotor(self, **rotor: float) -> MotorSet:
+        """The same motors with the rotor entries replaced (kept equal to p's)."""
+        return MotorSet(self.values, tuple((k, float(rotor.get(k, v))) for k, v in self.rotor))
 
     @property
     def inductive(self) -> bool:
@@ -70,13 +83,20 @@ class MotorSet:
 
 
 def layout() -> list[dict[str, object]]:
-    """The motor-vector records of ``generated/motors.json`` (name, unit, constraint, ...)."""
+    """The motor-vector (m) records of ``generated/motors.json`` (name, unit, constraint,
+    ...)."""
     return list(load_json("motors.json")["parameters"])
 
 
+def table_layout() -> list[dict[str, object]]:
+    """The [motors] keys of ``generated/motors.json`` ``table`` (name, vector "m" or "p",
+    unit, constraint, default)."""
+    return list(load_json("motors.json")["table"])
+
+
 def keys() -> tuple[str, ...]:
-    """The keys a [motors] table may have (issue #11)."""
-    return tuple(str(r["name"]) for r in layout() if r["toml_key"])
+    """The keys a [motors] table may have (issue #11), in the issue's order."""
+    return tuple(str(r["name"]) for r in table_layout())
 
 
 def _allowed(rec: Mapping[str, object]) -> str:
@@ -92,17 +112,18 @@ def validate(raw: Mapping[str, object], where: str = "[motors]", *,
     smoothing speed of the Coulomb friction (a simulation setting, not a motor datum; default
     from motors.json).
     """
-    recs = layout()
+    if not isinstance(raw, Mapping):
+        raise MotorError(describe(where, "motors", raw, "must be a table of key -> value"))
+    table = table_layout()
     allowed_keys = keys()
     problems = []
     for k in sorted(set(raw) - set(allowed_keys)):
-        problems.append(describe(None, f"motors.{k}", raw[k],
-                                 "unknown key; allowed: " + ", ".join(allowed_keys)))
+        problems.append(describe(None, f"motors.{key(k)}", raw[k],
+                                 f"unknown key; {did_you_mean(str(k), allowed_keys)}"
+                                 "allowed: " + ", ".join(allowed_keys)))
     vals: dict[str, float] = {}
-    for rec in recs:
+    for rec in table:
         name = str(rec["name"])
-        if not rec["toml_key"]:
-            continue
         if name not in raw:
             if rec["default"] is None:
                 problems.append(f"motors.{name} is missing: required, {_allowed(rec)}")
@@ -117,18 +138,20 @@ def validate(raw: Mapping[str, object], where: str = "[motors]", *,
         vals[name] = float(val)
     if problems:
         raise MotorError(f"{where}: " + "; ".join(problems))
-    for rec in recs:
+    for rec in table:
         name, default = str(rec["name"]), rec["default"]
-        if name in vals:
-            continue
-        if name == "coulomb_speed" and coulomb_speed is not None:
-            if not (math.isfinite(coulomb_speed) and coulomb_speed > 0):
-                raise MotorError(describe(where, "coulomb_speed", coulomb_speed,
-                                          _allowed(rec)))
-            vals[name] = float(coulomb_speed)
-        else:
+        if name not in vals:
             vals[name] = vals[default] if isinstance(default, str) else float(default)
-    return MotorSet(tuple((str(r["name"]), vals[str(r["name"])]) for r in recs))
+    speed = next(r for r in layout() if r["name"] == "coulomb_speed")
+    if coulomb_speed is None:
+        vals["coulomb_speed"] = float(speed["default"])  # type: ignore[arg-type]
+    elif not (math.isfinite(coulomb_speed) and coulomb_speed > 0):
+        raise MotorError(describe(where, "coulomb_speed", coulomb_speed, _allowed(speed)))
+    else:
+        vals["coulomb_speed"] = float(coulomb_speed)
+    m = tuple((str(r["name"]), vals[str(r["name"])]) for r in layout())
+    rotor = tuple((str(r["name"]), vals[str(r["name"])]) for r in table if r["vector"] == "p")
+    return MotorSet(m, rotor)
 
 
 def load(source: str | Path, *, coulomb_speed: float | None = None) -> MotorSet | None:

@@ -2,7 +2,11 @@
 
 A parameter set is the vector p of every generated function, in the order of
 ``generated/parameters.json`` (which gives each parameter's name, unit, Table I value and
-whether it must be positive): Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g (SI units).
+whether it must be positive): Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia,
+gear_ratio (SI units). The last two are the motors' rotors (issue #11): a file's ``[motors]``
+table sets them (``sbtwr.motors``; the set then carries its ``motors``); without one they
+default to 0 and 1, the paper's model (a file without [motors] may give them in
+[parameters], for torque actuators with known rotors).
 """
 
 from __future__ import annotations
@@ -16,13 +20,16 @@ from pathlib import Path
 import numpy as np
 
 from . import layout
+from . import motors as motors_mod
 from .artifacts import load_json
 from .errors import MISSING, InputError, describe, did_you_mean, key, show
-from .schema import Loc, Number, path_kind
+from .schema import REQUIRED, Loc, Number, path_kind
 
 # Table I's wheel (Iwa = 0.1563, Iwd = 0.0781) sits at the thin-disk limit Iwa = 2 Iwd; 0.0781 is
 # printed to 4 digits and 2 * 0.07815 = 0.1563, so the check allows the printed rounding (0.1 %).
 WHEEL_TRIANGLE_RTOL = 1e-3
+#: The entries of p a [motors] table sets (defaults: the paper's model, no rotors).
+ROTOR = ("rotor_inertia", "gear_ratio")
 
 
 class ParameterError(InputError):
@@ -34,6 +41,8 @@ class ParameterSet:
     """A validated parameter set (SI units), ordered as the generated functions expect."""
 
     values: tuple[tuple[str, float], ...]
+    #: the file's [motors] table (its rotor entries equal p's), None: torque actuation
+    motors: motors_mod.MotorSet | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -50,8 +59,24 @@ class ParameterSet:
         return np.array([v for _, v in self.values], dtype=float)
 
     def replace(self, **changes: float) -> ParameterSet:
-        """A new validated set with some values replaced."""
-        return validate({**self.as_dict(), **changes})
+        """A new validated set with some values replaced (the motors' rotor entries follow)."""
+        return self._with_motors(validate({**self.as_dict(), **changes}))
+
+    def with_motors(self, motors: motors_mod.MotorSet | None) -> ParameterSet:
+        """This set with other motors (their rotor entries replace p's), or none."""
+        if motors is None:
+            return ParameterSet(self.values, None)
+        return validate({**self.as_dict(), **dict(motors.rotor)}).with_motors_unchecked(
+            motors)
+
+    def with_motors_unchecked(self, motors: motors_mod.MotorSet | None) -> ParameterSet:
+        return ParameterSet(self.values, motors)
+
+    def _with_motors(self, new: ParameterSet) -> ParameterSet:
+        if self.motors is None:
+            return new
+        rotor = {k: new[k] for k, _ in self.motors.rotor}
+        return ParameterSet(new.values, self.motors.with_rotor(**rotor))
 
     def scaled(self, factors: Mapping[str, float], where: str | None = None,
                field: str = "scale") -> ParameterSet:
@@ -63,8 +88,9 @@ class ParameterSet:
                 raise ParameterError(describe(
                     where, f"{field}.{key(k)}", f, f"unknown parameter; {did_you_mean(k, d)}"
                     f"parameters: {', '.join(d)}"))
-        return validate({k: v * float(factors.get(k, 1.0)) for k, v in d.items()},
-                        where=where, prefix=f"{field}: scaled set: ")
+        return self._with_motors(
+            validate({k: v * float(factors.get(k, 1.0)) for k, v in d.items()},
+                     where=where, prefix=f"{field}: scaled set: "))
 
 
 def layout_records() -> list[dict[str, object]]:
@@ -85,7 +111,9 @@ def index(name: str) -> int:
 def specs() -> dict[str, Number]:
     """Per parameter, its check: a finite number in its unit, > 0 where the layout says so."""
     return {str(p["name"]): Number(str(p["unit"]), gt=0.0 if p["positive"] else None,
-                                   help=str(p["description"]))
+                                   ge=0.0 if p.get("nonnegative") else None,
+                                   default=float(p["value"]) if str(p["name"]) in ROTOR  # type: ignore[arg-type]
+                                   else REQUIRED, help=str(p["description"]))
             for p in layout_records()}
 
 
@@ -139,26 +167,47 @@ def validate(raw: Mapping[str, object], where: str | None = None,
 
 
 def load(source: str | Path | Mapping[str, object] | None = None) -> ParameterSet:
-    """Table I (None or "table1"), a TOML file (a [parameters] table or top-level keys), or a
-    mapping name -> value."""
+    """Table I (None or "table1"), a bundled robot's name (``runtime/robots/``, e.g.
+    "hobby"), a TOML file (a [parameters] table or top-level keys, and an optional [motors]
+    table, ``sbtwr.motors``), or a mapping name -> value."""
     if source is None or (isinstance(source, str) and source == "table1"):
         return table_i()
     if isinstance(source, Mapping):
         return validate(source)
     path = Path(source)
+    bundled = motors_mod.ROBOT_DIR / f"{source}.toml"
+    if (path_kind(path) is None and path.suffix != ".toml" and "/" not in str(source)
+            and path_kind(bundled) == "file"):
+        path = bundled
     kind = path_kind(path)
     if kind != "file":
         what = "is a directory" if kind == "dir" else "does not exist"
-        raise ParameterError(f"parameter file {show(str(path))} {what}: give a TOML file "
-                             "or 'table1'")
+        robots = ", ".join(sorted(q.stem for q in motors_mod.ROBOT_DIR.glob("*.toml")))
+        raise ParameterError(f"parameter file {show(str(path))} {what}: give a TOML file, "
+                             f"'table1' or a bundled robot ({robots})")
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ParameterError(f"{path}: not valid TOML: {err}") from None
     except OSError as err:
         raise ParameterError(f"{path}: cannot be read: {err.strerror}") from None
+    has_motors = "motors" in data
     table = data.get("parameters", data)
     if not isinstance(table, Mapping):
         raise ParameterError(describe(str(path), "parameters", table,
                                       "must be a table of name -> value"))
-    return validate(table, where=str(path))
+    if "parameters" not in data:  # top-level keys: the other tables are not parameters
+        table = {k: v for k, v in table.items() if not isinstance(v, Mapping)}
+    motors = None
+    if has_motors:
+        for k in ROTOR:
+            if k in table:
+                raise ParameterError(describe(str(path), f"parameters.{k}", table[k],
+                                              f"set it in [motors] ({k}), not in "
+                                              "[parameters]: the file has a [motors] table"))
+        try:
+            motors = motors_mod.validate(data["motors"], str(path))
+        except motors_mod.MotorError as err:
+            raise ParameterError(str(err)) from None
+        table = {**table, **dict(motors.rotor)}
+    return validate(table, where=str(path)).with_motors_unchecked(motors)

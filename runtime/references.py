@@ -267,7 +267,7 @@ def make_reference(spec: Mapping[str, object], base_dir: Path | None = None,
     """A Reference from a scenario's [reference] table (see ``SHAPES``).
 
     base_dir: where a waypoint ``file`` is looked up (the scenario file's directory);
-    params (11,): the robot's parameters for the default acceleration limit of waypoint paths
+    params (n_params,): the robot's parameters for the default acceleration limit of waypoint paths
     (Table I if None)."""
     shape = spec.get("shape")
     if shape not in SHAPES:

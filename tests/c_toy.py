@@ -1,7 +1,7 @@
 """A small synthetic adaptive controller Program, to test the C backend's adaptive path on its
 own (independent of the FBFN controller's derivation).
 
-toy_adaptive(x[7], ref[7], p[11], gains[4], theta[6]) -> (u[2], theta_next[6], diag[2]):
+toy_adaptive(x[7], ref[7], p[13], gains[4], theta[6]) -> (u[2], theta_next[6], diag[2]):
 three Gaussian rules in alpha, weights w_i and centres c_i adapted by one Euler step,
 
     Phi_i = exp(-(alpha - c_i)^2),  fhat = sum_i w_i Phi_i,  S = omega_alpha + alpha,

@@ -46,7 +46,7 @@ def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def random_params(rng: np.random.Generator, n: int, p0: np.ndarray) -> np.ndarray:
-    """n parameter vectors within +-40 % of p0 (n x 11)."""
+    """n parameter vectors within +-40 % of p0 (n x n_params)."""
     return p0 * rng.uniform(0.6, 1.4, size=(n, p0.size))
 
 

@@ -16,11 +16,12 @@ from sbtwr.derive.mechanics import Rotors, derive_lagrange
 from scipy.integrate import solve_ivp
 
 # A small robot with a 12 V gearmotor (test values; the bundled data are runtime/robots/).
+# p: the body, then rotor_inertia and gear_ratio (the rotors, in p since issue #11 phase 2).
 P_SMALL = np.array([8.25e-3, 6.45e-3, 2.19e-3, 0.04, 0.0666, 4.65e-5, 2.37e-5, 0.9, 0.05, 0.1,
-                    9.81])
+                    9.81, 3.8e-6, 30.0])
 M_SMALL = {"resistance": 2.18, "torque_constant": 0.0112, "back_emf_constant": 0.0112,
-           "gear_ratio": 30.0, "rotor_inertia": 3.8e-6, "inductance": 0.01, "voltage_max": 12.0,
-           "current_max": 3.0, "viscous": 0.002, "coulomb": 0.067, "coulomb_speed": 0.5}
+           "inductance": 0.01, "voltage_max": 12.0, "current_max": 3.0, "viscous": 0.002,
+           "coulomb": 0.067, "coulomb_speed": 0.5}
 
 
 def m_vector(**changes: float) -> np.ndarray:
@@ -34,8 +35,15 @@ def motor_model(mech):
 
 
 @pytest.fixture(scope="module")
-def programs(motor_model):
-    return {p.name: p for p in act.motor_programs(motor_model)}
+def rotor_model(motor_model):
+    from sbtwr.derive.model import build_model
+
+    return build_model(act.rotor_mechanics(motor_model), groupings=False)
+
+
+@pytest.fixture(scope="module")
+def programs(motor_model, rotor_model):
+    return {p.name: p for p in act.motor_programs(motor_model, rotor_model)}
 
 
 def inline_except(program, opaque: set[sp.Symbol]) -> list[sp.Matrix]:
@@ -171,7 +179,7 @@ def test_generated_functions_match_sympy(programs, rng):
         ref = ProgramEvaluator(prog)
         for _ in range(100):
             vals = {"x": rng.uniform(-2, 2, len(prog.args[0].symbols)),
-                    "V": rng.uniform(-15, 15, 2), "p": P_SMALL * rng.uniform(0.7, 1.3, 11),
+                    "V": rng.uniform(-15, 15, 2), "p": P_SMALL * rng.uniform(0.7, 1.3, P_SMALL.size),
                     "m": m * rng.uniform(0.7, 1.3, m.size), "tau": rng.uniform(-2, 2, 2),
                     "w": rng.uniform(-40, 40, 2), "drive": [rng.uniform(6, 14), 1.0]}
             args = [vals[a.name] for a in prog.args]
@@ -191,7 +199,7 @@ def test_wheel_rates_are_the_relative_rates(rng):
 
 
 def _stage(tau, w, m, supply=12.0, comp=1.0):
-    V, duty, i, tq = artifacts.function("output_stage")(tau, w, m, [supply, comp])
+    V, duty, i, tq = artifacts.function("output_stage")(tau, w, P_SMALL, m, [supply, comp])
     return tuple(np.asarray(o).ravel() for o in (V, duty, i, tq))
 
 
@@ -243,13 +251,21 @@ def test_layouts_in_motors_json():
     spec = artifacts.load_json("motors.json")
     names = [p["name"] for p in spec["parameters"]]
     assert names == [mp.name for mp in act.MOTOR_PARAMS]
-    keys = [p["name"] for p in spec["parameters"] if p["toml_key"]]
+    keys = [p["name"] for p in spec["table"]]
     assert keys == ["resistance", "torque_constant", "back_emf_constant", "gear_ratio",
                     "rotor_inertia", "inductance", "voltage_max", "current_max", "viscous",
                     "coulomb"]
+    # the mechanical keys are entries of p, the rest of m, at the indices the table gives
+    pnames = [p["name"] for p in artifacts.load_json("parameters.json")["parameters"]]
+    for rec in spec["table"]:
+        where = pnames if rec["vector"] == "p" else names
+        assert where[rec["index"]] == rec["name"]
+    assert {r["name"] for r in spec["table"] if r["vector"] == "p"} == {"gear_ratio",
+                                                                       "rotor_inertia"}
     assert [x["name"] for x in spec["state"]] == [*s.STATE_NAMES, "i_r", "i_l"]
     fn = artifacts.function("dynamics_motors")
     assert fn.size_in(0) == (len(spec["state"]), 1)
+    assert fn.size_in(2) == (len(pnames), 1)
     assert fn.size_in(3) == (len(spec["parameters"]), 1)
     audit = spec["audit"]
     assert audit["torque_input_max_abs"] < 1e-25 * audit["torque_input_scale"]

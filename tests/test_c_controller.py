@@ -23,7 +23,7 @@ import c_support
 import c_toy
 import numpy as np
 import pytest
-from sbtwr import cctl, controllers
+from sbtwr import cctl, controllers, params
 from sbtwr.derive.codegen import casadi_backend
 from sbtwr.params import table_i
 
@@ -141,7 +141,7 @@ def test_toy_adaptive_controller_equals_casadi(tmp_path):
     for _ in range(200):
         x = rng.uniform(-1, 1, 7)
         ref = rng.uniform(-1, 1, 7)
-        p = table_i().vector() * rng.uniform(0.7, 1.3, 11)
+        p = table_i().vector() * rng.uniform(0.7, 1.3, len(table_i().vector()))
         g = np.array(c_toy.GAINS0) * rng.uniform(0.5, 2, 4)
         th = np.array(c_toy.THETA0) + rng.uniform(-0.5, 0.5, 6)
         u, th_next, diag = (np.asarray(v).ravel() for v in fn(x, ref, p, g, th))
@@ -245,7 +245,7 @@ def test_init_copies_validated_params_gains_and_theta0(libs, name):
         np.testing.assert_array_equal(st.theta, controllers.initial_theta(ctl))
         np.testing.assert_array_equal(c.theta0, controllers.initial_theta(ctl))
     lib = libs["double"]
-    table = (ctypes.c_double * 11).in_dll(lib.cdll, lib.symbol("sbtwr_table1_params"))
+    table = (ctypes.c_double * len(table_i().vector())).in_dll(lib.cdll, lib.symbol("sbtwr_table1_params"))
     np.testing.assert_array_equal(table[:], table_i().vector())
 
 
@@ -255,9 +255,10 @@ def test_init_rejects_bad_params_and_gains_and_invalidates_the_state(libs, name)
     c = lib.controller(name)
     ctl = controllers.load(name)
     p0, g0 = table_i().vector(), c.default_gains
-    positive_params = [i for i, prm in enumerate(table_i().vector()) if i != 4]  # cz signed
+    # cz signed; rotor_inertia >= 0 (C checks it finite only: a negative one is no robot)
+    positive_params = [i for i, rec in enumerate(params.layout_records()) if rec["positive"]]
     cases = []
-    for i in range(11):
+    for i in range(p0.size):
         for bad in (np.nan, np.inf):
             cases.append(("SBTWR_ERR_PARAM", i, bad, None))
     for i in positive_params:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 from conftest import random_params, random_states
-from sbtwr import artifacts
+from sbtwr import artifacts, layout
 from sbtwr.derive.functions import model_programs, model_reference
 
 N = 1000
@@ -36,7 +36,7 @@ def test_every_model_function_matches_sympy(model, rng, p_table1):
 def test_function_layouts(p_table1):
     assert artifacts.function("dynamics").size_in(0) == (7, 1)
     assert artifacts.function("dynamics").size_in(1) == (2, 1)
-    assert artifacts.function("dynamics").size_in(2) == (11, 1)
+    assert artifacts.function("dynamics").size_in(2) == (len(layout.parameters()), 1)
     assert artifacts.function("g").size_out(0) == (7, 2)
     dec = artifacts.function("decoupled")
     assert dec.size_out(0) == (3, 1) and dec.size_out(1) == (3, 2)

@@ -9,7 +9,7 @@ import pytest
 import sympy as sp
 from c_support import random_inputs
 from conftest import ProgramEvaluator
-from sbtwr import artifacts, controllers
+from sbtwr import artifacts, controllers, layout
 from sbtwr.derive import symbols as s
 from sbtwr.derive.audit import is_zero_symbolic
 from sbtwr.derive.control.kinematic import (
@@ -56,7 +56,7 @@ def _surface_rates(ctl: controllers.Controller):
     """S1_dot and S_eta_dot along the generated model under the controller's own torques."""
     dyn = artifacts.function("dynamics")
     x, ref = ca.SX.sym("x", 7), ca.SX.sym("ref", 7)
-    p, g = ca.SX.sym("p", 11), ca.SX.sym("g", len(ctl.gain_names))
+    p, g = ca.SX.sym("p", len(layout.parameters())), ca.SX.sym("g", len(ctl.gain_names))
     u, diag = ctl.function(x, ref, p, g)
     xdot = dyn(x, u, p)
     # reference rates: (8) for the pose, v_r_dot for v_r; the controller reads omega_r only

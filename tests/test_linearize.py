@@ -10,6 +10,7 @@ import sbtwr
 import sympy as sp
 from conftest import random_params, random_states
 from sbtwr import artifacts, controllers, lqr
+from sbtwr.derive import symbols as s
 from sbtwr.derive.linear import jacobians_reference
 
 BALANCE = ["alpha", "omega_alpha", "v", "omega"]
@@ -23,7 +24,7 @@ def test_generated_jacobians_equal_the_expanded_models_and_casadis_ad(model, rng
     fn = artifacts.function("jacobians")
     ref = [sp.lambdify([s.STATE, s.INPUT, s.PARAM_SYMBOLS], J, "numpy")
            for J in jacobians_reference(model)]
-    x, u, p = ca.SX.sym("x", 7), ca.SX.sym("u", 2), ca.SX.sym("p", 11)
+    x, u, p = ca.SX.sym("x", 7), ca.SX.sym("u", 2), ca.SX.sym("p", len(s.PARAMS))
     xdot = artifacts.function("dynamics")(x, u, p)
     ad = ca.Function("ad", [x, u, p], [ca.jacobian(xdot, x), ca.jacobian(xdot, u)])
     for xs, ps in zip(random_states(rng, 50), random_params(rng, 50, p_table1), strict=True):

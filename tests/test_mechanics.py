@@ -50,7 +50,7 @@ def test_power_balance_numeric(rng, p_table1):
 
     dyn, energy = artifacts.function("dynamics"), artifacts.function("energy")
     xs = ca.SX.sym("x", 7)
-    ps = ca.SX.sym("p", 11)
+    ps = ca.SX.sym("p", p_table1.size)
     grad = ca.Function("gradE", [xs, ps], [ca.gradient(energy(xs, ps), xs)])
     R, b = p_table1[3], p_table1[9]
     for x in random_states(rng, 50):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from sbtwr import scenarios
+from sbtwr import layout, scenarios
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -25,7 +25,7 @@ def test_events_schedule(tmp_path):
         "[plant]\nevents = [{ t = 1.0, scale = { Mb = 1.3, cz = 1.2 } }]\n")
     sc = scenarios.load(f)
     sched = sc.plant_schedule()
-    assert sched.shape == (2000, 11)
+    assert sched.shape == (2000, len(layout.parameters()))
     assert sched[999, 7] == 70.0 and sched[1000, 7] == pytest.approx(91.0)
     assert sched[1000, 4] == pytest.approx(0.252)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sbtwr import controllers, params, scenarios
+from sbtwr import controllers, layout, params, scenarios
 from sbtwr.metrics import metrics, position_error
 from sbtwr.run import run_scenario
 from sbtwr.simulate import ClosedLoop, SimConfig, SimulationError
@@ -108,7 +108,7 @@ def test_payload_changes_mid_run(ctl):
     [
         ({"x0": np.zeros(6)}, "x0 must have 7 entries"),
         ({"x0": np.array([0, 0, 0, np.nan, 0, 0, 0])}, "x0 has a non-finite entry nan"),
-        ({"p_ctrl": np.ones(10)}, r"p_ctrl must have shape \(11,\)"),
+        ({"p_ctrl": np.ones(10)}, rf"p_ctrl must have shape \({len(layout.parameters())},\)"),
         ({"ref": np.zeros((1, 7))}, "ref must have shape"),
     ],
 )

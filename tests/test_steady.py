@@ -18,7 +18,7 @@ def test_steady_torques_hold_the_tilt(rng, p_table1):
     for _ in range(200):
         alpha, v, om, omd = rng.uniform(-0.5, 0.5), rng.uniform(-2, 2), rng.uniform(-2, 2), \
             rng.uniform(-3, 3)
-        p = p_table1 * rng.uniform(0.7, 1.3, 11)
+        p = p_table1 * rng.uniform(0.7, 1.3, p_table1.size)
         vdot, tau = (np.asarray(o).ravel() for o in steady(alpha, v, om, omd, p))
         xdot = np.asarray(dyn([0, 0, 0, alpha, 0, v, om], tau, p)).ravel()
         assert xdot[4] == pytest.approx(0.0, abs=1e-9)

@@ -5,7 +5,7 @@ ordering) and ``c_printer`` (text). This module gathers what the templates show:
 units and sign constraints (from ``derive.symbols``), default values, the lowered bodies and
 their operation counts, and the C API manifest the runtime binds to (``sbtwr_c.json``).
 
-A controller Program must have the arguments ``x[7], ref[7], p[11], gains[G]`` and optionally
+A controller Program must have the arguments ``x[7], ref[7], p[13], gains[G]`` and optionally
 ``theta[T]`` (adaptive), and the outputs ``u[2]``, optionally ``diag[D]``, and ``theta_next[T]``
 exactly when it has ``theta``; any other name is an error, so a new Program either renders
 correctly or not at all.

@@ -1,6 +1,6 @@
 """The FBFN-adaptive tracking controller of Section IV as one ``Program``.
 
-fbfn(x[7], ref[7], p[11], gains[38], theta[13 n]) -> (u[2], theta_next[13 n],
+fbfn(x[7], ref[7], p[13], gains[38], theta[13 n]) -> (u[2], theta_next[13 n],
 diag[17]), p the controller's *nominal* model (it still needs Delta_p and G_alpha for the
 switching gains, as (31)'s K_SS1 = K_s1 / Delta_p does), theta the stacked adapted parameters
 [W_p, c_p, omega_p, W_y, c_y, omega_y] (``derive.control.fbfn``), n rules per network.

@@ -386,7 +386,7 @@ def rest_terms(model, sl) -> dict[str, object]:
 
 
 def rates_program(model, sl):
-    """fbfn_rates(p[11], gains[38], rho[6]) -> (lambda[6], scales[6]): the robot-invariant
+    """fbfn_rates(p[13], gains[38], rho[6]) -> (lambda[6], scales[6]): the robot-invariant
     rates rho (1/s^2) as the six lambda gains for a nominal model p and gains (r1, r2, k_alpha,
     sigma); scales = [Delta_p0, a_p, F_p, Delta_y0, a_y, F_y], F = a / |Delta_0| the networks'
     output scales (N m), the unit for their initial weights and bound (``OUTPUT_SCALED``)."""
@@ -459,7 +459,7 @@ def rates_payload(model, sl) -> dict[str, object]:
                        "rho_omega": "lambda_omega * a**2"},
         "scales": {k: str(v) for k, v in scales.items()},
         "rho_names": list(RHO_NAMES),
-        "function": "fbfn_rates(p[11], gains[38], rho[6]) -> (lambda[6], scales[6] = "
+        "function": "fbfn_rates(p[13], gains[38], rho[6]) -> (lambda[6], scales[6] = "
                     "[Delta_p0, a_p, F_p, Delta_y0, a_y, F_y])",
         "proposal": {
             "rho": RHO_PROPOSED,

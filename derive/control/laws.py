@@ -1,6 +1,6 @@
 """The sliding-mode tracking controller of Section III as one ``Program``.
 
-smc(x[7], ref[7], p[11], gains[14]) -> (u[2], diag[12])
+smc(x[7], ref[7], p[13], gains[14]) -> (u[2], diag[12])
 
 * ref = [x_r, y_r, theta_r, v_r, omega_r, vdot_r, omegadot_r] (reference (8) and its rates);
 * gains in the order of ``derive.symbols.GAINS``;

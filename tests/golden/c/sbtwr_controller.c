@@ -182,7 +182,9 @@ const sbtwr_real sbtwr_table1_params[SBTWR_N_PARAMS] = {
     SBTWR_R(70.0), /* Mb [kg] */
     SBTWR_R(4.0), /* Mw [kg] */
     SBTWR_R(0.2), /* b [m] */
-    SBTWR_R(9.81) /* g [m/s^2] */
+    SBTWR_R(9.81), /* g [m/s^2] */
+    SBTWR_R(0.0), /* rotor_inertia [kg m^2] */
+    SBTWR_R(1.0) /* gear_ratio [1] */
 };
 
 /* True if every entry of v[0..n-1] is finite, and > 0 where positive[i] is not 0; else
@@ -211,7 +213,7 @@ static void sbtwr_copy(sbtwr_real dst[], const sbtwr_real src[], size_t n)
 static _Bool sbtwr_params_valid(const sbtwr_real params[])
 {
     static const uint8_t positive[SBTWR_N_PARAMS] = {
-        1u, 1u, 1u, 1u, 0u, 1u, 1u, 1u, 1u, 1u, 1u
+        1u, 1u, 1u, 1u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 0u, 1u
     };
     size_t first = 0u;
     return sbtwr_all_valid(params, positive, SBTWR_N_PARAMS, &first);
@@ -240,7 +242,7 @@ const sbtwr_real sbtwr_toy_theta0[SBTWR_TOY_N_THETA] = {
 static _Bool sbtwr_toy_eval(
     const sbtwr_real x[7],
     const sbtwr_real ref[7],
-    const sbtwr_real p[11],
+    const sbtwr_real p[13],
     const sbtwr_real gains[4],
     const sbtwr_real theta[6],
     const sbtwr_real theta_lo[6],

@@ -286,7 +286,7 @@ typedef int32_t sbtwr_status;
 /* Layouts shared by the controllers and the model (indices into the arrays, SI units). */
 #define SBTWR_N_X 7u /* state x */
 #define SBTWR_N_U 2u /* wheel torques u */
-#define SBTWR_N_PARAMS 11u /* model parameters p */
+#define SBTWR_N_PARAMS 13u /* model parameters p */
 #define SBTWR_X_x 0u /* x [m] */
 #define SBTWR_X_y 1u /* y [m] */
 #define SBTWR_X_theta 2u /* theta [rad] */
@@ -307,6 +307,8 @@ typedef int32_t sbtwr_status;
 #define SBTWR_PARAM_Mw 8u /* Mw [kg], > 0: mass of each wheel */
 #define SBTWR_PARAM_b 9u /* b [m], > 0: half the distance between the wheels */
 #define SBTWR_PARAM_g 10u /* g [m/s^2], > 0: gravitational acceleration */
+#define SBTWR_PARAM_rotor_inertia 11u /* rotor_inertia [kg m^2]: spin inertia of each motor's rotor, motor side (0: no rotors, the paper's model) */
+#define SBTWR_PARAM_gear_ratio 12u /* gear_ratio [1], > 0: rotor turns per wheel turn relative to the body (matters only with a rotor inertia) */
 #endif /* SBTWR_REAL_DEFINED */
 
 /* Reference (8) and its rates: the layout of every step's `reference` argument. */

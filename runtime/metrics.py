@@ -23,12 +23,22 @@ METRICS: dict[str, tuple[str, str]] = {
     "max_abs_torque_nm": ("N m", "largest applied wheel torque"),
     "control_effort_n2m2s": ("N^2 m^2 s", "integral of tau_r^2 + tau_l^2"),
 }
+#: The metrics of a voltage-output run (the motors, ``SimResult.motor``), beside ``METRICS``.
+MOTOR_METRICS: dict[str, tuple[str, str]] = {
+    "peak_current_a": ("A", "largest |winding current| of either motor (end of each period)"),
+    "peak_voltage_v": ("V", "largest |motor voltage| commanded"),
+    "peak_duty": ("1", "largest |PWM duty| (voltage / supply)"),
+    "saturated_fraction": ("1", "fraction of the periods in which the output stage could not "
+                                "give the commanded torque (current or voltage limit)"),
+    "electrical_energy_j": ("J", "sum over the motors of V i dt (net: regeneration counts "
+                                 "negative), i at the end of each period"),
+}
 TAIL_S = 10.0  # the window of rms_position_error_last10s_m [s]
 
 
 def target_names() -> tuple[str, ...]:
     """The metrics a [targets] table may limit."""
-    return tuple(k for k in METRICS if k != "duration_s")
+    return tuple(k for k in (*METRICS, *MOTOR_METRICS) if k != "duration_s")
 
 
 def _col(names: layout.Names, name: str) -> int:
@@ -53,7 +63,7 @@ def metrics(res: SimResult, dt: float) -> dict[str, Any]:
     e = position_error(res)
     tail = e[res.t >= res.t[-1] - TAIL_S]
     u = res.u if res.u.size else np.zeros((1, len(layout.inputs())))
-    return {
+    out = {
         "status": res.status,
         "fell": bool(res.fell),
         "message": res.message,
@@ -65,6 +75,26 @@ def metrics(res: SimResult, dt: float) -> dict[str, Any]:
         "max_abs_alpha_rad": float(np.max(np.abs(res.x[:, _col(layout.state(), "alpha")]))),
         "max_abs_torque_nm": float(np.max(np.abs(u))),
         "control_effort_n2m2s": float(np.sum(u**2) * dt),
+    }
+    if res.motor is not None:
+        out.update(motor_metrics(res, dt))
+    return out
+
+
+def motor_metrics(res: SimResult, dt: float) -> dict[str, float]:
+    """``MOTOR_METRICS`` of a voltage-output run (zeros for a run that stopped at once)."""
+    from .simulate import MOTOR_SERIES
+
+    col = {n: i for i, (n, _) in enumerate(MOTOR_SERIES)}
+    m = res.motor if res.motor is not None and res.motor.size else np.zeros((1, len(col)))
+    V = m[:, [col["V_r"], col["V_l"]]]
+    i = m[:, [col["i_r"], col["i_l"]]]
+    return {
+        "peak_current_a": float(np.max(np.abs(i))),
+        "peak_voltage_v": float(np.max(np.abs(V))),
+        "peak_duty": float(np.max(np.abs(m[:, [col["duty_r"], col["duty_l"]]]))),
+        "saturated_fraction": float(np.mean(m[:, col["saturated"]] > 0.5)),
+        "electrical_energy_j": float(np.sum(V * i) * dt),
     }
 
 

@@ -34,7 +34,8 @@ from .run import Variant, run_scenario
 from .schema import Array, Integer, Loc, Number, Spec, Text
 from .study import THETA_EVERY, has_layer, layer_gains, layer_value
 
-EXCLUDED = ("g",)
+#: Not drawn: gravity is no property of the robot, a gearbox's ratio is exact.
+EXCLUDED = ("g", "gear_ratio")
 FIGSIZE = (12, 4.6)  # of the distribution figure [in]
 
 

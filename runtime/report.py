@@ -74,6 +74,11 @@ METRIC_COLS: dict[str, Col] = {c.key: c for c in (
     Col("max_abs_torque_nm", "max abs torque", "N m"),
     Col("control_effort_n2m2s", "effort (integral of tau^2)", "N² m² s"),
     Col("weights_max_abs_change", "largest weight change", "N m"),
+    Col("peak_current_a", "peak motor current", "A"),
+    Col("peak_voltage_v", "peak motor voltage", "V"),
+    Col("peak_duty", "peak PWM duty", "%", 1e2),
+    Col("saturated_fraction", "time at a motor limit", "%", 1e2),
+    Col("electrical_energy_j", "electrical energy", "J"),
     Col("duration_s", "simulated", "s"),
 )}
 

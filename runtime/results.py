@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import layout
-from .simulate import SimResult
+from .simulate import MOTOR_SERIES, SimResult
 
 if TYPE_CHECKING:
     import pandas
@@ -69,6 +69,10 @@ SERIES: tuple[Series, ...] = (
            "the controller's diagnostics at t_k"),
     Series("theta", "theta_t", lambda r: r.theta_names, lambda r: _blank(r, "theta"),
            "adaptive parameters"),
+    Series("motor", "t_u", lambda r: tuple(n for n, _ in MOTOR_SERIES),
+           lambda r: tuple(u for _, u in MOTOR_SERIES),
+           "motors (voltage output): voltages and duties held over [t_k, t_k+1), currents and "
+           "wheel torques at t_k+1, 1 where a limit kept the torque from the command"),
 )
 
 

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from . import controllers, feasibility, metrics
+from . import artifacts, controllers, feasibility, metrics
 from .errors import InputError, describe, did_you_mean, one_of
 from .results import Result, RunInfo
 from .scenarios import Scenario
@@ -157,7 +157,36 @@ def gains_for(sc: Scenario, variant: Variant | str | None = None,
         own = {k: g for k, g in own.items() if k in ctl.gain_names}
     overrides = {**own, **dict(v.gains), **(extra or {})}
     p = sc.plant.vector() if v.model == "plant" else sc.controller_params.vector()
-    return ctl.gains(overrides, dt=sc.sim.dt, p=p)
+    g = ctl.gains(overrides, dt=sc.sim.dt, p=p)
+    if ctl.adaptive and sc.rates == "invariant":
+        g = invariant_rates(ctl, g, p, sc.rho, keep=set(overrides))[0]
+    return g
+
+
+#: The adaptive controllers' learning-rate gains, in the order of ``fbfn_rates``' lambda.
+LAMBDAS = ("lambda_Wp", "lambda_Cp", "lambda_wp", "lambda_Wy", "lambda_Cy", "lambda_wy")
+
+
+def invariant_rates(ctl: controllers.Controller, g: np.ndarray, p: np.ndarray, rho: float,
+                    keep: set[str] | frozenset[str] = frozenset()
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(gains, theta0) of the robot-invariant learning rates (issue #11): the six lambda from
+    rho (1/s^2) by the generated ``fbfn_rates`` on the controller's model p (lambda_W = rho /
+    Delta_0^2, lambda_c = lambda_omega = rho / a^2), and the initial weights in units of the
+    networks' output scale F = a / |Delta_0| (``learning_rates.json`` proposal: the paper's W0
+    on Table I's robot). Gains named in ``keep`` (given explicitly) stay as they are."""
+    lam, scales = (np.asarray(o).ravel() for o in
+                   artifacts.function("fbfn_rates")(p, g, np.full(len(LAMBDAS), rho)))
+    g = g.copy()
+    for name, value in zip(LAMBDAS, lam, strict=True):
+        if name not in keep:
+            g[ctl.gain_names.index(name)] = value
+    in_f = artifacts.load_json("learning_rates.json")["proposal"]["initial_weights_in_F"]
+    theta0 = controllers.initial_theta(ctl).copy()
+    for net, f in (("p", scales[2]), ("y", scales[5])):
+        idx = ctl.theta_index(f"W_{net}")
+        theta0[idx] = float(in_f[net]) * f * np.sign(theta0[idx])
+    return g, theta0
 
 
 def check_feasible(sc: Scenario, ref: np.ndarray | None = None) -> None:
@@ -220,11 +249,13 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
     g = gains_for(sc, v, gains)
     pc = sc.plant_schedule() if v.model == "plant" else sc.controller_params.vector()
     theta0 = controllers.initial_theta(ctl) if ctl.adaptive else None
+    if ctl.adaptive and sc.rates == "invariant":
+        theta0 = invariant_rates(ctl, g, pc if pc.ndim == 1 else pc[0], sc.rho)[1]
     ref = sc.reference_samples()
     if not (allow_infeasible or sc.reference.allow_infeasible):
         check_feasible(sc, ref)
     res = ClosedLoop(ctl, sc.sim).run(sc.x0, ref, sc.plant_schedule(), pc, g, theta0,
-                                      theta_every=theta_every)
+                                      theta_every=theta_every, drive=sc.drive)
     m = metrics.metrics(res, sc.sim.dt)
     if res.theta is not None:
         m.update(_adaptation(res, ctl))

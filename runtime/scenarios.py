@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 
 from . import controllers, layout, metrics, params
+from . import motors as motor_tables
+from .artifacts import load_json
 from .errors import InputError, describe, did_you_mean, key, one_line
 from .params import ParameterError, ParameterSet
 from .references import Reference, ReferenceSpecError, make_reference
@@ -37,7 +39,12 @@ from .schema import (
     Text,
     path_kind,
 )
-from .simulate import SimConfig, settings_spec
+from .simulate import OUTPUTS, MotorDrive, SimConfig, settings_spec
+
+#: fbfn's learning rates: as printed (the lambda gains), or robot-invariant (rho, 1/s^2,
+#: turned into lambda on the controller's model by the generated ``fbfn_rates``, the initial
+#: weights in units of the networks' output scale; generated/learning_rates.json).
+RATES = ("printed", "invariant")
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 #: The longest run a scenario may ask for, in control periods (the time series of one run are
@@ -62,6 +69,15 @@ class Event:
 def _scale_spec() -> Map:
     return Map(Number(gt=0.0), keys=params.names, what="parameter -> factor > 0",
                help="multiplicative changes of parameters")
+
+
+def _rho_default() -> float:
+    return float(load_json("learning_rates.json")["proposal"]["rho"])
+
+
+def _coulomb_speed_default() -> float:
+    return float(next(r["default"] for r in motor_tables.layout()  # type: ignore[arg-type]
+                      if r["name"] == "coulomb_speed"))
 
 
 @cache
@@ -104,9 +120,27 @@ def spec() -> Table:
             "scale": scale,
             "gains": Map(Anything(), what="gain -> value",
                          help="overrides of the generated defaults (the paper's)"),
+            "output": Choice(OUTPUTS, default="torque",
+                             help="'torque': applied as commanded (ideal actuators); 'voltage': "
+                                  "through the generated output stage to the motors (needs "
+                                  "[motors] in both parameter files)"),
+            "friction_compensation": Number("1", default=1.0, ge=0.0, le=1.0,
+                                            help="voltage output: fraction of the model's "
+                                                 "gearbox friction the output stage adds"),
+            "supply": Number("V", default=None, gt=0.0,
+                             help="voltage output: the supply the output stage measures "
+                                  "(default: the plant's [motors] voltage_max)"),
+            "rates": Choice(RATES, default="printed",
+                            help="fbfn: the printed lambda gains, or robot-invariant rates rho"),
+            "rho": Number("1/s^2", default=_rho_default(), gt=0.0,
+                          help="fbfn, rates = 'invariant': the six adaptation rates"),
         }, help="the controller and its model"),
-        "simulation": Table({k: sim[k] for k in ("dt", "substeps", "torque_limit",
-                                                 "fall_angle")},
+        "simulation": Table({**{k: sim[k] for k in ("dt", "substeps", "torque_limit",
+                                                    "fall_angle")},
+                             "coulomb_speed": Number("rad/s", default=_coulomb_speed_default(),
+                                                     gt=0.0,
+                                                     help="tanh smoothing speed of the motors' "
+                                                          "Coulomb friction")},
                             help="the closed loop's settings"),
         "targets": Map(Number(ge=0.0), keys=metrics.target_names,
                        what="metric -> upper limit",
@@ -132,6 +166,11 @@ class Scenario:
     gains: tuple[tuple[str, float], ...]
     sim: SimConfig
     targets: tuple[tuple[str, float], ...] = ()
+    #: voltage output (``sim.output``): the plant's and the controller's motors, the supply
+    drive: MotorDrive | None = None
+    #: fbfn's learning rates: "printed" or "invariant" (with ``rho``, 1/s^2)
+    rates: str = "printed"
+    rho: float = 250.0
     #: every section as checked by ``spec()`` (defaults filled in)
     settings: Mapping[str, Any] = field(default_factory=dict)
     #: the document it was loaded from (``base`` merged in) and where each field came from
@@ -361,10 +400,39 @@ def _param_set(loc: Loc, spec_: str) -> ParameterSet:
     path = Path(spec_)
     if not path.is_absolute() and loc.source and path_kind(loc.source) == "file":
         path = Path(loc.source).parent / path
+    if path_kind(path) is None and path_kind(motor_tables.ROBOT_DIR / f"{spec_}.toml") == "file":
+        path = Path(spec_)  # a bundled robot's name (runtime/robots/)
     try:
         return params.load(path)
     except ParameterError as err:
         raise ScenarioError(describe(loc.source, loc.field, spec_, str(err))) from None
+
+
+def _drive(ct: Mapping[str, Any], pl: Mapping[str, Any], plant: ParameterSet,
+           cparams: ParameterSet, coulomb_speed: float, ct_loc: Loc, pl_loc: Loc
+           ) -> MotorDrive | None:
+    """The motors of a voltage-output scenario (None for torque output); one-line errors when
+    a parameter file has no [motors] or the plant's friction is given outside them."""
+    if ct["output"] != "voltage":
+        return None
+    for what, pset, loc in (("plant", plant, pl_loc), ("controller", cparams, ct_loc)):
+        if pset.motors is None:
+            raise ct_loc.child("output").error("voltage", (
+                f"needs a [motors] table in {what}.parameters = "
+                f"{(pl if what == 'plant' else ct)['parameters']!r} (sbtwr.motors; e.g. "
+                "'hobby'), or output = 'torque'"))
+    if pl["friction"]:
+        raise pl_loc.child("friction").error(pl["friction"], (
+            "with controller.output = 'voltage' the gearbox friction is the plant's [motors] "
+            "viscous and coulomb"))
+    assert plant.motors is not None and cparams.motors is not None
+    mp = plant.motors.vector()
+    mc = cparams.motors.vector()
+    names = [str(r["name"]) for r in motor_tables.layout()]
+    k = names.index("coulomb_speed")
+    mp[k] = mc[k] = coulomb_speed
+    supply = ct["supply"] if ct["supply"] is not None else plant.motors["voltage_max"]
+    return MotorDrive(mp, mc, float(supply), float(ct["friction_compensation"]))
 
 
 def _offset_state(off: Mapping[str, float], reference: Reference, loc: Loc) -> np.ndarray:
@@ -453,8 +521,16 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
         raise ScenarioError(str(err)) from None
 
     sm = s["simulation"]
+    drive = _drive(ct, pl, plant, cparams, sm["coulomb_speed"], ct_loc, pl_loc)
     sim = SimConfig(dt=sm["dt"], substeps=sm["substeps"], torque_limit=sm["torque_limit"],
-                    fall_angle=sm["fall_angle"], friction=pl["friction"])
+                    fall_angle=sm["fall_angle"], friction=pl["friction"],
+                    output=ct["output"],
+                    inductive=drive is not None and plant.motors is not None
+                    and plant.motors.inductive)
+    if ct["rates"] == "invariant" and not controllers.load(
+            controllers.with_rules(kind, None)).adaptive:
+        raise ct_loc.child("rates").error("invariant", f"only for an adaptive controller; "
+                                                       f"kind = {kind!r}")
     dt_given = "simulation.dt" in origins
     changed_duration = changes is not None and "duration" in changes
     _check_steps(s["duration"], sim.dt, root,
@@ -475,6 +551,9 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
         gains=tuple(sorted(gains.items())),
         sim=sim,
         targets=tuple(sorted(s["targets"].items())),
+        drive=drive,
+        rates=ct["rates"],
+        rho=ct["rho"],
         settings=s,
         document=doc,
         origins=origins,

@@ -13,6 +13,15 @@ each step's outputs in place; the library is compiled once and cached by content
 (``runtime.cbuild``). (A CasADi ``mapaccum`` over the run generates nested copies of the
 accumulated outputs and ran about 2x slower.) When the robot falls (|alpha| > ``fall_angle``)
 or the state or torque stops being finite, the step is flagged and the run stops there.
+
+With ``SimConfig.output = "voltage"`` (a robot with DC motors, issue #11) the controller's
+torques go through the generated ``output_stage`` (the controller's motor model, the measured
+relative wheel rates, the supply) to motor voltages held over the period, and the plant is the
+generated ``dynamics_motors`` (currents as states, ``inductive``) or ``dynamics_motors_l0``
+(inductance neglected) with the plant's own motors; the motor vectors and the drive settings
+travel with the gains (``MotorDrive``), so one compiled loop serves every motor set. With
+``output = "torque"`` the torques are applied as they are (ideal torque actuators, e.g. a
+current-controlled driver); the rotors' inertia is in p either way.
 """
 
 from __future__ import annotations
@@ -35,6 +44,12 @@ from .errors import InputError
 from .schema import Integer, Loc, Number
 
 STATUS_COMPLETED, STATUS_FELL, STATUS_NONFINITE = "completed", "fell", "non-finite"
+#: How the controller's torques reach the plant (``SimConfig.output``).
+OUTPUTS = ("torque", "voltage")
+#: The motor series of a voltage-output run (``SimResult.motor`` columns) and their units.
+MOTOR_SERIES = (("V_r", "V"), ("V_l", "V"), ("duty_r", "1"), ("duty_l", "1"), ("i_r", "A"),
+                ("i_l", "A"), ("tau_motor_r", "N m"), ("tau_motor_l", "N m"),
+                ("saturated", "1"))
 #: By default the adaptive parameters are logged every this many control periods.
 THETA_EVERY = 10
 
@@ -54,11 +69,48 @@ class SimConfig:
     fall_angle: float = 1.0  # |alpha| beyond which the robot has fallen [rad]
     friction: float = 0.0  # viscous friction per wheel [N m s/rad] (not in the model)
     compiled: bool = True  # False: CasADi's virtual machine (no C compiler needed)
+    output: str = "torque"  # "torque" (ideal actuators) or "voltage" (motors, MotorDrive)
+    inductive: bool = False  # voltage output: the currents are states (plant inductance > 0)
 
     def validate(self) -> None:
         """SimulationError naming the first setting outside ``settings_spec()``."""
         for name, spec in settings_spec().items():
             spec.check(getattr(self, name), Loc(None, name, SimulationError))
+        if self.output not in OUTPUTS:
+            raise SimulationError(f"output = {self.output!r}: must be one of {OUTPUTS}")
+        if self.inductive and self.output != "voltage":
+            raise SimulationError("inductive = True needs output = 'voltage'")
+        if self.output == "voltage" and self.friction:
+            raise SimulationError(f"friction = {self.friction!r}: with output = 'voltage' the "
+                                  "gearbox friction is the plant's [motors] viscous/coulomb")
+
+
+@dataclass(frozen=True)
+class MotorDrive:
+    """The run-time motor settings of a voltage-output loop: the plant's and the controller's
+    motor vectors m (``generated/motors.json`` order), the supply voltage the output stage
+    measures [V] and its friction compensation (0 none .. 1 full)."""
+
+    m_plant: np.ndarray
+    m_ctrl: np.ndarray
+    supply: float
+    friction_compensation: float = 1.0
+
+    def vector(self) -> np.ndarray:
+        """[m_plant; m_ctrl; supply; friction_compensation], the tail of the loop's gains."""
+        n = n_motor()
+        out = np.concatenate([np.asarray(self.m_plant, float).ravel(),
+                              np.asarray(self.m_ctrl, float).ravel(),
+                              [self.supply, self.friction_compensation]])
+        if out.size != 2 * n + 2:
+            raise SimulationError(f"MotorDrive: m_plant and m_ctrl must have {n} entries")
+        _finite("motor drive", out)
+        return out
+
+
+def n_motor() -> int:
+    """Length of the motor vector m (``generated/motors.json``)."""
+    return len(artifacts.load_json("motors.json")["parameters"])
 
 
 #: The range of the control period [s]: the controllers' discretised laws and the RK4 plant
@@ -101,6 +153,10 @@ class SimResult:
     message: str = ""
     diag_names: tuple[str, ...] = field(default_factory=tuple)
     theta_every: int = 1
+    #: voltage output: (n, 9) per period, columns ``MOTOR_SERIES`` (voltages and duties held
+    #: over the period, currents and motor torques at its end, 1 where the output stage could
+    #: not give the commanded torque); None for torque output
+    motor: np.ndarray | None = None
 
     @property
     def fell(self) -> bool:
@@ -136,7 +192,11 @@ def build_step(controller: Controller, cfg: SimConfig) -> ca.Function:
 
     (z[n_state + 1 + n_theta], ref[n_ref], p_plant[n_params], p_ctrl[n_params], gains) ->
     (z_next, log) with z = [x; alive; theta] and log = [u_applied(n_input); diag; ok(1)].
+    Voltage output: z = [x; alive; currents (2, if inductive); theta], gains followed by
+    ``MotorDrive.vector()``, log = [u (commanded); diag; motor (``MOTOR_SERIES``); ok].
     """
+    if cfg.output == "voltage":
+        return _build_motor_step(controller, cfg)
     dyn = artifacts.function("dynamics")
     nx, nu, npar = len(layout.state()), len(layout.inputs()), len(layout.parameters())
     nt = controller.n_theta
@@ -153,19 +213,85 @@ def build_step(controller: Controller, cfg: SimConfig) -> ca.Function:
     for _ in range(cfg.substeps):
         tau = u_act + _friction_torque(xn, pp, cfg.friction) if cfg.friction else u_act
         xn = _rk4(dyn, xn, tau, pp, h)
-    # A NaN fails every comparison, so "|v| < 1e300" is false for NaN and for inf.
-    finite = ca.SX(1)
-    for k in range(nx):
-        finite = ca.logic_and(finite, ca.fabs(xn[k]) < 1e300)
-    for k in range(nu):
-        finite = ca.logic_and(finite, ca.fabs(u[k]) < 1e300)
-    standing = ca.fabs(xn[layout.state().index("alpha")]) < cfg.fall_angle
-    ok = ca.logic_and(alive > 0.5, ca.logic_and(finite, standing))
+    ok, code = _status(x, alive, [xn[k] for k in range(nx)] + [u[k] for k in range(nu)], xn, cfg)
     z_next = ca.if_else(ok, ca.vertcat(xn, 1, theta_next), ca.vertcat(x, 0, theta))
-    # Status code per step: 1 ok, 0 already stopped, -1 fell, -2 non-finite.
-    code = ca.if_else(alive < 0.5, 0, ca.if_else(ok, 1, ca.if_else(finite, -1, -2)))
     log = ca.vertcat(u_act, diag, code)
     return ca.Function("cl_step", [z, ref, pp, pc, gains], [z_next, log])
+
+
+def _status(x: ca.SX, alive: ca.SX, values: list[ca.SX], xn: ca.SX, cfg: SimConfig
+            ) -> tuple[ca.SX, ca.SX]:
+    """(ok, code): the step is kept if alive, every value finite and the robot standing. Code
+    per step: 1 ok, 0 already stopped, -1 fell, -2 non-finite."""
+    # A NaN fails every comparison, so "|v| < 1e300" is false for NaN and for inf.
+    finite = ca.SX(1)
+    for v in values:
+        finite = ca.logic_and(finite, ca.fabs(v) < 1e300)
+    standing = ca.fabs(xn[layout.state().index("alpha")]) < cfg.fall_angle
+    ok = ca.logic_and(alive > 0.5, ca.logic_and(finite, standing))
+    code = ca.if_else(alive < 0.5, 0, ca.if_else(ok, 1, ca.if_else(finite, -1, -2)))
+    return ok, code
+
+
+def _motor_friction(w: ca.SX, m: ca.SX) -> ca.SX:
+    """Gearbox friction at the wheel (derive.actuators.friction), for the logged motor
+    torque: c_v w + c_c tanh(w / omega_s)."""
+    i = {str(r["name"]): int(r["index"]) for r in artifacts.load_json("motors.json")
+         ["parameters"]}
+    return m[i["viscous"]] * w + m[i["coulomb"]] * ca.tanh(w / m[i["coulomb_speed"]])
+
+
+def _build_motor_step(controller: Controller, cfg: SimConfig) -> ca.Function:
+    """The voltage-output period (``build_step``): controller -> output_stage -> motor plant."""
+    nx, nu, npar = len(layout.state()), len(layout.inputs()), len(layout.parameters())
+    nm, nc, nt = n_motor(), (2 if cfg.inductive else 0), controller.n_theta
+    ng = len(controller.gain_names)
+    z = ca.SX.sym("z", nx + 1 + nc + nt)
+    ref = ca.SX.sym("ref", len(layout.reference()))
+    pp = ca.SX.sym("p_plant", npar)
+    pc = ca.SX.sym("p_ctrl", npar)
+    g_all = ca.SX.sym("gains", ng + 2 * nm + 2)
+    gains, m_p, m_c = g_all[:ng], g_all[ng:ng + nm], g_all[ng + nm:ng + 2 * nm]
+    drive = g_all[ng + 2 * nm:]
+    x, alive, cur, theta = z[:nx], z[nx], z[nx + 1:nx + 1 + nc], z[nx + 1 + nc:]
+    u, theta_next, diag = controller.step_sx(x, ref, pc, gains, theta)
+    rates = artifacts.function("wheel_rates")
+    V, duty, _, tau_exp = artifacts.function("output_stage")(u, rates(x, pp), pc, m_c, drive)
+    h = cfg.dt / cfg.substeps
+    if cfg.inductive:
+        dyn = artifacts.function("dynamics_motors")
+
+        def f(s: ca.SX) -> ca.SX:
+            return dyn(s, V, pp, m_p)
+
+        s = ca.vertcat(x, cur)
+    else:
+        dyn0 = artifacts.function("dynamics_motors_l0")
+
+        def f(s: ca.SX) -> ca.SX:
+            return dyn0(s, V, pp, m_p)[0]
+
+        s = x
+    for _ in range(cfg.substeps):
+        k1 = f(s)
+        k2 = f(s + h / 2 * k1)
+        k3 = f(s + h / 2 * k2)
+        k4 = f(s + h * k3)
+        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xn = s[:nx]
+    curn = s[nx:] if cfg.inductive else artifacts.function("dynamics_motors_l0")(
+        xn, V, pp, m_p)[1]
+    k_t = m_p[[str(r["name"]) for r in artifacts.load_json("motors.json")["parameters"]]
+              .index("torque_constant")]
+    ratio = pp[layout.parameters().index("gear_ratio")]
+    tau_m = ratio * k_t * curn - _motor_friction(rates(xn, pp), m_p)
+    sat = ca.logic_or(ca.fabs(tau_exp[0] - u[0]) > 1e-9 * (1 + ca.fabs(u[0])),
+                      ca.fabs(tau_exp[1] - u[1]) > 1e-9 * (1 + ca.fabs(u[1])))
+    ok, code = _status(x, alive, [s[k] for k in range(s.numel())] + [u[k] for k in range(nu)],
+                       xn, cfg)
+    z_next = ca.if_else(ok, ca.vertcat(xn, 1, s[nx:], theta_next), ca.vertcat(x, 0, cur, theta))
+    log = ca.vertcat(u, diag, V, duty, curn, tau_m, sat, code)
+    return ca.Function("cl_step", [z, ref, pp, pc, g_all], [z_next, log])
 
 
 _DRIVER = Path(__file__).resolve().parent / "csrc" / "closed_loop.c"
@@ -275,6 +401,7 @@ class ClosedLoop:
         gains: np.ndarray,
         theta0: np.ndarray | None = None,
         theta_every: int = THETA_EVERY,
+        drive: MotorDrive | None = None,
     ) -> SimResult:
         """Simulate len(ref) - 1 control periods.
 
@@ -282,16 +409,25 @@ class ClosedLoop:
         (n, n_params), one row per period (a payload change mid-run; a controller told the
         truth); gains as the controller's layout (an adaptive controller's ``dt`` gain must be
         the control period); theta0 the initial adaptive state (required if the controller is
-        adaptive), logged every ``theta_every`` periods (SimResult.theta_t gives the times).
-        Sizes are those of ``generated/parameters.json`` and ``controllers.json``.
+        adaptive), logged every ``theta_every`` periods (SimResult.theta_t gives the times);
+        drive: the motors (required with ``output = "voltage"``; the currents start at 0).
+        Sizes are those of ``generated/parameters.json``, ``controllers.json`` and
+        ``motors.json``.
         """
         ctl = self.controller
         args = check_run_args(ctl.name, ctl.gain_names, ctl.n_theta, x0, ref, p_plant,
                               p_ctrl, gains, theta0, theta_every, self.cfg.dt)
-        z0 = np.concatenate([args.x0, [1.0], args.theta0])
+        voltage = self.cfg.output == "voltage"
+        if voltage != (drive is not None):
+            raise SimulationError("a MotorDrive is required with output = 'voltage' and "
+                                  "only then")
+        nc = 2 if self.cfg.inductive else 0
+        g = np.concatenate([args.gains, drive.vector()]) if drive is not None else args.gains
+        z0 = np.concatenate([args.x0, [1.0], np.zeros(nc), args.theta0])
         X, LOG, TH, done = self.runner(z0, np.ascontiguousarray(args.ref[:-1]), args.pp,
-                                       args.pc, args.gains, theta_every)
-        return assemble_result(self.cfg, args, X[:done].T, LOG[:done].T, TH, ctl.diag_names)
+                                       args.pc, g, theta_every)
+        return assemble_result(self.cfg, args, X[:done].T, LOG[:done].T, TH[:, nc:],
+                               ctl.diag_names)
 
 
 @dataclass(frozen=True)
@@ -362,6 +498,8 @@ def assemble_result(cfg: SimConfig, args: RunArgs, X: np.ndarray, LOG: np.ndarra
                    if status == STATUS_FELL else
                    f"state or torque became non-finite at t = {t_stop:.3f} s")
     nd, nx, nu = len(diag_names), len(layout.state()), len(layout.inputs())
+    motor = (LOG[nu + nd:nu + nd + len(MOTOR_SERIES), :m].T if cfg.output == "voltage"
+             else None)
     return SimResult(
         t=np.arange(m + 1) * cfg.dt,
         x=np.vstack([args.x0, X[:nx, :m].T]),
@@ -374,6 +512,7 @@ def assemble_result(cfg: SimConfig, args: RunArgs, X: np.ndarray, LOG: np.ndarra
         message=message,
         diag_names=diag_names,
         theta_every=args.theta_every,
+        motor=motor,
     )
 
 

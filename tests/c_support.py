@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sbtwr import layout
 from sbtwr.artifacts import generated_dir
 
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion",
@@ -50,7 +51,11 @@ def random_inputs(rng: np.random.Generator, n: int, p0: np.ndarray, gains0: np.n
         x[:, 0] + rng.uniform(-1, 1, n), x[:, 1] + rng.uniform(-1, 1, n),
         x[:, 2] + rng.uniform(-1, 1, n), rng.uniform(-1, 1.5, n), rng.uniform(-1, 1, n),
         rng.uniform(-0.5, 0.5, n), rng.uniform(-0.5, 0.5, n)])
-    p = p0 * rng.uniform(0.7, 1.3, (n, p0.size))
+    # the body's parameters perturbed; the rotor entries (p's last two, issue #11) stay the
+    # robot's (the draw is that of the 11 body parameters alone, as before they joined p)
+    nb = len(layout.parameters()) - 2
+    p = np.tile(p0, (n, 1))
+    p[:, :nb] *= rng.uniform(0.7, 1.3, (n, nb))
     g = gains0 * rng.uniform(0.5, 2.0, (n, gains0.size))
     return x, ref, p, g
 

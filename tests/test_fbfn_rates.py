@@ -66,8 +66,9 @@ def _loop_eigs(lam: float, delta: float, k: float = 20.0, phi: float = 0.5) -> n
 
 
 def test_same_rho_same_loop_on_every_robot():
-    """The paper's lambda give loops 1e3 apart in frequency on Table I's and the hobby robot;
-    the same rho gives the same loop."""
+    """The paper's lambda give loops ~100x apart in frequency on Table I's and the hobby robot
+    (Delta_0 ratio ~140 with the rotors in the model, ~1000 without); the same rho gives the
+    same loop."""
     g = controllers.load("fbfn").gains()
     paper = g[[controllers.load("fbfn").gain_names.index(n) for n in LAMBDAS]]
     eig_paper, eig_rho = {}, {}
@@ -77,7 +78,11 @@ def test_same_rho_same_loop_on_every_robot():
         eig_rho[name] = _loop_eigs(lam[0], sc[0])
     np.testing.assert_allclose(eig_rho["table1"], eig_rho["hobby"], rtol=1e-10)
     kappa = {n: np.prod(e).real for n, e in eig_paper.items()}
-    assert kappa["hobby"] / kappa["table1"] > 5e5  # (Delta_hobby / Delta_table1)^2 ~ 9e5
+    d0 = {n: _scales(p, g, np.full(6, fbfn.RHO_PROPOSED))[1][0] for n, p in robots().items()}
+    # the loop's stiffness goes with Delta_0^2: (Delta_hobby / Delta_table1)^2 ~ 1e4
+    assert kappa["hobby"] / kappa["table1"] == pytest.approx((d0["hobby"] / d0["table1"]) ** 2,
+                                                             rel=1e-9)
+    assert kappa["hobby"] / kappa["table1"] > 5e3
 
 
 def test_proposal_recorded():

@@ -3,7 +3,7 @@
  * golden.h (written by the test) defines the controller (G_STATE, G_INIT, G_STEP, G_SET_THETA,
  * G_N_GAINS, G_N_DIAG, G_N_THETA), the precision's bit type (g_bits: uint32_t for float,
  * uint64_t for double) and the inputs as bit patterns: GOLDEN_N samples of x[7], ref[7],
- * p[11], gains[G_N_GAINS] and (adaptive) theta[G_N_THETA]. For each sample: init, set_theta,
+ * p[SBTWR_N_PARAMS], gains[G_N_GAINS] and (adaptive) theta[G_N_THETA]. For each sample: init, set_theta,
  * step on a fresh state, then one line "status u0 u1 diag... theta..." with every real printed
  * as its bit pattern in hex (newlib's printf has no %a).
  */
@@ -39,7 +39,7 @@ static G_STATE st;
 
 int main(void)
 {
-    sbtwr_real x[7], ref[7], p[11], g[G_N_GAINS], u[2], diag[G_N_DIAG > 0 ? G_N_DIAG : 1];
+    sbtwr_real x[7], ref[7], p[SBTWR_N_PARAMS], g[G_N_GAINS], u[2], diag[G_N_DIAG > 0 ? G_N_DIAG : 1];
 #if G_N_THETA > 0
     static sbtwr_real th[G_N_THETA];
 #endif
@@ -51,7 +51,7 @@ int main(void)
         }
         load(x, golden_x[k], 7u);
         load(ref, golden_ref[k], 7u);
-        load(p, golden_p[k], 11u);
+        load(p, golden_p[k], SBTWR_N_PARAMS);
         load(g, golden_gains[k], G_N_GAINS);
         status = (int)G_INIT(p, g, &st);
 #if G_N_THETA > 0

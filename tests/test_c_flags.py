@@ -70,13 +70,40 @@ def test_no_flag_gives_ok_with_a_non_finite_output(tmp_path, cc, flags, real):
 @pytest.mark.parametrize("cc", c_support.COMPILERS)
 def test_flags_that_break_the_contract_are_refused_at_compile_time(tmp_path, cc, flag):
     d = c_support.cdir()
-    for src in ("sbtwr_controller.c", "sbtwr_model.c"):
+    for src in ("sbtwr_controller.c", "sbtwr_model.c", "sbtwr_drive.c", "sbtwr_motors.c"):
         proc = subprocess.run([c_support.need(cc), "-std=c99", "-O2", flag, f"-I{d}", "-c",
                                str(d / src), "-o", str(tmp_path / "x.o")],
                               capture_output=True, text=True, check=False)
         assert proc.returncode != 0
         assert "#error" in proc.stderr or "error:" in proc.stderr
         assert f"sbtwr: {flag}" in proc.stderr, proc.stderr
+
+
+DRIVE_HARNESS = Path(__file__).resolve().parent / "csrc" / "drive_harness.c"
+
+
+@pytest.mark.parametrize("real", c_support.REALS)
+@pytest.mark.parametrize("flags", FLAGS)
+@pytest.mark.parametrize("cc", c_support.COMPILERS)
+def test_output_stage_never_ok_with_a_non_finite_output(tmp_path, cc, flags, real):
+    """The output stage (sbtwr_drive.c, issue #11) under the same matrix: NaN/inf in any
+    argument entry refused with zero outputs, extreme finite inputs OK only when finite."""
+    c_support.need(cc)
+    if cc == "gcc" and "-fno-honor-nans" in flags:
+        pytest.skip("GCC has no -fno-honor-nans (its -ffinite-math-only is refused)")
+    d = c_support.cdir()
+    obj = tmp_path / "drive.o"
+    proc = subprocess.run([cc, "-std=c99", *flags.split(), *_real_flag(real), f"-I{d}", "-c",
+                           str(d / "sbtwr_drive.c"), "-o", str(obj)],
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    exe = tmp_path / "drive"
+    subprocess.run([cc, "-std=c99", "-O1", *_real_flag(real), f"-I{d}", str(DRIVE_HARNESS),
+                    str(obj), "-lm", "-o", str(exe)], check=True, capture_output=True, text=True)
+    run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
+    assert run.returncode == 0, f"{cc} {flags} {real}:\n{run.stdout}"
+    m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+)", run.stdout)
+    assert m and int(m.group(1)) > 100 and int(m.group(2)) >= 3, run.stdout
 
 
 def test_the_reported_defect_is_gone(tmp_path):
@@ -137,13 +164,14 @@ def test_cxx_applications_link_against_the_c_library(tmp_path, cxx):
     d = c_support.cdir()
     cxx = c_support.need(cxx)
     objs = []
-    for src in ("sbtwr_controller.c", "sbtwr_model.c"):
+    for src in ("sbtwr_controller.c", "sbtwr_model.c", "sbtwr_drive.c", "sbtwr_motors.c"):
         obj = tmp_path / f"{src}.o"
         subprocess.run([c_support.need("gcc"), "-std=c99", "-O2", f"-I{d}", "-c", str(d / src),
                         "-o", str(obj)], check=True, capture_output=True)
         objs.append(str(obj))
     app = tmp_path / "app.cpp"
     app.write_text('#include "sbtwr_controller.h"\n#include "sbtwr_model.h"\n'
+                   '#include "sbtwr_drive.h"\n#include "sbtwr_motors.h"\n'
                    "int main() {\n    sbtwr_fbfn_state s;\n"
                    "    sbtwr_real x[7] = {0}, r[7] = {0}, u[2], d[SBTWR_FBFN_N_DIAG], "
                    "f[7];\n"
@@ -153,6 +181,11 @@ def test_cxx_applications_link_against_the_c_library(tmp_path, cxx):
                    "    if (sbtwr_fbfn_step(&s, x, r, u, d) != SBTWR_OK) return 2;\n"
                    "    if (sbtwr_fbfn_copy_theta(&s, th) != SBTWR_OK) return 3;\n"
                    "    sbtwr_model_f(x, sbtwr_table1_params, f);\n"
+                   "    sbtwr_real m[9] = {2, 0.01, 0.01, 0, 12, 3, 0, 0, 0.05}, dr[2] = {12, 1};\n"
+                   "    sbtwr_real V[2], du[2], ie[2], te[2], w2[2];\n"
+                   "    sbtwr_motors_wheel_rates(x, sbtwr_table1_params, w2);\n"
+                   "    if (sbtwr_output_stage(u, w2, sbtwr_table1_params, m, dr, V, du, ie, te) "
+                   "!= SBTWR_OK) return 4;\n"
                    "    return 0;\n}\n")
     exe = tmp_path / "app"
     proc = subprocess.run([cxx, "-std=c++11", "-Wall", "-Wextra", "-Werror", f"-I{d}", str(app),

@@ -22,7 +22,7 @@ Nothing here compiles or runs the C: sizes, stack and instruction counts are mea
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -31,7 +31,7 @@ import sympy as sp
 from .. import symbols as s
 from ..codegen import c_misra, c_render
 from ..codegen.c_config import CConfig, CUnit
-from ..codegen.c_render import ControllerSpec, ModelFunction, SymbolInfo
+from ..codegen.c_render import CheckedFunction, ControllerSpec, ModelFunction, SymbolInfo
 from ..codegen.program import Program
 from ..output import Writer
 
@@ -83,13 +83,14 @@ def render_controllers(specs: Sequence[ControllerSpec], config: CConfig,
             for ext in (".h", ".c")}
 
 
-def render_functions(functions: Sequence[ModelFunction], config: CConfig, unit: CUnit
-                     ) -> dict[str, str]:
-    """``<stem>.h`` and ``.c`` of a unit of pure functions."""
+def render_functions(functions: Sequence[ModelFunction] | Sequence[CheckedFunction],
+                     config: CConfig, unit: CUnit) -> dict[str, str]:
+    """``<stem>.h`` and ``.c`` of a unit of pure functions (kind "functions") or of checked
+    ones (kind "checked")."""
     env = c_render.environment(config)
     ctx = {**c_render.common_context(config), "unit": unit, "functions": functions,
            "sources": _sources(functions)}
-    return {f"{unit.stem}{ext}": c_render.render(env, f"functions{ext}.j2", **ctx)
+    return {f"{unit.stem}{ext}": c_render.render(env, f"{unit.kind}{ext}.j2", **ctx)
             for ext in (".h", ".c")}
 
 
@@ -100,6 +101,7 @@ class Rendered:
     files: dict[str, str]
     controllers: list[ControllerSpec]
     functions: dict[str, list[ModelFunction]]  # unit key -> functions
+    checked: dict[str, list[CheckedFunction]] = field(default_factory=dict)
 
 
 def _programs_of(unit: CUnit, by_name: Mapping[str, Program]) -> list[Program]:
@@ -121,6 +123,10 @@ def _render_units(programs: Sequence[Program], config: CConfig,
             specs = controller_specs(progs, config, theta0, symbol_info)
             out.controllers += specs
             out.files.update(render_controllers(specs, config, unit))
+        elif unit.kind == "checked":
+            cfs = [c_render.checked_function(p, config, unit, symbol_info) for p in progs]
+            out.checked[unit.key] = cfs
+            out.files.update(render_functions(cfs, config, unit))
         else:
             fns = [c_render.model_function(p, config, unit) for p in progs]
             out.functions[unit.key] = fns
@@ -174,13 +180,16 @@ def _controller_manifest(c: ControllerSpec) -> dict[str, Any]:
     }
 
 
-def _function_manifest(f: ModelFunction) -> dict[str, Any]:
-    return {"function": f.c_name, "args": [[n, k] for n, k, _ in f.args],
-            "outs": [[n, k] for n, k, _, _ in f.outs], "ops": f.body.ops}
+def _function_manifest(f: ModelFunction | CheckedFunction) -> dict[str, Any]:
+    out = {"function": f.c_name, "args": [[a[0], a[1]] for a in f.args],
+           "outs": [[n, k] for n, k, _, _ in f.outs], "ops": f.body.ops}
+    if isinstance(f, CheckedFunction):
+        out["returns"] = "sbtwr_status"
+    return out
 
 
 def api_manifest(specs: Sequence[ControllerSpec], functions: Sequence[ModelFunction],
-                 config: CConfig, *, more_functions: Mapping[str, Sequence[ModelFunction]]
+                 config: CConfig, *, more_functions: Mapping[str, Sequence[Any]]
                  | None = None) -> dict[str, Any]:
     """What the runtime binds to (``runtime/cctl.py``, ``runtime/sil.py``): the controllers,
     the model functions (``model``) and every other functions unit under its key."""
@@ -208,7 +217,8 @@ def render_all(programs: Sequence[Program], *, config: CConfig | None = None,
     config = config or CConfig()
     r = _render_units(programs, config, theta0, symbol_info)
     files = {**r.files, **render_docs(r, config)}
-    more = {k: v for k, v in r.functions.items() if k != "model"}
+    more: dict[str, Sequence[Any]] = {k: v for k, v in r.functions.items() if k != "model"}
+    more.update(r.checked)
     manifest = api_manifest(r.controllers, r.functions.get("model", []), config,
                             more_functions=more)
     return files, manifest

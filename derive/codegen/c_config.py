@@ -17,7 +17,7 @@ from ..codegen.c_printer import SbtwrCPrinter
 TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "templates" / "c"
 
 #: Kinds of unit the C target knows (each has its templates and its context builder).
-KINDS = ("controller", "functions")
+KINDS = ("controller", "functions", "checked")
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,9 @@ class CUnit:
     summary: str = ""
     use: str = ""
     c_prefix: str = ""
+    #: "checked" units: the arguments validated as parameters (SBTWR_ERR_PARAM: finite, > 0
+    #: where the symbol is positive); the others must be finite (SBTWR_ERR_INPUT)
+    params: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -54,6 +57,16 @@ DEFAULT_UNITS: tuple[CUnit, ...] = (
           summary="the derived plant model of the self-balancing two-wheeled robot, form (2) "
                   "x_dot = f(x) + g(x) u",
           use="for software-in-the-loop", c_prefix="sbtwr_model_"),
+    CUnit("sbtwr_motors", "functions", ("dynamics_motors", "dynamics_motors_l0", "wheel_rates",
+                                        "energy_motors", "power_motors"), "motors",
+          summary="the robot with DC motors and gearboxes (issue #11): voltage-input plant, "
+                  "relative wheel rates, energies and power balance",
+          use="for software-in-the-loop with the motors", c_prefix="sbtwr_motors_"),
+    CUnit("sbtwr_drive", "checked", ("output_stage",), "drive",
+          summary="the motor output stage: wheel torque commands to motor voltages and PWM "
+                  "duties (inverse motor model with the current and voltage limits)",
+          use="firmware: after the controller's step, before the PWM", c_prefix="sbtwr_",
+          params=("p", "m")),
 )
 
 

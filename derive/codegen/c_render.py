@@ -331,6 +331,41 @@ def model_function(program: Program, config: CConfig, unit: CUnit) -> ModelFunct
                          program_source(program), args, outs, body)
 
 
+@dataclass(frozen=True)
+class CheckedFunction:
+    """One function of a "checked" unit: validated inputs, a status, outputs committed only
+    on success (``templates/c/checked.c.j2``)."""
+
+    name: str
+    c_name: str
+    doc: str
+    source: str
+    args: tuple[tuple[str, int, str, str, tuple[str, ...]], ...]  # (name, n, doc, error, pos)
+    outs: tuple[tuple[str, int, str, str], ...]  # (name, length, doc, shape)
+    body: CBody
+
+
+def checked_function(program: Program, config: CConfig, unit: CUnit,
+                     table: Mapping[sp.Symbol, SymbolInfo] | None = None) -> CheckedFunction:
+    """A function of a "checked" unit (``<unit.c_prefix><name>``): the arguments named in
+    ``unit.params`` are parameters (SBTWR_ERR_PARAM unless finite, and > 0 where the symbol
+    table, or else the symbol's assumptions, say positive), the others inputs
+    (SBTWR_ERR_INPUT unless finite)."""
+    table = {**symbol_table(), **dict(table or {})}
+    args = []
+    for a in program.args:
+        err = "SBTWR_ERR_PARAM" if a.name in unit.params else "SBTWR_ERR_INPUT"
+        pos = tuple("1u" if (table[sym].positive if sym in table else bool(sym.is_positive))
+                    and a.name in unit.params else "0u" for sym in a.symbols)
+        args.append((a.name, len(a.symbols), a.doc, err, pos))
+    outs = tuple((o.name, o.exprs.rows * o.exprs.cols, o.doc,
+                  f"{o.exprs.rows}x{o.exprs.cols}") for o in program.outs)
+    body = lower(program, {a.name: a.name for a in program.args},
+                 {o.name: o.name for o in program.outs}, config.printer)
+    return CheckedFunction(program.name, f"{unit.c_prefix}{program.name}", program.doc,
+                           program_source(program), tuple(args), outs, body)
+
+
 def program_source(program: Program) -> str:
     """Where a Program comes from (``Program.source``), for file headers."""
     return program.source or f"the {program.name!r} Program given to derive.codegen.c_backend"

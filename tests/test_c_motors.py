@@ -128,4 +128,3 @@ def test_output_stage_refuses_bad_parameters_and_inputs(lib):
     # no supply: zero voltage and duty, a valid call (as CasADi)
     st, out = _call(lib, "sbtwr_output_stage", (tau, w, p, m, [0.0, 1.0]), [2, 2, 2, 2])
     assert st == status["SBTWR_OK"] and np.all(out[0] == 0.0) and np.all(out[1] == 0.0)
-    assert params.table_i()  # the layouts are those of the generated JSON

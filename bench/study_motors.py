@@ -8,7 +8,8 @@ closed loop is run
 * ``torque``: ideal torque actuators (``sbtwr.simulate.ClosedLoop``), torques limited to what the
   motor gives at its current limit (tau_max and the actuator limit);
 * ``motors``: through the generated output stage and the plant with motors
-  (``bench.motor_loop``), the controller's model as generated (no rotors in it);
+  (``bench.motor_loop``), the controller's model without the rotors (rotor_inertia = 0 in its
+  p: the phase-1 setting, before the rotors joined the controllers' model);
 
 and, to find out which effect matters, ``motors`` with one thing changed: the rotor inertia
 removed from the plant (``J_m = 0``), the voltage and current limits lifted (``no limits``), the
@@ -16,7 +17,9 @@ friction not compensated (``no comp``), the inductance changed (``L = 0`` / ``L 
 the controller's nominal model told the rotors' inertia: ``ctrl N^2 J_m`` (added to the wheels'
 I_wa, the naive reflected inertia) and ``ctrl + tilt`` (also 2 J_m (N - 1)^2 on I_yy: all of the
 rotors' mass-matrix terms but the constant pitch-forward coupling -2 J_m N (N - 1)/R, which no
-body parameter can carry), alone and with the friction not (or half) compensated.
+body parameter can carry), alone and with the friction not (or half) compensated, and
+``ctrl rotors (derived)``: the controller's p with the rotor entries (phase 2: the derived
+terms, cross term included).
 
 Targets: the scenario's (final position error, max |alpha|).
 """
@@ -59,20 +62,28 @@ VARIANTS = (
     Variant("L = 1 mH", inductance=1e-3),
     Variant("ctrl N^2 J_m", ctrl_rotor="naive"),
     Variant("ctrl + tilt", ctrl_rotor="tilt"),
+    Variant("ctrl rotors (derived)", ctrl_rotor="derived"),
     Variant("ctrl N^2 J_m, no comp", compensation=0.0, ctrl_rotor="naive"),
     Variant("ctrl N^2 J_m, comp 50 %", compensation=0.5, ctrl_rotor="naive"),
 )
 
-I_IWA, I_IYY = 5, 1  # indices in p (generated/parameters.json)
+I_IWA, I_IYY = params.index("Iwa"), params.index("Iyy")
 
 
 def _index() -> dict[str, int]:
     return {str(r["name"]): i for i, r in enumerate(motors.layout())}
 
 
+ROTOR = ("rotor_inertia", "gear_ratio")  # entries of p (generated/parameters.json)
+
+
 def controller_model(p: np.ndarray, m: motors.MotorSet, how: str) -> np.ndarray:
-    """The body parameters, optionally with the rotors' inertia lumped in (see the docstring)."""
+    """The controller's p: without the rotors ("", "naive", "tilt": optionally their inertia
+    lumped into the body's parameters, see the docstring) or with them ("derived")."""
+    if how == "derived":
+        return p.copy()
     pc = p.copy()
+    pc[params.index("rotor_inertia")] = 0.0
     n, j = m["gear_ratio"], m["rotor_inertia"]
     if how in ("naive", "tilt"):
         pc[I_IWA] += n * n * j
@@ -104,8 +115,12 @@ def run_one(robot: str, scenario: str, kind: str, variant: Variant | None) -> di
         return out
     idx = _index()
     m = m0.vector().copy()
+    p = p.copy()
     for k, v in variant.changes:
-        m[idx[k]] = v
+        if k in ROTOR:
+            p[params.index(k)] = v
+        else:
+            m[idx[k]] = v
     if variant.inductance is not None:
         m[idx["inductance"]] = variant.inductance
     supply = m0["voltage_max"]
@@ -138,12 +153,13 @@ def input_gains(robot: str) -> dict[str, float]:
     m[idx["inductance"]] = 1.0
     g = dict(zip(controllers.load("smc").gain_names, controllers.load("smc").gains(),
                  strict=True))
-    _, B = artifacts.function("decoupled")(np.zeros(7), p)
+    p_blind = controller_model(p, motors.load(robot), "")
+    _, B = artifacts.function("decoupled")(np.zeros(7), p_blind)
     B = np.asarray(B)
     x = ca.SX.sym("x", 9)
     f = artifacts.function("dynamics_motors")(x, ca.DM.zeros(2), p, m)
     J = np.asarray(ca.Function("j", [x], [ca.jacobian(f, x)])(np.zeros(9)))
-    per_torque = J[4:7, 7:9] / (m[idx["gear_ratio"]] * m[idx["torque_constant"]])
+    per_torque = J[4:7, 7:9] / (p[params.index("gear_ratio")] * m[idx["torque_constant"]])
     common = per_torque @ np.array([0.5, 0.5])  # C_theta = tau_r + tau_l
     diff = per_torque @ np.array([0.5, -0.5])  # C_y = tau_r - tau_l
     return {"Delta_p model": g["r1"] * B[1, 0] + g["r2"] * B[0, 0], "g23 model": B[2, 1],

@@ -76,7 +76,7 @@ def metrics(res: SimResult, dt: float) -> dict[str, Any]:
         "max_abs_torque_nm": float(np.max(np.abs(u))),
         "control_effort_n2m2s": float(np.sum(u**2) * dt),
     }
-    if res.motor is not None:
+    if getattr(res, "motor", None) is not None:
         out.update(motor_metrics(res, dt))
     return out
 
@@ -86,7 +86,8 @@ def motor_metrics(res: SimResult, dt: float) -> dict[str, float]:
     from .simulate import MOTOR_SERIES
 
     col = {n: i for i, (n, _) in enumerate(MOTOR_SERIES)}
-    m = res.motor if res.motor is not None and res.motor.size else np.zeros((1, len(col)))
+    motor = getattr(res, "motor", None)
+    m = motor if motor is not None and motor.size else np.zeros((1, len(col)))
     V = m[:, [col["V_r"], col["V_l"]]]
     i = m[:, [col["i_r"], col["i_l"]]]
     return {

@@ -19,12 +19,11 @@ def test_draws_are_valid_seeded_and_within_spread():
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, montecarlo.draw(300, seed=8))
     base = params.table_i().vector()
-    ratio = a / base
     fixed = [params.names().index(k) for k in montecarlo.EXCLUDED]
     free = [i for i in range(base.size) if i not in fixed and base[i] != 0.0]
     assert np.all(a[:, fixed] == base[fixed])
     assert np.all(a[:, base == 0.0] == 0.0)  # Table I has no rotors: none drawn
-    others = ratio[:, free]
+    others = a[:, free] / base[free]
     assert others.min() >= 0.7 - 1e-12 and others.max() <= 1.3 + 1e-12
     assert others.min() < 0.72 and others.max() > 1.28  # the whole range is used
     for row in a:

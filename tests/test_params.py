@@ -10,7 +10,9 @@ from sbtwr import params
 
 def test_table_i():
     p = params.table_i()
-    assert p.names == ("Ixx", "Iyy", "Izz", "R", "cz", "Iwa", "Iwd", "Mb", "Mw", "b", "g")
+    assert p.names == ("Ixx", "Iyy", "Izz", "R", "cz", "Iwa", "Iwd", "Mb", "Mw", "b", "g",
+                       "rotor_inertia", "gear_ratio")
+    assert p["rotor_inertia"] == 0.0 and p["gear_ratio"] == 1.0  # the paper: no rotors
     assert p["Mb"] == 70.0 and p["g"] == 9.81 and p["Iwa"] == 0.1563
     assert params.load() == p == params.load("table1")
 

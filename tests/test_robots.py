@@ -23,8 +23,12 @@ def test_bundled_robots_load():
     for name in ("hobby", "table1"):
         p = params.load(motors.ROBOT_DIR / f"{name}.toml")
         m = motors.load(name)
-        assert p.vector().shape == (11,) and m is not None and m.vector().shape == (11,)
-    assert params.load(motors.ROBOT_DIR / "table1.toml") == params.table_i()
+        assert p.vector().shape == (len(params.names()),) and m is not None
+        assert m.vector().shape == (len(motors.layout()),) and p.motors == m
+        assert p["rotor_inertia"] == m["rotor_inertia"] and p["gear_ratio"] == m["gear_ratio"]
+    # the robot file is Table I's body with its motors (and so its rotors)
+    t1 = params.load(motors.ROBOT_DIR / "table1.toml")
+    assert t1.replace(rotor_inertia=0.0, gear_ratio=1.0).values == params.table_i().values
 
 
 def test_hobby_body_from_its_components():
@@ -127,6 +131,7 @@ def test_defaults_and_layout():
     assert not m.inductive
     assert m["coulomb_speed"] == 0.05
     assert [r["name"] for r in motors.layout()] == [k for k, _ in m.values]
+    assert [k for k, _ in m.rotor] == ["gear_ratio", "rotor_inertia"]  # p's entries
     assert motors.keys() == ("resistance", "torque_constant", "back_emf_constant", "gear_ratio",
                              "rotor_inertia", "inductance", "voltage_max", "current_max",
                              "viscous", "coulomb")
@@ -141,7 +146,8 @@ def test_defaults_and_layout():
     ({"inductance": True}, "motors.inductance = True: must be a finite number >= 0 (H)"),
     ({"current_max": "3 A"}, "motors.current_max = '3 A': must be a finite number > 0 (A)"),
     ({"coulomb": float("nan")}, "motors.coulomb = nan: must be a finite number >= 0 (N m)"),
-    ({"gearratio": 30}, "motors.gearratio = 30: unknown key; allowed: resistance"),
+    ({"gearratio": 30}, "motors.gearratio = 30: unknown key; did you mean 'gear_ratio'? "
+                        "allowed: resistance"),
     ({"coulomb_speed": 0.1}, "motors.coulomb_speed = 0.1: unknown key"),
 ])
 def test_bad_tables_name_file_field_value_and_rule(change, needle):

@@ -60,11 +60,14 @@ input read and every file written; `make demo` regenerates only when they differ
 * `parameters.json`, `controllers.json`: layouts of p, x, u and of the controllers' arguments
   (ref, gains with defaults, diag, theta and its initial value).
 * `motors.json`, `motors.md`: DC motors and gearboxes (issue #11): layouts of the motor vector
-  m, the 9-state model and the output stage, the derived rotor terms (the cross term), the audit
-  against the torque-input model and the energy balance.
+  m, of the [motors] table (which keys fill p: gear_ratio, rotor_inertia), the 9-state model
+  and the output stage, the derived rotor terms (the cross term), the audit against the
+  torque-input model and the energy balance. Every function taking p is derived from the model
+  with the rotors; at rotor_inertia = 0 it is the paper's.
 * `learning_rates.json`: the robot-invariant learning rates of the FBFN controller (derivation,
   Table I's scales, `fbfn_rates`).
-* `c/`: the standalone C library (`sbtwr_controller.h/.c`, the plant `sbtwr_model.h/.c`), its
+* `c/`: the standalone C library (`sbtwr_controller.h/.c`, the plant `sbtwr_model.h/.c`, the
+  motor output stage `sbtwr_drive.h/.c`, the plant with motors `sbtwr_motors.h/.c`), its
   `README.md`, an embedding example, and
   `MISRA.md` (the deviations).
 """

@@ -415,7 +415,7 @@ def _drive(ct: Mapping[str, Any], pl: Mapping[str, Any], plant: ParameterSet,
     a parameter file has no [motors] or the plant's friction is given outside them."""
     if ct["output"] != "voltage":
         return None
-    for what, pset, loc in (("plant", plant, pl_loc), ("controller", cparams, ct_loc)):
+    for what, pset in (("plant", plant), ("controller", cparams)):
         if pset.motors is None:
             raise ct_loc.child("output").error("voltage", (
                 f"needs a [motors] table in {what}.parameters = "

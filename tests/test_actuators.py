@@ -179,7 +179,8 @@ def test_generated_functions_match_sympy(programs, rng):
         ref = ProgramEvaluator(prog)
         for _ in range(100):
             vals = {"x": rng.uniform(-2, 2, len(prog.args[0].symbols)),
-                    "V": rng.uniform(-15, 15, 2), "p": P_SMALL * rng.uniform(0.7, 1.3, P_SMALL.size),
+                    "V": rng.uniform(-15, 15, 2),
+                    "p": P_SMALL * rng.uniform(0.7, 1.3, P_SMALL.size),
                     "m": m * rng.uniform(0.7, 1.3, m.size), "tau": rng.uniform(-2, 2, 2),
                     "w": rng.uniform(-40, 40, 2), "drive": [rng.uniform(6, 14), 1.0]}
             args = [vals[a.name] for a in prog.args]

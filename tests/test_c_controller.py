@@ -245,7 +245,8 @@ def test_init_copies_validated_params_gains_and_theta0(libs, name):
         np.testing.assert_array_equal(st.theta, controllers.initial_theta(ctl))
         np.testing.assert_array_equal(c.theta0, controllers.initial_theta(ctl))
     lib = libs["double"]
-    table = (ctypes.c_double * len(table_i().vector())).in_dll(lib.cdll, lib.symbol("sbtwr_table1_params"))
+    n_p = len(table_i().vector())
+    table = (ctypes.c_double * n_p).in_dll(lib.cdll, lib.symbol("sbtwr_table1_params"))
     np.testing.assert_array_equal(table[:], table_i().vector())
 
 

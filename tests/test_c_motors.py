@@ -11,7 +11,6 @@ import c_support
 import numpy as np
 import pytest
 from sbtwr import artifacts, cbuild, cctl
-
 from test_actuators import M_SMALL, P_SMALL, m_vector
 
 REAL = {"double": (ctypes.c_double, np.float64), "float": (ctypes.c_float, np.float32)}
@@ -85,7 +84,7 @@ def test_motor_plant_functions_equal_casadi(lib, rng, name):
     spec = cctl.manifest()["motors"][name]
     worst = 0.0
     for _ in range(300):
-        tau, w, p, m, drive = _inputs(rng)
+        _, _, p, m, _ = _inputs(rng)
         n_x = dict(spec["args"])["x"]
         vals = {"x": rng.uniform(-2, 2, n_x), "V": rng.uniform(-14, 14, 2), "p": p, "m": m}
         args = [vals[a] for a, _ in spec["args"]]

@@ -79,7 +79,8 @@ ERRORS = [
                            "Ixx = 'abc': must be a number > 0 [kg m^2]"),
     ((*SIM, "p_extra.toml"), "p_extra.toml: plant.parameters = 'extra.toml': extra.toml: "
                              "Mbb = 3.0: unknown parameter; did you mean 'Mb'? parameters: "
-                             "Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, gear_ratio"),
+                             "Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, "
+                             "gear_ratio"),
     ((*SIM, "typo.toml"), "typo.toml: simulaton = {'dt': 0.001}: unknown key; did you mean "
                           "'simulation'? known keys of the top level: ..."),
     ((*SIM, "typo_key.toml"), "typo_key.toml: simulation.dtt = 0.001: unknown key; did you "

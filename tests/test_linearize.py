@@ -19,7 +19,6 @@ BALANCE = ["alpha", "omega_alpha", "v", "omega"]
 def test_generated_jacobians_equal_the_expanded_models_and_casadis_ad(model, rng, p_table1):
     """The chain rule through the compact solve equals differentiating the expanded form (2)
     symbolically, and CasADi's automatic differentiation of the generated dynamics."""
-    from sbtwr.derive import symbols as s
 
     fn = artifacts.function("jacobians")
     ref = [sp.lambdify([s.STATE, s.INPUT, s.PARAM_SYMBOLS], J, "numpy")

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from sbtwr import controllers, motors, params, run, scenarios
 from sbtwr.errors import InputError
-from sbtwr.simulate import ClosedLoop, MotorDrive, SimConfig
 from sbtwr.sil_motors import SilMotorLoop
+from sbtwr.simulate import ClosedLoop, MotorDrive, SimConfig
 
 STEPS = 3000
 TABLE1 = str(motors.ROBOT_DIR / "table1.toml")

@@ -98,15 +98,15 @@ class CEstimator:
         self._init = self._fn(spec["init"], [arr, arr, arr, sp])
         self._set_params = self._fn(spec["set_params"], [arr, sp])
         self._step = self._fn(spec["step"], [sp, arr, arr, arr, arr, ctypes.c_uint32, arr])
-        est = getattr(c, spec["estimate"])
+        est = getattr(c, lib.symbol(spec["estimate"]))
         est.argtypes, est.restype = [sp], arr
         self._estimate = est
-        self.default_config = np.array((real * self.n_config).in_dll(c, spec["default_config"])
-                                       [:], dtype=float)
+        self.default_config = np.array((real * self.n_config).in_dll(
+            c, lib.symbol(spec["default_config"]))[:], dtype=float)
 
     def _fn(self, name: str, argtypes: list[Any]) -> Any:
-        fn = getattr(self.lib.cdll, name)
-        fn.argtypes, fn.restype = argtypes, ctypes.c_int
+        fn = getattr(self.lib.cdll, self.lib.symbol(name))
+        fn.argtypes, fn.restype = argtypes, ctypes.c_int32  # sbtwr_status
         return fn
 
     def _array(self, values: Any, n: int, what: str) -> Any:
@@ -163,7 +163,12 @@ class CEstimatorLibrary:
                                         extra_flags=flags)
         self.cdll = ctypes.CDLL(str(self.path))
         self.status: dict[str, int] = dict(self.api["status"])
+        self.suffix: str = self.api["abi_suffix"][real]
         self._estimators: dict[str, CEstimator] = {}
+
+    def symbol(self, name: str) -> str:
+        """The linker's name of an API name (the ABI guard appends the precision)."""
+        return name + self.suffix
 
     def estimator(self, name: str = "ekf") -> CEstimator:
         if name not in self._estimators:

@@ -74,6 +74,12 @@ class EstimatorSpec:
     def n_cov(self) -> int:
         return len(self.cov_states)
 
+    @property
+    def symbols(self) -> tuple[str, ...]:
+        """Every external symbol of the estimator (the ABI guard renames them)."""
+        names = ("default_config", "init", "set_params", "step", "estimate")
+        return tuple(f"{self.prefix}_{n}" for n in names)
+
 
 def _check(program: Program, args: tuple[str, ...], outs: tuple[str, ...]) -> None:
     got_a = tuple(a.name for a in program.args)
@@ -135,10 +141,9 @@ def render_estimators(specs: Sequence[EstimatorSpec], config: CConfig, unit: CUn
     """``<stem>.h`` and ``.c`` of an estimator unit."""
     env = environment(config)
     sources = ", ".join(dict.fromkeys(e.source for e in specs))
-    uses_clip = any("sbtwr_clip(" in st.code for e in specs for st in e.body.statements)
     ctx = {**common_context(config), "unit": unit, "estimators": specs,
            "sources": sources + "; rendered by derive/codegen/c_backend.py",
-           "uses_clip": uses_clip, "sample_bits": SAMPLE_BITS}
+           "sample_bits": SAMPLE_BITS}
     return {f"{unit.stem}{ext}": render(env, f"estimator{ext}.j2", **ctx)
             for ext in (".h", ".c")}
 

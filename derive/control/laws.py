@@ -18,10 +18,13 @@ sat(S/phi); 1/Delta_p regularised (s/(s^2+eps^2)); torque saturation.
 
 from __future__ import annotations
 
+import math
+
 import sympy as sp
 
 from .. import symbols as s
 from ..codegen.program import Arg, Clip, Out, Program
+from ..control import gain_rules
 from ..control.kinematic import Kinematic, V_kin, error_definitions, kappa, reg_inv
 from ..control.sliding import Sliding, sat
 from ..functions import P, X, compact_model
@@ -51,16 +54,32 @@ def model_steps(model: Model) -> list[tuple[sp.Symbol, sp.Expr]]:
 
 
 _sin_e3, _cos_e3 = sp.symbols("sin_e3 cos_e3", real=True)
+_theta_w, _theta_r_w = sp.symbols("theta_w theta_r_w", real=True)
+
+
+_TWO_PI = sp.Float(2.0 * math.pi)
+_INV_TWO_PI = sp.Float(1.0 / (2.0 * math.pi))
+
+
+def wrap_angle(a: sp.Expr) -> sp.Expr:
+    """a - 2 pi round(a / (2 pi)), in [-pi, pi) up to rounding: the same sine and cosine as a
+    (floating constants, so every backend prints the same numbers)."""
+    return a - _TWO_PI * sp.floor(a * _INV_TWO_PI + sp.Rational(1, 2))
 
 
 def kinematic_steps(kin: Kinematic) -> list[tuple[sp.Symbol, sp.Expr]]:
     """(11), the implemented kinematic law and the exact rates of phi2, phi3.
 
-    The law depends on e3 only through sin e3 and cos e3, computed once from the unwrapped
-    difference theta_r - theta; e3 itself (wrapped to (-pi, pi] by atan2) is a diagnostic.
+    The law depends on e3 only through sin e3 and cos e3, computed once from the difference
+    theta_r - theta; e3 itself (wrapped to (-pi, pi] by atan2) is a diagnostic. theta and
+    theta_r enter the law only through sines and cosines (it is 2 pi-periodic in them), so they
+    are wrapped to [-pi, pi) first (``wrap_angle``): the trigonometry then costs the same for
+    every heading (libm's slow argument reduction is for large arguments) and keeps its
+    accuracy.
     """
     e1, e2, e3 = error_definitions()
     trig = {sp.sin(s.e3): _sin_e3, sp.cos(s.e3): _cos_e3}
+    wrapped = {s.theta: _theta_w, s.theta_r: _theta_r_w}
 
     def periodic(expr: sp.Expr) -> sp.Expr:
         out = expr.xreplace(trig)
@@ -69,10 +88,12 @@ def kinematic_steps(kin: Kinematic) -> list[tuple[sp.Symbol, sp.Expr]]:
         return out
 
     return [
-        (s.e1, e1),
-        (s.e2, e2),
-        (_sin_e3, sp.sin(e3)),
-        (_cos_e3, sp.cos(e3)),
+        (_theta_w, wrap_angle(s.theta)),
+        (_theta_r_w, wrap_angle(s.theta_r)),
+        (s.e1, e1.xreplace(wrapped)),
+        (s.e2, e2.xreplace(wrapped)),
+        (_sin_e3, sp.sin(e3.xreplace(wrapped))),
+        (_cos_e3, sp.cos(e3.xreplace(wrapped))),
         (s.e3, sp.atan2(_sin_e3, _cos_e3)),  # diagnostic only
         (kappa, kin.heading_gain),
         (V_kin, periodic(kin.V)),
@@ -157,4 +178,5 @@ def controller_program(model: Model, kin: Kinematic, sl: Sliding,
         doc="backstepping sliding-mode tracking controller, Section III, derived",
         source="derive/control/laws.py (controller_program)",
         title="backstepping sliding-mode tracking controller (Section III)",
+        relations=gain_rules.for_symbols(GAINS.symbols),
     )

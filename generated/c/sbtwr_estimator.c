@@ -10,45 +10,143 @@
  * The arithmetic is printed by derive/codegen/c_printer.py after sympy.cse (c_lower.py); see
  * sbtwr_estimator.h for the contract.
  */
-#include <math.h>
-#include <stddef.h>
-#include <stdint.h>
-
-#include "sbtwr_estimator.h"
-
+/* Build flags. The finiteness checks compare bit patterns (no flag can fold them away), but
+ * -ffast-math and -ffinite-math-only let the compiler assume that no value is NaN or infinite
+ * anywhere (libm calls, comparisons, the saturations), so they are refused. Clang's
+ * -fno-honor-nans, -fno-honor-infinities, -funsafe-math-optimizations and -fassociative-math
+ * define no macro to test; the pragma below restores precise IEEE semantics for this file
+ * under all of them. GCC's -fassociative-math (and so -funsafe-math-optimizations) is detected
+ * by __ASSOCIATIVE_MATH__: the compensated sums then go through a volatile (SBTWR_OPAQUE). */
 #if defined(__FAST_MATH__)
-#error "sbtwr_estimator.c: -ffast-math breaks the NaN/inf checks; build without it"
+#error "sbtwr: -ffast-math assumes no NaN or inf and breaks the finiteness contract; build this file without it (-fno-fast-math)"
 #endif
 #if defined(__FINITE_MATH_ONLY__)
 #if __FINITE_MATH_ONLY__ != 0
-#error "sbtwr_estimator.c: -ffinite-math-only breaks the NaN/inf checks; build without it"
+#error "sbtwr: -ffinite-math-only assumes no NaN or inf and breaks the finiteness contract; build this file with -fno-finite-math-only"
+#endif
+#endif
+#if defined(__clang__)
+#if __clang_major__ >= 11
+#pragma float_control(precise, on)
+#else
+#error "sbtwr: clang older than 11 cannot restore precise floating point (#pragma float_control); use clang >= 11 or GCC"
 #endif
 #endif
 
-/* True if every entry of v[0..n-1] is finite. */
-static _Bool sbtwr_all_finite(const sbtwr_real v[], size_t n)
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#include "sbtwr_estimator.h"
+
+/* ---- Bit patterns: finiteness tests that no optimisation flag can remove ----------------- */
+/* sbtwr_bits and the SBTWR_BITS_* masks are in the header (_common). */
+
+/* The IEEE 754 bit pattern of v (memcpy: the defined way; compilers emit one move). */
+static inline sbtwr_bits sbtwr_bits_of(sbtwr_real v)
 {
-    size_t bad = 0u;
-    for (size_t i = 0u; i < n; i++) {
-        if (isfinite(v[i]) == 0) {
-            bad++;
-        }
-    }
-    return (bad == 0u);
+    sbtwr_bits b;
+    (void)memcpy(&b, &v, sizeof b);
+    return b;
 }
 
-/* True if every entry of v[0..n-1] is finite, and > 0 where positive[i] is not 0. */
-static _Bool sbtwr_all_valid(const sbtwr_real v[], const uint8_t positive[], size_t n)
+/* SBTWR_BITS_SIGN is set in the result iff b is a NaN or an infinity (exponent all ones: the
+ * add carries into the sign position); OR-ing results over many values and testing the sign
+ * bit once checks them all. Integer arithmetic: -funsafe-math-optimizations, -fno-honor-nans
+ * and their kind cannot fold it away. */
+static inline sbtwr_bits sbtwr_nonfinite_bits(sbtwr_bits b)
 {
-    size_t bad = 0u;
-    for (size_t i = 0u; i < n; i++) {
-        if ((isfinite(v[i]) == 0) || ((positive[i] != 0u) && !(v[i] > SBTWR_R(0.0)))) {
-            bad++;
-        }
-    }
-    return (bad == 0u);
+    return (b & SBTWR_BITS_EXP) + SBTWR_BITS_EXP_LSB;
 }
 
+static inline sbtwr_bits sbtwr_nonfinite(sbtwr_real v)
+{
+    return sbtwr_nonfinite_bits(sbtwr_bits_of(v));
+}
+
+/* True if v[0..n-1] are all finite (read as integers from memory: no float load). */
+static inline _Bool sbtwr_all_finite(const sbtwr_real v[], size_t n)
+{
+    sbtwr_bits bad = 0u;
+    for (size_t i = 0u; i < n; i++) {
+        sbtwr_bits b;
+        (void)memcpy(&b, &v[i], sizeof b);
+        bad |= sbtwr_nonfinite_bits(b);
+    }
+    return ((bad & SBTWR_BITS_SIGN) == 0u);
+}
+
+/* True if v is finite and > 0 (+0, negatives, inf and NaN fail), from its bit pattern. */
+static inline _Bool sbtwr_positive(sbtwr_real v)
+{
+    return ((sbtwr_bits_of(v) - 1u) < (SBTWR_BITS_EXP - 1u));
+}
+
+
+
+
+/* The float or the double expression, by the build's precision. */
+#if defined(SBTWR_DOUBLE)
+#define SBTWR_BY_PRECISION(f, d) (d)
+#else
+#define SBTWR_BY_PRECISION(f, d) (f)
+#endif
+
+
+
+
+/* ---- Compensated accumulation of adaptive parameters ------------------------------------- */
+/* An adaptive parameter is kept as a pair (hi, lo): its value is hi + lo, |lo| <= ulp(hi) / 2.
+ * One explicit Euler step adds the increment d: y = lo + d, hi' = fl(hi + y), and Fast2Sum's
+ * lo' = y - (hi' - hi) is the part of y that hi' could not hold (exact when |hi| >= |y|, the
+ * usual case; when |y| > |hi| nothing is lost that a plain sum would have kept). So increments
+ * far below the resolution of hi accumulate instead of being rounded away. Then the projection
+ * onto the box: hi' out of it is saturated with lo' = 0; a non-finite hi' (an increment that
+ * overflowed, or NaN) sets SBTWR_BITS_SIGN in *bad. Under GCC's -fassociative-math the sum is
+ * passed through a volatile, or the compiler would simplify lo' to 0. */
+#if defined(__ASSOCIATIVE_MATH__)
+static inline sbtwr_real sbtwr_opaque(sbtwr_real v)
+{
+    volatile sbtwr_real held = v;
+    return held;
+}
+#define SBTWR_OPAQUE(v) sbtwr_opaque(v)
+#else
+#define SBTWR_OPAQUE(v) (v)
+#endif
+
+
+
+
+
+/* ---- Ordering of the adaptive state against concurrent readers ------------------------------ */
+/* A full memory barrier between the writes of a new theta and the publication of its index
+ * (and between the reads of a snapshot). Define SBTWR_BARRIER() yourself for a compiler that
+ * is not GCC-compatible (on a single core a compiler barrier suffices). */
+#if !defined(SBTWR_BARRIER)
+#if defined(__GNUC__)
+#define SBTWR_BARRIER() __sync_synchronize()
+#else
+#define SBTWR_BARRIER() ((void)0)
+#endif
+#endif
+
+/* True if every entry of v[0..n-1] is finite, and > 0 where positive[i] is not 0; else
+ * *first is the index of the first that is not. */
+static _Bool sbtwr_all_valid(const sbtwr_real v[], const uint8_t positive[], size_t n,
+    size_t *first)
+{
+    _Bool ok = (1 == 1);
+    for (size_t i = n; i > 0u; i--) {
+        const size_t k = i - 1u;
+        if (!sbtwr_all_finite(&v[k], 1u) || ((positive[k] != 0u) && !sbtwr_positive(v[k]))) {
+            ok = (1 == 0);
+            *first = k;
+        }
+    }
+    return ok;
+}
 
 static void sbtwr_copy(sbtwr_real dst[], const sbtwr_real src[], size_t n)
 {
@@ -62,7 +160,8 @@ static _Bool sbtwr_params_valid(const sbtwr_real params[])
     static const uint8_t positive[SBTWR_N_PARAMS] = {
         1u, 1u, 1u, 1u, 0u, 1u, 1u, 1u, 1u, 1u, 1u
     };
-    return sbtwr_all_valid(params, positive, SBTWR_N_PARAMS);
+    size_t first = 0u;
+    return sbtwr_all_valid(params, positive, SBTWR_N_PARAMS, &first);
 }
 
 #define SBTWR_SAMPLE_ALL (SBTWR_SAMPLE_IMU | SBTWR_SAMPLE_ENCODERS)
@@ -106,14 +205,15 @@ const sbtwr_real sbtwr_ekf_default_config[SBTWR_EKF_N_CONFIG] = {
 };
 
 /* The generated step (1286 operations). Writes est_next and xhat; true if every output
- * and every guarded value is finite. */
+ * and every guarded value (an operand whose NaN or infinity fmin, fmax, atan2 or a comparison
+ * would hide: 0 here) is finite. */
 static _Bool sbtwr_ekf_eval(const sbtwr_real est[48], const sbtwr_real u[2],
     const sbtwr_real gyro[3], const sbtwr_real accel[3], const sbtwr_real dphi[2],
     const sbtwr_real valid[2], const sbtwr_real p[SBTWR_N_PARAMS],
     const sbtwr_real config[22], sbtwr_real est_next[48],
     sbtwr_real xhat[SBTWR_N_X])
 {
-    sbtwr_real nan_check = SBTWR_R(0.0);
+    sbtwr_bits bad = 0u; /* SBTWR_BITS_SIGN set once a checked value is not finite */
     const sbtwr_real p_4 = p[4];
     const sbtwr_real cse0 = p_4 * p_4;
     const sbtwr_real p_7 = p[7];
@@ -410,7 +510,7 @@ static _Bool sbtwr_ekf_eval(const sbtwr_real est[48], const sbtwr_real u[2],
     const sbtwr_real est_13 = est[13];
     const sbtwr_real valid_0 = valid[0];
     est_next[13] = (valid_0 > SBTWR_R(0.5)) ? (est_13 + ((config_0 * (gyro[0] - est_13 + (cse77 * pred_omega))) / config[21])) : est_13;
-    nan_check = nan_check + (est_next[13] - est_next[13]);
+    bad |= sbtwr_nonfinite(est_next[13]);
     const sbtwr_real cse83 = SBTWR_R(2.0) * pred_alpha;
     const sbtwr_real cse84 = SBTWR_COS(cse83);
     const sbtwr_real config_2 = config[2];
@@ -588,88 +688,88 @@ static _Bool sbtwr_ekf_eval(const sbtwr_real est[48], const sbtwr_real u[2],
     const sbtwr_real s_em_6 = imu_b_ax + (K_em_6 * y_em);
     const sbtwr_real P_em_0_0 = Pimu_0_0 - (SBTWR_R(2.0) * K_em_0 * c_em_0);
     est_next[14] = (valid_1 > SBTWR_R(0.5)) ? P_em_0_0 : Pimu_0_0;
-    nan_check = nan_check + (est_next[14] - est_next[14]);
+    bad |= sbtwr_nonfinite(est_next[14]);
     const sbtwr_real P_em_0_1 = Pimu_0_1 - (K_em_0 * c_em_1) - (K_em_1 * c_em_0);
     est_next[15] = (valid_1 > SBTWR_R(0.5)) ? P_em_0_1 : Pimu_0_1;
-    nan_check = nan_check + (est_next[15] - est_next[15]);
+    bad |= sbtwr_nonfinite(est_next[15]);
     const sbtwr_real P_em_0_2 = Pimu_0_2 - (K_em_0 * c_em_2) - (K_em_2 * c_em_0);
     est_next[16] = (valid_1 > SBTWR_R(0.5)) ? P_em_0_2 : Pimu_0_2;
-    nan_check = nan_check + (est_next[16] - est_next[16]);
+    bad |= sbtwr_nonfinite(est_next[16]);
     const sbtwr_real P_em_0_3 = (-cse91) - (K_em_0 * c_em_3) - (K_em_3 * c_em_0);
     est_next[17] = (valid_1 > SBTWR_R(0.5)) ? P_em_0_3 : Pimu_0_3;
-    nan_check = nan_check + (est_next[17] - est_next[17]);
+    bad |= sbtwr_nonfinite(est_next[17]);
     const sbtwr_real P_em_0_4 = Pimu_0_4 - (K_em_0 * c_em_4) - (K_em_4 * c_em_0);
     est_next[18] = (valid_1 > SBTWR_R(0.5)) ? P_em_0_4 : Pimu_0_4;
-    nan_check = nan_check + (est_next[18] - est_next[18]);
+    bad |= sbtwr_nonfinite(est_next[18]);
     const sbtwr_real P_em_0_5 = Pimu_0_5 - (K_em_0 * c_em_5) - (K_em_5 * c_em_0);
     est_next[19] = (valid_1 > SBTWR_R(0.5)) ? P_em_0_5 : Pimu_0_5;
-    nan_check = nan_check + (est_next[19] - est_next[19]);
+    bad |= sbtwr_nonfinite(est_next[19]);
     const sbtwr_real P_em_0_6 = Pimu_0_6 - (K_em_0 * c_em_6) - (K_em_6 * c_em_0);
     est_next[20] = (valid_1 > SBTWR_R(0.5)) ? P_em_0_6 : Pimu_0_6;
-    nan_check = nan_check + (est_next[20] - est_next[20]);
+    bad |= sbtwr_nonfinite(est_next[20]);
     const sbtwr_real P_em_1_1 = Pimu_1_1 - (SBTWR_R(2.0) * K_em_1 * c_em_1);
     est_next[21] = (valid_1 > SBTWR_R(0.5)) ? P_em_1_1 : Pimu_1_1;
-    nan_check = nan_check + (est_next[21] - est_next[21]);
+    bad |= sbtwr_nonfinite(est_next[21]);
     const sbtwr_real P_em_1_2 = Pimu_1_2 - (K_em_1 * c_em_2) - (K_em_2 * c_em_1);
     est_next[22] = (valid_1 > SBTWR_R(0.5)) ? P_em_1_2 : Pimu_1_2;
-    nan_check = nan_check + (est_next[22] - est_next[22]);
+    bad |= sbtwr_nonfinite(est_next[22]);
     const sbtwr_real P_em_1_3 = (-cse93) - (K_em_1 * c_em_3) - (K_em_3 * c_em_1);
     est_next[23] = (valid_1 > SBTWR_R(0.5)) ? P_em_1_3 : Pimu_1_3;
-    nan_check = nan_check + (est_next[23] - est_next[23]);
+    bad |= sbtwr_nonfinite(est_next[23]);
     const sbtwr_real P_em_1_4 = Pimu_1_4 - (K_em_1 * c_em_4) - (K_em_4 * c_em_1);
     est_next[24] = (valid_1 > SBTWR_R(0.5)) ? P_em_1_4 : Pimu_1_4;
-    nan_check = nan_check + (est_next[24] - est_next[24]);
+    bad |= sbtwr_nonfinite(est_next[24]);
     const sbtwr_real P_em_1_5 = Pimu_1_5 - (K_em_1 * c_em_5) - (K_em_5 * c_em_1);
     est_next[25] = (valid_1 > SBTWR_R(0.5)) ? P_em_1_5 : Pimu_1_5;
-    nan_check = nan_check + (est_next[25] - est_next[25]);
+    bad |= sbtwr_nonfinite(est_next[25]);
     const sbtwr_real P_em_1_6 = Pimu_1_6 - (K_em_1 * c_em_6) - (K_em_6 * c_em_1);
     est_next[26] = (valid_1 > SBTWR_R(0.5)) ? P_em_1_6 : Pimu_1_6;
-    nan_check = nan_check + (est_next[26] - est_next[26]);
+    bad |= sbtwr_nonfinite(est_next[26]);
     const sbtwr_real P_em_2_2 = Pimu_2_2 - (SBTWR_R(2.0) * K_em_2 * c_em_2);
     est_next[27] = (valid_1 > SBTWR_R(0.5)) ? P_em_2_2 : Pimu_2_2;
-    nan_check = nan_check + (est_next[27] - est_next[27]);
+    bad |= sbtwr_nonfinite(est_next[27]);
     const sbtwr_real P_em_2_3 = (-cse94) - (K_em_2 * c_em_3) - (K_em_3 * c_em_2);
     est_next[28] = (valid_1 > SBTWR_R(0.5)) ? P_em_2_3 : Pimu_2_3;
-    nan_check = nan_check + (est_next[28] - est_next[28]);
+    bad |= sbtwr_nonfinite(est_next[28]);
     const sbtwr_real P_em_2_4 = Pimu_2_4 - (K_em_2 * c_em_4) - (K_em_4 * c_em_2);
     est_next[29] = (valid_1 > SBTWR_R(0.5)) ? P_em_2_4 : Pimu_2_4;
-    nan_check = nan_check + (est_next[29] - est_next[29]);
+    bad |= sbtwr_nonfinite(est_next[29]);
     const sbtwr_real P_em_2_5 = Pimu_2_5 - (K_em_2 * c_em_5) - (K_em_5 * c_em_2);
     est_next[30] = (valid_1 > SBTWR_R(0.5)) ? P_em_2_5 : Pimu_2_5;
-    nan_check = nan_check + (est_next[30] - est_next[30]);
+    bad |= sbtwr_nonfinite(est_next[30]);
     const sbtwr_real P_em_2_6 = Pimu_2_6 - (K_em_2 * c_em_6) - (K_em_6 * c_em_2);
     est_next[31] = (valid_1 > SBTWR_R(0.5)) ? P_em_2_6 : Pimu_2_6;
-    nan_check = nan_check + (est_next[31] - est_next[31]);
+    bad |= sbtwr_nonfinite(est_next[31]);
     const sbtwr_real P_em_3_3 = (-cse95) - (SBTWR_R(2.0) * K_em_3 * c_em_3);
     est_next[32] = (valid_1 > SBTWR_R(0.5)) ? P_em_3_3 : Pimu_3_3;
-    nan_check = nan_check + (est_next[32] - est_next[32]);
+    bad |= sbtwr_nonfinite(est_next[32]);
     const sbtwr_real P_em_3_4 = (-cse96) - (K_em_3 * c_em_4) - (K_em_4 * c_em_3);
     est_next[33] = (valid_1 > SBTWR_R(0.5)) ? P_em_3_4 : Pimu_3_4;
-    nan_check = nan_check + (est_next[33] - est_next[33]);
+    bad |= sbtwr_nonfinite(est_next[33]);
     const sbtwr_real P_em_3_5 = (-cse97) - (K_em_3 * c_em_5) - (K_em_5 * c_em_3);
     est_next[34] = (valid_1 > SBTWR_R(0.5)) ? P_em_3_5 : Pimu_3_5;
-    nan_check = nan_check + (est_next[34] - est_next[34]);
+    bad |= sbtwr_nonfinite(est_next[34]);
     const sbtwr_real P_em_3_6 = (-cse98) - (K_em_3 * c_em_6) - (K_em_6 * c_em_3);
     est_next[35] = (valid_1 > SBTWR_R(0.5)) ? P_em_3_6 : Pimu_3_6;
-    nan_check = nan_check + (est_next[35] - est_next[35]);
+    bad |= sbtwr_nonfinite(est_next[35]);
     const sbtwr_real P_em_4_4 = Pimu_4_4 - (SBTWR_R(2.0) * K_em_4 * c_em_4);
     est_next[36] = (valid_1 > SBTWR_R(0.5)) ? P_em_4_4 : Pimu_4_4;
-    nan_check = nan_check + (est_next[36] - est_next[36]);
+    bad |= sbtwr_nonfinite(est_next[36]);
     const sbtwr_real P_em_4_5 = Pimu_4_5 - (K_em_4 * c_em_5) - (K_em_5 * c_em_4);
     est_next[37] = (valid_1 > SBTWR_R(0.5)) ? P_em_4_5 : Pimu_4_5;
-    nan_check = nan_check + (est_next[37] - est_next[37]);
+    bad |= sbtwr_nonfinite(est_next[37]);
     const sbtwr_real P_em_4_6 = Pimu_4_6 - (K_em_4 * c_em_6) - (K_em_6 * c_em_4);
     est_next[38] = (valid_1 > SBTWR_R(0.5)) ? P_em_4_6 : Pimu_4_6;
-    nan_check = nan_check + (est_next[38] - est_next[38]);
+    bad |= sbtwr_nonfinite(est_next[38]);
     const sbtwr_real P_em_5_5 = Pimu_5_5 - (SBTWR_R(2.0) * K_em_5 * c_em_5);
     est_next[39] = (valid_1 > SBTWR_R(0.5)) ? P_em_5_5 : Pimu_5_5;
-    nan_check = nan_check + (est_next[39] - est_next[39]);
+    bad |= sbtwr_nonfinite(est_next[39]);
     const sbtwr_real P_em_5_6 = Pimu_5_6 - (K_em_5 * c_em_6) - (K_em_6 * c_em_5);
     est_next[40] = (valid_1 > SBTWR_R(0.5)) ? P_em_5_6 : Pimu_5_6;
-    nan_check = nan_check + (est_next[40] - est_next[40]);
+    bad |= sbtwr_nonfinite(est_next[40]);
     const sbtwr_real P_em_6_6 = Pimu_6_6 - (SBTWR_R(2.0) * K_em_6 * c_em_6);
     est_next[41] = (valid_1 > SBTWR_R(0.5)) ? P_em_6_6 : Pimu_6_6;
-    nan_check = nan_check + (est_next[41] - est_next[41]);
+    bad |= sbtwr_nonfinite(est_next[41]);
     const sbtwr_real S_ed = Pimu_8_8 + cse90;
     const sbtwr_real invS_ed = SBTWR_R(1.0) / S_ed;
     const sbtwr_real K_ed_7 = Pimu_7_8 * invS_ed;
@@ -688,188 +788,188 @@ static _Bool sbtwr_ekf_eval(const sbtwr_real est[48], const sbtwr_real u[2],
     const sbtwr_real s_ed_9 = imu_b_z + (K_ed_9 * y_ed);
     const sbtwr_real P_ed_7_7 = Pimu_7_7 - (SBTWR_R(2.0) * K_ed_7 * c_ed_7);
     est_next[42] = (valid_1 > SBTWR_R(0.5)) ? P_ed_7_7 : Pimu_7_7;
-    nan_check = nan_check + (est_next[42] - est_next[42]);
+    bad |= sbtwr_nonfinite(est_next[42]);
     const sbtwr_real P_ed_7_8 = (-cse99) - (K_ed_7 * c_ed_8) - (K_ed_8 * c_ed_7);
     est_next[43] = (valid_1 > SBTWR_R(0.5)) ? P_ed_7_8 : Pimu_7_8;
-    nan_check = nan_check + (est_next[43] - est_next[43]);
+    bad |= sbtwr_nonfinite(est_next[43]);
     const sbtwr_real P_ed_7_9 = Pimu_7_9 - (K_ed_7 * c_ed_9) - (K_ed_9 * c_ed_7);
     est_next[44] = (valid_1 > SBTWR_R(0.5)) ? P_ed_7_9 : Pimu_7_9;
-    nan_check = nan_check + (est_next[44] - est_next[44]);
+    bad |= sbtwr_nonfinite(est_next[44]);
     const sbtwr_real P_ed_8_8 = (-cse101) - (SBTWR_R(2.0) * K_ed_8 * c_ed_8);
     est_next[45] = (valid_1 > SBTWR_R(0.5)) ? P_ed_8_8 : Pimu_8_8;
-    nan_check = nan_check + (est_next[45] - est_next[45]);
+    bad |= sbtwr_nonfinite(est_next[45]);
     const sbtwr_real P_ed_8_9 = (-cse102) - (K_ed_8 * c_ed_9) - (K_ed_9 * c_ed_8);
     est_next[46] = (valid_1 > SBTWR_R(0.5)) ? P_ed_8_9 : Pimu_8_9;
-    nan_check = nan_check + (est_next[46] - est_next[46]);
+    bad |= sbtwr_nonfinite(est_next[46]);
     const sbtwr_real P_ed_9_9 = Pimu_9_9 - (SBTWR_R(2.0) * K_ed_9 * c_ed_9);
     est_next[47] = (valid_1 > SBTWR_R(0.5)) ? P_ed_9_9 : Pimu_9_9;
-    nan_check = nan_check + (est_next[47] - est_next[47]);
+    bad |= sbtwr_nonfinite(est_next[47]);
     const sbtwr_real fin_alpha = (valid_1 > SBTWR_R(0.5)) ? s_em_0 : imu_alpha;
     est_next[3] = fin_alpha;
-    nan_check = nan_check + (est_next[3] - est_next[3]);
+    bad |= sbtwr_nonfinite(est_next[3]);
     xhat[3] = fin_alpha;
-    nan_check = nan_check + (xhat[3] - xhat[3]);
+    bad |= sbtwr_nonfinite(xhat[3]);
     const sbtwr_real fin_omega_alpha = (valid_1 > SBTWR_R(0.5)) ? s_em_1 : imu_omega_alpha;
     est_next[4] = fin_omega_alpha;
-    nan_check = nan_check + (est_next[4] - est_next[4]);
+    bad |= sbtwr_nonfinite(est_next[4]);
     xhat[4] = fin_omega_alpha;
-    nan_check = nan_check + (xhat[4] - xhat[4]);
+    bad |= sbtwr_nonfinite(xhat[4]);
     const sbtwr_real fin_v = (valid_1 > SBTWR_R(0.5)) ? s_em_2 : imu_v;
     est_next[5] = fin_v;
-    nan_check = nan_check + (est_next[5] - est_next[5]);
+    bad |= sbtwr_nonfinite(est_next[5]);
     xhat[5] = fin_v;
-    nan_check = nan_check + (xhat[5] - xhat[5]);
+    bad |= sbtwr_nonfinite(xhat[5]);
     const sbtwr_real fin_e_m = (valid_1 > SBTWR_R(0.5)) ? s_em_3 : imu_e_m;
     est_next[7] = fin_e_m;
-    nan_check = nan_check + (est_next[7] - est_next[7]);
+    bad |= sbtwr_nonfinite(est_next[7]);
     const sbtwr_real fin_b_y = (valid_1 > SBTWR_R(0.5)) ? s_em_4 : imu_b_y;
     est_next[9] = fin_b_y;
-    nan_check = nan_check + (est_next[9] - est_next[9]);
+    bad |= sbtwr_nonfinite(est_next[9]);
     const sbtwr_real fin_d_tau = (valid_1 > SBTWR_R(0.5)) ? s_em_5 : imu_d_tau;
     est_next[11] = fin_d_tau;
-    nan_check = nan_check + (est_next[11] - est_next[11]);
+    bad |= sbtwr_nonfinite(est_next[11]);
     const sbtwr_real fin_b_ax = (valid_1 > SBTWR_R(0.5)) ? s_em_6 : imu_b_ax;
     est_next[12] = fin_b_ax;
-    nan_check = nan_check + (est_next[12] - est_next[12]);
+    bad |= sbtwr_nonfinite(est_next[12]);
     const sbtwr_real fin_omega = (valid_1 > SBTWR_R(0.5)) ? s_ed_7 : imu_omega;
     est_next[6] = fin_omega;
-    nan_check = nan_check + (est_next[6] - est_next[6]);
+    bad |= sbtwr_nonfinite(est_next[6]);
     xhat[6] = fin_omega;
-    nan_check = nan_check + (xhat[6] - xhat[6]);
+    bad |= sbtwr_nonfinite(xhat[6]);
     const sbtwr_real fin_e_d = (valid_1 > SBTWR_R(0.5)) ? s_ed_8 : imu_e_d;
     est_next[8] = fin_e_d;
-    nan_check = nan_check + (est_next[8] - est_next[8]);
+    bad |= sbtwr_nonfinite(est_next[8]);
     const sbtwr_real fin_b_z = (valid_1 > SBTWR_R(0.5)) ? s_ed_9 : imu_b_z;
     est_next[10] = fin_b_z;
-    nan_check = nan_check + (est_next[10] - est_next[10]);
+    bad |= sbtwr_nonfinite(est_next[10]);
     const sbtwr_real odo_dtheta = (SBTWR_R(0.5) * p_3 * ((SBTWR_R(2.0) * cse64) - (SBTWR_R(2.0) * est_8) + (SBTWR_R(2.0) * fin_e_d))) / p_9;
     const sbtwr_real odo_ds = p_3 * (cse63 + fin_alpha + fin_e_m - est_3 - est_7);
     const sbtwr_real est_2 = est[2];
     const sbtwr_real cse103 = est_2 + (SBTWR_R(0.5) * odo_dtheta);
     const sbtwr_real odo_x = est[0] + (odo_ds * SBTWR_COS(cse103));
     est_next[0] = odo_x;
-    nan_check = nan_check + (est_next[0] - est_next[0]);
+    bad |= sbtwr_nonfinite(est_next[0]);
     xhat[0] = odo_x;
-    nan_check = nan_check + (xhat[0] - xhat[0]);
+    bad |= sbtwr_nonfinite(xhat[0]);
     const sbtwr_real odo_y = est[1] + (odo_ds * SBTWR_SIN(cse103));
     est_next[1] = odo_y;
-    nan_check = nan_check + (est_next[1] - est_next[1]);
+    bad |= sbtwr_nonfinite(est_next[1]);
     xhat[1] = odo_y;
-    nan_check = nan_check + (xhat[1] - xhat[1]);
+    bad |= sbtwr_nonfinite(xhat[1]);
     const sbtwr_real odo_theta = odo_dtheta + est_2;
     est_next[2] = odo_theta;
-    nan_check = nan_check + (est_next[2] - est_next[2]);
+    bad |= sbtwr_nonfinite(est_next[2]);
     xhat[2] = odo_theta;
-    nan_check = nan_check + (xhat[2] - xhat[2]);
-    return (isfinite(nan_check) != 0);
+    bad |= sbtwr_nonfinite(xhat[2]);
+    return ((bad & SBTWR_BITS_SIGN) == 0u); /* every output and guarded value finite */
 }
 
 /* The generated initial state (9 operations); true if it is finite. */
 static _Bool sbtwr_ekf_eval_init(const sbtwr_real x0[SBTWR_N_X],
     const sbtwr_real config[22], sbtwr_real est[48])
 {
-    sbtwr_real nan_check = SBTWR_R(0.0);
+    sbtwr_bits bad = 0u; /* SBTWR_BITS_SIGN set once a checked value is not finite */
     est[0] = x0[0];
-    nan_check = nan_check + (est[0] - est[0]);
+    bad |= sbtwr_nonfinite(est[0]);
     est[1] = x0[1];
-    nan_check = nan_check + (est[1] - est[1]);
+    bad |= sbtwr_nonfinite(est[1]);
     est[2] = x0[2];
-    nan_check = nan_check + (est[2] - est[2]);
+    bad |= sbtwr_nonfinite(est[2]);
     est[3] = x0[3];
-    nan_check = nan_check + (est[3] - est[3]);
+    bad |= sbtwr_nonfinite(est[3]);
     est[4] = x0[4];
-    nan_check = nan_check + (est[4] - est[4]);
+    bad |= sbtwr_nonfinite(est[4]);
     est[5] = x0[5];
-    nan_check = nan_check + (est[5] - est[5]);
+    bad |= sbtwr_nonfinite(est[5]);
     est[6] = x0[6];
-    nan_check = nan_check + (est[6] - est[6]);
+    bad |= sbtwr_nonfinite(est[6]);
     const sbtwr_real config_6 = config[6];
     est[7] = SBTWR_R(0.5) * config_6;
-    nan_check = nan_check + (est[7] - est[7]);
+    bad |= sbtwr_nonfinite(est[7]);
     est[8] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[8] - est[8]);
+    bad |= sbtwr_nonfinite(est[8]);
     est[9] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[9] - est[9]);
+    bad |= sbtwr_nonfinite(est[9]);
     est[10] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[10] - est[10]);
+    bad |= sbtwr_nonfinite(est[10]);
     est[11] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[11] - est[11]);
+    bad |= sbtwr_nonfinite(est[11]);
     est[12] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[12] - est[12]);
+    bad |= sbtwr_nonfinite(est[12]);
     est[13] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[13] - est[13]);
+    bad |= sbtwr_nonfinite(est[13]);
     est[14] = config[15] * config[15];
-    nan_check = nan_check + (est[14] - est[14]);
+    bad |= sbtwr_nonfinite(est[14]);
     est[15] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[15] - est[15]);
+    bad |= sbtwr_nonfinite(est[15]);
     est[16] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[16] - est[16]);
+    bad |= sbtwr_nonfinite(est[16]);
     est[17] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[17] - est[17]);
+    bad |= sbtwr_nonfinite(est[17]);
     est[18] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[18] - est[18]);
+    bad |= sbtwr_nonfinite(est[18]);
     est[19] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[19] - est[19]);
+    bad |= sbtwr_nonfinite(est[19]);
     est[20] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[20] - est[20]);
+    bad |= sbtwr_nonfinite(est[20]);
     est[22] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[22] - est[22]);
+    bad |= sbtwr_nonfinite(est[22]);
     est[23] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[23] - est[23]);
+    bad |= sbtwr_nonfinite(est[23]);
     est[24] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[24] - est[24]);
+    bad |= sbtwr_nonfinite(est[24]);
     est[25] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[25] - est[25]);
+    bad |= sbtwr_nonfinite(est[25]);
     est[26] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[26] - est[26]);
+    bad |= sbtwr_nonfinite(est[26]);
     est[27] = config[17] * config[17];
-    nan_check = nan_check + (est[27] - est[27]);
+    bad |= sbtwr_nonfinite(est[27]);
     est[28] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[28] - est[28]);
+    bad |= sbtwr_nonfinite(est[28]);
     est[29] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[29] - est[29]);
+    bad |= sbtwr_nonfinite(est[29]);
     est[30] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[30] - est[30]);
+    bad |= sbtwr_nonfinite(est[30]);
     est[31] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[31] - est[31]);
+    bad |= sbtwr_nonfinite(est[31]);
     est[33] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[33] - est[33]);
+    bad |= sbtwr_nonfinite(est[33]);
     est[34] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[34] - est[34]);
+    bad |= sbtwr_nonfinite(est[34]);
     est[35] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[35] - est[35]);
+    bad |= sbtwr_nonfinite(est[35]);
     est[37] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[37] - est[37]);
+    bad |= sbtwr_nonfinite(est[37]);
     est[38] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[38] - est[38]);
+    bad |= sbtwr_nonfinite(est[38]);
     est[39] = config[19] * config[19];
-    nan_check = nan_check + (est[39] - est[39]);
+    bad |= sbtwr_nonfinite(est[39]);
     est[40] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[40] - est[40]);
+    bad |= sbtwr_nonfinite(est[40]);
     est[41] = config[20] * config[20];
-    nan_check = nan_check + (est[41] - est[41]);
+    bad |= sbtwr_nonfinite(est[41]);
     est[43] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[43] - est[43]);
+    bad |= sbtwr_nonfinite(est[43]);
     est[44] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[44] - est[44]);
+    bad |= sbtwr_nonfinite(est[44]);
     est[46] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[46] - est[46]);
+    bad |= sbtwr_nonfinite(est[46]);
     const sbtwr_real cse0 = config[16] * config[16];
     est[21] = cse0;
-    nan_check = nan_check + (est[21] - est[21]);
+    bad |= sbtwr_nonfinite(est[21]);
     est[42] = cse0;
-    nan_check = nan_check + (est[42] - est[42]);
+    bad |= sbtwr_nonfinite(est[42]);
     const sbtwr_real cse1 = SBTWR_R(0.041666666666666664) * (config_6 * config_6);
     est[32] = cse1;
-    nan_check = nan_check + (est[32] - est[32]);
+    bad |= sbtwr_nonfinite(est[32]);
     est[45] = cse1;
-    nan_check = nan_check + (est[45] - est[45]);
+    bad |= sbtwr_nonfinite(est[45]);
     const sbtwr_real cse2 = config[18] * config[18];
     est[36] = cse2;
-    nan_check = nan_check + (est[36] - est[36]);
+    bad |= sbtwr_nonfinite(est[36]);
     est[47] = cse2;
-    nan_check = nan_check + (est[47] - est[47]);
-    return (isfinite(nan_check) != 0);
+    bad |= sbtwr_nonfinite(est[47]);
+    return ((bad & SBTWR_BITS_SIGN) == 0u);
 }
 
 /* True if every variance (the covariance's diagonal) of est is > 0. */
@@ -878,13 +978,11 @@ static _Bool sbtwr_ekf_variances_positive(const sbtwr_real est[48])
     static const uint8_t diagonal[SBTWR_EKF_N_COV] = {
         14u, 21u, 27u, 32u, 36u, 39u, 41u, 42u, 45u, 47u
     };
-    size_t bad = 0u;
+    _Bool ok = (1 == 1);
     for (size_t i = 0u; i < SBTWR_EKF_N_COV; i++) {
-        if (!(est[diagonal[i]] > SBTWR_R(0.0))) {
-            bad++;
-        }
+        ok = ok && sbtwr_positive(est[diagonal[i]]);
     }
-    return (bad == 0u);
+    return ok;
 }
 
 sbtwr_status sbtwr_ekf_init(const sbtwr_real params[SBTWR_N_PARAMS],
@@ -896,6 +994,7 @@ sbtwr_status sbtwr_ekf_init(const sbtwr_real params[SBTWR_N_PARAMS],
         1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u
     };
     sbtwr_status status;
+    size_t first = 0u;
     if (state == NULL) {
         status = SBTWR_ERR_NULL;
     } else {
@@ -904,7 +1003,7 @@ sbtwr_status sbtwr_ekf_init(const sbtwr_real params[SBTWR_N_PARAMS],
             status = SBTWR_ERR_NULL;
         } else if (!sbtwr_params_valid(params)) {
             status = SBTWR_ERR_PARAM;
-        } else if (!sbtwr_all_valid(config, config_positive, SBTWR_EKF_N_CONFIG)) {
+        } else if (!sbtwr_all_valid(config, config_positive, SBTWR_EKF_N_CONFIG, &first)) {
             status = SBTWR_ERR_GAIN;
         } else if (!sbtwr_all_finite(x0, SBTWR_N_X)) {
             status = SBTWR_ERR_INPUT;
@@ -1008,14 +1107,15 @@ const sbtwr_real sbtwr_cf_default_config[SBTWR_CF_N_CONFIG] = {
 };
 
 /* The generated step (88 operations). Writes est_next and xhat; true if every output
- * and every guarded value is finite. */
+ * and every guarded value (an operand whose NaN or infinity fmin, fmax, atan2 or a comparison
+ * would hide: 1 here) is finite. */
 static _Bool sbtwr_cf_eval(const sbtwr_real est[13], const sbtwr_real u[2],
     const sbtwr_real gyro[3], const sbtwr_real accel[3], const sbtwr_real dphi[2],
     const sbtwr_real valid[2], const sbtwr_real p[SBTWR_N_PARAMS],
     const sbtwr_real config[11], sbtwr_real est_next[13],
     sbtwr_real xhat[SBTWR_N_X])
 {
-    sbtwr_real nan_check = SBTWR_R(0.0);
+    sbtwr_bits bad = 0u; /* SBTWR_BITS_SIGN set once a checked value is not finite */
     (void)u; /* no output depends on it */
     const sbtwr_real cse0 = SBTWR_R(0.5) * dphi[0];
     const sbtwr_real cse1 = -cse0;
@@ -1042,21 +1142,21 @@ static _Bool sbtwr_cf_eval(const sbtwr_real est[13], const sbtwr_real u[2],
     const sbtwr_real valid_1 = valid[1];
     const sbtwr_real v_next = (valid_1 > SBTWR_R(0.5)) ? (est_5 + (cse7 * cse8)) : est_5;
     est_next[5] = v_next;
-    nan_check = nan_check + (est_next[5] - est_next[5]);
+    bad |= sbtwr_nonfinite(est_next[5]);
     xhat[5] = v_next;
-    nan_check = nan_check + (xhat[5] - xhat[5]);
+    bad |= sbtwr_nonfinite(xhat[5]);
     const sbtwr_real cse10 = SBTWR_R(1.0) / p_9;
     const sbtwr_real cse11 = config_0 * r_d;
     const sbtwr_real omega_enc_next = (valid_1 > SBTWR_R(0.5)) ? (est_12 + (cse10 * cse11 * cse8)) : est_12;
     est_next[12] = omega_enc_next;
-    nan_check = nan_check + (est_next[12] - est_next[12]);
+    bad |= sbtwr_nonfinite(est_next[12]);
     const sbtwr_real est_7 = est[7];
     const sbtwr_real om_a = gyro[1] - est_7;
     const sbtwr_real est_3 = est[3];
     const sbtwr_real alpha_gyro = est_3 + (config_0 * om_a);
     const sbtwr_real vdot_enc = (v_next - est_5) / config_0;
     const sbtwr_real guard0 = vdot_enc - accel[0];
-    nan_check = nan_check + (guard0 - guard0);
+    bad |= sbtwr_nonfinite(guard0);
     const sbtwr_real alpha_acc = SBTWR_ATAN2(guard0, accel[2]);
     const sbtwr_real tilt_error = alpha_acc - alpha_gyro;
     const sbtwr_real est_8 = est[8];
@@ -1064,90 +1164,90 @@ static _Bool sbtwr_cf_eval(const sbtwr_real est[13], const sbtwr_real u[2],
     const sbtwr_real est_9 = est[9];
     const sbtwr_real valid_0 = valid[0];
     est_next[9] = (valid_0 > SBTWR_R(0.5)) ? (est_9 + ((config_0 * (gyro[0] - est_9 + (om_gyro * SBTWR_SIN(alpha_gyro)))) / config[10])) : est_9;
-    nan_check = nan_check + (est_next[9] - est_next[9]);
+    bad |= sbtwr_nonfinite(est_next[9]);
     const sbtwr_real cse12 = SBTWR_R(2.0) * config_9;
     const sbtwr_real em_next = (valid_1 > SBTWR_R(0.5)) ? (em_pred + (cse12 * cse7)) : cse4;
     est_next[10] = em_next;
-    nan_check = nan_check + (est_next[10] - est_next[10]);
+    bad |= sbtwr_nonfinite(est_next[10]);
     const sbtwr_real ed_next = (valid_1 > SBTWR_R(0.5)) ? (ed_pred + (cse11 * cse12)) : cse5;
     est_next[11] = ed_next;
-    nan_check = nan_check + (est_next[11] - est_next[11]);
+    bad |= sbtwr_nonfinite(est_next[11]);
     const sbtwr_real cse13 = (config_0 * tilt_error) / config[7];
     const sbtwr_real alpha_next = (valid_0 > SBTWR_R(0.5)) ? (alpha_gyro + cse13) : (est_3 + (config_0 * est_4));
     est_next[3] = alpha_next;
-    nan_check = nan_check + (est_next[3] - est_next[3]);
+    bad |= sbtwr_nonfinite(est_next[3]);
     xhat[3] = alpha_next;
-    nan_check = nan_check + (xhat[3] - xhat[3]);
+    bad |= sbtwr_nonfinite(xhat[3]);
     const sbtwr_real odo_dtheta = SBTWR_R(0.5) * cse10 * p_3 * ((SBTWR_R(2.0) * ed_next) - (SBTWR_R(2.0) * est_11) + (SBTWR_R(2.0) * ((valid_1 > SBTWR_R(0.5)) ? (-cse6) : SBTWR_R(0.0))));
     const sbtwr_real odo_ds = p_3 * (alpha_next + em_next - est_3 - est_10 + ((valid_1 > SBTWR_R(0.5)) ? (cse0 + cse2) : SBTWR_R(0.0)));
     const sbtwr_real est_2 = est[2];
     const sbtwr_real cse15 = est_2 + (SBTWR_R(0.5) * odo_dtheta);
     const sbtwr_real odo_x = est[0] + (odo_ds * SBTWR_COS(cse15));
     est_next[0] = odo_x;
-    nan_check = nan_check + (est_next[0] - est_next[0]);
+    bad |= sbtwr_nonfinite(est_next[0]);
     xhat[0] = odo_x;
-    nan_check = nan_check + (xhat[0] - xhat[0]);
+    bad |= sbtwr_nonfinite(xhat[0]);
     const sbtwr_real odo_y = est[1] + (odo_ds * SBTWR_SIN(cse15));
     est_next[1] = odo_y;
-    nan_check = nan_check + (est_next[1] - est_next[1]);
+    bad |= sbtwr_nonfinite(est_next[1]);
     xhat[1] = odo_y;
-    nan_check = nan_check + (xhat[1] - xhat[1]);
+    bad |= sbtwr_nonfinite(xhat[1]);
     const sbtwr_real odo_theta = odo_dtheta + est_2;
     est_next[2] = odo_theta;
-    nan_check = nan_check + (est_next[2] - est_next[2]);
+    bad |= sbtwr_nonfinite(est_next[2]);
     xhat[2] = odo_theta;
-    nan_check = nan_check + (xhat[2] - xhat[2]);
+    bad |= sbtwr_nonfinite(xhat[2]);
     const sbtwr_real cse16 = (valid_0 > SBTWR_R(0.5)) ? om_a : est_4;
     est_next[4] = cse16;
-    nan_check = nan_check + (est_next[4] - est_next[4]);
+    bad |= sbtwr_nonfinite(est_next[4]);
     xhat[4] = cse16;
-    nan_check = nan_check + (xhat[4] - xhat[4]);
+    bad |= sbtwr_nonfinite(xhat[4]);
     const sbtwr_real cse17 = (valid_0 > SBTWR_R(0.5)) ? om_gyro : est[6];
     est_next[6] = cse17;
-    nan_check = nan_check + (est_next[6] - est_next[6]);
+    bad |= sbtwr_nonfinite(est_next[6]);
     xhat[6] = cse17;
-    nan_check = nan_check + (xhat[6] - xhat[6]);
+    bad |= sbtwr_nonfinite(xhat[6]);
     const sbtwr_real cse18 = SBTWR_R(1.0) / config[8];
     est_next[7] = (valid_0 > SBTWR_R(0.5)) ? (est_7 - (cse13 * cse18)) : est_7;
-    nan_check = nan_check + (est_next[7] - est_next[7]);
+    bad |= sbtwr_nonfinite(est_next[7]);
     est_next[8] = (valid_0 > SBTWR_R(0.5)) ? (est_8 + (config_0 * cse18 * (om_gyro - omega_enc_next))) : est_8;
-    nan_check = nan_check + (est_next[8] - est_next[8]);
-    return (isfinite(nan_check) != 0);
+    bad |= sbtwr_nonfinite(est_next[8]);
+    return ((bad & SBTWR_BITS_SIGN) == 0u); /* every output and guarded value finite */
 }
 
 /* The generated initial state (1 operations); true if it is finite. */
 static _Bool sbtwr_cf_eval_init(const sbtwr_real x0[SBTWR_N_X],
     const sbtwr_real config[11], sbtwr_real est[13])
 {
-    sbtwr_real nan_check = SBTWR_R(0.0);
+    sbtwr_bits bad = 0u; /* SBTWR_BITS_SIGN set once a checked value is not finite */
     est[0] = x0[0];
-    nan_check = nan_check + (est[0] - est[0]);
+    bad |= sbtwr_nonfinite(est[0]);
     est[1] = x0[1];
-    nan_check = nan_check + (est[1] - est[1]);
+    bad |= sbtwr_nonfinite(est[1]);
     est[2] = x0[2];
-    nan_check = nan_check + (est[2] - est[2]);
+    bad |= sbtwr_nonfinite(est[2]);
     est[3] = x0[3];
-    nan_check = nan_check + (est[3] - est[3]);
+    bad |= sbtwr_nonfinite(est[3]);
     est[4] = x0[4];
-    nan_check = nan_check + (est[4] - est[4]);
+    bad |= sbtwr_nonfinite(est[4]);
     est[5] = x0[5];
-    nan_check = nan_check + (est[5] - est[5]);
+    bad |= sbtwr_nonfinite(est[5]);
     const sbtwr_real x0_6 = x0[6];
     est[6] = x0_6;
-    nan_check = nan_check + (est[6] - est[6]);
+    bad |= sbtwr_nonfinite(est[6]);
     est[7] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[7] - est[7]);
+    bad |= sbtwr_nonfinite(est[7]);
     est[8] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[8] - est[8]);
+    bad |= sbtwr_nonfinite(est[8]);
     est[9] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[9] - est[9]);
+    bad |= sbtwr_nonfinite(est[9]);
     est[10] = SBTWR_R(0.5) * config[6];
-    nan_check = nan_check + (est[10] - est[10]);
+    bad |= sbtwr_nonfinite(est[10]);
     est[11] = SBTWR_R(0.0);
-    nan_check = nan_check + (est[11] - est[11]);
+    bad |= sbtwr_nonfinite(est[11]);
     est[12] = x0_6;
-    nan_check = nan_check + (est[12] - est[12]);
-    return (isfinite(nan_check) != 0);
+    bad |= sbtwr_nonfinite(est[12]);
+    return ((bad & SBTWR_BITS_SIGN) == 0u);
 }
 
 sbtwr_status sbtwr_cf_init(const sbtwr_real params[SBTWR_N_PARAMS],
@@ -1158,6 +1258,7 @@ sbtwr_status sbtwr_cf_init(const sbtwr_real params[SBTWR_N_PARAMS],
         1u, 0u, 0u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 1u
     };
     sbtwr_status status;
+    size_t first = 0u;
     if (state == NULL) {
         status = SBTWR_ERR_NULL;
     } else {
@@ -1166,7 +1267,7 @@ sbtwr_status sbtwr_cf_init(const sbtwr_real params[SBTWR_N_PARAMS],
             status = SBTWR_ERR_NULL;
         } else if (!sbtwr_params_valid(params)) {
             status = SBTWR_ERR_PARAM;
-        } else if (!sbtwr_all_valid(config, config_positive, SBTWR_CF_N_CONFIG)) {
+        } else if (!sbtwr_all_valid(config, config_positive, SBTWR_CF_N_CONFIG, &first)) {
             status = SBTWR_ERR_GAIN;
         } else if (!sbtwr_all_finite(x0, SBTWR_N_X)) {
             status = SBTWR_ERR_INPUT;

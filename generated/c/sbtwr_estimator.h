@@ -8,10 +8,12 @@
  *   sbtwr_ekf_step 1286
  *   sbtwr_cf_step 88
  *
- * Contract: C99; no heap, no static mutable state, re-entrant (the caller owns the state
- * struct); needs only <math.h>, <stdint.h> and <stddef.h>. sbtwr_real, the status codes and the
- * layouts of x, u, p come from sbtwr_controller.h, so both headers go together. Do not build
- * with -ffast-math or -ffinite-math-only: the NaN/inf checks rely on isfinite().
+ * Contract: C99 (C++ callers: the declarations are extern "C"); no heap, no static mutable
+ * state, re-entrant (the caller owns the state struct); needs only <math.h>, <stdint.h>,
+ * <stddef.h> and <string.h>. sbtwr_real, the status codes, the ABI guard and the layouts of x,
+ * u, p come from sbtwr_controller.h, so both headers go together (and the same precision for
+ * both). Never SBTWR_OK with a non-finite output, whatever the optimisation flags: the checks
+ * test bit patterns, and -ffast-math and -ffinite-math-only are refused by an #error.
  *
  * Use: <estimator>_init(params, config, x0, &state) once with the initial estimate x0, then
  * every sampling period <estimator>_step(&state, u, gyro, accel, dphi, valid, x_out): u the
@@ -31,8 +33,24 @@
 #include <stddef.h>
 #include <stdint.h>
 
-/* sbtwr_real, SBTWR_R, sbtwr_status and the layouts of x, u, p. */
+/* sbtwr_real, SBTWR_R, sbtwr_status, SBTWR_ABI and the layouts of x, u, p. */
 #include "sbtwr_controller.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* The ABI guard's names (SBTWR_ABI, sbtwr_controller.h): what the linker sees. */
+#define sbtwr_ekf_default_config SBTWR_ABI(sbtwr_ekf_default_config)
+#define sbtwr_ekf_init SBTWR_ABI(sbtwr_ekf_init)
+#define sbtwr_ekf_set_params SBTWR_ABI(sbtwr_ekf_set_params)
+#define sbtwr_ekf_step SBTWR_ABI(sbtwr_ekf_step)
+#define sbtwr_ekf_estimate SBTWR_ABI(sbtwr_ekf_estimate)
+#define sbtwr_cf_default_config SBTWR_ABI(sbtwr_cf_default_config)
+#define sbtwr_cf_init SBTWR_ABI(sbtwr_cf_init)
+#define sbtwr_cf_set_params SBTWR_ABI(sbtwr_cf_set_params)
+#define sbtwr_cf_step SBTWR_ABI(sbtwr_cf_step)
+#define sbtwr_cf_estimate SBTWR_ABI(sbtwr_cf_estimate)
 
 /* Bits of a step's `valid` argument: which samples arrived this period. */
 #define SBTWR_SAMPLE_IMU 1u /* gyro and accel hold a new sample */
@@ -198,5 +216,9 @@ sbtwr_status sbtwr_cf_step(sbtwr_cf_state *state, const sbtwr_real u[SBTWR_N_U],
 /* The current estimator state (SBTWR_CF_N_EST values: the estimate of x first, then
  * the biases and residuals), or NULL if state is NULL or not initialised. */
 const sbtwr_real *sbtwr_cf_estimate(const sbtwr_cf_state *state);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* SBTWR_ESTIMATOR_H */

@@ -22,6 +22,14 @@
 /* sbtwr_real, SBTWR_R, the math macros and the layouts of x, u, p. */
 #include "sbtwr_controller.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* The ABI guard's names (SBTWR_ABI, sbtwr_controller.h): what the linker sees. */
+#define sbtwr_sensors SBTWR_ABI(sbtwr_sensors)
+#define sbtwr_spin_rates SBTWR_ABI(sbtwr_spin_rates)
+
 /* ideal IMU and encoder readings, derived from the mechanics' frames.
  *   x[7]: state [x, y, theta, alpha, omega_alpha, v, omega] (m, m, rad, rad, rad/s, m/s, rad/s)
  *   xdot[7]: state derivative from dynamics (only its last three entries, nu_dot, are used)
@@ -51,5 +59,9 @@ void sbtwr_sensors(const sbtwr_real x[7], const sbtwr_real xdot[7], const sbtwr_
 #define SBTWR_SPIN_RATES_N_P 11u
 #define SBTWR_SPIN_RATES_N_PHIDOT 2u
 void sbtwr_spin_rates(const sbtwr_real x[7], const sbtwr_real p[11], sbtwr_real phidot[2]);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* SBTWR_SENSORS_H */

@@ -6,13 +6,16 @@
  *
  * Each period: read the IMU and the two encoder counters, fuse them with the EKF
  * (sbtwr_estimator.h) into the state estimate, run the controller on it, command the torques.
- * The board interface below is a stub (a robot standing still 0.3 m beside a straight line:
- * gravity on the accelerometer, counters that do not move; a timer that never waits) so that
- * this file compiles and runs anywhere; replace the board_* functions with your HAL. Pick the
- * controller with -DSBTWR_EXAMPLE_CONTROLLER=n:
+ * The board interface below is a stub (a robot rolling upright at 0.5 m/s along a straight
+ * line, 2 cm beside it, so the torques are small and unsaturated: gravity on the
+ * accelerometer, the counters advancing with the wheels; a timer that never waits) so that
+ * this file compiles and runs anywhere; replace the board_* functions with your HAL. Build and
+ * run it with `make -C generated/c/example` (example/Makefile). Pick the controller with
+ * -DSBTWR_EXAMPLE_CONTROLLER=n:
  *   0: sbtwr_smc - backstepping sliding-mode tracking controller (Section III) (default)
  *   1: sbtwr_fbfn - fuzzy basis function network adaptive controller (Section IV)
- * -DSBTWR_EXAMPLE_TICKS=n stops after n periods (0, the default, runs forever as firmware does).
+ * -DSBTWR_EXAMPLE_TICKS=n stops after n periods (default 2000, 2 s; 0 runs forever as firmware
+ * does), then prints one line: steps, failed steps, the torque range and the last torques.
  */
 #include <stdint.h>
 #include <stdio.h>
@@ -24,7 +27,7 @@
 #define SBTWR_EXAMPLE_CONTROLLER 0
 #endif
 #ifndef SBTWR_EXAMPLE_TICKS
-#define SBTWR_EXAMPLE_TICKS 0u
+#define SBTWR_EXAMPLE_TICKS 2000u
 #endif
 
 #if SBTWR_EXAMPLE_CONTROLLER == 0
@@ -65,12 +68,18 @@ static uint32_t board_read_imu(sbtwr_real gyro[3], sbtwr_real accel[3])
     return 1u;
 }
 
-/* The two encoders' hardware counters (right, left), counting the wheel's angle relative to
- * the body (the motor's own encoder), wrapping freely. */
-static void board_read_counters(int32_t counts[2])
+/* counts_per_rev of the encoders (config's enc_resolution is 2 pi / counts_per_rev). */
+#define COUNTS_PER_REV 2048
+
+/* The two encoders' hardware counters (right, left) at tick k, counting the wheel's angle
+ * relative to the body (the motor's own encoder), wrapping freely: here both wheels rolling
+ * at 0.5 m/s (Table I's R = 0.21 m). */
+static void board_read_counters(uint32_t tick, int32_t counts[2])
 {
-    counts[0] = 0;
-    counts[1] = 0;
+    const sbtwr_real turns = (SBTWR_R(0.5) * ((sbtwr_real)tick * SBTWR_R(0.001))) /
+                             (SBTWR_R(0.21) * SBTWR_R(6.283185307179586));
+    counts[0] = (int32_t)(turns * (sbtwr_real)COUNTS_PER_REV);
+    counts[1] = counts[0];
 }
 
 /* The reference at tick k (trajectory generator): here a 0.5 m/s line along +X. */
@@ -98,9 +107,6 @@ static void board_set_torques(const sbtwr_real u[SBTWR_N_U])
 static ctl_state controller;
 static sbtwr_ekf_state estimator;
 
-/* counts_per_rev of the encoders (config's enc_resolution is 2 pi / counts_per_rev). */
-#define COUNTS_PER_REV 2048
-
 int main(void)
 {
     sbtwr_real x[SBTWR_N_X];
@@ -116,14 +122,17 @@ int main(void)
     const sbtwr_real count = SBTWR_R(6.283185307179586) / (sbtwr_real)COUNTS_PER_REV;
     uint32_t failures = 0u;
     uint32_t tick = 0u;
+    sbtwr_real u_min = SBTWR_R(0.0);
+    sbtwr_real u_max = SBTWR_R(0.0);
 
     /* Once: the model parameters of *your* robot (here Table I), the gains, the estimator's
      * settings (the IMU's mount and noise, the encoders' resolution, 1 kHz) and the initial
-     * estimate (at rest, 0.3 m right of the line). */
+     * estimate (upright at 0.5 m/s, 2 cm right of the line). */
     for (uint32_t i = 0u; i < SBTWR_N_X; i++) {
         x[i] = SBTWR_R(0.0);
     }
-    x[SBTWR_X_y] = -SBTWR_R(0.3);
+    x[SBTWR_X_y] = -SBTWR_R(0.02);
+    x[SBTWR_X_v] = SBTWR_R(0.5);
     sbtwr_status status = CTL_INIT(sbtwr_table1_params, CTL_DEFAULT_GAINS, &controller);
     if (status == SBTWR_OK) {
         status = sbtwr_ekf_init(sbtwr_table1_params, sbtwr_ekf_default_config, x, &estimator);
@@ -133,11 +142,11 @@ int main(void)
                (int)status);
         return 1;
     }
-    board_read_counters(counts_last); /* the encoders' baseline */
+    board_read_counters(0u, counts_last); /* the encoders' baseline */
     for (;;) {
         board_wait_for_tick();
         const uint32_t imu = board_read_imu(gyro, accel);
-        board_read_counters(counts);
+        board_read_counters(tick + 1u, counts);
         for (uint32_t i = 0u; i < 2u; i++) {
             /* wrap-safe difference of free-running counters, then radians */
             const int32_t delta = (int32_t)((uint32_t)counts[i] - (uint32_t)counts_last[i]);
@@ -163,12 +172,17 @@ int main(void)
         if (status != SBTWR_OK) {
             failures++;
         }
+        for (uint32_t i = 0u; i < SBTWR_N_U; i++) {
+            u_min = (u[i] < u_min) ? u[i] : u_min;
+            u_max = (u[i] > u_max) ? u[i] : u_max;
+        }
         tick++;
         if ((SBTWR_EXAMPLE_TICKS != 0u) && (tick >= SBTWR_EXAMPLE_TICKS)) {
             break;
         }
     }
-    printf("%s: %lu steps, %lu failed, last u = [%.4f, %.4f] N m\n", CTL_NAME,
-           (unsigned long)tick, (unsigned long)failures, (double)u[0], (double)u[1]);
+    printf("%s: %lu steps, %lu failed, torques in [%.4f, %.4f] N m, last u = [%.4f, %.4f] N m\n",
+           CTL_NAME, (unsigned long)tick, (unsigned long)failures, (double)u_min,
+           (double)u_max, (double)u[0], (double)u[1]);
     return failures == 0u ? 0 : 2;
 }

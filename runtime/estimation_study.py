@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from . import controllers, estimators, scenarios
+from . import controllers, estimators, progress, report, scenarios
 from .metrics import metrics
 from .run import gains_for
 from .scenarios import Scenario
@@ -70,12 +70,12 @@ def side_by_side(names: Sequence[str] | None = None, kinds: Sequence[str] = KIND
                  loops: Sequence[str] = LOOPS) -> list[dict[str, Any]]:
     """Rows (scenario, controller, loop, metrics) for every combination."""
     rows = []
-    for name in names or bundled_without_sensors():
+    runs = [(name, kind, loop) for name in names or bundled_without_sensors()
+            for kind in kinds for loop in loops]
+    for name, kind, loop in progress.track(runs, "estimation study: side by side"):
         sc = scenarios.load(name)
-        for kind in kinds:
-            for loop in loops:
-                m = metrics(run(sc, kind, _sensing(loop)), sc.sim.dt)
-                rows.append({"scenario": name, "controller": kind, "loop": loop, **m})
+        m = metrics(run(sc, kind, _sensing(loop)), sc.sim.dt)
+        rows.append({"scenario": name, "controller": kind, "loop": loop, **m})
     return rows
 
 
@@ -105,16 +105,16 @@ def boundary_layer(layers: Sequence[float] = LAYERS, kinds: Sequence[str] = KIND
                    names: Sequence[str] = MEASURED_BASES) -> list[dict[str, Any]]:
     """Rows (controller, phi, loop, scenario, torque RMS, chattering, tracking, sensitivity)."""
     rows = []
-    for kind in kinds:
-        for phi in layers:
-            g = {"phi_s": phi, "phi_eta": phi}
-            for label, sensing in BL_LOOPS.items():
-                growth = sensitivity(scenarios.load("circle"), kind, sensing, g)
-                for name in names:
-                    sc = scenarios.load(name)
-                    m = metrics(run(sc, kind, sensing, gains=g), sc.sim.dt)
-                    rows.append({"controller": kind, "phi": phi, "loop": label,
-                                 "scenario": name, "perturbation_growth": growth, **m})
+    cases = [(kind, phi, label) for kind in kinds for phi in layers for label in BL_LOOPS]
+    for kind, phi, label in progress.track(cases, "estimation study: boundary layer"):
+        g = {"phi_s": phi, "phi_eta": phi}
+        sensing = BL_LOOPS[label]
+        growth = sensitivity(scenarios.load("circle"), kind, sensing, g)
+        for name in names:
+            sc = scenarios.load(name)
+            m = metrics(run(sc, kind, sensing, gains=g), sc.sim.dt)
+            rows.append({"controller": kind, "phi": phi, "loop": label,
+                         "scenario": name, "perturbation_growth": growth, **m})
     return rows
 
 
@@ -153,19 +153,19 @@ def consistency(names: Sequence[str] = MEASURED_BASES, kind: str = "smc"
     """RMS errors of both estimators and the EKF's NEES on the measured scenarios."""
     rows = []
     spec = SensorSpec()
-    for name in names:
+    for name, est in progress.track([(n, e) for n in names for e in ("ekf", "cf")],
+                                    "estimation study: consistency"):
         sc = scenarios.load(name)
-        for est in ("ekf", "cf"):
-            res = run(sc, kind, Sensing(spec, est))
-            m = metrics(res, sc.sim.dt)
-            row = {"scenario": name, "controller": kind, "estimator": est,
-                   **{k: v for k, v in m.items() if k.startswith("estimation_")},
-                   "final_position_error_m": m["final_position_error_m"]}
-            if est == "ekf":
-                row.update(nees(res, spec))
-            bias = {n: float(res.est[-1, res.est_names.index(n)]) for n in ("b_x", "b_y", "b_z")}
-            row.update({f"{n}_final": v for n, v in bias.items()})
-            rows.append(row)
+        res = run(sc, kind, Sensing(spec, est))
+        m = metrics(res, sc.sim.dt)
+        row = {"scenario": name, "controller": kind, "estimator": est,
+               **{k: v for k, v in m.items() if k.startswith("estimation_")},
+               "final_position_error_m": m["final_position_error_m"]}
+        if est == "ekf":
+            row.update(nees(res, spec))
+        bias = {n: float(res.est[-1, res.est_names.index(n)]) for n in ("b_x", "b_y", "b_z")}
+        row.update({f"{n}_final": v for n, v in bias.items()})
+        rows.append(row)
     return rows
 
 
@@ -215,12 +215,26 @@ def convergence(out: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def _table(rows: Sequence[dict[str, Any]], cols: Sequence[tuple[str, str]]) -> str:
-    head = "| " + " | ".join(c for c, _ in cols) + " |"
-    sep = "|" + "---|" * len(cols)
-    body = ["| " + " | ".join(f.format(r[c]) if c in r else "" for c, f in cols) + " |"
-            for r in rows]
-    return "\n".join([head, sep, *body])
+#: Columns of the study's own keys (the metrics' columns are ``report.METRIC_COLS``).
+COLS: dict[str, report.Col] = {c.key: c for c in (
+    report.Col("controller", "controller", kind="text"),
+    report.Col("scenario", "scenario", kind="text"),
+    report.Col("estimator", "estimator", kind="text"),
+    report.Col("loop", "loop", kind="text"),
+    report.Col("status", "status", kind="text"),
+    report.Col("phi", "boundary layer", "rad/s"),
+    report.Col("perturbation_growth", "growth of a 1e-12 m perturbation in 6 s", "m"),
+    report.Col("nees_pitch", "mean NEES, pitch (dim 6)"),
+    report.Col("nees_yaw", "mean NEES, yaw (dim 2)"),
+    report.Col("initial_tilt_error_rad", "initial tilt estimate error", "rad"),
+    report.Col("time_within_0.01_rad_s", "time to stay within 0.01 rad", "s"),
+    *(report.Col(f"b_{a}_error_at_10s_pct", f"gyro bias {a} error at 10 s", "%")
+      for a in "xyz"),
+)}
+
+
+def _cols(*keys: str) -> list[report.Col]:
+    return [COLS[k] if k in COLS else report.metric(k) for k in keys]
 
 
 def side_by_side_table(rows: Sequence[dict[str, Any]]) -> str:
@@ -277,26 +291,22 @@ def write(out: Path, *, quick: bool = False) -> dict[str, Any]:
         "delay, seed 1. Chatter: RMS of the torques above 10 Hz after the first 10 s.", "",
         side_by_side_table(sbs), "",
         "## The boundary layer under noise (line; circle and figure-eight in the JSON)", "",
-        _table(bl_line, (("controller", "{}"), ("phi", "{:g}"), ("loop", "{}"),
-                         ("status", "{}"), ("final_position_error_m", "{:.4f}"),
-                         ("torque_rms_nm", "{:.2f}"), ("torque_chattering_rms_nm", "{:.2f}"),
-                         ("perturbation_growth", "{:.0e}"))), "",
+        report.table(bl_line, _cols("controller", "phi", "loop", "status",
+                                    "final_position_error_m", "torque_rms_nm",
+                                    "torque_chattering_rms_nm", "perturbation_growth")), "",
         "## Consistency and accuracy of the estimators (smc, default sensors)", "",
-        _table(cons, (("scenario", "{}"), ("estimator", "{}"),
-                      ("estimation_rms_alpha_rad", "{:.2e}"),
-                      ("estimation_max_abs_alpha_error_rad", "{:.2e}"),
-                      ("estimation_rms_omega_alpha_rad_s", "{:.2e}"),
-                      ("estimation_rms_v_m_s", "{:.2e}"), ("estimation_rms_omega_rad_s", "{:.2e}"),
-                      ("estimation_rms_position_m", "{:.2e}"),
-                      ("estimation_rms_heading_rad", "{:.2e}"),
-                      ("nees_pitch", "{:.2f}"), ("nees_yaw", "{:.2f}"),
-                      ("final_position_error_m", "{:.4f}"))), "",
+        report.table(cons, _cols("scenario", "estimator", "estimation_rms_alpha_rad",
+                                 "estimation_max_abs_alpha_error_rad",
+                                 "estimation_rms_omega_alpha_rad_s", "estimation_rms_v_m_s",
+                                 "estimation_rms_omega_rad_s", "estimation_rms_position_m",
+                                 "estimation_rms_heading_rad", "nees_pitch", "nees_yaw",
+                                 "final_position_error_m")), "",
         "NEES: mean over t > 5 s of e^T P^-1 e on the pitch subset (dimension 6) and the yaw "
         "subset (dimension 2).", "",
         "## Convergence", "",
-        _table(conv, (("estimator", "{}"), ("initial_tilt_error_rad", "{:+.1f}"),
-                      ("time_within_0.01_rad_s", "{:.3f}"), ("b_x_error_at_10s_pct", "{:.1f}"),
-                      ("b_y_error_at_10s_pct", "{:.1f}"), ("b_z_error_at_10s_pct", "{:.1f}"))),
+        report.table(conv, _cols("estimator", "initial_tilt_error_rad",
+                                 "time_within_0.01_rad_s", "b_x_error_at_10s_pct",
+                                 "b_y_error_at_10s_pct", "b_z_error_at_10s_pct")),
         "", "![convergence](convergence.png)", "",
         "Step costs (operations after CSE, `generated/c/sbtwr_c.json`): " +
         ", ".join(f"{n} {v}" for n, v in ops.items()) +

@@ -75,6 +75,17 @@ METRIC_COLS: dict[str, Col] = {c.key: c for c in (
     Col("control_effort_n2m2s", "effort (integral of tau^2)", "N² m² s"),
     Col("weights_max_abs_change", "largest weight change", "N m"),
     Col("duration_s", "simulated", "s"),
+    Col("torque_rms_nm", "RMS torque", "N m"),
+    Col("torque_chattering_rms_nm", "torque above 10 Hz (RMS)", "N m"),
+    Col("estimation_rms_alpha_rad", "RMS tilt estimation error", "rad"),
+    Col("estimation_max_abs_alpha_error_rad", "max abs tilt estimation error", "rad"),
+    Col("estimation_rms_position_m", "RMS position estimation error", "mm", 1e3),
+    Col("estimation_final_position_m", "final position estimation error (odometry)", "mm",
+        1e3),
+    Col("estimation_rms_heading_rad", "RMS heading estimation error", "rad"),
+    Col("estimation_rms_omega_alpha_rad_s", "RMS pitch-rate estimation error", "rad/s"),
+    Col("estimation_rms_v_m_s", "RMS speed estimation error", "m/s"),
+    Col("estimation_rms_omega_rad_s", "RMS yaw-rate estimation error", "rad/s"),
 )}
 
 SCENARIO = Col("scenario", "scenario", kind="text")

@@ -24,7 +24,7 @@ def _controllers(d: Path) -> list[str]:
 FIRMWARE_MK = """\
 SBTWR_DIR := {d}
 include $(SBTWR_DIR)/example/sbtwr.mk
-firmware: main.o $(SBTWR_OBJS)
+firmware: main.o $(SBTWR_OBJS) $(SBTWR_SIM_OBJS)
 \t$(CC) $^ -o $@ $(SBTWR_LDLIBS)
 main.o: $(SBTWR_DIR)/example/main.c
 \t$(CC) $(SBTWR_CFLAGS) $(CFLAGS) -c $< -o $@
@@ -100,7 +100,8 @@ def test_example_runs_on_the_cortex_m4f(tmp_path):
     d = c_support.cdir()
     for k, prefix in enumerate(_controllers(d)):
         elf = qemu.build_elf([d / "example" / "main.c", d / "sbtwr_controller.c",
-                              d / "sbtwr_estimator.c"],
+                              d / "sbtwr_estimator.c", d / "sbtwr_model.c",
+                              d / "sbtwr_sensors.c"],
                              tmp_path / f"example-{k}.elf", include_dirs=[d],
                              defines={"SBTWR_EXAMPLE_TICKS": "20u",
                                       "SBTWR_EXAMPLE_CONTROLLER": str(k)},

@@ -29,7 +29,9 @@ if(SBTWR_LIBM)
 endif()
 
 if(SBTWR_BUILD_EXAMPLE)
-    add_executable(sbtwr_example ${CMAKE_CURRENT_LIST_DIR}/main.c)
+    # the simulated board of main.c runs the library's plant and sensor models
+    add_executable(sbtwr_example ${CMAKE_CURRENT_LIST_DIR}/main.c ${SBTWR_DIR}/sbtwr_model.c
+        ${SBTWR_DIR}/sbtwr_sensors.c)
     target_link_libraries(sbtwr_example PRIVATE sbtwr_controller)
     set_target_properties(sbtwr_example PROPERTIES
         C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)

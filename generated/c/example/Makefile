@@ -20,7 +20,9 @@ run: $(SBTWR_BUILD)/sbtwr-example-$(CONTROLLER)
 
 include $(SBTWR_DIR)/example/sbtwr.mk
 
-$(SBTWR_BUILD)/sbtwr-example-$(CONTROLLER): $(SBTWR_DIR)/example/main.c $(SBTWR_OBJS)
+# The example's simulated board runs the library's plant and sensor models.
+$(SBTWR_BUILD)/sbtwr-example-$(CONTROLLER): $(SBTWR_DIR)/example/main.c $(SBTWR_OBJS) \
+		$(SBTWR_SIM_OBJS)
 	@mkdir -p $(@D)
 	$(CC) $(SBTWR_CFLAGS) $(CFLAGS) -DSBTWR_EXAMPLE_CONTROLLER=$(CONTROLLER) \
 		-DSBTWR_EXAMPLE_TICKS=$(TICKS)u $^ -o $@ $(SBTWR_LDLIBS)

@@ -6,22 +6,27 @@
  *
  * Each period: read the IMU and the two encoder counters, fuse them with the EKF
  * (sbtwr_estimator.h) into the state estimate, run the controller on it, command the torques.
- * The board interface below is a stub (a robot rolling upright at 0.5 m/s along a straight
- * line, 2 cm beside it, so the torques are small and unsaturated: gravity on the
- * accelerometer, the counters advancing with the wheels; a timer that never waits) so that
- * this file compiles and runs anywhere; replace the board_* functions with your HAL. Build and
- * run it with `make -C generated/c/example` (example/Makefile). Pick the controller with
+ * So that this file compiles and runs anywhere, the board interface below is a simulated robot:
+ * the library's own plant model (sbtwr_model.h, RK4 over each 1 ms period) starting upright at
+ * 0.5 m/s, 2 cm beside a straight line, and its sensor models (sbtwr_sensors.h: the IMU at the
+ * estimator's default mount, the encoders truncated to counts; no noise); a timer that never
+ * waits. Replace the board_* functions with your HAL (and drop sbtwr_model.c and
+ * sbtwr_sensors.c from the firmware). Build and run it with `make -C generated/c/example`
+ * (example/Makefile). Pick the controller with
  * -DSBTWR_EXAMPLE_CONTROLLER=n:
  *   0: sbtwr_smc - backstepping sliding-mode tracking controller (Section III) (default)
  *   1: sbtwr_fbfn - fuzzy basis function network adaptive controller (Section IV)
  * -DSBTWR_EXAMPLE_TICKS=n stops after n periods (default 2000, 2 s; 0 runs forever as firmware
  * does), then prints one line: steps, failed steps, the torque range and the last torques.
  */
+#include <math.h>
 #include <stdint.h>
 #include <stdio.h>
 
 #include "sbtwr_controller.h"
 #include "sbtwr_estimator.h"
+#include "sbtwr_model.h"   /* the simulated board only */
+#include "sbtwr_sensors.h" /* the simulated board only */
 
 #ifndef SBTWR_EXAMPLE_CONTROLLER
 #define SBTWR_EXAMPLE_CONTROLLER 0
@@ -48,38 +53,110 @@ typedef sbtwr_fbfn_state ctl_state;
 #error "SBTWR_EXAMPLE_CONTROLLER out of range"
 #endif
 
-/* ---- Board interface (stubs) ----------------------------------------------------------- */
-
-/* Block until the next 1 kHz timer tick (e.g. wait for a SysTick flag set by its ISR). */
-static void board_wait_for_tick(void)
-{
-}
-
-/* The IMU sample in body axes (x forward, y left, z up the body): gyro [rad/s], accelerometer
- * [m/s^2]; returns 0 if no new sample arrived this period. Mount the IMU where config's m_x,
- * m_y, m_z say (default 10 cm up the body from the axle midpoint). */
-static uint32_t board_read_imu(sbtwr_real gyro[3], sbtwr_real accel[3])
-{
-    for (uint32_t i = 0u; i < 3u; i++) {
-        gyro[i] = SBTWR_R(0.0);
-        accel[i] = SBTWR_R(0.0);
-    }
-    accel[2] = SBTWR_R(9.81);
-    return 1u;
-}
+/* ---- Board interface (a simulated robot) ----------------------------------------------- */
 
 /* counts_per_rev of the encoders (config's enc_resolution is 2 pi / counts_per_rev). */
 #define COUNTS_PER_REV 2048
 
-/* The two encoders' hardware counters (right, left) at tick k, counting the wheel's angle
- * relative to the body (the motor's own encoder), wrapping freely: here both wheels rolling
- * at 0.5 m/s (Table I's R = 0.21 m). */
-static void board_read_counters(uint32_t tick, int32_t counts[2])
+/* The simulated robot: true state, absolute wheel angles [rad], the torques being applied. */
+static sbtwr_real sim_x[SBTWR_N_X];
+static sbtwr_real sim_phi[2];
+static sbtwr_real sim_u[SBTWR_N_U];
+
+static void sim_start(void)
 {
-    const sbtwr_real turns = (SBTWR_R(0.5) * ((sbtwr_real)tick * SBTWR_R(0.001))) /
-                             (SBTWR_R(0.21) * SBTWR_R(6.283185307179586));
-    counts[0] = (int32_t)(turns * (sbtwr_real)COUNTS_PER_REV);
-    counts[1] = counts[0];
+    for (uint32_t i = 0u; i < SBTWR_N_X; i++) {
+        sim_x[i] = SBTWR_R(0.0);
+    }
+    sim_x[SBTWR_X_y] = -SBTWR_R(0.02);
+    sim_x[SBTWR_X_v] = SBTWR_R(0.5);
+    sim_phi[0] = SBTWR_R(0.0);
+    sim_phi[1] = SBTWR_R(0.0);
+    sim_u[0] = SBTWR_R(0.0);
+    sim_u[1] = SBTWR_R(0.0);
+}
+
+/* d/dt [x, phi] at (x, sim_u): the derived dynamics and the rolling constraints. */
+static void sim_rates(const sbtwr_real x[SBTWR_N_X], sbtwr_real dx[SBTWR_N_X + 2u])
+{
+    sbtwr_model_dynamics(x, sim_u, sbtwr_table1_params, dx);
+    sbtwr_spin_rates(x, sbtwr_table1_params, &dx[SBTWR_N_X]);
+}
+
+/* One 1 ms period of the simulated robot (classical RK4 on [x, phi]). */
+static void sim_advance(void)
+{
+    const sbtwr_real h = SBTWR_R(0.001);
+    const sbtwr_real w[4] = { SBTWR_R(1.0), SBTWR_R(2.0), SBTWR_R(2.0), SBTWR_R(1.0) };
+    sbtwr_real k[SBTWR_N_X + 2u];
+    sbtwr_real xs[SBTWR_N_X];
+    sbtwr_real acc[SBTWR_N_X + 2u];
+    for (uint32_t i = 0u; i < SBTWR_N_X + 2u; i++) {
+        acc[i] = SBTWR_R(0.0);
+    }
+    for (uint32_t i = 0u; i < SBTWR_N_X; i++) {
+        xs[i] = sim_x[i];
+    }
+    for (uint32_t s = 0u; s < 4u; s++) {
+        sim_rates(xs, k);
+        const sbtwr_real c = (s < 2u) ? (h * SBTWR_R(0.5)) : h; /* the next stage's offset */
+        for (uint32_t i = 0u; i < SBTWR_N_X + 2u; i++) {
+            acc[i] += w[s] * k[i];
+        }
+        for (uint32_t i = 0u; i < SBTWR_N_X; i++) {
+            xs[i] = sim_x[i] + (c * k[i]);
+        }
+    }
+    for (uint32_t i = 0u; i < SBTWR_N_X; i++) {
+        sim_x[i] += (h / SBTWR_R(6.0)) * acc[i];
+    }
+    sim_phi[0] += (h / SBTWR_R(6.0)) * acc[SBTWR_N_X];
+    sim_phi[1] += (h / SBTWR_R(6.0)) * acc[SBTWR_N_X + 1u];
+}
+
+/* The robot's readings now: gyro [rad/s] and accelerometer [m/s^2] in body axes (x forward,
+ * y left, z up the body) at the mount the estimator's config names (m_x, m_y, m_z), and the
+ * wheel angles relative to the body [rad]. */
+static void sim_sense(sbtwr_real gyro[3], sbtwr_real accel[3], sbtwr_real wheel[2])
+{
+    sbtwr_real xdot[SBTWR_N_X];
+    const sbtwr_real mount[3] = { sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_x],
+                                  sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_y],
+                                  sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_z] };
+    sbtwr_model_dynamics(sim_x, sim_u, sbtwr_table1_params, xdot);
+    sbtwr_sensors(sim_x, xdot, sbtwr_table1_params, mount, sim_phi, gyro, accel, wheel);
+}
+
+/* Block until the next 1 kHz timer tick (e.g. wait for a SysTick flag set by its ISR): here
+ * the simulated robot moves on by one period. */
+static void board_wait_for_tick(void)
+{
+    sim_advance();
+}
+
+/* The IMU sample in body axes: gyro [rad/s], accelerometer [m/s^2]; returns 0 if no new sample
+ * arrived this period. Mount the IMU where config's m_x, m_y, m_z say (default 10 cm up the
+ * body from the axle midpoint). */
+static uint32_t board_read_imu(sbtwr_real gyro[3], sbtwr_real accel[3])
+{
+    sbtwr_real wheel[2];
+    sim_sense(gyro, accel, wheel);
+    return 1u;
+}
+
+/* The two encoders' hardware counters (right, left), counting the wheel's angle relative to
+ * the body (the motor's own encoder), wrapping freely. */
+static void board_read_counters(int32_t counts[2])
+{
+    sbtwr_real gyro[3];
+    sbtwr_real accel[3];
+    sbtwr_real wheel[2];
+    sim_sense(gyro, accel, wheel);
+    for (uint32_t i = 0u; i < 2u; i++) {
+        const sbtwr_real c = wheel[i] * ((sbtwr_real)COUNTS_PER_REV /
+                                         SBTWR_R(6.283185307179586));
+        counts[i] = (int32_t)floor((double)c);
+    }
 }
 
 /* The reference at tick k (trajectory generator): here a 0.5 m/s line along +X. */
@@ -96,7 +173,8 @@ static void board_reference(uint32_t tick, sbtwr_real ref[SBTWR_N_REF])
 /* Command the wheel torques u = [tau_r, tau_l] (N m) to the motor drivers. */
 static void board_set_torques(const sbtwr_real u[SBTWR_N_U])
 {
-    (void)u;
+    sim_u[0] = u[0];
+    sim_u[1] = u[1];
 }
 
 /* ---- The control loop ------------------------------------------------------------------- */
@@ -142,11 +220,12 @@ int main(void)
                (int)status);
         return 1;
     }
-    board_read_counters(0u, counts_last); /* the encoders' baseline */
+    sim_start();
+    board_read_counters(counts_last); /* the encoders' baseline */
     for (;;) {
         board_wait_for_tick();
         const uint32_t imu = board_read_imu(gyro, accel);
-        board_read_counters(tick + 1u, counts);
+        board_read_counters(counts);
         for (uint32_t i = 0u; i < 2u; i++) {
             /* wrap-safe difference of free-running counters, then radians */
             const int32_t delta = (int32_t)((uint32_t)counts[i] - (uint32_t)counts_last[i]);

@@ -6,7 +6,7 @@
 # for its object, so your default goal stays yours):
 #     SBTWR_DIR := path/to/generated/c
 #     include $(SBTWR_DIR)/example/sbtwr.mk
-#     OBJS    += $(SBTWR_OBJS)
+#     OBJS    += $(SBTWR_OBJS)   # example/main.c (simulated board): + $(SBTWR_SIM_OBJS)
 #     CFLAGS  += $(SBTWR_CFLAGS)
 #     LDLIBS  += $(SBTWR_LDLIBS)
 # Set SBTWR_PRECISION := double for the double build (float is the embedded default). The
@@ -21,6 +21,9 @@ SBTWR_BUILD ?= sbtwr-build/$(SBTWR_PRECISION)
 
 SBTWR_SRCS := $(SBTWR_DIR)/sbtwr_controller.c $(SBTWR_DIR)/sbtwr_estimator.c
 SBTWR_OBJS := $(SBTWR_BUILD)/sbtwr_controller.o $(SBTWR_BUILD)/sbtwr_estimator.o
+# The plant and sensor models (sbtwr_model.h, sbtwr_sensors.h): not for firmware, for a
+# simulated board (example/main.c) or a software-in-the-loop test.
+SBTWR_SIM_OBJS := $(SBTWR_BUILD)/sbtwr_model.o $(SBTWR_BUILD)/sbtwr_sensors.o
 SBTWR_CFLAGS := -std=c99 -I$(SBTWR_DIR)
 ifeq ($(SBTWR_PRECISION),double)
 SBTWR_CFLAGS += -DSBTWR_DOUBLE

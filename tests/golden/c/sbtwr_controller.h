@@ -274,13 +274,13 @@ typedef uint32_t sbtwr_bits;
 /* Status of every init/step/set/copy function: a 32-bit integer on every target (an enum's
  * size varies between ABIs, e.g. 1 byte on arm-none-eabi with short enums). */
 typedef int32_t sbtwr_status;
-#define SBTWR_OK ((sbtwr_status)0) /* success: outputs written (and, for an adaptive step, theta updated) */
-#define SBTWR_ERR_NULL ((sbtwr_status)1) /* a required pointer argument is NULL; u_out is zeroed if it is not */
+#define SBTWR_OK ((sbtwr_status)0) /* success: outputs written (an adaptive theta, an estimator's state updated) */
+#define SBTWR_ERR_NULL ((sbtwr_status)1) /* a required pointer is NULL; a controller's u_out is zeroed if it is not */
 #define SBTWR_ERR_PARAM ((sbtwr_status)2) /* a parameter is NaN or infinite, or not > 0 where it must be positive */
-#define SBTWR_ERR_GAIN ((sbtwr_status)3) /* a gain is NaN or infinite, or not > 0 where it must be positive */
+#define SBTWR_ERR_GAIN ((sbtwr_status)3) /* a gain or estimator setting is NaN/inf, or not > 0 where it must be */
 #define SBTWR_ERR_STATE ((sbtwr_status)4) /* the state was not set up by a successful init */
-#define SBTWR_ERR_INPUT ((sbtwr_status)5) /* an input (x, reference, or theta for set_theta) is NaN or infinite */
-#define SBTWR_ERR_NUMERIC ((sbtwr_status)6) /* the computation overflowed or produced a NaN (finite but extreme input) */
+#define SBTWR_ERR_INPUT ((sbtwr_status)5) /* an input (x, reference, delivered sample, x0, theta) is NaN/inf, or a bad sample flag */
+#define SBTWR_ERR_NUMERIC ((sbtwr_status)6) /* the result overflowed or is NaN (finite but extreme input), or a variance is not > 0 */
 #define SBTWR_ERR_BUSY ((sbtwr_status)7) /* copy_theta: steps kept replacing theta during every attempt; nothing was copied */
 
 /* Layouts shared by the controllers and the model (indices into the arrays, SI units). */

@@ -349,7 +349,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 
 
 def cmd_estimation(args: argparse.Namespace) -> int:
-    """The estimation study of issue #10 (runtime/estimation_study.py)."""
+    """The estimation study (runtime/estimation_study.py)."""
     from . import estimation_study
 
     estimation_study.write(args.out, quick=args.quick)
@@ -467,7 +467,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 default=Path("results/montecarlo")),
             *_common()]),
         "estimation": ("ideal vs estimated state, the boundary layer under noise, the "
-                       "estimators' consistency (issue #10)", cmd_estimation, [
+                       "estimators' consistency", cmd_estimation, [
             opt("--out", help="results directory", type=Path,
                 default=Path("results/estimation")),
             opt("--quick", help="line, circle and figure-eight only, three layers",

@@ -20,6 +20,7 @@ import pytest
 from sbtwr import cctl, qemu
 
 HARNESS = Path(__file__).resolve().parent / "csrc" / "contract_harness.c"
+EST_HARNESS = Path(__file__).resolve().parent / "csrc" / "estimator_harness.c"
 FLAGS = ("-O2", "-Os", "-O3", "-O2 -funsafe-math-optimizations", "-O2 -fno-honor-nans")
 REFUSED = ("-ffast-math", "-ffinite-math-only")
 
@@ -66,11 +67,58 @@ def test_no_flag_gives_ok_with_a_non_finite_output(tmp_path, cc, flags, real):
         assert m and int(m.group(2)) >= 2 and int(m.group(3)) >= 1, run.stdout
 
 
+def _est_config(spec: dict) -> str:
+    diag = spec["covariance"]["diagonal"]
+    return "\n".join([
+        f"#define E_STATE {spec['state_type']}", f"#define E_INIT {spec['init']}",
+        f"#define E_STEP {spec['step']}", f"#define E_ESTIMATE {spec['estimate']}",
+        f"#define E_DEFAULT_CONFIG {spec['default_config']}", f"#define E_N_EST {spec['n_est']}",
+        f"#define E_N_COV {len(diag)}", f"#define E_COV_DIAG {', '.join(map(str, diag))}",
+        f"#define E_BIT_IMU {spec['sample_bits']['IMU']}u",
+        f"#define E_BIT_ENC {spec['sample_bits']['ENCODERS']}u"]) + "\n"
+
+
+@pytest.mark.parametrize("real", c_support.REALS)
+@pytest.mark.parametrize("flags", FLAGS)
+@pytest.mark.parametrize("cc", c_support.COMPILERS)
+def test_no_flag_gives_an_estimator_ok_with_a_non_finite_output(tmp_path, cc, flags, real):
+    """The estimators (issue #10) under the same matrix: NaN/inf inputs refused with the
+    estimate untouched, finite extremes never SBTWR_OK with a non-finite estimate or a
+    variance not > 0 (``tests/csrc/estimator_harness.c``)."""
+    c_support.need(cc)
+    if cc == "gcc" and "-fno-honor-nans" in flags:
+        pytest.skip("GCC has no -fno-honor-nans (its -ffinite-math-only is refused: below)")
+    d = c_support.cdir()
+    obj = tmp_path / "est.o"
+    proc = subprocess.run([cc, "-std=c99", *flags.split(), *_real_flag(real), f"-I{d}", "-c",
+                           str(d / "sbtwr_estimator.c"), "-o", str(obj)],
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    ctl = tmp_path / "ctl.o"  # sbtwr_table1_params (built without the flags: not under test)
+    subprocess.run([cc, "-std=c99", "-O1", *_real_flag(real), f"-I{d}", "-c",
+                    str(d / "sbtwr_controller.c"), "-o", str(ctl)], check=True,
+                   capture_output=True, text=True)
+    ests = cctl.manifest(d)["estimators"]
+    assert ests
+    for name, spec in ests.items():
+        work = tmp_path / name
+        work.mkdir()
+        (work / "estimator_config.h").write_text(_est_config(spec))
+        exe = work / "harness"
+        subprocess.run([cc, "-std=c99", "-O1", *_real_flag(real), f"-I{d}", f"-I{work}",
+                        str(EST_HARNESS), str(obj), str(ctl), "-lm", "-o", str(exe)],
+                       check=True, capture_output=True, text=True)
+        run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
+        assert run.returncode == 0, f"{name} {cc} {flags} {real}:\n{run.stdout}"
+        m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+)", run.stdout)
+        assert m and int(m.group(2)) >= 2 and int(m.group(3)) >= 1, run.stdout
+
+
 @pytest.mark.parametrize("flag", REFUSED)
 @pytest.mark.parametrize("cc", c_support.COMPILERS)
 def test_flags_that_break_the_contract_are_refused_at_compile_time(tmp_path, cc, flag):
     d = c_support.cdir()
-    for src in ("sbtwr_controller.c", "sbtwr_model.c"):
+    for src in ("sbtwr_controller.c", "sbtwr_model.c", "sbtwr_estimator.c", "sbtwr_sensors.c"):
         proc = subprocess.run([c_support.need(cc), "-std=c99", "-O2", flag, f"-I{d}", "-c",
                                str(d / src), "-o", str(tmp_path / "x.o")],
                               capture_output=True, text=True, check=False)
@@ -137,7 +185,7 @@ def test_cxx_applications_link_against_the_c_library(tmp_path, cxx):
     d = c_support.cdir()
     cxx = c_support.need(cxx)
     objs = []
-    for src in ("sbtwr_controller.c", "sbtwr_model.c"):
+    for src in ("sbtwr_controller.c", "sbtwr_model.c", "sbtwr_estimator.c", "sbtwr_sensors.c"):
         obj = tmp_path / f"{src}.o"
         subprocess.run([c_support.need("gcc"), "-std=c99", "-O2", f"-I{d}", "-c", str(d / src),
                         "-o", str(obj)], check=True, capture_output=True)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sbtwr import montecarlo, params
+from sbtwr import montecarlo, params, study
 from sbtwr.errors import InputError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -78,8 +78,9 @@ def test_cli_writes_summary_and_plot(tmp_path):
                            "--variants", "smc", "fbfn:nominal_weight=1"], cwd=ROOT,
                           capture_output=True, text=True, check=True)
     assert "success [%]" in proc.stdout and "nominal_weight=1" in proc.stdout
+    phi = study.layer_value("default")  # the generated default boundary layer
     for f in ("summary.md", "summary.json", "montecarlo.json",
-              "montecarlo_circle_phi0.05.png"):
+              f"montecarlo_circle_phi{phi:g}.png"):
         assert (out / f).is_file()
 
 

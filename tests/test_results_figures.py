@@ -23,10 +23,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def payload_run():
-    """A short adaptive run with a plant event (the payload step moved to 1.5 s)."""
+    """A short adaptive run with a plant event (the payload step moved to 1.5 s), at the thin
+    boundary layer (0.05 rad/s), whose t = 0 torque is a spike far above the transient."""
     sc = sbtwr.load_scenario({"base": "circle_payload", "duration": 3.0,
                               "plant": {"events": [{"t": 1.5, "scale": {"Mb": 1.3}}]}})
-    return sbtwr.run_scenario(sc, "fbfn")
+    return sbtwr.run_scenario(sc, "fbfn", gains={"phi_s": 0.05, "phi_eta": 0.05})
 
 
 def test_npz_holds_each_series_once_and_reads_back(tmp_path, payload_run):

@@ -75,7 +75,7 @@ def rest_to_rest(length: float, cruise: float, accel: float, tau: float,
     vcap = np.full(s.shape, cruise)
     if cap is not None:
         vcap = np.minimum(vcap, cap(s))
-    half = int(np.ceil(cruise * tau / ds))
+    half = min(int(np.ceil(cruise * tau / ds)), n)  # a wider window takes the same minimum
     vcap = minimum_filter1d(vcap, 2 * half + 1, mode="nearest")
     w = vcap**2
     w[0] = w[-1] = 0.0

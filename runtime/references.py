@@ -166,6 +166,22 @@ def _time_law(t: np.ndarray, rate: float, ramp: float) -> tuple[np.ndarray, ...]
 
 # --- validation of a [reference] table -----------------------------------------------------
 
+#: Largest magnitude of any number in a reference (SI units: 1000 km, 1000 km/s, 11 days). Far
+#: beyond any robot, small enough that the spline and the speed profile stay finite.
+MAGNITUDE = 1e6
+
+
+def _real(val: object) -> float | None:
+    """``val`` as a float if it is a real number (not a bool) of magnitude <= MAGNITUDE."""
+    if isinstance(val, bool) or not isinstance(val, int | float):
+        return None
+    try:
+        f = float(val)
+    except OverflowError:  # an integer beyond the float range
+        return None
+    return f if abs(f) <= MAGNITUDE else None  # NaN fails the comparison too
+
+
 def _num(spec: Mapping[str, object], key: str, default: float | None = None,
          positive: bool = False) -> float:
     if key not in spec:
@@ -173,8 +189,9 @@ def _num(spec: Mapping[str, object], key: str, default: float | None = None,
             raise ReferenceSpecError(f"reference: missing {key!r}")
         return default
     val = spec[key]
-    if isinstance(val, bool) or not isinstance(val, int | float) or not np.isfinite(val):
-        raise ReferenceSpecError(f"reference: {key} = {val!r} is not a finite number")
+    if _real(val) is None:
+        raise ReferenceSpecError(f"reference: {key} = {_short(val)} must be a finite number "
+                                 f"of magnitude at most {MAGNITUDE:g}")
     if positive and val <= 0:
         raise ReferenceSpecError(f"reference: {key} = {val!r} must be positive")
     return float(val)
@@ -190,9 +207,9 @@ def _flag(spec: Mapping[str, object], key: str) -> bool:
 def _start(spec: Mapping[str, object]) -> tuple[float, float]:
     start = spec.get("start", [0.0, 0.0])
     if (not isinstance(start, list | tuple) or len(start) != 2
-            or not all(isinstance(v, int | float) and not isinstance(v, bool)
-                       and np.isfinite(v) for v in start)):
-        raise ReferenceSpecError(f"reference: start = {start!r} must be [x, y] in metres")
+            or any(_real(v) is None for v in start)):
+        raise ReferenceSpecError(f"reference: start = {_short(start)} must be [x, y] in metres, "
+                                 f"each of magnitude at most {MAGNITUDE:g}")
     return float(start[0]), float(start[1])
 
 
@@ -236,16 +253,18 @@ def _points(spec: Mapping[str, object], base_dir: Path | None) -> tuple[np.ndarr
         raw = spec["points"]
         try:
             pts = np.array(raw, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             pts = np.zeros((0, 3))
         src = "points"
         if pts.ndim != 2 or pts.shape[1] != 2:
             raise ReferenceSpecError(f"reference: points = {_short(raw)} must be a list of "
                                      "[x, y] pairs in metres")
-    bad = np.argwhere(~np.isfinite(pts))
+    with np.errstate(invalid="ignore"):
+        bad = np.argwhere(~(np.abs(pts) <= MAGNITUDE))
     if bad.size:
         raise ReferenceSpecError(f"reference: {src}: point {int(bad[0, 0])} = "
-                                 f"{pts[bad[0, 0]].tolist()} is not finite")
+                                 f"{pts[bad[0, 0]].tolist()} must be finite, each coordinate "
+                                 f"of magnitude at most {MAGNITUDE:g} m")
     if len(pts) < 2:
         raise ReferenceSpecError(f"reference: {src}: {len(pts)} point(s); a path needs at "
                                  "least 2")

@@ -48,16 +48,14 @@ def _finite(lo: float, hi: float) -> st.SearchStrategy[float]:
     return st.floats(min_value=lo, max_value=hi, allow_nan=False, allow_infinity=False)
 
 
-# Waypoint paths and turns are generated valid only: with huge values (a ramp of 1.6e7 s, points
-# at 1e162 m) runtime/paths.py allocates until MemoryError or raises LinAlgError (reported;
-# its owner's to bound), which would make this test flaky rather than find a new bug.
+# Numbers in a reference are bounded (references.MAGNITUDE), so mutated paths and turns with huge
+# values (a ramp of 1.6e7 s, points at 1e162 m) are refused in one line like the rest.
 PATH_SHAPES = ("waypoints", "turn")
 
 
 @st.composite
-def references(draw: Any, paths: bool = True) -> dict[str, Any]:
-    shape = draw(st.sampled_from(["line", "circle", "figure8",
-                                  *(PATH_SHAPES if paths else ())]))
+def references(draw: Any) -> dict[str, Any]:
+    shape = draw(st.sampled_from(["line", "circle", "figure8", *PATH_SHAPES]))
     ref: dict[str, Any] = {"shape": shape, "start": [draw(_finite(-5, 5)), draw(_finite(-5, 5))],
                            "ramp": draw(_finite(0, 5))}
     if shape == "line":
@@ -79,7 +77,7 @@ def references(draw: Any, paths: bool = True) -> dict[str, Any]:
 
 
 @st.composite
-def valid_scenarios(draw: Any, paths: bool = True) -> dict[str, Any]:
+def valid_scenarios(draw: Any) -> dict[str, Any]:
     """A document the loader must accept."""
     dt = draw(st.sampled_from([1e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2, 2e-2]))
     steps = draw(st.integers(min_value=1, max_value=20_000))
@@ -97,7 +95,7 @@ def valid_scenarios(draw: Any, paths: bool = True) -> dict[str, Any]:
     doc: dict[str, Any] = {
         "name": draw(st.text(max_size=10)),
         "duration": round(steps * dt, 12),
-        "reference": draw(references(paths)),
+        "reference": draw(references()),
         "plant": {"scale": {k: draw(_finite(0.7, 1.3)) for k in draw(scale_keys)},
                   "friction": draw(_finite(0, 2)),
                   "events": [{"t": draw(_finite(0, 50)),
@@ -209,7 +207,7 @@ def test_valid_scenarios_load(doc):
 
 
 @examples(900)
-@given(mutated(valid_scenarios(paths=False)))
+@given(mutated(valid_scenarios()))
 def test_mutated_scenarios_load_or_raise_input_error(doc):
     _load(doc)
 

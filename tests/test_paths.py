@@ -187,7 +187,15 @@ def test_bad_csv_is_named(tmp_path, csv_text, needle):
          "ramp = 0.0 must be > 0"),
         ({"shape": "waypoints", "points": [[0, 0], [1]], "speed": 1}, "list of [x, y] pairs"),
         ({"shape": "waypoints", "points": [[0, 0], [1, float("nan")]], "speed": 1},
-         "not finite"),
+         "point 1 = [1.0, nan] must be finite"),
+        ({"shape": "waypoints", "points": [[0, 0], [1e162, 0]], "speed": 1},
+         "point 1 = [1e+162, 0.0] must be finite, each coordinate of magnitude at most 1e+06 m"),
+        ({"shape": "waypoints", "points": [[0, 0], [1, 0]], "speed": 10**400},
+         "speed = 1000000000"),
+        ({"shape": "turn", "angle": 1.0, "rate": 1.0, "ramp": 1.6e7},
+         "ramp = 16000000.0 must be a finite number of magnitude at most 1e+06"),
+        ({"shape": "line", "speed": 1.0, "start": [0, 2**70]},
+         "start = [0, 1180591620717411303424] must be [x, y] in metres"),
         ({"shape": "waypoints", "points": [[0, 0], [1, 0]], "speed": 1, "a_max": -1},
          "a_max = -1 must be positive"),
         ({"shape": "waypoints", "points": [[0, 0], [1, 0]], "speed": 1, "closed": 1},
@@ -335,3 +343,11 @@ def test_path_targets(name, kind):
     if name.endswith("backwards"):
         assert np.mean(res.x[:, 5]) < -0.2  # it really drove backwards
     assert position_error(res).max() < 0.35
+
+
+def test_a_very_long_ramp_builds_without_a_window_larger_than_the_path():
+    # the smoothing window was once sized from the ramp alone: a ramp of 1e6 s allocated a
+    # filter window of 2e8 samples
+    ref = make_reference({"shape": "turn", "angle": 3.0, "rate": 1.0, "ramp": 1e6})
+    rows = ref.sample(np.array([0.0, 1.0, 10.0]))
+    assert np.all(np.isfinite(rows))

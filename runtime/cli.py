@@ -348,6 +348,15 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_estimation(args: argparse.Namespace) -> int:
+    """The estimation study (runtime/estimation_study.py)."""
+    from . import estimation_study
+
+    estimation_study.write(args.out, quick=args.quick)
+    say((args.out / "estimation.md").read_text())
+    return 0
+
+
 def cmd_audit(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(audit_records())
@@ -456,6 +465,13 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             _set_opt("the scenario"),
             opt("--out", help="results directory, written fresh", type=Path,
                 default=Path("results/montecarlo")),
+            *_common()]),
+        "estimation": ("ideal vs estimated state, the boundary layer under noise, the "
+                       "estimators' consistency", cmd_estimation, [
+            opt("--out", help="results directory", type=Path,
+                default=Path("results/estimation")),
+            opt("--quick", help="line, circle and figure-eight only, three layers",
+                action="store_true"),
             *_common()]),
         "audit": ("print the audit summary", cmd_audit, _common()),
     }

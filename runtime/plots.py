@@ -31,10 +31,10 @@ if TYPE_CHECKING:
 
     from .results import Result
 
-KINDS = ("summary", "xy", "learned")
+KINDS = ("summary", "xy", "learned", "estimation")
 #: Size [in] and resolution [dpi] of each kind of figure.
-SIZES = {"summary": (11, 12), "xy": (6.5, 6), "learned": (11, 9)}
-DPI = {"summary": 100, "xy": 100, "learned": 100}
+SIZES = {"summary": (11, 12), "xy": (6.5, 6), "learned": (11, 9), "estimation": (11, 7)}
+DPI = {"summary": 100, "xy": 100, "learned": 100, "estimation": 100}
 REF_STYLE = {"color": "k", "ls": "--", "lw": 1.2, "zorder": 5}
 ROBOT_STYLE = {"color": "C0", "lw": 2.0, "alpha": 0.85, "zorder": 3}
 #: A value is clipped off an axis when it exceeds this many times the rest of the run's range.
@@ -426,6 +426,50 @@ def learned(res: Result, title: str | None = None, fig: Figure | None = None) ->
     return fig
 
 
+def estimation(res: Result, title: str | None = None, fig: Figure | None = None) -> Figure:
+    """A measured run: tilt and its estimate, the estimation errors of alpha and of the
+    position (odometry), and the estimator's gyro biases against the true ones (2 x 2 axes;
+    default: a new pyplot figure)."""
+    if not res.has("xhat"):
+        raise ValueError(f"{res.name} has no [sensors]: no estimate to plot")
+    fig = fig or new_figure(SIZES["estimation"])
+    s = layout.state()
+    xh = res.sim.xhat  # type: ignore[attr-defined]
+    n = xh.shape[0]
+    t, x = res.time("t_u")[:n], res.x[:n]
+    ia, ix, iy = s.index("alpha"), s.index("x"), s.index("y")
+    ax = fig.subplots(2, 2)
+    a = ax[0, 0]
+    a.plot(t, x[:, ia], "C3", label="alpha")
+    a.plot(t, xh[:, ia], "C0", lw=0.8, label="alpha estimate")
+    a.set(xlabel="t [s]", ylabel="[rad]", title="tilt")
+    a.legend(loc="best")
+    a = ax[0, 1]
+    a.plot(t, xh[:, ia] - x[:, ia], "C0", lw=0.6)
+    a.set(xlabel="t [s]", ylabel="[rad]", title="alpha estimate - alpha")
+    a = ax[1, 0]
+    a.plot(t, ((xh[:, ix] - x[:, ix]) ** 2 + (xh[:, iy] - x[:, iy]) ** 2) ** 0.5, "C0")
+    a.set(xlabel="t [s]", ylabel="[m]", title="|position estimate - position| (odometry)")
+    a = ax[1, 1]
+    run = res.summary()
+    bias = run.get("sensors", {}).get("imu", {}).get("gyro_bias")
+    if res.has("est"):
+        est, names = res.sim.est, res.sim.est_names  # type: ignore[attr-defined]
+        te = res.time("theta_t")[:est.shape[0]]
+        for k, axis in enumerate(("b_x", "b_y", "b_z")):
+            if axis in names:
+                a.plot(te, est[:, names.index(axis)], f"C{k}", label=f"{axis} estimate")
+                if bias is not None:
+                    a.axhline(bias[k], color=f"C{k}", ls="--", lw=0.8)
+        a.legend(loc="best")
+    a.set(xlabel="t [s]", ylabel="[rad/s]", title="gyro biases (dashed: true)")
+    for a in ax.flat:
+        a.grid(alpha=0.3)
+    fig.suptitle((res.title + f", estimator {run.get('estimator', '?')}") if title is None
+                 else title)
+    return fig
+
+
 def _network_inputs(controller: str) -> dict[str, tuple[str, ...]]:
     """The inputs of each network of an adaptive controller (controllers.json)."""
     from . import controllers
@@ -440,8 +484,10 @@ def _network_inputs(controller: str) -> dict[str, tuple[str, ...]]:
 # -- what to draw ---------------------------------------------------------------------------
 
 def kinds_for(res: Result) -> tuple[str, ...]:
-    """The figures a run has data for: summary and xy, and learned for an adaptive one."""
-    return ("summary", "xy") + (("learned",) if res.theta is not None else ())
+    """The figures a run has data for: summary and xy, learned for an adaptive one and
+    estimation for a measured one (closed on an estimate from sensors)."""
+    return ("summary", "xy") + (("learned",) if res.theta is not None else ()) + (
+        ("estimation",) if res.has("xhat") else ())
 
 
 def save_kind(res: Result, kind: str, path: Path) -> Path:
@@ -450,10 +496,11 @@ def save_kind(res: Result, kind: str, path: Path) -> Path:
 
 
 def plot(res: Result, kind: str = "summary", **kw: Any) -> Figure:
-    """A figure of a run: ``kind`` ``"summary"`` (the run at a glance), ``"xy"`` (the path)
-    or ``"learned"`` (an adaptive controller's parameters); keywords go to that function
-    (``title``, ``fig``). Returns the ``matplotlib.figure.Figure``."""
-    fns = {"summary": summary, "xy": xy, "learned": learned}
+    """A figure of a run: ``kind`` ``"summary"`` (the run at a glance), ``"xy"`` (the path),
+    ``"learned"`` (an adaptive controller's parameters) or ``"estimation"`` (a measured run's
+    estimate); keywords go to that function (``title``, ``fig``). Returns the
+    ``matplotlib.figure.Figure``."""
+    fns = {"summary": summary, "xy": xy, "learned": learned, "estimation": estimation}
     if kind not in fns:
         from .errors import InputError, describe, one_of
 

@@ -8,8 +8,10 @@ The Program's steps are ordered assignments whose expressions may use earlier st
 4. names every assigned symbol with a unique C identifier;
 5. collects the *guards*: values whose non-finiteness an operation would hide (the arguments of
    ``Min``/``Max``, which print as ``fmin``/``fmax`` and drop a NaN, the operands of conditions
-   and of ``sign``). A guard that is not already a named value gets a temporary of its own. The
-   step function checks every guard and every output for finiteness before committing.
+   and of ``sign``, and those of ``atan2``, which maps an infinity to a finite angle, unless
+   they are bounded: sin, cos, tanh). A guard that is not already a named value gets a
+   temporary of its own. The step function checks
+   every guard and every output for finiteness before committing.
 
 Before 1-3, ``c_nodes`` rewrites two forms into C-only nodes (the CasADi target never sees
 them; it prints the Program as derived):
@@ -57,7 +59,7 @@ RESERVED = C_KEYWORDS | frozenset("""
 
 
 
-_GUARDED_TYPES: tuple[type, ...] = (FMin, FMax, sp.sign)
+_GUARDED_TYPES: tuple[type, ...] = (FMin, FMax, sp.sign, sp.atan2)
 
 
 class ClipSym(sp.Function):
@@ -386,26 +388,32 @@ def _theta_bounds(program: Program, comp: Compensated | None,
     return tuple(out)
 
 
-def _guard_operands(expr: sp.Basic) -> list[sp.Basic]:
-    """Operands whose NaN/inf ``expr`` could hide, outermost first.
+#: Functions whose value is finite whenever it is not NaN (a NaN propagates through atan2).
+_BOUNDED_TYPES: tuple[type, ...] = (sp.sin, sp.cos, sp.tanh)
+
+
+def _guard_operands(expr: sp.Basic) -> list[tuple[sp.Basic, bool]]:
+    """Operands whose NaN/inf ``expr`` could hide, outermost first, each with whether only an
+    infinity could be hidden (an operand of atan2: a NaN propagates through it).
 
     A Min/Max nested directly in another is not itself an operand: its own operands are.
     """
-    found: list[sp.Basic] = []
+    found: list[tuple[sp.Basic, bool]] = []
 
     def walk(node: sp.Basic) -> None:
         if isinstance(node, _GUARDED_TYPES):
+            inf_only = isinstance(node, sp.atan2)
             for arg in node.args:
                 if isinstance(arg, _GUARDED_TYPES):
                     walk(arg)
                 else:
-                    found.append(arg)
+                    found.append((arg, inf_only))
                     walk(arg)
             return
         if isinstance(node, sp.Piecewise):
             for _, cond in node.args:
                 for rel in _relationals(cond):
-                    found.extend((rel.lhs, rel.rhs))
+                    found.extend(((rel.lhs, False), (rel.rhs, False)))
         for arg in node.args:
             walk(arg)
 
@@ -438,9 +446,11 @@ def _extract_guards(order: list[sp.Symbol], outs: list[sp.Expr],
     def hoist(expr: sp.Expr) -> sp.Expr:
         # Outermost operands first; an operand nested in a hoisted one is hoisted when the
         # temporary is placed (it then appears in that temporary's expression).
-        for operand in _guard_operands(expr):
+        for operand, inf_only in _guard_operands(expr):
             if operand.is_Number or operand in inputs or not expr.has(operand):
                 continue
+            if inf_only and isinstance(assigned.get(operand, operand), _BOUNDED_TYPES):
+                continue  # sin, cos, tanh: never infinite, and atan2 passes their NaN on
             if isinstance(operand, sp.Symbol):
                 if operand not in guards:
                     guards.append(operand)

@@ -29,12 +29,14 @@ from .control.fbfn import rates_payload, rates_program
 from .control.kinematic import derive_kinematic
 from .control.laws import DIAG_NAMES, controller_program
 from .control.sliding import derive_sliding
+from .estimator import estimators
 from .functions import model_programs
 from .linear import jacobians_program, kinematic_program
 from .mechanics import derive_lagrange
 from .model import build_model
 from .output import Writer, hash_inputs
 from .report import equations_markdown, model_check_markdown
+from .sensors import sensor_model, sensor_programs
 from .steady import steady_program
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -66,9 +68,11 @@ input read and every file written; `make demo` regenerates only when they differ
   with the rotors; at rotor_inertia = 0 it is the paper's.
 * `learning_rates.json`: the robot-invariant learning rates of the FBFN controller (derivation,
   Table I's scales, `fbfn_rates`).
+* `estimators.json`: layouts of the estimators (`ekf`, `cf`): their state est, the settings
+  (config) with defaults and units, the covariance's packing.
 * `c/`: the standalone C library (`sbtwr_controller.h/.c`, the plant `sbtwr_model.h/.c`, the
-  motor output stage `sbtwr_drive.h/.c`, the plant with motors `sbtwr_motors.h/.c`), its
-  `README.md`, an embedding example, and
+  sensor models `sbtwr_sensors.h/.c`, the motor output stage `sbtwr_drive.h/.c`, the plant with
+  motors `sbtwr_motors.h/.c`), its `README.md`, an embedding example, and
   `MISRA.md` (the deviations).
 """
 
@@ -154,6 +158,8 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
     motors = stage("motors", lambda: derive_motor_model(mech))
     model = stage("model-rotors", lambda: build_model(rotor_mechanics(motors), groupings=False))
     kin, sliding, (smc, adaptive) = stage("controllers", lambda: _controllers(model))
+    sensors = stage("sensors", lambda: sensor_model(mech))
+    ests = stage("estimators", lambda: estimators(model, sensors))
     programs = [smc, *(a.program for a in adaptive)]
     records = stage("audit", lambda: audit_model(paper))
     control_records = stage("audit-ctl", lambda: audit_control(paper, kin, sliding))
@@ -168,7 +174,8 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
     def codegen() -> None:
         extra = [*motor_programs(motors, model), rates_program(model, sliding),
                  jacobians_program(model), kinematic_program(kin)]
-        emitted = [*model_programs(model), steady_program(model), *programs, *extra]
+        emitted = [*model_programs(model), steady_program(model), *programs, *extra,
+                   *sensor_programs(sensors), *(p for e in ests for p in (e.step, e.init))]
         for prog in emitted:
             writer.binary(casadi_backend.save(prog, out / "casadi"))
         c_backend.write_c(writer, emitted)
@@ -194,6 +201,8 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
         writer.json("parameters.json", parameters_payload(), "derive/symbols.py")
         writer.json("controllers.json", controllers_payload(adaptive),
                     "derive/control/laws.py, derive/control/adaptive.py")
+        writer.json("estimators.json", {e.name: e.layout() for e in ests},
+                    "derive/estimator.py")
         writer.json("motors.json", motors_payload(motors, motor_audit),
                     "derive/actuators.py")
         writer.markdown("motors.md", motors_markdown(motors, motor_audit), "derive/actuators.py")

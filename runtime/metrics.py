@@ -22,6 +22,21 @@ METRICS: dict[str, tuple[str, str]] = {
     "max_abs_alpha_rad": ("rad", "largest tilt |alpha|"),
     "max_abs_torque_nm": ("N m", "largest applied wheel torque"),
     "control_effort_n2m2s": ("N^2 m^2 s", "integral of tau_r^2 + tau_l^2"),
+    "torque_rms_nm": ("N m", "RMS of the applied wheel torques"),
+    "torque_chattering_rms_nm": ("N m", "RMS of the torques' content above 10 Hz after the "
+                                        "first 10 s (torque_chattering)"),
+}
+#: The metrics of a measured run only (a scenario with [sensors]): the estimate the controller
+#: used against the true state.
+MEASURED_METRICS: dict[str, tuple[str, str]] = {
+    "estimation_rms_alpha_rad": ("rad", "RMS of alpha_hat - alpha"),
+    "estimation_max_abs_alpha_error_rad": ("rad", "largest |alpha_hat - alpha|"),
+    "estimation_rms_position_m": ("m", "RMS of |p_hat - p|"),
+    "estimation_final_position_m": ("m", "|p_hat - p| at the end (odometry drift)"),
+    "estimation_rms_heading_rad": ("rad", "RMS of theta_hat - theta (wrapped)"),
+    "estimation_rms_omega_alpha_rad_s": ("rad/s", "RMS of the pitch rate's estimation error"),
+    "estimation_rms_v_m_s": ("m/s", "RMS of the speed's estimation error"),
+    "estimation_rms_omega_rad_s": ("rad/s", "RMS of the yaw rate's estimation error"),
 }
 #: The metrics of a voltage-output run (the motors, ``SimResult.motor``), beside ``METRICS``.
 MOTOR_METRICS: dict[str, tuple[str, str]] = {
@@ -34,11 +49,13 @@ MOTOR_METRICS: dict[str, tuple[str, str]] = {
                                  "negative), i at the end of each period"),
 }
 TAIL_S = 10.0  # the window of rms_position_error_last10s_m [s]
+CHATTER_HZ = 10.0  # torque_chattering's cutoff [Hz]
 
 
 def target_names() -> tuple[str, ...]:
-    """The metrics a [targets] table may limit."""
-    return tuple(k for k in (*METRICS, *MOTOR_METRICS) if k != "duration_s")
+    """The metrics a [targets] table may limit (the measured ones need [sensors], the motor
+    ones output = "voltage")."""
+    return tuple(k for k in (*METRICS, *MEASURED_METRICS, *MOTOR_METRICS) if k != "duration_s")
 
 
 def _col(names: layout.Names, name: str) -> int:
@@ -58,8 +75,56 @@ def heading_error(res: SimResult) -> np.ndarray:
     return np.arctan2(np.sin(d), np.cos(d))
 
 
+def estimation_error(res: SimResult) -> np.ndarray:
+    """xhat - x at each sampling instant t_k, k = 0..n-1, shape (n, n_state), the heading
+    wrapped to (-pi, pi] (a measured run only)."""
+    if res.xhat is None:
+        raise ValueError("the run was not measured: it has no estimate")
+    e = res.xhat - res.x[:res.xhat.shape[0]]
+    k = _col(layout.state(), "theta")
+    e[:, k] = np.arctan2(np.sin(e[:, k]), np.cos(e[:, k]))
+    return e
+
+
+def estimation_metrics(res: SimResult) -> dict[str, float]:
+    """``MEASURED_METRICS`` of a measured run: the errors of the estimate the controller used,
+    against the true state."""
+    e = estimation_error(res)
+    if e.shape[0] == 0:
+        return {}
+    s = layout.state()
+    rms = np.sqrt(np.mean(e**2, axis=0))
+    pos = np.hypot(e[:, _col(s, "x")], e[:, _col(s, "y")])
+    return {
+        "estimation_rms_alpha_rad": float(rms[_col(s, "alpha")]),
+        "estimation_max_abs_alpha_error_rad": float(np.max(np.abs(e[:, _col(s, "alpha")]))),
+        "estimation_rms_position_m": float(np.sqrt(np.mean(pos**2))),
+        "estimation_final_position_m": float(pos[-1]),
+        "estimation_rms_heading_rad": float(rms[_col(s, "theta")]),
+        "estimation_rms_omega_alpha_rad_s": float(rms[_col(s, "omega_alpha")]),
+        "estimation_rms_v_m_s": float(rms[_col(s, "v")]),
+        "estimation_rms_omega_rad_s": float(rms[_col(s, "omega")]),
+    }
+
+
+def torque_chattering(res: SimResult, dt: float, cutoff_hz: float = CHATTER_HZ,
+                      skip_s: float = TAIL_S) -> float:
+    """RMS [N m] of the torques' content above ``cutoff_hz`` after the first ``skip_s``
+    seconds (the transient): what a boundary layer lets noise, delay and switching put on the
+    motors (FFT of each wheel's torque, Parseval)."""
+    u = res.u[round(skip_s / dt):]
+    if u.shape[0] < 16:
+        return 0.0
+    spec = np.fft.rfft(u - u.mean(axis=0), axis=0)
+    f = np.fft.rfftfreq(u.shape[0], dt)
+    # one-sided spectrum: |X_k|^2 counts twice (except DC and Nyquist, negligible here)
+    power = 2.0 * np.sum(np.abs(spec[f > cutoff_hz]) ** 2) / u.shape[0] ** 2 / u.shape[1]
+    return float(np.sqrt(power))
+
+
 def metrics(res: SimResult, dt: float) -> dict[str, Any]:
-    """Status and the scalar ``METRICS`` of a run (``dt`` the control period [s])."""
+    """Status and the scalar ``METRICS`` of a run (``dt`` the control period [s]), and for a
+    measured run the ``MEASURED_METRICS``. Position errors are always the true state's."""
     e = position_error(res)
     tail = e[res.t >= res.t[-1] - TAIL_S]
     u = res.u if res.u.size else np.zeros((1, len(layout.inputs())))
@@ -75,6 +140,9 @@ def metrics(res: SimResult, dt: float) -> dict[str, Any]:
         "max_abs_alpha_rad": float(np.max(np.abs(res.x[:, _col(layout.state(), "alpha")]))),
         "max_abs_torque_nm": float(np.max(np.abs(u))),
         "control_effort_n2m2s": float(np.sum(u**2) * dt),
+        "torque_rms_nm": float(np.sqrt(np.mean(u**2))),
+        "torque_chattering_rms_nm": torque_chattering(res, dt),
+        **(estimation_metrics(res) if res.measured else {}),
     }
     if getattr(res, "motor", None) is not None:
         out.update(motor_metrics(res, dt))

@@ -25,7 +25,8 @@ from .results import Result, RunInfo
 from .scenarios import Scenario
 from .scenarios import load as load_scenario
 from .schema import Loc, Number
-from .simulate import THETA_EVERY, ClosedLoop
+from .sensing import SensorErrors
+from .simulate import THETA_EVERY, ClosedLoop, Sensing
 
 MODELS = ("nominal", "plant")
 OPTIONS = ("model", "rules", "gains")  # and any gain name
@@ -209,10 +210,19 @@ def _adaptation(res: Any, ctl: controllers.Controller) -> dict[str, float]:
             "weights_max_abs_change": float(np.max(np.abs(d[w])))}
 
 
+def sensing_for(sc: Scenario) -> Sensing | None:
+    """The measured loop of a scenario (its [sensors] and [estimator]), or None when it has
+    no [sensors] (the controller sees the true state)."""
+    if sc.sensors is None:
+        return None
+    return Sensing(sc.sensors, sc.estimator)
+
+
 def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
                  variant: Variant | str | None = None, *,
                  gains: Mapping[str, float] | None = None, theta_every: int = THETA_EVERY,
-                 allow_infeasible: bool = False) -> Result:
+                 allow_infeasible: bool = False, xhat0: np.ndarray | None = None,
+                 errors: SensorErrors | None = None) -> Result:
     """Simulate a scenario.
 
     Parameters
@@ -230,6 +240,10 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
     allow_infeasible : bool
         Run even if the reference needs more steady tilt or torque than the plant has
         (``check_feasible``; also ``[reference] allow_infeasible = true``).
+    xhat0 : ndarray, optional
+        A scenario with [sensors]: the estimator's initial estimate (n_state,), default x0.
+    errors : SensorErrors, optional
+        A scenario with [sensors]: the run's sensor errors, default drawn from its seed.
 
     Raises
     ------
@@ -254,8 +268,11 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
     ref = sc.reference_samples()
     if not (allow_infeasible or sc.reference.allow_infeasible):
         check_feasible(sc, ref)
-    res = ClosedLoop(ctl, sc.sim).run(sc.x0, ref, sc.plant_schedule(), pc, g, theta0,
-                                      theta_every=theta_every, drive=sc.drive)
+    sensing = sensing_for(sc)
+    measured = {} if sensing is None else {"xhat0": xhat0, "errors": errors}
+    res = ClosedLoop(ctl, sc.sim, sensing).run(sc.x0, ref, sc.plant_schedule(), pc, g, theta0,
+                                               theta_every=theta_every, drive=sc.drive,
+                                               **measured)
     m = metrics.metrics(res, sc.sim.dt)
     if res.theta is not None:
         m.update(_adaptation(res, ctl))

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from . import controllers, layout, metrics, params
+from . import controllers, layout, metrics, params, sensing
 from . import motors as motor_tables
 from .artifacts import load_json
 from .errors import InputError, describe, did_you_mean, key, one_line
@@ -142,6 +142,8 @@ def spec() -> Table:
                                                      help="tanh smoothing speed of the motors' "
                                                           "Coulomb friction")},
                             help="the closed loop's settings"),
+        "sensors": sensing.sensors_spec(),
+        "estimator": sensing.estimator_spec(),
         "targets": Map(Number(ge=0.0), keys=metrics.target_names,
                        what="metric -> upper limit",
                        help="upper limits on metrics; a run that misses one exits 1"),
@@ -176,6 +178,10 @@ class Scenario:
     #: the document it was loaded from (``base`` merged in) and where each field came from
     document: Mapping[str, Any] = field(default_factory=dict, repr=False)
     origins: Mapping[str, str] = field(default_factory=dict, repr=False)
+    #: [sensors] (``runtime.sensing``); None: the controller sees the true state at once
+    sensors: sensing.SensorSpec | None = None
+    #: [estimator] kind (``sensing.ESTIMATOR_KINDS``): "ideal" without [sensors]
+    estimator: str = "ideal"
 
     @property
     def friction(self) -> float:
@@ -535,6 +541,15 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
     changed_duration = changes is not None and "duration" in changes
     _check_steps(s["duration"], sim.dt, root,
                  "dt" if dt_given and not changed_duration else "duration")
+    sensors = sensing.build(s["sensors"])
+    sensing.check_delay(sensors, sim.dt, sim.substeps, root.child("sensors").child("delay"))
+    estimator = sensing.estimator_kind(s["estimator"], sensors,
+                                       root.child("estimator").child("kind"))
+    if sensors is None:
+        for k in s["targets"]:
+            if k in metrics.MEASURED_METRICS:
+                raise root.child("targets").child(k).error(
+                    s["targets"][k], "a metric of the estimate: needs a [sensors] section")
     name = s["name"] if s["name"] is not None else (
         Path(source).stem if Path(source).suffix == ".toml" else "scenario")
     return Scenario(
@@ -557,6 +572,8 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
         settings=s,
         document=doc,
         origins=origins,
+        sensors=sensors,
+        estimator=estimator,
     )
 
 

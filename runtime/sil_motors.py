@@ -21,6 +21,7 @@ import numpy as np
 from . import cbuild, cctl, layout, motors, sil
 from .simulate import (
     MOTOR_SERIES,
+    Layout,
     THETA_EVERY,
     MotorDrive,
     SimConfig,
@@ -137,4 +138,6 @@ class SilMotorLoop:
             label = next((k for k, v in self.status_codes.items() if v == code), str(code))
             raise SimulationError(f"the C controller refused its parameters, gains or theta0: "
                                   f"{label}")
-        return assemble_result(cfg, args, X[:done].T, LOG[:done].T, TH, self.diag_names)
+        lay = Layout(len(self.diag_names), nt, motors=True)
+        return assemble_result(cfg, args, np.hstack([X[:done], LOG[:done]]), TH, lay,
+                               self.diag_names)

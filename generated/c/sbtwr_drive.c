@@ -225,10 +225,9 @@ static _Bool sbtwr_output_stage_eval(const sbtwr_real tau[2], const sbtwr_real w
     tau_expected[1] = (iexp_l * p_12 * m_1) - cse6;
     bad |= sbtwr_nonfinite(tau_expected[1]);
     const sbtwr_real cse8 = SBTWR_R(1.0) / drive_0;
-    const sbtwr_real cse9 = drive_0 > SBTWR_R(0.0);
-    duty[0] = cse9 ? (Vcmd_r * cse8) : SBTWR_R(0.0);
+    duty[0] = (drive_0 > SBTWR_R(0.0)) ? (Vcmd_r * cse8) : SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(duty[0]);
-    duty[1] = cse9 ? (Vcmd_l * cse8) : SBTWR_R(0.0);
+    duty[1] = (drive_0 > SBTWR_R(0.0)) ? (Vcmd_l * cse8) : SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(duty[1]);
     return ((bad & SBTWR_BITS_SIGN) == 0u);
 }

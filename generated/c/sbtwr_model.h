@@ -42,6 +42,10 @@ extern "C" {
  *   p[13]: parameters [Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, gear_ratio] (SI)
  *   -> xdot[7] (7x1): (2), derived
  */
+#define SBTWR_MODEL_DYNAMICS_N_X 7u
+#define SBTWR_MODEL_DYNAMICS_N_U 2u
+#define SBTWR_MODEL_DYNAMICS_N_P 13u
+#define SBTWR_MODEL_DYNAMICS_N_XDOT 7u
 void sbtwr_model_dynamics(const sbtwr_real x[7], const sbtwr_real u[2], const sbtwr_real p[13], sbtwr_real xdot[7]);
 
 /* f(x) of (2), derived.
@@ -49,6 +53,9 @@ void sbtwr_model_dynamics(const sbtwr_real x[7], const sbtwr_real u[2], const sb
  *   p[13]: parameters [Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, gear_ratio] (SI)
  *   -> f[7] (7x1): drift of (2), derived
  */
+#define SBTWR_MODEL_F_N_X 7u
+#define SBTWR_MODEL_F_N_P 13u
+#define SBTWR_MODEL_F_N_F 7u
 void sbtwr_model_f(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real f[7]);
 
 /* g(x) of (2), derived.
@@ -56,6 +63,9 @@ void sbtwr_model_f(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real f[7
  *   p[13]: parameters [Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, gear_ratio] (SI)
  *   -> g[14] (7x2): 7x2 input matrix of (2), derived
  */
+#define SBTWR_MODEL_G_N_X 7u
+#define SBTWR_MODEL_G_N_P 13u
+#define SBTWR_MODEL_G_N_G 14u
 void sbtwr_model_g(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real g[14]);
 
 /* total mechanical energy, derived in derive.mechanics.
@@ -63,6 +73,9 @@ void sbtwr_model_g(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real g[1
  *   p[13]: parameters [Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, gear_ratio] (SI)
  *   -> E[1] (1x1): kinetic + potential energy (J), potential from the ground
  */
+#define SBTWR_MODEL_ENERGY_N_X 7u
+#define SBTWR_MODEL_ENERGY_N_P 13u
+#define SBTWR_MODEL_ENERGY_N_E 1u
 void sbtwr_model_energy(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real E[1]);
 
 /* decoupled dynamic level (6): V_dot = f2 + B [C_theta; C_y].
@@ -71,6 +84,10 @@ void sbtwr_model_energy(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_rea
  *   -> f2[3] (3x1): f21, f22, f23 of (6), derived
  *   -> B[6] (3x2): 3x2 input matrix of (6) for [C_theta; C_y]
  */
+#define SBTWR_MODEL_DECOUPLED_N_X 7u
+#define SBTWR_MODEL_DECOUPLED_N_P 13u
+#define SBTWR_MODEL_DECOUPLED_N_F2 3u
+#define SBTWR_MODEL_DECOUPLED_N_B 6u
 void sbtwr_model_decoupled(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real f2[3], sbtwr_real B[6]);
 
 #ifdef __cplusplus

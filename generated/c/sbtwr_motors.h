@@ -46,6 +46,11 @@ extern "C" {
  *   m[9]: motor parameters [resistance, torque_constant, back_emf_constant, inductance, voltage_max, current_max, viscous, coulomb, coulomb_speed] (SI, motors.json)
  *   -> xdot[9] (9x1): derived: derive.actuators (rotors in the Lagrangian, L di/dt = V - R i - k_e N w)
  */
+#define SBTWR_MOTORS_DYNAMICS_MOTORS_N_X 9u
+#define SBTWR_MOTORS_DYNAMICS_MOTORS_N_V 2u
+#define SBTWR_MOTORS_DYNAMICS_MOTORS_N_P 13u
+#define SBTWR_MOTORS_DYNAMICS_MOTORS_N_M 9u
+#define SBTWR_MOTORS_DYNAMICS_MOTORS_N_XDOT 9u
 void sbtwr_motors_dynamics_motors(const sbtwr_real x[9], const sbtwr_real V[2], const sbtwr_real p[13], const sbtwr_real m[9], sbtwr_real xdot[9]);
 
 /* robot with DC motors and gearboxes, inductance neglected (first order) (from the 'dynamics_motors_l0' Program given to derive.codegen.c_backend).
@@ -56,6 +61,12 @@ void sbtwr_motors_dynamics_motors(const sbtwr_real x[9], const sbtwr_real V[2], 
  *   -> xdot[7] (7x1): derived: derive.actuators with L = 0
  *   -> i[2] (2x1): motor currents [i_r, i_l] (A), algebraic
  */
+#define SBTWR_MOTORS_DYNAMICS_MOTORS_L0_N_X 7u
+#define SBTWR_MOTORS_DYNAMICS_MOTORS_L0_N_V 2u
+#define SBTWR_MOTORS_DYNAMICS_MOTORS_L0_N_P 13u
+#define SBTWR_MOTORS_DYNAMICS_MOTORS_L0_N_M 9u
+#define SBTWR_MOTORS_DYNAMICS_MOTORS_L0_N_XDOT 7u
+#define SBTWR_MOTORS_DYNAMICS_MOTORS_L0_N_I 2u
 void sbtwr_motors_dynamics_motors_l0(const sbtwr_real x[7], const sbtwr_real V[2], const sbtwr_real p[13], const sbtwr_real m[9], sbtwr_real xdot[7], sbtwr_real i[2]);
 
 /* what the encoders measure (derive.mechanics) (from the 'wheel_rates' Program given to derive.codegen.c_backend).
@@ -63,6 +74,9 @@ void sbtwr_motors_dynamics_motors_l0(const sbtwr_real x[7], const sbtwr_real V[2
  *   p[13]: parameters [Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, gear_ratio] (SI)
  *   -> w[2] (2x1): wheel rates relative to the body [w_r, w_l] (rad/s)
  */
+#define SBTWR_MOTORS_WHEEL_RATES_N_X 7u
+#define SBTWR_MOTORS_WHEEL_RATES_N_P 13u
+#define SBTWR_MOTORS_WHEEL_RATES_N_W 2u
 void sbtwr_motors_wheel_rates(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real w[2]);
 
 /* energies of the robot with motors, derived (derive.actuators) (from the 'energy_motors' Program given to derive.codegen.c_backend).
@@ -71,6 +85,10 @@ void sbtwr_motors_wheel_rates(const sbtwr_real x[7], const sbtwr_real p[13], sbt
  *   m[9]: motor parameters [resistance, torque_constant, back_emf_constant, inductance, voltage_max, current_max, viscous, coulomb, coulomb_speed] (SI, motors.json)
  *   -> E[3] (3x1): [bodies (kinetic + potential from the ground), rotors (kinetic), windings (magnetic)] (J)
  */
+#define SBTWR_MOTORS_ENERGY_MOTORS_N_X 9u
+#define SBTWR_MOTORS_ENERGY_MOTORS_N_P 13u
+#define SBTWR_MOTORS_ENERGY_MOTORS_N_M 9u
+#define SBTWR_MOTORS_ENERGY_MOTORS_N_E 3u
 void sbtwr_motors_energy_motors(const sbtwr_real x[9], const sbtwr_real p[13], const sbtwr_real m[9], sbtwr_real E[3]);
 
 /* power balance: d/dt sum(energy_motors) = P0 - P1 - P2 - P3 (from the 'power_motors' Program given to derive.codegen.c_backend).
@@ -80,6 +98,11 @@ void sbtwr_motors_energy_motors(const sbtwr_real x[9], const sbtwr_real p[13], c
  *   m[9]: motor parameters [resistance, torque_constant, back_emf_constant, inductance, voltage_max, current_max, viscous, coulomb, coulomb_speed] (SI, motors.json)
  *   -> P[4] (4x1): [electrical in, resistive, friction, (k_e - k_t) N w i] (W)
  */
+#define SBTWR_MOTORS_POWER_MOTORS_N_X 9u
+#define SBTWR_MOTORS_POWER_MOTORS_N_V 2u
+#define SBTWR_MOTORS_POWER_MOTORS_N_P 13u
+#define SBTWR_MOTORS_POWER_MOTORS_N_M 9u
+#define SBTWR_MOTORS_POWER_MOTORS_N_P 4u
 void sbtwr_motors_power_motors(const sbtwr_real x[9], const sbtwr_real V[2], const sbtwr_real p[13], const sbtwr_real m[9], sbtwr_real P[4]);
 
 #ifdef __cplusplus

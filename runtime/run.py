@@ -5,7 +5,8 @@ A variant is written ``<controller>[:<option>=<value>,...]`` everywhere (study f
 CLI, result tables): ``smc``, ``smc:model=plant`` (the controller told the plant's true
 parameters, payload events included), ``fbfn:nominal_weight=1`` (a gain), ``fbfn:rules=9`` (the
 generated rule-count variant), ``:gains=paper`` (the scenario's own controller with the
-generated default gains instead of the scenario's). An empty controller name is the
+generated default gains instead of the scenario's), ``fbfn:rates=invariant`` (the
+robot-invariant learning rates, the scenario's ``rho``). An empty controller name is the
 scenario's.
 """
 
@@ -29,7 +30,8 @@ from .sensing import SensorErrors
 from .simulate import THETA_EVERY, ClosedLoop, Sensing
 
 MODELS = ("nominal", "plant")
-OPTIONS = ("model", "rules", "gains")  # and any gain name
+OPTIONS = ("model", "rules", "gains", "rates")  # and any gain name
+RATE_CHOICES = ("printed", "invariant")
 
 
 def parse_value(text: str) -> Any:
@@ -52,6 +54,7 @@ class Variant:
     rules: int | None = None  # rules per network (a generated variant); None: as generated
     paper_gains: bool = False  # ignore the scenario's gain overrides
     gains: tuple[tuple[str, float], ...] = ()  # gain overrides on top
+    rates: str | None = None  # an adaptive controller's rates; None: the scenario's
 
     @property
     def options(self) -> str:
@@ -59,6 +62,7 @@ class Variant:
         opts = [f"model={self.model}"] if self.model != "nominal" else []
         opts += [f"rules={self.rules}"] if self.rules is not None else []
         opts += ["gains=paper"] if self.paper_gains else []
+        opts += [f"rates={self.rates}"] if self.rates is not None else []
         opts += [f"{k}={_number(v)}" for k, v in self.gains]
         return ",".join(opts)
 
@@ -103,6 +107,11 @@ class Variant:
                     raise InputError(describe(where, field, text,
                                               "rules must be a positive integer"))
                 kw["rules"] = value
+            elif key == "rates":
+                if value not in RATE_CHOICES:
+                    raise InputError(describe(where, field, text,
+                                              f"rates must be {one_of(RATE_CHOICES)}"))
+                kw["rates"] = value
             elif key == "gains":
                 if value != "paper":
                     raise InputError(describe(where, field, text, "gains must be 'paper'"))
@@ -159,7 +168,7 @@ def gains_for(sc: Scenario, variant: Variant | str | None = None,
     overrides = {**own, **dict(v.gains), **(extra or {})}
     p = sc.plant.vector() if v.model == "plant" else sc.controller_params.vector()
     g = ctl.gains(overrides, dt=sc.sim.dt, p=p)
-    if ctl.adaptive and sc.rates == "invariant":
+    if ctl.adaptive and (v.rates or sc.rates) == "invariant":
         g = invariant_rates(ctl, g, p, sc.rho, keep=set(overrides))[0]
     return g
 
@@ -263,7 +272,7 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
     g = gains_for(sc, v, gains)
     pc = sc.plant_schedule() if v.model == "plant" else sc.controller_params.vector()
     theta0 = controllers.initial_theta(ctl) if ctl.adaptive else None
-    if ctl.adaptive and sc.rates == "invariant":
+    if ctl.adaptive and (v.rates or sc.rates) == "invariant":
         theta0 = invariant_rates(ctl, g, pc if pc.ndim == 1 else pc[0], sc.rho)[1]
     ref = sc.reference_samples()
     if not (allow_infeasible or sc.reference.allow_infeasible):

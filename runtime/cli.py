@@ -348,6 +348,25 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_robot(args: argparse.Namespace) -> int:
+    """The whole-robot Monte Carlo (runtime/robot_mc.py) of a study file."""
+    from . import outdir, report, robot_mc
+
+    overrides = {"n": args.n} if args.n is not None else {}
+    st = robot_mc.load(args.study, **overrides)
+    with outdir.results_dir(args.out) as out:
+        results = robot_mc.run(st, workers=args.workers, scheduler=args.scheduler)
+        summ = robot_mc.write(out, results, st)
+    if args.json:
+        _print_json({"summary": summ})
+    else:
+        say(report.table(summ, robot_mc.SUMMARY_COLUMNS))
+        n_fail = sum(not r["success"] for r in results)
+        say(f"\nwhole-robot Monte Carlo in {args.out}/ (summary.md, summary.json, "
+            f"robot_mc.json{', failures/*.toml' if n_fail else ''})")
+    return 0
+
+
 def cmd_estimation(args: argparse.Namespace) -> int:
     """The estimation study (runtime/estimation_study.py)."""
     from . import estimation_study
@@ -465,6 +484,18 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             _set_opt("the scenario"),
             opt("--out", help="results directory, written fresh", type=Path,
                 default=Path("results/montecarlo")),
+            *_common()]),
+        "robot": ("whole-robot Monte Carlo: sensors, estimator, motors and parameter spread "
+                  "drawn per run (a study file, runtime/studies/robot.toml)", cmd_robot, [
+            opt("--study", help="the study file (bundled name or TOML file)", default="robot"),
+            opt("--n", help="draws per scenario", spec=Integer(default=None, ge=1),
+                shown="the study's"),
+            opt("--workers", help="local processes", spec=Integer(default=None, ge=1),
+                shown="all cores"),
+            opt("--scheduler", help="Dask scheduler address (tcp://host:8786)",
+                spec=Text(default=None, nonempty=True), shown="local processes"),
+            opt("--out", help="results directory, written fresh", type=Path,
+                default=Path("results/robot")),
             *_common()]),
         "estimation": ("ideal vs estimated state, the boundary layer under noise, the "
                        "estimators' consistency", cmd_estimation, [

@@ -61,6 +61,8 @@ def robot_spec() -> Table:
         "seed": Integer(default=0, ge=0, help="of the draws"),
         "success_error": Number("m", default=0.05, gt=0.0,
                                 help="a run succeeds if it does not fall and ends closer"),
+        "duration": Number("s", default=None, gt=0.0,
+                           help="simulated time (default: each scenario's)"),
         "draw": Table({
             "spread": Number("1", default=0.3, ge=0.0, lt=1.0,
                              help="relative spread of every plant parameter"),
@@ -87,6 +89,7 @@ class Study:
     n: int
     seed: int = 0
     success_error: float = 0.05
+    duration: float | None = None  # [s]; None: the scenario's
     spread: float = 0.3
     spread_of: tuple[tuple[str, float], ...] = ()  # per-parameter spreads
     mount_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -106,6 +109,7 @@ def load(name_or_file: str | Path = "robot", **overrides: Any) -> Study:
     out = Study(scenarios=tuple(str(s) for s in d["scenarios"]),
                 variants=tuple(v.label for v in d["variants"]), n=int(d["n"]),
                 seed=int(d["seed"]), success_error=float(d["success_error"]),
+                duration=None if d["duration"] is None else float(d["duration"]),
                 spread=float(dr["spread"]),
                 spread_of=tuple(sorted((k, float(v)) for k, v in dr["spread_of"].items())),
                 mount_offset=tuple(dr["mount_offset"]),
@@ -143,8 +147,12 @@ def draw(sc: scenarios.Scenario, study: Study, index: int) -> dict[str, Any]:
     gyro = [float(v) for v in rng.uniform(-study.gyro_bias, study.gyro_bias, 3)]
     accel = [float(v) for v in rng.uniform(-study.accel_bias, study.accel_bias, 3)]
     seed = int(rng.integers(0, 2**31 - 1))
-    return {"plant.scale": factors, "sensors.seed": seed, "sensors.imu.mount": mount,
-            "sensors.imu.gyro_bias": gyro, "sensors.imu.accel_bias": accel}
+    out: dict[str, Any] = {"plant.scale": factors, "sensors.seed": seed,
+                           "sensors.imu.mount": mount, "sensors.imu.gyro_bias": gyro,
+                           "sensors.imu.accel_bias": accel}
+    if study.duration is not None:
+        out["duration"] = float(study.duration)
+    return out
 
 
 @dataclass(frozen=True)
@@ -288,8 +296,17 @@ def failure_toml(r: Mapping[str, Any], scenario_source: str) -> str:
               f"mount = {arr(ch['sensors.imu.mount'])}",
               f"gyro_bias = {arr(ch['sensors.imu.gyro_bias'])}",
               f"accel_bias = {arr(ch['sensors.imu.accel_bias'])}"]
-    if ctrl:
-        lines += ["", "[controller]", f"kind = {json.dumps(ctrl)}"]
+    if "duration" in ch:
+        lines.insert(lines.index("[plant.scale]") - 1, f"duration = {float(ch['duration'])!r}")
+    opts = dict(kv.split("=", 1) for kv in r["variant"].partition(":")[2].split(",") if kv)
+    if ctrl or opts:
+        lines += ["", "[controller]"]
+        lines += [f"kind = {json.dumps(ctrl)}"] if ctrl else []
+        if "rates" in opts:
+            lines.append(f"rates = {json.dumps(opts.pop('rates'))}")
+        if opts:  # gain options of the variant
+            lines.append("gains = { " + ", ".join(f"{k} = {v}" for k, v in opts.items())
+                         + " }")
     return "\n".join(lines) + "\n"
 
 

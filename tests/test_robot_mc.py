@@ -1,0 +1,132 @@
+"""The whole-robot Monte Carlo (runtime/robot_mc.py): seeded draws within their ranges, the
+Wilson interval, local processes == Dask LocalCluster, and every failed draw written as a
+scenario that `sbtwr simulate` replays exactly."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from sbtwr import params, robot_mc, scenarios
+from sbtwr.errors import InputError
+
+STUDY = """
+description = "a test study"
+scenarios = ["hobby_circle_sensors"]
+variants = ["smc"]
+n = 3
+seed = 4
+success_error = {err}
+duration = 4.0
+
+[draw]
+spread = 0.3
+mount_offset = [0.01, 0.01, 0.02]
+gyro_bias = 0.02
+accel_bias = 0.15
+{extra}
+"""
+
+
+def _study(tmp_path, err=0.05, extra="", name="s.toml"):
+    f = tmp_path / name
+    f.write_text(STUDY.format(err=err, extra=extra))
+    return robot_mc.load(f)
+
+
+def test_draws_are_seeded_and_within_their_ranges(tmp_path):
+    st = _study(tmp_path, extra="spread_of = { R = 0.001 }")
+    sc = scenarios.load("hobby_circle_sensors")
+    a = [robot_mc.draw(sc, st, i) for i in range(40)]
+    assert a[3] == robot_mc.draw(sc, st, 3)  # per draw index, whatever was drawn before
+    assert a[0] != a[1]
+    f = np.array([[d["plant.scale"][k] for k in params.names()] for d in a])
+    names = list(params.names())
+    for k in ("g", "gear_ratio"):
+        assert np.all(f[:, names.index(k)] == 1.0)
+    r = f[:, names.index("R")]
+    assert np.all(np.abs(r - 1) <= 0.001) and np.ptp(r) > 0
+    others = np.delete(f, [names.index(k) for k in ("g", "gear_ratio", "R")], axis=1)
+    assert others.min() >= 0.7 and others.max() <= 1.3 and others.min() < 0.75
+    assert others.max() > 1.25
+    mounts = np.array([d["sensors.imu.mount"] for d in a]) - np.array(sc.sensors.imu.mount)
+    assert np.all(np.abs(mounts) <= [0.01, 0.01, 0.02]) and np.abs(mounts).max() > 0.015
+    gyro = np.array([d["sensors.imu.gyro_bias"] for d in a])
+    accel = np.array([d["sensors.imu.accel_bias"] for d in a])
+    assert np.abs(gyro).max() <= 0.02 and np.abs(accel).max() <= 0.15
+    assert len({d["sensors.seed"] for d in a}) == len(a)
+    for d in a[:5]:  # every draw is a valid scenario, with a physical plant
+        scenarios.load("hobby_circle_sensors", d)
+
+
+def test_wilson_interval():
+    z = robot_mc.Z95
+    lo, hi = robot_mc.wilson(500, 500)
+    assert lo == pytest.approx(500 / (500 + z * z), rel=1e-12) and hi == 1.0
+    lo, hi = robot_mc.wilson(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(z * z / (10 + z * z), rel=1e-12)
+    lo, hi = robot_mc.wilson(498, 500)
+    assert lo < 0.99 < 498 / 500 < hi  # 99.6 % observed in 500 runs does not show 99 %
+
+
+def test_study_refuses_unmeasured_or_torque_scenarios(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text(STUDY.format(err=0.05, extra="").replace("hobby_circle_sensors", "circle"))
+    with pytest.raises(InputError, match="must have \\[sensors\\] and controller.output"):
+        robot_mc.load(f)
+
+
+def test_local_processes_equal_a_dask_cluster(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    st = _study(tmp_path)
+    local = robot_mc.run(st, workers=1)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = robot_mc.run(st, scheduler=cluster.scheduler_address)
+    assert [r["index"] for r in remote] == [0, 1, 2]
+    assert [r["final_position_error_m"] for r in remote] == [
+        r["final_position_error_m"] for r in local]
+
+
+def test_every_failed_draw_replays_exactly(tmp_path):
+    """A study that must fail (no measured wheel radius, a 1 mm success radius): each failure
+    is a scenario file; `sbtwr simulate` on it gives the Monte Carlo's final error, bit for
+    bit."""
+    st = _study(tmp_path, err=0.001)
+    results = robot_mc.run(st, workers=2)
+    summ = robot_mc.write(tmp_path / "out", results, st)
+    assert summ[0]["runs"] == 3 and summ[0]["successes"] == 0
+    lo, hi = robot_mc.wilson(0, 3)
+    assert (summ[0]["ci_low"], summ[0]["ci_high"]) == (lo, hi)
+    files = sorted((tmp_path / "out" / "failures").glob("*.toml"))
+    assert len(files) == 3
+    text = (tmp_path / "out" / "summary.md").read_text()
+    assert "| hobby_circle_sensors | smc | 0 | off track |" in text
+    for f, r in zip(files, results, strict=True):
+        out = tmp_path / f"replay_{f.stem}"
+        proc = subprocess.run([sys.executable, "-m", "sbtwr", "simulate", "--scenario", str(f),
+                               "--out", str(out), "--no-plots", "--quiet"],
+                              capture_output=True, text=True, check=False)
+        assert proc.returncode in (0, 1), proc.stderr
+        m = json.loads((out / "metrics.json").read_text())
+        m = m.get("data", m)
+        assert m["final_position_error_m"] == r["final_position_error_m"], f.name
+        assert m["max_abs_alpha_rad"] == r["max_abs_alpha_rad"]
+
+
+def test_cli_runs_a_study_file(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(STUDY.format(err=0.05, extra="spread_of = { R = 0.0, b = 0.0 }")
+                 .replace("n = 3", "n = 2"))
+    out = tmp_path / "o"
+    proc = subprocess.run([sys.executable, "-m", "sbtwr", "robot", "--study", str(f), "--out",
+                           str(out), "--workers", "1", "--quiet"], capture_output=True,
+                          text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    summ = json.loads((out / "summary.json").read_text())["summary"]
+    assert summ[0]["runs"] == 2 and math.isfinite(summ[0]["final_median_m"])
+    assert "95 % CI" in proc.stdout

@@ -43,7 +43,7 @@ from . import params, progress, report, scenarios
 from .errors import InputError
 from .montecarlo import EXCLUDED
 from .params import ParameterError
-from .run import Variant, run_scenario
+from .run import run_scenario
 from .schema import Array, Integer, Map, Number, Table, Text
 
 #: z of the two-sided 95 % interval.

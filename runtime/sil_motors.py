@@ -21,8 +21,8 @@ import numpy as np
 from . import cbuild, cctl, layout, motors, sil
 from .simulate import (
     MOTOR_SERIES,
-    Layout,
     THETA_EVERY,
+    Layout,
     MotorDrive,
     SimConfig,
     SimResult,

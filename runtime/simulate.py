@@ -238,8 +238,9 @@ class Layout:
     """The rows a loop logs (the compiled and the SIL loop log the same).
 
     Per step: [x_next(n_state), alive, u(n_input), diag(n_diag), <measured: xhat(n_state),
-    readings(n_readings)>, <voltage output: motor (``MOTOR_SERIES``)>, code]: x after the step, the torque applied over it (its mean when
-    the delay splits the period), the controller's diagnostics and, in a measured loop, the
+    readings(n_readings)>, <voltage output: motor (``MOTOR_SERIES``)>, code]: x after the
+    step, the torque applied over it (its mean when the delay splits the period; the command
+    with voltage output), the controller's diagnostics and, in a measured loop, the
     estimate the controller used and the sensor readings it came from ([gyro, accel] with their
     errors, the encoder counts: the generated ``sensors``' outputs). Every ``slow_every`` steps:
     [est(n_est), theta(n_theta)]. Sizes are the generated layouts'.

@@ -76,7 +76,7 @@ def test_wilson_interval():
 def test_study_refuses_unmeasured_or_torque_scenarios(tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text(STUDY.format(err=0.05, extra="").replace("hobby_circle_sensors", "circle"))
-    with pytest.raises(InputError, match="must have \\[sensors\\] and controller.output"):
+    with pytest.raises(InputError, match=r"must have \[sensors\] and controller.output"):
         robot_mc.load(f)
 
 

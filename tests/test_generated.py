@@ -77,9 +77,15 @@ def _within(path: Path, roots: list[Path]) -> bool:
     return any(path == r or path.is_relative_to(r) for r in roots)
 
 
+def _bytecode(path: Path) -> bool:
+    """Python's own bytecode cache (``p/__pycache__/m.cpython-311.pyc``, and the temporary
+    ``.pyc.<n>`` it writes first)."""
+    return path.parent.name == "__pycache__" and ".pyc" in path.name
+
+
 def _source_of(path: Path) -> Path:
     """The source of a module's bytecode (``p/__pycache__/m.cpython-311.pyc`` -> ``p/m.py``)."""
-    if path.parent.name == "__pycache__" and path.suffix == ".pyc":
+    if _bytecode(path):
         return path.parent.parent / (path.name.split(".")[0] + ".py")
     return path
 
@@ -104,7 +110,7 @@ def undeclared_accesses(records: list[dict], inputs: set[str], outputs: list[Pat
             rec["mode"] is None and rec["flags"] & (os.O_WRONLY | os.O_RDWR | os.O_CREAT))
         if not path.is_relative_to(ROOT):
             bad.append(f"opens {path} (outside the project and the Python installation)")
-        elif writes:
+        elif writes and not _bytecode(path):  # importing may refresh the bytecode cache
             bad.append(f"writes {path}")
         elif _source_of(path).relative_to(ROOT).as_posix() not in inputs:
             bad.append(f"reads {path.relative_to(ROOT)} (not in MANIFEST.json's inputs)")

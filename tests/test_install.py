@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parent.parent
 #: Data folders shipped in the package (source folder -> folder inside site-packages/).
 DATA = {"generated": "sbtwr/generated", "templates": "sbtwr/templates",
         "runtime/scenarios": "sbtwr/scenarios", "runtime/studies": "sbtwr/studies",
-        "runtime/csrc": "sbtwr/csrc", "runtime/target": "sbtwr/target"}
+        "runtime/csrc": "sbtwr/csrc", "runtime/target": "sbtwr/target",
+        "runtime/robots": "sbtwr/robots"}
 
 
 def clone_files() -> list[str]:

@@ -18,8 +18,9 @@ import tools  # noqa: E402  (tests/ is on sys.path from here on)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Long tests first (slow ones, and the derivation's group): xdist hands tests out in this
-    order, so a long test collected last would leave the other worker idle at the end."""
+    """Long tests first (slow ones, and the xdist groups: modules kept on one worker for a costly
+    module fixture): xdist hands tests out in this order, so a long test collected last would
+    leave the other worker idle at the end."""
     items.sort(key=lambda item: not (item.get_closest_marker("slow")
                                      or item.get_closest_marker("xdist_group")))
 

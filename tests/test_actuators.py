@@ -28,6 +28,9 @@ def m_vector(**changes: float) -> np.ndarray:
     return np.array([vals[mp.name] for mp in act.MOTOR_PARAMS])
 
 
+pytestmark = pytest.mark.xdist_group("actuators")  # one worker derives the motor model, once
+
+
 @pytest.fixture(scope="module")
 def motor_model(mech):
     return act.derive_motor_model(mech)

@@ -27,6 +27,8 @@ from sbtwr import cctl, controllers
 from sbtwr.derive.codegen import casadi_backend
 from sbtwr.params import table_i
 
+pytestmark = pytest.mark.tools("cc")  # the generated C, compiled on the host (runtime.cctl)
+
 N = 1000
 CONTROLLERS = ("smc", "fbfn")
 

@@ -12,6 +12,8 @@ from sbtwr.run import gains_for, run_scenario
 from sbtwr.sil import SilLoop
 from sbtwr.simulate import ClosedLoop, SimConfig, SimulationError
 
+pytestmark = pytest.mark.tools("cc")  # the C controller and plant, compiled on the host
+
 
 @pytest.fixture(scope="module", autouse=True)
 def _generated_c():

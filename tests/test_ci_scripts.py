@@ -146,3 +146,20 @@ def test_path_without_tools_hides_them_and_keeps_the_rest(tmp_path):
     assert os.access(Path(dirs[0]) / "git", os.X_OK)
     for tool in ("clang", "arm-none-eabi-gcc", "qemu-system-arm", "cppcheck"):  # /usr/bin's too
         assert not any((Path(d) / tool).exists() for d in dirs), tool
+
+
+def test_path_without_tools_can_hide_the_host_compilers_too(tmp_path):
+    bins = tmp_path / "a"
+    bins.mkdir()
+    for n in ("gcc-12", "x86_64-linux-gnu-gcc-12", "c99-gcc", "tcc", "python3", "make"):
+        _stub(bins, n, "exit 0")
+    (bins / "cc").symlink_to(bins / "x86_64-linux-gnu-gcc-12")
+    env = {"PATH": f"{bins}:/usr/bin:/bin"}
+    plain = subprocess.run(["/bin/bash", str(HIDE), str(tmp_path / "h1")], env=env,
+                           capture_output=True, text=True, check=True).stdout.strip()
+    assert plain.split(":")[0] == str(bins)  # nothing of it hidden without the option
+    path = subprocess.run(["/bin/bash", str(HIDE), "--host-compilers", str(tmp_path / "h2")],
+                          env=env, capture_output=True, text=True, check=True).stdout.strip()
+    assert {p.name for p in Path(path.split(":")[0]).iterdir()} == {"python3", "make"}
+    assert subprocess.run(["sh", "-c", "command -v gcc cc c99"], env={"PATH": path},
+                          capture_output=True, check=False).stdout == b""

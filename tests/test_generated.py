@@ -26,9 +26,8 @@ from sbtwr.artifacts import generated_dir
 ROOT = Path(__file__).resolve().parent.parent
 HOOK = Path(__file__).resolve().parent / "trace_hook"
 PATH_WITHOUT_TOOLS = ROOT / ".ci" / "path-without-tools"
-#: Hidden from the derivation besides the C tests' tools (which the script hides anyway).
-HOST_TOOLS = ("gcc*", "*-gcc*", "g++*", "*-g++*", "cc", "c++", "c89*", "c99*", "cpp*", "tcc",
-              "ld", "ld.*", "as", "make", "ninja")
+#: Hidden from the derivation besides every C tool (``--host-compilers``): the rest of a build.
+BUILD_TOOLS = ("cpp*", "ld", "ld.*", "as", "make", "ninja")
 
 pytestmark = pytest.mark.xdist_group("derive")  # one worker derives, once
 
@@ -40,12 +39,22 @@ class Derivation:
     path: str  # the PATH it ran with
 
 
+#: `make derive` takes ~25 s alone, a few times that on a loaded machine; past this it is stuck.
+DERIVE_TIMEOUT_S = 900
+
+
 def _trace(tmp: Path, argv: list[str], path: str | None = None) -> tuple[list[dict], str]:
     """Run ``argv`` from the project root under the audit hook: (records, stderr)."""
     log = tmp / "trace.jsonl"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONHASHSEED", "PYTHONPATH")}
     env.update(PYTHONPATH=str(HOOK), SBTWR_TRACE=str(log), **({"PATH": path} if path else {}))
-    proc = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
+    try:
+        proc = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True,
+                              check=False, timeout=DERIVE_TIMEOUT_S)
+    except subprocess.TimeoutExpired as err:
+        out = err.stdout.decode() if isinstance(err.stdout, bytes) else err.stdout or ""
+        pytest.fail(f"{' '.join(argv[1:])} did not finish in {DERIVE_TIMEOUT_S} s; its stages "
+                    f"so far:\n{out[-2000:]}", pytrace=False)
     assert proc.returncode == 0, proc.stderr[-4000:]
     return [json.loads(line) for line in log.read_text().splitlines()], proc.stderr
 
@@ -53,7 +62,8 @@ def _trace(tmp: Path, argv: list[str], path: str | None = None) -> tuple[list[di
 @pytest.fixture(scope="module")
 def derivation(tmp_path_factory) -> Derivation:
     base = tmp_path_factory.mktemp("derive")
-    path = subprocess.run([str(PATH_WITHOUT_TOOLS), str(base / "bin"), *HOST_TOOLS],
+    path = subprocess.run([str(PATH_WITHOUT_TOOLS), "--host-compilers", str(base / "bin"),
+                           *BUILD_TOOLS],
                           capture_output=True, text=True, check=True).stdout.strip()
     out = base / "generated"
     # PYTHONHASHSEED is unset: derive must pin it itself (it re-executes; the hook follows).

@@ -82,6 +82,7 @@ def test_no_jump_at_e3_pi(paper_smc):
         assert np.max(np.abs(old_up - old_down)) > 20.0
 
 
+@pytest.mark.tools("cc")
 def test_c_float_and_double_agree_at_e3_pi():
     """Within 2e-7 rad of e3 = pi (where (15)'s float and double C picked different branches)
     the float and double libraries give the same torques to float accuracy."""

@@ -4,10 +4,13 @@ vanishing it is the torque-input loop; with the rotors it is not (the studies' p
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from sbtwr import controllers, motors, params, scenarios
 from sbtwr.simulate import ClosedLoop, SimConfig
 
 from bench import motor_loop
+
+pytestmark = pytest.mark.tools("cc")  # bench/motor_loop.py compiles its loop on the host
 
 STEPS = 3000
 

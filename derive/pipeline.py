@@ -22,12 +22,14 @@ from .audit_control import audit_control
 from .audit_model import audit_model, consistency
 from .checks import adaptive_checks, control_checks
 from .codegen import c_backend, casadi_backend
+from .control import gain_rules
 from .control.adaptive import FBFN_DIAG_NAMES, Adaptive, fbfn_program
 from .control.fbfn import rates_payload, rates_program
 from .control.kinematic import derive_kinematic
 from .control.laws import DIAG_NAMES, controller_program
 from .control.sliding import derive_sliding
 from .functions import model_programs
+from .linear import jacobians_program, kinematic_program
 from .mechanics import derive_lagrange
 from .model import build_model
 from .output import Writer, hash_inputs
@@ -111,6 +113,7 @@ def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
             "gains": gains[:n_smc],
             "diag": list(DIAG_NAMES),
             "n_theta": 0,
+            "gain_rules": gain_rules.payload_for(s.GAINS),
         },
     }
     for a in adaptive:
@@ -124,6 +127,7 @@ def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
             "gains": gains,
             "diag": list(FBFN_DIAG_NAMES),
             "n_theta": nt,
+            "gain_rules": gain_rules.payload_for((*s.GAINS, *s.FBFN_GAINS)),
             "n_rules": net_p.n_rules,
             "networks": {net.name: {"inputs": list(net.input_names),
                                     "scales": [str(g) for g in net.scales]}
@@ -152,11 +156,12 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
     writer = Writer(out)
 
     def codegen() -> None:
-        extra = [*motor_programs(motors), rates_program(model, sliding)]
-        for prog in [*model_programs(model), steady_program(model), *programs, *extra]:
+        extra = [*motor_programs(motors), rates_program(model, sliding),
+                 jacobians_program(model), kinematic_program(kin)]
+        emitted = [*model_programs(model), steady_program(model), *programs, *extra]
+        for prog in emitted:
             writer.binary(casadi_backend.save(prog, out / "casadi"))
-        c_backend.write_c(writer, model, [smc, adaptive[0].program],
-                          theta0={adaptive[0].program.name: adaptive[0].theta0})
+        c_backend.write_c(writer, emitted)
 
     stage("codegen", codegen)
 

@@ -8,8 +8,10 @@ three Gaussian rules in alpha, weights w_i and centres c_i adapted by one Euler 
     w_i' = w_i + dt gamma S Phi_i,   c_i' = clip(c_i + dt gamma S w_i dPhi_i/dc_i, -1, 1),
     tau = clip(-(Mb / R) (fhat + k S) / 2, tau_max) on both wheels.
 
-The pre-saturation torque is deliberately not in diag, so only the guard on the fmin/fmax
-operands can report its overflow. ``ref`` is deliberately unused, and one step is dead.
+The updates are the two forms the C accumulates with compensation (plain and projected Euler
+steps); the torque saturation is written with Min/Max (fmin/fmax), and the pre-saturation torque
+is deliberately not in diag, so only the guard on the fmin/fmax operands can report its
+overflow. ``ref`` is deliberately unused, and one step is dead.
 """
 
 from __future__ import annotations
@@ -19,9 +21,9 @@ from pathlib import Path
 import sympy as sp
 from sbtwr.derive import symbols as s
 from sbtwr.derive.codegen import c_backend
-from sbtwr.derive.codegen.c_config import CConfig
+from sbtwr.derive.codegen.c_config import CConfig, CUnit
 from sbtwr.derive.codegen.c_render import SymbolInfo
-from sbtwr.derive.codegen.program import Arg, Out, Program
+from sbtwr.derive.codegen.program import Arg, Clip, Out, Program
 from sbtwr.derive.functions import P, X
 from sbtwr.derive.output import Writer
 
@@ -41,8 +43,8 @@ SYMBOL_INFO = {
 THETA0 = (0.1, -0.2, 0.3, -0.5, 0.0, 0.5)  # w0..w2, c0..c2
 GAINS0 = (0.5, 1e-3, 2.0, 20.0)
 CONFIG = CConfig(prefixes={"toy_adaptive": "toy"},
-                 sources={"toy_adaptive": "tests/c_toy.py (toy_program)"},
-                 titles={"toy_adaptive": "toy adaptive controller (tests)"})
+                 units=(CUnit("sbtwr_controller", "controller", ("toy_adaptive",),
+                              "controllers"),))
 
 
 def _clip(z: sp.Expr, lo: sp.Expr, hi: sp.Expr) -> sp.Expr:
@@ -57,8 +59,8 @@ def toy_program() -> Program:
     unused = sp.Symbol("unused_toy", real=True)
     steps.append((unused, sp.log(s.x_r)))  # not needed by any output: must not be emitted
     w_next = [W[i] + dt * gamma * S_SYM * PHI[i] for i in range(N_RULES)]
-    c_next = [_clip(C[i] + dt * gamma * S_SYM * W[i] * sp.diff(sp.exp(-(a - C[i]) ** 2), C[i])
-                    .xreplace({sp.exp(-(a - C[i]) ** 2): PHI[i]}), -1, 1)
+    c_next = [Clip(C[i] + dt * gamma * S_SYM * W[i] * sp.diff(sp.exp(-(a - C[i]) ** 2), C[i])
+                   .xreplace({sp.exp(-(a - C[i]) ** 2): PHI[i]}), -1, 1)
               for i in range(N_RULES)]
     tau = -(s.Mb / s.R) * (FHAT + k * S_SYM) / 2
     u = sp.Matrix([_clip(tau, -tau_max, tau_max)] * 2)
@@ -72,6 +74,8 @@ def toy_program() -> Program:
          Out("diag", sp.Matrix([S_SYM, FHAT]), "[S, fhat]")),
         tuple(steps),
         doc="toy adaptive controller for the backend tests",
+        source="tests/c_toy.py (toy_program)",
+        title="toy adaptive controller (tests)",
     )
 
 

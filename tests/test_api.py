@@ -34,6 +34,8 @@ def test_the_readme_example_runs_verbatim(tmp_path, monkeypatch):
     assert res.variant == "fbfn:nominal_weight=1" and res.gains["k1"] == 0.3
     assert env["alpha"].shape == (10001,) and np.array_equal(env["alpha"], res.x[:, 3])
     assert np.asarray(env["xdot"]).shape == (7, 1)
+    assert np.array_equal(env["back"].x, res.x) and env["back"].scenario is None
+    assert env["sys"].A.shape == (7, 7) and env["sys"].state_labels[3] == "alpha"
     plt.close("all")
 
 
@@ -59,7 +61,8 @@ def test_result_exports_named_columns(tmp_path):
     csv = res.to_csv(tmp_path / "r.csv").read_text().splitlines()
     assert csv[0].split(",") == names and len(csv) == 502
     npz = np.load(res.to_npz(tmp_path / "r.npz"))
-    assert np.array_equal(npz["x"], res.x) and list(npz["columns"]) == names
+    assert np.array_equal(npz["x"], res.x) and tuple(npz["x_names"]) == res.state_names
+    assert np.array_equal(npz["u"], res.u) and np.array_equal(npz["t_u"], res.t[:-1])
 
 
 def test_to_dataframe_with_and_without_pandas(monkeypatch):

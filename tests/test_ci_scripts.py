@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / ".ci" / "system-packages"
 HIDE = ROOT / ".ci" / "path-without-tools"
 PACKAGES = ["gcc", "libc6-dev", "cmake", "gcc-arm-none-eabi", "libnewlib-arm-none-eabi",
-            "qemu-system-arm", "clang", "libclang-rt-18-dev", "cppcheck", "valgrind"]
+            "qemu-system-arm", "clang", "libclang-rt-18-dev", "cppcheck", "valgrind",
+            "chromium"]
 
 
 def _stub(bin_dir: Path, name: str, body: str) -> None:
@@ -118,10 +119,11 @@ def test_not_debian_prints_one_line(tmp_path):
 def test_command_and_list(tmp_path):
     proc, _ = _run(tmp_path, uid=1000, sudo=None, installed=set(PACKAGES[:-1]),
                    args=("--command",))
-    assert proc.stdout.strip() == "sudo apt-get install -y --no-install-recommends valgrind"
+    assert proc.stdout.strip() == "sudo apt-get install -y --no-install-recommends chromium"
     listed = subprocess.run([str(SCRIPT), "--list"], capture_output=True, text=True,
                             check=True).stdout.split()
     assert listed[:7] == PACKAGES[:7] and listed[7].startswith("libclang-rt-")
+    assert listed[8:] == PACKAGES[8:]
 
 
 def test_path_without_tools_hides_them_and_keeps_the_rest(tmp_path):

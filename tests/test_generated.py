@@ -72,8 +72,10 @@ def derivation(tmp_path_factory) -> Derivation:
 
 
 def _tree(root: Path) -> dict[str, bytes]:
+    # build/ directories are outputs (make -C generated/c/example), git-ignored
     return {p.relative_to(root).as_posix(): p.read_bytes()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+            for p in sorted(root.rglob("*"))
+            if p.is_file() and "build" not in p.relative_to(root).parts}
 
 
 def _python_dirs() -> list[Path]:

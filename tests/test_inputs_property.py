@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-from sbtwr import controllers, layout, params, scenarios
+from sbtwr import controllers, gain_rules, layout, params, scenarios
 from sbtwr.errors import InputError
 from sbtwr.run import Variant, parse_value
 
@@ -85,10 +85,14 @@ def valid_scenarios(draw: Any, paths: bool = True) -> dict[str, Any]:
     steps = draw(st.integers(min_value=1, max_value=20_000))
     kind = draw(st.sampled_from(controllers.kinds()))
     spec = {g["name"]: g for g in controllers.spec(kind)["gains"]}
-    names = draw(st.lists(st.sampled_from([n for n in spec if n != controllers.PERIOD_GAIN]),
+    names = draw(st.lists(st.sampled_from([n for n in spec if n != controllers.PERIOD_GAIN
+                                           and not spec[n].get("derived")]),
                           max_size=4, unique=True))
     gains = {n: draw(_finite(1e-3, 10)) if spec[n]["positive"] else draw(_finite(-10, 10))
              for n in names}
+    # valid also means the relations between gains hold (controllers.json gain_rules)
+    assume(not gain_rules.check(kind, {n: float(g["default"]) for n, g in spec.items()}
+                                | gains))
     scale_keys = st.lists(st.sampled_from(["Mb", "Mw", "cz", "R", "b"]), max_size=3, unique=True)
     doc: dict[str, Any] = {
         "name": draw(st.text(max_size=10)),

@@ -51,6 +51,16 @@ def need(*tools: str) -> str:
     return str(shutil.which(tools[0]))
 
 
+def first(*names: str) -> str:
+    """The path of the first of ``names`` on PATH (alternatives for one tool, e.g. a browser);
+    skips the test (fails with ``SBTWR_REQUIRE_TOOLS=1``) for want of ``names[0]`` if none is."""
+    for name in names:
+        if shutil.which(name):
+            return str(shutil.which(name))
+    unavailable(names[0], detail="or " + ", ".join(names[1:]) if names[1:] else "")
+    raise AssertionError("unreachable")
+
+
 def install_command() -> str:
     """What installs the missing system packages (empty if their packages are installed)."""
     try:

@@ -1,32 +1,47 @@
-"""A ``Program`` lowered to flat C statements: dead steps dropped, ``sympy.cse``, ordered, named.
+"""A ``Program`` lowered to flat C statements: the shared elimination, then names and guards.
 
 The Program's steps are ordered assignments whose expressions may use earlier steps. Lowering
 
-1. keeps only the steps the outputs need (an unused ``const`` local would be a warning);
-2. runs one ``sympy.cse`` over the kept steps and all outputs together, so a subexpression
-   shared by two steps is computed once;
-3. schedules: each step after the temporaries it uses, each temporary after the steps and
-   temporaries it uses (depth-first from the steps in their order, so every name is defined
-   before use and temporaries sit just before their first use);
+1-3. ``derive.codegen.cse.eliminate`` (shared by every target): dead steps dropped (an unused
+   ``const`` local would be a warning), one ``sympy.cse`` over the kept steps and all outputs,
+   scheduled so every name is defined before use;
 4. names every assigned symbol with a unique C identifier;
 5. collects the *guards*: values whose non-finiteness an operation would hide (the arguments of
    ``Min``/``Max``, which print as ``fmin``/``fmax`` and drop a NaN, the operands of conditions
    and of ``sign``). A guard that is not already a named value gets a temporary of its own. The
    step function checks every guard and every output for finiteness before committing.
 
+Before 1-3, ``c_nodes`` rewrites two forms into C-only nodes (the CasADi target never sees
+them; it prints the Program as derived):
+
+* ``Clip(z, -b, b)`` -> ``ClipSym(z, b)``: one bit-pattern comparison (|z| <= b) in the C;
+* an adaptive update ``theta_next[k] = Clip(theta[k] + d, lo, hi)`` (or ``theta[k] + d``, the
+  projected or plain explicit Euler step) -> ``Accumulate``: the C keeps theta as a (hi, lo)
+  pair and adds d with a compensated (Fast2Sum) addition, so increments far below the
+  resolution of sbtwr_real are not lost (in float, most of the FBFN's are). Only the C needs it:
+  the runtime evaluates the CasADi functions in double, where the increments of the derived
+  laws are far above the resolution, and SX would simplify the error term
+  ``y - ((hi + y) - hi)`` to 0 anyway.
+
 Everything iterates lists in a fixed order (never a set), so the output is reproducible.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import re
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import sympy as sp
 
 from ..codegen.c_printer import SbtwrCPrinter
-from ..codegen.program import Program
+from ..codegen.cse import FMax, FMin, eliminate, numbered, opaque_minmax, ordered_symbols
+from ..codegen.program import Arg, Clip, Out, Program
+
+__all__ = ["CBody", "FMax", "FMin", "Statement", "c_identifier", "lower", "opaque_minmax",
+           "program_ops"]
 
 C_KEYWORDS = frozenset("""
     auto break case char const continue default do double else enum extern float for goto if
@@ -42,42 +57,134 @@ RESERVED = C_KEYWORDS | frozenset("""
 
 
 
-class FMin(sp.Function):
-    """Min as an opaque function (``fmin``): SymPy's Min re-sorts and compares its arguments
-    on every rebuild, which makes ``cse`` and ``xreplace`` slow; printing is the same."""
-
-    nargs = (2,)
-
-
-class FMax(sp.Function):
-    """Max as an opaque function (``fmax``); see ``FMin``."""
-
-    nargs = (2,)
-
-
 _GUARDED_TYPES: tuple[type, ...] = (FMin, FMax, sp.sign)
 
 
-def opaque_minmax(expr: sp.Basic, memo: dict[sp.Basic, sp.Basic]) -> sp.Basic:
-    """``expr`` with every Min/Max replaced by nested binary FMin/FMax (argument order kept)."""
-    hit = memo.get(expr)
-    if hit is not None:
-        return hit
-    if not expr.args:
-        out = expr
-    else:
-        args = [opaque_minmax(a, memo) for a in expr.args]
-        if isinstance(expr, sp.Min | sp.Max):
-            f = FMin if isinstance(expr, sp.Min) else FMax
-            out = args[-1]
-            for a in reversed(args[:-1]):
-                out = f(a, out)
-        elif all(a is b for a, b in zip(args, expr.args, strict=True)):
-            out = expr
-        else:
-            out = expr.func(*args)
-    memo[expr] = out
-    return out
+class ClipSym(sp.Function):
+    """clip(z, -b, b) for b >= 0 (C only, ``c_nodes``): ``sbtwr_clip_sym(z, b, &bad)``."""
+
+    nargs = (2,)
+
+
+class Accumulate(sp.Function):
+    """Accumulate(hi, lo, d, lower, upper, k): the projected Euler step clip(hi + lo + d,
+    lower, upper) of an adaptive parameter kept as a (hi, lo) pair (C only, ``c_nodes``);
+    prints as ``sbtwr_accumulate(hi, lo, d, lower, upper, &<out>_lo[k], &bad)``, which returns
+    the new hi and writes the new lo. ``lower``/``upper`` are None-free: an unprojected step
+    uses -inf/+inf (``AccumulateFree``)."""
+
+    nargs = (6,)
+
+
+class AccumulateSym(sp.Function):
+    """AccumulateSym(hi, lo, d, b, k): as ``Accumulate`` on [-b, b]."""
+
+    nargs = (5,)
+
+
+class AccumulatePos(sp.Function):
+    """As ``Accumulate`` where lower > 0 is guaranteed (a gain the init validates positive):
+    positive floats order like their bit patterns, so the range test needs no key transform."""
+
+    nargs = (6,)
+
+
+class AccumulateFree(sp.Function):
+    """AccumulateFree(hi, lo, d, k): as ``Accumulate`` without projection."""
+
+    nargs = (4,)
+
+
+@dataclass(frozen=True)
+class Compensated:
+    """An adaptive argument whose update the C accumulates in a (hi, lo) pair: the argument
+    (``theta``) and output (``theta_next``) names and their length. The C function takes two
+    more arrays, ``<arg>_lo`` (in) and ``<out>_lo`` (out)."""
+
+    arg: str
+    out: str
+    n: int
+
+    @property
+    def lo_in(self) -> str:
+        return f"{self.arg}_lo"
+
+    @property
+    def lo_out(self) -> str:
+        return f"{self.out}_lo"
+
+
+def _symmetric_clips(expr: sp.Basic) -> sp.Basic:
+    """Every Clip(z, -b, b) of ``expr`` as ClipSym(z, b)."""
+    clips = [c for c in sp.preorder_traversal(expr) if isinstance(c, Clip)]
+    if not clips:
+        return expr
+    rep = {}
+    for c in clips:
+        z, lo, hi = c.args
+        if sp.simplify(lo + hi) == 0 and not (hi.is_number and hi < 0):
+            rep[c] = ClipSym(_symmetric_clips(z), hi)
+    return expr.xreplace(rep) if rep else expr
+
+
+def _accumulation(expr: sp.Expr, hi: sp.Symbol, lo: sp.Symbol, k: int,
+                  positive: frozenset[sp.Symbol] = frozenset()) -> sp.Expr | None:
+    """``expr`` (clip(hi + d, .., ..), ClipSym(hi + d, b) or hi + d) as an Accumulate node."""
+    inner, bounds = expr, None
+    if isinstance(expr, ClipSym):
+        inner, bounds = expr.args[0], ("sym", expr.args[1])
+    elif isinstance(expr, Clip):
+        inner, bounds = expr.args[0], ("box", expr.args[1], expr.args[2])
+    if not (isinstance(inner, sp.Add) and hi in inner.args):
+        return None
+    d = inner - hi
+    if d.has(lo):
+        return None
+    kk = sp.Integer(k)
+    if bounds is None:
+        return AccumulateFree(hi, lo, d, kk)
+    if bounds[0] == "sym":
+        return AccumulateSym(hi, lo, d, bounds[1], kk)
+    lower, upper = bounds[1], bounds[2]
+    if all(b in positive or (b.is_number and b > 0) for b in (lower, upper)):
+        return AccumulatePos(hi, lo, d, lower, upper, kk)
+    return Accumulate(hi, lo, d, lower, upper, kk)
+
+
+def c_nodes(program: Program, positive: frozenset[sp.Symbol] = frozenset()
+            ) -> tuple[Program, Compensated | None]:
+    """``program`` with the C-only nodes of the module docstring, and its compensated
+    argument (None if it has no adaptive update in the Euler-step form). ``positive``: the
+    symbols validated > 0 before evaluation (a box with positive bounds has a cheaper test)."""
+    steps = [(sym, _symmetric_clips(e)) for sym, e in program.steps]
+    outs = [Out(o.name, o.exprs.applyfunc(_symmetric_clips), o.doc) for o in program.outs]
+    args = program.args
+    theta, nxt = program.arg("theta"), program.out("theta_next")
+    comp = None
+    if theta is not None and nxt is not None:
+        lo_syms = tuple(sp.Symbol(f"{s.name}__lo", real=True) for s in theta.symbols)
+        index = {sym: i for i, (sym, _) in enumerate(steps)}
+        flat = list(nxt.exprs.T.reshape(1, nxt.exprs.rows * nxt.exprs.cols))
+        new_flat, done = list(flat), 0
+        for k, (e, hi, lo) in enumerate(zip(flat, theta.symbols, lo_syms, strict=True)):
+            if isinstance(e, sp.Symbol) and e in index:
+                i = index[e]
+                acc = _accumulation(steps[i][1], hi, lo, k, positive)
+                if acc is not None:
+                    steps[i] = (e, acc)
+                    done += 1
+            else:
+                acc = _accumulation(e, hi, lo, k, positive)
+                if acc is not None:
+                    new_flat[k] = acc
+                    done += 1
+        if done:
+            comp = Compensated(theta.name, nxt.name, len(theta.symbols))
+            args = (*args, Arg(comp.lo_in, lo_syms, "rounding residuals of theta"))
+            m = sp.Matrix(new_flat).reshape(nxt.exprs.cols, nxt.exprs.rows).T
+            outs = [Out(o.name, m, o.doc) if o.name == nxt.name else o for o in outs]
+    return (dataclasses.replace(program, args=tuple(args), outs=tuple(outs), steps=tuple(steps)),
+            comp)
 
 
 @dataclass(frozen=True)
@@ -90,6 +197,7 @@ class Statement:
     local: bool
     comment: str = ""
     guard: bool = False  # a value whose finiteness the evaluation must check
+    checked: bool = False  # a helper that reports a non-finite result itself (no check needed)
 
 
 @dataclass(frozen=True)
@@ -101,6 +209,13 @@ class CBody:
     ops: int  # + - * / and calls after CSE, per evaluation
     n_locals: int
     unused_args: tuple[str, ...] = ()  # Program arguments no output depends on
+    compensated: Compensated | None = None  # the argument accumulated in a (hi, lo) pair
+    uses_flag: bool = False  # the statements pass &bad to a helper
+    #: Ranges of the compensated argument and the box its update projects onto:
+    #: (first, last + 1, "sym" | "box" | "free", lower C code, upper C code, lower, upper), the
+    #: codes in ``g[i]`` for gains[i], lower/upper as (coefficient, gain index or None for a
+    #: constant) (what set_theta validates a new theta against).
+    bounds: tuple[tuple[Any, ...], ...] = ()
 
     @property
     def locals(self) -> tuple[Statement, ...]:
@@ -115,76 +230,36 @@ def c_identifier(name: str) -> str:
     return ident
 
 
-def _numbered(prefix: str) -> Iterator[sp.Symbol]:
-    k = 0
-    while True:
-        yield sp.Symbol(f"{prefix}{k}", real=True)
-        k += 1
-
-
-def _needed_steps(program: Program) -> list[tuple[sp.Symbol, sp.Expr]]:
-    """The steps the outputs depend on, in their original order."""
-    defined = {sym: i for i, (sym, _) in enumerate(program.steps)}
-    if len(defined) != len(program.steps):
-        raise ValueError(f"{program.name}: a step symbol is assigned twice")
-    needed: set[int] = set()
-    stack = [sym for out in program.outs for e in out.exprs for sym in _ordered_symbols(e)
-             if sym in defined]
-    while stack:
-        sym = stack.pop()
-        i = defined[sym]
-        if i in needed:
-            continue
-        needed.add(i)
-        stack.extend(s for s in _ordered_symbols(program.steps[i][1]) if s in defined)
-    return [program.steps[i] for i in sorted(needed)]
-
-
-def _ordered_symbols(expr: sp.Basic) -> list[sp.Symbol]:
-    """Free symbols in first-occurrence order of a preorder walk (deterministic)."""
-    seen: dict[sp.Symbol, None] = {}
-    for node in sp.preorder_traversal(expr):
-        if isinstance(node, sp.Symbol):
-            seen.setdefault(node, None)
-    return list(seen)
-
-
 def lower(program: Program, arg_names: Mapping[str, str],
-          out_names: Mapping[str, str] | None = None) -> CBody:
+          out_names: Mapping[str, str] | None = None,
+          printer: type[SbtwrCPrinter] = SbtwrCPrinter,
+          positive: frozenset[sp.Symbol] = frozenset()) -> CBody:
     """Lower ``program``; ``arg_names`` maps each Arg name to the C array holding it
-    (``x`` -> ``x``), ``out_names`` each Out name to the C array written (default: its name).
+    (``x`` -> ``x``), ``out_names`` each Out name to the C array written (default: its name);
+    ``printer`` prints the expressions (the C target's, ``CConfig.printer``); ``positive``:
+    symbols the caller validates > 0 before evaluating (``c_nodes``).
 
     Output k of an Out is element k of the column-major flattening of its matrix.
     """
     out_names = dict(out_names or {})
+    program, comp = c_nodes(program, positive)
     names: dict[sp.Symbol, str] = {}
     inputs: set[sp.Symbol] = set()
     for arg in program.args:
-        array = arg_names[arg.name]
+        array = arg_names.get(arg.name, arg.name)
         for k, sym in enumerate(arg.symbols):
             if sym in names:
                 raise ValueError(f"{program.name}: symbol {sym} appears in two arguments")
             names[sym] = f"{array}[{k}]"
             inputs.add(sym)
 
-    memo: dict[sp.Basic, sp.Basic] = {}
-    steps = [(sym, opaque_minmax(e, memo)) for sym, e in _needed_steps(program)]
-    step_syms = [sym for sym, _ in steps]
-    outputs: list[tuple[str, sp.Expr]] = []
-    for out in program.outs:
-        array = out_names.get(out.name, out.name)
-        flat = out.exprs.T.reshape(1, out.exprs.rows * out.exprs.cols)  # column-major
-        outputs += [(f"{array}[{k}]", opaque_minmax(e, memo)) for k, e in enumerate(flat)]
-
-    exprs = [e for _, e in steps] + [e for _, e in outputs]
-    replacements, reduced = sp.cse(exprs, symbols=_numbered("cse"), order="none")
-    assigned: dict[sp.Symbol, sp.Expr] = dict(replacements)
-    for sym, e in zip(step_syms, reduced[:len(steps)], strict=True):
-        assigned[sym] = e
-    reduced_out = reduced[len(steps):]
-
-    order = _schedule(step_syms, reduced_out, assigned)
-    order, reduced_out, guards = _extract_guards(order, reduced_out, assigned, inputs)
+    flat = eliminate(program)
+    assigned = dict(flat.assigned)
+    step_syms = list(flat.steps)
+    outputs = [(f"{out_names.get(name, name)}[{k}]", e) for name, k, e in flat.outputs]
+    reduced_out = [e for _, e in outputs]
+    order, reduced_out, guards = _extract_guards(list(flat.order), reduced_out, assigned,
+                                                 inputs)
 
     used = set(RESERVED) | set(arg_names.values()) | set(out_names.values()) | {
         o.name for o in program.outs} | {a.name for a in program.args}
@@ -210,12 +285,18 @@ def lower(program: Program, arg_names: Mapping[str, str],
     element = {sym: names[sym] for sym in hoisted}
     for sym in hoisted:
         names[sym] = c_identifier(names[sym])
-    printer = SbtwrCPrinter(names)
+    printer_ = printer(names)
+    if comp is not None:
+        printer_.lo_out = out_names.get(comp.out, comp.out) + "_lo"
     loaded: set[sp.Symbol] = set()
+
+    def checked(e: sp.Basic) -> bool:
+        node = assigned.get(e, e) if isinstance(e, sp.Symbol) else e
+        return isinstance(node, SELF_CHECKED)
 
     def load_inputs(e: sp.Basic) -> None:
         # The local copy of a repeated input goes just before its first use.
-        for sym in _ordered_symbols(e):
+        for sym in ordered_symbols(e):
             if sym in element and sym not in loaded:
                 loaded.add(sym)
                 statements.append(Statement(names[sym], element[sym], 0, True))
@@ -231,15 +312,17 @@ def lower(program: Program, arg_names: Mapping[str, str],
     def emit_outputs(k: int) -> None:
         for j in after.get(k, []):
             load_inputs(reduced_out[j])
-            code, ops = printer.expression(reduced_out[j])
-            statements.append(Statement(outputs[j][0], code, ops, False))
+            code, ops = printer_.expression(reduced_out[j])
+            statements.append(Statement(outputs[j][0], code, ops, False,
+                                        checked=checked(reduced_out[j])))
 
     emit_outputs(-1)
     for k, sym in enumerate(order):
         load_inputs(assigned[sym])
-        code, ops = printer.expression(assigned[sym])
+        code, ops = printer_.expression(assigned[sym])
         comment = sym.name if sym in step_set and names[sym] != sym.name else ""
-        statements.append(Statement(names[sym], code, ops, True, comment, sym in guard_set))
+        statements.append(Statement(names[sym], code, ops, True, comment, sym in guard_set,
+                                    checked(assigned[sym])))
         emit_outputs(k)
     referenced: set[sp.Symbol] = set()
     for e in [*(assigned[sym] for sym in order), *reduced_out]:
@@ -251,36 +334,56 @@ def lower(program: Program, arg_names: Mapping[str, str],
         ops=sum(s.ops for s in statements),
         n_locals=len(order) + len(hoisted),
         unused_args=unused,
+        compensated=comp,
+        uses_flag=printer_.uses_flag,
+        bounds=_theta_bounds(program, comp, printer),
     )
 
 
-def _schedule(step_syms: list[sp.Symbol], outs: list[sp.Expr],
-              assigned: Mapping[sp.Symbol, sp.Expr]) -> list[sp.Symbol]:
-    """Assigned symbols in an order where each follows everything it uses."""
-    order: list[sp.Symbol] = []
-    done: set[sp.Symbol] = set()
-    active: set[sp.Symbol] = set()
+#: Nodes whose helper reports a non-finite result through the flag (their value needs no check).
+SELF_CHECKED: tuple[type, ...] = (Clip, ClipSym, Accumulate, AccumulatePos, AccumulateSym,
+                                  AccumulateFree)
 
-    def visit(sym: sp.Symbol) -> None:
-        if sym in done:
-            return
-        if sym in active:
-            raise ValueError(f"cyclic definition through {sym}")
-        active.add(sym)
-        for dep in _ordered_symbols(assigned[sym]):
-            if dep in assigned:
-                visit(dep)
-        active.discard(sym)
-        done.add(sym)
-        order.append(sym)
 
-    for sym in step_syms:
-        visit(sym)
-    for e in outs:
-        for dep in _ordered_symbols(e):
-            if dep in assigned:
-                visit(dep)
-    return order
+def _theta_bounds(program: Program, comp: Compensated | None,
+                  printer: type[SbtwrCPrinter]) -> tuple[tuple[Any, ...], ...]:
+    """The projection box of each compensated entry, as ranges (``CBody.bounds``)."""
+    if comp is None:
+        return ()
+    gains = program.arg("gains")
+    names = {sym: f"g[{i}]" for i, sym in enumerate(gains.symbols)} if gains else {}
+    pr = printer(names)
+    index = {sym: i for i, sym in enumerate(gains.symbols)} if gains else {}
+
+    def data(e: sp.Expr) -> tuple[float, int | None]:
+        # coefficient and gain index of a bound c * gain (or a constant c: index None)
+        coeff, rest = e.as_coeff_Mul()
+        if rest == 1:
+            return float(coeff), None
+        if rest in index:
+            return float(coeff), index[rest]
+        raise ValueError(f"{program.name}: projection bound {e} is not c * gain")
+
+    def box(kind: str, lo: sp.Expr | None, hi: sp.Expr | None) -> tuple[Any, ...]:
+        if lo is None or hi is None:
+            return ("free", "", "", None, None)
+        return (kind, pr.expression(lo)[0], pr.expression(hi)[0], data(lo), data(hi))
+
+    by_k: dict[int, tuple[Any, ...]] = {}
+    nodes = [e for _, e in program.steps] + [e for o in program.outs for e in o.exprs]
+    for e in nodes:
+        if isinstance(e, Accumulate | AccumulatePos):
+            by_k[int(e.args[5])] = box("box", e.args[3], e.args[4])
+        elif isinstance(e, AccumulateSym):
+            by_k[int(e.args[4])] = box("sym", -e.args[3], e.args[3])
+    out: list[tuple[Any, ...]] = []
+    for k in range(comp.n):
+        b = by_k.get(k, box("free", None, None))
+        if out and out[-1][1] == k and out[-1][2:] == b:
+            out[-1] = (out[-1][0], k + 1, *b)
+        else:
+            out.append((k, k + 1, *b))
+    return tuple(out)
 
 
 def _guard_operands(expr: sp.Basic) -> list[sp.Basic]:
@@ -326,7 +429,7 @@ def _extract_guards(order: list[sp.Symbol], outs: list[sp.Expr],
 
     Inputs are validated before evaluation and numbers are finite, so neither is a guard.
     """
-    fresh = _numbered("guard")
+    fresh = numbered("guard")
     out_order: list[sp.Symbol] = []
     guards: list[sp.Symbol] = []
 

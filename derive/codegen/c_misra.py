@@ -42,15 +42,17 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "They are the library's interface, referenced by the integrating firmware and the "
         "host tests (which the per-file analysis does not see)."),
     Deviation(
-        "19.2", "advisory", "The union keyword should not be used",
-        "sbtwr_controller.h: sbtwr_expf (float build), the float/uint32_t union that writes 2^k "
-        "into a float's exponent field",
-        "The exponential is on the adaptive controller's hot path (50 calls per step) and "
-        "building 2^k from its bits is what makes it three times cheaper than newlib's expf "
-        "on the M4; ldexpf would be a library call. C99 defines reading a union member other "
-        "than the last one written as a reinterpretation of the bytes (6.5.2.3, footnote 82), "
-        "and the value written is always a normal power of two (k in [-126, 128], 128 "
-        "handled as 2^127 * 2)."),
+        "21.15", "required",
+        "The pointer arguments to memcpy shall be pointers to qualified or unqualified "
+        "versions of compatible types",
+        "sbtwr_controller.c, sbtwr_model.c: sbtwr_bits_of, sbtwr_all_finite (the bit pattern "
+        "of a sbtwr_real copied into a sbtwr_bits of the same size)",
+        "Reading the representation is the point: the finiteness checks test the exponent "
+        "field as an integer, because a floating-point test (isfinite, v - v, v != v) can be "
+        "folded away by -funsafe-math-optimizations or -fno-honor-nans and then a step would "
+        "report success with a NaN torque. memcpy is the conversion C99 defines for it "
+        "(7.21.2.1, 6.2.6.1); the sizes are equal by construction (uint32_t/float, "
+        "uint64_t/double) and compilers emit one register move."),
     Deviation(
         "20.10", "advisory", "The # and ## preprocessor operators should not be used",
         "sbtwr_controller.h: SBTWR_R(c), defined as (c##f) in the float build",

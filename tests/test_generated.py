@@ -4,9 +4,11 @@ One derivation per session (``derivation``, ~25 s): ``python -m derive`` (what `
 runs) into a temporary directory, with every C tool hidden from PATH (the cross and host
 compilers, QEMU, clang, cppcheck, valgrind, make: ``.ci/path-without-tools``) and every file it
 opens, directory it lists and process it starts recorded by an audit hook
-(``trace_hook/sitecustomize.py``). From that one run: the output is byte-identical to the
-committed generated/, no program other than Python itself was started, and every file of the
-project the derivation read is hashed in MANIFEST.json.
+(``trace_hook/sitecustomize.py``; reads and listings inside the Python installation are left out
+there, opens for writing are recorded everywhere). From that one run: the output is
+byte-identical to the committed generated/, no program other than Python itself was started,
+nothing was opened for writing outside the output directory (bytecode caches aside), and every
+file of the project the derivation read is hashed in MANIFEST.json.
 """
 
 from __future__ import annotations
@@ -47,7 +49,9 @@ def _trace(tmp: Path, argv: list[str], path: str | None = None) -> tuple[list[di
     """Run ``argv`` from the project root under the audit hook: (records, stderr)."""
     log = tmp / "trace.jsonl"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONHASHSEED", "PYTHONPATH")}
-    env.update(PYTHONPATH=str(HOOK), SBTWR_TRACE=str(log), **({"PATH": path} if path else {}))
+    env.update(PYTHONPATH=str(HOOK), SBTWR_TRACE=str(log),
+               SBTWR_TRACE_SKIP=os.pathsep.join(map(str, _python_dirs())),
+               **({"PATH": path} if path else {}))
     try:
         proc = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True,
                               check=False, timeout=DERIVE_TIMEOUT_S)
@@ -102,9 +106,16 @@ def _source_of(path: Path) -> Path:
     return path
 
 
+def _writes(rec: dict) -> bool:
+    if rec["mode"] is not None:
+        return any(c in rec["mode"] for c in "wax+")
+    return bool(rec["flags"] & (os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_TRUNC))
+
+
 def undeclared_accesses(records: list[dict], inputs: set[str], outputs: list[Path]) -> list[str]:
     """What a traced run touched beyond its declared inputs (project files relative to ROOT),
-    its outputs and the Python installation: files opened, project directories listed."""
+    its outputs and the Python installation: files opened for writing anywhere but the outputs
+    (bytecode caches aside), files read outside the Python installation, directories listed."""
     python = _python_dirs()
     input_roots = [ROOT / top for top in {rel.split("/")[0] for rel in inputs}]
     bad = []
@@ -112,18 +123,19 @@ def undeclared_accesses(records: list[dict], inputs: set[str], outputs: list[Pat
         if rec["event"] not in ("open", "os.listdir", "os.scandir") or rec["path"] is None:
             continue
         path = Path(rec["path"])
-        if _within(path, outputs) or path == HOOK or _within(path, python):
+        if _within(path, outputs) or path == HOOK:
             continue
         if rec["event"] != "open":
-            if path != ROOT and not _within(path, input_roots):
+            if path != ROOT and not _within(path, input_roots + python):
                 bad.append(f"lists {path}")
             continue
-        writes = (rec["mode"] is not None and any(c in rec["mode"] for c in "wax+")) or (
-            rec["mode"] is None and rec["flags"] & (os.O_WRONLY | os.O_RDWR | os.O_CREAT))
-        if not path.is_relative_to(ROOT):
-            bad.append(f"opens {path} (outside the project and the Python installation)")
-        elif writes and not _bytecode(path):  # importing may refresh the bytecode cache
+        writes = _writes(rec)
+        if writes and not _bytecode(path):  # importing may refresh the bytecode cache
             bad.append(f"writes {path}")
+        elif writes or _within(path, python):
+            continue
+        elif not path.is_relative_to(ROOT):
+            bad.append(f"opens {path} (outside the project and the Python installation)")
         elif _source_of(path).relative_to(ROOT).as_posix() not in inputs:
             bad.append(f"reads {path.relative_to(ROOT)} (not in MANIFEST.json's inputs)")
     return sorted(set(bad))
@@ -170,15 +182,22 @@ def test_manifest_hashes_every_file_derive_reads(derivation):
 
 def test_the_trace_sees_reads_writes_and_listings(tmp_path):
     """The check above can fail: a read of a project file outside the inputs, a write into the
-    project, a listing of another folder and a read outside are all reported."""
+    project, a write into the Python installation, a listing of another folder and a read
+    outside are all reported; a read inside the Python installation is not even recorded."""
+    site = Path(sysconfig.get_path("purelib"))
     code = ("import os; open('README.md').read(); open('derive/paper.py').read(); "
-            "os.listdir('runtime'); open('/etc/passwd').read(); "
+            "os.listdir('runtime'); open('/etc/passwd').read(); open(os.__file__).read(); "
             f"open({str(tmp_path / 'ok.txt')!r}, 'w').write('x'); "
-            "open('derive/paper.py', 'a').close()")  # opened for writing, left unchanged
+            "open('derive/paper.py', 'a').close()\n"  # opened for writing, left unchanged
+            f"try: open({str(site / 'sbtwr-no-such-dir' / 'x')!r}, 'w')\n"  # fails, yet audited
+            "except OSError: pass")
     records, _ = _trace(tmp_path, [sys.executable, "-c", code])
     bad = undeclared_accesses(records, {"derive/paper.py"}, [tmp_path])
-    assert [b.split()[0] for b in bad] == ["lists", "opens", "reads", "writes"], bad
-    assert "README.md" in bad[2] and "derive/paper.py" in bad[3]
+    assert sorted(b.split()[0] for b in bad) == ["lists", "opens", "reads", "writes", "writes"]
+    assert {b.split()[1] for b in bad} == {
+        str(ROOT / "runtime"), "/etc/passwd", "README.md", str(ROOT / "derive" / "paper.py"),
+        str(site / "sbtwr-no-such-dir" / "x")}, bad
+    assert not [r for r in records if r.get("path") == os.path.abspath(os.__file__)]
 
 
 def test_text_files_have_headers():

@@ -98,6 +98,12 @@ def main(argv: list[str] | None = None) -> int:
         if fresh:
             return 0
     _reexec_with_fixed_hash_seed()
+    # SymPy's multivariate factorisation (Wang's algorithm, reached from simplify) draws its
+    # evaluation points from a generator seeded at import from os.urandom: the output does not
+    # depend on them, the run time does. Seeded, a derivation takes the same path every run.
+    from sympy.core.random import seed
+
+    seed(0)
 
     from . import pipeline
 

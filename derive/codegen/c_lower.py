@@ -40,8 +40,7 @@ from ..codegen.c_printer import SbtwrCPrinter
 from ..codegen.cse import FMax, FMin, eliminate, numbered, opaque_minmax, ordered_symbols
 from ..codegen.program import Arg, Clip, Out, Program
 
-__all__ = ["CBody", "FMax", "FMin", "Statement", "c_identifier", "lower", "opaque_minmax",
-           "program_ops"]
+__all__ = ["CBody", "FMax", "FMin", "Statement", "c_identifier", "lower", "opaque_minmax"]
 
 C_KEYWORDS = frozenset("""
     auto break case char const continue default do double else enum extern float for goto if

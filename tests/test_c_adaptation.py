@@ -21,6 +21,8 @@ from sbtwr import cctl, controllers, scenarios
 from sbtwr.run import gains_for
 from sbtwr.sil import SilLoop
 
+pytestmark = pytest.mark.tools("cc")  # the C controller in the loop, compiled on the host
+
 
 @pytest.fixture(scope="module")
 def setup():

@@ -58,12 +58,12 @@ def test_make_c_example_builds_and_runs_every_controller(tmp_path, cc, real):
     assert not list((d / "example").glob("*.o")) and not (d / "example" / "build").exists()
 
 
+@pytest.mark.tools("cc", "make")  # the firmware Makefile builds with $(CC)
 def test_the_fragment_defines_no_default_goal_and_separates_precisions(tmp_path):
     """Included at the top of a firmware Makefile, sbtwr.mk leaves `make` building the
     firmware's first target; float and double objects go to different build directories and
     nothing is written next to the generated sources."""
     d = c_support.cdir()
-    c_support.need("make")
     (tmp_path / "Makefile").write_text(FIRMWARE_MK.format(d=d))
     for real in c_support.REALS:
         subprocess.run(["make", "-s", "-C", str(tmp_path), f"SBTWR_PRECISION={real}", "-B"],

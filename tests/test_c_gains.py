@@ -58,6 +58,7 @@ CASES = [  # (controller, changes, real -> refused?, the gain named)
 
 
 @pytest.mark.parametrize(("name", "changes", "refused", "named"), CASES)
+@pytest.mark.tools("cc")
 def test_init_refuses_unusable_gains_and_names_the_gain(libs, name, changes, refused, named):
     for real in c_support.REALS:
         c = libs[real].controller(name)
@@ -73,6 +74,7 @@ def test_init_refuses_unusable_gains_and_names_the_gain(libs, name, changes, ref
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
+@pytest.mark.tools("cc")
 def test_what_the_floor_protects(libs, name):
     """With Delta_p = 0 (here r1 = r2 = 0, written into an initialised state behind init's
     back) the regularised 1/Delta_p is 0 / eps_delta^2: finite at eps_delta's float floor, but
@@ -109,6 +111,7 @@ def test_the_runtime_refuses_the_same_gains_in_one_line(name, changes, refused, 
         ctl.gains(finite)
 
 
+@pytest.mark.tools("cc")
 def test_set_theta_refuses_a_theta_outside_the_projection_box(libs):
     for real in c_support.REALS:
         c = libs[real].controller("fbfn")

@@ -17,6 +17,7 @@ from sbtwr.params import table_i
 TURNS = (1, -3, 40, -1591)  # 1591 turns: theta about 1e4 rad
 
 
+@pytest.mark.tools("cc")
 @pytest.mark.parametrize("name", ("smc", "fbfn"))
 def test_whole_turns_of_theta_and_theta_r_change_nothing(name):
     ctl = controllers.load(name)

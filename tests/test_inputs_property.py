@@ -10,7 +10,6 @@ only: nothing is simulated. 2,300 examples in all.
 from __future__ import annotations
 
 import math
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +25,13 @@ from sbtwr.run import Variant, parse_value
 def examples(n: int) -> settings:
     return settings(max_examples=n, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-WORK = Path(tempfile.mkdtemp(prefix="sbtwr-hypothesis-"))
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory) -> Path:
+    """Where the generated files go (pytest's temporary directory, cleaned up by pytest)."""
+    return tmp_path_factory.mktemp("hypothesis")
+
 
 # Values a user might get wrong: wrong types, non-finite, huge, negative, empty.
 WEIRD = st.one_of(
@@ -267,9 +272,9 @@ def _toml_value(v: Any) -> str:
 
 @examples(150)
 @given(parameter_docs(), st.booleans())
-def test_parameter_files_through_a_scenario(doc, table):
+def test_parameter_files_through_a_scenario(work, doc, table):
     """A parameter file (TOML written from the document) named by a scenario."""
-    f = WORK / "p.toml"
+    f = work / "p.toml"
     body = "\n".join(f'"{k}" = {_toml_value(v)}' for k, v in doc.items()
                      if isinstance(k, str) and "\n" not in k)
     try:
@@ -281,8 +286,8 @@ def test_parameter_files_through_a_scenario(doc, table):
 
 @examples(150)
 @given(st.text(max_size=200))
-def test_any_toml_text_loads_or_raises_input_error(text):
-    f = WORK / "s.toml"
+def test_any_toml_text_loads_or_raises_input_error(work, text):
+    f = work / "s.toml"
     try:
         f.write_text(text)
     except UnicodeEncodeError:

@@ -487,7 +487,7 @@ def motors_markdown(mm: MotorModel, audit: dict[str, object]) -> str:
         raise RuntimeError("rotor energy split is wrong")
     missed = (mm.delta_mass - mm.naive_delta_mass).applyfunc(sp.factor)
     lines = [
-        "# DC motors and gearboxes (issue #11, phase 1)",
+        "# DC motors and gearboxes",
         "",
         "Derived in `derive/actuators.py` (rotors as bodies of the Lagrangian in "
         "`derive/mechanics.py`). Relative wheel rate w = phi_dot - alpha_dot (what an encoder on "

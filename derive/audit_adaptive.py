@@ -23,7 +23,7 @@ from .model import Model, grouping_values
 FBFN_SYMBOLS: tuple[sp.Symbol, ...] = (
     fb.W_star, fb.W_hat, fb.Phi_star, fb.Phi_hat, fb.eps_star, fb.A_p, fb.B_p, fb.Delta_sym,
     fb.lam_W_sym, fb.lam_C_sym, fb.lam_w_sym, fb.C_tld, fb.w_tld, fb.h_rem,
-    *paper._c, paper._wi, paper._fp, paper._fhp,
+    *paper.RULE_CENTRES, paper.RULE_WIDTH, paper.F_P, paper.FHAT_P,
 )
 POOL = (*CONTROL_POOL, *FBFN_SYMBOLS, fb.W_tld, fb.Phi_tld)
 SECTION_INTRO = (
@@ -39,14 +39,13 @@ def derived_adaptive(kin: Kinematic, sl: Sliding) -> dict[str, sp.Expr]:
     laws_p = fb.derive_update_laws(s.S1)
     laws_y = fb.derive_update_laws(s.S_eta, -(s.K_eta1 * s.sw_eta + s.K_eta2 * s.S_eta))
     Dp = sl.Delta_p
-    c = paper._c
+    c, w = paper.RULE_CENTRES, paper.RULE_WIDTH
     return {
         **derived_control(kin, sl),
-        "ad:basis_p": fb.basis((s.alpha, s.omega_alpha, s.omega, s.dphi2), c[:4], paper._wi),
-        "ad:basis_y": fb.basis((s.alpha, s.omega_alpha, s.omega, s.v, s.dphi3), c[:5],
-                               paper._wi),
+        "ad:basis_p": fb.basis((s.alpha, s.omega_alpha, s.omega, s.dphi2), c[:4], w),
+        "ad:basis_y": fb.basis((s.alpha, s.omega_alpha, s.omega, s.v, s.dphi3), c[:5], w),
         "ad:f_expansion": fb.W_star * fb.Phi_star + fb.eps_star,
-        "ad:S1_rate_adaptive": Dp * (paper._fp - paper._fhp) - s.K_s1 * s.sw_1
+        "ad:S1_rate_adaptive": Dp * (paper.F_P - paper.FHAT_P) - s.K_s1 * s.sw_1
         - s.K_s2 * s.S1,
         "ad:W_rate_p": laws_p.W_rate, "ad:C_rate_p": laws_p.C_rate,
         "ad:w_rate_p": laws_p.w_rate,

@@ -216,9 +216,12 @@ CONTROL: tuple[Printed, ...] = (
 
 from .control import fbfn as _fb  # noqa: E402
 
-_c = sp.symbols("c_1:6", real=True)
-_wi = sp.Symbol("omegahat_i", positive=True)
-_fp, _fhp, _fy, _fhy = sp.symbols("f_p fhat_p f_y fhat_y", real=True)
+# One rule's centres and width, f_p of (31) and its estimate: shared with the derived side of
+# the adaptive audit (``audit_adaptive``); _c, _wi are their short names in the formulas below.
+RULE_CENTRES = sp.symbols("c_1:6", real=True)
+RULE_WIDTH = sp.Symbol("omegahat_i", positive=True)
+_c, _wi = RULE_CENTRES, RULE_WIDTH
+F_P, FHAT_P, _fy, _fhy = sp.symbols("f_p fhat_p f_y fhat_y", real=True)
 _Dp_s, _Dy_s = _fb.Delta_sym, _fb.Delta_sym
 _KSS1, _KSS2 = s.K_s1 / _Dp, s.K_s2 / _Dp
 
@@ -253,7 +256,7 @@ ADAPTIVE: tuple[Printed, ...] = (
             "sl:S1_rate"),
     Printed("(40)", "S1_dot under (32)",
             r"\Delta_p[-\hat f_p - K_{SS1}\,sgn(S_1) - K_{SS2}S_1 + f_p]",
-            _Dp * (-_fhp - _KSS1 * s.sw_1 - _KSS2 * s.S1 + _fp), "ad:S1_rate_adaptive"),
+            _Dp * (-FHAT_P - _KSS1 * s.sw_1 - _KSS2 * s.S1 + F_P), "ad:S1_rate_adaptive"),
     Printed("(45)", "W_p rate", r"\lambda_{W_p}\Delta_p\hat\Phi_p S_1",
             _fb.lam_W_sym * _Dp_s * _fb.Phi_hat * s.S1, "ad:W_rate_p"),
     Printed("(45)", "c_p rate", r"\lambda_{C_p}A_p^T\tilde W_p S_1\Delta_p",

@@ -58,7 +58,7 @@ input read and every file written; `make demo` regenerates only when they differ
 * `equations.md`: the derived equations in LaTeX.
 * `parameters.json`, `controllers.json`: layouts of p, x, u and of the controllers' arguments
   (ref, gains with defaults, diag, theta and its initial value).
-* `motors.json`, `motors.md`: DC motors and gearboxes (issue #11): layouts of the motor vector
+* `motors.json`, `motors.md`: DC motors and gearboxes: layouts of the motor vector
   m, the 9-state model and the output stage, the derived rotor terms (the cross term), the audit
   against the torque-input model and the energy balance.
 * `learning_rates.json`: the robot-invariant learning rates of the FBFN controller (derivation,

@@ -1,6 +1,6 @@
 """Compile C on demand into host shared libraries, cached by content hash.
 
-Used for CasADi-generated closed loops and (issue #5) the generated C controller. The cache key
+Used for CasADi-generated closed loops and the generated C controller. The cache key
 covers the compiler's identity, the flags and every source's text, so a change to any of them
 builds anew; an unchanged build is a file lookup.
 """

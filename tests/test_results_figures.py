@@ -254,16 +254,18 @@ def test_progress_is_off_without_a_terminal_and_with_quiet(capsys):
 
 
 def test_no_issue_numbers_in_what_users_see():
-    """Help texts, study and scenario files, the CLI's messages and the reports it writes."""
+    """Help texts, study, scenario and robot files, the CLI's messages and the reports it
+    writes, the derivation's reports."""
     from sbtwr import cli
 
     texts = [cli.build_parser().format_help()]
     texts += [sub.format_help() for a in cli.build_parser()._actions
               if hasattr(a, "choices") and isinstance(a.choices, dict)
               for sub in a.choices.values()]
-    for folder in ("runtime/studies", "runtime/scenarios"):
+    for folder in ("runtime/studies", "runtime/scenarios", "runtime/robots"):
         texts += [p.read_text() for p in (ROOT / folder).iterdir() if p.suffix in (".toml",
                                                                                   ".md")]
+    texts += [p.read_text() for p in (ROOT / "generated").rglob("*.md")]
     texts += [(ROOT / "runtime" / f).read_text() for f in ("cli.py", "study.py",
                                                             "montecarlo.py", "report.py",
                                                             "plots.py", "index.py")]

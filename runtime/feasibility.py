@@ -21,7 +21,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from . import artifacts
+from . import artifacts, layout
 from .errors import InputError
 
 #: Tilt bound of the tracking targets [rad]; the feasibility check's tilt limit.
@@ -51,7 +51,7 @@ def _solver(n: int) -> ca.Function:
     alpha from a(alpha, omega) = v_dot by Newton's method, then the steady torques."""
     steady = artifacts.function("steady")
     a_r, v, om, omd = (ca.SX.sym(k) for k in ("a_r", "v", "om", "omd"))
-    p = ca.SX.sym("p", 11)
+    p = ca.SX.sym("p", len(layout.parameters()))
     al = ca.SX.sym("al")
     acc = steady(al, v, om, omd, p)[0]
     acc_fn = ca.Function("acc", [al, v, om, omd, p], [acc, ca.jacobian(acc, al)])

@@ -38,6 +38,7 @@ import numpy as np
 from scipy.interpolate import BSpline, PPoly, make_interp_spline
 from scipy.ndimage import minimum_filter1d
 
+from . import layout
 from .references import Reference
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
@@ -219,7 +220,9 @@ class PathReference(Reference):
         return last.t0 + last.motion.duration
 
     def _rows(self, tt: np.ndarray) -> np.ndarray:
-        out = np.zeros((tt.size, 7))
+        cols = [layout.reference().index(k) for k in ("x_r", "y_r", "theta_r", "v_r", "omega_r",
+                                                      "vdot_r", "omegadot_r")]
+        out = np.zeros((tt.size, len(layout.reference())))
         starts = np.array([sg.t0 for sg in self.segments])
         which = np.clip(np.searchsorted(starts, tt, side="right") - 1, 0, len(starts) - 1)
         for k, sg in enumerate(self.segments):
@@ -228,8 +231,8 @@ class PathReference(Reference):
                 continue
             s, v, a = sg.motion(tt[m] - sg.t0)
             x, y, th, kap, dkap = sg.geometry.at(s)
-            out[m] = np.column_stack([x, y, th + sg.heading_offset, sg.sign * v, kap * v,
-                                      sg.sign * a, dkap * v**2 + kap * a])
+            out[np.ix_(m, cols)] = np.column_stack([x, y, th + sg.heading_offset, sg.sign * v,
+                                                    kap * v, sg.sign * a, dkap * v**2 + kap * a])
         return out
 
     def locate(self, row: np.ndarray) -> str:

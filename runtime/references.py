@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from . import layout
 from .errors import InputError
 
 # psi -> (x, y, x', y', x'', y'', x''', y'''), primes d/dpsi
@@ -383,10 +384,11 @@ def _call(fn: Callable[[np.ndarray], Any], t: np.ndarray, name: str) -> np.ndarr
     except (TypeError, ValueError) as err:
         raise ReferenceSpecError(f"reference {name}: calling it with t of shape {t.shape} "
                                  f"failed: {err}") from None
-    if out.shape != (t.size, 7):
+    cols = layout.reference().names
+    if out.shape != (t.size, len(cols)):
         raise ReferenceSpecError(f"reference {name}: returned shape {out.shape} for t of shape "
-                                 f"{t.shape}; expected ({t.size}, 7) rows [x_r, y_r, theta_r, "
-                                 "v_r, omega_r, vdot_r, omegadot_r]")
+                                 f"{t.shape}; expected ({t.size}, {len(cols)}) rows "
+                                 f"[{', '.join(cols)}]")
     bad = np.argwhere(~np.isfinite(out))
     if bad.size:
         k, j = (int(i) for i in bad[0])

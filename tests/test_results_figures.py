@@ -194,6 +194,7 @@ def demo_dir(tmp_path_factory):
     return d / "out"
 
 
+@pytest.mark.xdist_group("demo")  # one worker runs the demo, once
 def test_index_links_every_figure_animation_and_table_and_all_resolve(demo_dir):
     page = (demo_dir / "index.html").read_text()
     parser = _Links()
@@ -212,6 +213,7 @@ def test_index_links_every_figure_animation_and_table_and_all_resolve(demo_dir):
     assert "<table>" in page and "final distance to ref [mm]" in page
 
 
+@pytest.mark.xdist_group("demo")  # one worker runs the demo, once
 def test_demo_output_has_the_comparison_against_the_lqr(demo_dir):
     md = (demo_dir / "compare" / "compare.md").read_text()
     assert "## Against the LQR baseline" in md and "`smc`" in md
@@ -219,6 +221,7 @@ def test_demo_output_has_the_comparison_against_the_lqr(demo_dir):
     assert {r["variant"] for r in rows} == {"smc", "lqr"} and len(rows) == 4
 
 
+@pytest.mark.xdist_group("demo")  # one worker runs the demo, once
 def test_index_renders_in_a_headless_browser(demo_dir, tmp_path):
     browser = tools.first("chromium", "chromium-browser", "google-chrome", "chrome")
     shot = tmp_path / "index.png"

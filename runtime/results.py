@@ -21,7 +21,7 @@ from __future__ import annotations
 import csv
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -69,7 +69,20 @@ SERIES: tuple[Series, ...] = (
            "the controller's diagnostics at t_k"),
     Series("theta", "theta_t", lambda r: r.theta_names, lambda r: _blank(r, "theta"),
            "adaptive parameters"),
+    Series("xhat", "t_u", lambda r: tuple(f"{n}_hat" for n in layout.state().names),
+           lambda r: layout.state().units,
+           "a measured run: the state estimate the controller used at t_k"),
+    Series("readings", "t_u", lambda r: r.reading_names, lambda r: _reading_units(r),
+           "a measured run: the sensor readings at t_k (gyro, accelerometer with their "
+           "errors, encoder counts)"),
+    Series("est", "theta_t", lambda r: r.est_names, lambda r: _blank(r, "est"),
+           "a measured run: the estimator's state (estimate, biases, covariance diagonal)"),
 )
+
+
+def _reading_units(res: Result) -> tuple[str, ...]:
+    return tuple("rad/s" if n.startswith("gyro") else "m/s^2" if n.startswith("accel")
+                 else "counts" for n in res.reading_names)
 
 
 @dataclass(frozen=True)
@@ -138,6 +151,8 @@ class Result:
     info: RunInfo = field(default_factory=lambda: RunInfo(""))
     #: time bases read from a file (a folder written with log_every > 1), else computed
     times: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    #: read back from a folder: the run's estimator and sensors as metrics.json held them
+    stored_run: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
     def t(self) -> np.ndarray:
@@ -194,6 +209,30 @@ class Result:
     def series_list(self) -> list[Series]:
         """The ``SERIES`` this run holds."""
         return [s for s in SERIES if self.has(s.key)]
+
+    @property
+    def measured(self) -> bool:
+        """The controller was closed on an estimate from sensors (the scenario's [sensors])."""
+        return self.sim.measured
+
+    @property
+    def xhat(self) -> np.ndarray | None:
+        """A measured run: the estimate the controller used at t_k, shape (n, n_state)."""
+        return self.sim.xhat
+
+    @property
+    def readings(self) -> np.ndarray | None:
+        """A measured run: the sensor readings at t_k, shape (n, len(reading_names))."""
+        return self.sim.readings
+
+    @property
+    def est(self) -> np.ndarray | None:
+        """A measured run: the estimator's state at ``theta_t``, columns ``est_names``."""
+        return self.sim.est
+
+    @property
+    def est_names(self) -> tuple[str, ...]:
+        return self.sim.est_names
 
     @property
     def status(self) -> str:
@@ -258,6 +297,17 @@ class Result:
         raise InputError(describe(None, "series", name, f"not a column; "
                                   f"{did_you_mean(name, names)}columns: {', '.join(names)}"))
 
+    @property
+    def reading_names(self) -> tuple[str, ...]:
+        """The columns of ``sim.readings`` (a measured run): the generated sensors' outputs,
+        the gyro and accelerometer with their errors, the encoders' counts."""
+        from .simulate import reading_sizes
+
+        g, a, w = reading_sizes()
+        wheels = [n.removeprefix("tau_") for n in self.input_names][:w]
+        return (*(f"gyro_{c}" for c in "xyz"[:g]), *(f"accel_{c}" for c in "xyz"[:a]),
+                *(f"counts_{s}" for s in wheels))
+
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Column names and the (n+1, k) table: t, then every series sampled at t_k (states,
         references, inputs, diagnostics; those defined over periods padded with NaN at the
@@ -282,7 +332,16 @@ class Result:
                 "options": self.variant.partition(":")[2], "variant": self.variant,
                 "function": self.controller,
                 "gain_set": self.gain_set, "gains": self.gains,
+                **self._estimation_summary(),
                 "targets": self.targets, "verdict": self.verdict, "passed": self.passed}
+
+    def _estimation_summary(self) -> dict[str, Any]:
+        sc = self.scenario
+        if sc is None:  # read back from a folder: as stored
+            return dict(self.stored_run) if self.stored_run else {}
+        if sc.sensors is None:
+            return {"estimator": "none (the true state)"}
+        return {"estimator": sc.estimator, "sensors": asdict(sc.sensors)}
 
     def every(self, m: int) -> Result:
         """This result with every ``m``-th sample (and the last), for compact files; the
@@ -292,7 +351,7 @@ class Result:
         n1 = self.t.size
         rows = {"t": np.unique(np.r_[np.arange(0, n1, m), n1 - 1])}
         rows["t_u"] = rows["t"][rows["t"] < n1 - 1]
-        if self.theta is not None:
+        if self.theta is not None or self.sim.est is not None:
             tt = self.theta_t
             step = max(1, round(m * self.info.dt / (tt[1] - tt[0]))) if tt.size > 1 else 1
             rows["theta_t"] = np.unique(np.r_[np.arange(0, tt.size, step), tt.size - 1])
@@ -412,12 +471,15 @@ def load(path: str | Path) -> Result:
     for s in SERIES:
         if s.key in arrays:
             setattr(sim, s.key, arrays[s.key])
+    if "est_names" in arrays:
+        sim.est_names = tuple(map(str, arrays["est_names"]))
     run = meta["run"]
     times = {k: arrays[k] for k in ("t", "t_u", "theta_t") if k in arrays}
     metric_keys = set(run) - {"scenario", "source", "description", "controller", "options",
                               "variant", "function", "gain_set", "gains", "targets",
-                              "verdict", "passed"}
+                              "verdict", "passed", "estimator", "sensors"}
     return Result(scenario=None, controller=run["function"], variant=run["variant"],
                   gains=dict(run["gains"]), gain_set=run["gain_set"],
                   metrics={k: run[k] for k in metric_keys}, targets=dict(run["targets"]),
-                  verdict=run["verdict"], sim=sim, info=info, times=times)
+                  verdict=run["verdict"], sim=sim, info=info, times=times,
+                  stored_run={k: run[k] for k in ("estimator", "sensors") if k in run})

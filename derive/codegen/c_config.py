@@ -17,7 +17,7 @@ from ..codegen.c_printer import SbtwrCPrinter
 TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "templates" / "c"
 
 #: Kinds of unit the C target knows (each has its templates and its context builder).
-KINDS = ("controller", "functions")
+KINDS = ("controller", "functions", "estimator")
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,11 @@ DEFAULT_UNITS: tuple[CUnit, ...] = (
           summary="the derived plant model of the self-balancing two-wheeled robot, form (2) "
                   "x_dot = f(x) + g(x) u",
           use="for software-in-the-loop", c_prefix="sbtwr_model_"),
+    CUnit("sbtwr_sensors", "functions", ("sensors", "spin_rates"), "sensors",
+          summary="the derived sensor models of the self-balancing two-wheeled robot: gyro, "
+                  "accelerometer at the IMU's mount, wheel encoders",
+          use="for simulation and for checking an estimator", c_prefix="sbtwr_"),
+    CUnit("sbtwr_estimator", "estimator", ("ekf", "cf"), "estimators"),
 )
 
 

@@ -277,8 +277,8 @@ const sbtwr_real sbtwr_smc_default_gains[SBTWR_SMC_N_GAINS] = {
     SBTWR_R(10.0), /* K_eta2 */
     SBTWR_R(10.0), /* K_s1 */
     SBTWR_R(10.0), /* K_s2 */
-    SBTWR_R(0.05), /* phi_eta */
-    SBTWR_R(0.05), /* phi_s */
+    SBTWR_R(0.3), /* phi_eta */
+    SBTWR_R(0.3), /* phi_s */
     SBTWR_R(0.0001), /* eps_delta */
     SBTWR_R(50.0) /* tau_max */
 };
@@ -519,8 +519,8 @@ const sbtwr_real sbtwr_fbfn_default_gains[SBTWR_FBFN_N_GAINS] = {
     SBTWR_R(10.0), /* K_eta2 */
     SBTWR_R(10.0), /* K_s1 */
     SBTWR_R(10.0), /* K_s2 */
-    SBTWR_R(0.05), /* phi_eta */
-    SBTWR_R(0.05), /* phi_s */
+    SBTWR_R(0.3), /* phi_eta */
+    SBTWR_R(0.3), /* phi_s */
     SBTWR_R(0.0001), /* eps_delta */
     SBTWR_R(50.0), /* tau_max */
     SBTWR_R(0.04), /* lambda_Wp */

@@ -70,6 +70,7 @@ def _loops(sc, kind, sensing_, real="double", **run_kw):
     return a, b
 
 
+@pytest.mark.tools("cc")  # the C controller and estimator in the loop, compiled
 @pytest.mark.parametrize(("estimator", "kind", "delay", "substeps"), [
     ("ekf", "smc", 0.001, 1), ("cf", "smc", 0.0, 1), ("ideal", "smc", 0.002, 1),
     ("ekf", "fbfn", 0.0005, 2)])
@@ -90,6 +91,7 @@ def test_double_sil_equals_the_compiled_measured_loop(estimator, kind, delay, su
         assert np.max(np.abs(a.est - b.est)) < 1e-9
 
 
+@pytest.mark.tools("cc")  # the C controller and estimator in the loop, compiled
 def test_float_sil_meets_the_targets():
     sc = scenarios.load("line_sensors")
     _, b = _loops(sc, "smc", sensing_for(sc), real="float")

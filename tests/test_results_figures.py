@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import subprocess
 import sys
 from html.parser import HTMLParser
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sbtwr
+import tools
 from matplotlib.figure import Figure
 from sbtwr import animate, index, plots, progress, report
 
@@ -195,6 +195,7 @@ def demo_dir(tmp_path_factory):
     return d / "out"
 
 
+@pytest.mark.xdist_group("demo")  # one worker runs the demo, once
 def test_index_links_every_figure_animation_and_table_and_all_resolve(demo_dir):
     page = (demo_dir / "index.html").read_text()
     parser = _Links()
@@ -213,6 +214,7 @@ def test_index_links_every_figure_animation_and_table_and_all_resolve(demo_dir):
     assert "<table>" in page and "final distance to ref [mm]" in page
 
 
+@pytest.mark.xdist_group("demo")  # one worker runs the demo, once
 def test_demo_output_has_the_comparison_against_the_lqr(demo_dir):
     md = (demo_dir / "compare" / "compare.md").read_text()
     assert "## Against the LQR baseline" in md and "`smc`" in md
@@ -220,17 +222,11 @@ def test_demo_output_has_the_comparison_against_the_lqr(demo_dir):
     assert {r["variant"] for r in rows} == {"smc", "lqr"} and len(rows) == 4
 
 
-def _browser() -> str | None:
-    for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
-        if shutil.which(name):
-            return shutil.which(name)
-    return None
-
-
-@pytest.mark.skipif(_browser() is None, reason="no headless browser (chromium) installed")
+@pytest.mark.xdist_group("demo")  # one worker runs the demo, once
 def test_index_renders_in_a_headless_browser(demo_dir, tmp_path):
+    browser = tools.first("chromium", "chromium-browser", "google-chrome", "chrome")
     shot = tmp_path / "index.png"
-    proc = subprocess.run([_browser(), "--headless", "--no-sandbox", "--disable-gpu",
+    proc = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu",
                            "--hide-scrollbars", "--window-size=1280,2000",
                            f"--screenshot={shot}", (demo_dir / "index.html").as_uri()],
                           capture_output=True, text=True, timeout=120)
@@ -262,16 +258,18 @@ def test_progress_is_off_without_a_terminal_and_with_quiet(capsys):
 
 
 def test_no_issue_numbers_in_what_users_see():
-    """Help texts, study and scenario files, the CLI's messages and the reports it writes."""
+    """Help texts, study, scenario and robot files, the CLI's messages and the reports it
+    writes, the derivation's reports."""
     from sbtwr import cli
 
     texts = [cli.build_parser().format_help()]
     texts += [sub.format_help() for a in cli.build_parser()._actions
               if hasattr(a, "choices") and isinstance(a.choices, dict)
               for sub in a.choices.values()]
-    for folder in ("runtime/studies", "runtime/scenarios"):
+    for folder in ("runtime/studies", "runtime/scenarios", "runtime/robots"):
         texts += [p.read_text() for p in (ROOT / folder).iterdir() if p.suffix in (".toml",
                                                                                   ".md")]
+    texts += [p.read_text() for p in (ROOT / "generated").rglob("*.md")]
     texts += [(ROOT / "runtime" / f).read_text() for f in ("cli.py", "study.py",
                                                             "montecarlo.py", "report.py",
                                                             "plots.py", "index.py")]

@@ -147,20 +147,15 @@ MODEL: tuple[Printed, ...] = (
 )
 
 # (3) as printed: [tau_l; tau_r] = T [C_theta; C_y]. Rewritten for u = [tau_r; tau_l] of (2).
-EQ3_PRINTED_LHS = ("tau_l", "tau_r")
 EQ3_PRINTED_T = sp.Matrix([[half, half], [half, -half]])
 
 # (6) as printed, the 3x2 input matrix for [C_theta; C_y] (g's from (2)).
 EQ6_PRINTED = sp.Matrix([[_g21, 0], [_g22, 0], [0, _g23]])
 G2_PRINTED = sp.Matrix([[_g21, _g21], [_g22, _g22], [_g23, _g23]])
 
-GROUPING_SYMBOLS = {"D_alpha": s.D_alpha, "G_alpha": s.G_alpha, "K_alpha": s.K_alpha,
-                    "H_bar": s.H_bar}
-
 
 # --- Section III: the tracking controller as printed ------------------------------------------
 
-_k = s  # shorthand for the controller symbols below
 _sgn1, _sgnE = s.sw_1, s.sw_eta
 _Dp = s.r1 * s.G22 + s.r2 * s.G21
 
@@ -221,9 +216,12 @@ CONTROL: tuple[Printed, ...] = (
 
 from .control import fbfn as _fb  # noqa: E402
 
-_c = sp.symbols("c_1:6", real=True)
-_wi = sp.Symbol("omegahat_i", positive=True)
-_fp, _fhp, _fy, _fhy = sp.symbols("f_p fhat_p f_y fhat_y", real=True)
+# One rule's centres and width, f_p of (31) and its estimate: shared with the derived side of
+# the adaptive audit (``audit_adaptive``); _c, _wi are their short names in the formulas below.
+RULE_CENTRES = sp.symbols("c_1:6", real=True)
+RULE_WIDTH = sp.Symbol("omegahat_i", positive=True)
+_c, _wi = RULE_CENTRES, RULE_WIDTH
+F_P, FHAT_P, _fy, _fhy = sp.symbols("f_p fhat_p f_y fhat_y", real=True)
 _Dp_s, _Dy_s = _fb.Delta_sym, _fb.Delta_sym
 _KSS1, _KSS2 = s.K_s1 / _Dp, s.K_s2 / _Dp
 
@@ -258,7 +256,7 @@ ADAPTIVE: tuple[Printed, ...] = (
             "sl:S1_rate"),
     Printed("(40)", "S1_dot under (32)",
             r"\Delta_p[-\hat f_p - K_{SS1}\,sgn(S_1) - K_{SS2}S_1 + f_p]",
-            _Dp * (-_fhp - _KSS1 * s.sw_1 - _KSS2 * s.S1 + _fp), "ad:S1_rate_adaptive"),
+            _Dp * (-FHAT_P - _KSS1 * s.sw_1 - _KSS2 * s.S1 + F_P), "ad:S1_rate_adaptive"),
     Printed("(45)", "W_p rate", r"\lambda_{W_p}\Delta_p\hat\Phi_p S_1",
             _fb.lam_W_sym * _Dp_s * _fb.Phi_hat * s.S1, "ad:W_rate_p"),
     Printed("(45)", "c_p rate", r"\lambda_{C_p}A_p^T\tilde W_p S_1\Delta_p",

@@ -61,11 +61,11 @@ input read and every file written; `make demo` regenerates only when they differ
 * `equations.md`: the derived equations in LaTeX.
 * `parameters.json`, `controllers.json`: layouts of p, x, u and of the controllers' arguments
   (ref, gains with defaults, diag, theta and its initial value).
-* `motors.json`, `motors.md`: DC motors and gearboxes (issue #11): layouts of the motor vector
-  m, of the [motors] table (which keys fill p: gear_ratio, rotor_inertia), the 9-state model
-  and the output stage, the derived rotor terms (the cross term), the audit against the
-  torque-input model and the energy balance. Every function taking p is derived from the model
-  with the rotors; at rotor_inertia = 0 it is the paper's.
+* `motors.json`, `motors.md`: DC motors and gearboxes: layouts of the motor vector m, of the
+  [motors] table (which keys fill p: gear_ratio, rotor_inertia), the 9-state model and the
+  output stage, the derived rotor terms (the cross term), the audit against the torque-input
+  model and the energy balance. Every function taking p is derived from the model with the
+  rotors; at rotor_inertia = 0 it is the paper's.
 * `learning_rates.json`: the robot-invariant learning rates of the FBFN controller (derivation,
   Table I's scales, `fbfn_rates`).
 * `estimators.json`: layouts of the estimators (`ekf`, `cf`): their state est, the settings

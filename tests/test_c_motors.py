@@ -13,6 +13,8 @@ import pytest
 from sbtwr import artifacts, cbuild, cctl
 from test_actuators import M_SMALL, P_SMALL, m_vector
 
+pytestmark = pytest.mark.tools("cc")  # the generated C, compiled on the host
+
 REAL = {"double": (ctypes.c_double, np.float64), "float": (ctypes.c_float, np.float32)}
 
 

@@ -16,6 +16,8 @@ from sbtwr.errors import InputError
 from sbtwr.sil_motors import SilMotorLoop
 from sbtwr.simulate import ClosedLoop, MotorDrive, SimConfig
 
+pytestmark = pytest.mark.tools("cc")  # the compiled loop and the SIL loop build C on the host
+
 STEPS = 3000
 TABLE1 = str(motors.ROBOT_DIR / "table1.toml")
 

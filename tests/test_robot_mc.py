@@ -14,6 +14,8 @@ import pytest
 from sbtwr import params, robot_mc, scenarios
 from sbtwr.errors import InputError
 
+pytestmark = pytest.mark.tools("cc")  # the compiled loop, built on the host
+
 STUDY = """
 description = "a test study"
 scenarios = ["hobby_circle_sensors"]

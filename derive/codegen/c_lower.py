@@ -42,8 +42,7 @@ from ..codegen.c_printer import SbtwrCPrinter
 from ..codegen.cse import FMax, FMin, eliminate, numbered, opaque_minmax, ordered_symbols
 from ..codegen.program import Arg, Clip, Out, Program
 
-__all__ = ["CBody", "FMax", "FMin", "Statement", "c_identifier", "lower", "opaque_minmax",
-           "program_ops"]
+__all__ = ["CBody", "FMax", "FMin", "Statement", "c_identifier", "lower", "opaque_minmax"]
 
 C_KEYWORDS = frozenset("""
     auto break case char const continue default do double else enum extern float for goto if
@@ -473,10 +472,4 @@ def _extract_guards(order: list[sp.Symbol], outs: list[sp.Expr],
         place(sym)
     new_outs = [hoist(e) for e in outs]
     return out_order, new_outs, guards
-
-
-def program_ops(program: Program) -> int:
-    """Operations per evaluation after CSE (convenience for reports and tests)."""
-    names = {a.name: a.name for a in program.args}
-    return lower(program, names).ops
 

@@ -1,0 +1,73 @@
+"""The closed loop through the motors against a plain C loop of the same work.
+``python -m bench.motor_loop_speed`` (about a minute).
+
+The hobby robot on the figure-eight (40 s, 40 000 periods, L = 0, 4 RK4 substeps), the
+sliding-mode controller, voltage output:
+
+* ``compiled``: ``sbtwr.simulate.ClosedLoop`` (one CasADi-generated C period: controller,
+  output stage, the plant with motors by RK4, the C driver ``csrc/closed_loop.c``);
+* ``plain C``: ``sbtwr.sil_motors.SilMotorLoop`` in double (the generated C controller, the
+  generated C output stage ``sbtwr_output_stage``, the generated C plant with motors, the loop
+  ``csrc/sil_motor_loop.c``): the same work written as a C program would;
+* ``compiled, torque``: the torque-output loop (no motors) for scale;
+* ``measured``: the compiled loop with the sensors, the EKF and the motors
+  (hobby_figure8_sensors), and without the motors (torque output) for scale.
+
+Medians of 5 runs after a warm-up, ratios within this run (the machine is shared).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Any
+
+from sbtwr import controllers, run, scenarios
+from sbtwr.sil_motors import SilMotorLoop
+from sbtwr.simulate import ClosedLoop
+
+REPEATS = 5
+
+
+def _median(fn: Any) -> float:
+    fn()
+    times = []
+    for _ in range(REPEATS):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def measure() -> dict[str, float]:
+    sc = scenarios.load("hobby_figure8")
+    ctl = controllers.load("smc")
+    g = run.gains_for(sc, "smc")
+    ref = sc.reference_samples()
+    args = (sc.x0, ref, sc.plant.vector(), sc.controller_params.vector(), g)
+    loop, sil = ClosedLoop(ctl, sc.sim), SilMotorLoop("smc", sc.sim)
+    torque = scenarios.load("hobby_figure8", {"controller.output": "torque"})
+    tl = ClosedLoop(ctl, torque.sim)
+    out = {
+        "compiled": _median(lambda: loop.run(*args, drive=sc.drive)),
+        "plain C": _median(lambda: sil.run(*args, drive=sc.drive)),
+        "compiled, torque": _median(lambda: tl.run(*args)),
+        "measured, motors": _median(lambda: run.run_scenario("hobby_figure8_sensors", "smc")),
+        "measured, torque": _median(lambda: run.run_scenario(
+            scenarios.load("hobby_figure8_sensors", {"controller.output": "torque"}), "smc")),
+    }
+    return out
+
+
+def main() -> int:
+    t = measure()
+    n = 40_000
+    print("| loop | s per 40 s run | us per period | ratio to plain C |")
+    print("|---|---|---|---|")
+    for k, v in t.items():
+        print(f"| {k} | {v:.3f} | {v / n * 1e6:.2f} | {v / t['plain C']:.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

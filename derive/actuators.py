@@ -54,7 +54,7 @@ motor vector (the electrical and friction side) in the order of ``MOTOR_PARAMS``
   algebraic);
 * ``energy_motors(x[9], p[13], m[9]) -> E[3]`` = [bodies (kinetic + potential), rotors
   (kinetic), windings (magnetic, L (i_r^2 + i_l^2)/2)] [J];
-* ``power_motors(x[9], V[2], p[13], m[9]) -> P[4]`` = [electrical in sum V i, resistive
+* ``power_motors(x[9], V[2], p[13], m[9]) -> power[4]`` = [electrical in sum V i, resistive
   sum R_a i^2, friction sum tau_f w, sum (k_e - k_t) N w i] [W]: d/dt sum(E) = P0 - P1 - P2 - P3
   (the last is 0 for k_e = k_t, the SI identity of an ideal machine);
 * ``wheel_rates(x[7], p[13]) -> w[2]``: the relative wheel rates;
@@ -309,7 +309,7 @@ def motor_programs(mm: MotorModel, model: Model) -> list[Program]:
                           "windings (magnetic)] (J)"),),
                      doc="energies of the robot with motors, derived (derive.actuators)")
     power = Program("power_motors", (XM, VIN, P, M),
-                    (Out("P", power_terms(CURRENTS, _Va, WHEEL_RATES, _tf),
+                    (Out("power", power_terms(CURRENTS, _Va, WHEEL_RATES, _tf),
                          "[electrical in, resistive, friction, (k_e - k_t) N w i] (W)"),),
                     tuple(common),
                     doc="power balance: d/dt sum(energy_motors) = P0 - P1 - P2 - P3")
@@ -465,7 +465,7 @@ SIGNATURES = {
                           "inductance ignored (L = 0)",
     "energy_motors": "energy_motors(x[9], p[{NP}], m[{NM}]) -> E[3] = [bodies, rotors, windings] "
                      "(J)",
-    "power_motors": "power_motors(x[9], V[2], p[{NP}], m[{NM}]) -> P[4] = [electrical in, "
+    "power_motors": "power_motors(x[9], V[2], p[{NP}], m[{NM}]) -> power[4] = [electrical in, "
                     "resistive, friction, (k_e - k_t) N w i] (W); d/dt sum(E) = P0 - P1 - P2 - P3",
     "wheel_rates": "wheel_rates(x[7], p[{NP}]) -> w[2] (rad/s), relative to the body",
     "output_stage": "output_stage(tau[2], w[2], p[{NP}], m[{NM}], drive[2]) -> (V[2], duty[2], "

@@ -337,7 +337,7 @@ def write(out: Path, results: list[dict[str, Any]], study: Study) -> list[dict[s
              "|---|---|---|---|---|---|---|---|\n" + "\n".join(lines)) if lines else \
         "\n\nNo run failed."
     d = study
-    own = "".join(f"; {k} within +-{v:.1%}" for k, v in d.spread_of)
+    own = "".join(f"; {k} within +-{v * 100:g} %" for k, v in d.spread_of)
     (out / "summary.md").write_text(
         f"# Whole-robot Monte Carlo: {d.n} draws per scenario, seed {d.seed}\n\n"
         f"{d.description}\n\nDrawn per run: every plant parameter within +-{d.spread:.0%} "

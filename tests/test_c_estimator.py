@@ -64,7 +64,8 @@ def random_inputs(rng: np.random.Generator, est: estimators.Estimator):
     accel = np.array([rng.uniform(-3, 3), rng.uniform(-1, 1), rng.uniform(8, 11)])
     dphi = rng.uniform(-0.02, 0.02, 2)
     valid = np.array([float(rng.random() < 0.8), float(rng.random() < 0.8)])
-    p = table_i().vector() * rng.uniform(0.7, 1.3, 11)
+    p = table_i().vector()  # the body perturbed; the rotor entries (p's last two) Table I's
+    p[:-2] *= rng.uniform(0.7, 1.3, p.size - 2)
     return e, u, gyro, accel, dphi, valid, p, cfg
 
 

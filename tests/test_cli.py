@@ -139,7 +139,8 @@ ERRORS = [
     (("adaptive", "--scenarios", "line,nonesuch"), "--scenarios = 'nonesuch': no bundled "
                                                    "scenario or file of that name; ..."),
     (("demo", "--study", "nonesuch"), "--study = 'nonesuch': no bundled study or file of that "
-                                      "name; bundled: adaptive, compare, demo"),
+                                      "name; bundled: adaptive, compare, demo, robot, "
+                                      "robot_uncalibrated"),
     (("simulate", "--out", "o"), "the following arguments are required: --scenario (see "
                                  "`sbtwr simulate --help`)"),
     (("simulate", "--scenario", "circle", "--out", "o", "--controller", "pid"),

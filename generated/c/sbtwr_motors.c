@@ -324,13 +324,13 @@ void sbtwr_motors_energy_motors(const sbtwr_real x[9], const sbtwr_real p[13], c
     E[1] = cse14 + (cse1 * cse18) + (cse14 * cse15) + (cse18 * cse9) - (cse14 * cse16) - (SBTWR_R(2.0) * cse17 * cse19) + (cse16 * cse19 * p_11);
 }
 
-void sbtwr_motors_power_motors(const sbtwr_real x[9], const sbtwr_real V[2], const sbtwr_real p[13], const sbtwr_real m[9], sbtwr_real P[4])
+void sbtwr_motors_power_motors(const sbtwr_real x[9], const sbtwr_real V[2], const sbtwr_real p[13], const sbtwr_real m[9], sbtwr_real power[4])
 {
     sbtwr_bits bad = 0u; /* saturations report a NaN here; pure functions do not check */
     const sbtwr_real m_0 = m[0];
     const sbtwr_real x_8 = x[8];
     const sbtwr_real x_7 = x[7];
-    P[1] = (m_0 * (x_8 * x_8)) + (m_0 * (x_7 * x_7));
+    power[1] = (m_0 * (x_8 * x_8)) + (m_0 * (x_7 * x_7));
     const sbtwr_real cse0 = SBTWR_R(1.0) / p[3];
     const sbtwr_real cse1 = x[6] * p[9];
     const sbtwr_real x_4 = x[4];
@@ -340,14 +340,14 @@ void sbtwr_motors_power_motors(const sbtwr_real x[9], const sbtwr_real V[2], con
     const sbtwr_real m_4 = m[4];
     const sbtwr_real Va_r = sbtwr_clip_sym(V[0], m_4, &bad);
     const sbtwr_real Va_l = sbtwr_clip_sym(V[1], m_4, &bad);
-    P[0] = (Va_l * x_8) + (Va_r * x_7);
+    power[0] = (Va_l * x_8) + (Va_r * x_7);
     const sbtwr_real cse2 = SBTWR_R(1.0) / m[8];
     const sbtwr_real m_6 = m[6];
     const sbtwr_real m_7 = m[7];
     const sbtwr_real tauf_r = (w_r * m_6) + (m_7 * SBTWR_TANH(cse2 * w_r));
     const sbtwr_real tauf_l = (w_l * m_6) + (m_7 * SBTWR_TANH(cse2 * w_l));
-    P[2] = (tauf_l * w_l) + (tauf_r * w_r);
+    power[2] = (tauf_l * w_l) + (tauf_r * w_r);
     const sbtwr_real cse3 = p[12] * (m[2] - m[1]);
-    P[3] = (cse3 * x_8 * w_l) + (cse3 * x_7 * w_r);
+    power[3] = (cse3 * x_8 * w_l) + (cse3 * x_7 * w_r);
     (void)bad;
 }

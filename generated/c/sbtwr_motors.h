@@ -96,14 +96,14 @@ void sbtwr_motors_energy_motors(const sbtwr_real x[9], const sbtwr_real p[13], c
  *   V[2]: motor voltages [V_r, V_l] (V), clipped to +-voltage_max by the supply
  *   p[13]: parameters [Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, gear_ratio] (SI)
  *   m[9]: motor parameters [resistance, torque_constant, back_emf_constant, inductance, voltage_max, current_max, viscous, coulomb, coulomb_speed] (SI, motors.json)
- *   -> P[4] (4x1): [electrical in, resistive, friction, (k_e - k_t) N w i] (W)
+ *   -> power[4] (4x1): [electrical in, resistive, friction, (k_e - k_t) N w i] (W)
  */
 #define SBTWR_MOTORS_POWER_MOTORS_N_X 9u
 #define SBTWR_MOTORS_POWER_MOTORS_N_V 2u
 #define SBTWR_MOTORS_POWER_MOTORS_N_P 13u
 #define SBTWR_MOTORS_POWER_MOTORS_N_M 9u
-#define SBTWR_MOTORS_POWER_MOTORS_N_P 4u
-void sbtwr_motors_power_motors(const sbtwr_real x[9], const sbtwr_real V[2], const sbtwr_real p[13], const sbtwr_real m[9], sbtwr_real P[4]);
+#define SBTWR_MOTORS_POWER_MOTORS_N_POWER 4u
+void sbtwr_motors_power_motors(const sbtwr_real x[9], const sbtwr_real V[2], const sbtwr_real p[13], const sbtwr_real m[9], sbtwr_real power[4]);
 
 #ifdef __cplusplus
 }

@@ -125,9 +125,8 @@ static inline _Bool sbtwr_in_sym(sbtwr_real v, sbtwr_real b)
 static inline sbtwr_real sbtwr_clip_sym(sbtwr_real z, sbtwr_real b, sbtwr_bits *bad)
 {
     sbtwr_real out = z;
-    const sbtwr_bits az = sbtwr_bits_of(z) & SBTWR_BITS_ABS;
-    if (az > (sbtwr_bits_of(b) & SBTWR_BITS_ABS)) {
-        if (az > SBTWR_BITS_EXP) {
+    if ((sbtwr_bits_of(z) << 1u) > (sbtwr_bits_of(b) << 1u)) { /* |z| > |b|, sign shifted out */
+        if ((sbtwr_bits_of(z) & SBTWR_BITS_ABS) > SBTWR_BITS_EXP) {
             *bad |= SBTWR_BITS_SIGN;
         } else {
             out = ((sbtwr_bits_of(z) & SBTWR_BITS_SIGN) != 0u) ? -b : b;
@@ -164,12 +163,14 @@ static inline sbtwr_real sbtwr_accumulate_sym(sbtwr_real hi, sbtwr_real lo, sbtw
     const sbtwr_real y = lo + d;
     const sbtwr_real t = SBTWR_OPAQUE(hi + y);
     sbtwr_real out = t;
-    const sbtwr_bits at = sbtwr_bits_of(t) & SBTWR_BITS_ABS;
-    if (at <= (sbtwr_bits_of(b) & SBTWR_BITS_ABS)) {
+    /* |t| <= |b| as the patterns without their sign bits, shifted out (one compare with a
+     * shifted operand on Arm); the out-of-range path recomputes what it needs, so nothing of
+     * it is scheduled before the branch. */
+    if ((sbtwr_bits_of(t) << 1u) <= (sbtwr_bits_of(b) << 1u)) {
         *lo_next = y - (t - hi);
     } else {
         *lo_next = SBTWR_R(0.0);
-        if (at >= SBTWR_BITS_EXP) {
+        if ((sbtwr_bits_of(t) & SBTWR_BITS_ABS) >= SBTWR_BITS_EXP) {
             *bad |= SBTWR_BITS_SIGN;
         } else {
             out = ((sbtwr_bits_of(t) & SBTWR_BITS_SIGN) != 0u) ? -b : b;

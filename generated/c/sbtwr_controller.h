@@ -114,23 +114,41 @@ static inline float sbtwr_u2f(uint32_t b)
     return v;
 }
 
-/* exp(x). |x| <= 86: k = round(x / ln2) (truncation of x / ln2 + 128.5, positive there),
- * r = x - k ln2 (ln2 split 0.693359375 - 2.12194440e-4, exact product), e^r = 1 + r + r^2 q(r)
- * with q of degree 4 fitted on |r| <= ln2/2 (1.2 ulp), and 2^k added to the exponent field
- * (the result stays normal). x < -86: 0 (the value is below 2^-124). Else (x > 86, NaN):
- * libm's expf. */
+/* Rounding to an integer by the magic number 1.5 * 2^23 (SBTWR_MAGIC_ROUND): for |v| < 2^22,
+ * fl(v + 1.5 * 2^23) is 1.5 * 2^23 + round(v) (to nearest, ties to even), whose bit pattern
+ * holds round(v) in its low bits (two's complement), and subtracting the magic number again is
+ * exact. Two additions instead of two conversions and a branch on the sign. GCC's
+ * -fassociative-math would fold (v + m) - m to v, so there the sum goes through a volatile
+ * (clang's flags are undone by the #pragma float_control of every library source). */
+#define SBTWR_MAGIC_ROUND 12582912.0f
+#if defined(__ASSOCIATIVE_MATH__)
+static inline float sbtwr_held(float v)
+{
+    volatile float h = v;
+    return h;
+}
+#define SBTWR_HELD(v) sbtwr_held(v)
+#else
+#define SBTWR_HELD(v) (v)
+#endif
+
+/* exp(x). |x| <= 86 (compared as bit patterns with the sign shifted out): k = round(x / ln2)
+ * by the magic number, r = x - k ln2 (ln2 split 0.693359375 - 2.12194440e-4, exact product),
+ * e^r = 1 + r + r^2 q(r) with q of degree 4 fitted on |r| <= ln2/2 (1.05 ulp over every float
+ * in [-86, 86]), and k added to the exponent field (the result stays normal): the pattern of
+ * the rounded sum shifted left by 23 is k << 23 (mod 2^32). x < -86: 0 (the value is below
+ * 2^-124). Else (x > 86, NaN): libm's expf. */
 static inline float sbtwr_expf(float x)
 {
     float out;
-    if (fabsf(x) <= 86.0f) {
-        const float shifted = (x * 1.44269504f) + 128.5f; /* > 0: truncation rounds down */
-        const int32_t k = (int32_t)shifted - 128;
-        const float kk = (float)k;
+    if ((sbtwr_f2u(x) << 1u) <= 0x85580000u) { /* |x| <= 86.0f = 0x42AC0000 */
+        const float shifted = SBTWR_HELD((x * 1.44269504f) + SBTWR_MAGIC_ROUND);
+        const float kk = shifted - SBTWR_MAGIC_ROUND;
         const float r = (x - (kk * 0.693359375f)) + (kk * 2.12194440e-4f);
         const float q = (((((((1.39336416e-3f * r) + 8.36317521e-3f) * r) + 4.16664667e-2f) * r)
             + 1.66665763e-1f) * r) + 0.5f;
         const float p = (((r * r) * q) + r) + 1.0f;
-        out = sbtwr_u2f(sbtwr_f2u(p) + ((uint32_t)k << 23u));
+        out = sbtwr_u2f(sbtwr_f2u(p) + (sbtwr_f2u(shifted) << 23u));
     } else if (x < 0.0f) {
         out = 0.0f;
     } else {
@@ -140,17 +158,16 @@ static inline float sbtwr_expf(float x)
 }
 
 /* sin(x) and cos(x) share the reduction (after inlining the compiler computes it once for
- * both): j = round(x 2/pi), r = x - j pi/2 with pi/2 split in three (Cody-Waite; exact for
- * |j| < 2^16), then the sine or cosine polynomial of Cephes' sinf/cosf on |r| <= pi/4 chosen
- * by the parity of j and the sign by bit 1 of j. |x| > 65536 and NaN: libm. */
-static inline int32_t sbtwr_quadrant(float x, float *r)
+ * both): j = round(x 2/pi) by the magic number (its pattern's low two bits are j mod 4),
+ * r = x - j pi/2 with pi/2 split in three (Cody-Waite; exact for |j| < 2^16), then the sine or
+ * cosine polynomial of Cephes' sinf/cosf on |r| <= pi/4 chosen by the parity of j and the sign
+ * by bit 1 of j. |x| > 65536 and NaN: libm. */
+static inline uint32_t sbtwr_quadrant(float x, float *r)
 {
-    const float ax = fabsf(x) * 0.636619772f;
-    const int32_t ja = (int32_t)(ax + 0.5f);
-    const int32_t j = (x < 0.0f) ? -ja : ja;
-    const float jj = (float)j;
+    const float shifted = SBTWR_HELD((x * 0.636619772f) + SBTWR_MAGIC_ROUND);
+    const float jj = shifted - SBTWR_MAGIC_ROUND;
     *r = ((x - (jj * 1.5703125f)) - (jj * 4.83751297e-4f)) - (jj * 7.54978995e-8f);
-    return j;
+    return sbtwr_f2u(shifted);
 }
 
 static inline float sbtwr_sin_poly(float r)
@@ -170,9 +187,9 @@ static inline float sbtwr_cos_poly(float r)
 static inline float sbtwr_sinf(float x)
 {
     float out;
-    if (fabsf(x) <= 65536.0f) {
+    if ((sbtwr_f2u(x) << 1u) <= 0x8F000000u) { /* |x| <= 65536.0f = 0x47800000 */
         float r;
-        const uint32_t j = (uint32_t)sbtwr_quadrant(x, &r);
+        const uint32_t j = sbtwr_quadrant(x, &r);
         const float v = ((j & 1u) != 0u) ? sbtwr_cos_poly(r) : sbtwr_sin_poly(r);
         out = sbtwr_u2f(sbtwr_f2u(v) ^ ((j & 2u) << 30u));
     } else {
@@ -184,9 +201,9 @@ static inline float sbtwr_sinf(float x)
 static inline float sbtwr_cosf(float x)
 {
     float out;
-    if (fabsf(x) <= 65536.0f) {
+    if ((sbtwr_f2u(x) << 1u) <= 0x8F000000u) { /* |x| <= 65536.0f = 0x47800000 */
         float r;
-        const uint32_t j = (uint32_t)sbtwr_quadrant(x, &r);
+        const uint32_t j = sbtwr_quadrant(x, &r);
         const float v = ((j & 1u) != 0u) ? sbtwr_sin_poly(r) : sbtwr_cos_poly(r);
         out = sbtwr_u2f(sbtwr_f2u(v) ^ (((j + 1u) & 2u) << 30u));
     } else {
@@ -227,17 +244,16 @@ static inline float sbtwr_atan2f(float y, float x)
     return sbtwr_u2f(sbtwr_f2u(h) | (sbtwr_f2u(y) & 0x80000000u));
 }
 
-/* floor(x): |x| < 2^23 by truncation, corrected for negative non-integers; larger |x| are
- * integers already (and NaN passes through). */
+/* floor(x): |x| < 2^22 by the magic number (the nearest integer, less 1 if above x); larger
+ * |x| and NaN: libm. */
 static inline float sbtwr_floorf(float x)
 {
-    float out = x;
-    if (fabsf(x) < 8388608.0f) {
-        const float t = (float)(int32_t)x;
-        out = t;
-        if (t > x) {
-            out = t - 1.0f;
-        }
+    float out;
+    if ((sbtwr_f2u(x) << 1u) < 0x95000000u) { /* |x| < 2^22 = 0x4A800000 */
+        const float t = SBTWR_HELD(x + SBTWR_MAGIC_ROUND) - SBTWR_MAGIC_ROUND;
+        out = (t > x) ? (t - 1.0f) : t;
+    } else {
+        out = floorf(x);
     }
     return out;
 }

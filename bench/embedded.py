@@ -179,12 +179,13 @@ def random_states(n: int = N_STATES, seed: int = 20261215) -> np.ndarray:
 def _measure_distribution(work: Path, spec: dict[str, Any], real: str, states: np.ndarray
                           ) -> dict[str, Any]:
     env = c_render.environment()
-    src = work / f"states-{spec['prefix']}-{real}.c"
+    tag = f"{spec['prefix']}-{real}-{'diag' if spec['pass_diag'] else 'nodiag'}"
+    src = work / f"states-{tag}.c"
     src.write_text(c_render.render(env, "target/bench_states.c.j2", c=spec, states=[
         [signed_literal(float(np.float32(v)) if real == "float" else float(v)) for v in row]
         for row in states]))
     elf = qemu.build_elf([src, work / "sbtwr_controller.c"],
-                         work / f"states-{spec['prefix']}-{real}.elf", include_dirs=[work],
+                         work / f"states-{tag}.elf", include_dirs=[work],
                          defines=_defines(real), opt="-O2")
     counts = np.array(qemu.instruction_intervals(elf, "bench_begin", "bench_end",
                                                  timeout=1800))
@@ -198,12 +199,13 @@ def _measure_distribution(work: Path, spec: dict[str, Any], real: str, states: n
 
 
 def cost_distribution(files: Mapping[str, str], manifest: Mapping[str, Any], *,
-                      reals: Sequence[str] = ("float",), n: int = N_STATES
-                      ) -> dict[str, dict[str, dict[str, Any]]]:
+                      reals: Sequence[str] = ("float",), n: int = N_STATES,
+                      diag: bool = True) -> dict[str, dict[str, dict[str, Any]]]:
     """{real: {prefix: {typical (median), worst, best, p99, ok, n}}}: instructions per step on
-    the Cortex-M4F (-O2) over ``random_states(n)``, each step counted exactly."""
+    the Cortex-M4F (-O2) over ``random_states(n)``, each step counted exactly; ``diag``: steps
+    that ask for the diagnostics (else diag_out is NULL)."""
     states = random_states(n)
-    specs = _bench_specs(manifest)
+    specs = [{**s, "pass_diag": diag} for s in _bench_specs(manifest)]
     with tempfile.TemporaryDirectory(prefix="sbtwr-states-") as td:
         work = Path(td)
         for name in ("sbtwr_controller.h", "sbtwr_controller.c"):

@@ -70,6 +70,13 @@ class CConfig:
     units: tuple[CUnit, ...] = DEFAULT_UNITS
     printer: type[SbtwrCPrinter] = SbtwrCPrinter
     template_dir: Path = TEMPLATE_DIR
+    #: A controller with diagnostics whose step has at most this many operations also gets an
+    #: evaluation without them (``c_lower.without_output``), which its step runs when
+    #: diag_out is NULL: the work only the diagnostics need (SMC: atan2 for e3, V_kin, their
+    #: checks and copies; about 100 of 740 M4 instructions) is skipped. Above it the second
+    #: copy of a long straight-line body would cost more flash than it saves time (FBFN:
+    #: about 50 kB for a saving of about 1 %). 0: never.
+    lean_max_ops: int = 1000
 
     def prefix(self, program_name: str) -> str:
         """``sbtwr_<name>`` (``sbtwr_smc`` for the Program ``smc``), or a configured stem."""

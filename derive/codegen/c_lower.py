@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,7 +41,7 @@ from ..codegen.cse import FMax, FMin, eliminate, numbered, opaque_minmax, ordere
 from ..codegen.program import Arg, Clip, Out, Program
 
 __all__ = ["CBody", "FMax", "FMin", "Statement", "c_identifier", "lower", "opaque_minmax",
-           "program_ops"]
+           "program_ops", "without_output"]
 
 C_KEYWORDS = frozenset("""
     auto break case char const continue default do double else enum extern float for goto if
@@ -384,6 +384,48 @@ def _theta_bounds(program: Program, comp: Compensated | None,
         else:
             out.append((k, k + 1, *b))
     return tuple(out)
+
+
+_IDENT = re.compile(r"[A-Za-z_][0-9A-Za-z_]*")
+
+
+def without_output(body: CBody, name: str, args: Sequence[str] = ()) -> CBody:
+    """``body`` without the output array ``name`` (e.g. the diagnostics): its statements
+    removed, then every local nothing left uses (dead code, found backwards from the remaining
+    outputs through the identifiers of each statement's code).
+
+    The statements that stay are the same text, so the remaining outputs are bit-identical to
+    ``body``'s. A removed output that was a plain copy of a local still computed becomes a
+    guard of that local (checked for finiteness as the output was), so the evaluation fails
+    exactly when ``body``'s would, except for values only the removed output needed.
+    ``args``: the argument arrays, to report those the remaining statements no longer read.
+    """
+    prefix = f"{name}["
+    dropped = [st for st in body.statements if not st.local and st.target.startswith(prefix)]
+    kept = [st for st in body.statements if st not in dropped]
+    copied = {st.code for st in dropped if not st.checked and _IDENT.fullmatch(st.code)}
+    needed: set[str] = set()
+    live: list[Statement] = []
+    for st in reversed(kept):
+        if st.local and st.target not in needed:
+            continue
+        if st.local and st.target in copied:
+            st = dataclasses.replace(st, guard=True)
+        live.append(st)
+        needed.update(_IDENT.findall(st.code))
+    live.reverse()
+    statements = tuple(live)
+    guards = tuple(st.target for st in statements if st.local and st.guard)
+    text = " ".join(st.code for st in statements)
+    return dataclasses.replace(
+        body,
+        statements=statements,
+        guards=guards,
+        ops=sum(st.ops for st in statements),
+        n_locals=sum(1 for st in statements if st.local),
+        uses_flag=body.uses_flag and "&bad" in text,
+        unused_args=tuple(a for a in args if not re.search(rf"\b{a}\[", text)),
+    )
 
 
 def _guard_operands(expr: sp.Basic) -> list[sp.Basic]:

@@ -25,7 +25,7 @@ import sympy as sp
 
 from .. import symbols as s
 from ..codegen.c_config import CConfig, CUnit
-from ..codegen.c_lower import CBody, c_identifier, lower
+from ..codegen.c_lower import CBody, c_identifier, lower, without_output
 from ..codegen.c_printer import MATH_MACROS, c_literal
 from ..codegen.program import Program
 from ..output import header_line
@@ -199,6 +199,9 @@ class ControllerSpec:
     body: CBody
     magic: str
     relations: tuple[CRelation, ...] = ()
+    #: The body without the diagnostics, for steps with diag_out == NULL (``CConfig``'s
+    #: ``lean_max_ops``); None if there is none.
+    lean: CBody | None = None
 
     @property
     def adaptive(self) -> bool:
@@ -228,6 +231,11 @@ class ControllerSpec:
             out += [["active", "uint32_t", []], ["seq", "uint32_t", []]]
         out.append(["magic", "uint32_t", []])
         return out
+
+    @property
+    def lean_outs(self) -> tuple[tuple[str, int], ...]:
+        """The outputs of the evaluation without diagnostics (``lean``)."""
+        return tuple(o for o in self.outs if o[0] != "diag")
 
     @property
     def has_diag(self) -> bool:
@@ -285,6 +293,9 @@ def controller_spec(program: Program, config: CConfig, table: Mapping[sp.Symbol,
     body = lower(program, {n: n for n in args}, {n: n for n in outs}, config.printer,
                  positive)
     magic = int(hashlib.sha256(prefix.encode()).hexdigest()[:8], 16) | 1
+    lean = None
+    if "diag" in outs and 0 < body.ops <= config.lean_max_ops:
+        lean = without_output(body, "diag", [a.name for a in program.args])
     return ControllerSpec(
         name=program.name,
         prefix=prefix,
@@ -301,6 +312,7 @@ def controller_spec(program: Program, config: CConfig, table: Mapping[sp.Symbol,
         theta0=th0,
         body=body,
         magic=f"0x{magic:08X}u",
+        lean=lean,
         relations=c_relations(program, args["gains"].symbols,
                               [e.name for e in _entries(args["gains"].symbols, table,
                                                         "gains", need_info=True)]),

@@ -253,6 +253,32 @@ static void sbtwr_copy(sbtwr_real dst[], const sbtwr_real src[], size_t n)
     }
 }
 
+/* True if x and reference are all finite: their bit patterns tested one by one, unrolled (a
+ * load and three integer operations per entry; the loop of sbtwr_all_finite costs as much
+ * again in counting and branching). */
+static inline _Bool sbtwr_inputs_finite(const sbtwr_real x[SBTWR_N_X],
+    const sbtwr_real reference[SBTWR_N_REF])
+{
+    sbtwr_bits b[SBTWR_N_X + SBTWR_N_REF];
+    (void)memcpy(&b[0], x, SBTWR_N_X * sizeof x[0]);
+    (void)memcpy(&b[SBTWR_N_X], reference, SBTWR_N_REF * sizeof reference[0]);
+    const sbtwr_bits bad = sbtwr_nonfinite_bits(b[0])
+        | sbtwr_nonfinite_bits(b[1])
+        | sbtwr_nonfinite_bits(b[2])
+        | sbtwr_nonfinite_bits(b[3])
+        | sbtwr_nonfinite_bits(b[4])
+        | sbtwr_nonfinite_bits(b[5])
+        | sbtwr_nonfinite_bits(b[6])
+        | sbtwr_nonfinite_bits(b[7])
+        | sbtwr_nonfinite_bits(b[8])
+        | sbtwr_nonfinite_bits(b[9])
+        | sbtwr_nonfinite_bits(b[10])
+        | sbtwr_nonfinite_bits(b[11])
+        | sbtwr_nonfinite_bits(b[12])
+        | sbtwr_nonfinite_bits(b[13]);
+    return ((bad & SBTWR_BITS_SIGN) == 0u);
+}
+
 static _Bool sbtwr_params_valid(const sbtwr_real params[])
 {
     static const uint8_t positive[SBTWR_N_PARAMS] = {
@@ -408,6 +434,117 @@ static _Bool sbtwr_smc_eval(
     return ((bad & SBTWR_BITS_SIGN) == 0u); /* every output and guarded value finite */
 }
 
+
+/* The same without the diagnostics (191 operations; derive/codegen/c_lower.py,
+ * without_output): the statements of sbtwr_smc_eval that the other outputs need, the same text,
+ * so the outputs are bit-identical; the diagnostics that are values computed anyway are still
+ * checked, so it fails where sbtwr_smc_eval fails, except on values only the diagnostics need. */
+static _Bool sbtwr_smc_eval_lean(
+    const sbtwr_real x[7],
+    const sbtwr_real ref[7],
+    const sbtwr_real p[11],
+    const sbtwr_real gains[14],
+    sbtwr_real u[2])
+{
+    sbtwr_bits bad = 0u; /* SBTWR_BITS_SIGN set once a checked value is not finite */
+    const sbtwr_real x_2 = x[2];
+    const sbtwr_real theta_w = x_2 - (SBTWR_R(6.283185307179586) * SBTWR_FLOOR(SBTWR_R(0.5) + (SBTWR_R(0.15915494309189535) * x_2)));
+    const sbtwr_real ref_2 = ref[2];
+    const sbtwr_real theta_r_w = ref_2 - (SBTWR_R(6.283185307179586) * SBTWR_FLOOR(SBTWR_R(0.5) + (SBTWR_R(0.15915494309189535) * ref_2)));
+    const sbtwr_real cse0 = ref[0] - x[0];
+    const sbtwr_real cse1 = SBTWR_COS(theta_w);
+    const sbtwr_real cse2 = ref[1] - x[1];
+    const sbtwr_real cse3 = SBTWR_SIN(theta_w);
+    const sbtwr_real e_1 = (cse0 * cse1) + (cse2 * cse3);
+    bad |= sbtwr_nonfinite(e_1);
+    const sbtwr_real e_2 = (cse1 * cse2) - (cse0 * cse3);
+    bad |= sbtwr_nonfinite(e_2);
+    const sbtwr_real cse4 = theta_r_w - theta_w;
+    const sbtwr_real sin_e3 = SBTWR_SIN(cse4);
+    const sbtwr_real cos_e3 = SBTWR_COS(cse4);
+    const sbtwr_real cse5 = gains[2] * gains[2];
+    const sbtwr_real ref_3 = ref[3];
+    const sbtwr_real kappa = SBTWR_SQRT((gains[1] * gains[1]) + (cse5 * (ref_3 * ref_3)));
+    const sbtwr_real cse6 = cos_e3 * ref_3;
+    const sbtwr_real gains_0 = gains[0];
+    const sbtwr_real phi_2 = cse6 + (e_1 * gains_0);
+    bad |= sbtwr_nonfinite(phi_2);
+    const sbtwr_real cse7 = cse5 * e_2;
+    const sbtwr_real ref_4 = ref[4];
+    const sbtwr_real phi_3 = ref_4 + (cse7 * ref_3) + (sin_e3 * kappa);
+    bad |= sbtwr_nonfinite(phi_3);
+    const sbtwr_real x_5 = x[5];
+    const sbtwr_real cse8 = -x_5;
+    const sbtwr_real cse10 = sin_e3 * ref_3;
+    const sbtwr_real x_6 = x[6];
+    const sbtwr_real cse9 = ref_4 - x_6;
+    const sbtwr_real ref_5 = ref[5];
+    const sbtwr_real phidot_2 = (cos_e3 * ref_5) + (gains_0 * (cse6 + cse8 + (e_2 * x_6))) - (cse10 * cse9);
+    const sbtwr_real phidot_3 = ref[6] + (cse7 * ref_5) + (cos_e3 * cse9 * kappa) + (cse5 * ref_3 * ((sin_e3 * ref_3) - (e_1 * x_6))) + ((cse10 * cse5 * ref_5) / kappa);
+    const sbtwr_real x_4 = x[4];
+    const sbtwr_real x_3 = x[3];
+    const sbtwr_real gains_3 = gains[3];
+    const sbtwr_real S_alpha = x_4 + (x_3 * gains_3);
+    bad |= sbtwr_nonfinite(S_alpha);
+    const sbtwr_real S_v = (-cse8) - phi_2;
+    bad |= sbtwr_nonfinite(S_v);
+    const sbtwr_real gains_5 = gains[5];
+    const sbtwr_real gains_4 = gains[4];
+    const sbtwr_real S_1 = (S_alpha * gains_5) + (S_v * gains_4);
+    bad |= sbtwr_nonfinite(S_1);
+    const sbtwr_real S_eta = x_6 - phi_3;
+    bad |= sbtwr_nonfinite(S_eta);
+    const sbtwr_real p_7 = p[7];
+    const sbtwr_real p_4 = p[4];
+    const sbtwr_real cse11 = p_7 * (p_4 * p_4);
+    const sbtwr_real m_11 = cse11 + p[1];
+    const sbtwr_real cse12 = SBTWR_COS(x_3);
+    const sbtwr_real cse13 = p_7 * p_4;
+    const sbtwr_real m_12 = cse12 * cse13;
+    const sbtwr_real cse14 = SBTWR_R(2.0) * p[8];
+    const sbtwr_real p_3 = p[3];
+    const sbtwr_real cse15 = (SBTWR_R(2.0) * p[5]) / (p_3 * p_3);
+    const sbtwr_real m_22 = cse14 + cse15 + p_7;
+    const sbtwr_real cse16 = SBTWR_SIN(x_3);
+    const sbtwr_real cse17 = cse16 * cse16;
+    const sbtwr_real p_9 = p[9];
+    const sbtwr_real cse18 = p_9 * p_9;
+    const sbtwr_real p_2 = p[2];
+    const sbtwr_real p_0 = p[0];
+    const sbtwr_real m_33 = p_2 + (SBTWR_R(2.0) * p[6]) + (cse11 * cse17) + (cse14 * cse18) + (cse15 * cse18) + (cse17 * p_0) - (cse17 * p_2);
+    const sbtwr_real idet = SBTWR_R(1.0) / ((m_11 * m_22) - (m_12 * m_12));
+    const sbtwr_real cse19 = cse16 * (x_6 * x_6);
+    const sbtwr_real cse20 = cse12 * cse19;
+    const sbtwr_real cse21 = cse13 * cse16;
+    const sbtwr_real F_1 = (cse11 * cse20) + (cse20 * p_0) + (cse21 * p[10]) - (cse20 * p_2);
+    const sbtwr_real F_2 = (cse13 * cse19) + (cse21 * (x_4 * x_4));
+    const sbtwr_real cse22 = SBTWR_R(2.0) * cse12 * cse16 * x_6 * x_4;
+    const sbtwr_real F_3 = (-(cse11 * cse22)) - (cse22 * p_0) - (cse21 * x_6 * x_5) + (SBTWR_R(2.0) * cse12 * cse16 * x_6 * x_4 * p_2);
+    const sbtwr_real f_21 = idet * ((F_1 * m_22) - (F_2 * m_12));
+    const sbtwr_real f_22 = idet * ((F_2 * m_11) - (F_1 * m_12));
+    const sbtwr_real cse23 = SBTWR_R(1.0) / m_33;
+    const sbtwr_real f_23 = F_3 * cse23;
+    const sbtwr_real cse24 = SBTWR_R(1.0) / p_3;
+    const sbtwr_real cse25 = idet * m_12;
+    const sbtwr_real g_21 = (-(cse24 * cse25)) - (idet * m_22);
+    const sbtwr_real g_22 = cse25 + (cse24 * idet * m_11);
+    const sbtwr_real g_23 = cse23 * cse24 * p_9;
+    const sbtwr_real cse26 = (g_21 * gains_5) + (g_22 * gains_4);
+    const sbtwr_real C_theta = (cse26 * ((phidot_2 * gains_4) - (gains[8] * sbtwr_clip_sym(S_1 / gains[11], SBTWR_R(1.0), &bad)) - (gains[9] * S_1) - (f_21 * gains_5) - (f_22 * gains_4) - (gains_3 * x_4 * gains_5))) / ((cse26 * cse26) + (gains[12] * gains[12]));
+    bad |= sbtwr_nonfinite(C_theta);
+    const sbtwr_real C_y = (phidot_3 - f_23 - (gains[6] * sbtwr_clip_sym(S_eta / gains[10], SBTWR_R(1.0), &bad)) - (gains[7] * S_eta)) / g_23;
+    bad |= sbtwr_nonfinite(C_y);
+    const sbtwr_real cse27 = SBTWR_R(0.5) * C_theta;
+    const sbtwr_real cse28 = SBTWR_R(0.5) * C_y;
+    const sbtwr_real tau_r_raw = cse27 + cse28;
+    const sbtwr_real gains_13 = gains[13];
+    u[0] = sbtwr_clip_sym(tau_r_raw, gains_13, &bad);
+    const sbtwr_real tau_l_raw = cse27 - cse28;
+    u[1] = sbtwr_clip_sym(tau_l_raw, gains_13, &bad);
+    return ((bad & SBTWR_BITS_SIGN) == 0u); /* every output and guarded value finite */
+}
+
+
 int32_t sbtwr_smc_gain_check(const sbtwr_real gains[SBTWR_SMC_N_GAINS])
 {
     static const uint8_t gain_positive[SBTWR_SMC_N_GAINS] = {
@@ -487,15 +624,21 @@ sbtwr_status sbtwr_smc_step(const sbtwr_smc_state *state, const sbtwr_real x[SBT
             status = SBTWR_ERR_NULL;
         } else if ((state->magic != SBTWR_SMC_MAGIC)) {
             status = SBTWR_ERR_STATE;
-        } else if (!sbtwr_all_finite(x, SBTWR_N_X) || !sbtwr_all_finite(reference, SBTWR_N_REF)) {
+        } else if (!sbtwr_inputs_finite(x, reference)) {
             status = SBTWR_ERR_INPUT;
         } else {
-            if (!sbtwr_smc_eval(x, reference, state->params, state->gains, u, diag)) {
+            _Bool ok;
+            if (diag_out == NULL) {
+                ok = sbtwr_smc_eval_lean(x, reference, state->params, state->gains, u);
+            } else {
+                ok = sbtwr_smc_eval(x, reference, state->params, state->gains, u, diag);
+            }
+            if (!ok) {
                 status = SBTWR_ERR_NUMERIC;
             } else {
-                sbtwr_copy(u_out, u, SBTWR_N_U);
+                (void)memcpy(u_out, u, sizeof u); /* fixed sizes: inline block moves */
                 if (diag_out != NULL) {
-                    sbtwr_copy(diag_out, diag, SBTWR_SMC_N_DIAG);
+                    (void)memcpy(diag_out, diag, sizeof diag);
                 }
                 status = SBTWR_OK;
             }
@@ -2211,6 +2354,7 @@ static _Bool sbtwr_fbfn_eval(
     return ((bad & SBTWR_BITS_SIGN) == 0u); /* every output and guarded value finite */
 }
 
+
 int32_t sbtwr_fbfn_gain_check(const sbtwr_real gains[SBTWR_FBFN_N_GAINS])
 {
     static const uint8_t gain_positive[SBTWR_FBFN_N_GAINS] = {
@@ -2396,17 +2540,19 @@ sbtwr_status sbtwr_fbfn_step(sbtwr_fbfn_state *state, const sbtwr_real x[SBTWR_N
             status = SBTWR_ERR_NULL;
         } else if ((state->magic != SBTWR_FBFN_MAGIC) || (state->active > 1u)) {
             status = SBTWR_ERR_STATE;
-        } else if (!sbtwr_all_finite(x, SBTWR_N_X) || !sbtwr_all_finite(reference, SBTWR_N_REF)) {
+        } else if (!sbtwr_inputs_finite(x, reference)) {
             status = SBTWR_ERR_INPUT;
         } else {
             const uint32_t now = state->active;
             const uint32_t next = 1u - now;
-            if (!sbtwr_fbfn_eval(x, reference, state->params, state->gains, state->theta[now], state->theta_lo[now], u, state->theta[next], diag, state->theta_lo[next])) {
+            _Bool ok;
+            ok = sbtwr_fbfn_eval(x, reference, state->params, state->gains, state->theta[now], state->theta_lo[now], u, state->theta[next], diag, state->theta_lo[next]);
+            if (!ok) {
                 status = SBTWR_ERR_NUMERIC;
             } else {
-                sbtwr_copy(u_out, u, SBTWR_N_U);
+                (void)memcpy(u_out, u, sizeof u); /* fixed sizes: inline block moves */
                 if (diag_out != NULL) {
-                    sbtwr_copy(diag_out, diag, SBTWR_FBFN_N_DIAG);
+                    (void)memcpy(diag_out, diag, sizeof diag);
                 }
                 sbtwr_fbfn_publish(state, next); /* theta_next becomes current */
                 status = SBTWR_OK;

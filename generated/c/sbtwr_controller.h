@@ -96,8 +96,8 @@ extern "C" {
 /* The float build's exp, sin, cos, atan2 and floor: inline, without branches on their common range
  * and so of constant cost (newlib's sinf/cosf take 35 to 110 instructions on a Cortex-M4F
  * by argument, 1,700 for |x| above about 200; expf 57-81; atan2f about 100), each within
- * 1.5 ulp of the exact value there (measured over every float of the range); outside it (NaN, or rare large arguments) they call
- * libm. The double build uses libm throughout. */
+ * 1.5 ulp of the exact value there (measured over the range's floats); outside it (NaN, or
+ * rare large arguments) they call libm. The double build uses libm throughout. */
 
 /* The bits of a float as an integer and back (memcpy: the defined way; one register move). */
 static inline uint32_t sbtwr_f2u(float v)
@@ -266,7 +266,10 @@ static inline float sbtwr_floorf(float x)
     float out;
     if ((sbtwr_f2u(x) << 1u) < 0x95000000u) { /* |x| < 2^22 = 0x4A800000 */
         const float t = SBTWR_HELD(x + SBTWR_MAGIC_ROUND) - SBTWR_MAGIC_ROUND;
-        out = (t > x) ? (t - 1.0f) : t;
+        out = t;
+        if (t > x) {
+            out = t - 1.0f;
+        }
     } else {
         out = floorf(x);
     }

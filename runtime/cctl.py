@@ -199,14 +199,16 @@ class CController:
         return int(self._set_theta(self._array(theta, self.n_theta, "theta"),
                                    ctypes.byref(state.struct)))
 
-    def step(self, state: State, x: Any, ref: Any, diag_init: float = 0.0
-             ) -> tuple[int, np.ndarray, np.ndarray]:
+    def step(self, state: State, x: Any, ref: Any, diag_init: float = 0.0, *,
+             with_diag: bool = True) -> tuple[int, np.ndarray, np.ndarray]:
         """``<prefix>_step``: (status, u[n_u], diag[n_diag]). diag_out is pre-filled with
-        ``diag_init`` (so a test can see that an error left it untouched)."""
+        ``diag_init`` (so a test can see that an error left it untouched); with ``with_diag``
+        False the step gets NULL for it (the firmware call) and diag is returned as NaN."""
         api = self.lib.api
         u = (self.lib.ctype * api["n_u"])()
-        diag = (self.lib.ctype * max(self.n_diag, 1))(*([diag_init] * max(self.n_diag, 1)))
-        extra = [diag] if self.n_diag else []
+        fill = diag_init if with_diag else float("nan")
+        diag = (self.lib.ctype * max(self.n_diag, 1))(*([fill] * max(self.n_diag, 1)))
+        extra = ([diag] if with_diag else [None]) if self.n_diag else []
         status = self._step(ctypes.byref(state.struct), self._array(x, api["n_x"], "x"),
                             self._array(ref, api["n_ref"], "ref"), u, *extra)
         return int(status), np.array(u[:], dtype=float), np.array(diag[:self.n_diag],

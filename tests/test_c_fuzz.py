@@ -145,8 +145,7 @@ def test_fuzz_harness_catches_a_broken_contract(tmp_path):
     broken = tmp_path / "broken"
     broken.mkdir()
     text = (d / "sbtwr_controller.c").read_text()
-    text, n = re.subn(r"(if \(!sbtwr_smc_eval\([^;{]*\))\) \{", r"\1 && (0 != 0)) {",
-                      text)
+    text, n = re.subn(r"(ok = sbtwr_smc_eval\([^;]*\));", r"\1 || (0 == 0);", text)
     assert n == 1
     (broken / "sbtwr_controller.c").write_text(text)
     (broken / "sbtwr_controller.h").write_text((d / "sbtwr_controller.h").read_text())

@@ -8,6 +8,8 @@ generated C, up to |theta| = 1e4 rad (the range of the cost benchmark). The cost
 
 from __future__ import annotations
 
+import re
+
 import c_support
 import numpy as np
 import pytest
@@ -44,8 +46,10 @@ def test_whole_turns_of_theta_and_theta_r_change_nothing(name):
 
 def test_the_trigonometry_sees_only_wrapped_headings():
     text = (c_support.cdir() / "sbtwr_controller.c").read_text()
-    assert text.count("const sbtwr_real theta_w = ") == 2  # smc and fbfn
-    assert text.count("const sbtwr_real theta_r_w = ") == 2
+    evals = len(re.findall(r"^static _Bool sbtwr_\w+_eval(_lean)?\($", text, re.M))
+    assert evals >= 2  # smc and fbfn, and the evaluations without diagnostics
+    assert text.count("const sbtwr_real theta_w = ") == evals
+    assert text.count("const sbtwr_real theta_r_w = ") == evals
     for raw in ("x[2]", "x_2", "ref[2]", "ref_2"):
         assert f"SBTWR_SIN({raw})" not in text and f"SBTWR_COS({raw})" not in text
     assert "SBTWR_SIN(theta_w)" in text and "SBTWR_COS(theta_w)" in text

@@ -8,7 +8,8 @@
  * zero torque) and finite extremes (1e20, -1e20, 3e38, -3e38, 1e10, a denormal; the step may
  * succeed or return SBTWR_ERR_NUMERIC, but never SBTWR_OK with a non-finite torque, diag or
  * theta, or a torque beyond +-tau_max), plus the pair v = omega = 3e38 and the reported
- * defect x[0] = 1e20. A plain state must succeed (else the harness proves nothing). Prints
+ * defect x[0] = 1e20; each case with diag_out and, for a controller with diagnostics, with
+ * NULL for it. A plain state must succeed (else the harness proves nothing). Prints
  * "cases=<n> failures=<n> ok=<n> numeric=<n>"; exit status 1 on any failure. */
 #include <stdint.h>
 #include <stdio.h>
@@ -49,11 +50,12 @@ static sbtwr_real from_bits(int which)
 
 static int failures = 0, cases = 0, oks = 0, numerics = 0;
 
-static void check(const sbtwr_real x[7], const sbtwr_real ref[7], int must_refuse,
-                  const char *what, int index)
+static void check_one(const sbtwr_real x[7], const sbtwr_real ref[7], int must_refuse,
+                      const char *what, int index, int with_diag)
 {
     sbtwr_real u[2] = {(sbtwr_real)1, (sbtwr_real)1};
-    sbtwr_real diag[C_N_DIAG > 0 ? C_N_DIAG : 1];
+    sbtwr_real diag_buf[C_N_DIAG > 0 ? C_N_DIAG : 1];
+    sbtwr_real *diag = with_diag ? diag_buf : NULL;
     const sbtwr_real tau_max = state.gains[C_TAU_MAX];
     int bad = 0;
     const sbtwr_status s = C_STEP(&state, x, ref, u C_DIAG_ARG(diag));
@@ -65,7 +67,7 @@ static void check(const sbtwr_real x[7], const sbtwr_real ref[7], int must_refus
         for (int i = 0; i < 2; i++) {
             bad |= nonfinite(u[i]) || u[i] > tau_max || u[i] < -tau_max;
         }
-        for (int i = 0; i < C_N_DIAG; i++) {
+        for (int i = 0; (diag != NULL) && (i < C_N_DIAG); i++) {
             bad |= nonfinite(diag[i]);
         }
 #if C_N_THETA > 0
@@ -83,8 +85,19 @@ static void check(const sbtwr_real x[7], const sbtwr_real ref[7], int must_refus
     }
     if (bad) {
         failures++;
-        printf("FAIL %s at input %d: status %d, u = [%g, %g]\n", what, index, (int)s,
-               (double)u[0], (double)u[1]);
+        printf("FAIL %s at input %d%s: status %d, u = [%g, %g]\n", what, index,
+               with_diag ? "" : " (diag_out NULL)", (int)s, (double)u[0], (double)u[1]);
+    }
+}
+
+/* With diag_out, then (a controller with diagnostics) with NULL for it: the firmware call,
+ * which may run an evaluation without them. */
+static void check(const sbtwr_real x[7], const sbtwr_real ref[7], int must_refuse,
+                  const char *what, int index)
+{
+    check_one(x, ref, must_refuse, what, index, 1);
+    if (C_N_DIAG > 0) {
+        check_one(x, ref, must_refuse, what, index, 0);
     }
 }
 
@@ -104,7 +117,7 @@ int main(void)
         return 1;
     }
     check(x0, r0, 0, "plain state", -1);
-    if (oks != 1) {
+    if (oks != ((C_N_DIAG > 0) ? 2 : 1)) {
         printf("FAIL the plain state did not succeed\n");
         failures++;
     }

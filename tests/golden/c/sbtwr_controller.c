@@ -208,6 +208,32 @@ static void sbtwr_copy(sbtwr_real dst[], const sbtwr_real src[], size_t n)
     }
 }
 
+/* True if x and reference are all finite: their bit patterns tested one by one, unrolled (a
+ * load and three integer operations per entry; the loop of sbtwr_all_finite costs as much
+ * again in counting and branching). */
+static inline _Bool sbtwr_inputs_finite(const sbtwr_real x[SBTWR_N_X],
+    const sbtwr_real reference[SBTWR_N_REF])
+{
+    sbtwr_bits b[SBTWR_N_X + SBTWR_N_REF];
+    (void)memcpy(&b[0], x, SBTWR_N_X * sizeof x[0]);
+    (void)memcpy(&b[SBTWR_N_X], reference, SBTWR_N_REF * sizeof reference[0]);
+    const sbtwr_bits bad = sbtwr_nonfinite_bits(b[0])
+        | sbtwr_nonfinite_bits(b[1])
+        | sbtwr_nonfinite_bits(b[2])
+        | sbtwr_nonfinite_bits(b[3])
+        | sbtwr_nonfinite_bits(b[4])
+        | sbtwr_nonfinite_bits(b[5])
+        | sbtwr_nonfinite_bits(b[6])
+        | sbtwr_nonfinite_bits(b[7])
+        | sbtwr_nonfinite_bits(b[8])
+        | sbtwr_nonfinite_bits(b[9])
+        | sbtwr_nonfinite_bits(b[10])
+        | sbtwr_nonfinite_bits(b[11])
+        | sbtwr_nonfinite_bits(b[12])
+        | sbtwr_nonfinite_bits(b[13]);
+    return ((bad & SBTWR_BITS_SIGN) == 0u);
+}
+
 static _Bool sbtwr_params_valid(const sbtwr_real params[])
 {
     static const uint8_t positive[SBTWR_N_PARAMS] = {
@@ -290,6 +316,63 @@ static _Bool sbtwr_toy_eval(
     theta_next[5] = sbtwr_accumulate(theta_5, theta_lo[5], cse2 * cse4 * (cse5 - (SBTWR_R(2.0) * theta_5)), -SBTWR_R(1.0), SBTWR_R(1.0), &theta_next_lo[5], &bad);
     return ((bad & SBTWR_BITS_SIGN) == 0u); /* every output and guarded value finite */
 }
+
+
+/* The same without the diagnostics (81 operations; derive/codegen/c_lower.py,
+ * without_output): the statements of sbtwr_toy_eval that the other outputs need, the same text,
+ * so the outputs are bit-identical; the diagnostics that are values computed anyway are still
+ * checked, so it fails where sbtwr_toy_eval fails, except on values only the diagnostics need. */
+static _Bool sbtwr_toy_eval_lean(
+    const sbtwr_real x[7],
+    const sbtwr_real ref[7],
+    const sbtwr_real p[11],
+    const sbtwr_real gains[4],
+    const sbtwr_real theta[6],
+    const sbtwr_real theta_lo[6],
+    sbtwr_real u[2],
+    sbtwr_real theta_next[6],
+    sbtwr_real theta_next_lo[6])
+{
+    sbtwr_bits bad = 0u; /* SBTWR_BITS_SIGN set once a checked value is not finite */
+    (void)ref; /* no output depends on it */
+    const sbtwr_real x_3 = x[3];
+    const sbtwr_real S_toy = x_3 + x[4];
+    bad |= sbtwr_nonfinite(S_toy);
+    const sbtwr_real theta_3 = theta[3];
+    const sbtwr_real Phi0 = SBTWR_EXP(-((x_3 - theta_3) * (x_3 - theta_3)));
+    const sbtwr_real theta_4 = theta[4];
+    const sbtwr_real Phi1 = SBTWR_EXP(-((x_3 - theta_4) * (x_3 - theta_4)));
+    const sbtwr_real theta_5 = theta[5];
+    const sbtwr_real Phi2 = SBTWR_EXP(-((x_3 - theta_5) * (x_3 - theta_5)));
+    const sbtwr_real theta_0 = theta[0];
+    const sbtwr_real cse0 = Phi0 * theta_0;
+    const sbtwr_real theta_1 = theta[1];
+    const sbtwr_real cse1 = Phi1 * theta_1;
+    const sbtwr_real theta_2 = theta[2];
+    const sbtwr_real cse2 = Phi2 * theta_2;
+    const sbtwr_real fhat_toy = cse0 + cse1 + cse2;
+    bad |= sbtwr_nonfinite(fhat_toy);
+    const sbtwr_real gains_3 = gains[3];
+    const sbtwr_real guard0 = -gains_3;
+    bad |= sbtwr_nonfinite(guard0);
+    const sbtwr_real guard1 = -((SBTWR_R(0.5) * p[7] * (fhat_toy + (S_toy * gains[2]))) / p[3]);
+    bad |= sbtwr_nonfinite(guard1);
+    const sbtwr_real cse3 = SBTWR_FMIN(gains_3, SBTWR_FMAX(guard0, guard1));
+    u[0] = cse3;
+    bad |= sbtwr_nonfinite(u[0]);
+    u[1] = cse3;
+    bad |= sbtwr_nonfinite(u[1]);
+    const sbtwr_real cse4 = S_toy * gains[1] * gains[0];
+    theta_next[0] = sbtwr_accumulate_free(theta_0, theta_lo[0], Phi0 * cse4, &theta_next_lo[0], &bad);
+    theta_next[1] = sbtwr_accumulate_free(theta_1, theta_lo[1], Phi1 * cse4, &theta_next_lo[1], &bad);
+    theta_next[2] = sbtwr_accumulate_free(theta_2, theta_lo[2], Phi2 * cse4, &theta_next_lo[2], &bad);
+    const sbtwr_real cse5 = SBTWR_R(2.0) * x_3;
+    theta_next[3] = sbtwr_accumulate(theta_3, theta_lo[3], cse0 * cse4 * (cse5 - (SBTWR_R(2.0) * theta_3)), -SBTWR_R(1.0), SBTWR_R(1.0), &theta_next_lo[3], &bad);
+    theta_next[4] = sbtwr_accumulate(theta_4, theta_lo[4], cse1 * cse4 * (cse5 - (SBTWR_R(2.0) * theta_4)), -SBTWR_R(1.0), SBTWR_R(1.0), &theta_next_lo[4], &bad);
+    theta_next[5] = sbtwr_accumulate(theta_5, theta_lo[5], cse2 * cse4 * (cse5 - (SBTWR_R(2.0) * theta_5)), -SBTWR_R(1.0), SBTWR_R(1.0), &theta_next_lo[5], &bad);
+    return ((bad & SBTWR_BITS_SIGN) == 0u); /* every output and guarded value finite */
+}
+
 
 int32_t sbtwr_toy_gain_check(const sbtwr_real gains[SBTWR_TOY_N_GAINS])
 {
@@ -454,17 +537,23 @@ sbtwr_status sbtwr_toy_step(sbtwr_toy_state *state, const sbtwr_real x[SBTWR_N_X
             status = SBTWR_ERR_NULL;
         } else if ((state->magic != SBTWR_TOY_MAGIC) || (state->active > 1u)) {
             status = SBTWR_ERR_STATE;
-        } else if (!sbtwr_all_finite(x, SBTWR_N_X) || !sbtwr_all_finite(reference, SBTWR_N_REF)) {
+        } else if (!sbtwr_inputs_finite(x, reference)) {
             status = SBTWR_ERR_INPUT;
         } else {
             const uint32_t now = state->active;
             const uint32_t next = 1u - now;
-            if (!sbtwr_toy_eval(x, reference, state->params, state->gains, state->theta[now], state->theta_lo[now], u, state->theta[next], diag, state->theta_lo[next])) {
+            _Bool ok;
+            if (diag_out == NULL) {
+                ok = sbtwr_toy_eval_lean(x, reference, state->params, state->gains, state->theta[now], state->theta_lo[now], u, state->theta[next], state->theta_lo[next]);
+            } else {
+                ok = sbtwr_toy_eval(x, reference, state->params, state->gains, state->theta[now], state->theta_lo[now], u, state->theta[next], diag, state->theta_lo[next]);
+            }
+            if (!ok) {
                 status = SBTWR_ERR_NUMERIC;
             } else {
-                sbtwr_copy(u_out, u, SBTWR_N_U);
+                (void)memcpy(u_out, u, sizeof u); /* fixed sizes: inline block moves */
                 if (diag_out != NULL) {
-                    sbtwr_copy(diag_out, diag, SBTWR_TOY_N_DIAG);
+                    (void)memcpy(diag_out, diag, sizeof diag);
                 }
                 sbtwr_toy_publish(state, next); /* theta_next becomes current */
                 status = SBTWR_OK;

@@ -94,8 +94,8 @@ extern "C" {
 /* The float build's exp, sin, cos, atan2 and floor: inline, without branches on their common range
  * and so of constant cost (newlib's sinf/cosf take 35 to 110 instructions on a Cortex-M4F
  * by argument, 1,700 for |x| above about 200; expf 57-81; atan2f about 100), each within
- * about 1 ulp of the exact value there; outside it (NaN, or rare large arguments) they call
- * libm. The double build uses libm throughout. */
+ * 1.5 ulp of the exact value there (measured over the range's floats); outside it (NaN, or
+ * rare large arguments) they call libm. The double build uses libm throughout. */
 
 /* The bits of a float as an integer and back (memcpy: the defined way; one register move). */
 static inline uint32_t sbtwr_f2u(float v)
@@ -112,23 +112,56 @@ static inline float sbtwr_u2f(uint32_t b)
     return v;
 }
 
-/* exp(x). |x| <= 86: k = round(x / ln2) (truncation of x / ln2 + 128.5, positive there),
- * r = x - k ln2 (ln2 split 0.693359375 - 2.12194440e-4, exact product), e^r = 1 + r + r^2 q(r)
- * with q of degree 4 fitted on |r| <= ln2/2 (1.2 ulp), and 2^k added to the exponent field
- * (the result stays normal). x < -86: 0 (the value is below 2^-124). Else (x > 86, NaN):
- * libm's expf. */
+/* Rounding to an integer by the magic number 1.5 * 2^23 (SBTWR_MAGIC_ROUND): for |v| < 2^22,
+ * fl(v + 1.5 * 2^23) is 1.5 * 2^23 + round(v) (to nearest, ties to even), whose bit pattern
+ * holds round(v) in its low bits (two's complement), and subtracting the magic number again is
+ * exact. Two additions instead of two conversions and a branch on the sign. GCC's
+ * -fassociative-math would fold (v + m) - m to v, so there the sum goes through a volatile
+ * (clang's flags are undone by the #pragma float_control of every library source). */
+#define SBTWR_MAGIC_ROUND 12582912.0f
+#if defined(__ASSOCIATIVE_MATH__)
+static inline float sbtwr_held(float v)
+{
+    volatile float h = v;
+    return h;
+}
+#define SBTWR_HELD(v) sbtwr_held(v)
+#else
+#define SBTWR_HELD(v) (v)
+#endif
+
+/* exp(x). |x| <= 86 (compared as bit patterns with the sign shifted out): n = round(x 64/ln2)
+ * by the magic number, r = x - n ln2/64 (ln2/64 split 0.010833740234375 - 3.31553815e-6, exact
+ * product), e^x = 2^(n/64) e^r with 2^(n/64) = 2^(n >> 6) 2^((n & 63)/64) from a table of 64
+ * patterns, the integer part added to the exponent field (the low bits of the rounded sum's
+ * pattern are n: shifted left by 17 and masked they are (n >> 6) << 23), and e^r - 1 = r +
+ * r^2/2 on |r| <= ln2/128 (truncation error below 2.6e-8), multiplied by the table value and
+ * added to it. 1.47 ulp at most over every
+ * float in [-86, 86]. x < -86: 0 (the value is below 2^-124). Else (x > 86, NaN): libm's
+ * expf. */
 static inline float sbtwr_expf(float x)
 {
+    static const uint32_t exp2_64[64] = { /* 2^(i/64), i = 0..63, as float patterns */
+        0x3F800000u, 0x3F8164D2u, 0x3F82CD87u, 0x3F843A29u, 0x3F85AAC3u, 0x3F871F62u,
+        0x3F88980Fu, 0x3F8A14D5u, 0x3F8B95C2u, 0x3F8D1ADFu, 0x3F8EA43Au, 0x3F9031DCu,
+        0x3F91C3D3u, 0x3F935A2Bu, 0x3F94F4F0u, 0x3F96942Du, 0x3F9837F0u, 0x3F99E046u,
+        0x3F9B8D3Au, 0x3F9D3EDAu, 0x3F9EF532u, 0x3FA0B051u, 0x3FA27043u, 0x3FA43516u,
+        0x3FA5FED7u, 0x3FA7CD94u, 0x3FA9A15Bu, 0x3FAB7A3Au, 0x3FAD583Fu, 0x3FAF3B79u,
+        0x3FB123F6u, 0x3FB311C4u, 0x3FB504F3u, 0x3FB6FD92u, 0x3FB8FBAFu, 0x3FBAFF5Bu,
+        0x3FBD08A4u, 0x3FBF179Au, 0x3FC12C4Du, 0x3FC346CDu, 0x3FC5672Au, 0x3FC78D75u,
+        0x3FC9B9BEu, 0x3FCBEC15u, 0x3FCE248Cu, 0x3FD06334u, 0x3FD2A81Eu, 0x3FD4F35Bu,
+        0x3FD744FDu, 0x3FD99D16u, 0x3FDBFBB8u, 0x3FDE60F5u, 0x3FE0CCDFu, 0x3FE33F89u,
+        0x3FE5B907u, 0x3FE8396Au, 0x3FEAC0C7u, 0x3FED4F30u, 0x3FEFE4BAu, 0x3FF28177u,
+        0x3FF5257Du, 0x3FF7D0DFu, 0x3FFA83B3u, 0x3FFD3E0Cu
+    };
     float out;
-    if (fabsf(x) <= 86.0f) {
-        const float shifted = (x * 1.44269504f) + 128.5f; /* > 0: truncation rounds down */
-        const int32_t k = (int32_t)shifted - 128;
-        const float kk = (float)k;
-        const float r = (x - (kk * 0.693359375f)) + (kk * 2.12194440e-4f);
-        const float q = (((((((1.39336416e-3f * r) + 8.36317521e-3f) * r) + 4.16664667e-2f) * r)
-            + 1.66665763e-1f) * r) + 0.5f;
-        const float p = (((r * r) * q) + r) + 1.0f;
-        out = sbtwr_u2f(sbtwr_f2u(p) + ((uint32_t)k << 23u));
+    if ((sbtwr_f2u(x) << 1u) <= 0x85580000u) { /* |x| <= 86.0f = 0x42AC0000 */
+        const float shifted = SBTWR_HELD((x * 92.3324814f) + SBTWR_MAGIC_ROUND);
+        const float nn = shifted - SBTWR_MAGIC_ROUND;
+        const float r = (x - (nn * 0.010833740234375f)) + (nn * 3.31553815e-6f);
+        const uint32_t b = sbtwr_f2u(shifted);
+        const float scale = sbtwr_u2f(exp2_64[b & 63u] + ((b << 17u) & 0xFF800000u));
+        out = (scale * (((0.5f * r) + 1.0f) * r)) + scale; /* the table value exact, plus */
     } else if (x < 0.0f) {
         out = 0.0f;
     } else {
@@ -138,17 +171,16 @@ static inline float sbtwr_expf(float x)
 }
 
 /* sin(x) and cos(x) share the reduction (after inlining the compiler computes it once for
- * both): j = round(x 2/pi), r = x - j pi/2 with pi/2 split in three (Cody-Waite; exact for
- * |j| < 2^16), then the sine or cosine polynomial of Cephes' sinf/cosf on |r| <= pi/4 chosen
- * by the parity of j and the sign by bit 1 of j. |x| > 65536 and NaN: libm. */
-static inline int32_t sbtwr_quadrant(float x, float *r)
+ * both): j = round(x 2/pi) by the magic number (its pattern's low two bits are j mod 4),
+ * r = x - j pi/2 with pi/2 split in three (Cody-Waite; exact for |j| < 2^16), then the sine or
+ * cosine polynomial of Cephes' sinf/cosf on |r| <= pi/4 chosen by the parity of j and the sign
+ * by bit 1 of j. |x| > 65536 and NaN: libm. */
+static inline uint32_t sbtwr_quadrant(float x, float *r)
 {
-    const float ax = fabsf(x) * 0.636619772f;
-    const int32_t ja = (int32_t)(ax + 0.5f);
-    const int32_t j = (x < 0.0f) ? -ja : ja;
-    const float jj = (float)j;
+    const float shifted = SBTWR_HELD((x * 0.636619772f) + SBTWR_MAGIC_ROUND);
+    const float jj = shifted - SBTWR_MAGIC_ROUND;
     *r = ((x - (jj * 1.5703125f)) - (jj * 4.83751297e-4f)) - (jj * 7.54978995e-8f);
-    return j;
+    return sbtwr_f2u(shifted);
 }
 
 static inline float sbtwr_sin_poly(float r)
@@ -168,9 +200,9 @@ static inline float sbtwr_cos_poly(float r)
 static inline float sbtwr_sinf(float x)
 {
     float out;
-    if (fabsf(x) <= 65536.0f) {
+    if ((sbtwr_f2u(x) << 1u) <= 0x8F000000u) { /* |x| <= 65536.0f = 0x47800000 */
         float r;
-        const uint32_t j = (uint32_t)sbtwr_quadrant(x, &r);
+        const uint32_t j = sbtwr_quadrant(x, &r);
         const float v = ((j & 1u) != 0u) ? sbtwr_cos_poly(r) : sbtwr_sin_poly(r);
         out = sbtwr_u2f(sbtwr_f2u(v) ^ ((j & 2u) << 30u));
     } else {
@@ -182,9 +214,9 @@ static inline float sbtwr_sinf(float x)
 static inline float sbtwr_cosf(float x)
 {
     float out;
-    if (fabsf(x) <= 65536.0f) {
+    if ((sbtwr_f2u(x) << 1u) <= 0x8F000000u) { /* |x| <= 65536.0f = 0x47800000 */
         float r;
-        const uint32_t j = (uint32_t)sbtwr_quadrant(x, &r);
+        const uint32_t j = sbtwr_quadrant(x, &r);
         const float v = ((j & 1u) != 0u) ? sbtwr_sin_poly(r) : sbtwr_cos_poly(r);
         out = sbtwr_u2f(sbtwr_f2u(v) ^ (((j + 1u) & 2u) << 30u));
     } else {
@@ -225,17 +257,19 @@ static inline float sbtwr_atan2f(float y, float x)
     return sbtwr_u2f(sbtwr_f2u(h) | (sbtwr_f2u(y) & 0x80000000u));
 }
 
-/* floor(x): |x| < 2^23 by truncation, corrected for negative non-integers; larger |x| are
- * integers already (and NaN passes through). */
+/* floor(x): |x| < 2^22 by the magic number (the nearest integer, less 1 if above x); larger
+ * |x| and NaN: libm. */
 static inline float sbtwr_floorf(float x)
 {
-    float out = x;
-    if (fabsf(x) < 8388608.0f) {
-        const float t = (float)(int32_t)x;
+    float out;
+    if ((sbtwr_f2u(x) << 1u) < 0x95000000u) { /* |x| < 2^22 = 0x4A800000 */
+        const float t = SBTWR_HELD(x + SBTWR_MAGIC_ROUND) - SBTWR_MAGIC_ROUND;
         out = t;
         if (t > x) {
             out = t - 1.0f;
         }
+    } else {
+        out = floorf(x);
     }
     return out;
 }

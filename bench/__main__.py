@@ -150,6 +150,9 @@ def step_cost_section() -> list[str]:
     manifest = cctl.manifest(d)
     m4 = embedded.instruction_counts(files, manifest)
     dist = embedded.cost_distribution(files, manifest)["float"]
+    # The firmware call: diag_out NULL (a controller with a lean evaluation skips the work only
+    # the diagnostics need; CConfig.lean_max_ops).
+    bare = embedded.cost_distribution(files, manifest, diag=False)["float"]
     lines = ["## 2. Controller step cost (instructions per step)", "", step_cost.__doc__ or "",
              "| controller | ops after CSE (lower bound) | ours x86-64 double | ours x86-64 "
              "float | CasADi Function.generate x86-64 double | ours / CasADi | M4 float | "
@@ -163,6 +166,8 @@ def step_cost_section() -> list[str]:
         ratio = r["ours_double"] / r["casadi_generate_double"]
         ok_casadi &= ratio <= 1.0
         m4_ok.append((r["controller"], dist[prefix], targets[r["controller"]]))
+        m4_ok.append((r["controller"] + " (diag_out NULL)", bare[prefix],
+                      targets[r["controller"]]))
         lines.append(f"| {r['controller']} | {r['ops_after_cse']} | {r['ours_double']} | "
                      f"{r['ours_float']} | {r['casadi_generate_double']} | {ratio:.2f} | {f} | "
                      f"{dd} |")

@@ -444,7 +444,8 @@ sbtwr_status sbtwr_smc_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
 /* One control period: torques u_out = [tau_r, tau_l] (N m, saturated at +-tau_max), diag_out (may be NULL).
  * Inputs x[SBTWR_N_X], reference[SBTWR_N_REF] must be finite (else SBTWR_ERR_INPUT). Every
  * output and every pre-saturation value is checked for finiteness before anything
- * is written (else SBTWR_ERR_NUMERIC). On any error: u_out = 0, diag_out and state untouched. */
+ * is written (else SBTWR_ERR_NUMERIC). With diag_out NULL the work only the diagnostics need is
+ * skipped (the same torque, bit for bit). On any error: u_out = 0, diag_out and state untouched. */
 sbtwr_status sbtwr_smc_step(const sbtwr_smc_state *state, const sbtwr_real x[SBTWR_N_X],
     const sbtwr_real reference[SBTWR_N_REF], sbtwr_real u_out[SBTWR_N_U],
     sbtwr_real diag_out[SBTWR_SMC_N_DIAG]);

@@ -19,8 +19,9 @@ from typing import Any
 import casadi
 import numpy as np
 from sbtwr import controllers, scenarios
+from sbtwr.sensing import draw_errors
 from sbtwr.sil import SilLoop
-from sbtwr.simulate import ClosedLoop, SimConfig
+from sbtwr.simulate import ClosedLoop, Sensing, SimConfig
 
 from . import (
     closed_loop,
@@ -35,6 +36,8 @@ from . import (
 )
 
 ROOT = Path(__file__).resolve().parent.parent
+#: The generated C the embedded measurements compile.
+C_FILES = ("sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_estimator.h", "sbtwr_estimator.c")
 
 
 def _version(cmd: list[str]) -> str:
@@ -141,12 +144,58 @@ def closed_loop_section(quick: bool) -> tuple[list[str], dict[str, Any]]:
     return lines, {"ours": ours, "plain": plain["wall_s"]}
 
 
+def measured_loop_section() -> list[str]:
+    """Issue #10: the closed loop with the estimator against a plain C loop of the same work."""
+    from .timing import measure
+
+    sc = scenarios.load("circle_sensors").with_changes(duration=20.0)
+    ctl = controllers.load("smc")
+    g = ctl.gains(dict(sc.gains))
+    p = sc.plant.vector()
+    ref = sc.reference_samples()
+    loop = ClosedLoop(ctl, sc.sim, Sensing(sc.sensors, sc.estimator))
+    # the plain C program is given the run's sensor errors; so is ours (the same work)
+    errs = draw_errors(sc.sensors, ref.shape[0] - 1, sc.sim.dt)
+    t_draw = measure(lambda: draw_errors(sc.sensors, ref.shape[0] - 1, sc.sim.dt), repeats=9)
+    t = measure(lambda: loop.run(sc.x0, ref, p, p, g, errors=errs), repeats=9)
+    ours = loop.run(sc.x0, ref, p, p, g, errors=errs)
+    sil = SilLoop("smc", sc.sim, real="double", sensing=Sensing(sc.sensors, sc.estimator))
+    ts = measure(lambda: sil.run(sc.x0, ref, p, p, g, errors=errs), repeats=9)
+    plain = plain_c.run_measured(sc, ctl, g)
+    dx = float(np.max(np.abs(plain["x_final"] - ours.x[-1])))
+    ratio = t.median / plain["wall_s"]
+    rows = [("ours: compiled measured loop (CasADi C step: sensors + EKF + controller + RK4)",
+             t.median, t.spread, 0.0),
+            ("ours, the generated C estimator and controller in the loop (SilLoop, double)",
+             ts.median, ts.spread, float(np.max(np.abs(sil.run(sc.x0, ref, p, p, g).x[-1]
+                                                       - ours.x[-1])))),
+            (plain["name"], plain["wall_s"], plain["spread"], dx)]
+    lines = ["## 1b. Closed loop on the estimate: 20 s circle with the default sensors and the "
+             "EKF", "",
+             "The bundled `circle_sensors` scenario cut to 20 s: the sensor models, their "
+             "errors (seed 1), the EKF, the sliding-mode controller, the 1 ms delay, RK4 with "
+             "the wheel angles. The plain C program runs the same generated C (sensors, EKF, "
+             "controller, plant; double) in `runtime/csrc/sil_measured.c`'s loop.", "",
+             "| variant | wall [ms] | real-time factor | ratio to plain C | abs(x_final - "
+             "x_final ours) | spread |", "|---|---|---|---|---|---|"]
+    for name, wall, spread, d in rows:
+        lines.append(f"| {name} | {wall * 1e3:.2f} | {20.0 / wall:.0f}x | "
+                     f"{wall / plain['wall_s']:.2f} | {d:.1e} | {spread:.0%} |")
+    lines += ["", f"* issue #10: the closed loop with the estimator within 1.5x of a plain C "
+                  f"loop of the same work: {_met(ratio <= 1.5)} (ours / plain C = {ratio:.2f})",
+              f"* both are given the run's sensor errors (drawing them, "
+              f"`runtime.sensing.draw_errors`, takes {t_draw.median * 1e3:.2f} ms more when "
+              "`run` draws them itself)",
+              f"* command of the plain C loop: `{plain['command']}`"]
+    return lines
+
+
 def step_cost_section() -> list[str]:
     host = step_cost.run()
     from sbtwr import cctl
 
     d = cctl.c_dir()
-    files = {n: (d / n).read_text() for n in ("sbtwr_controller.h", "sbtwr_controller.c")}
+    files = {n: (d / n).read_text() for n in C_FILES}
     manifest = cctl.manifest(d)
     m4 = embedded.instruction_counts(files, manifest)
     dist = embedded.cost_distribution(files, manifest)["float"]
@@ -186,6 +235,16 @@ def step_cost_section() -> list[str]:
                      f"(typical): {_met(d['typical'] <= target)} ({d['typical']:,}); worst "
                      f"within 1.2x of typical: {_met(d['worst'] <= 1.2 * d['typical'])} "
                      f"({d['worst'] / d['typical']:.2f})")
+    lines += ["", "Estimators (issue #10): one step with every sample delivered "
+              "(`bench.embedded`, M4 -O2).", "",
+              "| estimator | ops after CSE | M4 float | M4 double |", "|---|---|---|---|"]
+    for name, spec in manifest.get("estimators", {}).items():
+        f, dd = m4["float"][spec["prefix"]], m4["double"][spec["prefix"]]
+        lines.append(f"| {name} | {spec['ops']} | {f} | {dd} |")
+    if "ekf" in manifest.get("estimators", {}):
+        f = m4["float"][manifest["estimators"]["ekf"]["prefix"]]
+        lines += ["", f"* issue #10: the EKF step at most 4,000 instructions on the M4 in "
+                      f"float: {_met(f <= 4000)} ({f:,})"]
     lines += ["", "Commands: `bench/step_cost.py` (callgrind `--toggle-collect=bench_region` "
               "over 1000 calls after a warm-up call), `bench.embedded."
               "instruction_counts` (QEMU mps2-an386, TCG plugin, -O2)."]
@@ -251,7 +310,7 @@ def embedded_section() -> list[str]:
     from sbtwr import cctl
 
     d = cctl.c_dir()
-    files = {n: (d / n).read_text() for n in ("sbtwr_controller.h", "sbtwr_controller.c")}
+    files = {n: (d / n).read_text() for n in C_FILES}
     return ["## 6. Embedded: the generated controllers on a Cortex-M4F", "",
             embedded.report(files, cctl.manifest(d)).rstrip("\n")]
 
@@ -265,9 +324,9 @@ def main(argv: list[str] | None = None) -> int:
     controllers.load("smc")
     scenarios.load("circle")
     sections = []
-    for fn in (lambda: closed_loop_section(args.quick)[0], step_cost_section,
-               montecarlo_section, derivation_section, scaling_section, embedded_section,
-               float_adaptation.section):
+    for fn in (lambda: closed_loop_section(args.quick)[0], measured_loop_section,
+               step_cost_section, montecarlo_section, derivation_section, scaling_section,
+               embedded_section, float_adaptation.section):
         part = fn()
         print("\n".join(part), flush=True)
         sections.append(part)

@@ -7,12 +7,24 @@ step, so a payload can change mid-run), an actuator limit per wheel, and viscous
 each wheel (torque -c times the wheel's spin rate relative to the body), which the controllers'
 model does not have.
 
-One control period is built as a CasADi expression graph (controller + saturation + RK4),
-generated as flat C by CasADi and driven by a small C loop (``csrc/closed_loop.c``) that writes
-each step's outputs in place; the library is compiled once and cached by content hash
-(``runtime.cbuild``). (A CasADi ``mapaccum`` over the run generates nested copies of the
-accumulated outputs and ran about 2x slower.) When the robot falls (|alpha| > ``fall_angle``)
-or the state or torque stops being finite, the step is flagged and the run stops there.
+A measured loop (``Sensing``: a scenario's [sensors] and [estimator], ``runtime.sensing``)
+closes the controller on an estimate instead: at each sampling instant t_k the generated
+``sensors`` read the true state (the accelerometer with the state derivative under the torque in
+effect just before t_k), the sensor errors of the run are added (bias, white noise, dropouts;
+drawn once per run from the seed), the encoders truncate the wheel angles relative to the body
+to counts; the generated estimator (``runtime.estimators``) fuses them with the torque applied
+over the last period; the controller acts on its estimate, and its torque is applied ``delay``
+seconds later (a whole number of plant steps; before that the previous torque holds). The plant
+carries the absolute wheel angles phi as two more states, integrated from ``wheel_rates`` by the
+same RK4. Fall and tracking are judged on the true state.
+
+One control period is built as a CasADi expression graph (sensors + estimator + controller +
+saturation + RK4), generated as flat C by CasADi and driven by a small C loop
+(``csrc/closed_loop.c``) that writes each step's log in place; the library is compiled once per
+(controller, SimConfig, estimator, delay) and cached by content hash (``runtime.cbuild``). (A
+CasADi ``mapaccum`` over the run generates nested copies of the accumulated outputs and ran
+about 2x slower.) When the robot falls (|alpha| > ``fall_angle``) or the state or torque stops
+being finite, the step is flagged and the run stops there.
 """
 
 from __future__ import annotations
@@ -25,14 +37,22 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from . import artifacts, cbuild, layout
+from . import artifacts, cbuild, estimators, layout
 from .controllers import PERIOD_GAIN, Controller
 from .errors import InputError
 from .schema import Integer, Loc, Number
+from .sensing import (
+    DEFAULT_ESTIMATOR,
+    ESTIMATOR_KINDS,
+    SensorErrors,
+    SensorSpec,
+    draw_errors,
+)
 
 STATUS_COMPLETED, STATUS_FELL, STATUS_NONFINITE = "completed", "fell", "non-finite"
 #: By default the adaptive parameters are logged every this many control periods.
@@ -101,17 +121,26 @@ class SimResult:
     message: str = ""
     diag_names: tuple[str, ...] = field(default_factory=tuple)
     theta_every: int = 1
+    xhat: np.ndarray | None = None  # (n, n_state) the estimate the controller used at t_k
+    readings: np.ndarray | None = None  # (n, n_readings) [gyro, accel, counts] at t_k
+    est: np.ndarray | None = None  # (m, n_est) estimator state at theta_t (est_names)
+    est_names: tuple[str, ...] = field(default_factory=tuple)
 
     @property
     def fell(self) -> bool:
         return self.status != STATUS_COMPLETED
 
     @property
+    def measured(self) -> bool:
+        """The controller was closed on sampled sensors (``xhat`` is set)."""
+        return self.xhat is not None
+
+    @property
     def theta_t(self) -> np.ndarray:
-        """Times of the rows of ``theta`` [s]."""
+        """Times of the rows of ``theta`` and ``est`` [s]."""
         dt = self.t[1] - self.t[0] if self.t.size > 1 else 0.0
-        n = 0 if self.theta is None else self.theta.shape[0]
-        return np.arange(n) * self.theta_every * dt
+        rows = [a.shape[0] for a in (self.theta, self.est) if a is not None]
+        return np.arange(max(rows, default=0)) * self.theta_every * dt
 
 
 def _rk4(dyn: ca.Function, x: ca.SX, u: ca.SX, p: ca.SX, h: float) -> ca.SX:
@@ -129,6 +158,95 @@ def _friction_torque(x: ca.SX, p: ca.SX, c: float) -> ca.SX:
     R, b = p[ps.index("R")], p[ps.index("b")]
     om_a, v, om = x[xs.index("omega_alpha")], x[xs.index("v")], x[xs.index("omega")]
     return -c * ca.vertcat((v + b * om) / R - om_a, (v - b * om) / R - om_a)
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """A measured loop: the sensors with their errors (``runtime.sensing.SensorSpec``), the
+    estimator the controller is closed on ("ekf", "cf", or "ideal": the true state, sampled
+    with the delay), and overrides of the estimator's settings by name."""
+
+    spec: SensorSpec
+    estimator: str = DEFAULT_ESTIMATOR
+    overrides: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.estimator not in ESTIMATOR_KINDS:
+            raise SimulationError(f"estimator = {self.estimator!r}: one of "
+                                  f"{', '.join(ESTIMATOR_KINDS)}")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """The rows a loop logs (the compiled and the SIL loop log the same).
+
+    Per step: [x_next(n_state), alive, u(n_input), diag(n_diag), <measured: xhat(n_state),
+    readings(n_readings)>, code]: x after the step, the torque applied over it (its mean when
+    the delay splits the period), the controller's diagnostics and, in a measured loop, the
+    estimate the controller used and the sensor readings it came from ([gyro, accel] with their
+    errors, the encoder counts: the generated ``sensors``' outputs). Every ``slow_every`` steps:
+    [est(n_est), theta(n_theta)]. Sizes are the generated layouts'.
+    """
+
+    n_diag: int
+    n_theta: int
+    measured: bool = False
+    n_est: int = 0
+
+    @property
+    def n_x(self) -> int:
+        return len(layout.state())
+
+    @property
+    def n_u(self) -> int:
+        return len(layout.inputs())
+
+    @property
+    def n_log(self) -> int:
+        return self.columns()["code"].stop
+
+    @property
+    def n_slow(self) -> int:
+        return self.n_est + self.n_theta
+
+    def columns(self) -> dict[str, slice]:
+        """Name -> columns of a log row."""
+        nx, nu, nd = self.n_x, self.n_u, self.n_diag
+        out: dict[str, slice] = {}
+        k = 0
+        parts = [("x", nx), ("alive", 1), ("u", nu), ("diag", nd)]
+        if self.measured:
+            g, a, w = reading_sizes()
+            parts += [("xhat", nx), ("gyro", g), ("accel", a), ("counts", w)]
+        for name, size in [*parts, ("code", 1)]:
+            out[name] = slice(k, k + size)
+            k += size
+        return out
+
+
+def reading_sizes() -> tuple[int, int, int]:
+    """Sizes of the generated ``sensors``' outputs (gyro, accel, wheel)."""
+    fn = artifacts.function("sensors")
+    return fn.size1_out(0), fn.size1_out(1), fn.size1_out(2)
+
+
+@dataclass(frozen=True)
+class LoopShape:
+    """What a compiled loop is built for besides its controller and SimConfig: ``estimator``
+    None for the unmeasured loop (the controller sees the true state at once), else the
+    estimator kind of a measured loop, and the delay in plant steps (dt / substeps)."""
+
+    estimator: str | None = None
+    delay_steps: int = 0
+
+
+def _finite_sx(vals: Sequence[ca.SX]) -> ca.SX:
+    # A NaN fails every comparison, so "|v| < 1e300" is false for NaN and for inf.
+    out = ca.SX(1)
+    for v in vals:
+        for k in range(v.numel()):
+            out = ca.logic_and(out, ca.fabs(v[k]) < 1e300)
+    return out
 
 
 def build_step(controller: Controller, cfg: SimConfig) -> ca.Function:
@@ -257,14 +375,236 @@ def compiled_runner(controller: Controller, cfg: SimConfig) -> _Runner:
     return _Runner(step, fn)
 
 
-class ClosedLoop:
-    """A compiled closed loop for one controller and one ``SimConfig``."""
+def build_measured_step(controller: Controller, cfg: SimConfig, shape: LoopShape
+                        ) -> ca.Function:
+    """One control period of the measured loop as an SX Function: sampling, sensor errors,
+    estimation, control, the delay, the plant.
 
-    def __init__(self, controller: Controller, cfg: SimConfig | None = None) -> None:
+    (z, ref[n_ref], p_plant[n_params], p_ctrl[n_params], gains, sens[ns], consts[nc]) ->
+    (z_next, log, slow), log and slow as ``Layout``: z = [x; alive; phi; counts_last; torques
+    (d + 2 of them); est; theta] (phi the absolute wheel angles, counts_last the encoder counts
+    last delivered, the torques of the last d + 2 samples, d = delay // substeps), sens = the
+    run's errors of one period (``runtime.sensing.SensorErrors``: gyro, accel, imu valid,
+    encoders valid), consts = [mount, counts_per_rev, estimator config].
+    """
+    dyn = artifacts.function("dynamics")
+    nx, nu, npar = len(layout.state()), len(layout.inputs()), len(layout.parameters())
+    i_alpha = layout.state().index("alpha")
+    nt = controller.n_theta
+    ref = ca.SX.sym("ref", len(layout.reference()))
+    pp = ca.SX.sym("p_plant", npar)
+    pc = ca.SX.sym("p_ctrl", npar)
+    gains = ca.SX.sym("gains", len(controller.gain_names))
+    h = cfg.dt / cfg.substeps
+    S = cfg.substeps
+
+    def tau(x: ca.SX, u: ca.SX) -> ca.SX:
+        return u + _friction_torque(x, pp, cfg.friction) if cfg.friction else u
+
+    sensors, rates = artifacts.function("sensors"), artifacts.function("spin_rates")
+    n_g, n_a, n_w = reading_sizes()
+    n_m = sensors.size1_in(3)  # the mount
+    est_fn = None if shape.estimator == "ideal" else estimators.load(shape.estimator)
+    ne = 0 if est_fn is None else est_fn.n_est
+    nc_est = 0 if est_fn is None else len(est_fn.config_names)
+    d, r = divmod(shape.delay_steps, S)
+    L = d + 2
+    sizes = [("x", nx), ("alive", 1), ("phi", n_w), ("counts_last", n_w),
+             *((f"u{i}", nu) for i in range(L)), ("est", ne), ("theta", nt)]
+    z = ca.SX.sym("z", sum(n for _, n in sizes))
+    part, k0 = {}, 0
+    for name, n in sizes:
+        part[name] = z[k0:k0 + n]
+        k0 += n
+    sens = ca.SX.sym("sens", n_g + n_a + 2)
+    consts = ca.SX.sym("consts", n_m + 1 + nc_est)
+    x, alive = part["x"], part["alive"]
+    phi, counts_last = part["phi"], part["counts_last"]
+    queue = [part[f"u{i}"] for i in range(L)]  # u_{k-L}, ..., u_{k-1}
+    est, theta = part["est"], part["theta"]
+    mount, cpr, est_cfg = consts[:n_m], consts[n_m], consts[n_m + 1:]
+    count = 2 * math.pi / cpr
+
+    # The samples at t_k: the torque in effect just before t_k is u_{k-d-1} = queue[1].
+    xdot = dyn(x, tau(x, queue[1]), pp)
+    gyro, accel, wheel = sensors(x, xdot, pp, mount, phi)
+    gyro_m, accel_m = gyro + sens[:n_g], accel + sens[n_g:n_g + n_a]
+    counts = ca.floor(wheel / count)  # truncation to counts
+    valid = sens[n_g + n_a:]
+    dphi = (counts - counts_last) * count
+    counts_next = ca.if_else(valid[1] > 0.5, counts, counts_last)
+    u_last = (r * queue[0] + (S - r) * queue[1]) / S  # mean torque over the last period
+    if est_fn is None:
+        est_next, xhat = est, x
+    else:
+        est_next, xhat = est_fn.function(est, u_last, gyro_m, accel_m, dphi, valid, pc,
+                                         est_cfg)
+    u, theta_next, diag = controller.step_sx(xhat, ref, pc, gains, theta)
+    u_act = ca.fmin(cfg.torque_limit, ca.fmax(-cfg.torque_limit, u))
+    ext = [*queue, u_act]  # u_{k-L}, ..., u_k
+    zn = ca.vertcat(x, phi)
+    for j in range(S):
+        u_j = ext[1] if j < r else ext[2]  # u_{k-d-1} before the delay has passed, then u_{k-d}
+        t_j = tau(zn[:nx], u_j)
+
+        def rhs(zz: ca.SX, t_j: ca.SX = t_j) -> ca.SX:
+            return ca.vertcat(dyn(zz[:nx], t_j, pp), rates(zz[:nx], pp))
+
+        k1 = rhs(zn)
+        k2 = rhs(zn + h / 2 * k1)
+        k3 = rhs(zn + h / 2 * k2)
+        k4 = rhs(zn + h * k3)
+        zn = zn + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xn, phin = zn[:nx], zn[nx:]
+    u_applied = (r * ext[1] + (S - r) * ext[2]) / S
+    finite = _finite_sx([xn, u, xhat])
+    standing = ca.fabs(xn[i_alpha]) < cfg.fall_angle
+    ok = ca.logic_and(alive > 0.5, ca.logic_and(finite, standing))
+    moved = ca.vertcat(xn, 1, phin, counts_next, *ext[1:], est_next, theta_next)
+    z_next = ca.if_else(ok, moved, ca.vertcat(x, 0, z[nx + 1:]))
+    code = ca.if_else(alive < 0.5, 0, ca.if_else(ok, 1, ca.if_else(finite, -1, -2)))
+    log = ca.vertcat(ca.if_else(ok, xn, x), ca.if_else(ok, 1, 0), u_applied, diag, xhat,
+                     gyro_m, accel_m, counts, code)
+    # one elimination over the whole period: the inlined functions share subexpressions (the
+    # sampled xdot and the first RK4 stage, the estimator's and the controller's trigonometry)
+    outs = ca.cse([z_next, log, ca.vertcat(est_next, theta_next)])
+    return ca.Function("ml_step", [z, ref, pp, pc, gains, sens, consts], outs)
+
+
+_MEASURED_DRIVER = Path(__file__).resolve().parent / "csrc" / "measured_loop.c"
+
+
+@dataclass(frozen=True)
+class _MeasuredRunner:
+    """The compiled measured loop ``ml_run`` (ctypes) or, without a compiler, its step in
+    CasADi's VM."""
+
+    step: ca.Function
+    ml_run: ctypes._CFuncPtr | None
+
+    def __call__(self, z0: np.ndarray, ref: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+                 g: np.ndarray, sens: np.ndarray, consts: np.ndarray, slow_every: int
+                 ) -> tuple[np.ndarray, np.ndarray, int]:
+        """(LOG (n, n_log), SLOW (n // slow_every, n_slow), steps taken)."""
+        n = ref.shape[0]
+        nlog, nslow = self.step.size1_out(1), self.step.size1_out(2)
+        LOG = np.empty((n, nlog))  # the loop writes every row up to the steps it took
+        SLOW = np.empty((n // slow_every if nslow else 0, nslow))
+        if self.ml_run is not None:
+            ptr = ctypes.POINTER(ctypes.c_double)
+
+            def c(a: np.ndarray) -> Any:
+                return a.ctypes.data_as(ptr) if a.size else None
+
+            done = self.ml_run(c(z0), c(ref), c(pp), pp.shape[-1] if pp.ndim == 2 else 0,
+                               c(pc), pc.shape[-1] if pc.ndim == 2 else 0, c(g), c(sens),
+                               sens.shape[1], c(consts), n, slow_every, c(LOG),
+                               c(SLOW) if SLOW.size else None)
+            if done < 0:
+                raise RuntimeError("closed loop could not allocate its work arrays")
+            return LOG, SLOW, int(done)
+        z = z0
+        for k in range(n):
+            zn, log, slow = self.step(z, ref[k], pp[k] if pp.ndim == 2 else pp,
+                                      pc[k] if pc.ndim == 2 else pc, g, sens[k], consts)
+            z = np.asarray(zn).ravel()
+            LOG[k] = np.asarray(log).ravel()
+            if nslow and (k + 1) % slow_every == 0:
+                SLOW[(k + 1) // slow_every - 1] = np.asarray(slow).ravel()
+            if LOG[k, -1] < 0.5:
+                return LOG, SLOW, k + 1
+        return LOG, SLOW, n
+
+
+def measured_driver_sources() -> dict[str, str]:
+    """``csrc/measured_loop.c`` and its ``ml_config.h`` (sizes from the generated layouts)."""
+    config = ("/* Written by runtime/simulate.py from generated/controllers.json. */\n"
+              f"#define ML_N_REF {len(layout.reference())}\n")
+    return {"measured_loop.c": _MEASURED_DRIVER.read_text(), "ml_config.h": config}
+
+
+@functools.cache
+def compiled_measured_runner(controller: Controller, cfg: SimConfig, shape: LoopShape
+                             ) -> _MeasuredRunner:
+    """The measured step generated as C by CasADi plus ``csrc/measured_loop.c``, compiled and
+    cached (in CasADi's VM without a C compiler, as ``compiled_runner``)."""
+    step = build_measured_step(controller, cfg, shape)
+    if not cfg.compiled:
+        return _MeasuredRunner(step, None)
+    try:
+        cbuild.host_compiler()
+    except cbuild.CompileError:
+        compiled_runner(controller, cfg)  # warns once
+        return _MeasuredRunner(step, None)
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("ml_step.c", {"with_header": True})
+        cg.add(step)
+        cg.generate(tmp + "/")
+        sources = {name: Path(tmp, name).read_text() for name in ("ml_step.c", "ml_step.h")}
+    sources.update(measured_driver_sources())
+    lib = ctypes.CDLL(str(cbuild.build_shared(sources, "measured_loop")))
+    fn = lib.ml_run
+    dp = ctypes.POINTER(ctypes.c_double)
+    ci = ctypes.c_int
+    fn.argtypes = [dp, dp, dp, ci, dp, ci, dp, dp, ci, dp, ci, ci, dp, dp]
+    fn.restype = ctypes.c_int
+    return _MeasuredRunner(step, fn)
+
+
+def delay_steps(spec: SensorSpec, cfg: SimConfig) -> int:
+    """The sensor delay in plant steps h = dt / substeps; SimulationError if it is not a whole
+    number of them."""
+    h = cfg.dt / cfg.substeps
+    steps = spec.delay / h
+    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+        raise SimulationError(f"delay = {spec.delay!r} s must be a multiple of the plant step "
+                              f"dt / substeps = {h:g} s")
+    return round(steps)
+
+
+def measured_start(x0: np.ndarray, spec: SensorSpec, delay_queue: int,
+                   est0: np.ndarray) -> np.ndarray:
+    """The measured loop's state after x0: [x0; 1; phi = 0; counts at t_0; zero torques; est0]
+    (theta is appended by the caller)."""
+    n_w = reading_sizes()[2]
+    cpr = spec.encoders.counts_per_rev
+    wheel0 = -x0[layout.state().index("alpha")] * np.ones(n_w)  # phi - alpha with phi = 0
+    counts0 = np.floor(wheel0 / (2 * math.pi / cpr))
+    nu = len(layout.inputs())
+    return np.concatenate([x0, [1.0], np.zeros(n_w), counts0, np.zeros(nu * delay_queue),
+                           est0])
+
+
+class ClosedLoop:
+    """A compiled closed loop for one controller and one ``SimConfig``; measured (sensors,
+    delay, estimator) when given a ``Sensing``."""
+
+    def __init__(self, controller: Controller, cfg: SimConfig | None = None,
+                 sensing: Sensing | None = None) -> None:
         self.controller = controller
         self.cfg = cfg or SimConfig()
         self.cfg.validate()
-        self.runner = compiled_runner(controller, self.cfg)
+        self.sensing = sensing
+        self.shape = LoopShape()
+        self.estimator = None
+        if sensing is not None:
+            self.shape = LoopShape(sensing.estimator, delay_steps(sensing.spec, self.cfg))
+            if sensing.estimator != "ideal":
+                self.estimator = estimators.load(sensing.estimator)
+        self.layout = Layout(len(controller.diag_names), controller.n_theta,
+                             sensing is not None,
+                             0 if self.estimator is None else self.estimator.n_est)
+        if sensing is None:
+            self.runner = compiled_runner(controller, self.cfg)
+        else:
+            self.measured_runner = compiled_measured_runner(controller, self.cfg, self.shape)
+
+    def estimator_config(self) -> np.ndarray:
+        """The estimator's settings for this loop (the sensor spec, dt, the overrides)."""
+        if self.estimator is None or self.sensing is None:
+            return np.zeros(0)
+        return self.estimator.config(self.sensing.spec, self.cfg.dt,
+                                     dict(self.sensing.overrides))
 
     def run(
         self,
@@ -275,6 +615,9 @@ class ClosedLoop:
         gains: np.ndarray,
         theta0: np.ndarray | None = None,
         theta_every: int = THETA_EVERY,
+        *,
+        xhat0: np.ndarray | None = None,
+        errors: SensorErrors | None = None,
     ) -> SimResult:
         """Simulate len(ref) - 1 control periods.
 
@@ -282,16 +625,37 @@ class ClosedLoop:
         (n, n_params), one row per period (a payload change mid-run; a controller told the
         truth); gains as the controller's layout (an adaptive controller's ``dt`` gain must be
         the control period); theta0 the initial adaptive state (required if the controller is
-        adaptive), logged every ``theta_every`` periods (SimResult.theta_t gives the times).
-        Sizes are those of ``generated/parameters.json`` and ``controllers.json``.
+        adaptive), logged every ``theta_every`` periods (SimResult.theta_t gives the times),
+        as is the estimator's state in a measured loop. Measured loop only: xhat0 the
+        estimator's initial estimate (default x0), errors the sensor errors of the run
+        (default: drawn from the spec's seed). Sizes are those of
+        ``generated/parameters.json`` and ``controllers.json``.
         """
         ctl = self.controller
         args = check_run_args(ctl.name, ctl.gain_names, ctl.n_theta, x0, ref, p_plant,
                               p_ctrl, gains, theta0, theta_every, self.cfg.dt)
-        z0 = np.concatenate([args.x0, [1.0], args.theta0])
-        X, LOG, TH, done = self.runner(z0, np.ascontiguousarray(args.ref[:-1]), args.pp,
-                                       args.pc, args.gains, theta_every)
-        return assemble_result(self.cfg, args, X[:done].T, LOG[:done].T, TH, ctl.diag_names)
+        refs = np.ascontiguousarray(args.ref[:-1])
+        if self.sensing is None:
+            z0 = np.concatenate([args.x0, [1.0], args.theta0])
+            X, LOG, TH, done = self.runner(z0, refs, args.pp, args.pc, args.gains, theta_every)
+            return assemble_result(self.cfg, args, np.hstack([X[:done], LOG[:done]]), TH,
+                                   self.layout, ctl.diag_names)
+        spec = self.sensing.spec
+        xh0 = args.x0 if xhat0 is None else _vector("xhat0", xhat0, len(layout.state()))
+        cfg_vec = self.estimator_config()
+        est0 = np.zeros(0) if self.estimator is None else self.estimator.init(xh0, cfg_vec)
+        d = self.shape.delay_steps // self.cfg.substeps
+        z0 = np.concatenate([measured_start(args.x0, spec, d + 2, est0), args.theta0])
+        errs = errors if errors is not None else draw_errors(spec, args.n, self.cfg.dt)
+        sens = errs.rows()
+        if sens.shape[0] != args.n:
+            raise SimulationError(f"errors must have {args.n} rows; got {sens.shape[0]}")
+        consts = np.concatenate([spec.imu.mount, [spec.encoders.counts_per_rev], cfg_vec])
+        LOG, SLOW, done = self.measured_runner(z0, refs, args.pp, args.pc, args.gains, sens,
+                                               consts, theta_every)
+        return assemble_result(self.cfg, args, LOG[:done], SLOW, self.layout, ctl.diag_names,
+                               est0=est0, est_names=() if self.estimator is None
+                               else self.estimator.est_names)
 
 
 @dataclass(frozen=True)
@@ -346,12 +710,14 @@ def check_run_args(name: str, gain_names: Sequence[str], n_theta: int, x0: np.nd
     return RunArgs(x0, ref, pp, pc, g, th0, theta_every)
 
 
-def assemble_result(cfg: SimConfig, args: RunArgs, X: np.ndarray, LOG: np.ndarray,
-                    TH: np.ndarray, diag_names: tuple[str, ...]) -> SimResult:
-    """A SimResult from a loop's outputs: X (n_state + 1, done) = [x; alive], LOG (n_input +
-    n_diag + 1, done) = [u; diag; code], TH (done // theta_every, n_theta); stops at the first
-    bad code."""
-    codes = LOG[-1]
+def assemble_result(cfg: SimConfig, args: RunArgs, LOG: np.ndarray, SLOW: np.ndarray,
+                    lay: Layout, diag_names: tuple[str, ...], *,
+                    est0: np.ndarray | None = None, est_names: tuple[str, ...] = ()
+                    ) -> SimResult:
+    """A SimResult from a loop's logs (``Layout``): LOG (done, n_log), SLOW (done //
+    theta_every, n_slow); stops at the first bad code."""
+    cols = lay.columns()
+    codes = LOG[:, -1]
     bad = np.flatnonzero(codes < 0.5)
     m = codes.size if bad.size == 0 else int(bad[0])
     status, message = STATUS_COMPLETED, ""
@@ -361,19 +727,32 @@ def assemble_result(cfg: SimConfig, args: RunArgs, X: np.ndarray, LOG: np.ndarra
         message = (f"robot fell (|alpha| > {cfg.fall_angle} rad) at t = {t_stop:.3f} s"
                    if status == STATUS_FELL else
                    f"state or torque became non-finite at t = {t_stop:.3f} s")
-    nd, nx, nu = len(diag_names), len(layout.state()), len(layout.inputs())
+    rows = m // args.theta_every
+    ne = lay.n_est
+    slow = SLOW[:rows]
+    theta = (np.vstack([args.theta0, slow[:, ne:]]) if args.theta0.size else None)
+    est = None
+    if ne and est0 is not None:
+        est = np.vstack([est0, slow[:, :ne]])
+    readings = None
+    if lay.measured:
+        # gyro, accel, counts are adjacent columns: a view, no copy
+        readings = LOG[:m, cols["gyro"].start:cols["counts"].stop]
     return SimResult(
         t=np.arange(m + 1) * cfg.dt,
-        x=np.vstack([args.x0, X[:nx, :m].T]),
-        u=LOG[:nu, :m].T,
-        diag=LOG[nu:nu + nd, :m].T,
+        x=np.vstack([args.x0, LOG[:m, cols["x"]]]),
+        u=LOG[:m, cols["u"]],
+        diag=LOG[:m, cols["diag"]],
         ref=args.ref[:m + 1],
-        theta=np.vstack([args.theta0, TH[: m // args.theta_every]]) if args.theta0.size
-        else None,
+        theta=theta,
         status=status,
         message=message,
         diag_names=diag_names,
         theta_every=args.theta_every,
+        xhat=LOG[:m, cols["xhat"]] if lay.measured else None,
+        readings=readings,
+        est=est,
+        est_names=est_names,
     )
 
 

@@ -118,6 +118,15 @@ static inline _Bool sbtwr_in_sym(sbtwr_real v, sbtwr_real b)
     return ((sbtwr_bits_of(v) & SBTWR_BITS_ABS) <= (sbtwr_bits_of(b) & SBTWR_BITS_ABS));
 }
 
+/* A pattern without its sign bit, as an unsigned number ordered like |v|: in float the sign
+ * shifted out (Arm compares with a shifted operand: no instruction of its own), in double the
+ * sign masked (a 64-bit shift takes several instructions on a 32-bit core). */
+#if defined(SBTWR_DOUBLE)
+#define SBTWR_MAGNITUDE(b) ((b) & SBTWR_BITS_ABS)
+#else
+#define SBTWR_MAGNITUDE(b) ((b) << 1u)
+#endif
+
 /* ---- Saturations: z limited to a range, a NaN z reported in *bad ------------------------- */
 /* The in-range test is one integer comparison (in range implies finite, so a saturated output
  * needs no check of its own). Out of range: a NaN sets SBTWR_BITS_SIGN in *bad and is
@@ -125,7 +134,7 @@ static inline _Bool sbtwr_in_sym(sbtwr_real v, sbtwr_real b)
 static inline sbtwr_real sbtwr_clip_sym(sbtwr_real z, sbtwr_real b, sbtwr_bits *bad)
 {
     sbtwr_real out = z;
-    if ((sbtwr_bits_of(z) << 1u) > (sbtwr_bits_of(b) << 1u)) { /* |z| > |b|, sign shifted out */
+    if (SBTWR_MAGNITUDE(sbtwr_bits_of(z)) > SBTWR_MAGNITUDE(sbtwr_bits_of(b))) { /* |z| > |b| */
         if ((sbtwr_bits_of(z) & SBTWR_BITS_ABS) > SBTWR_BITS_EXP) {
             *bad |= SBTWR_BITS_SIGN;
         } else {
@@ -163,10 +172,9 @@ static inline sbtwr_real sbtwr_accumulate_sym(sbtwr_real hi, sbtwr_real lo, sbtw
     const sbtwr_real y = lo + d;
     const sbtwr_real t = SBTWR_OPAQUE(hi + y);
     sbtwr_real out = t;
-    /* |t| <= |b| as the patterns without their sign bits, shifted out (one compare with a
-     * shifted operand on Arm); the out-of-range path recomputes what it needs, so nothing of
-     * it is scheduled before the branch. */
-    if ((sbtwr_bits_of(t) << 1u) <= (sbtwr_bits_of(b) << 1u)) {
+    /* |t| <= |b| as the patterns without their sign bits (SBTWR_MAGNITUDE); the out-of-range
+     * path recomputes what it needs, so nothing of it is scheduled before the branch. */
+    if (SBTWR_MAGNITUDE(sbtwr_bits_of(t)) <= SBTWR_MAGNITUDE(sbtwr_bits_of(b))) {
         *lo_next = y - (t - hi);
     } else {
         *lo_next = SBTWR_R(0.0);

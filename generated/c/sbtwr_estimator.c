@@ -96,6 +96,7 @@ static inline _Bool sbtwr_positive(sbtwr_real v)
 
 
 
+
 /* ---- Compensated accumulation of adaptive parameters ------------------------------------- */
 /* An adaptive parameter is kept as a pair (hi, lo): its value is hi + lo, |lo| <= ulp(hi) / 2.
  * One explicit Euler step adds the increment d: y = lo + d, hi' = fl(hi + y), and Fast2Sum's

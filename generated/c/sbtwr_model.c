@@ -64,6 +64,7 @@
 
 
 
+
 /* ---- Compensated accumulation of adaptive parameters ------------------------------------- */
 /* An adaptive parameter is kept as a pair (hi, lo): its value is hi + lo, |lo| <= ulp(hi) / 2.
  * One explicit Euler step adds the increment d: y = lo + d, hi' = fl(hi + y), and Fast2Sum's

@@ -4,14 +4,13 @@
 reference through init, set_theta, set_params and several steps, and aborts if a step returns
 SBTWR_OK with a non-finite or unsaturated torque (or non-finite diag / theta), or an error
 without zero torque and an untouched state. Every controller is fuzzed in float and in double,
-two at a time (one per core), sharing ``$SBTWR_FUZZ_SECONDS`` (default 60) of wall time.
+two at a time (one per core), sharing ``$SBTWR_FUZZ_SECONDS`` (default 20; CI 300) of wall time.
 """
 
 from __future__ import annotations
 
 import os
 import re
-import shutil
 import struct
 import subprocess
 from concurrent.futures import ThreadPoolExecutor
@@ -20,24 +19,31 @@ from pathlib import Path
 import c_support
 import numpy as np
 import pytest
+import tools
 from sbtwr import cctl
+from sbtwr.cache import cache_dir, new_tmp_dir, publish, sha256
 from sbtwr.params import table_i
 
 HARNESS = Path(__file__).resolve().parent / "csrc" / "fuzz_controller.c"
 SANITIZE = ("-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all")
+#: Total fuzzing wall time, shared by the controllers and precisions; `make test` keeps it short,
+#: CI (.ci/run) fuzzes longer.
+FUZZ_SECONDS = int(os.environ.get("SBTWR_FUZZ_SECONDS", "20"))
+
+pytestmark = [pytest.mark.slow, pytest.mark.tools("clang")]
 
 
-def _libfuzzer_works(tmp: Path) -> str | None:
-    """None if clang can build a libFuzzer binary, else why not."""
-    if shutil.which("clang") is None:
-        return "clang not on PATH"
+def _need_libfuzzer(tmp: Path) -> None:
+    """Skip (tools.unavailable) unless clang can build a libFuzzer binary."""
     src = tmp / "probe.c"
     src.write_text("#include <stdint.h>\n#include <stddef.h>\n"
                    "int LLVMFuzzerTestOneInput(const uint8_t *d, size_t n)"
                    "{(void)d; (void)n; return 0;}\n")
     proc = subprocess.run(["clang", *SANITIZE, str(src), "-o", str(tmp / "probe")],
                           capture_output=True, text=True, check=False)
-    return None if proc.returncode == 0 else f"libFuzzer unavailable: {proc.stderr[-300:]}"
+    if proc.returncode != 0:
+        tools.unavailable("libFuzzer", detail=f"clang's runtime, libclang-rt-*-dev: "
+                          f"{proc.stderr.strip().splitlines()[-1] if proc.stderr else ''}")
 
 
 def _config(spec: dict) -> str:
@@ -70,16 +76,25 @@ def _seeds(directory: Path, real: str, name: str) -> None:
     (directory / "raw").write_bytes(raw)
 
 
-def _library_object(tmp: Path, real: str) -> Path:
-    """sbtwr_controller.c instrumented, once per precision (shared by its controllers)."""
+def _library_object(real: str) -> Path:
+    """sbtwr_controller.c instrumented, once per precision (shared by its controllers) and
+    cached by content hash (clang's version, the flags, the sources) in the build cache."""
     d = c_support.cdir()
-    obj = tmp / f"sbtwr_controller-{real}.o"
-    cmd = ["clang", "-gline-tables-only", "-O1", "-std=c99", *SANITIZE,
-           *(["-DSBTWR_DOUBLE"] if real == "double" else []), f"-I{d}", "-c",
-           str(d / "sbtwr_controller.c"), "-o", str(obj)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    flags = ["-gline-tables-only", "-O1", "-std=c99", *SANITIZE,
+             *(["-DSBTWR_DOUBLE"] if real == "double" else [])]
+    version = subprocess.run(["clang", "--version"], capture_output=True, text=True,
+                             check=True).stdout
+    key = sha256("fuzz-object-v1", version, "\0".join(flags),
+                 *[(d / f).read_text() for f in ("sbtwr_controller.c", "sbtwr_controller.h")])
+    entry = cache_dir() / "fuzz" / key[:16]
+    if (entry / "sbtwr_controller.o").is_file():
+        return entry / "sbtwr_controller.o"
+    tmp = new_tmp_dir()
+    proc = subprocess.run(["clang", *flags, f"-I{d}", "-c", str(d / "sbtwr_controller.c"),
+                           "-o", str(tmp / "sbtwr_controller.o")],
+                          capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
-    return obj
+    return publish(tmp, entry) / "sbtwr_controller.o"
 
 
 def _build(tmp: Path, name: str, spec: dict, real: str, obj: Path) -> Path:
@@ -114,19 +129,16 @@ def _fuzz(exe: Path, seconds: int) -> dict[str, object]:
 
 
 def test_fuzz_every_controller_in_float_and_double(tmp_path):
-    why = _libfuzzer_works(tmp_path)
-    if why:
-        pytest.skip(why)
+    _need_libfuzzer(tmp_path)
     api = cctl.manifest(c_support.cdir())
     targets = [(name, spec, real) for name, spec in api["controllers"].items()
                for real in c_support.REALS]
-    total = int(os.environ.get("SBTWR_FUZZ_SECONDS", "60"))
     workers = max(1, min(2, os.cpu_count() or 1))
-    seconds = max(5, total * workers // len(targets))
+    seconds = max(5, FUZZ_SECONDS * workers // len(targets))
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        objs = dict(zip(c_support.REALS, pool.map(lambda r: _library_object(tmp_path, r),
-                                                  c_support.REALS), strict=True))
-        exes = [_build(tmp_path, name, spec, real, objs[real]) for name, spec, real in targets]
+        objs = dict(zip(c_support.REALS, pool.map(_library_object, c_support.REALS),
+                        strict=True))
+        exes = list(pool.map(lambda t: _build(tmp_path, *t, objs[t[2]]), targets))
         results = list(pool.map(lambda e: _fuzz(e, seconds), exes))
     for (name, _, real), res in zip(targets, results, strict=True):
         print(f"fuzz {name} {real}: {res['runs']} runs in {seconds} s "
@@ -138,9 +150,7 @@ def test_fuzz_every_controller_in_float_and_double(tmp_path):
 def test_fuzz_harness_catches_a_broken_contract(tmp_path):
     """The oracle is live: a copy of the generated C whose step ignores the finiteness check
     returns SBTWR_OK with an overflowed diag at an overflowing state, and the harness aborts."""
-    why = _libfuzzer_works(tmp_path)
-    if why:
-        pytest.skip(why)
+    _need_libfuzzer(tmp_path)
     d = c_support.cdir()
     broken = tmp_path / "broken"
     broken.mkdir()
@@ -152,7 +162,7 @@ def test_fuzz_harness_catches_a_broken_contract(tmp_path):
     spec = cctl.manifest(d)["controllers"]["smc"]
     (tmp_path / "fuzz_config.h").write_text(_config(spec))
     exe = tmp_path / "fuzz"
-    subprocess.run(["clang", "-O1", "-std=c99", *SANITIZE, f"-I{broken}", f"-I{tmp_path}",
+    subprocess.run(["clang", "-O0", "-std=c99", *SANITIZE, f"-I{broken}", f"-I{tmp_path}",
                     str(HARNESS), str(broken / "sbtwr_controller.c"), "-lm", "-o", str(exe)],
                    check=True, capture_output=True)
     x = np.array([0, 0, 0, 0, 0, 3e38, 3e38], dtype=np.float32)  # v * omega overflows

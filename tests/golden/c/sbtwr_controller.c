@@ -108,6 +108,7 @@ static inline _Bool sbtwr_in_box(sbtwr_real v, sbtwr_real lo, sbtwr_real hi)
 
 
 
+
 /* ---- Compensated accumulation of adaptive parameters ------------------------------------- */
 /* An adaptive parameter is kept as a pair (hi, lo): its value is hi + lo, |lo| <= ulp(hi) / 2.
  * One explicit Euler step adds the increment d: y = lo + d, hi' = fl(hi + y), and Fast2Sum's
@@ -208,6 +209,15 @@ static void sbtwr_copy(sbtwr_real dst[], const sbtwr_real src[], size_t n)
     }
 }
 
+static _Bool sbtwr_params_valid(const sbtwr_real params[])
+{
+    static const uint8_t positive[SBTWR_N_PARAMS] = {
+        1u, 1u, 1u, 1u, 0u, 1u, 1u, 1u, 1u, 1u, 1u
+    };
+    size_t first = 0u;
+    return sbtwr_all_valid(params, positive, SBTWR_N_PARAMS, &first);
+}
+
 /* True if x and reference are all finite: their bit patterns tested one by one, unrolled (a
  * load and three integer operations per entry; the loop of sbtwr_all_finite costs as much
  * again in counting and branching). */
@@ -234,14 +244,6 @@ static inline _Bool sbtwr_inputs_finite(const sbtwr_real x[SBTWR_N_X],
     return ((bad & SBTWR_BITS_SIGN) == 0u);
 }
 
-static _Bool sbtwr_params_valid(const sbtwr_real params[])
-{
-    static const uint8_t positive[SBTWR_N_PARAMS] = {
-        1u, 1u, 1u, 1u, 0u, 1u, 1u, 1u, 1u, 1u, 1u
-    };
-    size_t first = 0u;
-    return sbtwr_all_valid(params, positive, SBTWR_N_PARAMS, &first);
-}
 
 /* ==== sbtwr_toy: toy adaptive controller (tests) ==== */
 /* From tests/c_toy.py (toy_program). */

@@ -132,13 +132,12 @@ static inline float sbtwr_held(float v)
 
 /* exp(x). |x| <= 86 (compared as bit patterns with the sign shifted out): n = round(x 64/ln2)
  * by the magic number, r = x - n ln2/64 (ln2/64 split 0.010833740234375 - 3.31553815e-6, exact
- * product), e^x = 2^(n/64) e^r with 2^(n/64) = 2^(n >> 6) 2^((n & 63)/64) from a table of 64
- * patterns, the integer part added to the exponent field (the low bits of the rounded sum's
- * pattern are n: shifted left by 17 and masked they are (n >> 6) << 23), and e^r - 1 = r +
- * r^2/2 on |r| <= ln2/128 (truncation error below 2.6e-8), multiplied by the table value and
- * added to it. 1.47 ulp at most over every
- * float in [-86, 86]. x < -86: 0 (the value is below 2^-124). Else (x > 86, NaN): libm's
- * expf. */
+ * product), e^x = 2^(n/64) e^r with 2^(n/64) = 2^(n >> 6) 2^((n & 63)/64): the fraction from
+ * a table of 64 patterns, the integer part added to their exponent field (the rounded sum is
+ * 1.5 * 2^23 + n, whose pattern shifted right by 6 and back left by 23 is (n >> 6) << 23
+ * modulo 2^32); e^r - 1 = r + r^2/2 on |r| <= ln2/128 (truncation error below 2.6e-8),
+ * multiplied by the table value and added to it. 1.47 ulp at most over every float in
+ * [-86, 86]. x < -86: 0 (the value is below 2^-124). Else (x > 86, NaN): libm's expf. */
 static inline float sbtwr_expf(float x)
 {
     static const uint32_t exp2_64[64] = { /* 2^(i/64), i = 0..63, as float patterns */
@@ -160,8 +159,9 @@ static inline float sbtwr_expf(float x)
         const float nn = shifted - SBTWR_MAGIC_ROUND;
         const float r = (x - (nn * 0.010833740234375f)) + (nn * 3.31553815e-6f);
         const uint32_t b = sbtwr_f2u(shifted);
-        const float scale = sbtwr_u2f(exp2_64[b & 63u] + ((b << 17u) & 0xFF800000u));
-        out = (scale * (((0.5f * r) + 1.0f) * r)) + scale; /* the table value exact, plus */
+        const float scale = sbtwr_u2f(exp2_64[b & 63u] + ((b >> 6u) << 23u));
+        const float q = ((0.5f * r) * r) + r; /* e^r - 1 */
+        out = (scale * q) + scale; /* the table value exact, plus */
     } else if (x < 0.0f) {
         out = 0.0f;
     } else {
@@ -445,7 +445,8 @@ const sbtwr_real *sbtwr_toy_theta(const sbtwr_toy_state *state);
 /* One control period: torques u_out = [tau_r, tau_l] (N m, saturated at +-tau_max), diag_out (may be NULL) and theta := theta_next.
  * Inputs x[SBTWR_N_X], reference[SBTWR_N_REF] must be finite (else SBTWR_ERR_INPUT). Every
  * output, theta_next and every pre-saturation value is checked for finiteness before anything
- * is written (else SBTWR_ERR_NUMERIC). On any error: u_out = 0, diag_out and state untouched
+ * is written (else SBTWR_ERR_NUMERIC). With diag_out NULL the work only the diagnostics need is
+ * skipped (the same torque, bit for bit). On any error: u_out = 0, diag_out and state untouched
  * (the current theta; a numeric error may leave scratch values in the inactive half). */
 sbtwr_status sbtwr_toy_step(sbtwr_toy_state *state, const sbtwr_real x[SBTWR_N_X],
     const sbtwr_real reference[SBTWR_N_REF], sbtwr_real u_out[SBTWR_N_U],

@@ -1,4 +1,4 @@
-"""The estimation study (issue #10): the controllers on the true state and on the estimate.
+"""The estimation study: the controllers on the true state and on the estimate.
 
 * ``side_by_side``: every bundled scenario without a [sensors] section, both controllers, four
   loops: ``ideal`` (the true state at once, as the paper), ``delay`` (the true state sampled
@@ -283,7 +283,7 @@ def write(out: Path, *, quick: bool = False) -> dict[str, Any]:
     ops = {n: e["ops"] for n, e in api.get("estimators", {}).items()}
     bl_line = [r for r in bl if r["scenario"] == "line"]
     text = [
-        "# Estimation study (issue #10, `sbtwr estimation`)", "", __doc__ or "",
+        "# Estimation study (`sbtwr estimation`)", "", __doc__ or "",
         "## Ideal state and estimated state, side by side", "",
         "Default sensors (`runtime/sensing.py`): MPU-6050-class IMU 10 cm up the body "
         "(gyro 8.7e-5 rad/s/sqrt(Hz), biases [0.01, -0.005, 0.008] rad/s; accelerometer "

@@ -272,7 +272,10 @@ def test_no_issue_numbers_in_what_users_see():
     texts += [p.read_text() for p in (ROOT / "generated").rglob("*.md")]
     texts += [(ROOT / "runtime" / f).read_text() for f in ("cli.py", "study.py",
                                                             "montecarlo.py", "report.py",
-                                                            "plots.py", "index.py")]
+                                                            "plots.py", "index.py",
+                                                            "estimation_study.py",
+                                                            "animate.py")]
+    texts += [(ROOT / f).read_text() for f in ("README.md", "generated/c/README.md")]
     for text in texts:
         assert not re.search(r"issues? #\d+|\(#\d+\)", text), re.findall(
             r".{40}issues? #\d+.{10}", text)

@@ -106,6 +106,15 @@ static inline _Bool sbtwr_in_box(sbtwr_real v, sbtwr_real lo, sbtwr_real hi)
 #endif
 
 
+/* A pattern without its sign bit, as an unsigned number ordered like |v|: in float the sign
+ * shifted out (Arm compares with a shifted operand: no instruction of its own), in double the
+ * sign masked (a 64-bit shift takes several instructions on a 32-bit core). */
+#if defined(SBTWR_DOUBLE)
+#define SBTWR_MAGNITUDE(b) ((b) & SBTWR_BITS_ABS)
+#else
+#define SBTWR_MAGNITUDE(b) ((b) << 1u)
+#endif
+
 /* ---- Saturations: z limited to a range, a NaN z reported in *bad ------------------------- */
 /* The in-range test is one integer comparison (in range implies finite, so a saturated output
  * needs no check of its own). Out of range: a NaN sets SBTWR_BITS_SIGN in *bad and is
@@ -113,9 +122,8 @@ static inline _Bool sbtwr_in_box(sbtwr_real v, sbtwr_real lo, sbtwr_real hi)
 static inline sbtwr_real sbtwr_clip_sym(sbtwr_real z, sbtwr_real b, sbtwr_bits *bad)
 {
     sbtwr_real out = z;
-    const sbtwr_bits az = sbtwr_bits_of(z) & SBTWR_BITS_ABS;
-    if (az > (sbtwr_bits_of(b) & SBTWR_BITS_ABS)) {
-        if (az > SBTWR_BITS_EXP) {
+    if (SBTWR_MAGNITUDE(sbtwr_bits_of(z)) > SBTWR_MAGNITUDE(sbtwr_bits_of(b))) { /* |z| > |b| */
+        if ((sbtwr_bits_of(z) & SBTWR_BITS_ABS) > SBTWR_BITS_EXP) {
             *bad |= SBTWR_BITS_SIGN;
         } else {
             out = ((sbtwr_bits_of(z) & SBTWR_BITS_SIGN) != 0u) ? -b : b;

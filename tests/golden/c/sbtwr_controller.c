@@ -329,7 +329,7 @@ static _Bool sbtwr_toy_eval(
 static _Bool sbtwr_toy_eval_lean(
     const sbtwr_real x[7],
     const sbtwr_real ref[7],
-    const sbtwr_real p[11],
+    const sbtwr_real p[13],
     const sbtwr_real gains[4],
     const sbtwr_real theta[6],
     const sbtwr_real theta_lo[6],

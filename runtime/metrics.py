@@ -38,13 +38,24 @@ MEASURED_METRICS: dict[str, tuple[str, str]] = {
     "estimation_rms_v_m_s": ("m/s", "RMS of the speed's estimation error"),
     "estimation_rms_omega_rad_s": ("rad/s", "RMS of the yaw rate's estimation error"),
 }
+#: The metrics of a voltage-output run (the motors, ``SimResult.motor``), beside ``METRICS``.
+MOTOR_METRICS: dict[str, tuple[str, str]] = {
+    "peak_current_a": ("A", "largest |winding current| of either motor (end of each period)"),
+    "peak_voltage_v": ("V", "largest |motor voltage| commanded"),
+    "peak_duty": ("1", "largest |PWM duty| (voltage / supply)"),
+    "saturated_fraction": ("1", "fraction of the periods in which the output stage could not "
+                                "give the commanded torque (current or voltage limit)"),
+    "electrical_energy_j": ("J", "sum over the motors of V i dt (net: regeneration counts "
+                                 "negative), i at the end of each period"),
+}
 TAIL_S = 10.0  # the window of rms_position_error_last10s_m [s]
 CHATTER_HZ = 10.0  # torque_chattering's cutoff [Hz]
 
 
 def target_names() -> tuple[str, ...]:
-    """The metrics a [targets] table may limit (the measured ones need [sensors])."""
-    return tuple(k for k in (*METRICS, *MEASURED_METRICS) if k != "duration_s")
+    """The metrics a [targets] table may limit (the measured ones need [sensors], the motor
+    ones output = "voltage")."""
+    return tuple(k for k in (*METRICS, *MEASURED_METRICS, *MOTOR_METRICS) if k != "duration_s")
 
 
 def _col(names: layout.Names, name: str) -> int:
@@ -117,7 +128,7 @@ def metrics(res: SimResult, dt: float) -> dict[str, Any]:
     e = position_error(res)
     tail = e[res.t >= res.t[-1] - TAIL_S]
     u = res.u if res.u.size else np.zeros((1, len(layout.inputs())))
-    return {
+    out = {
         "status": res.status,
         "fell": bool(res.fell),
         "message": res.message,
@@ -132,6 +143,27 @@ def metrics(res: SimResult, dt: float) -> dict[str, Any]:
         "torque_rms_nm": float(np.sqrt(np.mean(u**2))),
         "torque_chattering_rms_nm": torque_chattering(res, dt),
         **(estimation_metrics(res) if res.measured else {}),
+    }
+    if getattr(res, "motor", None) is not None:
+        out.update(motor_metrics(res, dt))
+    return out
+
+
+def motor_metrics(res: SimResult, dt: float) -> dict[str, float]:
+    """``MOTOR_METRICS`` of a voltage-output run (zeros for a run that stopped at once)."""
+    from .simulate import MOTOR_SERIES
+
+    col = {n: i for i, (n, _) in enumerate(MOTOR_SERIES)}
+    motor = getattr(res, "motor", None)
+    m = motor if motor is not None and motor.size else np.zeros((1, len(col)))
+    V = m[:, [col["V_r"], col["V_l"]]]
+    i = m[:, [col["i_r"], col["i_l"]]]
+    return {
+        "peak_current_a": float(np.max(np.abs(i))),
+        "peak_voltage_v": float(np.max(np.abs(V))),
+        "peak_duty": float(np.max(np.abs(m[:, [col["duty_r"], col["duty_l"]]]))),
+        "saturated_fraction": float(np.mean(m[:, col["saturated"]] > 0.5)),
+        "electrical_energy_j": float(np.sum(V * i) * dt),
     }
 
 

@@ -25,6 +25,16 @@ saturation + RK4), generated as flat C by CasADi and driven by a small C loop
 CasADi ``mapaccum`` over the run generates nested copies of the accumulated outputs and ran
 about 2x slower.) When the robot falls (|alpha| > ``fall_angle``) or the state or torque stops
 being finite, the step is flagged and the run stops there.
+
+With ``SimConfig.output = "voltage"`` (a robot with DC motors, issue #11) the controller's
+torques go through the generated ``output_stage`` (the controller's motor model, the relative
+wheel rates: the plant's exact ones, or in a measured loop those of the estimate, and the
+supply) to motor voltages, applied (after the delay in a measured loop) and held, and the plant
+is the generated ``dynamics_motors`` (currents as states, ``inductive``) or
+``dynamics_motors_l0`` (inductance neglected) with the plant's own motors; the motor vectors and
+the drive settings travel with the gains (``MotorDrive``), so one compiled loop serves every
+motor set. With ``output = "torque"`` the torques are applied as they are (ideal torque
+actuators, e.g. a current-controlled driver); the rotors' inertia is in p either way.
 """
 
 from __future__ import annotations
@@ -55,6 +65,12 @@ from .sensing import (
 )
 
 STATUS_COMPLETED, STATUS_FELL, STATUS_NONFINITE = "completed", "fell", "non-finite"
+#: How the controller's torques reach the plant (``SimConfig.output``).
+OUTPUTS = ("torque", "voltage")
+#: The motor series of a voltage-output run (``SimResult.motor`` columns) and their units.
+MOTOR_SERIES = (("V_r", "V"), ("V_l", "V"), ("duty_r", "1"), ("duty_l", "1"), ("i_r", "A"),
+                ("i_l", "A"), ("tau_motor_r", "N m"), ("tau_motor_l", "N m"),
+                ("saturated", "1"))
 #: By default the adaptive parameters are logged every this many control periods.
 THETA_EVERY = 10
 
@@ -74,11 +90,48 @@ class SimConfig:
     fall_angle: float = 1.0  # |alpha| beyond which the robot has fallen [rad]
     friction: float = 0.0  # viscous friction per wheel [N m s/rad] (not in the model)
     compiled: bool = True  # False: CasADi's virtual machine (no C compiler needed)
+    output: str = "torque"  # "torque" (ideal actuators) or "voltage" (motors, MotorDrive)
+    inductive: bool = False  # voltage output: the currents are states (plant inductance > 0)
 
     def validate(self) -> None:
         """SimulationError naming the first setting outside ``settings_spec()``."""
         for name, spec in settings_spec().items():
             spec.check(getattr(self, name), Loc(None, name, SimulationError))
+        if self.output not in OUTPUTS:
+            raise SimulationError(f"output = {self.output!r}: must be one of {OUTPUTS}")
+        if self.inductive and self.output != "voltage":
+            raise SimulationError("inductive = True needs output = 'voltage'")
+        if self.output == "voltage" and self.friction:
+            raise SimulationError(f"friction = {self.friction!r}: with output = 'voltage' the "
+                                  "gearbox friction is the plant's [motors] viscous/coulomb")
+
+
+@dataclass(frozen=True)
+class MotorDrive:
+    """The run-time motor settings of a voltage-output loop: the plant's and the controller's
+    motor vectors m (``generated/motors.json`` order), the supply voltage the output stage
+    measures [V] and its friction compensation (0 none .. 1 full)."""
+
+    m_plant: np.ndarray
+    m_ctrl: np.ndarray
+    supply: float
+    friction_compensation: float = 1.0
+
+    def vector(self) -> np.ndarray:
+        """[m_plant; m_ctrl; supply; friction_compensation], the tail of the loop's gains."""
+        n = n_motor()
+        out = np.concatenate([np.asarray(self.m_plant, float).ravel(),
+                              np.asarray(self.m_ctrl, float).ravel(),
+                              [self.supply, self.friction_compensation]])
+        if out.size != 2 * n + 2:
+            raise SimulationError(f"MotorDrive: m_plant and m_ctrl must have {n} entries")
+        _finite("motor drive", out)
+        return out
+
+
+def n_motor() -> int:
+    """Length of the motor vector m (``generated/motors.json``)."""
+    return len(artifacts.load_json("motors.json")["parameters"])
 
 
 #: The range of the control period [s]: the controllers' discretised laws and the RK4 plant
@@ -125,6 +178,10 @@ class SimResult:
     readings: np.ndarray | None = None  # (n, n_readings) [gyro, accel, counts] at t_k
     est: np.ndarray | None = None  # (m, n_est) estimator state at theta_t (est_names)
     est_names: tuple[str, ...] = field(default_factory=tuple)
+    #: voltage output: (n, 9) per period, columns ``MOTOR_SERIES`` (voltages and duties over
+    #: the period, currents and motor torques at its end, 1 where the output stage could not
+    #: give the commanded torque); None for torque output
+    motor: np.ndarray | None = None
 
     @property
     def fell(self) -> bool:
@@ -181,8 +238,9 @@ class Layout:
     """The rows a loop logs (the compiled and the SIL loop log the same).
 
     Per step: [x_next(n_state), alive, u(n_input), diag(n_diag), <measured: xhat(n_state),
-    readings(n_readings)>, code]: x after the step, the torque applied over it (its mean when
-    the delay splits the period), the controller's diagnostics and, in a measured loop, the
+    readings(n_readings)>, <voltage output: motor (``MOTOR_SERIES``)>, code]: x after the
+    step, the torque applied over it (its mean when the delay splits the period; the command
+    with voltage output), the controller's diagnostics and, in a measured loop, the
     estimate the controller used and the sensor readings it came from ([gyro, accel] with their
     errors, the encoder counts: the generated ``sensors``' outputs). Every ``slow_every`` steps:
     [est(n_est), theta(n_theta)]. Sizes are the generated layouts'.
@@ -192,6 +250,7 @@ class Layout:
     n_theta: int
     measured: bool = False
     n_est: int = 0
+    motors: bool = False  # voltage output: the motor series (MOTOR_SERIES) before the code
 
     @property
     def n_x(self) -> int:
@@ -218,6 +277,8 @@ class Layout:
         if self.measured:
             g, a, w = reading_sizes()
             parts += [("xhat", nx), ("gyro", g), ("accel", a), ("counts", w)]
+        if self.motors:
+            parts.append(("motor", len(MOTOR_SERIES)))
         for name, size in [*parts, ("code", 1)]:
             out[name] = slice(k, k + size)
             k += size
@@ -254,7 +315,11 @@ def build_step(controller: Controller, cfg: SimConfig) -> ca.Function:
 
     (z[n_state + 1 + n_theta], ref[n_ref], p_plant[n_params], p_ctrl[n_params], gains) ->
     (z_next, log) with z = [x; alive; theta] and log = [u_applied(n_input); diag; ok(1)].
+    Voltage output: z = [x; alive; currents (2, if inductive); theta], gains followed by
+    ``MotorDrive.vector()``, log = [u (commanded); diag; motor (``MOTOR_SERIES``); ok].
     """
+    if cfg.output == "voltage":
+        return _build_motor_step(controller, cfg)
     dyn = artifacts.function("dynamics")
     nx, nu, npar = len(layout.state()), len(layout.inputs()), len(layout.parameters())
     nt = controller.n_theta
@@ -284,6 +349,95 @@ def build_step(controller: Controller, cfg: SimConfig) -> ca.Function:
     code = ca.if_else(alive < 0.5, 0, ca.if_else(ok, 1, ca.if_else(finite, -1, -2)))
     log = ca.vertcat(u_act, diag, code)
     return ca.Function("cl_step", [z, ref, pp, pc, gains], [z_next, log])
+
+
+def _status(x: ca.SX, alive: ca.SX, values: list[ca.SX], xn: ca.SX, cfg: SimConfig
+            ) -> tuple[ca.SX, ca.SX]:
+    """(ok, code): the step is kept if alive, every value finite and the robot standing. Code
+    per step: 1 ok, 0 already stopped, -1 fell, -2 non-finite."""
+    # A NaN fails every comparison, so "|v| < 1e300" is false for NaN and for inf.
+    finite = ca.SX(1)
+    for v in values:
+        finite = ca.logic_and(finite, ca.fabs(v) < 1e300)
+    standing = ca.fabs(xn[layout.state().index("alpha")]) < cfg.fall_angle
+    ok = ca.logic_and(alive > 0.5, ca.logic_and(finite, standing))
+    code = ca.if_else(alive < 0.5, 0, ca.if_else(ok, 1, ca.if_else(finite, -1, -2)))
+    return ok, code
+
+
+def _motor_friction(w: ca.SX, m: ca.SX) -> ca.SX:
+    """Gearbox friction at the wheel (derive.actuators.friction), for the logged motor
+    torque: c_v w + c_c tanh(w / omega_s)."""
+    i = {str(r["name"]): int(r["index"]) for r in artifacts.load_json("motors.json")
+         ["parameters"]}
+    return m[i["viscous"]] * w + m[i["coulomb"]] * ca.tanh(w / m[i["coulomb_speed"]])
+
+
+def _motor_log(u: ca.SX, V: ca.SX, duty: ca.SX, i_end: ca.SX, xn: ca.SX, pp: ca.SX, m_p: ca.SX,
+               tau_exp: ca.SX) -> ca.SX:
+    """The motor series of a period (``MOTOR_SERIES``): voltages and duties of the output
+    stage, currents and motor torques at the period's end, saturated (the output stage's
+    expected torque differs from the command)."""
+    k_t = m_p[[str(r["name"]) for r in artifacts.load_json("motors.json")["parameters"]]
+              .index("torque_constant")]
+    ratio = pp[layout.parameters().index("gear_ratio")]
+    tau_m = ratio * k_t * i_end - _motor_friction(artifacts.function("wheel_rates")(xn, pp), m_p)
+    sat = ca.logic_or(ca.fabs(tau_exp[0] - u[0]) > 1e-9 * (1 + ca.fabs(u[0])),
+                      ca.fabs(tau_exp[1] - u[1]) > 1e-9 * (1 + ca.fabs(u[1])))
+    return ca.vertcat(V, duty, i_end, tau_m, sat)
+
+
+def _build_motor_step(controller: Controller, cfg: SimConfig) -> ca.Function:
+    """The voltage-output period (``build_step``): controller -> output_stage -> motor plant."""
+    nx, nu, npar = len(layout.state()), len(layout.inputs()), len(layout.parameters())
+    nm, nc, nt = n_motor(), (2 if cfg.inductive else 0), controller.n_theta
+    ng = len(controller.gain_names)
+    z = ca.SX.sym("z", nx + 1 + nc + nt)
+    ref = ca.SX.sym("ref", len(layout.reference()))
+    pp = ca.SX.sym("p_plant", npar)
+    pc = ca.SX.sym("p_ctrl", npar)
+    g_all = ca.SX.sym("gains", ng + 2 * nm + 2)
+    gains, m_p, m_c = g_all[:ng], g_all[ng:ng + nm], g_all[ng + nm:ng + 2 * nm]
+    drive = g_all[ng + 2 * nm:]
+    x, alive, cur, theta = z[:nx], z[nx], z[nx + 1:nx + 1 + nc], z[nx + 1 + nc:]
+    u, theta_next, diag = controller.step_sx(x, ref, pc, gains, theta)
+    rates = artifacts.function("wheel_rates")
+    V, duty, _, tau_exp = artifacts.function("output_stage")(u, rates(x, pp), pc, m_c, drive)
+    h = cfg.dt / cfg.substeps
+    if cfg.inductive:
+        dyn = artifacts.function("dynamics_motors")
+
+        def f(s: ca.SX) -> ca.SX:
+            return dyn(s, V, pp, m_p)
+
+        s = ca.vertcat(x, cur)
+    else:
+        dyn0 = artifacts.function("dynamics_motors_l0")
+
+        def f(s: ca.SX) -> ca.SX:
+            return dyn0(s, V, pp, m_p)[0]
+
+        s = x
+    for _ in range(cfg.substeps):
+        k1 = f(s)
+        k2 = f(s + h / 2 * k1)
+        k3 = f(s + h / 2 * k2)
+        k4 = f(s + h * k3)
+        s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xn = s[:nx]
+    curn = s[nx:] if cfg.inductive else artifacts.function("dynamics_motors_l0")(
+        xn, V, pp, m_p)[1]
+    k_t = m_p[[str(r["name"]) for r in artifacts.load_json("motors.json")["parameters"]]
+              .index("torque_constant")]
+    ratio = pp[layout.parameters().index("gear_ratio")]
+    tau_m = ratio * k_t * curn - _motor_friction(rates(xn, pp), m_p)
+    sat = ca.logic_or(ca.fabs(tau_exp[0] - u[0]) > 1e-9 * (1 + ca.fabs(u[0])),
+                      ca.fabs(tau_exp[1] - u[1]) > 1e-9 * (1 + ca.fabs(u[1])))
+    ok, code = _status(x, alive, [s[k] for k in range(s.numel())] + [u[k] for k in range(nu)],
+                       xn, cfg)
+    z_next = ca.if_else(ok, ca.vertcat(xn, 1, s[nx:], theta_next), ca.vertcat(x, 0, cur, theta))
+    log = ca.vertcat(u, diag, V, duty, curn, tau_m, sat, code)
+    return ca.Function("cl_step", [z, ref, pp, pc, g_all], [z_next, log])
 
 
 _DRIVER = Path(__file__).resolve().parent / "csrc" / "closed_loop.c"
@@ -394,12 +548,26 @@ def build_measured_step(controller: Controller, cfg: SimConfig, shape: LoopShape
     ref = ca.SX.sym("ref", len(layout.reference()))
     pp = ca.SX.sym("p_plant", npar)
     pc = ca.SX.sym("p_ctrl", npar)
-    gains = ca.SX.sym("gains", len(controller.gain_names))
+    voltage = cfg.output == "voltage"
+    ng, nm = len(controller.gain_names), (n_motor() if voltage else 0)
+    nc = 2 if cfg.inductive else 0
+    g_all = ca.SX.sym("gains", ng + (2 * nm + 2 if voltage else 0))
+    gains, m_p, m_c, drive = (g_all[:ng], g_all[ng:ng + nm], g_all[ng + nm:ng + 2 * nm],
+                              g_all[ng + 2 * nm:])
+    nq = nu + 2 if voltage else nu  # a queue entry: the torque [and the motor voltages]
     h = cfg.dt / cfg.substeps
     S = cfg.substeps
 
     def tau(x: ca.SX, u: ca.SX) -> ca.SX:
         return u + _friction_torque(x, pp, cfg.friction) if cfg.friction else u
+
+    def plant(s: ca.SX, q: ca.SX) -> ca.SX:
+        """Rate of [x; currents] under queue entry q (its torque, or its voltages)."""
+        if not voltage:
+            return dyn(s, tau(s, q), pp)
+        if cfg.inductive:
+            return artifacts.function("dynamics_motors")(s, q[nu:], pp, m_p)
+        return artifacts.function("dynamics_motors_l0")(s, q[nu:], pp, m_p)[0]
 
     sensors, rates = artifacts.function("sensors"), artifacts.function("spin_rates")
     n_g, n_a, n_w = reading_sizes()
@@ -409,8 +577,8 @@ def build_measured_step(controller: Controller, cfg: SimConfig, shape: LoopShape
     nc_est = 0 if est_fn is None else len(est_fn.config_names)
     d, r = divmod(shape.delay_steps, S)
     L = d + 2
-    sizes = [("x", nx), ("alive", 1), ("phi", n_w), ("counts_last", n_w),
-             *((f"u{i}", nu) for i in range(L)), ("est", ne), ("theta", nt)]
+    sizes = [("x", nx), ("alive", 1), ("cur", nc), ("phi", n_w), ("counts_last", n_w),
+             *((f"u{i}", nq) for i in range(L)), ("est", ne), ("theta", nt)]
     z = ca.SX.sym("z", sum(n for _, n in sizes))
     part, k0 = {}, 0
     for name, n in sizes:
@@ -418,7 +586,7 @@ def build_measured_step(controller: Controller, cfg: SimConfig, shape: LoopShape
         k0 += n
     sens = ca.SX.sym("sens", n_g + n_a + 2)
     consts = ca.SX.sym("consts", n_m + 1 + nc_est)
-    x, alive = part["x"], part["alive"]
+    x, alive, cur = part["x"], part["alive"], part["cur"]
     phi, counts_last = part["phi"], part["counts_last"]
     queue = [part[f"u{i}"] for i in range(L)]  # u_{k-L}, ..., u_{k-1}
     est, theta = part["est"], part["theta"]
@@ -426,28 +594,37 @@ def build_measured_step(controller: Controller, cfg: SimConfig, shape: LoopShape
     count = 2 * math.pi / cpr
 
     # The samples at t_k: the torque in effect just before t_k is u_{k-d-1} = queue[1].
-    xdot = dyn(x, tau(x, queue[1]), pp)
+    xdot = plant(ca.vertcat(x, cur), queue[1])[:nx]
     gyro, accel, wheel = sensors(x, xdot, pp, mount, phi)
     gyro_m, accel_m = gyro + sens[:n_g], accel + sens[n_g:n_g + n_a]
     counts = ca.floor(wheel / count)  # truncation to counts
     valid = sens[n_g + n_a:]
     dphi = (counts - counts_last) * count
     counts_next = ca.if_else(valid[1] > 0.5, counts, counts_last)
-    u_last = (r * queue[0] + (S - r) * queue[1]) / S  # mean torque over the last period
+    u_last = (r * queue[0][:nu] + (S - r) * queue[1][:nu]) / S  # mean torque, last period
     if est_fn is None:
         est_next, xhat = est, x
     else:
         est_next, xhat = est_fn.function(est, u_last, gyro_m, accel_m, dphi, valid, pc,
                                          est_cfg)
     u, theta_next, diag = controller.step_sx(xhat, ref, pc, gains, theta)
-    u_act = ca.fmin(cfg.torque_limit, ca.fmax(-cfg.torque_limit, u))
+    if voltage:
+        # the output stage from the estimate's wheel rates; the estimator is told the torque
+        # it expects the motors to give
+        V, duty, _, tau_exp = artifacts.function("output_stage")(
+            u, artifacts.function("wheel_rates")(xhat, pc), pc, m_c, drive)
+        u_act = ca.vertcat(tau_exp, V)
+    else:
+        u_act = ca.fmin(cfg.torque_limit, ca.fmax(-cfg.torque_limit, u))
     ext = [*queue, u_act]  # u_{k-L}, ..., u_k
-    zn = ca.vertcat(x, phi)
+    zn = ca.vertcat(x, cur, phi)
     for j in range(S):
         u_j = ext[1] if j < r else ext[2]  # u_{k-d-1} before the delay has passed, then u_{k-d}
-        t_j = tau(zn[:nx], u_j)
+        t_j = u_j if voltage else tau(zn[:nx], u_j)
 
         def rhs(zz: ca.SX, t_j: ca.SX = t_j) -> ca.SX:
+            if voltage:
+                return ca.vertcat(plant(zz[:nx + nc], t_j), rates(zz[:nx], pp))
             return ca.vertcat(dyn(zz[:nx], t_j, pp), rates(zz[:nx], pp))
 
         k1 = rhs(zn)
@@ -455,20 +632,27 @@ def build_measured_step(controller: Controller, cfg: SimConfig, shape: LoopShape
         k3 = rhs(zn + h / 2 * k2)
         k4 = rhs(zn + h * k3)
         zn = zn + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    xn, phin = zn[:nx], zn[nx:]
-    u_applied = (r * ext[1] + (S - r) * ext[2]) / S
-    finite = _finite_sx([xn, u, xhat])
+    xn, curn, phin = zn[:nx], zn[nx:nx + nc], zn[nx + nc:]
+    if voltage:
+        u_applied = u  # the command (the motors' torques are in the motor series)
+        i_end = curn if cfg.inductive else artifacts.function("dynamics_motors_l0")(
+            xn, ext[2][nu:], pp, m_p)[1]
+        motor_log = _motor_log(u, V, duty, i_end, xn, pp, m_p, tau_exp)
+    else:
+        u_applied = (r * ext[1] + (S - r) * ext[2]) / S
+        motor_log = ca.SX(0, 1)
+    finite = _finite_sx([zn, u, xhat])
     standing = ca.fabs(xn[i_alpha]) < cfg.fall_angle
     ok = ca.logic_and(alive > 0.5, ca.logic_and(finite, standing))
-    moved = ca.vertcat(xn, 1, phin, counts_next, *ext[1:], est_next, theta_next)
+    moved = ca.vertcat(xn, 1, curn, phin, counts_next, *ext[1:], est_next, theta_next)
     z_next = ca.if_else(ok, moved, ca.vertcat(x, 0, z[nx + 1:]))
     code = ca.if_else(alive < 0.5, 0, ca.if_else(ok, 1, ca.if_else(finite, -1, -2)))
     log = ca.vertcat(ca.if_else(ok, xn, x), ca.if_else(ok, 1, 0), u_applied, diag, xhat,
-                     gyro_m, accel_m, counts, code)
+                     gyro_m, accel_m, counts, motor_log, code)
     # one elimination over the whole period: the inlined functions share subexpressions (the
     # sampled xdot and the first RK4 stage, the estimator's and the controller's trigonometry)
     outs = ca.cse([z_next, log, ca.vertcat(est_next, theta_next)])
-    return ca.Function("ml_step", [z, ref, pp, pc, gains, sens, consts], outs)
+    return ca.Function("ml_step", [z, ref, pp, pc, g_all, sens, consts], outs)
 
 
 _MEASURED_DRIVER = Path(__file__).resolve().parent / "csrc" / "measured_loop.c"
@@ -563,16 +747,17 @@ def delay_steps(spec: SensorSpec, cfg: SimConfig) -> int:
 
 
 def measured_start(x0: np.ndarray, spec: SensorSpec, delay_queue: int,
-                   est0: np.ndarray) -> np.ndarray:
-    """The measured loop's state after x0: [x0; 1; phi = 0; counts at t_0; zero torques; est0]
-    (theta is appended by the caller)."""
+                   est0: np.ndarray, n_cur: int = 0, voltage: bool = False) -> np.ndarray:
+    """The measured loop's state after x0: [x0; 1; currents = 0 (n_cur); phi = 0; counts at
+    t_0; zero torques (and, voltage output, zero voltages); est0] (theta is appended by the
+    caller)."""
     n_w = reading_sizes()[2]
     cpr = spec.encoders.counts_per_rev
     wheel0 = -x0[layout.state().index("alpha")] * np.ones(n_w)  # phi - alpha with phi = 0
     counts0 = np.floor(wheel0 / (2 * math.pi / cpr))
-    nu = len(layout.inputs())
-    return np.concatenate([x0, [1.0], np.zeros(n_w), counts0, np.zeros(nu * delay_queue),
-                           est0])
+    nq = len(layout.inputs()) + (2 if voltage else 0)
+    return np.concatenate([x0, [1.0], np.zeros(n_cur), np.zeros(n_w), counts0,
+                           np.zeros(nq * delay_queue), est0])
 
 
 class ClosedLoop:
@@ -593,7 +778,8 @@ class ClosedLoop:
                 self.estimator = estimators.load(sensing.estimator)
         self.layout = Layout(len(controller.diag_names), controller.n_theta,
                              sensing is not None,
-                             0 if self.estimator is None else self.estimator.n_est)
+                             0 if self.estimator is None else self.estimator.n_est,
+                             motors=self.cfg.output == "voltage")
         if sensing is None:
             self.runner = compiled_runner(controller, self.cfg)
         else:
@@ -618,6 +804,7 @@ class ClosedLoop:
         *,
         xhat0: np.ndarray | None = None,
         errors: SensorErrors | None = None,
+        drive: MotorDrive | None = None,
     ) -> SimResult:
         """Simulate len(ref) - 1 control periods.
 
@@ -628,30 +815,38 @@ class ClosedLoop:
         adaptive), logged every ``theta_every`` periods (SimResult.theta_t gives the times),
         as is the estimator's state in a measured loop. Measured loop only: xhat0 the
         estimator's initial estimate (default x0), errors the sensor errors of the run
-        (default: drawn from the spec's seed). Sizes are those of
-        ``generated/parameters.json`` and ``controllers.json``.
+        (default: drawn from the spec's seed). drive: the motors (required with ``output =
+        "voltage"``; the currents start at 0). Sizes are those of
+        ``generated/parameters.json``, ``controllers.json`` and ``motors.json``.
         """
         ctl = self.controller
         args = check_run_args(ctl.name, ctl.gain_names, ctl.n_theta, x0, ref, p_plant,
                               p_ctrl, gains, theta0, theta_every, self.cfg.dt)
         refs = np.ascontiguousarray(args.ref[:-1])
+        voltage = self.cfg.output == "voltage"
+        if voltage != (drive is not None):
+            raise SimulationError("a MotorDrive is required with output = 'voltage' and "
+                                  "only then")
+        nc = 2 if self.cfg.inductive else 0
+        g = np.concatenate([args.gains, drive.vector()]) if drive is not None else args.gains
         if self.sensing is None:
-            z0 = np.concatenate([args.x0, [1.0], args.theta0])
-            X, LOG, TH, done = self.runner(z0, refs, args.pp, args.pc, args.gains, theta_every)
-            return assemble_result(self.cfg, args, np.hstack([X[:done], LOG[:done]]), TH,
-                                   self.layout, ctl.diag_names)
+            z0 = np.concatenate([args.x0, [1.0], np.zeros(nc), args.theta0])
+            X, LOG, TH, done = self.runner(z0, refs, args.pp, args.pc, g, theta_every)
+            return assemble_result(self.cfg, args, np.hstack([X[:done], LOG[:done]]),
+                                   TH[:, nc:], self.layout, ctl.diag_names)
         spec = self.sensing.spec
         xh0 = args.x0 if xhat0 is None else _vector("xhat0", xhat0, len(layout.state()))
         cfg_vec = self.estimator_config()
         est0 = np.zeros(0) if self.estimator is None else self.estimator.init(xh0, cfg_vec)
         d = self.shape.delay_steps // self.cfg.substeps
-        z0 = np.concatenate([measured_start(args.x0, spec, d + 2, est0), args.theta0])
+        z0 = np.concatenate([measured_start(args.x0, spec, d + 2, est0, nc, voltage),
+                             args.theta0])
         errs = errors if errors is not None else draw_errors(spec, args.n, self.cfg.dt)
         sens = errs.rows()
         if sens.shape[0] != args.n:
             raise SimulationError(f"errors must have {args.n} rows; got {sens.shape[0]}")
         consts = np.concatenate([spec.imu.mount, [spec.encoders.counts_per_rev], cfg_vec])
-        LOG, SLOW, done = self.measured_runner(z0, refs, args.pp, args.pc, args.gains, sens,
+        LOG, SLOW, done = self.measured_runner(z0, refs, args.pp, args.pc, g, sens,
                                                consts, theta_every)
         return assemble_result(self.cfg, args, LOG[:done], SLOW, self.layout, ctl.diag_names,
                                est0=est0, est_names=() if self.estimator is None
@@ -753,6 +948,7 @@ def assemble_result(cfg: SimConfig, args: RunArgs, LOG: np.ndarray, SLOW: np.nda
         readings=readings,
         est=est,
         est_names=est_names,
+        motor=LOG[:m, cols["motor"]] if lay.motors else None,
     )
 
 

@@ -79,12 +79,13 @@ ERRORS = [
                            "Ixx = 'abc': must be a number > 0 [kg m^2]"),
     ((*SIM, "p_extra.toml"), "p_extra.toml: plant.parameters = 'extra.toml': extra.toml: "
                              "Mbb = 3.0: unknown parameter; did you mean 'Mb'? parameters: "
-                             "Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g"),
+                             "Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, "
+                             "gear_ratio"),
     ((*SIM, "typo.toml"), "typo.toml: simulaton = {'dt': 0.001}: unknown key; did you mean "
                           "'simulation'? known keys of the top level: ..."),
     ((*SIM, "typo_key.toml"), "typo_key.toml: simulation.dtt = 0.001: unknown key; did you "
                               "mean 'dt'? known keys of [simulation]: dt, substeps, "
-                              "torque_limit, fall_angle"),
+                              "torque_limit, fall_angle, coulomb_speed"),
     ((*SIM, "noref.toml"), "noref.toml: reference is missing: required (must be a table: "
                            "shape = 'line', 'circle', 'figure8', 'waypoints' or 'turn' and "
                            "its fields ..."),
@@ -138,7 +139,8 @@ ERRORS = [
     (("adaptive", "--scenarios", "line,nonesuch"), "--scenarios = 'nonesuch': no bundled "
                                                    "scenario or file of that name; ..."),
     (("demo", "--study", "nonesuch"), "--study = 'nonesuch': no bundled study or file of that "
-                                      "name; bundled: adaptive, compare, demo"),
+                                      "name; bundled: adaptive, compare, demo, robot, "
+                                      "robot_uncalibrated"),
     (("simulate", "--out", "o"), "the following arguments are required: --scenario (see "
                                  "`sbtwr simulate --help`)"),
     (("simulate", "--scenario", "circle", "--out", "o", "--controller", "pid"),

@@ -5,7 +5,7 @@ ordering) and ``c_printer`` (text). This module gathers what the templates show:
 units and sign constraints (from ``derive.symbols``), default values, the lowered bodies and
 their operation counts, and the C API manifest the runtime binds to (``sbtwr_c.json``).
 
-A controller Program must have the arguments ``x[7], ref[7], p[11], gains[G]`` and optionally
+A controller Program must have the arguments ``x[7], ref[7], p[13], gains[G]`` and optionally
 ``theta[T]`` (adaptive), and the outputs ``u[2]``, optionally ``diag[D]``, and ``theta_next[T]``
 exactly when it has ``theta``; any other name is an error, so a new Program either renders
 correctly or not at all.
@@ -343,6 +343,41 @@ def model_function(program: Program, config: CConfig, unit: CUnit) -> ModelFunct
                  {o.name: o.name for o in program.outs}, config.printer)
     return ModelFunction(program.name, f"{unit.c_prefix}{program.name}", program.doc,
                          program_source(program), args, outs, body)
+
+
+@dataclass(frozen=True)
+class CheckedFunction:
+    """One function of a "checked" unit: validated inputs, a status, outputs committed only
+    on success (``templates/c/checked.c.j2``)."""
+
+    name: str
+    c_name: str
+    doc: str
+    source: str
+    args: tuple[tuple[str, int, str, str, tuple[str, ...]], ...]  # (name, n, doc, error, pos)
+    outs: tuple[tuple[str, int, str, str], ...]  # (name, length, doc, shape)
+    body: CBody
+
+
+def checked_function(program: Program, config: CConfig, unit: CUnit,
+                     table: Mapping[sp.Symbol, SymbolInfo] | None = None) -> CheckedFunction:
+    """A function of a "checked" unit (``<unit.c_prefix><name>``): the arguments named in
+    ``unit.params`` are parameters (SBTWR_ERR_PARAM unless finite, and > 0 where the symbol
+    table, or else the symbol's assumptions, say positive), the others inputs
+    (SBTWR_ERR_INPUT unless finite)."""
+    table = {**symbol_table(), **dict(table or {})}
+    args = []
+    for a in program.args:
+        err = "SBTWR_ERR_PARAM" if a.name in unit.params else "SBTWR_ERR_INPUT"
+        pos = tuple("1u" if (table[sym].positive if sym in table else bool(sym.is_positive))
+                    and a.name in unit.params else "0u" for sym in a.symbols)
+        args.append((a.name, len(a.symbols), a.doc, err, pos))
+    outs = tuple((o.name, o.exprs.rows * o.exprs.cols, o.doc,
+                  f"{o.exprs.rows}x{o.exprs.cols}") for o in program.outs)
+    body = lower(program, {a.name: a.name for a in program.args},
+                 {o.name: o.name for o in program.outs}, config.printer)
+    return CheckedFunction(program.name, f"{unit.c_prefix}{program.name}", program.doc,
+                           program_source(program), tuple(args), outs, body)
 
 
 def program_source(program: Program) -> str:

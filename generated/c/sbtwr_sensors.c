@@ -98,7 +98,7 @@ static inline sbtwr_real sbtwr_opaque(sbtwr_real v)
 #endif
 #endif
 
-void sbtwr_sensors(const sbtwr_real x[7], const sbtwr_real xdot[7], const sbtwr_real p[11], const sbtwr_real mount[3], const sbtwr_real phi[2], sbtwr_real gyro[3], sbtwr_real accel[3], sbtwr_real wheel[2])
+void sbtwr_sensors(const sbtwr_real x[7], const sbtwr_real xdot[7], const sbtwr_real p[13], const sbtwr_real mount[3], const sbtwr_real phi[2], sbtwr_real gyro[3], sbtwr_real accel[3], sbtwr_real wheel[2])
 {
     const sbtwr_real x_4 = x[4];
     gyro[1] = x_4;
@@ -133,7 +133,7 @@ void sbtwr_sensors(const sbtwr_real x[7], const sbtwr_real xdot[7], const sbtwr_
     accel[1] = (cse11 * mount_2) + (cse8 * mount_0) + (x_6 * x[5]) - (cse6 * mount_1) + (cse12 * cse3 * mount_2) - (cse1 * cse12 * mount_0);
 }
 
-void sbtwr_spin_rates(const sbtwr_real x[7], const sbtwr_real p[11], sbtwr_real phidot[2])
+void sbtwr_spin_rates(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real phidot[2])
 {
     const sbtwr_real cse0 = SBTWR_R(1.0) / p[3];
     const sbtwr_real cse1 = cse0 * x[6] * p[9];

@@ -33,7 +33,7 @@ extern "C" {
 /* ideal IMU and encoder readings, derived from the mechanics' frames.
  *   x[7]: state [x, y, theta, alpha, omega_alpha, v, omega] (m, m, rad, rad, rad/s, m/s, rad/s)
  *   xdot[7]: state derivative from dynamics (only its last three entries, nu_dot, are used)
- *   p[11]: parameters [Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g] (SI)
+ *   p[13]: parameters [Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, gear_ratio] (SI)
  *   mount[3]: IMU position in the body frame from the axle midpoint [m_x, m_y, m_z] (m)
  *   phi[2]: absolute wheel angles [phi_r, phi_l] (rad), integrated from spin_rates
  *   -> gyro[3] (3x1): body angular velocity in body axes [gyro_x, gyro_y, gyro_z] (rad/s)
@@ -42,23 +42,23 @@ extern "C" {
  */
 #define SBTWR_SENSORS_N_X 7u
 #define SBTWR_SENSORS_N_XDOT 7u
-#define SBTWR_SENSORS_N_P 11u
+#define SBTWR_SENSORS_N_P 13u
 #define SBTWR_SENSORS_N_MOUNT 3u
 #define SBTWR_SENSORS_N_PHI 2u
 #define SBTWR_SENSORS_N_GYRO 3u
 #define SBTWR_SENSORS_N_ACCEL 3u
 #define SBTWR_SENSORS_N_WHEEL 2u
-void sbtwr_sensors(const sbtwr_real x[7], const sbtwr_real xdot[7], const sbtwr_real p[11], const sbtwr_real mount[3], const sbtwr_real phi[2], sbtwr_real gyro[3], sbtwr_real accel[3], sbtwr_real wheel[2]);
+void sbtwr_sensors(const sbtwr_real x[7], const sbtwr_real xdot[7], const sbtwr_real p[13], const sbtwr_real mount[3], const sbtwr_real phi[2], sbtwr_real gyro[3], sbtwr_real accel[3], sbtwr_real wheel[2]);
 
 /* rates of the wheel angles phi (rolling constraints), for the simulator.
  *   x[7]: state [x, y, theta, alpha, omega_alpha, v, omega] (m, m, rad, rad, rad/s, m/s, rad/s)
- *   p[11]: parameters [Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g] (SI)
+ *   p[13]: parameters [Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, gear_ratio] (SI)
  *   -> phidot[2] (2x1): absolute wheel spin rates [phidot_r, phidot_l] (rad/s)
  */
 #define SBTWR_SPIN_RATES_N_X 7u
-#define SBTWR_SPIN_RATES_N_P 11u
+#define SBTWR_SPIN_RATES_N_P 13u
 #define SBTWR_SPIN_RATES_N_PHIDOT 2u
-void sbtwr_spin_rates(const sbtwr_real x[7], const sbtwr_real p[11], sbtwr_real phidot[2]);
+void sbtwr_spin_rates(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real phidot[2]);
 
 #ifdef __cplusplus
 }

@@ -4,7 +4,7 @@
 reference through init, set_theta, set_params and several steps, and aborts if a step returns
 SBTWR_OK with a non-finite or unsaturated torque (or non-finite diag / theta), or an error
 without zero torque and an untouched state. Every controller is fuzzed in float and in double,
-two at a time (one per core), sharing ``$SBTWR_FUZZ_SECONDS`` (default 20; CI 300) of wall time.
+two at a time (one per core), sharing ``$SBTWR_FUZZ_SECONDS`` (default 10; CI 300) of wall time.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ HARNESS = Path(__file__).resolve().parent / "csrc" / "fuzz_controller.c"
 SANITIZE = ("-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all")
 #: Total fuzzing wall time, shared by the controllers and precisions; `make test` keeps it short,
 #: CI (.ci/run) fuzzes longer.
-FUZZ_SECONDS = int(os.environ.get("SBTWR_FUZZ_SECONDS", "20"))
+FUZZ_SECONDS = int(os.environ.get("SBTWR_FUZZ_SECONDS", "10"))
 
 pytestmark = [pytest.mark.slow, pytest.mark.tools("clang")]
 

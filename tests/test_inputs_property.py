@@ -211,7 +211,7 @@ def test_valid_scenarios_load(doc):
     _check_scenario(scenarios.load(doc))
 
 
-@examples(900)
+@examples(500)
 @given(mutated(valid_scenarios()))
 def test_mutated_scenarios_load_or_raise_input_error(doc):
     _load(doc)

@@ -28,6 +28,7 @@ from . import (
     derivation,
     embedded,
     float_adaptation,
+    motor_loop_speed,
     plain_c,
     rules,
     scaling,
@@ -325,8 +326,9 @@ def main(argv: list[str] | None = None) -> int:
     scenarios.load("circle")
     sections = []
     for fn in (lambda: closed_loop_section(args.quick)[0], measured_loop_section,
-               step_cost_section, montecarlo_section, derivation_section, scaling_section,
-               embedded_section, float_adaptation.section):
+               motor_loop_speed.section, step_cost_section, montecarlo_section,
+               derivation_section, scaling_section, embedded_section,
+               float_adaptation.section):
         part = fn()
         print("\n".join(part), flush=True)
         sections.append(part)

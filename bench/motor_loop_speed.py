@@ -59,13 +59,30 @@ def measure() -> dict[str, float]:
     return out
 
 
-def main() -> int:
+def section() -> list[str]:
+    """BENCHMARKS.md's section on the loop through the motors (``make bench``)."""
     t = measure()
     n = 40_000
-    print("| loop | s per 40 s run | us per period | ratio to plain C |")
-    print("|---|---|---|---|")
-    for k, v in t.items():
-        print(f"| {k} | {v:.3f} | {v / n * 1e6:.2f} | {v / t['plain C']:.2f} |")
+    ratio = t["compiled"] / t["plain C"]
+    lines = ["## 1c. The closed loop through the motors", "",
+             "The hobby robot on the figure-eight, 40 s at 1 kHz, voltage output through the "
+             "generated output stage to the plant with motors (RK4); `plain C` is the same work "
+             "as a C program (the generated C controller, output stage and plant with motors, "
+             "`csrc/sil_motor_loop.c`); medians of 5 runs after a warm-up.", "",
+             "| loop | s per 40 s run | us per period | ratio to plain C |", "|---|---|---|---|"]
+    lines += [f"| {k} | {v:.3f} | {v / n * 1e6:.2f} | {v / t['plain C']:.2f} |"
+              for k, v in t.items()]
+    lines += ["", f"* the closed loop with motors within 1.5x of a plain C loop of the same "
+              f"work: **{'met' if ratio <= 1.5 else 'missed'}** ({ratio:.2f})",
+              "* the `measured` rows (sensors, EKF, delay queue; `run_scenario`, results "
+              "assembly included) are not the plain C row's work: no plain C program drives the "
+              "motors on the estimate. Their ratio to each other says what the motors add to "
+              "the measured loop; section 1b compares the measured loop with its plain C twin."]
+    return lines
+
+
+def main() -> int:
+    print("\n".join(section()))
     return 0
 
 

@@ -100,6 +100,8 @@ MAIN_MEASURED = r"""
 #include <stdlib.h>
 #include <time.h>
 
+#include "sbtwr_controller.h" /* SBTWR_N_PARAMS */
+
 int sil_run_measured(const double *x0, const double *xhat0, const double *theta0,
                      const double *ref, const double *pp, int pp_stride, const double *pc,
                      int pc_stride, const double *gains, const double *sens,
@@ -107,21 +109,22 @@ int sil_run_measured(const double *x0, const double *xhat0, const double *theta0
                      int delay_steps, double torque_limit, double fall_angle,
                      double friction, double *LOG, double *SLOW);
 
-/* argv: input file (x0[7], p[11], gains[G], consts[C], ref[n*7], sens[n*8]), n, G, C, nlog,
- * nslow, delay_steps, repeats; prints the seconds of each run, then the final state. Each run
- * writes its log into fresh memory, as a simulator returning new arrays does (the time includes
- * allocating and first touching it). */
+/* argv: input file (x0[7], p[SBTWR_N_PARAMS], gains[G], consts[C], ref[n*7], sens[n*8]), n,
+ * G, C, nlog, nslow, delay_steps, repeats; prints the seconds of each run, then the final
+ * state. Each run writes its log into fresh memory, as a simulator returning new arrays
+ * does (the time includes allocating and first touching it). */
 int main(int argc, char **argv)
 {
     int n = atoi(argv[2]), G = atoi(argv[3]), C = atoi(argv[4]), nlog = atoi(argv[5]);
     int nslow = atoi(argv[6]), delay = atoi(argv[7]), reps = atoi(argv[8]);
-    double x0[7], p[11];
+    double x0[7], p[SBTWR_N_PARAMS];
     double *g = malloc(sizeof(double) * (size_t)G), *c = malloc(sizeof(double) * (size_t)C);
     double *ref = malloc(sizeof(double) * 7u * (size_t)n);
     double *sens = malloc(sizeof(double) * 8u * (size_t)n);
     double *LOG = NULL, *SLOW = NULL;
     FILE *f = fopen(argv[1], "rb");
-    int ok = f && fread(x0, sizeof(double), 7, f) == 7 && fread(p, sizeof(double), 11, f) == 11
+    int ok = f && fread(x0, sizeof(double), 7, f) == 7
+             && fread(p, sizeof(double), SBTWR_N_PARAMS, f) == SBTWR_N_PARAMS
              && fread(g, sizeof(double), (size_t)G, f) == (size_t)G
              && fread(c, sizeof(double), (size_t)C, f) == (size_t)C
              && fread(ref, sizeof(double), 7u * (size_t)n, f) == 7u * (size_t)n

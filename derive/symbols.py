@@ -79,10 +79,10 @@ PARAMS: tuple[Param, ...] = (
     # default, 0 = no rotors, the paper's model exactly (whatever the gear ratio).
     _p("rotor_inertia", "J_m", "kg m^2", 0.0, (1, 2, 0),
        "spin inertia of each motor's rotor, motor side (0: no rotors, the paper's model)",
-       "ours: [motors] rotor_inertia (issue #11); 0 = the paper"),
+       "ours: [motors] rotor_inertia; 0 = the paper"),
     _p("gear_ratio", "N", "1", 1.0, DIMLESS,
        "rotor turns per wheel turn relative to the body (matters only with a rotor inertia)",
-       "ours: [motors] gear_ratio (issue #11); 1 = direct drive"),
+       "ours: [motors] gear_ratio; 1 = direct drive"),
 )
 
 Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, J_m, N_g = (p.symbol for p in PARAMS)
@@ -189,10 +189,10 @@ GAINS: tuple[Gain, ...] = (
     _g("K_s2", "K_s2", 10.0, "1/s", (0, 0, -1), "Section V"),
     _g("phi_eta", "phi_eta", 0.3, "rad/s", (0, 0, -1),
        "ours: boundary-layer width of sat(S_eta/phi_eta) replacing sgn (3.2.2.1); 0.3 chosen "
-       "with the default sensors (issue #10 study)"),
+       "with the default sensors (the estimation study)"),
     _g("phi_s", "phi_s", 0.3, "rad/s", (0, 0, -1),
        "ours: boundary-layer width of sat(S1/phi_s) replacing sgn; 0.3 chosen with the default "
-       "sensors (issue #10 study)"),
+       "sensors (the estimation study)"),
     _g("eps_delta", "epsilon_Delta", 1e-4, "1/(kg m^2)", (-1, -2, 0),
        "ours: 1/Delta_p -> Delta_p/(Delta_p^2 + eps^2) (Delta_p = 0 only at |alpha| > 2 rad)"),
     _g("tau_max", "tau_max", 50.0, "N m", (1, 2, -2), "ours: per-wheel torque saturation"),

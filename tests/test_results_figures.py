@@ -269,13 +269,15 @@ def test_no_issue_numbers_in_what_users_see():
     for folder in ("runtime/studies", "runtime/scenarios", "runtime/robots"):
         texts += [p.read_text() for p in (ROOT / folder).iterdir() if p.suffix in (".toml",
                                                                                   ".md")]
-    texts += [p.read_text() for p in (ROOT / "generated").rglob("*.md")]
+    texts += [p.read_text() for p in (ROOT / "generated").rglob("*")
+              if p.suffix in (".md", ".json", ".h", ".c", ".txt")]
     texts += [(ROOT / "runtime" / f).read_text() for f in ("cli.py", "study.py",
                                                             "montecarlo.py", "report.py",
                                                             "plots.py", "index.py",
                                                             "estimation_study.py",
                                                             "animate.py")]
-    texts += [(ROOT / f).read_text() for f in ("README.md", "generated/c/README.md")]
+    texts += [(ROOT / f).read_text() for f in ("README.md", "runtime/README.md",
+                                                "derive/README.md", "templates/README.md")]
     for text in texts:
         assert not re.search(r"issues? #\d+|\(#\d+\)", text), re.findall(
             r".{40}issues? #\d+.{10}", text)

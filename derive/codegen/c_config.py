@@ -64,7 +64,7 @@ DEFAULT_UNITS: tuple[CUnit, ...] = (
     CUnit("sbtwr_estimator", "estimator", ("ekf", "cf"), "estimators"),
     CUnit("sbtwr_motors", "functions", ("dynamics_motors", "dynamics_motors_l0", "wheel_rates",
                                         "energy_motors", "power_motors"), "motors",
-          summary="the robot with DC motors and gearboxes (issue #11): voltage-input plant, "
+          summary="the robot with DC motors and gearboxes: voltage-input plant, "
                   "relative wheel rates, energies and power balance",
           use="for software-in-the-loop with the motors", c_prefix="sbtwr_motors_"),
     CUnit("sbtwr_drive", "checked", ("output_stage",), "drive",

@@ -15,6 +15,7 @@ from . import step_cost
 
 
 def run(rules: tuple[int, ...] = (9, 25, 49, 81)) -> list[dict[str, Any]]:
+    from sbtwr.derive.actuators import derive_motor_model, rotor_mechanics
     from sbtwr.derive.codegen import c_backend
     from sbtwr.derive.codegen.c_config import CConfig, CUnit
     from sbtwr.derive.control.adaptive import fbfn_program
@@ -26,9 +27,10 @@ def run(rules: tuple[int, ...] = (9, 25, 49, 81)) -> list[dict[str, Any]]:
 
     from . import embedded
 
-    model = build_model(derive_lagrange())
+    # the model the generated controllers are derived from (derive.pipeline.run): with rotors
+    model = build_model(rotor_mechanics(derive_motor_model(derive_lagrange())), groupings=False)
     config = CConfig(units=(CUnit("sbtwr_controller", "controller", ("fbfn",), "controllers"),
-                            *CConfig().unit("functions")))
+                            *(u for u in CConfig().unit("functions") if u.key == "model")))
     kin, sl = derive_kinematic(), derive_sliding(model)
     rows = []
     for n in rules:

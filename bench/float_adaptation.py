@@ -30,7 +30,7 @@ def run(seconds: float = 20.0) -> dict[str, Any]:
     ctl = controllers.load("fbfn")
     n = round(seconds / sc.sim.dt)
     pp = sc.plant_schedule()
-    g = gains_for(sc, kind="fbfn")
+    g = gains_for(sc, "fbfn")
     th0 = controllers.initial_theta(ctl)
     r = SilLoop("fbfn", sc.sim, real="double").run(
         sc.x0, sc.reference_samples()[: n + 1], pp[:n] if pp.ndim == 2 else pp,

@@ -14,6 +14,8 @@ import pytest
 from sbtwr import cest, estimators
 from sbtwr.params import table_i
 
+pytestmark = pytest.mark.tools("cc")  # the generated C, compiled on the host
+
 N = 1000
 ESTIMATORS = ("ekf", "cf")
 

@@ -11,6 +11,8 @@ import pytest
 from sbtwr import cctl, controllers
 from sbtwr.params import table_i
 
+pytestmark = pytest.mark.tools("cc")  # the generated C, compiled on the host
+
 
 def _lean_controllers() -> list[str]:
     text = (c_support.cdir() / "sbtwr_controller.c").read_text()

@@ -18,10 +18,11 @@ from typing import Any
 
 import casadi
 import numpy as np
-from sbtwr import controllers, scenarios
-from sbtwr.sensing import draw_errors
-from sbtwr.sil import SilLoop
-from sbtwr.simulate import ClosedLoop, Sensing, SimConfig
+from sbtwr.control import controllers
+from sbtwr.estimation.sensors import draw_errors
+from sbtwr.host_c.sil import SilLoop
+from sbtwr.scenario import scenarios
+from sbtwr.sim.loop import ClosedLoop, Sensing, SimConfig
 
 from . import (
     closed_loop,
@@ -93,7 +94,7 @@ def closed_loop_section(quick: bool) -> tuple[list[str], dict[str, Any]]:
     t = measure(lambda: sil.run(sc.x0, ref, p, p, g), repeats=9)
     rows.append({"name": "ours, the generated C controller in the loop (runtime.sil.SilLoop, "
                          "double, C plant)",
-                 "command": "sbtwr.sil.SilLoop('smc').run(...)",
+                 "command": "sbtwr.host_c.sil.SilLoop('smc').run(...)",
                  "wall_s": t.median, "spread": t.spread, "sim_s": 20.0,
                  "x": sil.run(sc.x0, ref, p, p, g).x})
     plain = plain_c.run(sc.x0, p, g, ref)
@@ -176,7 +177,7 @@ def measured_loop_section() -> list[str]:
              "The bundled `circle_sensors` scenario cut to 20 s: the sensor models, their "
              "errors (seed 1), the EKF, the sliding-mode controller, the 1 ms delay, RK4 with "
              "the wheel angles. The plain C program runs the same generated C (sensors, EKF, "
-             "controller, plant; double) in `runtime/csrc/sil_measured.c`'s loop.", "",
+             "controller, plant; double) in `runtime/host_c/csrc/sil_measured.c`'s loop.", "",
              "| variant | wall [ms] | real-time factor | ratio to plain C | abs(x_final - "
              "x_final ours) | spread |", "|---|---|---|---|---|---|"]
     for name, wall, spread, d in rows:
@@ -193,7 +194,7 @@ def measured_loop_section() -> list[str]:
 
 def step_cost_section() -> list[str]:
     host = step_cost.run()
-    from sbtwr import cctl
+    from sbtwr.host_c import controllers as cctl
 
     d = cctl.c_dir()
     files = {n: (d / n).read_text() for n in C_FILES}
@@ -308,7 +309,7 @@ def scaling_section() -> list[str]:
 
 def embedded_section() -> list[str]:
     """Code size, stack and instructions per step on the Cortex-M4F (QEMU)."""
-    from sbtwr import cctl
+    from sbtwr.host_c import controllers as cctl
 
     d = cctl.c_dir()
     files = {n: (d / n).read_text() for n in C_FILES}

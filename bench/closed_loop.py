@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from sbtwr import controllers, scenarios
-from sbtwr.simulate import ClosedLoop, SimConfig
+from sbtwr.control import controllers
+from sbtwr.scenario import scenarios
+from sbtwr.sim.loop import ClosedLoop, SimConfig
 
 from .timing import measure
 
@@ -23,7 +24,7 @@ def run() -> list[dict[str, Any]]:
     t = measure(lambda: loop.run(sc.x0, ref, p, p, g), repeats=9)
     rows = [{
         "name": "ours: compiled closed loop (CasADi C step + C driver)",
-        "command": "sbtwr.simulate.ClosedLoop(controllers.load('smc')).run(...)",
+        "command": "sbtwr.sim.loop.ClosedLoop(controllers.load('smc')).run(...)",
         "wall_s": t.median, "spread": t.spread, "sim_s": 20.0,
     }]
     return rows

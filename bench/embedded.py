@@ -30,9 +30,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sbtwr import qemu
-from sbtwr.derive.codegen import c_render
-from sbtwr.derive.codegen.c_render import signed_literal
+from sbtwr.derive.codegen.c import render as c_render
+from sbtwr.derive.codegen.c.render import signed_literal
+from sbtwr.target import qemu
 
 #: The step's input: on a 0.5 m/s line along +X, 0.3 m to its right, turned and tilted a little.
 BENCH_X = (0.0, -0.3, -0.2, 0.02, 0.1, 0.3, 0.05)

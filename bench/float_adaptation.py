@@ -20,9 +20,11 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from sbtwr import artifacts, controllers, scenarios
+from sbtwr.control import controllers
+from sbtwr.core import artifacts
+from sbtwr.host_c.sil import SilLoop
 from sbtwr.run import gains_for
-from sbtwr.sil import SilLoop
+from sbtwr.scenario import scenarios
 
 
 def run(seconds: float = 20.0) -> dict[str, Any]:

@@ -1,5 +1,5 @@
 """The phase-1 motor loop API of the issue #11 studies, now a thin adapter over the user-facing
-loop (``sbtwr.simulate.ClosedLoop`` with ``SimConfig(output="voltage")`` and a ``MotorDrive``):
+loop (``sbtwr.sim.loop.ClosedLoop`` with ``SimConfig(output="voltage")`` and a ``MotorDrive``):
 one control period is the generated controller, the generated ``output_stage`` (the measured
 relative wheel rates, the motor vector m, the supply) and the plant with motors
 (``dynamics_motors`` or ``dynamics_motors_l0``) by RK4 with the voltages held.
@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from sbtwr import controllers
-from sbtwr.simulate import STATUS_COMPLETED, ClosedLoop, MotorDrive, SimConfig
+from sbtwr.control import controllers
+from sbtwr.sim.loop import STATUS_COMPLETED, ClosedLoop, MotorDrive, SimConfig
 
 
 @dataclass(frozen=True)

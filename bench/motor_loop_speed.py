@@ -4,9 +4,9 @@
 The hobby robot on the figure-eight (40 s, 40 000 periods, L = 0, 4 RK4 substeps), the
 sliding-mode controller, voltage output:
 
-* ``compiled``: ``sbtwr.simulate.ClosedLoop`` (one CasADi-generated C period: controller,
+* ``compiled``: ``sbtwr.sim.loop.ClosedLoop`` (one CasADi-generated C period: controller,
   output stage, the plant with motors by RK4, the C driver ``csrc/closed_loop.c``);
-* ``plain C``: ``sbtwr.sil_motors.SilMotorLoop`` in double (the generated C controller, the
+* ``plain C``: ``sbtwr.host_c.sil_motors.SilMotorLoop`` in double (the generated C controller, the
   generated C output stage ``sbtwr_output_stage``, the generated C plant with motors, the loop
   ``csrc/sil_motor_loop.c``): the same work written as a C program would;
 * ``compiled, torque``: the torque-output loop (no motors) for scale;
@@ -22,9 +22,11 @@ import statistics
 import time
 from typing import Any
 
-from sbtwr import controllers, run, scenarios
-from sbtwr.sil_motors import SilMotorLoop
-from sbtwr.simulate import ClosedLoop
+from sbtwr import run
+from sbtwr.control import controllers
+from sbtwr.host_c.sil_motors import SilMotorLoop
+from sbtwr.scenario import scenarios
+from sbtwr.sim.loop import ClosedLoop
 
 REPEATS = 5
 

@@ -1,7 +1,7 @@
 """The limit for this algorithm on this machine: the same closed loop as a plain C program.
 
 The generated C model (RK4, double) and the generated C controller (double) in
-``runtime/csrc/sil_loop.c``'s loop, called from a C ``main`` that times each run with
+``runtime/host_c/csrc/sil_loop.c``'s loop, called from a C ``main`` that times each run with
 ``clock_gettime`` (no Python in the timed region). Compiled with the compiler and flags of the
 simulator's own library (``runtime.cbuild``: -O2 -std=c99).
 """
@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sbtwr import cbuild, sil
+from sbtwr.core import cbuild
+from sbtwr.host_c import sil
 
 MAIN = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -155,11 +156,12 @@ int main(int argc, char **argv)
 
 def run_measured(sc: Any, ctl: Any, gains: np.ndarray, repeats: int = 9) -> dict[str, Any]:
     """Median wall time of the measured loop as a plain C program: the generated C sensor
-    models, C EKF, C controller and C plant (``runtime/csrc/sil_measured.c``, double), over the
+    models, C EKF, C controller and C plant (``runtime/host_c/csrc/sil_measured.c``, double),
+    over the
     scenario's reference with its default sensors, timed in C; and its final state."""
-    from sbtwr import estimators
-    from sbtwr.sensing import draw_errors
-    from sbtwr.simulate import Layout, delay_steps
+    from sbtwr.estimation import estimators
+    from sbtwr.estimation.sensors import draw_errors
+    from sbtwr.sim.loop import Layout, delay_steps
 
     spec, est = sc.sensors, estimators.load(sc.estimator)
     srcs = sil.sources(ctl.name, estimator=sc.estimator)

@@ -15,7 +15,7 @@ from typing import Any
 
 import control as ct
 import numpy as np
-from sbtwr.derive import symbols as s
+from sbtwr.derive.model import symbols as s
 
 from .research_setup import DT, Problem, Research, problem, research
 from .timing import measure

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from sbtwr.simulate import SimConfig
+from sbtwr.sim.loop import SimConfig
 
 from .closed_loop import circle_20s
 
@@ -66,12 +66,12 @@ def research() -> Research:
     """Derive (SymPy) and lambdify once per process."""
     t0 = time.perf_counter()
     import sympy as sp
-    from sbtwr.derive import symbols as s
     from sbtwr.derive.control.kinematic import derive_kinematic
     from sbtwr.derive.control.laws import controller_program
     from sbtwr.derive.control.sliding import derive_sliding
-    from sbtwr.derive.mechanics import derive_lagrange
-    from sbtwr.derive.model import build_model
+    from sbtwr.derive.model import symbols as s
+    from sbtwr.derive.model.forms import build_model
+    from sbtwr.derive.model.mechanics import derive_lagrange
 
     model = build_model(derive_lagrange())
     prog = controller_program(model, derive_kinematic(), derive_sliding(model))
@@ -81,7 +81,7 @@ def research() -> Research:
     g = sp.lambdify((s.STATE, s.PARAM_SYMBOLS), model.g, "numpy")
     ctrl = sp.lambdify((s.STATE, s.REF, s.PARAM_SYMBOLS, s.GAIN_SYMBOLS), u_expr, "numpy")
     t2 = time.perf_counter()
-    from sbtwr import controllers
+    from sbtwr.control import controllers
 
     names = tuple(gn.name for gn in s.GAINS)
     if controllers.load("smc").gain_names != names:
@@ -126,8 +126,8 @@ def problem() -> Problem:
 
 def ours(pr: Problem | None = None) -> np.ndarray:
     """Our compiled closed loop on the same problem: the (n+1, 7) states to compare against."""
-    from sbtwr import controllers
-    from sbtwr.simulate import ClosedLoop
+    from sbtwr.control import controllers
+    from sbtwr.sim.loop import ClosedLoop
 
     pr = pr or problem()
     res = ClosedLoop(controllers.load("smc"), SimConfig()).run(

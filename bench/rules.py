@@ -15,15 +15,15 @@ from . import step_cost
 
 
 def run(rules: tuple[int, ...] = (9, 25, 49, 81)) -> list[dict[str, Any]]:
-    from sbtwr.derive.actuators import derive_motor_model, rotor_mechanics
-    from sbtwr.derive.codegen import c_backend
-    from sbtwr.derive.codegen.c_config import CConfig, CUnit
+    from sbtwr.derive.codegen.c import backend as c_backend
+    from sbtwr.derive.codegen.c.config import CConfig, CUnit
     from sbtwr.derive.control.adaptive import fbfn_program
     from sbtwr.derive.control.kinematic import derive_kinematic
     from sbtwr.derive.control.sliding import derive_sliding
     from sbtwr.derive.functions import model_programs
-    from sbtwr.derive.mechanics import derive_lagrange
-    from sbtwr.derive.model import build_model
+    from sbtwr.derive.model.actuators import derive_motor_model, rotor_mechanics
+    from sbtwr.derive.model.forms import build_model
+    from sbtwr.derive.model.mechanics import derive_lagrange
 
     from . import embedded
 

@@ -7,8 +7,9 @@ import tracemalloc
 from typing import Any
 
 import numpy as np
-from sbtwr import controllers, scenarios
-from sbtwr.simulate import ClosedLoop, SimConfig
+from sbtwr.control import controllers
+from sbtwr.scenario import scenarios
+from sbtwr.sim.loop import ClosedLoop, SimConfig
 
 from .timing import measure
 

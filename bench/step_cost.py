@@ -21,8 +21,10 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-from sbtwr import artifacts, cbuild, cctl, controllers
-from sbtwr.params import table_i
+from sbtwr.control import controllers
+from sbtwr.core import artifacts, cbuild
+from sbtwr.host_c import controllers as cctl
+from sbtwr.robot.params import table_i
 
 SO_FLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-fno-semantic-interposition",
             "-Wl,-z,now")

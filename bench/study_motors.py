@@ -1,11 +1,12 @@
 """Issue #11, item 6 (phase 1): do the paper's controllers meet their targets through the motors,
 and which effect decides? ``python -m bench.study_motors [--out FILE]`` (about 2 minutes).
 
-For each bundled robot with motors (``runtime/robots``), each tracking scenario (its reference,
+For each bundled robot with motors (``runtime/robot/robots``), each tracking scenario (its
+reference,
 start and gains; plant = controller model = the robot's body) and both controllers, the
 closed loop is run
 
-* ``torque``: ideal torque actuators (``sbtwr.simulate.ClosedLoop``), torques limited to what the
+* ``torque``: ideal torque actuators (``sbtwr.sim.loop.ClosedLoop``), torques limited to what the
   motor gives at its current limit (tau_max and the actuator limit);
 * ``motors``: through the generated output stage and the plant with motors
   (``bench.motor_loop``), the controller's model without the rotors (rotor_inertia = 0 in its
@@ -32,8 +33,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from sbtwr import controllers, motors, params, scenarios
-from sbtwr.simulate import ClosedLoop, SimConfig
+from sbtwr.control import controllers
+from sbtwr.robot import motors, params
+from sbtwr.scenario import scenarios
+from sbtwr.sim.loop import ClosedLoop, SimConfig
 
 from . import motor_loop
 
@@ -145,7 +148,7 @@ def input_gains(robot: str) -> dict[str, float]:
     rest: the controller's model (``decoupled``, no rotors) and the plant with its rotors (the
     current -> acceleration sensitivity of ``dynamics_motors`` over N k_t)."""
     import casadi as ca
-    from sbtwr import artifacts
+    from sbtwr.core import artifacts
 
     p = params.load(motors.ROBOT_DIR / f"{robot}.toml").vector()
     m = motors.load(robot).vector().copy()

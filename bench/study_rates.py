@@ -1,10 +1,12 @@
 """Issue #11, item 4 (phase 1): learning rates that carry over between robots.
 ``python -m bench.study_rates [--out FILE]`` (about 1 minute).
 
-The FBFN controller (torque-input simulator, ``sbtwr.simulate.ClosedLoop``) on Table I's robot
-and on the hobby robot (``runtime/robots``; plant = controller model = the robot's body), in the
-setting where the networks matter (``sbtwr.study``): a wide boundary layer (phi_s = phi_eta =
-1 rad/s) and viscous wheel friction the controller's model does not have (Table I: 1 N m s/rad as
+The FBFN controller (torque-input simulator, ``sbtwr.sim.loop.ClosedLoop``) on Table I's robot
+and on the hobby robot (``runtime/robot/robots``; plant = controller model = the robot's body),
+in the
+setting where the networks matter (``sbtwr.studies.study``): a wide boundary layer
+(phi_s = phi_eta = 1 rad/s) and viscous wheel friction the controller's model does not have
+(Table I: 1 N m s/rad as
 the bundled ``*_friction`` scenarios; hobby: 0.0054 N m s/rad, 0.067 N m at the 0.5 m/s cruise,
 the size of its gearbox's Coulomb friction). Both the paper's FBFN (``nominal_weight = 0``: the
 networks replace the model terms) and the residual one (``= 1``).
@@ -24,8 +26,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from sbtwr import artifacts, controllers, motors, params, scenarios
-from sbtwr.simulate import ClosedLoop, SimConfig
+from sbtwr.control import controllers
+from sbtwr.core import artifacts
+from sbtwr.robot import motors, params
+from sbtwr.scenario import scenarios
+from sbtwr.sim.loop import ClosedLoop, SimConfig
 
 # (robot, label, unmodelled viscous friction per wheel in N m s/rad). "equivalent": the same
 # disturbance of the surface as Table I's 1 N m s/rad, Delta_p0 * 2 c v/R at 0.5 m/s (0.38

@@ -6,7 +6,7 @@ import os
 import time
 from typing import Any
 
-from sbtwr import montecarlo
+from sbtwr.studies import montecarlo
 
 
 def run(n: int = 40, duration: float = 40.0) -> list[dict[str, Any]]:

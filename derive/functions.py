@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from . import symbols as s
 from .codegen.program import Arg, Out, Program
-from .model import T3, Model
+from .model import symbols as s
+from .model.forms import T3, Model
 
 X = Arg("x", s.STATE,
         "state [x, y, theta, alpha, omega_alpha, v, omega] (m, m, rad, rad, rad/s, m/s, rad/s)")

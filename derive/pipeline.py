@@ -7,8 +7,25 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from . import symbols as s
-from .actuators import (
+from .audit.adaptive import SECTION_INTRO as ADAPTIVE_INTRO
+from .audit.adaptive import audit_adaptive
+from .audit.checks import adaptive_checks, control_checks
+from .audit.control import SECTION_INTRO as CONTROL_INTRO
+from .audit.control import audit_control
+from .audit.model import audit_model, consistency
+from .audit.report import equations_markdown, model_check_markdown
+from .codegen import casadi_backend
+from .codegen.c import backend as c_backend
+from .control import gain_rules
+from .control.adaptive import FBFN_DIAG_NAMES, Adaptive, fbfn_program
+from .control.fbfn import rates_payload, rates_program
+from .control.kinematic import derive_kinematic
+from .control.laws import DIAG_NAMES, controller_program
+from .control.sliding import derive_sliding
+from .estimation.filters import estimators
+from .functions import model_programs
+from .model import symbols as s
+from .model.actuators import (
     audit_motors,
     derive_motor_model,
     motor_programs,
@@ -16,28 +33,12 @@ from .actuators import (
     motors_payload,
     rotor_mechanics,
 )
-from .audit_adaptive import SECTION_INTRO as ADAPTIVE_INTRO
-from .audit_adaptive import audit_adaptive
-from .audit_control import SECTION_INTRO as CONTROL_INTRO
-from .audit_control import audit_control
-from .audit_model import audit_model, consistency
-from .checks import adaptive_checks, control_checks
-from .codegen import c_backend, casadi_backend
-from .control import gain_rules
-from .control.adaptive import FBFN_DIAG_NAMES, Adaptive, fbfn_program
-from .control.fbfn import rates_payload, rates_program
-from .control.kinematic import derive_kinematic
-from .control.laws import DIAG_NAMES, controller_program
-from .control.sliding import derive_sliding
-from .estimator import estimators
-from .functions import model_programs
-from .linear import jacobians_program, kinematic_program
-from .mechanics import derive_lagrange
-from .model import build_model
+from .model.forms import build_model
+from .model.linear import jacobians_program, kinematic_program
+from .model.mechanics import derive_lagrange
+from .model.sensor_models import sensor_model, sensor_programs
+from .model.steady import steady_program
 from .output import Writer, hash_inputs
-from .report import equations_markdown, model_check_markdown
-from .sensors import sensor_model, sensor_programs
-from .steady import steady_program
 
 ROOT = Path(__file__).resolve().parent.parent
 

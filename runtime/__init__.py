@@ -40,18 +40,18 @@ __all__ = [  # noqa: RUF022 - grouped: types, then functions
 
 # public name -> (module, attribute)
 _EXPORTS = {
-    "InputError": ("errors", "InputError"),
-    "ParameterSet": ("params", "ParameterSet"),
-    "Result": ("results", "Result"),
-    "Scenario": ("scenarios", "Scenario"),
-    "function": ("artifacts", "function"),
-    "linearize": ("linear", "linearize"),
-    "load_result": ("results", "load"),
-    "load_parameters": ("params", "load"),
-    "load_scenario": ("scenarios", "load"),
-    "plot": ("plots", "plot"),
+    "InputError": ("core.errors", "InputError"),
+    "ParameterSet": ("robot.params", "ParameterSet"),
+    "Result": ("results.result", "Result"),
+    "Scenario": ("scenario.scenarios", "Scenario"),
+    "function": ("core.artifacts", "function"),
+    "linearize": ("control.linear", "linearize"),
+    "load_result": ("results.result", "load"),
+    "load_parameters": ("robot.params", "load"),
+    "load_scenario": ("scenario.scenarios", "load"),
+    "plot": ("results.plots", "plot"),
     "run_scenario": ("run", "run_scenario"),
-    "bundled_scenarios": ("scenarios", "available"),
+    "bundled_scenarios": ("scenario.scenarios", "available"),
 }
 
 

@@ -3,7 +3,7 @@
 Exit status: 0 when every run completed and met its scenario's [targets]; 1 when a run fell or
 missed a target (metrics.json says which); 2 for a user error (one line on stderr,
 ``sbtwr: error: ...``; ``--debug`` adds the traceback); 3 for an internal error (a bug: the
-traceback is printed). The experiment design is data (``runtime/studies/*.toml``); every
+traceback is printed). The experiment design is data (``runtime/studies/designs/*.toml``); every
 option's default is that of the module that owns it.
 """
 
@@ -21,8 +21,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, NoReturn
 
-from .errors import InputError, describe, one_line
-from .schema import Loc, Number, Spec
+from .core.errors import InputError, describe, one_line
+from .core.schema import Loc, Number, Spec
 
 _out = sys.stdout  # human-readable output: stderr when --json owns stdout
 
@@ -32,7 +32,7 @@ def say(*parts: object) -> None:
 
 
 def audit_records() -> list[dict[str, Any]]:
-    from .artifacts import load_json
+    from .core.artifacts import load_json
 
     return list(load_json("model_check.json")["records"])
 
@@ -117,7 +117,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def _scenario_help() -> str:
-    from .scenarios import available
+    from .scenario.scenarios import available
 
     return "bundled scenarios:\n" + "\n".join(f"  {k:<22} {v}" for k, v in available().items())
 
@@ -151,8 +151,10 @@ def _run_row(res: Any) -> dict[str, Any]:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from . import outdir, report, scenarios
+    from .results import export as outdir
+    from .results import tables as report
     from .run import Variant, run_scenario
+    from .scenario import scenarios
 
     changes = _set_pairs(args.set)
     path = scenarios.resolve(args.scenario, None, "--scenario")
@@ -185,7 +187,11 @@ def _tracking(tr: dict[str, Any], out: Path) -> tuple[list[dict[str, Any]], bool
     """The demo's tracking runs: each scenario with each variant into its folder (figures,
     animation for the ``animate`` variants); returns the rows and whether every judged run
     met its targets."""
-    from . import animate, outdir, progress, run, scenarios
+    from . import run
+    from .core import progress
+    from .results import animate
+    from .results import export as outdir
+    from .scenario import scenarios
 
     planned, seen = [], set()
     for name in tr["scenarios"]:
@@ -211,7 +217,10 @@ def _tracking(tr: dict[str, Any], out: Path) -> tuple[list[dict[str, Any]], bool
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from . import index, montecarlo, outdir, report, study
+    from .results import export as outdir
+    from .results import html as index
+    from .results import tables as report
+    from .studies import montecarlo, study
 
     st = study.load(args.study, study.demo_spec())
     extra: dict[str, Any] = {}
@@ -268,7 +277,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from . import outdir, report, scenarios, study
+    from .results import export as outdir
+    from .results import tables as report
+    from .scenario import scenarios
+    from .studies import study
 
     st = study.load(args.study, study.compare_spec())
     names = None
@@ -289,7 +301,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
-    from . import animate, outdir, results
+    from .results import animate
+    from .results import export as outdir
+    from .results import result as results
 
     res = results.load(args.results)
     fmt = args.format or ("mp4" if animate.ffmpeg() else "gif")
@@ -306,7 +320,10 @@ def cmd_animate(args: argparse.Namespace) -> int:
 
 
 def cmd_adaptive(args: argparse.Namespace) -> int:
-    from . import outdir, report, scenarios, study
+    from .results import export as outdir
+    from .results import tables as report
+    from .scenario import scenarios
+    from .studies import study
 
     st = study.load(args.study, study.adaptive_spec())
     names = None
@@ -325,8 +342,11 @@ def cmd_adaptive(args: argparse.Namespace) -> int:
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
-    from . import montecarlo, outdir, report, scenarios
+    from .results import export as outdir
+    from .results import tables as report
     from .run import Variant
+    from .scenario import scenarios
+    from .studies import montecarlo
 
     for v in args.variants:
         Variant.parse(v, None, "--variants")
@@ -350,7 +370,9 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 
 def cmd_robot(args: argparse.Namespace) -> int:
     """The whole-robot Monte Carlo (runtime/robot_mc.py) of a study file."""
-    from . import outdir, report, robot_mc
+    from .results import export as outdir
+    from .results import tables as report
+    from .studies import robot_montecarlo as robot_mc
 
     overrides = {"n": args.n} if args.n is not None else {}
     st = robot_mc.load(args.study, **overrides)
@@ -369,7 +391,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
 
 def cmd_estimation(args: argparse.Namespace) -> int:
     """The estimation study (runtime/estimation_study.py)."""
-    from . import estimation_study
+    from .studies import estimation as estimation_study
 
     estimation_study.write(args.out, quick=args.quick)
     say((args.out / "estimation.md").read_text())
@@ -403,8 +425,9 @@ def _set_opt(what: str) -> Opt:
 
 def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list[Opt]]]:
     """Subcommand -> (help, function, options)."""
-    from . import controllers, montecarlo
-    from .schema import Integer, Text
+    from .control import controllers
+    from .core.schema import Integer, Text
+    from .studies import montecarlo
 
     mc = montecarlo.settings_spec()
     return {
@@ -486,7 +509,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 default=Path("results/montecarlo")),
             *_common()]),
         "robot": ("whole-robot Monte Carlo: sensors, estimator, motors and parameter spread "
-                  "drawn per run (a study file, runtime/studies/robot.toml)", cmd_robot, [
+                  "drawn per run (a study file, runtime/studies/designs/robot.toml)", cmd_robot, [
             opt("--study", help="the study file (bundled name or TOML file)", default="robot"),
             opt("--n", help="draws per scenario", spec=Integer(default=None, ge=1),
                 shown="the study's"),
@@ -561,7 +584,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     debug = bool(getattr(args, "debug", False))
     _out = sys.stderr if getattr(args, "json", False) else sys.stdout
-    from . import progress
+    from .core import progress
 
     progress.quiet(bool(getattr(args, "quiet", False)))
     try:

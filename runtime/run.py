@@ -20,14 +20,17 @@ from typing import Any
 
 import numpy as np
 
-from . import artifacts, controllers, feasibility, metrics
-from .errors import InputError, describe, did_you_mean, one_of
-from .results import Result, RunInfo
-from .scenarios import Scenario
-from .scenarios import load as load_scenario
-from .schema import Loc, Number
-from .sensing import SensorErrors
-from .simulate import THETA_EVERY, ClosedLoop, Sensing
+from .control import controllers
+from .core import artifacts
+from .core.errors import InputError, describe, did_you_mean, one_of
+from .core.schema import Loc, Number
+from .estimation.sensors import SensorErrors
+from .results import metrics
+from .results.result import Result, RunInfo
+from .scenario import feasibility
+from .scenario.scenarios import Scenario
+from .scenario.scenarios import load as load_scenario
+from .sim.loop import THETA_EVERY, ClosedLoop, Sensing
 
 MODELS = ("nominal", "plant")
 OPTIONS = ("model", "rules", "gains", "rates")  # and any gain name
@@ -180,7 +183,7 @@ LAMBDAS = ("lambda_Wp", "lambda_Cp", "lambda_wp", "lambda_Wy", "lambda_Cy", "lam
 def invariant_rates(ctl: controllers.Controller, g: np.ndarray, p: np.ndarray, rho: float,
                     keep: set[str] | frozenset[str] = frozenset()
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """(gains, theta0) of the robot-invariant learning rates (issue #11): the six lambda from
+    """(gains, theta0) of the robot-invariant learning rates: the six lambda from
     rho (1/s^2) by the generated ``fbfn_rates`` on the controller's model p (lambda_W = rho /
     Delta_0^2, lambda_c = lambda_omega = rho / a^2), and the initial weights in units of the
     networks' output scale F = a / |Delta_0| (``learning_rates.json`` proposal: the paper's W0

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tools
-from sbtwr import layout
-from sbtwr.artifacts import generated_dir
+from sbtwr.core import layout
+from sbtwr.core.artifacts import generated_dir
 
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion",
           "-Wdouble-promotion", "-Wshadow")

@@ -19,12 +19,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import sympy as sp
-from sbtwr.derive import symbols as s
-from sbtwr.derive.codegen import c_backend
-from sbtwr.derive.codegen.c_config import CConfig, CUnit
-from sbtwr.derive.codegen.c_render import SymbolInfo
+from sbtwr.derive.codegen.c import backend as c_backend
+from sbtwr.derive.codegen.c.config import CConfig, CUnit
+from sbtwr.derive.codegen.c.render import SymbolInfo
 from sbtwr.derive.codegen.program import Arg, Clip, Out, Program
 from sbtwr.derive.functions import P, X
+from sbtwr.derive.model import symbols as s
 from sbtwr.derive.output import Writer
 
 N_RULES = 3

@@ -96,21 +96,21 @@ def _once_per_session(tmp_path_factory, worker_id: str, name: str, compute):
 
 @pytest.fixture(scope="session")
 def mech(tmp_path_factory, worker_id):
-    from sbtwr.derive.mechanics import derive_lagrange
+    from sbtwr.derive.model.mechanics import derive_lagrange
 
     return _once_per_session(tmp_path_factory, worker_id, "mech", derive_lagrange)
 
 
 @pytest.fixture(scope="session")
 def model(mech, tmp_path_factory, worker_id):
-    from sbtwr.derive.model import build_model
+    from sbtwr.derive.model.forms import build_model
 
     return _once_per_session(tmp_path_factory, worker_id, "model", lambda: build_model(mech))
 
 
 @pytest.fixture(scope="session")
 def p_table1() -> np.ndarray:
-    from sbtwr.params import table_i
+    from sbtwr.robot.params import table_i
 
     return table_i().vector()
 

@@ -9,7 +9,7 @@ not shared.
 from __future__ import annotations
 
 import sympy as sp
-from sbtwr.derive import symbols as s
+from sbtwr.derive.model import symbols as s
 from sympy.physics import mechanics as me
 
 

@@ -38,7 +38,7 @@ def metrics(scenario: str, variant: str = "", *, compiled: bool = True) -> dict:
 
 def compute() -> dict[str, dict]:
     """Every bundled scenario with every variant of ``VARIANTS``."""
-    from sbtwr.scenarios import available
+    from sbtwr.scenario.scenarios import available
 
     return {key(s, v): metrics(s, v) for s in sorted(available()) for v in VARIANTS}
 

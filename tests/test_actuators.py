@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 import sympy as sp
 from conftest import ProgramEvaluator, random_states
-from sbtwr import artifacts
-from sbtwr.derive import actuators as act
-from sbtwr.derive import symbols as s
-from sbtwr.derive.audit import is_zero_symbolic
-from sbtwr.derive.mechanics import Rotors, derive_lagrange
+from sbtwr.core import artifacts
+from sbtwr.derive.audit.engine import is_zero_symbolic
+from sbtwr.derive.model import actuators as act
+from sbtwr.derive.model import symbols as s
+from sbtwr.derive.model.mechanics import Rotors, derive_lagrange
 from scipy.integrate import solve_ivp
 
-# A small robot with a 12 V gearmotor (test values; the bundled data are runtime/robots/).
+# A small robot with a 12 V gearmotor (test values; the bundled data are runtime/robot/robots/).
 # p: the body, then rotor_inertia and gear_ratio (the rotors, in p since issue #11 phase 2).
 P_SMALL = np.array([8.25e-3, 6.45e-3, 2.19e-3, 0.04, 0.0666, 4.65e-5, 2.37e-5, 0.9, 0.05, 0.1,
                     9.81, 3.8e-6, 30.0])
@@ -39,7 +39,7 @@ def motor_model(mech):
 
 @pytest.fixture(scope="module")
 def rotor_model(motor_model):
-    from sbtwr.derive.model import build_model
+    from sbtwr.derive.model.forms import build_model
 
     return build_model(act.rotor_mechanics(motor_model), groupings=False)
 

@@ -82,7 +82,7 @@ def test_to_dataframe_with_and_without_pandas(monkeypatch):
 
 def test_function_by_name_from_anywhere(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    from sbtwr import controllers
+    from sbtwr.control import controllers
 
     f = sbtwr.function("smc")
     assert f.name() == "smc" and f.size1_in(3) == len(controllers.gain_names("smc"))

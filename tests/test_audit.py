@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 import sympy as sp
-from sbtwr.artifacts import generated_dir
-from sbtwr.derive import symbols as s
-from sbtwr.derive.audit import Probe, classify, is_zero_symbolic
-from sbtwr.derive.audit_model import POOL, audit_model
-from sbtwr.derive.dimensions import DimensionError, dimension
+from sbtwr.core.artifacts import generated_dir
+from sbtwr.derive.audit.dimensions import DimensionError, dimension
+from sbtwr.derive.audit.engine import Probe, classify, is_zero_symbolic
+from sbtwr.derive.audit.model import POOL, audit_model
+from sbtwr.derive.model import symbols as s
 
 a, b, c = s.alpha, s.Mb, s.cz
 
@@ -71,8 +71,8 @@ def test_matches_hold_numerically_and_others_differ(records):
 
 def test_corrected_expressions_equal_the_derivation(model, records):
     """Every corrected expression, evaluated like the print, gives the derived values."""
-    from sbtwr.derive.audit import numeric_at_samples
-    from sbtwr.derive.model import grouping_values
+    from sbtwr.derive.audit.engine import numeric_at_samples
+    from sbtwr.derive.model.forms import grouping_values
 
     groupings = grouping_values(model)
     for r in records:

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sbtwr import scenarios
 from sbtwr.run import run_scenario
+from sbtwr.scenario import scenarios
 
 from bench import pycontrol, scipy_script
 from bench.research_setup import problem, research

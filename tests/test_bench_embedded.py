@@ -7,7 +7,7 @@ import re
 
 import pytest
 import tools
-from sbtwr.artifacts import generated_dir
+from sbtwr.core.artifacts import generated_dir
 
 from bench import embedded
 

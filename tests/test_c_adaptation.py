@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sbtwr import cctl, controllers, scenarios
+from sbtwr.control import controllers
+from sbtwr.host_c import controllers as cctl
+from sbtwr.host_c.sil import SilLoop
 from sbtwr.run import gains_for
-from sbtwr.sil import SilLoop
+from sbtwr.scenario import scenarios
 
 pytestmark = pytest.mark.tools("cc")  # the C controller in the loop, compiled on the host
 

@@ -16,10 +16,10 @@ from pathlib import Path
 import c_toy
 import pytest
 import sympy as sp
-from sbtwr.artifacts import generated_dir
-from sbtwr.derive.codegen.c_lower import lower
-from sbtwr.derive.codegen.c_printer import SbtwrCPrinter, c_literal, is_atomic
-from sbtwr.derive.codegen.c_render import check_controller
+from sbtwr.core.artifacts import generated_dir
+from sbtwr.derive.codegen.c.lower import lower
+from sbtwr.derive.codegen.c.printer import SbtwrCPrinter, c_literal, is_atomic
+from sbtwr.derive.codegen.c.render import check_controller
 from sbtwr.derive.codegen.program import Arg, Out, Program
 
 ROOT = Path(__file__).resolve().parent.parent

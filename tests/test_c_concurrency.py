@@ -12,7 +12,7 @@ from pathlib import Path
 
 import c_support
 import pytest
-from sbtwr import cctl
+from sbtwr.host_c import controllers as cctl
 
 HARNESS = Path(__file__).resolve().parent / "csrc" / "concurrency.c"
 

@@ -23,9 +23,11 @@ import c_support
 import c_toy
 import numpy as np
 import pytest
-from sbtwr import cctl, controllers, params
+from sbtwr.control import controllers
 from sbtwr.derive.codegen import casadi_backend
-from sbtwr.params import table_i
+from sbtwr.host_c import controllers as cctl
+from sbtwr.robot import params
+from sbtwr.robot.params import table_i
 
 pytestmark = pytest.mark.tools("cc")  # the generated C, compiled on the host (runtime.cctl)
 

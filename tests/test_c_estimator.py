@@ -11,8 +11,9 @@ from __future__ import annotations
 import c_support
 import numpy as np
 import pytest
-from sbtwr import cest, estimators
-from sbtwr.params import table_i
+from sbtwr.estimation import estimators
+from sbtwr.host_c import estimators as cest
+from sbtwr.robot.params import table_i
 
 pytestmark = pytest.mark.tools("cc")  # the generated C, compiled on the host
 
@@ -241,9 +242,9 @@ def test_ekf_covariance_stays_positive_definite_over_a_long_noisy_run(libs, real
     """20 s at 1 kHz of noisy, biased, quantised samples of a balancing robot with 10 %
     dropouts (a trajectory of the measured loop): every variance > 0 and every block's
     smallest eigenvalue > 0 at every step, in float as in double."""
-    from sbtwr import scenarios
+    from sbtwr.estimation.sensors import EncoderSpec, ImuSpec, SensorSpec
     from sbtwr.run import run_scenario
-    from sbtwr.sensing import EncoderSpec, ImuSpec, SensorSpec
+    from sbtwr.scenario import scenarios
 
     spec = SensorSpec(imu=ImuSpec(dropout=0.1), encoders=EncoderSpec(dropout=0.1))
     sc = scenarios.load("circle").with_changes(duration=20.0, sensors=spec, estimator="ekf")
@@ -254,7 +255,7 @@ def test_ekf_covariance_stays_positive_definite_over_a_long_noisy_run(libs, real
     st = c.new_state()
     assert c.init(st, sc.controller_params.vector(), est.config(spec, sc.sim.dt),
                   sc.x0) == 0
-    from sbtwr.sensing import draw_errors
+    from sbtwr.estimation.sensors import draw_errors
 
     errs = draw_errors(spec, res.u.shape[0], sc.sim.dt)
     count = 2 * np.pi / spec.encoders.counts_per_rev

@@ -11,7 +11,7 @@ from pathlib import Path
 import c_support
 import pytest
 import tools
-from sbtwr import qemu
+from sbtwr.target import qemu
 
 TICKS = 2000
 

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import c_support
 import pytest
-from sbtwr import cctl, qemu
+from sbtwr.host_c import controllers as cctl
+from sbtwr.target import qemu
 
 HARNESS = Path(__file__).resolve().parent / "csrc" / "contract_harness.c"
 EST_HARNESS = Path(__file__).resolve().parent / "csrc" / "estimator_harness.c"

@@ -20,9 +20,9 @@ import c_support
 import numpy as np
 import pytest
 import tools
-from sbtwr import cctl
-from sbtwr.cache import cache_dir, new_tmp_dir, publish, sha256
-from sbtwr.params import table_i
+from sbtwr.core.cache import cache_dir, new_tmp_dir, publish, sha256
+from sbtwr.host_c import controllers as cctl
+from sbtwr.robot.params import table_i
 
 HARNESS = Path(__file__).resolve().parent / "csrc" / "fuzz_controller.c"
 SANITIZE = ("-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all")

@@ -13,9 +13,10 @@ from __future__ import annotations
 import c_support
 import numpy as np
 import pytest
-from sbtwr import cctl, controllers
-from sbtwr.controllers import GainError
-from sbtwr.params import table_i
+from sbtwr.control import controllers
+from sbtwr.control.controllers import GainError
+from sbtwr.host_c import controllers as cctl
+from sbtwr.robot.params import table_i
 
 X = np.array([0.0, -0.3, -0.2, 0.02, 0.1, 0.3, 0.05])
 REF = np.array([0.1, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0])

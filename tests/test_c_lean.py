@@ -8,8 +8,9 @@ from __future__ import annotations
 import c_support
 import numpy as np
 import pytest
-from sbtwr import cctl, controllers
-from sbtwr.params import table_i
+from sbtwr.control import controllers
+from sbtwr.host_c import controllers as cctl
+from sbtwr.robot.params import table_i
 
 pytestmark = pytest.mark.tools("cc")  # the generated C, compiled on the host
 

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import c_support
 import pytest
-from sbtwr.cache import cache_dir, sha256
-from sbtwr.derive.codegen import c_misra
+from sbtwr.core.cache import cache_dir, sha256
+from sbtwr.derive.codegen.c import misra as c_misra
 
 pytestmark = [pytest.mark.slow, pytest.mark.tools("cppcheck")]
 

@@ -10,7 +10,8 @@ import ctypes
 import c_support
 import numpy as np
 import pytest
-from sbtwr import artifacts, cbuild, cctl
+from sbtwr.core import artifacts, cbuild
+from sbtwr.host_c import controllers as cctl
 from test_actuators import M_SMALL, P_SMALL, m_vector
 
 pytestmark = pytest.mark.tools("cc")  # the generated C, compiled on the host

@@ -6,11 +6,12 @@ from __future__ import annotations
 import c_support
 import numpy as np
 import pytest
-from sbtwr import controllers, scenarios
-from sbtwr.metrics import metrics
+from sbtwr.control import controllers
+from sbtwr.host_c.sil import SilLoop
+from sbtwr.results.metrics import metrics
 from sbtwr.run import gains_for, run_scenario
-from sbtwr.sil import SilLoop
-from sbtwr.simulate import ClosedLoop, SimConfig, SimulationError
+from sbtwr.scenario import scenarios
+from sbtwr.sim.loop import ClosedLoop, SimConfig, SimulationError
 
 pytestmark = pytest.mark.tools("cc")  # the C controller and plant, compiled on the host
 

@@ -27,10 +27,13 @@ import c_support
 import numpy as np
 import pytest
 import tools
-from sbtwr import cctl, controllers, qemu, scenarios
-from sbtwr.params import table_i
+from sbtwr.control import controllers
+from sbtwr.host_c import controllers as cctl
+from sbtwr.host_c.sil import SilLoop
+from sbtwr.robot.params import table_i
 from sbtwr.run import gains_for
-from sbtwr.sil import SilLoop
+from sbtwr.scenario import scenarios
+from sbtwr.target import qemu
 
 pytestmark = [pytest.mark.slow, pytest.mark.tools(*tools.CORTEX_M4F)]
 

@@ -13,8 +13,9 @@ import re
 import c_support
 import numpy as np
 import pytest
-from sbtwr import cctl, controllers
-from sbtwr.params import table_i
+from sbtwr.control import controllers
+from sbtwr.host_c import controllers as cctl
+from sbtwr.robot.params import table_i
 
 TURNS = (1, -3, 40, -1591)  # 1591 turns: theta about 1e4 rad
 

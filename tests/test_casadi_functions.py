@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 from conftest import random_params, random_states
-from sbtwr import artifacts, layout
+from sbtwr.core import artifacts, layout
 from sbtwr.derive.functions import model_programs, model_reference
 
 N = 1000

@@ -10,7 +10,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from sbtwr import cli, outdir, params
+from sbtwr import cli
+from sbtwr.results import export as outdir
+from sbtwr.robot import params
 
 ROOT = Path(__file__).resolve().parent.parent
 

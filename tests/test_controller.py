@@ -9,9 +9,10 @@ import pytest
 import sympy as sp
 from c_support import random_inputs
 from conftest import ProgramEvaluator
-from sbtwr import artifacts, controllers, layout
-from sbtwr.derive import symbols as s
-from sbtwr.derive.audit import is_zero_symbolic
+from sbtwr.control import controllers
+from sbtwr.control.surface import zero_dynamics
+from sbtwr.core import artifacts, layout
+from sbtwr.derive.audit.engine import is_zero_symbolic
 from sbtwr.derive.control.kinematic import (
     derive_kinematic,
     kappa,
@@ -20,7 +21,7 @@ from sbtwr.derive.control.kinematic import (
 )
 from sbtwr.derive.control.laws import controller_program
 from sbtwr.derive.control.sliding import derive_sliding
-from sbtwr.surface import zero_dynamics
+from sbtwr.derive.model import symbols as s
 
 N = 1000
 

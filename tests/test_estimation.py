@@ -11,13 +11,16 @@ import sys
 
 import numpy as np
 import pytest
-from sbtwr import artifacts, controllers, scenarios, sensing
-from sbtwr.metrics import metrics
+from sbtwr.control import controllers
+from sbtwr.core import artifacts
+from sbtwr.estimation import sensors as sensing
+from sbtwr.estimation.sensors import EncoderSpec, ImuSpec, SensorSpec
+from sbtwr.host_c.sil import SilLoop
+from sbtwr.results.metrics import metrics
 from sbtwr.run import gains_for, run_scenario, sensing_for
-from sbtwr.scenarios import ScenarioError
-from sbtwr.sensing import EncoderSpec, ImuSpec, SensorSpec
-from sbtwr.sil import SilLoop
-from sbtwr.simulate import ClosedLoop, Sensing, SimConfig, SimulationError
+from sbtwr.scenario import scenarios
+from sbtwr.scenario.scenarios import ScenarioError
+from sbtwr.sim.loop import ClosedLoop, Sensing, SimConfig, SimulationError
 
 MEASURED = ("line_sensors", "circle_sensors", "figure8_sensors")
 

@@ -9,14 +9,17 @@ import numpy as np
 import pytest
 import sympy as sp
 from conftest import ProgramEvaluator
-from sbtwr import artifacts, controllers, scenarios, study
-from sbtwr.derive import symbols as s
-from sbtwr.derive.audit import is_zero_symbolic
+from sbtwr.control import controllers
+from sbtwr.core import artifacts
+from sbtwr.derive.audit.engine import is_zero_symbolic
 from sbtwr.derive.control import fbfn as fb
 from sbtwr.derive.control.adaptive import fbfn_program
 from sbtwr.derive.control.kinematic import derive_kinematic, kappa
 from sbtwr.derive.control.sliding import derive_sliding
-from sbtwr.simulate import ClosedLoop
+from sbtwr.derive.model import symbols as s
+from sbtwr.scenario import scenarios
+from sbtwr.sim.loop import ClosedLoop
+from sbtwr.studies import study
 
 
 @pytest.fixture(scope="module")

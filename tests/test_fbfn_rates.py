@@ -6,8 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
-from sbtwr import artifacts, controllers, motors, params
+from sbtwr.control import controllers
+from sbtwr.core import artifacts
 from sbtwr.derive.control import fbfn
+from sbtwr.robot import motors, params
 
 LAMBDAS = fbfn.LAMBDA_NAMES
 

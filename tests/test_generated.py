@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from sbtwr.artifacts import generated_dir
+from sbtwr.core.artifacts import generated_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 HOOK = Path(__file__).resolve().parent / "trace_hook"
@@ -185,17 +185,18 @@ def test_the_trace_sees_reads_writes_and_listings(tmp_path):
     project, a write into the Python installation, a listing of another folder and a read
     outside are all reported; a read inside the Python installation is not even recorded."""
     site = Path(sysconfig.get_path("purelib"))
-    code = ("import os; open('README.md').read(); open('derive/paper.py').read(); "
+    code = ("import os; open('README.md').read(); open('derive/audit/paper.py').read(); "
             "os.listdir('runtime'); open('/etc/passwd').read(); open(os.__file__).read(); "
             f"open({str(tmp_path / 'ok.txt')!r}, 'w').write('x'); "
-            "open('derive/paper.py', 'a').close()\n"  # opened for writing, left unchanged
+            "open('derive/audit/paper.py', 'a').close()\n"  # opened for writing, left unchanged
             f"try: open({str(site / 'sbtwr-no-such-dir' / 'x')!r}, 'w')\n"  # fails, yet audited
             "except OSError: pass")
     records, _ = _trace(tmp_path, [sys.executable, "-c", code])
-    bad = undeclared_accesses(records, {"derive/paper.py"}, [tmp_path])
+    bad = undeclared_accesses(records, {"derive/audit/paper.py"}, [tmp_path])
     assert sorted(b.split()[0] for b in bad) == ["lists", "opens", "reads", "writes", "writes"]
     assert {b.split()[1] for b in bad} == {
-        str(ROOT / "runtime"), "/etc/passwd", "README.md", str(ROOT / "derive" / "paper.py"),
+        str(ROOT / "runtime"), "/etc/passwd", "README.md",
+        str(ROOT / "derive" / "audit" / "paper.py"),
         str(site / "sbtwr-no-such-dir" / "x")}, bad
     assert not [r for r in records if r.get("path") == os.path.abspath(os.__file__)]
 

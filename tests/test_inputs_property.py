@@ -17,9 +17,12 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-from sbtwr import controllers, gain_rules, layout, params, scenarios
-from sbtwr.errors import InputError
+from sbtwr.control import controllers, gain_rules
+from sbtwr.core import layout
+from sbtwr.core.errors import InputError
+from sbtwr.robot import params
 from sbtwr.run import Variant, parse_value
+from sbtwr.scenario import scenarios
 
 
 def examples(n: int) -> settings:

@@ -26,9 +26,10 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 #: Data folders shipped in the package (source folder -> folder inside site-packages/).
 DATA = {"generated": "sbtwr/generated", "templates": "sbtwr/templates",
-        "runtime/scenarios": "sbtwr/scenarios", "runtime/studies": "sbtwr/studies",
-        "runtime/csrc": "sbtwr/csrc", "runtime/target": "sbtwr/target",
-        "runtime/robots": "sbtwr/robots"}
+        "runtime/scenario/bundled": "sbtwr/scenario/bundled",
+        "runtime/studies/designs": "sbtwr/studies/designs",
+        "runtime/sim/csrc": "sbtwr/sim/csrc", "runtime/host_c/csrc": "sbtwr/host_c/csrc",
+        "runtime/target": "sbtwr/target", "runtime/robot/robots": "sbtwr/robot/robots"}
 
 
 def clone_files() -> list[str]:
@@ -96,7 +97,7 @@ def test_pip_install_from_a_clone_works_from_anywhere(tmp_path):
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "SBTWR_GENERATED")}
-    probe = ("import json, sbtwr, sbtwr.artifacts as a; f = a.function('smc'); "
+    probe = ("import json, sbtwr, sbtwr.core.artifacts as a; f = a.function('smc'); "
              "print(json.dumps([sbtwr.__file__, str(a.generated_dir()), f.name(), f.n_in()]))")
     proc = subprocess.run([str(py), "-c", probe], cwd=elsewhere, env=env, capture_output=True,
                           text=True, check=False)
@@ -114,4 +115,4 @@ def test_pip_install_from_a_clone_works_from_anywhere(tmp_path):
     assert proc.returncode in (0, 1) and "Traceback" not in proc.stderr, proc.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "completed" and metrics["duration_s"] == 2.0
-    assert Path(metrics["source"]).is_relative_to(installed / "scenarios")
+    assert Path(metrics["source"]).is_relative_to(installed / "scenario" / "bundled")

@@ -12,14 +12,16 @@ import dataclasses
 
 import numpy as np
 import pytest
-from sbtwr import cctl, controllers, scenarios
+from sbtwr.control import controllers
 from sbtwr.derive.codegen.casadi_backend import build_function
 from sbtwr.derive.control.kinematic import derive_kinematic
 from sbtwr.derive.control.laws import controller_program, paper_kinematic_steps
 from sbtwr.derive.control.sliding import derive_sliding
-from sbtwr.metrics import heading_error, metrics, position_error
+from sbtwr.host_c import controllers as cctl
+from sbtwr.results.metrics import heading_error, metrics, position_error
 from sbtwr.run import run_scenario
-from sbtwr.simulate import ClosedLoop
+from sbtwr.scenario import scenarios
+from sbtwr.sim.loop import ClosedLoop
 
 # The state of bench/step_cost.py; the reference's heading is set to put e3 near +-pi.
 X_BENCH = np.array([0.0, -0.3, -0.2, 0.02, 0.1, 0.3, 0.05])

@@ -9,9 +9,10 @@ import pytest
 import sbtwr
 import sympy as sp
 from conftest import random_params, random_states
-from sbtwr import artifacts, controllers, lqr
-from sbtwr.derive import symbols as s
-from sbtwr.derive.linear import jacobians_reference
+from sbtwr.control import controllers, lqr
+from sbtwr.core import artifacts
+from sbtwr.derive.model import symbols as s
+from sbtwr.derive.model.linear import jacobians_reference
 
 BALANCE = ["alpha", "omega_alpha", "v", "omega"]
 

@@ -7,9 +7,9 @@ import pytest
 import sympy as sp
 from conftest import random_params, random_states
 from kane_reference import derive_kane
-from sbtwr import artifacts
-from sbtwr.derive import symbols as s
-from sbtwr.derive.audit import is_zero_symbolic
+from sbtwr.core import artifacts
+from sbtwr.derive.audit.engine import is_zero_symbolic
+from sbtwr.derive.model import symbols as s
 from scipy.integrate import solve_ivp
 
 

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sbtwr import montecarlo, params, study
-from sbtwr.errors import InputError
+from sbtwr.core.errors import InputError
+from sbtwr.robot import params
+from sbtwr.studies import montecarlo, study
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -11,10 +11,13 @@ import sys
 
 import numpy as np
 import pytest
-from sbtwr import controllers, motors, params, run, scenarios
-from sbtwr.errors import InputError
-from sbtwr.sil_motors import SilMotorLoop
-from sbtwr.simulate import ClosedLoop, MotorDrive, SimConfig
+from sbtwr import run
+from sbtwr.control import controllers
+from sbtwr.core.errors import InputError
+from sbtwr.host_c.sil_motors import SilMotorLoop
+from sbtwr.robot import motors, params
+from sbtwr.scenario import scenarios
+from sbtwr.sim.loop import ClosedLoop, MotorDrive, SimConfig
 
 pytestmark = pytest.mark.tools("cc")  # the compiled loop and the SIL loop build C on the host
 

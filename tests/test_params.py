@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from sbtwr import params
+from sbtwr.robot import params
 
 
 def test_table_i():

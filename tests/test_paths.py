@@ -9,19 +9,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sbtwr import feasibility, params, scenarios
-from sbtwr.metrics import metrics, position_error
-from sbtwr.references import (
+from sbtwr.results.metrics import metrics, position_error
+from sbtwr.robot import params
+from sbtwr.run import check_feasible, run_scenario
+from sbtwr.scenario import feasibility, scenarios
+from sbtwr.scenario.references import (
     ReferenceSpecError,
     check_consistency,
     from_function,
     from_points,
     make_reference,
 )
-from sbtwr.run import check_feasible, run_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
-SLALOM = np.loadtxt(ROOT / "runtime" / "scenarios" / "slalom.csv", delimiter=",", skiprows=1)
+SLALOM = np.loadtxt(ROOT / "runtime" / "scenario" / "bundled" / "slalom.csv", delimiter=",",
+                    skiprows=1)
 THREE_POINT = [[0.0, 0.0], [0.8, 0.25], [1.3, 0.9], [1.0, 0.0], [0.2, 0.6], [-1.0, 0.6]]
 PATHS = {
     "slalom": from_points(SLALOM, 0.6),

@@ -21,7 +21,7 @@ PACKAGES = {"derive": "sbtwr.derive", "runtime": "sbtwr"}
 
 
 def module_name(path: Path) -> str:
-    """``derive/codegen/c_lower.py`` -> ``sbtwr.derive.codegen.c_lower`` (the installed name)."""
+    """``derive/codegen/c_lower.py`` -> ``sbtwr.derive.codegen.c.lower`` (the installed name)."""
     rel = path.relative_to(ROOT)
     parts = [PACKAGES[rel.parts[0]], *rel.parts[1:-1]]
     if path.stem != "__init__":
@@ -88,23 +88,23 @@ def test_runtime_never_imports_sympy_or_derive():
 
 
 @pytest.mark.parametrize(("module", "source", "forbidden"), [
-    ("sbtwr.derive.model", "from .. import simulate", derive_may_not),
-    ("sbtwr.derive.codegen.c_lower", "from ...params import table_i", derive_may_not),
-    ("sbtwr.derive.model", "import sbtwr.params", derive_may_not),
-    ("sbtwr.derive.model", "from runtime import qemu", derive_may_not),
-    ("sbtwr.derive.model", "importlib.import_module('sbtwr.qemu')", derive_may_not),
-    ("sbtwr.simulate", "from .derive import model", runtime_may_not),
-    ("sbtwr.simulate", "from . import derive", runtime_may_not),
-    ("sbtwr.simulate", "def f():\n    import sympy as sp", runtime_may_not),
+    ("sbtwr.derive.model.forms", "from ... import sim", derive_may_not),
+    ("sbtwr.derive.codegen.c.lower", "from ....robot.params import table_i", derive_may_not),
+    ("sbtwr.derive.model.forms", "import sbtwr.robot.params", derive_may_not),
+    ("sbtwr.derive.model.forms", "from runtime import qemu", derive_may_not),
+    ("sbtwr.derive.model.forms", "importlib.import_module('sbtwr.target.qemu')", derive_may_not),
+    ("sbtwr.sim.loop", "from ..derive import model", runtime_may_not),
+    ("sbtwr.sim.loop", "from .. import derive", runtime_may_not),
+    ("sbtwr.sim.loop", "def f():\n    import sympy as sp", runtime_may_not),
 ])
 def test_the_scan_sees_each_kind_of_import(module, source, forbidden):
     assert any(forbidden(name) for _, name in imported_names(source, module, False))
 
 
 @pytest.mark.parametrize(("module", "source"), [
-    ("sbtwr.derive.codegen.c_lower", "from ..codegen.program import Program"),
-    ("sbtwr.derive.codegen.c_lower", "from .. import symbols as s"),
-    ("sbtwr.derive.model", "import sympy as sp\nfrom . import mechanics"),
+    ("sbtwr.derive.codegen.c.lower", "from ...codegen.program import Program"),
+    ("sbtwr.derive.codegen.c.lower", "from ...model import symbols as s"),
+    ("sbtwr.derive.model.forms", "import sympy as sp\nfrom . import mechanics"),
 ])
 def test_the_scan_allows_the_derivations_own_imports(module, source):
     assert not any(derive_may_not(name) for _, name in imported_names(source, module, False))

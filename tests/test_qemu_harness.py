@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tools
-from sbtwr import qemu
+from sbtwr.target import qemu
 
 pytestmark = pytest.mark.tools(*tools.CORTEX_M4F)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sbtwr.references import ReferenceSpecError, make_reference
+from sbtwr.scenario.references import ReferenceSpecError, make_reference
 
 SPECS = [
     {"shape": "line", "speed": 0.5, "heading": 0.4, "ramp": 3.0},

@@ -16,7 +16,10 @@ import pytest
 import sbtwr
 import tools
 from matplotlib.figure import Figure
-from sbtwr import animate, index, plots, progress, report
+from sbtwr.core import progress
+from sbtwr.results import animate, plots
+from sbtwr.results import html as index
+from sbtwr.results import tables as report
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -117,7 +120,7 @@ def test_tables_have_human_headers_units_and_three_significant_digits():
 
 
 def test_monte_carlo_figure_says_its_boundary_layer_and_has_readable_axes(tmp_path):
-    from sbtwr import montecarlo
+    from sbtwr.studies import montecarlo
 
     s = montecarlo.Settings(n=3, duration=1.0, variants=("smc", "lqr"), boundary_layer=1.0)
     runs = montecarlo.run(s, workers=1)
@@ -266,16 +269,12 @@ def test_no_issue_numbers_in_what_users_see():
     texts += [sub.format_help() for a in cli.build_parser()._actions
               if hasattr(a, "choices") and isinstance(a.choices, dict)
               for sub in a.choices.values()]
-    for folder in ("runtime/studies", "runtime/scenarios", "runtime/robots"):
+    for folder in ("runtime/studies/designs", "runtime/scenario/bundled", "runtime/robot/robots"):
         texts += [p.read_text() for p in (ROOT / folder).iterdir() if p.suffix in (".toml",
                                                                                   ".md")]
     texts += [p.read_text() for p in (ROOT / "generated").rglob("*")
               if p.suffix in (".md", ".json", ".h", ".c", ".txt")]
-    texts += [(ROOT / "runtime" / f).read_text() for f in ("cli.py", "study.py",
-                                                            "montecarlo.py", "report.py",
-                                                            "plots.py", "index.py",
-                                                            "estimation_study.py",
-                                                            "animate.py")]
+    texts += [p.read_text() for p in (ROOT / "runtime").rglob("*.py")]
     texts += [(ROOT / f).read_text() for f in ("README.md", "runtime/README.md",
                                                 "derive/README.md", "templates/README.md")]
     for text in texts:
@@ -284,7 +283,7 @@ def test_no_issue_numbers_in_what_users_see():
 
 
 def test_the_comparison_covers_every_bundled_scenario():
-    from sbtwr import study
+    from sbtwr.studies import study
 
     st = study.load("compare", study.compare_spec())
     assert set(st["scenarios"]) == set(sbtwr.bundled_scenarios())

@@ -11,8 +11,10 @@ import sys
 
 import numpy as np
 import pytest
-from sbtwr import params, robot_mc, scenarios
-from sbtwr.errors import InputError
+from sbtwr.core.errors import InputError
+from sbtwr.robot import params
+from sbtwr.scenario import scenarios
+from sbtwr.studies import robot_montecarlo as robot_mc
 
 pytestmark = pytest.mark.tools("cc")  # the compiled loop, built on the host
 

@@ -1,5 +1,5 @@
-"""The bundled robots (runtime/robots/): where their numbers come from, the Table I motor's
-sizing, and the validation of [motors] tables (sbtwr.motors)."""
+"""The bundled robots (runtime/robot/robots/): where their numbers come from, the Table I motor's
+sizing, and the validation of [motors] tables (sbtwr.robot.motors)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,11 @@ import tomllib
 
 import numpy as np
 import pytest
-from sbtwr import metrics, motors, params, run, scenarios
-from sbtwr.errors import InputError
+from sbtwr import run
+from sbtwr.core.errors import InputError
+from sbtwr.results import metrics
+from sbtwr.robot import motors, params
+from sbtwr.scenario import scenarios
 
 RPM = 2 * math.pi / 60
 KG_MM = 9.80665e-3  # N m per kg mm

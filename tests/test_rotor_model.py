@@ -8,16 +8,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import random_states
-from sbtwr import artifacts, controllers, layout, params
-from sbtwr.derive import symbols as s
+from sbtwr.control import controllers
+from sbtwr.core import artifacts, layout
 from sbtwr.derive.codegen import casadi_backend
 from sbtwr.derive.control.adaptive import fbfn_program
 from sbtwr.derive.control.kinematic import derive_kinematic
 from sbtwr.derive.control.laws import controller_program
 from sbtwr.derive.control.sliding import derive_sliding
 from sbtwr.derive.functions import model_programs
-from sbtwr.derive.linear import jacobians_program
-from sbtwr.derive.steady import steady_program
+from sbtwr.derive.model import symbols as s
+from sbtwr.derive.model.linear import jacobians_program
+from sbtwr.derive.model.steady import steady_program
+from sbtwr.robot import params
 
 HOBBY = params.load("hobby")
 

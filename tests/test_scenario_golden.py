@@ -11,7 +11,7 @@ import json
 import math
 
 import pytest
-from sbtwr.scenarios import available
+from sbtwr.scenario.scenarios import available
 from scenario_golden import GOLDEN, VARIANTS, key, metrics
 
 GOLD = json.loads(GOLDEN.read_text())

@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from sbtwr import layout, scenarios
+from sbtwr.core import layout
+from sbtwr.scenario import scenarios
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -134,7 +135,7 @@ def test_with_changes_checks_the_duration():
 
 
 def test_a_parameter_file_error_names_both_files(tmp_path):
-    from sbtwr import params
+    from sbtwr.robot import params
 
     d = params.table_i().as_dict()
     p = tmp_path / "p.toml"

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sbtwr import artifacts
+from sbtwr.core import artifacts
 
 scipy_integrate = pytest.importorskip("scipy.integrate")
 

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sbtwr import controllers, layout, params, scenarios
-from sbtwr.metrics import metrics, position_error
+from sbtwr.control import controllers
+from sbtwr.core import layout
+from sbtwr.results.metrics import metrics, position_error
+from sbtwr.robot import params
 from sbtwr.run import run_scenario
-from sbtwr.simulate import ClosedLoop, SimConfig, SimulationError
+from sbtwr.scenario import scenarios
+from sbtwr.sim.loop import ClosedLoop, SimConfig, SimulationError
 
 
 @pytest.fixture(scope="module")

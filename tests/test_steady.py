@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
-from sbtwr import artifacts
-from sbtwr.derive import symbols as s
-from sbtwr.derive.steady import steady_relation
+from sbtwr.core import artifacts
+from sbtwr.derive.model import symbols as s
+from sbtwr.derive.model.steady import steady_relation
 
 
 def test_steady_torques_hold_the_tilt(rng, p_table1):

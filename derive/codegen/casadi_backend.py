@@ -14,8 +14,8 @@ from pathlib import Path
 import casadi as ca
 import sympy as sp
 
-from ..codegen.cse import FMax, FMin, eliminate
-from ..codegen.program import Clip, Program
+from .cse import FMax, FMin, eliminate
+from .program import Clip, Program
 
 _UNARY: dict[type, Callable[[ca.SX], ca.SX]] = {
     sp.sin: ca.sin,

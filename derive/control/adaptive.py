@@ -24,12 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from .. import symbols as s
 from ..codegen.program import Arg, Out, Program
-from ..control import gain_rules
-from ..control.fbfn import Network, initial_theta, network_steps, paper_networks
-from ..control.kinematic import Kinematic, V_kin, reg_inv
-from ..control.laws import (
+from ..functions import P, X
+from ..model import symbols as s
+from ..model.forms import T3, Model
+from . import gain_rules
+from .fbfn import Network, initial_theta, network_steps, paper_networks
+from .kinematic import Kinematic, V_kin, reg_inv
+from .laws import (
     DIAG_NAMES,
     REF,
     _tau_l_raw,
@@ -39,9 +41,7 @@ from ..control.laws import (
     model_steps,
     surface_steps,
 )
-from ..control.sliding import Sliding, sat
-from ..functions import P, X
-from ..model import T3, Model
+from .sliding import Sliding, sat
 
 FBFN_DIAG_NAMES = (*DIAG_NAMES, "fhat_p", "fhat_y", "f_p_nominal", "f_y_nominal", "Delta_p")
 GAINS_FBFN = Arg("gains", (*s.GAIN_SYMBOLS, *s.FBFN_GAIN_SYMBOLS),

@@ -51,8 +51,8 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from .. import symbols as s
 from ..codegen.program import Clip
+from ..model import symbols as s
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Relations between the controllers' gains that their sign constraints cannot express.
 
 Each is validated by the generated C init (``SBTWR_ERR_GAIN``, ``<prefix>_gain_check`` names
-the gain) and by the runtime (``sbtwr.gain_rules``, from ``controllers.json``), so neither
+the gain) and by the runtime (``sbtwr.control.gain_rules``, from ``controllers.json``), so neither
 accepts gains with which every step would fail or the law would degenerate:
 
 * the projection box of the FBFN widths must not be empty: width_min <= width_max
@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from .. import symbols as s
 from ..codegen.program import Relation
+from ..model import symbols as s
 
 RELATIONS: tuple[Relation, ...] = (
     Relation("le", (s.width_min, s.width_max),
@@ -54,7 +54,7 @@ def for_symbols(symbols: Sequence[sp.Symbol]) -> tuple[Relation, ...]:
 
 def payload_for(gains: Sequence[s.Gain]) -> list[dict[str, Any]]:
     """The JSON form of the relations among ``gains`` (a controller's gain vector), for
-    controllers.json: what the runtime checks (``sbtwr.gain_rules``)."""
+    controllers.json: what the runtime checks (``sbtwr.control.gain_rules``)."""
     symbols = [g.symbol for g in gains]
     return payload(for_symbols(symbols), [g.name for g in gains], symbols)
 

@@ -67,7 +67,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from .. import symbols as s
+from ..model import symbols as s
 
 # Time-dependent stand-ins used only to differentiate (11).
 _t = sp.Symbol("t")

@@ -22,13 +22,13 @@ import math
 
 import sympy as sp
 
-from .. import symbols as s
 from ..codegen.program import Arg, Clip, Out, Program
-from ..control import gain_rules
-from ..control.kinematic import Kinematic, V_kin, error_definitions, kappa, reg_inv
-from ..control.sliding import Sliding, sat
 from ..functions import P, X, compact_model
-from ..model import T3, Model
+from ..model import symbols as s
+from ..model.forms import T3, Model
+from . import gain_rules
+from .kinematic import Kinematic, V_kin, error_definitions, kappa, reg_inv
+from .sliding import Sliding, sat
 
 REF = Arg("ref", s.REF, "reference [x_r, y_r, theta_r, v_r, omega_r, vdot_r, omegadot_r]")
 GAINS = Arg("gains", s.GAIN_SYMBOLS, "gains in the order of parameters.json 'gains'")

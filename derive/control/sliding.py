@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from .. import symbols as s
 from ..codegen.program import Clip
-from ..model import Model
+from ..model import symbols as s
+from ..model.forms import Model
 
 
 @dataclass(frozen=True)

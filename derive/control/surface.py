@@ -16,7 +16,7 @@ from collections.abc import Mapping
 import numpy as np
 import sympy as sp
 
-from .. import symbols as s
+from ..model import symbols as s
 
 
 def zero_dynamics(f21: sp.Expr, f22: sp.Expr, g21: sp.Expr, g22: sp.Expr,

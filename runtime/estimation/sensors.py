@@ -1,0 +1,267 @@
+"""Sensor errors and the estimator choice of a scenario: the ``[sensors]`` and ``[estimator]``
+sections, validated, and the random errors of a run drawn from them.
+
+```toml
+[sensors]                    # absent: the controller sees the true state
+delay = 0.001                # s from sampling to the torque being applied
+seed = 1                     # of the noise, bias walks and dropouts (one run = one draw)
+imu = { mount = [0.0, 0.0, 0.10], gyro_noise = 8.7e-5, gyro_bias = [0.01, -0.005, 0.008],
+        accel_noise = 3.9e-3, accel_bias = [0.05, -0.03, 0.02] }
+encoders = { counts_per_rev = 2048 }
+[estimator]                  # optional: with [sensors] and no [estimator], "ekf" runs
+kind = "ekf"                 # ekf | cf | ideal (the true state, sampled with the delay)
+```
+
+Units and meaning (SI):
+
+* ``delay`` [s]: from the sampling instant t_k to the torque computed from that sample being
+  applied; a multiple of the plant step dt / substeps (0 allowed).
+* ``imu.mount`` [m]: the IMU's position in the body frame from the axle midpoint (x forward,
+  y left, z up the body).
+* ``imu.gyro_noise`` [rad/s/sqrt(Hz)], ``imu.accel_noise`` [m/s^2/sqrt(Hz)]: white-noise
+  densities; a sample taken every dt has the standard deviation density / sqrt(dt).
+* ``imu.gyro_bias`` [rad/s], ``imu.accel_bias`` [m/s^2]: initial biases, a scalar (every
+  axis) or 3 values in body axes.
+* ``imu.gyro_bias_walk`` [rad/s^2/sqrt(Hz)], ``imu.accel_bias_walk`` [m/s^3/sqrt(Hz)]
+  (optional, 0 by default): bias random walks, b_{k+1} = b_k + N(0, walk^2 dt).
+* ``imu.dropout``, ``encoders.dropout`` (optional, 0 by default): probability that a sample is
+  missing (the estimator then predicts only); drawn independently per sample and sensor.
+* ``encoders.counts_per_rev``: each encoder reads the wheel's angle relative to the body
+  quantised by truncation to counts, floor(angle counts_per_rev / (2 pi)).
+
+Defaults are those of an MPU-6050-class IMU (gyro 0.005 deg/s/sqrt(Hz), accelerometer
+400 ug/sqrt(Hz)) 10 cm up the body, and 2048-count encoders. The sections are ``schema``
+specs (``sensors_spec``, ``estimator_spec``) that ``runtime.scenarios`` checks with the rest
+of a scenario: an error names the file, the field, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..core.errors import MISSING, InputError
+from ..core.schema import REQUIRED, Array, Choice, Loc, Number, Spec, Table
+
+#: Estimator kinds of ``[estimator] kind``: the generated estimators and "ideal".
+ESTIMATOR_KINDS = ("ekf", "cf", "ideal")
+DEFAULT_ESTIMATOR = "ekf"
+
+@dataclass(frozen=True)
+class ImuSpec:
+    """The IMU: where it is and its errors (units in the module docstring)."""
+
+    mount: tuple[float, float, float] = (0.0, 0.0, 0.10)
+    gyro_noise: float = 8.7e-5
+    gyro_bias: tuple[float, float, float] = (0.01, -0.005, 0.008)
+    accel_noise: float = 3.9e-3
+    accel_bias: tuple[float, float, float] = (0.05, -0.03, 0.02)
+    gyro_bias_walk: float = 0.0
+    accel_bias_walk: float = 0.0
+    dropout: float = 0.0
+
+
+@dataclass(frozen=True)
+class EncoderSpec:
+    """The wheel encoders (one per wheel, on the motor: angle relative to the body)."""
+
+    counts_per_rev: int = 2048
+    dropout: float = 0.0
+
+    @property
+    def resolution(self) -> float:
+        """One count [rad]."""
+        return 2.0 * math.pi / self.counts_per_rev
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """A validated ``[sensors]`` section."""
+
+    delay: float = 0.001
+    seed: int = 1
+    imu: ImuSpec = field(default_factory=ImuSpec)
+    encoders: EncoderSpec = field(default_factory=EncoderSpec)
+
+    def delay_steps(self, h: float) -> int:
+        """The delay in plant steps of ``h`` seconds (validated to be a whole number)."""
+        return round(self.delay / h)
+
+
+@dataclass(frozen=True)
+class SensorErrors:
+    """The random part of one run's sensor readings, one row per control period k.
+
+    ``table`` (n, 8) holds [gyro(3), accel(3), imu_valid, enc_valid] per period: gyro and accel
+    bias + white noise added to the ideal readings, the valid flags 1.0 where the sample
+    arrives, 0.0 where it is missing; the properties are views of it.
+    """
+
+    table: np.ndarray
+
+    @property
+    def gyro(self) -> np.ndarray:
+        return self.table[:, 0:3]
+
+    @property
+    def accel(self) -> np.ndarray:
+        return self.table[:, 3:6]
+
+    @property
+    def imu_valid(self) -> np.ndarray:
+        return self.table[:, 6]
+
+    @property
+    def enc_valid(self) -> np.ndarray:
+        return self.table[:, 7]
+
+    def rows(self) -> np.ndarray:
+        """(n, 8) C-contiguous [gyro(3), accel(3), imu_valid, enc_valid] per period."""
+        return np.ascontiguousarray(self.table)
+
+
+def draw_errors(spec: SensorSpec, n: int, dt: float) -> SensorErrors:
+    """The errors of ``n`` samples taken every ``dt`` seconds, from ``spec.seed``.
+
+    White noise of density d has the per-sample standard deviation d / sqrt(dt); a bias walk
+    of density w moves the bias by N(0, w^2 dt) per sample, starting from the given bias.
+    """
+    rng = np.random.default_rng(spec.seed)
+    imu = spec.imu
+    table = np.empty((n, 8))
+
+    def channel(out: np.ndarray, noise: float, bias: tuple[float, float, float],
+                walk: float) -> None:
+        out[:] = rng.standard_normal((n, 3))
+        out *= noise / math.sqrt(dt)
+        out += np.asarray(bias)
+        if walk > 0.0 and n > 1:
+            steps = rng.standard_normal((n - 1, 3)) * (walk * math.sqrt(dt))
+            out[1:] += np.cumsum(steps, axis=0)
+
+    def valid(out: np.ndarray, dropout: float) -> None:
+        out[:] = 1.0 if dropout <= 0.0 else (rng.random(n) >= dropout)
+
+    channel(table[:, 0:3], imu.gyro_noise, imu.gyro_bias, imu.gyro_bias_walk)
+    channel(table[:, 3:6], imu.accel_noise, imu.accel_bias, imu.accel_bias_walk)
+    valid(table[:, 6], imu.dropout)
+    valid(table[:, 7], spec.encoders.dropout)
+    return SensorErrors(table)
+
+
+# -- the [sensors] and [estimator] sections (schema specs, checked by runtime.scenarios) ------
+
+@dataclass(frozen=True)
+class Axes(Spec):
+    """Three values in body axes, or one for every axis (a scalar)."""
+
+    unit: str = ""
+    default: Any = REQUIRED
+    help: str = ""
+
+    def allowed(self) -> str:
+        return f"must be a finite number or a list of 3 finite numbers [{self.unit}]"
+
+    def check(self, value: Any, loc: Loc) -> Any:
+        if value is MISSING:
+            return self._missing(loc)
+        if isinstance(value, list | tuple):
+            if len(value) != 3:
+                raise loc.error(value, self.allowed())
+            return tuple(Number(self.unit).check(v, loc.child(i)) for i, v in enumerate(value))
+        try:
+            v = Number(self.unit).check(value, loc)
+        except InputError:
+            raise loc.error(value, self.allowed()) from None
+        return (v, v, v)
+
+
+def sensors_spec() -> Table:
+    """The ``[sensors]`` section (module docstring); absent: None (the true state)."""
+    d, di, de = SensorSpec(), ImuSpec(), EncoderSpec()
+    density = "white-noise density; per sample density / sqrt(dt)"
+    dropout = "probability that a sample is missing (the estimator then predicts only)"
+    return Table({
+        "delay": Number("s", default=d.delay, ge=0.0,
+                        note="a whole number of plant steps dt / substeps",
+                        help="from the sampling instant to the torque being applied"),
+        "seed": Number(default=d.seed, ge=0, integer=True,
+                       help="of the noise, bias walks and dropouts (one run = one draw)"),
+        "imu": Table({
+            "mount": Array(Number("m"), length=3, default=list(di.mount),
+                           help="the IMU's position in the body frame from the axle midpoint "
+                                "(x forward, y left, z up the body)"),
+            "gyro_noise": Number("rad/s/sqrt(Hz)", default=di.gyro_noise, ge=0.0,
+                                 help="gyro " + density),
+            "gyro_bias": Axes("rad/s", default=di.gyro_bias, help="gyro bias in body axes"),
+            "accel_noise": Number("m/s^2/sqrt(Hz)", default=di.accel_noise, ge=0.0,
+                                  help="accelerometer " + density),
+            "accel_bias": Axes("m/s^2", default=di.accel_bias,
+                               help="accelerometer bias in body axes"),
+            "gyro_bias_walk": Number("rad/s^2/sqrt(Hz)", default=di.gyro_bias_walk, ge=0.0,
+                                     help="gyro bias random walk: N(0, walk^2 dt) per sample"),
+            "accel_bias_walk": Number("m/s^3/sqrt(Hz)", default=di.accel_bias_walk, ge=0.0,
+                                      help="accelerometer bias random walk"),
+            "dropout": Number(default=di.dropout, ge=0.0, lt=1.0, help=dropout),
+        }, help="the IMU (defaults: an MPU-6050-class part 10 cm up the body)"),
+        "encoders": Table({
+            "counts_per_rev": Number(default=de.counts_per_rev, ge=1, integer=True,
+                                     help="counts per wheel revolution; the angle relative to "
+                                          "the body is truncated to counts"),
+            "dropout": Number(default=de.dropout, ge=0.0, lt=1.0, help=dropout),
+        }, help="the two wheel encoders (on the motors)"),
+    }, default=None, help="sensor errors and delay; absent: the controller sees the true state")
+
+
+def estimator_spec() -> Table:
+    """The ``[estimator]`` section: its kind (default: the default estimator with [sensors],
+    "ideal" without)."""
+    return Table({
+        "kind": Choice(ESTIMATOR_KINDS, default=None,
+                       help=f"the estimator the controller is closed on ({DEFAULT_ESTIMATOR} "
+                            "with [sensors]; ideal: the true state, with the delay)"),
+    }, default=None, help="the state estimator")
+
+
+def build(section: Mapping[str, Any] | None) -> SensorSpec | None:
+    """The SensorSpec of a checked ``[sensors]`` section (None if absent)."""
+    if section is None:
+        return None
+    imu, enc = section["imu"], section["encoders"]
+    return SensorSpec(
+        delay=section["delay"], seed=section["seed"],
+        imu=ImuSpec(mount=tuple(imu["mount"]), gyro_noise=imu["gyro_noise"],
+                    gyro_bias=imu["gyro_bias"], accel_noise=imu["accel_noise"],
+                    accel_bias=imu["accel_bias"], gyro_bias_walk=imu["gyro_bias_walk"],
+                    accel_bias_walk=imu["accel_bias_walk"], dropout=imu["dropout"]),
+        encoders=EncoderSpec(counts_per_rev=enc["counts_per_rev"], dropout=enc["dropout"]))
+
+
+def estimator_kind(section: Mapping[str, Any] | None, sensors: SensorSpec | None,
+                   loc: Loc) -> str:
+    """The estimator of a scenario: the section's kind, or the default one with [sensors] and
+    "ideal" without; an estimator without [sensors] is an error at ``loc``
+    (``estimator.kind``)."""
+    kind = None if section is None else section["kind"]
+    if kind is None:
+        return DEFAULT_ESTIMATOR if sensors is not None else "ideal"
+    if sensors is None and kind != "ideal":
+        raise loc.error(kind, "an estimator needs a [sensors] section (without it only "
+                              "'ideal')")
+    return str(kind)
+
+
+def check_delay(spec: SensorSpec | None, dt: float, substeps: int, loc: Loc) -> None:
+    """The delay is a whole number of plant steps h = dt / substeps (error at ``loc``,
+    ``sensors.delay``)."""
+    if spec is None:
+        return
+    h = dt / substeps
+    k = spec.delay / h
+    if abs(k - round(k)) > 1e-9 * max(1.0, k):
+        raise loc.error(spec.delay, f"must be a multiple of the plant step dt / substeps = "
+                                    f"{h:g} s (0, {h:g}, {2 * h:g}, ...)")

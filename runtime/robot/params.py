@@ -1,0 +1,213 @@
+"""Parameter sets: Table I by default or a TOML file, validated with one clear error.
+
+A parameter set is the vector p of every generated function, in the order of
+``generated/parameters.json`` (which gives each parameter's name, unit, Table I value and
+whether it must be positive): Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia,
+gear_ratio (SI units). The last two are the motors' rotors: a file's ``[motors]``
+table sets them (``sbtwr.robot.motors``; the set then carries its ``motors``); without one they
+default to 0 and 1, the paper's model (a file without [motors] may give them in
+[parameters], for torque actuators with known rotors).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from ..core import layout
+from ..core.artifacts import load_json
+from ..core.errors import MISSING, InputError, describe, did_you_mean, key, show
+from ..core.schema import REQUIRED, Loc, Number, path_kind
+from . import motors as motors_mod
+
+# Table I's wheel (Iwa = 0.1563, Iwd = 0.0781) sits at the thin-disk limit Iwa = 2 Iwd; 0.0781 is
+# printed to 4 digits and 2 * 0.07815 = 0.1563, so the check allows the printed rounding (0.1 %).
+WHEEL_TRIANGLE_RTOL = 1e-3
+#: The entries of p a [motors] table sets (defaults: the paper's model, no rotors).
+ROTOR = ("rotor_inertia", "gear_ratio")
+
+
+class ParameterError(InputError):
+    """A parameter set is invalid; the message names the file, every bad field and its value."""
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """A validated parameter set (SI units), ordered as the generated functions expect."""
+
+    values: tuple[tuple[str, float], ...]
+    #: the file's [motors] table (its rotor entries equal p's), None: torque actuation
+    motors: motors_mod.MotorSet | None = None
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(n for n, _ in self.values)
+
+    def __getitem__(self, name: str) -> float:
+        return dict(self.values)[name]
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self.values)
+
+    def vector(self) -> np.ndarray:
+        """p, shape (n_params,), in the generated functions' order."""
+        return np.array([v for _, v in self.values], dtype=float)
+
+    def replace(self, **changes: float) -> ParameterSet:
+        """A new validated set with some values replaced (the motors' rotor entries follow)."""
+        return self._with_motors(validate({**self.as_dict(), **changes}))
+
+    def with_motors(self, motors: motors_mod.MotorSet | None) -> ParameterSet:
+        """This set with other motors (their rotor entries replace p's), or none."""
+        if motors is None:
+            return ParameterSet(self.values, None)
+        return validate({**self.as_dict(), **dict(motors.rotor)}).with_motors_unchecked(
+            motors)
+
+    def with_motors_unchecked(self, motors: motors_mod.MotorSet | None) -> ParameterSet:
+        return ParameterSet(self.values, motors)
+
+    def _with_motors(self, new: ParameterSet) -> ParameterSet:
+        if self.motors is None:
+            return new
+        rotor = {k: new[k] for k, _ in self.motors.rotor}
+        return ParameterSet(new.values, self.motors.with_rotor(**rotor))
+
+    def scaled(self, factors: Mapping[str, float], where: str | None = None,
+               field: str = "scale") -> ParameterSet:
+        """A new validated set with some values multiplied by factors (``where``/``field``
+        name the factors' place in errors)."""
+        d = self.as_dict()
+        for k, f in factors.items():
+            if k not in d:
+                raise ParameterError(describe(
+                    where, f"{field}.{key(k)}", f, f"unknown parameter; {did_you_mean(k, d)}"
+                    f"parameters: {', '.join(d)}"))
+        return self._with_motors(
+            validate({k: v * float(factors.get(k, 1.0)) for k, v in d.items()},
+                     where=where, prefix=f"{field}: scaled set: "))
+
+
+def layout_records() -> list[dict[str, object]]:
+    """The parameter records of ``generated/parameters.json`` (name, unit, value, ...)."""
+    return list(load_json("parameters.json")["parameters"])
+
+
+def names() -> tuple[str, ...]:
+    return layout.parameters().names
+
+
+def index(name: str) -> int:
+    """Position of parameter ``name`` in p."""
+    return layout.parameters().index(name)
+
+
+@cache
+def specs() -> dict[str, Number]:
+    """Per parameter, its check: a finite number in its unit, > 0 where the layout says so."""
+    return {str(p["name"]): Number(str(p["unit"]), gt=0.0 if p["positive"] else None,
+                                   ge=0.0 if p.get("nonnegative") else None,
+                                   default=float(p["value"]) if str(p["name"]) in ROTOR  # type: ignore[arg-type]
+                                   else REQUIRED, help=str(p["description"]))
+            for p in layout_records()}
+
+
+@cache
+def table_i() -> ParameterSet:
+    """Table I of the paper (g = 9.81 m/s^2)."""
+    return validate({str(p["name"]): float(p["value"]) for p in layout_records()})  # type: ignore[arg-type]
+
+
+def _triangle(vals: dict[str, float]) -> list[str]:
+    """Physical-body checks: a rigid body's principal inertias satisfy the triangle
+    inequality; a wheel (a body of revolution) has Iwa <= 2 Iwd."""
+    problems = []
+    if all(k in vals for k in ("Ixx", "Iyy", "Izz")):
+        for n1, n2, n3 in (("Ixx", "Iyy", "Izz"), ("Iyy", "Izz", "Ixx"), ("Izz", "Ixx", "Iyy")):
+            if vals[n1] + vals[n2] < vals[n3]:
+                problems.append(describe(None, n3, vals[n3], (
+                    f"body inertia violates the triangle inequality: {n1} + {n2} = "
+                    f"{vals[n1] + vals[n2]!r} < {n3} = {vals[n3]!r}")))
+    if "Iwa" in vals and "Iwd" in vals:
+        if 2 * vals["Iwd"] < vals["Iwa"] * (1 - WHEEL_TRIANGLE_RTOL):
+            problems.append(describe(None, "Iwa", vals["Iwa"], (
+                f"wheel inertia violates the triangle inequality: 2 Iwd = "
+                f"{2 * vals['Iwd']!r} < Iwa = {vals['Iwa']!r}")))
+    return problems
+
+
+def validate(raw: Mapping[str, object], where: str | None = None,
+             prefix: str = "") -> ParameterSet:
+    """Check a mapping name -> value; raise ParameterError naming every problem at once, each
+    as ``<field> = <value>: <what is allowed>`` after ``where`` (the file) and ``prefix``."""
+    spec = specs()
+    problems: list[str] = []
+    if not isinstance(raw, Mapping):
+        raise ParameterError(describe(where, "parameters", raw, "must be a table of "
+                                      "name -> value"))
+    for k, v in raw.items():
+        if k not in spec:
+            problems.append(describe(None, key(k), v, f"unknown parameter; "
+                                     f"{did_you_mean(k, spec)}parameters: {', '.join(spec)}"))
+    vals: dict[str, float] = {}
+    for name, s in spec.items():
+        try:
+            vals[name] = s.check(raw.get(name, MISSING), Loc(None, name, ParameterError))
+        except ParameterError as err:
+            problems.append(str(err))
+    problems += _triangle(vals)
+    if problems:
+        raise ParameterError((f"{where}: " if where else "") + prefix + "; ".join(problems))
+    return ParameterSet(tuple((n, vals[n]) for n in spec))
+
+
+def load(source: str | Path | Mapping[str, object] | None = None) -> ParameterSet:
+    """Table I (None or "table1"), a bundled robot's name (``runtime/robot/robots/``, e.g.
+    "hobby"), a TOML file (a [parameters] table or top-level keys, and an optional [motors]
+    table, ``sbtwr.robot.motors``), or a mapping name -> value."""
+    if source is None or (isinstance(source, str) and source == "table1"):
+        return table_i()
+    if isinstance(source, Mapping):
+        return validate(source)
+    path = Path(source)
+    bundled = motors_mod.ROBOT_DIR / f"{source}.toml"
+    if (path_kind(path) is None and path.suffix != ".toml" and "/" not in str(source)
+            and path_kind(bundled) == "file"):
+        path = bundled
+    kind = path_kind(path)
+    if kind != "file":
+        what = "is a directory" if kind == "dir" else "does not exist"
+        robots = ", ".join(sorted(q.stem for q in motors_mod.ROBOT_DIR.glob("*.toml")))
+        raise ParameterError(f"parameter file {show(str(path))} {what}: give a TOML file, "
+                             f"'table1' or a bundled robot ({robots})")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise ParameterError(f"{path}: not valid TOML: {err}") from None
+    except OSError as err:
+        raise ParameterError(f"{path}: cannot be read: {err.strerror}") from None
+    has_motors = "motors" in data
+    table = data.get("parameters", data)
+    if not isinstance(table, Mapping):
+        raise ParameterError(describe(str(path), "parameters", table,
+                                      "must be a table of name -> value"))
+    if "parameters" not in data:  # top-level keys: the other tables are not parameters
+        table = {k: v for k, v in table.items() if not isinstance(v, Mapping)}
+    motors = None
+    if has_motors:
+        for k in ROTOR:
+            if k in table:
+                raise ParameterError(describe(str(path), f"parameters.{k}", table[k],
+                                              f"set it in [motors] ({k}), not in "
+                                              "[parameters]: the file has a [motors] table"))
+        try:
+            motors = motors_mod.validate(data["motors"], str(path))
+        except motors_mod.MotorError as err:
+            raise ParameterError(str(err)) from None
+        table = {**table, **dict(motors.rotor)}
+    return validate(table, where=str(path)).with_motors_unchecked(motors)

@@ -1,0 +1,619 @@
+"""Scenarios are data: TOML files (``runtime/scenario/bundled/*.toml`` or a user's own) or mappings.
+
+A scenario gives the reference, the duration, the initial state, the plant (parameter set,
+scalings, friction, timed parameter events), the controller (kind, its nominal model, gain
+overrides), the simulation settings and the targets a run must meet. ``load`` checks all of it
+against ``spec()`` (a declarative ``schema.Table``; a new section is a new entry there) with
+errors that name the file, the field, the value and what is allowed. A scenario may name a
+``base`` scenario that it changes, and ``load(..., changes={"simulation.dt": 0.002})`` (the
+CLI's ``--set``) changes fields before the check. See ``runtime/scenario/bundled/README.md``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..control import controllers
+from ..core import layout
+from ..core.artifacts import load_json
+from ..core.errors import InputError, describe, did_you_mean, key, one_line
+from ..core.schema import (
+    Anything,
+    Array,
+    Choice,
+    Loc,
+    Map,
+    Number,
+    Raw,
+    Table,
+    TableList,
+    Text,
+    path_kind,
+)
+from ..estimation import sensors as sensing
+from ..results import metrics
+from ..robot import motors as motor_tables
+from ..robot import params
+from ..robot.params import ParameterError, ParameterSet
+from ..sim.loop import OUTPUTS, MotorDrive, SimConfig, settings_spec
+from .references import Reference, ReferenceSpecError, make_reference
+
+#: fbfn's learning rates: as printed (the lambda gains), or robot-invariant (rho, 1/s^2,
+#: turned into lambda on the controller's model by the generated ``fbfn_rates``, the initial
+#: weights in units of the networks' output scale; generated/learning_rates.json).
+RATES = ("printed", "invariant")
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "bundled"
+#: The longest run a scenario may ask for, in control periods (the time series of one run are
+#: held in memory: about 200 bytes per period with the adaptive controller's diagnostics).
+MAX_STEPS = 5_000_000
+#: Where values given by ``load(changes=...)`` come from, in error messages.
+CHANGES = "changes"
+
+
+class ScenarioError(InputError):
+    """A scenario is invalid; names the file, the field and the value."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """From time ``t`` [s] on, the plant's parameters are the base set scaled by ``scale``."""
+
+    t: float
+    scale: tuple[tuple[str, float], ...]
+
+
+def _scale_spec() -> Map:
+    return Map(Number(gt=0.0), keys=params.names, what="parameter -> factor > 0",
+               help="multiplicative changes of parameters")
+
+
+def _rho_default() -> float:
+    return float(load_json("learning_rates.json")["proposal"]["rho"])
+
+
+def _coulomb_speed_default() -> float:
+    return float(next(r["default"] for r in motor_tables.layout()  # type: ignore[arg-type]
+                      if r["name"] == "coulomb_speed"))
+
+
+@cache
+def spec() -> Table:
+    """What a scenario document may hold: every section, field, unit and default."""
+    sim = settings_spec()
+    scale = _scale_spec()
+    return Table({
+        "name": Text(default=None, help="shown in tables and figures (default: the file name)"),
+        "description": Text(default="", help="one line"),
+        "base": Text(default=None, help="a scenario (bundled name or file) this one changes"),
+        "duration": Number("s", gt=0.0, help="simulated time"),
+        "reference": Raw(what="a table: shape = 'line', 'circle', 'figure8', 'waypoints' or "
+                              "'turn' and its fields (runtime/scenario/bundled/README.md)",
+                         help="the reference trajectory (runtime/references.py)"),
+        "initial": Table({
+            "state": Array(Number(), length=lambda: len(layout.state()), default=None,
+                           help="the full initial state x0 (generated/parameters.json order)"),
+            "offset": Table({
+                "along": Number("m", default=0.0, help="ahead of the reference start"),
+                "lateral": Number("m", default=0.0, help="to the left of it"),
+                "heading": Number("rad", default=0.0, help="turned counter-clockwise"),
+            }, default=None, help="at rest, displaced from the reference's initial pose"),
+        }, help="give state or offset (default: at rest on the reference start)"),
+        "plant": Table({
+            "parameters": Text(default="table1", nonempty=True,
+                               help="'table1' or a parameter TOML file"),
+            "scale": scale,
+            "friction": sim["friction"],
+            "events": TableList(Table({
+                "t": Number("s", ge=0.0, help="from this time on"),
+                "scale": scale,
+            }), help="timed changes of the plant"),
+        }, help="the robot simulated"),
+        "controller": Table({
+            "kind": Choice(controllers.kinds, default=controllers.DEFAULT,
+                           help="the generated controller"),
+            "parameters": Text(default="table1", nonempty=True,
+                               help="its (nominal) model: 'table1' or a parameter file"),
+            "scale": scale,
+            "gains": Map(Anything(), what="gain -> value",
+                         help="overrides of the generated defaults (the paper's)"),
+            "output": Choice(OUTPUTS, default="torque",
+                             help="'torque': applied as commanded (ideal actuators); 'voltage': "
+                                  "through the generated output stage to the motors (needs "
+                                  "[motors] in both parameter files)"),
+            "friction_compensation": Number("1", default=1.0, ge=0.0, le=1.0,
+                                            help="voltage output: fraction of the model's "
+                                                 "gearbox friction the output stage adds"),
+            "supply": Number("V", default=None, gt=0.0,
+                             help="voltage output: the supply the output stage measures "
+                                  "(default: the plant's [motors] voltage_max)"),
+            "rates": Choice(RATES, default="printed",
+                            help="fbfn: the printed lambda gains, or robot-invariant rates rho"),
+            "rho": Number("1/s^2", default=_rho_default(), gt=0.0,
+                          help="fbfn, rates = 'invariant': the six adaptation rates"),
+        }, help="the controller and its model"),
+        "simulation": Table({**{k: sim[k] for k in ("dt", "substeps", "torque_limit",
+                                                    "fall_angle")},
+                             "coulomb_speed": Number("rad/s", default=_coulomb_speed_default(),
+                                                     gt=0.0,
+                                                     help="tanh smoothing speed of the motors' "
+                                                          "Coulomb friction")},
+                            help="the closed loop's settings"),
+        "sensors": sensing.sensors_spec(),
+        "estimator": sensing.estimator_spec(),
+        "targets": Map(Number(ge=0.0), keys=metrics.target_names,
+                       what="metric -> upper limit",
+                       help="upper limits on metrics; a run that misses one exits 1"),
+    })
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario. Change it with ``updated`` (checked like the file) or, for
+    already-validated objects, ``with_changes``."""
+
+    name: str
+    description: str
+    source: str
+    duration: float  # [s]
+    reference: Reference
+    x0: np.ndarray  # (n_state,)
+    plant: ParameterSet
+    plant_events: tuple[Event, ...]
+    controller_kind: str
+    controller_params: ParameterSet
+    gains: tuple[tuple[str, float], ...]
+    sim: SimConfig
+    targets: tuple[tuple[str, float], ...] = ()
+    #: voltage output (``sim.output``): the plant's and the controller's motors, the supply
+    drive: MotorDrive | None = None
+    #: fbfn's learning rates: "printed" or "invariant" (with ``rho``, 1/s^2)
+    rates: str = "printed"
+    rho: float = 250.0
+    #: every section as checked by ``spec()`` (defaults filled in)
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    #: the document it was loaded from (``base`` merged in) and where each field came from
+    document: Mapping[str, Any] = field(default_factory=dict, repr=False)
+    origins: Mapping[str, str] = field(default_factory=dict, repr=False)
+    #: [sensors] (``runtime.sensing``); None: the controller sees the true state at once
+    sensors: sensing.SensorSpec | None = None
+    #: [estimator] kind (``sensing.ESTIMATOR_KINDS``): "ideal" without [sensors]
+    estimator: str = "ideal"
+
+    @property
+    def friction(self) -> float:
+        """Viscous friction per wheel [N m s/rad] (``sim.friction``)."""
+        return self.sim.friction
+
+    @property
+    def steps(self) -> int:
+        return round(self.duration / self.sim.dt)
+
+    def times(self) -> np.ndarray:
+        """Sample times t_k = k dt, k = 0..steps [s]."""
+        return np.arange(self.steps + 1) * self.sim.dt
+
+    def reference_samples(self) -> np.ndarray:
+        """(steps + 1, n_ref) reference rows; ScenarioError if the reference is not finite."""
+        t = self.times()
+        with np.errstate(all="ignore"):
+            ref = self.reference.sample(t)
+        bad = ~np.all(np.isfinite(ref), axis=1)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ScenarioError(describe(self.origins.get("reference", self.source),
+                                         "reference", dict(self.reference.spec),
+                                         f"is not finite at t = {t[k]:g} s"))
+        return ref
+
+    def plant_schedule(self) -> np.ndarray:
+        """(n_params,) if the plant never changes, else (steps, n_params): p_plant over each
+        period."""
+        base = self.plant.vector()
+        if not self.plant_events:
+            return base
+        t = self.times()[:-1]
+        out = np.tile(base, (t.size, 1))
+        for ev in sorted(self.plant_events, key=lambda e: e.t):
+            changed = self.plant.scaled(dict(ev.scale)).vector()
+            out[t >= ev.t - 1e-12] = changed
+        return out
+
+    def with_changes(self, **changes: Any) -> Scenario:
+        """A copy with fields of this object replaced (e.g. ``plant=ParameterSet``); the
+        duration and dt are checked again. To change what the file says, use ``updated``."""
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        d.update(changes)
+        out = Scenario(**d)
+        _check_steps(out.duration, out.sim.dt, Loc("with_changes()", "", ScenarioError),
+                     blame="dt" if "sim" in changes and "duration" not in changes
+                     else "duration")
+        return out
+
+    def updated(self, changes: Mapping[str, Any], origin: str = CHANGES) -> Scenario:
+        """This scenario's document with ``changes`` (dotted keys, ``{"simulation.dt": 0.002,
+        "controller.gains.k1": 1.0}``, or nested tables), checked again like a file; errors
+        name ``origin`` for the changed fields."""
+        return _build(dict(self.document), dict(self.origins), self.source, changes, origin)
+
+
+def available() -> dict[str, str]:
+    """The bundled scenarios (``runtime/scenario/bundled/*.toml``): name -> one-line description.
+    Any name is a valid ``load`` source."""
+    out = {}
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        try:
+            out[path.stem] = str(tomllib.loads(path.read_text()).get("description", ""))
+        except tomllib.TOMLDecodeError:
+            out[path.stem] = "(invalid TOML)"
+    return out
+
+
+def resolve(name_or_file: str | Path, where: str | None = None,
+            field: str = "scenario") -> Path:
+    """A bundled scenario by name, or a path to a TOML file; ScenarioError (naming ``where``
+    and ``field``) otherwise."""
+    text = str(name_or_file)
+    path = Path(name_or_file)
+    kind = path_kind(path)
+    if kind == "dir":
+        raise ScenarioError(describe(where, field, text, "is a directory; give a scenario "
+                                     "TOML file or a bundled name"))
+    if kind == "file":
+        return path
+    bundled = SCENARIO_DIR / f"{text}.toml"
+    if path.suffix != ".toml" and "/" not in text and path_kind(bundled) == "file":
+        return bundled
+    names = list(available())
+    if path.suffix == ".toml" or "/" in text:
+        raise ScenarioError(describe(where, field, text, "no such file"))
+    raise ScenarioError(describe(where, field, text, (
+        f"no bundled scenario or file of that name; {did_you_mean(text, names)}"
+        f"bundled: {', '.join(names)}")))
+
+
+def _paths(data: Mapping[str, Any], prefix: str = "") -> list[str]:
+    """Every dotted path in a document (tables and values)."""
+    out = []
+    for k, v in data.items():
+        p = f"{prefix}.{key(k)}" if prefix else key(k)
+        out.append(p)
+        if isinstance(v, Mapping):
+            out += _paths(v, p)
+    return out
+
+
+#: Fields that replace each other: giving one (in a file over its base, or as a change) drops
+#: the other.
+ALTERNATIVES = {"initial.state": "initial.offset", "initial.offset": "initial.state"}
+#: Tables replaced, not merged, when this key of theirs changes (another shape of reference
+#: has other fields).
+REPLACED_ON = {"reference": "shape"}
+
+
+def _merge(base: Mapping[str, Any], over: Mapping[str, Any], prefix: str = ""
+           ) -> dict[str, Any]:
+    """``over`` on top of ``base``: tables merged recursively, everything else replaced."""
+    out = dict(base)
+    for k, v in over.items():
+        path = f"{prefix}{k}"
+        other = ALTERNATIVES.get(path)
+        if other and other.rsplit(".", 1)[0] == prefix.rstrip("."):
+            if other.rsplit(".", 1)[1] not in over:  # both in one document: refused later
+                out.pop(other.rsplit(".", 1)[1], None)
+        old = out.get(k)
+        tables = isinstance(v, Mapping) and isinstance(old, Mapping)
+        switch = REPLACED_ON.get(path)
+        if tables and switch and switch in v and v[switch] != old.get(switch):
+            tables = False
+        out[k] = _merge(old, v, f"{path}.") if tables else v
+    return out
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+    except UnicodeDecodeError as err:
+        raise ScenarioError(f"{path}: not a text file ({err.reason})") from None
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot be read: {err.strerror}") from None
+
+
+def _with_base(data: dict[str, Any], where: str, base_dir: Path,
+               seen: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, str]]:
+    """The document with its ``base`` merged under it, and the origin of every path."""
+    origins = dict.fromkeys(_paths(data), where)
+    base = data.pop("base", None)
+    if base is None:
+        return data, origins
+    if not isinstance(base, str):
+        raise ScenarioError(describe(where, "base", base, "must be a scenario name or file"))
+    local = base_dir / base
+    base_path = resolve(local if local.suffix == ".toml" or path_kind(local) == "file"
+                        else base, where, "base")
+    if base_path.resolve() in seen:
+        raise ScenarioError(describe(where, "base", base, "makes a cycle"))
+    inherited, inherited_origins = _with_base(_read_toml(base_path), str(base_path),
+                                              base_path.parent, (*seen, base_path.resolve()))
+    for k in ("name", "description"):
+        inherited.pop(k, None)
+        inherited_origins.pop(k, None)
+    return _merge(inherited, data), {**inherited_origins, **origins}
+
+
+def _apply(doc: dict[str, Any], origins: dict[str, str], changes: Mapping[str, Any],
+           origin: str) -> None:
+    """Set ``changes`` in ``doc``, in place: dotted keys (``"simulation.dt"``); a table value
+    is merged into the table it changes, like a file over its base."""
+    if not isinstance(changes, Mapping):
+        raise ScenarioError(describe(origin, None, changes, "changes must be a mapping of "
+                                     "field -> value"))
+    for name, value in changes.items():
+        parts = str(name).split(".")
+        if not all(parts):
+            raise ScenarioError(describe(origin, str(name), value, "not a field name "
+                                         "(section.key)"))
+        tab = doc
+        for i, part in enumerate(parts[:-1]):
+            nxt = tab.get(part)
+            if nxt is None:
+                nxt = tab[part] = {}
+            elif not isinstance(nxt, Mapping):
+                raise ScenarioError(describe(origin, str(name), value, (
+                    f"{'.'.join(parts[: i + 1])} is not a table")))
+            else:
+                nxt = tab[part] = dict(nxt)
+            tab = nxt
+        old = tab.get(parts[-1])
+        merge = isinstance(value, Mapping) and isinstance(old, Mapping)
+        tab[parts[-1]] = _merge(old, value, f"{name}.") if merge else value
+        other = ALTERNATIVES.get(str(name))
+        if other:
+            tab.pop(other.rsplit(".", 1)[1], None)
+        if not merge:
+            for p in [p for p in origins if p == name or p.startswith(f"{name}.")]:
+                del origins[p]
+        origins[str(name)] = origin
+        if isinstance(value, Mapping):
+            origins.update(dict.fromkeys(_paths(value, str(name)), origin))
+
+
+def _check_steps(duration: float, dt: float, root: Loc, blame: str) -> None:
+    """dt divides the duration into whole periods, and not too many of them; ``blame``
+    ("dt" or "duration") is the field an error names."""
+    steps = duration / dt
+    if not steps <= MAX_STEPS:  # also inf
+        raise root.child("duration").error(duration, (
+            f"too long: {steps:.3g} control periods of {dt:g} s; at most {MAX_STEPS:,}"))
+    if not abs(steps - round(steps)) <= 1e-9 * max(1.0, steps) or round(steps) < 1:
+        if blame == "dt":
+            raise root.child("simulation").child("dt").error(dt, (
+                f"must divide duration = {duration:g} s into whole control periods "
+                f"(it gives {steps:.6g})"))
+        raise root.child("duration").error(duration, (
+            f"must be a whole number of control periods, simulation.dt = {dt:g} s "
+            f"(it gives {steps:.6g})"))
+
+
+def _param_set(loc: Loc, spec_: str) -> ParameterSet:
+    if spec_ == "table1":
+        return params.table_i()
+    path = Path(spec_)
+    if not path.is_absolute() and loc.source and path_kind(loc.source) == "file":
+        path = Path(loc.source).parent / path
+    if path_kind(path) is None and path_kind(motor_tables.ROBOT_DIR / f"{spec_}.toml") == "file":
+        path = Path(spec_)  # a bundled robot's name (runtime/robot/robots/)
+    try:
+        return params.load(path)
+    except ParameterError as err:
+        raise ScenarioError(describe(loc.source, loc.field, spec_, str(err))) from None
+
+
+def _drive(ct: Mapping[str, Any], pl: Mapping[str, Any], plant: ParameterSet,
+           cparams: ParameterSet, coulomb_speed: float, ct_loc: Loc, pl_loc: Loc
+           ) -> MotorDrive | None:
+    """The motors of a voltage-output scenario (None for torque output); one-line errors when
+    a parameter file has no [motors] or the plant's friction is given outside them."""
+    if ct["output"] != "voltage":
+        return None
+    for what, pset in (("plant", plant), ("controller", cparams)):
+        if pset.motors is None:
+            raise ct_loc.child("output").error("voltage", (
+                f"needs a [motors] table in {what}.parameters = "
+                f"{(pl if what == 'plant' else ct)['parameters']!r} (sbtwr.robot.motors; e.g. "
+                "'hobby'), or output = 'torque'"))
+    if pl["friction"]:
+        raise pl_loc.child("friction").error(pl["friction"], (
+            "with controller.output = 'voltage' the gearbox friction is the plant's [motors] "
+            "viscous and coulomb"))
+    assert plant.motors is not None and cparams.motors is not None
+    mp = plant.motors.vector()
+    mc = cparams.motors.vector()
+    names = [str(r["name"]) for r in motor_tables.layout()]
+    k = names.index("coulomb_speed")
+    mp[k] = mc[k] = coulomb_speed
+    supply = ct["supply"] if ct["supply"] is not None else plant.motors["voltage_max"]
+    return MotorDrive(mp, mc, float(supply), float(ct["friction_compensation"]))
+
+
+def _offset_state(off: Mapping[str, float], reference: Reference, loc: Loc) -> np.ndarray:
+    """At rest, displaced from the reference's initial pose: along its heading, to its left
+    (lateral > 0) and turned by ``heading`` (counter-clockwise > 0)."""
+    s, r = layout.state(), layout.reference()
+    with np.errstate(all="ignore"):
+        ref0 = reference.sample(0.0)
+        xr, yr, thr = (ref0[r.index(k)] for k in ("x_r", "y_r", "theta_r"))
+        c, s_ = np.cos(thr), np.sin(thr)
+        x0 = np.zeros(len(s))
+        x0[s.index("x")] = xr + off["along"] * c - off["lateral"] * s_
+        x0[s.index("y")] = yr + off["along"] * s_ + off["lateral"] * c
+        x0[s.index("theta")] = thr + off["heading"]
+    if not np.all(np.isfinite(x0)):
+        raise loc.error(dict(off), "gives a non-finite initial state (the reference's start "
+                                   "or the offset is too large)")
+    return x0
+
+
+def _reference(raw: Mapping[str, Any], loc: Loc, base_dir: Path,
+               model: ParameterSet) -> Reference:
+    try:
+        with np.errstate(all="ignore"):
+            return make_reference(raw, base_dir=base_dir, params=model.vector())
+    except ReferenceSpecError as err:
+        raise ScenarioError(f"{loc.source}: {one_line(str(err))}") from None
+    except (TypeError, ValueError, ArithmeticError) as err:
+        # a value references.py / paths.py does not expect (found by the property test):
+        # still one line, naming the table
+        raise loc.error(raw, one_line(f"invalid ({type(err).__name__}: {err})")) from None
+
+
+def _scaled(base: ParameterSet, factors: Mapping[str, float], loc: Loc) -> ParameterSet:
+    try:
+        return base.scaled(factors, where=loc.source, field=loc.field)
+    except ParameterError as err:
+        raise ScenarioError(str(err)) from None
+
+
+def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
+           changes: Mapping[str, Any] | None, origin: str) -> Scenario:
+    if changes:
+        _apply(doc, origins, changes, origin)
+    root = Loc(source, "", ScenarioError, origins)
+    s = spec().check(doc, root)
+    pl, ct = s["plant"], s["controller"]
+
+    pl_loc = root.child("plant")
+    plant = _scaled(_param_set(pl_loc.child("parameters"), pl["parameters"]), pl["scale"],
+                    pl_loc.child("scale"))
+    events = []
+    for i, ev in enumerate(pl["events"]):
+        ev_loc = pl_loc.child("events").child(i)
+        _scaled(plant, ev["scale"], ev_loc.child("scale"))  # checks the changed set now
+        events.append(Event(ev["t"], tuple(sorted(ev["scale"].items()))))
+
+    ct_loc = root.child("controller")
+    kind = ct["kind"]
+    cparams = _scaled(_param_set(ct_loc.child("parameters"), ct["parameters"]), ct["scale"],
+                      ct_loc.child("scale"))
+    # after the parameters: a waypoint path's default a_max follows from the model; a path's
+    # file is found beside the scenario file being loaded
+    base_dir = Path(source).parent if path_kind(source) == "file" else Path.cwd()
+    reference = _reference(s["reference"], root.child("reference"), base_dir, cparams)
+
+    ini, ini_loc = s["initial"], root.child("initial")
+    if ini["state"] is not None and ini["offset"] is not None:
+        raise ini_loc.error(doc.get("initial"), "give state or offset, not both")
+    if ini["state"] is not None:
+        x0 = np.array(ini["state"], dtype=float)
+    else:
+        off = ini["offset"] or {"along": 0.0, "lateral": 0.0, "heading": 0.0}
+        x0 = _offset_state(off, reference, ini_loc.child("offset"))
+
+    gains_loc, gains = ct_loc.child("gains"), {}
+    for k, v in ct["gains"].items():  # one by one: each names where it came from
+        try:
+            gains.update(controllers.check_gains(kind, {k: v}, gains_loc.child(k).source,
+                                                 gains_loc.field))
+        except InputError as err:
+            raise ScenarioError(str(err)) from None
+    try:
+        controllers.check_relations(kind, gains, gains_loc.source, gains_loc.field)
+    except InputError as err:
+        raise ScenarioError(str(err)) from None
+
+    sm = s["simulation"]
+    drive = _drive(ct, pl, plant, cparams, sm["coulomb_speed"], ct_loc, pl_loc)
+    sim = SimConfig(dt=sm["dt"], substeps=sm["substeps"], torque_limit=sm["torque_limit"],
+                    fall_angle=sm["fall_angle"], friction=pl["friction"],
+                    output=ct["output"],
+                    inductive=drive is not None and plant.motors is not None
+                    and plant.motors.inductive)
+    if ct["rates"] == "invariant" and not controllers.load(
+            controllers.with_rules(kind, None)).adaptive:
+        raise ct_loc.child("rates").error("invariant", f"only for an adaptive controller; "
+                                                       f"kind = {kind!r}")
+    dt_given = "simulation.dt" in origins
+    changed_duration = changes is not None and "duration" in changes
+    _check_steps(s["duration"], sim.dt, root,
+                 "dt" if dt_given and not changed_duration else "duration")
+    sensors = sensing.build(s["sensors"])
+    sensing.check_delay(sensors, sim.dt, sim.substeps, root.child("sensors").child("delay"))
+    estimator = sensing.estimator_kind(s["estimator"], sensors,
+                                       root.child("estimator").child("kind"))
+    if sensors is None:
+        for k in s["targets"]:
+            if k in metrics.MEASURED_METRICS:
+                raise root.child("targets").child(k).error(
+                    s["targets"][k], "a metric of the estimate: needs a [sensors] section")
+    name = s["name"] if s["name"] is not None else (
+        Path(source).stem if Path(source).suffix == ".toml" else "scenario")
+    return Scenario(
+        name=name,
+        description=s["description"],
+        source=source,
+        duration=s["duration"],
+        reference=reference,
+        x0=x0,
+        plant=plant,
+        plant_events=tuple(events),
+        controller_kind=kind,
+        controller_params=cparams,
+        gains=tuple(sorted(gains.items())),
+        sim=sim,
+        targets=tuple(sorted(s["targets"].items())),
+        drive=drive,
+        rates=ct["rates"],
+        rho=ct["rho"],
+        settings=s,
+        document=doc,
+        origins=origins,
+        sensors=sensors,
+        estimator=estimator,
+    )
+
+
+def load(source: str | Path | Mapping[str, Any] | Scenario,
+         changes: Mapping[str, Any] | None = None, *, origin: str = CHANGES) -> Scenario:
+    """Load and validate a scenario.
+
+    Parameters
+    ----------
+    source : str, Path, mapping or Scenario
+        A bundled scenario's name (``sbtwr.scenario.scenarios.available()``), a TOML file, a mapping
+        with the same content as a file (it may name a ``base``), or a loaded scenario.
+    changes : mapping, optional
+        Fields to change before the check, as dotted keys (``{"duration": 10.0,
+        "simulation.dt": 0.002, "controller.gains.k1": 1.0}``) or nested tables.
+    origin : str
+        How errors name where ``changes`` came from (the CLI passes ``"--set"``).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        (an ``InputError``) naming the file or origin, the field, the value and what is
+        allowed.
+    """
+    if isinstance(source, Scenario):
+        return source.updated(changes or {}, origin)
+    if isinstance(source, Mapping):
+        label = "<scenario mapping>"
+        doc, origins = _with_base(dict(source), label, Path.cwd(), ())
+    else:
+        path = resolve(source)
+        label = str(path)
+        doc, origins = _with_base(_read_toml(path), label, path.parent, (path.resolve(),))
+    return _build(doc, origins, label, changes, origin)
+

@@ -176,7 +176,8 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
         extra = [*motor_programs(motors, model), rates_program(model, sliding),
                  jacobians_program(model), kinematic_program(kin)]
         emitted = [*model_programs(model), steady_program(model), *programs, *extra,
-                   *sensor_programs(sensors), *(p for e in ests for p in (e.step, e.init))]
+                   *sensor_programs(sensors),
+                   *(p for e in ests for p in (e.step, e.init, e.reset) if p is not None)]
         for prog in emitted:
             writer.binary(casadi_backend.save(prog, out / "casadi"))
         c_backend.write_c(writer, emitted)
@@ -203,7 +204,7 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
         writer.json("controllers.json", controllers_payload(adaptive),
                     "derive/control/laws.py, derive/control/adaptive.py")
         writer.json("estimators.json", {e.name: e.layout() for e in ests},
-                    "derive/estimator.py")
+                    "derive/estimation/filters.py, ekf.py, measurements.py")
         writer.json("motors.json", motors_payload(motors, motor_audit),
                     "derive/actuators.py")
         writer.markdown("motors.md", motors_markdown(motors, motor_audit), "derive/actuators.py")

@@ -95,7 +95,18 @@ def _compare(name: str, real: str, libs, seed: int):
         status, x_out = c.step(st, u, g, a, d, mask)
         assert status == 0, (k, status)
         C.append(np.concatenate([st.est, x_out]))
-    return np.array(R), np.array(C)
+    return _fold(est, np.array(R)), _fold(est, np.array(C))
+
+
+def _fold(est: estimators.Estimator, rows: np.ndarray) -> np.ndarray:
+    """Each odometry pair (local part, its rounding error) as the one number it represents:
+    CasADi's SX simplifies the error to 0 (derive.estimation.odometry), the C keeps it."""
+    rows = rows.copy()
+    for a in ("x", "y", "theta"):
+        lo, c = est.index(f"{a}_l"), est.index(f"{a}_c")
+        rows[:, lo] += rows[:, c]
+        rows[:, c] = 0.0
+    return rows
 
 
 @pytest.mark.parametrize("cc", c_support.COMPILERS)
@@ -221,10 +232,11 @@ def test_init_validates_params_config_and_x0(libs, name):
 
 
 @pytest.mark.parametrize("real", c_support.REALS)
-@pytest.mark.parametrize(("name", "which"), [("ekf", "u"), ("cf", "dphi")])
+@pytest.mark.parametrize(("name", "which"), [("cf", "dphi")])
 def test_overflow_gives_numeric_error_and_leaves_the_estimate(libs, real, name, which):
-    """A finite but extreme input (the EKF's torque, the CF's encoder increment: the inputs
-    each multiplies by rates) overflows; the step reports it and commits nothing."""
+    """A finite but extreme input (the CF's encoder increment, which it multiplies by rates)
+    overflows; the step reports it and commits nothing. (The EKF re-initialises itself
+    instead: tests/test_estimator_robust.py.)"""
     lib, c, st, (u, g, a, d) = _ready(libs, real, name)
     huge = 3e38 if real == "float" else 1e307
     if which == "u":

@@ -14,7 +14,7 @@ from pathlib import Path
 import casadi as ca
 import sympy as sp
 
-from .cse import FMax, FMin, eliminate
+from .cse import FMax, FMin, Opaque, eliminate
 from .program import Clip, Program
 
 _UNARY: dict[type, Callable[[ca.SX], ca.SX]] = {
@@ -28,6 +28,7 @@ _UNARY: dict[type, Callable[[ca.SX], ca.SX]] = {
     sp.Abs: ca.fabs,
     sp.sign: ca.sign,
     sp.floor: ca.floor,  # angle wrapping (derive.control.laws.wrap_angle)
+    Opaque: lambda v: v,  # the value (derive.codegen.cse.Opaque)
 }
 
 

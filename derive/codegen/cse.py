@@ -39,6 +39,15 @@ class FMax(sp.Function):
     nargs = (2,)
 
 
+class Opaque(sp.Function):
+    """The value of its argument, opaque to SymPy: the rounding error of a sum, y - ((a + y)
+    - a), would otherwise simplify to 0 once the sum is substituted (Fast2Sum,
+    ``derive.estimation.odometry``). C prints ``SBTWR_OPAQUE(v)`` (a volatile under
+    -fassociative-math); CasADi takes the value (its SX simplifies the error to 0 itself)."""
+
+    nargs = (1,)
+
+
 def opaque_minmax(expr: sp.Basic, memo: dict[sp.Basic, sp.Basic]) -> sp.Basic:
     """``expr`` with every Min/Max replaced by nested binary FMin/FMax (argument order kept)."""
     hit = memo.get(expr)

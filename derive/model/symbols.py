@@ -299,6 +299,15 @@ _SENSOR_SETTINGS: tuple[Gain, ...] = (
              "one encoder count, 2 pi / counts_per_rev (2048)"),
 )
 
+# The full-scale ranges of the IMU (MPU-6050 at its widest: 2000 deg/s, 16 g): a sample with a
+# component beyond them is out of range (saturated or a glitch) and is not fused (issue #20).
+_RANGE_SETTINGS: tuple[Gain, ...] = (
+    _setting("gyro_range", 34.9, "rad/s", (0, 0, -1),
+             "gyro full-scale range: |gyro_i| beyond it rejects the gyro sample"),
+    _setting("accel_range", 156.9, "m/s^2", (0, 1, -2),
+             "accelerometer full-scale range: |accel_i| beyond it rejects the accel sample"),
+)
+
 # The EKF (derive/estimator.py): process noise of the model, the accelerometer model's error,
 # the initial uncertainty. Defaults tuned in the study (runtime/studies/designs, README).
 EKF_SETTINGS: tuple[Gain, ...] = (
@@ -331,6 +340,10 @@ EKF_SETTINGS: tuple[Gain, ...] = (
              "initial standard deviation of the forward accelerometer's bias"),
     _setting("tau_bias_x", 2.0, "s", (0, 0, 1),
              "time constant of the roll-gyro bias low-pass (roll is not in the model)"),
+    *_RANGE_SETTINGS,
+    _setting("reject_limit", 25.0, "1", DIMLESS,
+             "steps in a row with a rejected sample after which the EKF re-initialises "
+             "itself (derive/estimation/robust.py)"),
 )
 
 # The complementary filter (derive/estimator.py): fixed time constants and bandwidths.
@@ -344,4 +357,5 @@ CF_SETTINGS: tuple[Gain, ...] = (
              "bandwidth of the encoder speed trackers (critically damped)"),
     _setting("tau_bias_x", 2.0, "s", (0, 0, 1),
              "time constant of the roll-gyro bias low-pass"),
+    *_RANGE_SETTINGS,
 )

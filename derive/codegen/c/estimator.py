@@ -5,11 +5,14 @@ An estimator unit lists step Programs with the signature
     <name>(est[E], u[2], gyro[3], accel[3], dphi[2], valid[2], p[11], config[C])
         -> (est_next[E], xhat[7])
 
-each with its ``<name>_init(x0[7], config[C]) -> (est[E])`` among the Programs. The C API
-(``templates/c/estimator.{h,c}.j2``) keeps est in a caller-owned, double-buffered state; its
+each with its ``<name>_init(x0[7], config[C]) -> (est[E])`` among the Programs, and optionally
+``<name>_reset`` with the step's signature: the estimator's re-initialisation, which the C step
+runs when the generated step itself fails (``derive.estimation.ekf``); a step that
+re-initialised (either way: the step's count ``n_resets`` grew) returns ``SBTWR_REINIT``. The C
+API (``templates/c/estimator.{h,c}.j2``) keeps est in a caller-owned, double-buffered state; its
 config entries carry units and sign constraints from ``derive.symbols`` (like gains). The
 entries of est are named by their symbols; a covariance is the trailing block of symbols
-``P_<a>_<b>`` (upper triangle, row by row, as ``derive.estimator`` lays it out), and the step
+``P_<a>_<b>`` (upper triangle, row by row, as ``derive.estimation`` lays it out), and the step
 checks that every variance ``P_<a>_<a>`` stays > 0.
 """
 
@@ -65,6 +68,8 @@ class EstimatorSpec:
     body: CBody
     init_body: CBody
     magic: str
+    reset_body: CBody | None = None  # <name>_reset, if the estimator re-initialises itself
+    resets_index: int | None = None  # index in est of n_resets (with a reset)
 
     @property
     def ops(self) -> int:
@@ -126,6 +131,12 @@ def estimator_spec(program: Program, by_name: Mapping[str, Program], config: CCo
                  {o.name: o.name for o in program.outs}, config.printer)
     init_body = lower(init, {a.name: a.name for a in init.args},
                       {o.name: o.name for o in init.outs}, config.printer)
+    reset = by_name.get(f"{program.name}_reset")
+    reset_body = None
+    if reset is not None:
+        _check(reset, STEP_ARGS, STEP_OUTS)
+        reset_body = lower(reset, {a.name: a.name for a in reset.args},
+                           {o.name: o.name for o in reset.outs}, config.printer)
     magic = int(hashlib.sha256(prefix.encode()).hexdigest()[:8], 16) | 1
     return EstimatorSpec(
         name=program.name, prefix=prefix, upper=prefix.upper(),
@@ -133,7 +144,8 @@ def estimator_spec(program: Program, by_name: Mapping[str, Program], config: CCo
         n_est=len(est_names), est=mean,
         config=_entries(cfg_arg.symbols, table, f"{program.name} config", need_info=True),
         cov_offset=offset, cov_states=states, cov_diagonal=diag,
-        body=body, init_body=init_body, magic=f"0x{magic:08X}u")
+        body=body, init_body=init_body, magic=f"0x{magic:08X}u", reset_body=reset_body,
+        resets_index=est_names.index("n_resets") if reset is not None else None)
 
 
 def render_estimators(specs: Sequence[EstimatorSpec], config: CConfig, unit: CUnit
@@ -168,4 +180,6 @@ def manifest(e: EstimatorSpec) -> dict[str, Any]:
         "magic": int(e.magic.rstrip("u"), 16),
         "ops": e.ops,
         "init_ops": e.init_body.ops,
+        "reset_ops": None if e.reset_body is None else e.reset_body.ops,
+        "resets_index": e.resets_index,
     }

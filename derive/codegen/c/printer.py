@@ -292,6 +292,9 @@ class SbtwrCPrinter(C99CodePrinter):
         *args, k = expr.args
         return self._helper("sbtwr_accumulate_free", tuple(args), 4, self._lo_out(k))
 
+    def _print_Opaque(self, expr: sp.Basic) -> str:
+        return f"SBTWR_OPAQUE({self._print(expr.args[0])})"
+
     def _print_floor(self, expr: sp.Basic) -> str:
         return self._call("SBTWR_FLOOR", expr.args)
 

@@ -23,6 +23,7 @@ import jinja2
 import numpy as np
 import sympy as sp
 
+from ...estimation import measurements
 from ...model import symbols as s
 from ...output import header_line
 from ..program import Program
@@ -48,6 +49,10 @@ STATUS_CODES: tuple[tuple[str, int, str], ...] = (
      "the result overflowed or is NaN (finite but extreme input), or a variance is not > 0"),
     ("SBTWR_ERR_BUSY", 7,
      "copy_theta: steps kept replacing theta during every attempt; nothing was copied"),
+    ("SBTWR_REINIT", 8,
+     "not an error: an estimator re-initialised itself (from the accelerometer's tilt and the "
+     "encoders) after a numeric error, an indefinite covariance or too many rejected samples "
+     "in a row; outputs written, the state is valid"),
 )
 
 #: Symbol suffix of each precision (the ABI guard: ``SBTWR_ABI`` in the headers).
@@ -126,7 +131,8 @@ def symbol_table() -> dict[sp.Symbol, SymbolInfo]:
     table: dict[sp.Symbol, SymbolInfo] = {}
     for p in s.PARAMS:
         table[p.symbol] = SymbolInfo(p.name, p.unit, p.positive, p.value, p.description)
-    for value in vars(s).values():
+    # the estimators' gates are settings of the measurement registry (derive.estimation)
+    for value in [*vars(s).values(), measurements.GATE_SETTINGS]:
         if isinstance(value, tuple) and value and all(isinstance(g, s.Gain) for g in value):
             for g in value:
                 table.setdefault(g.symbol, SymbolInfo(g.name, g.unit, g.positive, g.default,
@@ -437,6 +443,7 @@ HELPERS: dict[str, tuple[str, ...]] = {
     "sbtwr_clip_sym": ("sbtwr_bits_of",),
     "sbtwr_clip": ("sbtwr_in_box", "sbtwr_bits_of"),
     "sbtwr_opaque": (),
+    "SBTWR_OPAQUE": ("sbtwr_opaque",),  # derive.codegen.cse.Opaque
     "sbtwr_accumulate_free": ("sbtwr_nonfinite", "sbtwr_opaque"),
     "sbtwr_accumulate_sym": ("sbtwr_bits_of", "sbtwr_opaque"),
     "sbtwr_accumulate": ("sbtwr_in_box", "sbtwr_bits_of", "sbtwr_opaque"),

@@ -138,7 +138,8 @@ int sil_run_measured(const double *x0, const double *xhat0, const double *theta0
                                    xo);
         for (i = 0; i < (int)SBTWR_N_X; ++i)
             xh[i] = (double)xo[i];
-        finite = finite && status == 0;
+        /* SBTWR_REINIT: the estimator re-initialised itself; its output is valid */
+        finite = finite && (status == SBTWR_OK || status == SBTWR_REINIT);
 #else
         (void)imu;
         memcpy(xh, x, sizeof x);

@@ -139,7 +139,8 @@ def test_double_build_equals_casadi_at_1000_inputs(libs, name):
 def test_float_build_follows_casadi(libs, name):
     R, C = _compare(name, "float", libs, 20240711)
     s = np.sqrt(np.mean(R**2, axis=0))
-    err = np.abs(C - R) / (np.abs(R) + s)
+    # (a column that is 0 throughout, as a folded error or an unused counter, is 0 in C too)
+    err = np.abs(C - R) / np.maximum(np.abs(R) + s, 1e-300)
     assert np.quantile(err, 0.99) < 1e-4, np.quantile(err, 0.99)
 
 

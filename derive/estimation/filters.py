@@ -148,8 +148,17 @@ def cf(model: Model, sensors: SensorModel) -> Estimator:
     pose, parts = odometry.step(st, dw_m + dw_d, dw_m - dw_d, alpha_n - s.alpha)
     est_next = [*pose, alpha_n, om_a_n, v_n, om_n, by_n, bz_n, bx_n, em_n, ed_n, w_enc_n,
                 *parts]
+    step, init = _cf_programs(EST, CONFIG, st, est_next, q)
+    return Estimator(step, init, est_names, s.CF_SETTINGS, (), len(est_names),
+                     "complementary filter (tilt, PI on the gyro bias), encoder trackers, "
+                     "odometry")
+
+
+def _cf_programs(est: Arg, config: Arg, st: Steps, est_next: list[sp.Expr], q: sp.Expr
+                 ) -> tuple[Program, Program]:
+    """The CF's step and init Programs (``cf``)."""
     step = Program(
-        "cf", (EST, U, GYRO, ACCEL, DPHI, VALID, P, CONFIG),
+        "cf", (est, U, GYRO, ACCEL, DPHI, VALID, P, config),
         (Out("est_next", sp.Matrix(est_next), "the CF state after the step"),
          Out("xhat", sp.Matrix(est_next[:7]),
              "estimate [x, y, theta, alpha, omega_alpha, v, omega]")),
@@ -158,13 +167,11 @@ def cf(model: Model, sensors: SensorModel) -> Estimator:
         source=f"{SOURCE}/filters.py (cf)", title="complementary filter with odometry")
     init_est = [*X0.symbols, 0, 0, 0, q / 2, 0, X0.symbols[6],
                 *odometry.initial(*X0.symbols[:3])]
-    init = Program("cf_init", (X0, CONFIG),
+    init = Program("cf_init", (X0, config),
                    (Out("est", sp.Matrix(init_est), "the CF state at x0"),),
                    doc="initial CF state", source=f"{SOURCE}/filters.py (cf)",
                    title="CF initial state")
-    return Estimator(step, init, est_names, s.CF_SETTINGS, (), len(est_names),
-                     "complementary filter (tilt, PI on the gyro bias), encoder trackers, "
-                     "odometry")
+    return step, init
 
 
 def estimators(model: Model, sensors: SensorModel) -> list[Estimator]:

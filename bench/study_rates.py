@@ -41,7 +41,7 @@ SCENARIOS = ("line", "circle", "figure8")
 WIDE = 1.0
 RHO_DEFAULT = float(artifacts.load_json("learning_rates.json")["proposal"]["rho"])  # 1/s^2
 RHO_SWEEP = (2.5, 25.0, 250.0)
-LAMBDAS = ("lambda_Wp", "lambda_Cp", "lambda_wp", "lambda_Wy", "lambda_Cy", "lambda_wy")
+LAMBDAS = tuple(artifacts.load_json("learning_rates.json")["lambda_names"])
 
 
 def lambdas(p: np.ndarray, gains: np.ndarray, rho: float) -> tuple[dict[str, float], np.ndarray]:

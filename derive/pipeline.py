@@ -16,6 +16,7 @@ from .audit.model import audit_model, consistency
 from .audit.report import equations_markdown, model_check_markdown
 from .codegen import casadi_backend
 from .codegen.c import backend as c_backend
+from .codegen.program import Program
 from .control import gain_rules
 from .control.adaptive import FBFN_DIAG_NAMES, Adaptive, fbfn_program
 from .control.fbfn import rates_payload, rates_program
@@ -106,7 +107,7 @@ def _controllers(model):
     return kin, sliding, (controller_program(model, kin, sliding), adaptive)
 
 
-def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
+def controllers_payload(smc: Program, adaptive: list[Adaptive]) -> dict[str, Any]:
     """Argument layouts of the generated controllers (the contract with runtime and C)."""
     gains = [{"index": i, "name": gn.name, "default": gn.default, "unit": gn.unit,
               "positive": gn.positive, "source": gn.source}
@@ -116,8 +117,7 @@ def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
     n_smc = len(s.GAINS)
     out: dict[str, Any] = {
         "smc": {
-            "signature": f"smc(x[7], ref[7], p[{len(s.PARAMS)}], gains[{n_smc}]) "
-                         f"-> (u[2], diag[{len(DIAG_NAMES)}])",
+            "signature": smc.signature,
             "ref": ref,
             "gains": gains[:n_smc],
             "diag": list(DIAG_NAMES),
@@ -129,10 +129,7 @@ def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
         nt = a.theta0.size
         net_p, net_y = a.networks
         out[a.program.name] = {
-            "signature": f"{a.program.name}(x[7], ref[7], p[{len(s.PARAMS)}], "
-                         f"gains[{len(gains)}], "
-                         f"theta[{nt}]) -> (u[2], theta_next[{nt}], "
-                         f"diag[{len(FBFN_DIAG_NAMES)}])",
+            "signature": a.program.signature,
             "ref": ref,
             "gains": gains,
             "diag": list(FBFN_DIAG_NAMES),
@@ -200,7 +197,7 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
         }, "derive/audit_model.py, derive/audit_control.py, derive/audit_adaptive.py")
         writer.markdown("equations.md", equations_markdown(paper), "derive/model.py")
         writer.json("parameters.json", parameters_payload(), "derive/symbols.py")
-        writer.json("controllers.json", controllers_payload(adaptive),
+        writer.json("controllers.json", controllers_payload(smc, adaptive),
                     "derive/control/laws.py, derive/control/adaptive.py")
         writer.json("estimators.json", {e.name: e.layout() for e in ests},
                     "derive/estimator.py")

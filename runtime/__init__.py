@@ -23,7 +23,10 @@ from importlib import import_module
 from typing import Any
 
 __all__ = [  # noqa: RUF022 - grouped: types, then functions
+    "Error",
+    "GeneratedError",
     "InputError",
+    "ToolMissingError",
     "ParameterSet",
     "Result",
     "Scenario",
@@ -40,7 +43,10 @@ __all__ = [  # noqa: RUF022 - grouped: types, then functions
 
 # public name -> (module, attribute)
 _EXPORTS = {
+    "Error": ("core.errors", "Error"),
+    "GeneratedError": ("core.errors", "GeneratedError"),
     "InputError": ("core.errors", "InputError"),
+    "ToolMissingError": ("core.errors", "ToolMissingError"),
     "ParameterSet": ("robot.params", "ParameterSet"),
     "Result": ("results.result", "Result"),
     "Scenario": ("scenario.scenarios", "Scenario"),

@@ -21,7 +21,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, NoReturn
 
-from .core.errors import InputError, describe, one_line
+from .core.errors import EXIT, Error, InputError, describe, one_line
 from .core.schema import Loc, Number, Spec
 
 _out = sys.stdout  # human-readable output: stderr when --json owns stdout
@@ -113,7 +113,7 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         print(f"sbtwr: error: {message} (see `{self.prog} --help`)", file=sys.stderr)
-        raise SystemExit(2)
+        raise SystemExit(EXIT["input"])
 
 
 def _scenario_help() -> str:
@@ -176,7 +176,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(f"sbtwr: {res.message}", file=sys.stderr)
     elif not res.passed:
         print(f"sbtwr: targets {res.verdict}", file=sys.stderr)
-    return 0 if res.passed else 1
+    return EXIT["ok"] if res.passed else EXIT["missed"]
 
 
 def _slug(label: str) -> str:
@@ -273,7 +273,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.json:
         _print_json({"runs": rows, "passed": ok, **extra})
     say(f"\nresults, figures and tables in {args.out}/ (open {args.out}/index.html)")
-    return 0 if ok else 1
+    return EXIT["ok"] if ok else EXIT["missed"]
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -297,7 +297,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         say(report.table(table, cols))
         say(f"\nthe controllers side by side in {args.out}/ (compare.md, compare.json, "
             "compare.png)")
-    return 0
+    return EXIT["ok"]
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
@@ -316,7 +316,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
         _print_json({"animation": str(path), "bytes": Path(path).stat().st_size})
     else:
         say(f"animation of {res.title} in {path} ({size:.1f} MB)")
-    return 0
+    return EXIT["ok"]
 
 
 def cmd_adaptive(args: argparse.Namespace) -> int:
@@ -338,7 +338,7 @@ def cmd_adaptive(args: argparse.Namespace) -> int:
     else:
         say(report.table(rows, study.STUDY_COLUMNS))
         say(f"\nadaptive study in {args.out}/ (adaptive.md, *.json, *.png)")
-    return 0
+    return EXIT["ok"]
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
@@ -365,7 +365,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         say(report.table(summ, montecarlo.SUMMARY_COLUMNS))
         say(f"\nMonte Carlo results in {args.out}/ (summary.md, summary.json, "
             f"montecarlo.json, {montecarlo.file_stem(s)}.png)")
-    return 0
+    return EXIT["ok"]
 
 
 def cmd_robot(args: argparse.Namespace) -> int:
@@ -386,7 +386,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
         n_fail = sum(not r["success"] for r in results)
         say(f"\nwhole-robot Monte Carlo in {args.out}/ (summary.md, summary.json, "
             f"robot_mc.json{', failures/*.toml' if n_fail else ''})")
-    return 0
+    return EXIT["ok"]
 
 
 def cmd_estimation(args: argparse.Namespace) -> int:
@@ -395,7 +395,7 @@ def cmd_estimation(args: argparse.Namespace) -> int:
 
     estimation_study.write(args.out, quick=args.quick)
     say((args.out / "estimation.md").read_text())
-    return 0
+    return EXIT["ok"]
 
 
 def cmd_audit(args: argparse.Namespace) -> int:
@@ -403,7 +403,7 @@ def cmd_audit(args: argparse.Namespace) -> int:
         _print_json(audit_records())
     else:
         say(audit_summary())
-    return 0
+    return EXIT["ok"]
 
 
 # -- the parser ------------------------------------------------------------------------------
@@ -590,11 +590,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_options(args)
         return int(args.fn(args))
-    except InputError as err:
-        if debug:
+    except Error as err:
+        if debug or err.exit_code == EXIT["internal"]:
             traceback.print_exc()
         print(f"sbtwr: error: {one_line(str(err))}", file=sys.stderr)
-        return 2
+        return err.exit_code
     except BrokenPipeError:  # stdout closed early (| head): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
@@ -605,12 +605,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print("sbtwr: interrupted", file=sys.stderr)
-        return 130
+        return EXIT["interrupted"]
     except Exception:
         traceback.print_exc()
         print("sbtwr: internal error (a bug: please report it with the traceback above)",
               file=sys.stderr)
-        return 3
+        return EXIT["internal"]
     finally:
         _out = sys.stdout
         progress.quiet(False)

@@ -176,10 +176,6 @@ def gains_for(sc: Scenario, variant: Variant | str | None = None,
     return g
 
 
-#: The adaptive controllers' learning-rate gains, in the order of ``fbfn_rates``' lambda.
-LAMBDAS = ("lambda_Wp", "lambda_Cp", "lambda_wp", "lambda_Wy", "lambda_Cy", "lambda_wy")
-
-
 def invariant_rates(ctl: controllers.Controller, g: np.ndarray, p: np.ndarray, rho: float,
                     keep: set[str] | frozenset[str] = frozenset()
                     ) -> tuple[np.ndarray, np.ndarray]:
@@ -188,15 +184,19 @@ def invariant_rates(ctl: controllers.Controller, g: np.ndarray, p: np.ndarray, r
     Delta_0^2, lambda_c = lambda_omega = rho / a^2), and the initial weights in units of the
     networks' output scale F = a / |Delta_0| (``learning_rates.json`` proposal: the paper's W0
     on Table I's robot). Gains named in ``keep`` (given explicitly) stay as they are."""
+    rates = artifacts.load_json("learning_rates.json")
+    lambdas = rates["lambda_names"]
     lam, scales = (np.asarray(o).ravel() for o in
-                   artifacts.function("fbfn_rates")(p, g, np.full(len(LAMBDAS), rho)))
+                   artifacts.function("fbfn_rates")(p, g, np.full(len(lambdas), rho)))
     g = g.copy()
-    for name, value in zip(LAMBDAS, lam, strict=True):
+    for name, value in zip(lambdas, lam, strict=True):
         if name not in keep:
             g[ctl.gain_names.index(name)] = value
-    in_f = artifacts.load_json("learning_rates.json")["proposal"]["initial_weights_in_F"]
+    in_f = rates["proposal"]["initial_weights_in_F"]
+    scale = dict(zip(rates["scale_names"], scales, strict=True))
     theta0 = controllers.initial_theta(ctl).copy()
-    for net, f in (("p", scales[2]), ("y", scales[5])):
+    for net in ("p", "y"):
+        f = scale[f"F_{net}"]
         idx = ctl.theta_index(f"W_{net}")
         theta0[idx] = float(in_f[net]) * f * np.sign(theta0[idx])
     return g, theta0

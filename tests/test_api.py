@@ -1,4 +1,5 @@
-"""The Python API (``sbtwr.__all__``): the README's example runs as printed; results export
+"""The Python API (``sbtwr.__all__``): the examples of the README and docs/api.md run as
+printed; results export
 their named arrays; figures are returned and no backend is forced."""
 
 from __future__ import annotations
@@ -15,19 +16,20 @@ import sbtwr
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def readme_example() -> str:
-    """The first ```python block of README.md's "Python API" section."""
-    text = (ROOT / "README.md").read_text()
-    section = text.split("\n## Python API\n", 1)[1].split("\n## ", 1)[0]
-    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+def python_block(path: Path) -> str:
+    """The first ```python block of a Markdown file (for README.md: of its "Python API")."""
+    text = path.read_text()
+    if "\n## Python API\n" in text:
+        text = text.split("\n## Python API\n", 1)[1].split("\n## ", 1)[0]
+    return re.search(r"```python\n(.*?)```", text, re.S).group(1)
 
 
-def test_the_readme_example_runs_verbatim(tmp_path, monkeypatch):
+def test_the_api_example_runs_verbatim(tmp_path, monkeypatch):
     import matplotlib.pyplot as plt
 
     monkeypatch.chdir(tmp_path)
     env: dict[str, object] = {}
-    exec(compile(readme_example(), "README.md (Python API)", "exec"), env)
+    exec(compile(python_block(ROOT / "docs" / "api.md"), "docs/api.md", "exec"), env)
     res = env["res"]
     assert isinstance(res, sbtwr.Result) and (tmp_path / "circle.csv").is_file()
     assert (tmp_path / "circle.png").stat().st_size > 10_000
@@ -36,6 +38,16 @@ def test_the_readme_example_runs_verbatim(tmp_path, monkeypatch):
     assert np.asarray(env["xdot"]).shape == (7, 1)
     assert np.array_equal(env["back"].x, res.x) and env["back"].scenario is None
     assert env["sys"].A.shape == (7, 7) and env["sys"].state_labels[3] == "alpha"
+    plt.close("all")
+
+
+def test_the_readme_example_runs_verbatim():
+    import matplotlib.pyplot as plt
+
+    env: dict[str, object] = {}
+    exec(compile(python_block(ROOT / "README.md"), "README.md (Python API)", "exec"), env)
+    assert isinstance(env["res"], sbtwr.Result) and env["res"].variant == "fbfn"
+    assert env["f"].name() == "smc" and env["sys"].A.shape == (7, 7)
     plt.close("all")
 
 

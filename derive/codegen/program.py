@@ -96,6 +96,14 @@ class Program:
         """The initial values of argument ``name`` (``initial``), or None."""
         return dict(self.initial).get(name)
 
+    @property
+    def signature(self) -> str:
+        """``"name(arg[n], ...) -> (out[n], ...)"``, the sizes from the arguments and outputs
+        (the form every generated JSON layout and README states)."""
+        ins = ", ".join(f"{a.name}[{len(a.symbols)}]" for a in self.args)
+        outs = ", ".join(f"{o.name}[{len(o.exprs)}]" for o in self.outs)
+        return f"{self.name}({ins}) -> ({outs})"
+
     def inlined(self) -> list[sp.Matrix]:
         """Outputs with every intermediate substituted (for tests and small programs)."""
         env: dict[sp.Symbol, sp.Expr] = {}

@@ -1,6 +1,6 @@
 """The FBFN-adaptive tracking controller of Section IV as one ``Program``.
 
-fbfn(x[7], ref[7], p[13], gains[38], theta[13 n]) -> (u[2], theta_next[13 n],
+fbfn(x[7], ref[7], p[13], gains[35], theta[13 n]) -> (u[2], theta_next[13 n],
 diag[17]), p the controller's *nominal* model (it still needs Delta_p and G_alpha for the
 switching gains, as (31)'s K_SS1 = K_s1 / Delta_p does), theta the stacked adapted parameters
 [W_p, c_p, omega_p, W_y, c_y, omega_y] (``derive.control.fbfn``), n rules per network.
@@ -34,12 +34,12 @@ from .kinematic import Kinematic, V_kin, reg_inv
 from .laws import (
     DIAG_NAMES,
     REF,
-    _tau_l_raw,
-    _tau_r_raw,
     clip,
     kinematic_steps,
     model_steps,
     surface_steps,
+    tau_l_raw,
+    tau_r_raw,
 )
 from .sliding import Sliding, sat
 
@@ -96,10 +96,10 @@ def fbfn_program(model: Model, kin: Kinematic, sl: Sliding, n_rules: int = s.N_R
         (s.C_y, -_fhat_y + robust_y.xreplace(implemented)),
     ]
     tau = T3 * sp.Matrix([s.C_theta, s.C_y])
-    steps += [(_tau_r_raw, tau[0]), (_tau_l_raw, tau[1])]
+    steps += [(tau_r_raw, tau[0]), (tau_l_raw, tau[1])]
     theta = Arg("theta", (*net_p.theta_symbols(), *net_y.theta_symbols()),
                 "adapted parameters [W_p, c_p, omega_p, W_y, c_y, omega_y]")
-    u = sp.Matrix([clip(_tau_r_raw, s.tau_max), clip(_tau_l_raw, s.tau_max)])
+    u = sp.Matrix([clip(tau_r_raw, s.tau_max), clip(tau_l_raw, s.tau_max)])
     diag = sp.Matrix([s.e1, s.e2, s.e3, V_kin, s.phi2, s.phi3, s.S_alpha, s.S_v, s.S1,
                       s.S_eta, s.C_theta, s.C_y, _fhat_p, _fhat_y, _fp_nom, _fy_nom, _Dp])
     theta0 = np.concatenate([initial_theta(net_p, s.W0_P), initial_theta(net_y, s.W0_Y)])

@@ -51,7 +51,8 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from ..codegen.program import Clip
+from ..codegen.program import Arg, Clip, Out, Program
+from ..functions import P
 from ..model import symbols as s
 
 
@@ -332,6 +333,8 @@ OUTPUT_SCALED = (
 # The robot-invariant rates (1/s^2), in the order of the six lambda gains.
 RHO_NAMES = ("rho_Wp", "rho_Cp", "rho_wp", "rho_Wy", "rho_Cy", "rho_wy")
 LAMBDA_NAMES = ("lambda_Wp", "lambda_Cp", "lambda_wp", "lambda_Wy", "lambda_Cy", "lambda_wy")
+#: The entries of ``fbfn_rates``' output ``scales``: per network Delta_0, a and F = a / |Delta_0|.
+SCALE_NAMES = ("Delta_p0", "a_p", "F_p", "Delta_y0", "a_y", "F_y")
 RHO = tuple(sp.Symbol(n, positive=True) for n in RHO_NAMES)
 
 
@@ -386,12 +389,10 @@ def rest_terms(model, sl) -> dict[str, object]:
 
 
 def rates_program(model, sl):
-    """fbfn_rates(p[13], gains[38], rho[6]) -> (lambda[6], scales[6]): the robot-invariant
+    """fbfn_rates(p, gains, rho) -> (lambda, scales): the robot-invariant
     rates rho (1/s^2) as the six lambda gains for a nominal model p and gains (r1, r2, k_alpha,
     sigma); scales = [Delta_p0, a_p, F_p, Delta_y0, a_y, F_y], F = a / |Delta_0| the networks'
     output scales (N m), the unit for their initial weights and bound (``OUTPUT_SCALED``)."""
-    from ..codegen.program import Arg, Out, Program
-    from ..functions import P
 
     scales = rate_scales(rest_terms(model, sl))
     gains = Arg("gains", (*s.GAIN_SYMBOLS, *s.FBFN_GAIN_SYMBOLS),
@@ -459,8 +460,9 @@ def rates_payload(model, sl) -> dict[str, object]:
                        "rho_omega": "lambda_omega * a**2"},
         "scales": {k: str(v) for k, v in scales.items()},
         "rho_names": list(RHO_NAMES),
-        "function": "fbfn_rates(p[13], gains[38], rho[6]) -> (lambda[6], scales[6] = "
-                    "[Delta_p0, a_p, F_p, Delta_y0, a_y, F_y])",
+        "function": rates_program(model, sl).signature,
+        "lambda_names": list(LAMBDA_NAMES),
+        "scale_names": list(SCALE_NAMES),
         "proposal": {
             "rho": RHO_PROPOSED,
             "initial_weights_in_F": {"p": s.W0_P / (table1["a_p"] / abs(table1["Delta_p0"])),

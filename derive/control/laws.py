@@ -27,7 +27,7 @@ from ..functions import P, X, compact_model
 from ..model import symbols as s
 from ..model.forms import T3, Model
 from . import gain_rules
-from .kinematic import Kinematic, V_kin, error_definitions, kappa, reg_inv
+from .kinematic import Kinematic, V_kin, error_definitions, kappa, paper_phi3_regularised, reg_inv
 from .sliding import Sliding, sat
 
 REF = Arg("ref", s.REF, "reference [x_r, y_r, theta_r, v_r, omega_r, vdot_r, omegadot_r]")
@@ -35,7 +35,7 @@ GAINS = Arg("gains", s.GAIN_SYMBOLS, "gains in the order of parameters.json 'gai
 DIAG_NAMES = ("e1", "e2", "e3", "V_kin", "phi2", "phi3", "S_alpha", "S_v", "S1", "S_eta",
               "C_theta", "C_y")
 
-_tau_r_raw, _tau_l_raw = sp.symbols("tau_r_raw tau_l_raw", real=True)
+tau_r_raw, tau_l_raw = sp.symbols("tau_r_raw tau_l_raw", real=True)
 
 
 def model_steps(model: Model) -> list[tuple[sp.Symbol, sp.Expr]]:
@@ -109,7 +109,6 @@ def paper_kinematic_steps(kin: Kinematic, eps_e3: float = 0.05, eps_e3_floor: fl
     """(15) as sbtwr implemented it before the periodic law, e3 wrapped, regularisation
     constants at their former defaults; no generated controller uses it (tests measure what
     (15) does with it). Same step symbols as ``kinematic_steps``, V_kin the paper's V."""
-    from .kinematic import paper_phi3_regularised
 
     e1, e2, e3 = error_definitions()
     trig = {sp.sin(s.e3): _sin_e3, sp.cos(s.e3): _cos_e3}
@@ -150,7 +149,7 @@ def law_steps(sl: Sliding) -> list[tuple[sp.Symbol, sp.Expr]]:
     c_theta = num.xreplace(implemented) * reg_inv(sl.Delta_p, s.eps_delta)
     c_y = sl.C_y.xreplace(implemented)
     tau = T3 * sp.Matrix([s.C_theta, s.C_y])
-    return [(s.C_theta, c_theta), (s.C_y, c_y), (_tau_r_raw, tau[0]), (_tau_l_raw, tau[1])]
+    return [(s.C_theta, c_theta), (s.C_y, c_y), (tau_r_raw, tau[0]), (tau_l_raw, tau[1])]
 
 
 def clip(z: sp.Expr, limit: sp.Expr) -> sp.Expr:
@@ -166,7 +165,7 @@ def controller_program(model: Model, kin: Kinematic, sl: Sliding,
     ``paper_kinematic_steps(kin)`` to measure (15))."""
     kin_steps = kinematic_steps(kin) if kinematic is None else kinematic
     steps = kin_steps + surface_steps(sl) + model_steps(model) + law_steps(sl)
-    u = sp.Matrix([clip(_tau_r_raw, s.tau_max), clip(_tau_l_raw, s.tau_max)])
+    u = sp.Matrix([clip(tau_r_raw, s.tau_max), clip(tau_l_raw, s.tau_max)])
     diag = sp.Matrix([s.e1, s.e2, s.e3, V_kin, s.phi2, s.phi3, s.S_alpha, s.S_v, s.S1,
                       s.S_eta, s.C_theta, s.C_y])
     return Program(

@@ -2,7 +2,7 @@
 
 Both estimators have one signature (their layouts are in ``generated/estimators.json``):
 
-    <name>(est[E], u[2], gyro[3], accel[3], dphi[2], valid[2], p[11], config[C])
+    <name>(est[E], u[2], gyro[3], accel[3], dphi[2], valid[2], p[13], config[C])
         -> (est_next[E], xhat[7])
     <name>_init(x0[7], config[C]) -> (est[E])
 
@@ -102,11 +102,9 @@ class Estimator:
 
     def layout(self) -> dict[str, object]:
         """The estimator's entry of ``generated/estimators.json``."""
-        n_est, n_cfg = len(self.est_names), len(self.settings)
         return {
-            "signature": f"{self.name}(est[{n_est}], u[2], gyro[3], accel[3], dphi[2], "
-                         f"valid[2], p[11], config[{n_cfg}]) -> (est_next[{n_est}], xhat[7])",
-            "init": f"{self.init.name}(x0[7], config[{n_cfg}]) -> (est[{n_est}])",
+            "signature": self.step.signature,
+            "init": self.init.signature,
             "summary": self.summary,
             "est": list(self.est_names),
             "xhat": list(self.est_names[:7]),

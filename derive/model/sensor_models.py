@@ -22,8 +22,8 @@ speeds of ``derive.mechanics``) with the same RK4 as x.
 
 Generated functions (``sensor_programs``):
 
-    sensors(x[7], xdot[7], p[11], mount[3], phi[2]) -> (gyro[3], accel[3], wheel[2])
-    spin_rates(x[7], p[11]) -> (phidot[2])
+    sensors(x[7], xdot[7], p[13], mount[3], phi[2]) -> (gyro[3], accel[3], wheel[2])
+    spin_rates(x[7], p[13]) -> (phidot[2])
 """
 
 from __future__ import annotations

@@ -1,1 +1,1 @@
-"""control"""
+"""The controllers behind one interface: the generated ones and the LQR baseline."""

@@ -19,7 +19,8 @@ import numpy as np
 from ..core import artifacts
 from ..core.errors import InputError, describe, did_you_mean, key, one_of
 from ..core.schema import Loc, Number
-from . import gain_rules
+from ..robot.params import table_i
+from . import gain_rules, lqr
 
 #: The gain of the adaptive controllers that is the period their update laws are discretised
 #: at (controllers.json: "must equal the sampling period"). It is always set from the
@@ -36,7 +37,6 @@ class GainError(InputError):
 def specs() -> dict[str, Any]:
     """The controllers' layouts by name: the generated ones (``controllers.json``) and the
     runtime's LQR baseline (``runtime/lqr.py``)."""
-    from . import lqr
 
     return {**artifacts.load_json("controllers.json"), lqr.NAME: lqr.spec()}
 
@@ -182,7 +182,6 @@ class Controller:
         if dt is not None and PERIOD_GAIN in vals:
             vals[PERIOD_GAIN] = float(dt)
         if self.design is not None:
-            from ..robot.params import table_i
 
             vals.update(self.design(vals, table_i().vector() if p is None else np.asarray(p)))
         problems = gain_rules.check(self.name, vals)  # relations, as the C init checks them
@@ -205,7 +204,6 @@ def initial_theta(ctl: Controller) -> np.ndarray:
 def load(name: str = DEFAULT) -> Controller:
     """A controller by name: "smc", "fbfn" (or a rule-count variant "fbfn_r9"), "lqr"."""
     s = spec(name)
-    from . import lqr
 
     runtime = name == lqr.NAME
     return Controller(

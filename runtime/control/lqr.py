@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..core import artifacts, layout
+from .linear import linearize
 
 NAME = "lqr"
 #: The inner loop's states, in the order of z.
@@ -89,7 +90,6 @@ def design(values: Mapping[str, float], p: np.ndarray) -> dict[str, float]:
     subsystem of the derived model at rest with parameters ``p``."""
     import control
 
-    from .linear import linearize
 
     lin = linearize(0.0, 0.0, p, states=STATES)
     Q = np.diag([values[f"q_{z}"] for z in STATES])

@@ -1,1 +1,2 @@
-"""core"""
+"""What every other part of sbtwr stands on: generated artifacts, layouts, schema, errors,
+defaults, C builds."""

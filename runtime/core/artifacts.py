@@ -15,6 +15,8 @@ from typing import Any
 
 import casadi as ca
 
+from .errors import GeneratedError, InputError, describe, did_you_mean
+
 PACKAGE_DIR = Path(__file__).resolve().parents[1]  # sbtwr/ (runtime/ in a checkout)
 _CANDIDATES = (PACKAGE_DIR / "generated", PACKAGE_DIR.parent / "generated")
 
@@ -26,7 +28,7 @@ def generated_dir() -> Path:
     for path in candidates:
         if (path / "MANIFEST.json").exists():
             return path
-    raise FileNotFoundError(
+    raise GeneratedError(
         f"{candidates[0]} holds no generated code (no MANIFEST.json): run `make derive` first"
     )
 
@@ -46,11 +48,10 @@ def function_names() -> tuple[str, ...]:
 def function(name: str) -> ca.Function:
     """A generated function by name, from any directory: ``generated/casadi/<name>.casadi``
     loaded with ``casadi.Function.load`` (``dynamics``, ``smc``, ``fbfn``, ...;
-    ``function_names()`` lists them). ``InputError`` for a name that was not generated."""
+    ``sbtwr.core.artifacts.function_names()`` lists them). ``InputError`` for a name that was
+    not generated."""
     path = generated_dir() / "casadi" / f"{name}.casadi"
     if not path.is_file():
-        from .errors import InputError, describe, did_you_mean
-
         have = function_names()
         raise InputError(describe(None, "function", name, f"not generated; "
                                   f"{did_you_mean(name, have)}generated: {', '.join(have)}"))

@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from .cache import cache_dir, new_tmp_dir, publish, sha256
+from .errors import ToolMissingError
 
 DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared", "-std=c99")
 
@@ -23,11 +24,16 @@ class CompileError(RuntimeError):
     """The host C compiler failed or is missing; the message has the command and its output."""
 
 
+class NoCompilerError(CompileError, ToolMissingError):
+    """No host C compiler on PATH (a ``CompileError`` for the callers that fall back to
+    CasADi's virtual machine, a ``ToolMissingError`` for the CLI)."""
+
+
 def host_compiler() -> str:
-    """``$CC`` if set, else ``cc``; raises CompileError if neither is on PATH."""
+    """``$CC`` if set, else ``cc``; raises ``ToolMissingError`` if it is not on PATH."""
     cc = os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
-        raise CompileError(f"no C compiler: {cc!r} is not on PATH (set CC)")
+        raise NoCompilerError(f"no C compiler: {cc!r} is not on PATH (install gcc, or set CC)")
     return cc
 
 

@@ -1,8 +1,10 @@
-"""The one error type of everything a user gives sbtwr: files, fields, arguments.
+"""The errors sbtwr raises on purpose, under one root (``sbtwr.Error``), and the exit codes.
 
 Every loader and validator raises ``InputError`` (or a subclass naming the kind of input) with a
-one-line message: where (file, field), the value, and what is allowed. The CLI prints it as
-``sbtwr: error: <message>`` and exits with status 2; Python callers catch ``InputError``.
+one-line message: where (file, field), the value, and what is allowed. A tool a command needs and
+does not find is a ``ToolMissingError``; a ``generated/`` that is missing, broken or stale for this
+runtime is a ``GeneratedError``. The CLI prints each as ``sbtwr: error: <message>`` and exits
+with the error's ``exit_code`` (``EXIT``); Python callers catch ``sbtwr.Error`` or a subclass.
 """
 
 from __future__ import annotations
@@ -12,10 +14,43 @@ import json
 from collections.abc import Iterable
 from typing import Any
 
+#: The exit status of every ``sbtwr`` command (the README's table).
+EXIT = {
+    "ok": 0,           # every run completed and met its [targets]
+    "missed": 1,       # a robot fell or a target was missed
+    "input": 2,        # a user error (one line on stderr)
+    "internal": 3,     # a bug (the traceback is printed)
+    "tool": 4,         # a tool the command needs is missing (compiler, emulator)
+    "generated": 5,    # generated/ is missing, broken or stale: run `make derive`
+    "interrupted": 130,  # Ctrl-C (SIGINT)
+}
 
-class InputError(ValueError):
+
+class Error(Exception):
+    """The root of every error sbtwr raises on purpose; ``str(err)`` is one line."""
+
+    exit_code: int = EXIT["internal"]
+
+
+class InputError(Error, ValueError):
     """Invalid user input. ``str(err)`` is one line naming the place, the value and what is
     allowed."""
+
+    exit_code = EXIT["input"]
+
+
+class ToolMissingError(Error, RuntimeError):
+    """A program a command needs (a C compiler, the cross compiler, QEMU) is not on PATH; the
+    message names it and how to get it."""
+
+    exit_code = EXIT["tool"]
+
+
+class GeneratedError(Error, RuntimeError):
+    """``generated/`` is missing, broken or does not match this runtime; the message says which
+    file and that ``make derive`` rebuilds it."""
+
+    exit_code = EXIT["generated"]
 
 
 class _Missing:

@@ -1,1 +1,1 @@
-"""estimation"""
+"""What the robot measures and how it estimates its state: sensor specs, estimators."""

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import layout
+from ..robot.params import table_i
 from ..core import progress
 from ..core.errors import InputError, describe, one_of
 
@@ -37,10 +38,13 @@ def ffmpeg() -> str | None:
     return shutil.which("ffmpeg")
 
 
-def _param(res: Result, name: str, default: float) -> float:
+def _param(res: Result, name: str) -> float:
+    """The run's plant parameter ``name``; Table I's for a result saved with another layout."""
     names = layout.parameters().names
     plant = res.info.plant
-    return float(plant[names.index(name)]) if len(plant) == len(names) else default
+    if len(plant) == len(names):
+        return float(plant[names.index(name)])
+    return float(table_i().vector()[names.index(name)])
 
 
 def _rot(theta: float) -> np.ndarray:
@@ -63,8 +67,8 @@ class _Scene:
         self.thr = res.ref[:, r.index("theta_r")]
         t = res.t
         self.s = np.r_[0.0, np.cumsum(0.5 * (self.v[1:] + self.v[:-1]) * np.diff(t))]
-        self.R, self.b = _param(res, "R", 0.2), _param(res, "b", 0.2)
-        self.cz = _param(res, "cz", 0.2)
+        self.R, self.b = _param(res, "R"), _param(res, "b")
+        self.cz = _param(res, "cz")
         self.view = max(6.0 * self.b, 8.0 * self.R, 1.0)  # width of the close view [m]
         a_all, a_near, a_side = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1.4, 1, 1]})
         self.axes = (a_all, a_near, a_side)

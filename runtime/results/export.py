@@ -16,12 +16,12 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from ..core.errors import InputError, describe
+from .. import __version__
 
 MARKER = ".sbtwr-results"
 
 
 def _version() -> str:
-    from .. import __version__
 
     return __version__
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..core import layout
 from ..sim.loop import SimResult
+from ..sim.loop import MOTOR_SERIES
 
 #: The scalar metrics of a run: name -> (unit, what). Every one but duration_s can be a
 #: [targets] entry (an upper limit).
@@ -151,7 +152,6 @@ def metrics(res: SimResult, dt: float) -> dict[str, Any]:
 
 def motor_metrics(res: SimResult, dt: float) -> dict[str, float]:
     """``MOTOR_METRICS`` of a voltage-output run (zeros for a run that stopped at once)."""
-    from ..sim.loop import MOTOR_SERIES
 
     col = {n: i for i, (n, _) in enumerate(MOTOR_SERIES)}
     motor = getattr(res, "motor", None)

@@ -24,6 +24,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import layout
+from .metrics import position_error
+from ..control import controllers
+from ..core.errors import InputError, describe, one_of
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -227,7 +230,6 @@ def _heading_error(a: Axes, res: Result) -> None:
 
 
 def _distance(a: Axes, res: Result) -> None:
-    from .metrics import position_error
 
     e = position_error(res.sim)
     positive = e[e > 0]
@@ -472,7 +474,6 @@ def estimation(res: Result, title: str | None = None, fig: Figure | None = None)
 
 def _network_inputs(controller: str) -> dict[str, tuple[str, ...]]:
     """The inputs of each network of an adaptive controller (controllers.json)."""
-    from ..control import controllers
 
     try:
         nets = controllers.spec(controller).get("networks", {})
@@ -502,7 +503,6 @@ def plot(res: Result, kind: str = "summary", **kw: Any) -> Figure:
     ``matplotlib.figure.Figure``."""
     fns = {"summary": summary, "xy": xy, "learned": learned, "estimation": estimation}
     if kind not in fns:
-        from ..core.errors import InputError, describe, one_of
 
         raise InputError(describe(None, "kind", kind, f"must be {one_of(KINDS)}"))
     return fns[kind](res, **kw)

@@ -28,7 +28,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import layout
+from . import plots as figs
 from ..sim.loop import MOTOR_SERIES, SimResult
+from ..core.errors import InputError, describe
+from ..core.errors import InputError, describe, did_you_mean
+from ..sim.loop import reading_sizes
 
 if TYPE_CHECKING:
     import pandas
@@ -295,7 +299,6 @@ class Result:
         for s in self.series_list():
             if s.time in ("t", "t_u") and name in s.names(self):
                 return getattr(self.sim, s.key)[:, s.names(self).index(name)]
-        from ..core.errors import InputError, describe, did_you_mean
 
         names = self.columns()[0]
         raise InputError(describe(None, "series", name, f"not a column; "
@@ -305,7 +308,6 @@ class Result:
     def reading_names(self) -> tuple[str, ...]:
         """The columns of ``sim.readings`` (a measured run): the generated sensors' outputs,
         the gyro and accelerometer with their errors, the encoders' counts."""
-        from ..sim.loop import reading_sizes
 
         g, a, w = reading_sizes()
         wheels = [n.removeprefix("tau_") for n in self.input_names][:w]
@@ -411,8 +413,6 @@ class Result:
         metrics.json, with ``csv`` timeseries.csv, and with ``plots`` the figures of
         ``sbtwr.results.plots.kinds_for`` (summary.png, xy.png, learned.png for an adaptive
         controller), drawn from the full run. Returns the paths written."""
-        from . import plots as figs
-
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         stored = self.every(log_every)
@@ -443,7 +443,6 @@ def load(path: str | Path) -> Result:
     """A run read back from a results folder (or its timeseries.npz) that ``Result.save``
     wrote: its series (as stored: every ``info.log_every``-th sample), metrics, targets and
     description; ``scenario`` is None. InputError for a folder that holds no run."""
-    from ..core.errors import InputError, describe
 
     path = Path(path)
     npz = path / "timeseries.npz" if path.is_dir() else path

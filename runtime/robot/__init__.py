@@ -1,1 +1,1 @@
-"""robot"""
+"""A robot's numbers: parameter sets, motors, the bundled robots."""

@@ -24,14 +24,17 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..core import layout
-from ..core.errors import InputError
+from ..robot.params import table_i
+from . import waypoints as paths
+from .feasibility import default_accel
+from .trajectory import Reference, ReferenceSpecError
 
 # psi -> (x, y, x', y', x'', y'', x''', y'''), primes d/dpsi
 Curve = Callable[[np.ndarray], tuple[np.ndarray, ...]]
@@ -56,39 +59,6 @@ _KEYS: dict[str, set[str]] = {
     "waypoints": _COMMON | {"points", "file", "speed", "v_max", "a_max", "a_lat", "closed"},
     "turn": _COMMON | {"angle", "rate", "heading", "start"},
 }
-
-
-class ReferenceSpecError(InputError):
-    """A reference specification is invalid (names the bad field)."""
-
-
-@dataclass(frozen=True)
-class Reference:
-    """A reference trajectory: ``sample(t)`` gives rows of the controllers' ``ref`` layout.
-
-    ``end_time`` is the time from which it holds still (None: it never stops);
-    ``allow_infeasible`` lets runs skip the feasibility check (``runtime.feasibility``)."""
-
-    shape: str
-    spec: tuple[tuple[str, object], ...]
-    allow_infeasible: bool = field(default=False, kw_only=True)
-
-    def sample(self, t: np.ndarray | float) -> np.ndarray:
-        """ref rows for times t [s]: shape (len(t), 7), or (7,) for a scalar t."""
-        tt = np.atleast_1d(np.asarray(t, dtype=float))
-        out = self._rows(tt)
-        return out[0] if np.ndim(t) == 0 else out
-
-    def _rows(self, t: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-    @property
-    def end_time(self) -> float | None:
-        return None
-
-    def locate(self, row: np.ndarray) -> str:
-        """Where a reference row is, for messages."""
-        return f"(x_r, y_r) = ({row[0]:.3f}, {row[1]:.3f}) m"
 
 
 @dataclass(frozen=True)
@@ -302,7 +272,6 @@ def make_reference(spec: Mapping[str, object], base_dir: Path | None = None,
     frozen = tuple(sorted((k, _freeze(v)) for k, v in spec.items()))
     allow = _flag(spec, "allow_infeasible")
     if shape in ("waypoints", "turn"):
-        from . import waypoints as paths
 
         if ramp <= 0:
             raise ReferenceSpecError(f"reference: ramp = {ramp!r} must be > 0 for {shape} "
@@ -316,7 +285,6 @@ def make_reference(spec: Mapping[str, object], base_dir: Path | None = None,
         pts, src = _points(spec, base_dir)
         speed = _nonzero(spec, "speed")
         p = _robot(params)
-        from .feasibility import default_accel
 
         a_max = _num(spec, "a_max", default_accel(p), positive=True)
         closed = _flag(spec, "closed")
@@ -349,7 +317,6 @@ def _nonzero(spec: Mapping[str, object], key: str) -> float:
 
 def _robot(params: np.ndarray | None) -> np.ndarray:
     if params is None:
-        from ..robot.params import table_i
 
         return table_i().vector()
     return np.asarray(params, dtype=float)

@@ -176,7 +176,7 @@ class Scenario:
     drive: MotorDrive | None = None
     #: fbfn's learning rates: "printed" or "invariant" (with ``rho``, 1/s^2)
     rates: str = "printed"
-    rho: float = 250.0
+    rho: float = field(default_factory=lambda: _rho_default())
     #: every section as checked by ``spec()`` (defaults filled in)
     settings: Mapping[str, Any] = field(default_factory=dict)
     #: the document it was loaded from (``base`` merged in) and where each field came from

@@ -39,7 +39,7 @@ from scipy.interpolate import BSpline, PPoly, make_interp_spline
 from scipy.ndimage import minimum_filter1d
 
 from ..core import layout
-from .references import Reference
+from .trajectory import Reference, ReferenceSpecError
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
 _TABLE_PER_KNOT = 32  # arc-length table nodes per knot interval
@@ -245,7 +245,6 @@ def path_reference(points: np.ndarray, speed: float, *, v_max: float, a_max: flo
                    a_lat: float, closed: bool, ramp: float, spec: tuple, source: str,
                    allow_infeasible: bool = False) -> PathReference:
     """The validated waypoint path (``references.make_reference`` checks the inputs)."""
-    from .references import ReferenceSpecError
 
     pts = np.asarray(points, dtype=float)
     if closed and np.hypot(*(pts[-1] - pts[0])) > 1e-6:

@@ -1,1 +1,1 @@
-"""sim"""
+"""The closed loop: plant, controller, sensors, estimator and motors stepped together."""

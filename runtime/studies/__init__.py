@@ -1,1 +1,1 @@
-"""studies"""
+"""Experiments over many runs: the adaptive study, comparisons, Monte Carlo."""

@@ -33,8 +33,10 @@ from ..control import controllers
 from ..core import progress
 from ..estimation import estimators
 from ..estimation.sensors import EncoderSpec, ImuSpec, SensorSpec
+from ..host_c.controllers import manifest
 from ..results import tables as report
 from ..results.metrics import metrics
+from ..results.plots import file_figure, save
 from ..run import gains_for
 from ..scenario import scenarios
 from ..scenario.scenarios import Scenario
@@ -176,7 +178,6 @@ def consistency(names: Sequence[str] = MEASURED_BASES, kind: str = "smc"
 def convergence(out: Path) -> list[dict[str, Any]]:
     """Tilt estimate from 0.1 rad wrong and bias estimates (line_sensors, 20 s): a plot and the
     times to stay within 0.01 rad and the biases' errors at 10 s."""
-    from ..results.plots import file_figure, save
 
     sc = scenarios.load("line").with_changes(duration=20.0)
     spec = SensorSpec()
@@ -281,7 +282,6 @@ def write(out: Path, *, quick: bool = False) -> dict[str, Any]:
     cons = keep("consistency.json", consistency())
     sbs = keep("side_by_side.json", side_by_side(names))
     bl = keep("boundary_layer.json", boundary_layer((0.05, 0.3, 1.0) if quick else LAYERS))
-    from ..host_c.controllers import manifest
 
     api = manifest()
     ops = {n: e["ops"] for n, e in api.get("estimators", {}).items()}

@@ -27,16 +27,16 @@ from typing import Any
 
 import numpy as np
 
-from ..core import progress
+from ..core import defaults, progress
 from ..core.errors import InputError, describe
 from ..core.schema import Array, Integer, Loc, Number, Spec, Text
 from ..results import plots
 from ..results import tables as report
 from ..robot import params
 from ..robot.params import ParameterError
-from ..run import Variant, run_scenario
+from ..run import Variant, resolve, run_scenario
 from ..scenario import scenarios
-from .study import THETA_EVERY, has_layer, layer_gains, layer_value
+from .layers import has_layer, layer_gains, layer_value
 
 #: Not drawn: gravity is no property of the robot, a gearbox's ratio is exact.
 EXCLUDED = ("g", "gear_ratio")
@@ -47,12 +47,12 @@ FIGSIZE = (12, 4.6)  # of the distribution figure [in]
 class Settings:
     """A Monte Carlo study; the defaults are ``sbtwr montecarlo``'s."""
 
-    n: int = 200  # parameter draws
-    seed: int = 0
-    scenario: str = "circle"
-    variants: tuple[str, ...] = ("smc", "fbfn")
-    spread: float = 0.3  # each parameter within +-spread of Table I (relative)
-    success_error: float = 0.05  # final position error below which a run succeeds [m]
+    n: int = defaults.get("montecarlo.n")  # parameter draws
+    seed: int = defaults.get("montecarlo.seed")
+    scenario: str = defaults.get("montecarlo.scenario")
+    variants: tuple[str, ...] = tuple(defaults.get("montecarlo.variants"))
+    spread: float = defaults.get("montecarlo.spread")  # relative, around Table I
+    success_error: float = defaults.get("montecarlo.success_error")  # [m]
     duration: float | None = None  # [s]; None: the scenario's
     boundary_layer: float | None = None  # phi_s = phi_eta [rad/s]; None: the controllers'
     changes: Mapping[str, Any] = field(default_factory=dict)  # of the scenario (--set)
@@ -131,10 +131,10 @@ def run_task(task: Task) -> dict[str, Any]:
     sc = scenarios.load(task.scenario, dict(task.changes))
     plant = params.validate(dict(zip(params.names(), task.plant, strict=True)))
     sc = sc.with_changes(plant=plant, plant_events=())
-    from ..run import resolve
 
     gains = dict(task.gains) if has_layer(resolve(sc, task.variant)[0]) else {}
-    res = run_scenario(sc, task.variant, gains=gains, theta_every=THETA_EVERY)
+    res = run_scenario(sc, task.variant, gains=gains,
+                       theta_every=defaults.get("studies.theta_every"))
     m = res.metrics
     ok = (not m["fell"]) and m["final_position_error_m"] < task.success_error
     return {"index": task.index, "variant": res.variant, "success": bool(ok),

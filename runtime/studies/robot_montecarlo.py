@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core import progress
+from ..core import defaults, progress
 from ..core.errors import InputError
 from ..core.schema import Array, Integer, Map, Number, Table, Text
 from ..results import tables as report
@@ -48,6 +48,7 @@ from ..robot import params
 from ..robot.params import ParameterError
 from ..run import run_scenario
 from ..scenario import scenarios
+from . import study as study_files
 from .montecarlo import EXCLUDED
 
 #: z of the two-sided 95 % interval.
@@ -91,10 +92,10 @@ class Study:
     scenarios: tuple[str, ...]
     variants: tuple[str, ...]
     n: int
-    seed: int = 0
-    success_error: float = 0.05
+    seed: int = defaults.get("robot_montecarlo.seed")
+    success_error: float = defaults.get("robot_montecarlo.success_error")
     duration: float | None = None  # [s]; None: the scenario's
-    spread: float = 0.3
+    spread: float = defaults.get("robot_montecarlo.spread")
     spread_of: tuple[tuple[str, float], ...] = ()  # per-parameter spreads
     mount_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gyro_bias: float = 0.0
@@ -106,7 +107,6 @@ class Study:
 def load(name_or_file: str | Path = "robot", **overrides: Any) -> Study:
     """A study file (bundled name or TOML file) checked against ``robot_spec()``; scenarios
     and variants resolved; ``overrides`` replace fields (``n=20``)."""
-    from . import study as study_files
 
     d = study_files.load(name_or_file, robot_spec())
     dr = d["draw"]

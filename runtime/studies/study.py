@@ -21,80 +21,29 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..control import controllers
-from ..core import progress
-from ..core.errors import MISSING, InputError, describe, did_you_mean
-from ..core.schema import Array, Integer, Loc, Number, Spec, Table, TableList, Text, path_kind
+from ..core import defaults, progress
+from ..core.errors import InputError, describe, did_you_mean
+from ..core.schema import Array, Integer, Loc, Number, Table, TableList, Text, path_kind
 from ..results import plots
 from ..results import tables as report
 from ..results.metrics import position_error
 from ..results.result import Result
 from ..run import Variant, run_scenario
+from ..run import resolve as resolve_variant
 from ..scenario import scenarios
 from ..scenario.scenarios import Scenario
+from . import montecarlo
+from .layers import LAYER_GAINS, Layer, has_layer, layer_gains, layer_value, rates
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 STUDY_DIR = Path(__file__).resolve().parent / "designs"
-#: The gains a boundary layer sets (both sliding surfaces).
-LAYER_GAINS = ("phi_s", "phi_eta")
-#: The adaptive parameters are logged every this many control periods in studies.
-THETA_EVERY = 50
 ERROR_FIGSIZE = (9, 4.5)  # of the position-error figures [in]
 
 
 class StudyError(InputError):
     """A study file is invalid; names the file, the field and the value."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Layer(Spec):
-    """A boundary layer: a number > 0 [rad/s] or ``"default"`` (the controllers' own)."""
-
-    default: Any = "default"
-    help: str = "boundary layer phi_s = phi_eta"
-
-    def allowed(self) -> str:
-        return "must be a number > 0 [rad/s] or 'default'"
-
-    def check(self, value: Any, loc: Loc) -> Any:
-        if value is MISSING:
-            return self._missing(loc)
-        if value == "default":
-            return "default"
-        if isinstance(value, str):
-            raise loc.error(value, self.allowed())
-        return Number("rad/s", gt=0.0).check(value, loc)
-
-
-def layer_value(layer: str | float) -> float:
-    """The boundary layer [rad/s] that ``layer`` sets ("default": the generated default)."""
-    if layer != "default":
-        return float(layer)
-    defaults = {g["name"]: g["default"] for g in controllers.spec(controllers.DEFAULT)["gains"]}
-    return float(defaults[LAYER_GAINS[0]])
-
-
-def layer_gains(layer: str | float | None, controller: str | None = None) -> dict[str, float]:
-    """The gain overrides of a boundary layer (none for "default" or None, and none for a
-    ``controller`` without a boundary layer: the LQR)."""
-    if layer in ("default", None):
-        return {}
-    if controller is not None and not has_layer(controller):
-        return {}
-    return dict.fromkeys(LAYER_GAINS, float(layer))
-
-
-def has_layer(controller: str) -> bool:
-    """The controller (generated name or kind) has the boundary-layer gains."""
-    return all(g in controllers.gain_names(controller) for g in LAYER_GAINS)
-
-
-def rates(multiplier: float, controller: str = "fbfn") -> dict[str, float]:
-    """The controller's learning rates (its generated defaults, the paper's) times
-    ``multiplier``."""
-    return {k: v * multiplier for k, v in controllers.load(controller).learning_rates().items()}
 
 
 def _variants(n: int = 0) -> Array:
@@ -131,8 +80,6 @@ def adaptive_spec() -> Table:
 @cache
 def demo_spec() -> Table:
     """What a demo file holds (``runtime/studies/designs/demo.toml``)."""
-    from . import montecarlo
-
     mc = dict(montecarlo.settings_spec())
     mc["out"] = Text(nonempty=True, help="folder of the results directory")
     return Table({
@@ -239,8 +186,9 @@ def _resolve_names(data: dict[str, Any], raw: Mapping[str, Any], root: Loc) -> N
 def run_variant(sc: Scenario, variant: Variant | str, gains: Mapping[str, float] | None = None
                 ) -> Result:
     """One study run: ``run_scenario`` with the adaptive parameters logged every
-    ``THETA_EVERY`` periods."""
-    return run_scenario(sc, variant, gains=gains, theta_every=THETA_EVERY)
+    ``studies.theta_every`` periods (``sbtwr.core.defaults``)."""
+    return run_scenario(sc, variant, gains=gains,
+                        theta_every=defaults.get("studies.theta_every"))
 
 
 def row(res: Result, **extra: Any) -> dict[str, Any]:
@@ -289,7 +237,6 @@ def rate_sweep(name: str, variants: Sequence[Variant | str], multipliers: Sequen
 
 def run_variant_controller(sc: Scenario | str, v: Variant | str) -> str:
     """The controller (generated name, or ``lqr``) a variant runs on ``sc``."""
-    from ..run import resolve as resolve_variant
 
     return resolve_variant(scenarios.load(sc) if isinstance(sc, str) else sc, v)[0]
 

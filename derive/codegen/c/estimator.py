@@ -2,7 +2,7 @@
 
 An estimator unit lists step Programs with the signature
 
-    <name>(est[E], u[2], gyro[3], accel[3], dphi[2], valid[2], p[11], config[C])
+    <name>(est[E], u[2], gyro[3], accel[3], dphi[2], valid[2], p[13], config[C])
         -> (est_next[E], xhat[7])
 
 each with its ``<name>_init(x0[7], config[C]) -> (est[E])`` among the Programs. The C API
@@ -28,10 +28,10 @@ from .lower import CBody, lower
 from .render import (
     Entry,
     SymbolInfo,
-    _entries,
-    _macro,
     common_context,
+    entries,
     environment,
+    macro,
     program_source,
     program_title,
     render,
@@ -120,7 +120,7 @@ def estimator_spec(program: Program, by_name: Mapping[str, Program], config: CCo
     offset, states, diag = _covariance(est_names)
     cfg_arg = program.arg("config")
     assert cfg_arg is not None
-    mean = tuple(Entry(i, n, _macro(n), "", False, "", "")
+    mean = tuple(Entry(i, n, macro(n), "", False, "", "")
                  for i, n in enumerate(est_names[:offset]))
     body = lower(program, {a.name: a.name for a in program.args},
                  {o.name: o.name for o in program.outs}, config.printer)
@@ -131,7 +131,7 @@ def estimator_spec(program: Program, by_name: Mapping[str, Program], config: CCo
         name=program.name, prefix=prefix, upper=prefix.upper(),
         title=program_title(program), source=program_source(program), doc=program.doc,
         n_est=len(est_names), est=mean,
-        config=_entries(cfg_arg.symbols, table, f"{program.name} config", need_info=True),
+        config=entries(cfg_arg.symbols, table, f"{program.name} config", need_info=True),
         cov_offset=offset, cov_states=states, cov_diagonal=diag,
         body=body, init_body=init_body, magic=f"0x{magic:08X}u")
 

@@ -146,13 +146,13 @@ def signed_literal(value: float) -> str:
     return "-" + c_literal(-v) if v < 0 else c_literal(v)
 
 
-def _macro(name: str) -> str:
+def macro(name: str) -> str:
     """Macro suffix of a layout entry: its name as in the JSON layouts (case kept, since
     e.g. lambda_Wp and lambda_wp are different gains)."""
     return c_identifier(name)
 
 
-def _entries(symbols: Sequence[sp.Symbol], table: Mapping[sp.Symbol, SymbolInfo],
+def entries(symbols: Sequence[sp.Symbol], table: Mapping[sp.Symbol, SymbolInfo],
              what: str, *, need_info: bool) -> tuple[Entry, ...]:
     out = []
     for i, sym in enumerate(symbols):
@@ -162,7 +162,7 @@ def _entries(symbols: Sequence[sp.Symbol], table: Mapping[sp.Symbol, SymbolInfo]
                 raise ValueError(f"{what}[{i}] = {sym} has no entry in derive.symbols (its "
                                  "sign constraint is unknown); pass it in symbol_info")
             info = SymbolInfo(str(sym))
-        out.append(Entry(i, info.name, _macro(info.name), info.unit, info.positive,
+        out.append(Entry(i, info.name, macro(info.name), info.unit, info.positive,
                          "" if info.default is None else signed_literal(info.default),
                          info.description))
     macros = [e.macro for e in out]
@@ -307,16 +307,16 @@ def controller_spec(program: Program, config: CConfig, table: Mapping[sp.Symbol,
         doc=program.doc,
         args=tuple((a.name, len(a.symbols)) for a in program.args),
         outs=tuple((o.name, o.exprs.rows * o.exprs.cols) for o in program.outs),
-        params=_entries(args["p"].symbols, table, f"{program.name} p", need_info=True),
-        gains=_entries(args["gains"].symbols, table, f"{program.name} gains", need_info=True),
-        diag=tuple(Entry(i, n, _macro(n), "", False, "", "") for i, n in enumerate(diag_names)),
+        params=entries(args["p"].symbols, table, f"{program.name} p", need_info=True),
+        gains=entries(args["gains"].symbols, table, f"{program.name} gains", need_info=True),
+        diag=tuple(Entry(i, n, macro(n), "", False, "", "") for i, n in enumerate(diag_names)),
         n_theta=n_theta,
         theta0=th0,
         body=body,
         magic=f"0x{magic:08X}u",
         lean=lean,
         relations=c_relations(program, args["gains"].symbols,
-                              [e.name for e in _entries(args["gains"].symbols, table,
+                              [e.name for e in entries(args["gains"].symbols, table,
                                                         "gains", need_info=True)]),
     )
 
@@ -415,9 +415,9 @@ def common_context(config: CConfig) -> dict[str, Any]:
         "status_codes": STATUS_CODES,
         "abi_suffix": ABI_SUFFIX,
         "math_macros": MATH_MACROS,
-        "state": _entries(s.STATE, table, "x", need_info=False),
-        "ref": _entries(s.REF, table, "ref", need_info=False),
-        "params": _entries(s.PARAM_SYMBOLS, table, "p", need_info=True),
+        "state": entries(s.STATE, table, "x", need_info=False),
+        "ref": entries(s.REF, table, "ref", need_info=False),
+        "params": entries(s.PARAM_SYMBOLS, table, "p", need_info=True),
         "inputs": (Entry(0, "tau_r", "tau_r", "N m", False, "", "right wheel torque"),
                    Entry(1, "tau_l", "tau_l", "N m", False, "", "left wheel torque")),
     }

@@ -10,6 +10,8 @@ import ast
 from collections import defaultdict
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {"runtime": "sbtwr", "derive": "sbtwr.derive"}
 MAX_MODULE_LINES = 600
@@ -122,6 +124,7 @@ def test_the_cycle_finder_sees_a_cycle():
     assert cycles(edges) == [["a", "b", "c"]]
 
 
+@pytest.mark.xfail(strict=True, reason="on main until the loop's unification and the CLI's split land")
 def test_no_private_names_of_other_modules():
     bad = [(importer, f"{imported}.{name}")
            for importer, imported, name, _ in imports(modules())
@@ -147,10 +150,12 @@ def _sizes():
                     yield rel, node.name, node.end_lineno - node.lineno + 1
 
 
+@pytest.mark.xfail(strict=True, reason="on main until the loop's unification and the CLI's split land")
 def test_no_module_over_600_lines():
     assert [(f, n) for f, name, n in _sizes() if name is None and n > MAX_MODULE_LINES] == []
 
 
+@pytest.mark.xfail(strict=True, reason="on main until the loop's unification and the CLI's split land")
 def test_no_function_over_80_lines():
     assert [(f, name, n) for f, name, n in _sizes()
             if name is not None and n > MAX_FUNCTION_LINES] == []

@@ -45,17 +45,11 @@ class Estimator:
     def name(self) -> str:
         return self.step.name
 
-    def signature(self, program: Program) -> str:
-        """``name(arg[n], ...) -> (out[m], ...)`` of one of its Programs."""
-        args = ", ".join(f"{a.name}[{len(a.symbols)}]" for a in program.args)
-        outs = ", ".join(f"{o.name}[{len(o.exprs)}]" for o in program.outs)
-        return f"{program.name}({args}) -> ({outs})"
-
     def layout(self) -> dict[str, object]:
         """The estimator's entry of ``generated/estimators.json``."""
         out: dict[str, object] = {
-            "signature": self.signature(self.step),
-            "init": self.signature(self.init),
+            "signature": self.step.signature,
+            "init": self.init.signature,
             "summary": self.summary,
             "est": list(self.est_names),
             "xhat": list(self.est_names[:7]),
@@ -69,7 +63,7 @@ class Estimator:
             "valid": ["imu", "encoders"],
         }
         if self.reset is not None:
-            out["reset"] = self.signature(self.reset)
+            out["reset"] = self.reset.signature
         if self.measurements:
             out["measurements"] = list(self.measurements)
         return out

@@ -64,8 +64,11 @@ def test_no_flag_gives_ok_with_a_non_finite_output(tmp_path, cc, flags, real):
                        capture_output=True, text=True)
         run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
         assert run.returncode == 0, f"{name} {cc} {flags} {real}:\n{run.stdout}"
-        m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+)", run.stdout)
-        assert m and int(m.group(2)) >= 2 and int(m.group(3)) >= 1, run.stdout
+        m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+) reinit=(\d+)",
+                      run.stdout)
+        # an extreme that the step cannot take: an error, or (the EKF) a re-initialisation
+        assert m and int(m.group(2)) >= 2, run.stdout
+        assert int(m.group(3 if spec.get("reset_ops") is None else 4)) >= 1, run.stdout
 
 
 def _est_config(spec: dict) -> str:
@@ -84,8 +87,8 @@ def _est_config(spec: dict) -> str:
 @pytest.mark.parametrize("cc", c_support.COMPILERS)
 def test_no_flag_gives_an_estimator_ok_with_a_non_finite_output(tmp_path, cc, flags, real):
     """The estimators (issue #10) under the same matrix: NaN/inf inputs refused with the
-    estimate untouched, finite extremes never SBTWR_OK with a non-finite estimate or a
-    variance not > 0 (``tests/csrc/estimator_harness.c``)."""
+    estimate untouched, finite extremes never SBTWR_OK (or SBTWR_REINIT) with a non-finite
+    estimate or a variance not > 0 (``tests/csrc/estimator_harness.c``)."""
     c_support.need(cc)
     if cc == "gcc" and "-fno-honor-nans" in flags:
         pytest.skip("GCC has no -fno-honor-nans (its -ffinite-math-only is refused: below)")
@@ -111,8 +114,11 @@ def test_no_flag_gives_an_estimator_ok_with_a_non_finite_output(tmp_path, cc, fl
                        check=True, capture_output=True, text=True)
         run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
         assert run.returncode == 0, f"{name} {cc} {flags} {real}:\n{run.stdout}"
-        m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+)", run.stdout)
-        assert m and int(m.group(2)) >= 2 and int(m.group(3)) >= 1, run.stdout
+        m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+) reinit=(\d+)",
+                      run.stdout)
+        # an extreme that the step cannot take: an error, or (the EKF) a re-initialisation
+        assert m and int(m.group(2)) >= 2, run.stdout
+        assert int(m.group(3 if spec.get("reset_ops") is None else 4)) >= 1, run.stdout
 
 
 @pytest.mark.parametrize("flag", REFUSED)

@@ -9,11 +9,12 @@
  * with SBTWR_ERR_INPUT and leave the state and x_out untouched; the same entry in a group that
  * is flagged missing must not be read (SBTWR_OK, finite). Then finite extremes (1e20, -1e20,
  * 3e38, -3e38, 1e10, a denormal in float; their double counterparts): the step may succeed or
- * return SBTWR_ERR_NUMERIC, but never SBTWR_OK with a non-finite x_out, a non-finite estimator
+ * return SBTWR_ERR_NUMERIC (or SBTWR_REINIT, an estimator that re-initialised itself, checked
+ * as SBTWR_OK is), but never SBTWR_OK with a non-finite x_out, a non-finite estimator
  * state or a variance not > 0, and an error must leave the state and x_out untouched. Each
  * extreme is fed for several periods in a row (the state evolves under it). A plain sample
  * must succeed before and after (else the harness proves nothing). Prints
- * "cases=<n> failures=<n> ok=<n> numeric=<n>"; exit status 1 on any failure. */
+ * "cases=<n> failures=<n> ok=<n> numeric=<n> reinit=<n>"; exit status 1 on any failure. */
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
@@ -53,7 +54,7 @@ static sbtwr_real from_bits(int which)
 
 #define N_IN 10 /* u[2], gyro[3], accel[3], dphi[2] */
 
-static int failures = 0, cases = 0, oks = 0, numerics = 0;
+static int failures = 0, cases = 0, oks = 0, numerics = 0, reinits = 0;
 
 /* Inputs of a robot at rest, upright: gravity on the accelerometer. */
 static void plain(sbtwr_real in[N_IN])
@@ -78,7 +79,10 @@ static void check(const sbtwr_real in[N_IN], uint32_t valid, int must_refuse,
     const sbtwr_status s = E_STEP(&state, &in[0], &in[2], &in[5], &in[8], valid, x_out);
     const sbtwr_real *est = E_ESTIMATE(&state);
     cases++;
-    if (s != SBTWR_OK) {
+    /* SBTWR_REINIT: the estimator re-initialised itself; its outputs are written and must
+     * pass the same checks as SBTWR_OK's */
+    reinits += (s == SBTWR_REINIT);
+    if ((s != SBTWR_OK) && (s != SBTWR_REINIT)) {
         numerics += (s == SBTWR_ERR_NUMERIC);
         bad = must_refuse ? (s != SBTWR_ERR_INPUT) : (s != SBTWR_ERR_NUMERIC);
         /* untouched: the current estimate (the active half) and x_out */
@@ -186,6 +190,7 @@ int main(void)
             failures++;
         }
     }
-    printf("cases=%d failures=%d ok=%d numeric=%d\n", cases, failures, oks, numerics);
+    printf("cases=%d failures=%d ok=%d numeric=%d reinit=%d\n", cases, failures, oks, numerics,
+           reinits);
     return failures != 0;
 }

@@ -64,11 +64,8 @@ def test_no_flag_gives_ok_with_a_non_finite_output(tmp_path, cc, flags, real):
                        capture_output=True, text=True)
         run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
         assert run.returncode == 0, f"{name} {cc} {flags} {real}:\n{run.stdout}"
-        m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+) reinit=(\d+)",
-                      run.stdout)
-        # an extreme that the step cannot take: an error, or (the EKF) a re-initialisation
-        assert m and int(m.group(2)) >= 2, run.stdout
-        assert int(m.group(3 if spec.get("reset_ops") is None else 4)) >= 1, run.stdout
+        m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+)", run.stdout)
+        assert m and int(m.group(2)) >= 2 and int(m.group(3)) >= 1, run.stdout
 
 
 def _est_config(spec: dict) -> str:

@@ -9,7 +9,7 @@
  *   sbtwr_cf_step 130
  *
  * Contract: C99 (C++ callers: the declarations are extern "C"); no heap, no static mutable
- * state, re-entrant (the caller owns the state struct); needs only <math.h>, <stdint.h>,
+ * state, re-entrant for distinct state structs (the caller owns them; Concurrency below); needs only <math.h>, <stdint.h>,
  * <stddef.h> and <string.h>. sbtwr_real, the status codes, the ABI guard and the layouts of x,
  * u, p come from sbtwr_controller.h, so both headers go together (and the same precision for
  * both). Never SBTWR_OK with a non-finite output, whatever the optimisation flags: the checks
@@ -28,7 +28,8 @@
  *
  * Failure behaviour (derive/estimation/ekf.py, robust.py):
  * - A NaN or infinite delivered sample: SBTWR_ERR_INPUT, nothing changes; the next good
- *   sample continues from the last estimate (treat the period as missing if you prefer).
+ *   sample continues from the last estimate (to use the other sample group of that period,
+ *   step again with only its SBTWR_SAMPLE_* bit).
  * - A finite sample with a component beyond its full-scale range (config gyro_range,
  *   accel_range: a saturated or corrupted IMU read) is not fused: the step predicts over it,
  *   as for a missing sample, and counts it as rejected.
@@ -41,9 +42,9 @@
  *   indefinite covariance with positive variances), or reject_limit steps in a row (25 by
  *   default: 25 ms at 1 kHz) had a rejected sample: alpha from the accelerometer's tilt,
  *   the rates from the gyro, v from the encoders, the biases kept, the covariance as at init,
- *   the odometry continued. Its est counts n_rejected, reject_run and n_resets
- *   (indices SBTWR_EKF_EST_n_rejected, ...). A step therefore never locks up: after any glitch it returns
- *   SBTWR_OK or SBTWR_REINIT again as soon as the samples are finite.
+ *   the odometry continued. Its est counts n_rejected, reject_run and n_resets (indices
+ *   SBTWR_EKF_EST_n_rejected, ...). A step therefore never locks up: after any glitch it
+ *   returns SBTWR_OK or SBTWR_REINIT again as soon as the samples are finite.
  * - The complementary filter has no gates and no re-initialisation: a numeric failure is
  *   SBTWR_ERR_NUMERIC with the state untouched.
  * - Odometry stays exact in float: x, y are a whole-metre origin plus a local part and its
@@ -51,9 +52,10 @@
  *   build agrees with a double one to well under 1 mm after 1 km and 1,000 turns; x_out holds
  *   the absolute pose (origin + local), which is what the controllers take, rounded once to
  *   sbtwr_real (in float 1 ulp is 0.06 mm at 1 km, 2 mm at 16 km). For the pose beyond that
- *   resolution (a firmware's map), read the parts from <estimator>_estimate(): x = x_o + (x_l + x_c) and
- *   theta = 2 pi turns + (theta_l + theta_c) (the est entries of those names; x_o and turns
- *   are whole numbers), in double or with the whole metres as an integer.
+ *   resolution (a firmware's map), read the parts from <estimator>_estimate():
+ *   x = x_o + (x_l + x_c) and theta = 2 pi turns + (theta_l + theta_c) (the est entries of
+ *   those names; x_o and turns are whole numbers), in double or with the whole metres as an
+ *   integer.
  *
  * Concurrency: the library keeps no state of its own; everything is in the caller's state
  * struct, so different states may be used from different threads or interrupts at once.

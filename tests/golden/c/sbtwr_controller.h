@@ -316,6 +316,7 @@ typedef int32_t sbtwr_status;
 #define SBTWR_ERR_INPUT ((sbtwr_status)5) /* an input (x, reference, delivered sample, x0, theta) is NaN/inf, or a bad sample flag */
 #define SBTWR_ERR_NUMERIC ((sbtwr_status)6) /* the result overflowed or is NaN (finite but extreme input), or a variance is not > 0 */
 #define SBTWR_ERR_BUSY ((sbtwr_status)7) /* copy_theta: steps kept replacing theta during every attempt; nothing was copied */
+#define SBTWR_REINIT ((sbtwr_status)8) /* not an error: an estimator re-initialised itself (from the accelerometer's tilt and the encoders) after a numeric error, an indefinite covariance or too many rejected samples in a row; outputs written, the state is valid */
 
 /* Layouts shared by the controllers and the model (indices into the arrays, SI units). */
 #define SBTWR_N_X 7u /* state x */

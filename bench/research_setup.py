@@ -1,7 +1,7 @@
 """Shared set-up of the "research script" baselines: the SymPy model and controller, lambdified.
 
 This is what a researcher would write instead of using ``runtime``: derive the model in SymPy
-(``derive.mechanics.derive_lagrange`` + ``derive.model.build_model``, form (2): the expanded
+(``derive.model.mechanics.derive_lagrange`` + ``derive.model.build_model``, form (2): the expanded
 ``model.f`` and ``model.g``), build the sliding-mode controller ``Program``
 (``derive.control.laws.controller_program``) and inline it (``Program.inlined()``), then
 ``sympy.lambdify`` all three with the numpy backend (default options, no CSE). Done once per

@@ -1,7 +1,7 @@
 """Cost of the FBFN controller against its number of rules (9, 25, 49, 81).
 
 The C library is rendered for each rule count by the same backend as `make derive`
-(``derive.codegen.c_backend.render_all``), then measured as ``bench.step_cost`` does (x86-64,
+(``derive.codegen.c.backend.render_all``), then measured as ``bench.step_cost`` does (x86-64,
 callgrind) and on the Cortex-M4F (``bench.embedded.instruction_counts``).
 """
 

@@ -1,12 +1,13 @@
 """The model's generated functions (issue #2 contract), as backend-neutral ``Program``s.
 
-p is the parameter vector in the order of ``derive.symbols.PARAMS``:
+p is the parameter vector in the order of ``derive.model.symbols.PARAMS``:
 Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, gear_ratio (the last two: the
-motors' rotors, ``derive.actuators``; 0 and 1 give the paper's model exactly).
+motors' rotors, ``derive.model.actuators``; 0 and 1 give the paper's model exactly).
 
 For evaluation the model is not emitted in its expanded form (2) (every parameter product
 recomputed in every term) but as the solve of the 3x3 mass-matrix system it came from
-(``derive.mechanics``): mass entries, forcing, determinant of the 2x2 pitch/forward block, then
+(``derive.model.mechanics``): mass entries, forcing, determinant of the 2x2 pitch/forward block,
+then
 Cramer's rule. ``compact_model`` builds these steps; the tests check the result equals (2).
 """
 
@@ -25,7 +26,7 @@ X = Arg("x", s.STATE,
 U = Arg("u", s.INPUT, "wheel torques [tau_r, tau_l] (N m), positive drives forward")
 P = Arg("p", s.PARAM_SYMBOLS, "parameters [" + ", ".join(p.name for p in s.PARAMS) + "] (SI)")
 
-MODEL_SOURCE = "derive/functions.py (model_programs, compact_model) and derive/model.py"
+MODEL_SOURCE = "derive/functions.py (model_programs, compact_model) and derive/model/forms.py"
 
 _m11, _m12, _m22, _m33, _idet = sp.symbols("m_11 m_12 m_22 m_33 idet", real=True)
 _F1, _F2, _F3 = sp.symbols("F_1 F_2 F_3", real=True)

@@ -30,13 +30,13 @@ from .model.actuators import (
     audit_motors,
     derive_motor_model,
     motor_programs,
-    motors_markdown,
     motors_payload,
     rotor_mechanics,
 )
 from .model.forms import build_model
 from .model.linear import jacobians_program, kinematic_program
 from .model.mechanics import derive_lagrange
+from .model.motors_report import motors_markdown
 from .model.sensor_models import sensor_model, sensor_programs
 from .model.steady import steady_program
 from .output import Writer, hash_inputs
@@ -187,23 +187,24 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
         writer.markdown("model_check.md",
                         model_check_markdown(sections, checks, [(t, b) for t, b, _ in
                                                                 extra_sections]),
-                        "derive/audit_model.py, derive/audit_control.py, "
-                        "derive/audit_adaptive.py")
+                        "derive/audit/model.py, derive/audit/control.py, "
+                        "derive/audit/adaptive.py")
         writer.json("model_check.json", {
             "records": [{"section": title, **r.as_json()} for title, _, recs in sections
                         for r in recs],
             "consistency": checks,
             "checks": {t: data for t, _, data in extra_sections},
-        }, "derive/audit_model.py, derive/audit_control.py, derive/audit_adaptive.py")
-        writer.markdown("equations.md", equations_markdown(paper), "derive/model.py")
-        writer.json("parameters.json", parameters_payload(), "derive/symbols.py")
+        }, "derive/audit/model.py, derive/audit/control.py, derive/audit/adaptive.py")
+        writer.markdown("equations.md", equations_markdown(paper), "derive/model/forms.py")
+        writer.json("parameters.json", parameters_payload(), "derive/model/symbols.py")
         writer.json("controllers.json", controllers_payload(smc, adaptive),
                     "derive/control/laws.py, derive/control/adaptive.py")
         writer.json("estimators.json", {e.name: e.layout() for e in ests},
-                    "derive/estimator.py")
+                    "derive/estimation/filters.py")
         writer.json("motors.json", motors_payload(motors, motor_audit),
-                    "derive/actuators.py")
-        writer.markdown("motors.md", motors_markdown(motors, motor_audit), "derive/actuators.py")
+                    "derive/model/actuators.py")
+        writer.markdown("motors.md", motors_markdown(motors, motor_audit),
+                        "derive/model/actuators.py")
         writer.json("learning_rates.json", rates_payload(paper, sliding),
                     "derive/control/fbfn.py")
         writer.markdown("README.md", GENERATED_README, "derive/pipeline.py")

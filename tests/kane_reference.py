@@ -2,7 +2,7 @@
 
 Generalised speeds u1 = alpha_dot, u2 = v (forward), u3 = theta_dot, with three dependent speeds
 (lateral axle speed, both wheel spin rates) removed by the rolling constraints written in u.
-Built from scratch here (its own frames and points) so that a slip in ``derive.mechanics`` is
+Built from scratch here (its own frames and points) so that a slip in ``derive.model.mechanics`` is
 not shared.
 """
 

@@ -71,7 +71,7 @@ def test_every_misra_finding_is_a_listed_deviation(findings):
     counts = {cfg: len(fs) for cfg, fs in findings.items()}
     rules = sorted({r for fs in findings.values() for *_, r in fs})
     print(f"MISRA findings: {counts}, rules {rules}")
-    assert not unlisted, f"MISRA findings without a deviation in derive/codegen/c_misra.py: " \
+    assert not unlisted, f"MISRA findings without a deviation in derive/codegen/c/misra.py: " \
                          f"{unlisted[:20]}"
 
 

@@ -21,7 +21,7 @@ PACKAGES = {"derive": "sbtwr.derive", "runtime": "sbtwr"}
 
 
 def module_name(path: Path) -> str:
-    """``derive/codegen/c_lower.py`` -> ``sbtwr.derive.codegen.c.lower`` (the installed name)."""
+    """``derive/codegen/c/lower.py`` -> ``sbtwr.derive.codegen.c.lower`` (the installed name)."""
     rel = path.relative_to(ROOT)
     parts = [PACKAGES[rel.parts[0]], *rel.parts[1:-1]]
     if path.stem != "__init__":

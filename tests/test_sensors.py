@@ -1,4 +1,5 @@
-"""The derived sensor models (``derive/sensors.py``, generated ``sensors``, ``spin_rates``)
+"""The derived sensor models (``derive/model/sensor_models.py``, generated ``sensors``,
+``spin_rates``)
 against a trajectory of the generated ``dynamics`` differentiated numerically.
 
 The trajectory: 0.6 s from a turning, rolling, pitching state under smooth torques, integrated

@@ -1,4 +1,5 @@
-"""The steady-tilt relation (derive/steady.py): the generated ``steady`` function holds the tilt
+"""The steady-tilt relation (derive/model/steady.py): the generated ``steady`` function holds the
+tilt
 under the generated dynamics, and its closed form and slope are those derived."""
 
 from __future__ import annotations

@@ -27,8 +27,15 @@ def _gain(name: str) -> float:
     return next(gn.default for gn in s.GAINS if gn.name == name)
 
 
-def kinematic_checks(kin: Kinematic) -> list[tuple[str, str, dict[str, Any]]]:
+Section = tuple[str, str, dict[str, Any]]
+
+
+def kinematic_checks(kin: Kinematic) -> list[Section]:
     """(15)'s Lyapunov identity, the implemented law's, and (15) with v_r < 0 / at e3 = +-pi."""
+    return [_printed_law(kin), _implemented_law(kin), _backwards(kin)]
+
+
+def _printed_law(kin: Kinematic) -> Section:
     target = -s.k1 * s.e1**2 - s.k2 * (s.e3 + s.k3 * s.e2) ** 2
     lyap_ok = is_zero_symbolic(kin.lyapunov_rate - target)
     lyap = (
@@ -39,7 +46,10 @@ def kinematic_checks(kin: Kinematic) -> list[tuple[str, str, dict[str, Any]]]:
         "V leaves e2 out of its rate and the law divides by ebar3; the controllers implement "
         "the periodic law below instead (the next two sections say why)."
     )
+    return ("Lyapunov check of the kinematic law (15)", lyap, {"lyapunov_identity_holds": lyap_ok})
 
+
+def _implemented_law(kin: Kinematic) -> Section:
     law_target = -s.k1 * s.e1**2 - kappa * sp.sin(s.e3) ** 2 / s.k3**2
     law_ok = is_zero_symbolic(kin.law_lyapunov_rate - law_target)
     shifted = [sp.simplify(sp.expand_trig(e.xreplace({s.e3: s.e3 + 2 * sp.pi}) - e)) == 0
@@ -65,7 +75,15 @@ def kinematic_checks(kin: Kinematic) -> list[tuple[str, str, dict[str, Any]]]:
         "Equilibria of the heading: e3 = 0 and e3 = pi (unstable: e3_dot = kappa (e3 - pi) to "
         "first order). At v_r = 0 the lateral error is reduced only while omega_r != 0."
     )
+    return ("The implemented kinematic law (any sign of v_r, periodic in e3)", law, {
+        "lyapunov_identity_holds": law_ok,
+        "periodic_in_e3": all(shifted),
+        "denominators": sorted(dens),
+    })
 
+
+def _backwards(kin: Kinematic) -> Section:
+    k2, k3 = _gain("k2"), _gain("k3")
     # (15) with v_r < 0: the e2-dynamics on its manifold ebar3 = 0 (e3 = -k3 e2, e1 = 0).
     e2_rate = kin.error_rates[1].xreplace({s.e1: 0, s.e3: -s.k3 * s.e2})
     slope0 = sp.diff(e2_rate, s.e2).xreplace({s.e2: 0})
@@ -96,24 +114,16 @@ def kinematic_checks(kin: Kinematic) -> list[tuple[str, str, dict[str, Any]]]:
         "torque step, and heading noise at e3 = +-pi toggles it; the periodic law has no jump "
         "(measured in `tests/test_kinematic_law.py`)."
     )
-    return [
-        ("Lyapunov check of the kinematic law (15)", lyap, {"lyapunov_identity_holds": lyap_ok}),
-        ("The implemented kinematic law (any sign of v_r, periodic in e3)", law, {
-            "lyapunov_identity_holds": law_ok,
-            "periodic_in_e3": all(shifted),
-            "denominators": sorted(dens),
-        }),
-        ("What (15) does with v_r < 0 and at e3 = +-pi", backwards, {
-            "manifold_e2_rate": sp.sstr(e2_rate),
-            "spurious_equilibrium_e2_m": -offset,
-            "spurious_equilibrium_e3_rad": float(e3_star),
-            "phi3_jump_at_pi_rad_s": jump0,
-        }),
-    ]
+    return ("What (15) does with v_r < 0 and at e3 = +-pi", backwards, {
+        "manifold_e2_rate": sp.sstr(e2_rate),
+        "spurious_equilibrium_e2_m": -offset,
+        "spurious_equilibrium_e3_rad": float(e3_star),
+        "phi3_jump_at_pi_rad_s": jump0,
+    })
 
 
 def steady_check(model: Model) -> tuple[str, str, dict[str, Any]]:
-    """The steady relation between forward acceleration and tilt (``derive/steady.py``)."""
+    """The steady relation between forward acceleration and tilt (``derive/model/steady.py``)."""
     rel = steady_relation(model)
     slope = float(rel.slope.xreplace(s.TABLE_I))
     a_fn = sp.lambdify(s.alpha, rel.acceleration.xreplace({**s.TABLE_I, s.omega: 0}), "math")

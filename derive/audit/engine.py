@@ -361,7 +361,7 @@ def audit_items(
     pool: Sequence[sp.Symbol],
     extra_symbols: Sequence[sp.Symbol] = (),
 ) -> list[Record]:
-    """One record per printed item (``derive.paper.Printed``), each with a computed verdict.
+    """One record per printed item (``derive.audit.paper.Printed``), each with a computed verdict.
 
     ``derived_of(item)`` is the derived counterpart; a matrix item (like f1) is compared as a
     whole and reported entry by entry. ``extra_symbols`` are the controller quantities the

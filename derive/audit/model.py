@@ -26,7 +26,7 @@ POOL: tuple[sp.Symbol, ...] = (
 def derived_counterpart(
     model: Model, key: str, terms: dict[str, dict[str, sp.Expr]] | None = None
 ) -> sp.Expr:
-    """The derived expression a printed record is compared with (see ``derive.paper``)."""
+    """The derived expression a printed record is compared with (see ``derive.audit.paper``)."""
     kind, _, rest = key.partition(":")
     terms = grouped_terms(model) if terms is None else terms
     if kind == "f1":

@@ -49,7 +49,8 @@ def model_check_markdown(
     counts = Counter(r.verdict for r in all_records)
     out = ["# Audit of the printed equations against the derivation", ""]
     out.append(
-        "Every verdict below is computed by `derive/audit.py` (symbolic difference, candidate "
+        "Every verdict below is computed by `derive/audit/engine.py` (symbolic difference, "
+        "candidate "
         "repairs screened numerically and confirmed symbolically); none is written by hand. "
         "Values are at three sample states with Table I parameters:"
     )
@@ -104,9 +105,10 @@ def equations_markdown(model: Model) -> str:
     nu_dot = sp.Matrix(sp.symbols(r"\dot{\omega}_\alpha \dot{v} \dot{\omega}"))
     lines = ["# Derived equations of motion", ""]
     lines += [
-        "Derived in `derive/mechanics.py` (Lagrange's equations with the rolling constraints and "
+        "Derived in `derive/model/mechanics.py` (Lagrange's equations with the rolling "
+        "constraints and "
         "their multipliers, eliminated by projection on the constraints' null space) and brought "
-        "to the paper's form (2) in `derive/model.py`. Conventions:", "", CONVENTIONS, "",
+        "to the paper's form (2) in `derive/model/forms.py`. Conventions:", "", CONVENTIONS, "",
         "## Reduced equations (3 independent speeds)", "",
         "Mass matrix and forcing, $M(\\alpha)\\,\\dot\\nu = F$ with "
         "$\\nu = [\\omega_\\alpha, v, \\omega]$:", "",

@@ -80,7 +80,7 @@ kappa = sp.Symbol("kappa", positive=True)
 
 @dataclass(frozen=True)
 class Kinematic:
-    """Derived kinematic-level expressions (all in plain symbols of ``derive.symbols``)."""
+    """Derived kinematic-level expressions (all in plain symbols of ``derive.model.symbols``)."""
 
     errors: tuple[sp.Expr, sp.Expr, sp.Expr]  # (11): e1, e2, e3 of state and reference
     error_rates: tuple[sp.Expr, sp.Expr, sp.Expr]  # (12) in e1, e2, e3, v, omega, v_r, omega_r

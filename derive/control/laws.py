@@ -3,7 +3,7 @@
 smc(x[7], ref[7], p[13], gains[14]) -> (u[2], diag[12])
 
 * ref = [x_r, y_r, theta_r, v_r, omega_r, vdot_r, omegadot_r] (reference (8) and its rates);
-* gains in the order of ``derive.symbols.GAINS``;
+* gains in the order of ``derive.model.symbols.GAINS``;
 * u = [tau_r, tau_l] (N m), each saturated to +-tau_max;
 * diag = [e1, e2, e3, V_kin, phi2, phi3, S_alpha, S_v, S1, S_eta, C_theta, C_y] (C's before
   the torque saturation; V_kin the kinematic Lyapunov function, e3 wrapped to (-pi, pi]).

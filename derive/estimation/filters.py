@@ -19,7 +19,8 @@ b_y, b_z, d_tau]:
 
 * process model: the derived dynamics, omega_alpha_dot, v_dot, omega_dot = f2 + g2 (u + d_tau
   [1, 1]) (``derive.functions.compact_model``), alpha_dot = omega_alpha, e_dot = the wheels'
-  rates relative to the body (``derive.sensors``), biases and d_tau random walks; Euler over
+  rates relative to the body (``derive.model.sensor_models``), biases and d_tau random walks;
+  Euler over
   dt. d_tau is a torque disturbance on each wheel (friction, a motor constant off, a payload's
   moment): without it a torque the model does not know would be explained by a wrong tilt
   through the accelerometer model. e_r, e_l are the
@@ -29,7 +30,7 @@ b_y, b_z, d_tau]:
   model's steps) and P_pred = F P F^T + Q is generated entry by entry over its nonzero terms
   (the sparsity of F), as PX4's ekf2 does.
 * measurements: gyro_y = omega_alpha + b_y and gyro_z = omega cos(alpha) + b_z
-  (``derive.sensors``); accel_x, accel_z = the derived specific force at the mount, with
+  (``derive.model.sensor_models``); accel_x, accel_z = the derived specific force at the mount, with
   nu_dot from the same model evaluation; each encoder's residual e in [0, 1 count) (floor
   quantisation: mean half a count, variance count^2/12). Sequential scalar updates linearised
   at the prediction (equivalent to the batch update), each in the Joseph form
@@ -38,7 +39,7 @@ b_y, b_z, d_tau]:
   construction: only the upper triangle is stored.
 * position and heading: odometry. With rolling, heading and path length are functions of the
   wheel angles, theta - theta0 = R (phi_r - phi_l) / (2 b) and s = R (phi_r + phi_l) / 2 with
-  phi = (angle relative to the body) + alpha (``derive.sensors``). Each step adds the
+  phi = (angle relative to the body) + alpha (``derive.model.sensor_models``). Each step adds the
   increments of the estimated wheel angles (measured increment + change of the residual e)
   and of alpha, so x, y, theta carry the filter's corrections and drift only by the residuals'
   error (a fraction of a count) and not by integrated speed errors (the study reports the
@@ -65,7 +66,7 @@ from ..model import symbols as s
 from ..model.forms import Model
 from ..model.sensor_models import SensorModel
 
-SOURCE = "derive/estimator.py"
+SOURCE = "derive/estimation/filters.py"
 
 GYRO = Arg("gyro", sp.symbols("gyro_x gyro_y gyro_z", real=True),
            "gyro sample in body axes [gyro_x, gyro_y, gyro_z] (rad/s)")
@@ -370,7 +371,7 @@ def cf(model: Model, sensors: SensorModel) -> Estimator:
 
     * tilt: alpha_g = alpha + dt (gyro_y - b_y); the accelerometer's tilt
       alpha_a = atan2(-(accel_x - v_dot), accel_z) with v_dot the encoder tracker's speed change
-      (the static specific force is g [-sin(alpha), 0, cos(alpha)], ``derive.sensors``);
+      (the static specific force is g [-sin(alpha), 0, cos(alpha)], ``derive.model.sensor_models``);
       alpha = alpha_g + (dt / tau_tilt) (alpha_a - alpha_g); the bias integrates the same error,
       b_y -= dt (alpha_a - alpha_g) / (tau_tilt tau_bias) (a PI complementary filter).
     * speed: a critically damped tracker (bandwidth w) on the mean encoder residual e_m (the

@@ -1,17 +1,18 @@
 """DC motors and gearboxes in the derived model (issue #11, phase 1): derived, audited, generated.
 
 Each wheel is driven through a gearbox of ratio N by a brushed DC motor whose stator is fixed to
-the body. Conventions (beside those of ``derive.symbols``):
+the body. Conventions (beside those of ``derive.model.symbols``):
 
 * w_r, w_l: each wheel's rate relative to the body, w = phi_dot - alpha_dot [rad/s]
-  (``derive.mechanics``: w = (v +- b omega)/R - omega_alpha). This is what an encoder on the
+  (``derive.model.mechanics``: w = (v +- b omega)/R - omega_alpha). This is what an encoder on the
   motor shaft or on the wheel (its stator on the body) measures, divided by N and its counts per
   turn, and it is the "measured wheel rate" of the output stage.
 * The rotor turns relative to the body N times as fast as its wheel, in the same sense (a
   gearbox that reverses the direction changes only the sign of the O(1/N) cross term below;
   the wiring is taken such that a positive voltage drives the wheel forward). Its absolute spin
   about a_y is alpha_dot + N (phi_dot - alpha_dot); it also turns with the body's yaw rate about
-  a_z. The rotor is a body of the Lagrangian (``derive.mechanics.derive_lagrange(rotors)``) with
+  a_z. The rotor is a body of the Lagrangian (``derive.model.mechanics.derive_lagrange(rotors)``)
+  with
   spin inertia J_m (motor side); its mass and its inertia about the other two axes are part of
   the body's Mb, Ixx, Izz, and its spin inertia is not part of Iyy.
 * Electrical equation (per motor): L di/dt = V - R_a i - k_e N w; with L = 0 (allowed) the
@@ -42,7 +43,8 @@ where the naive model adds only the (v, v) and (omega, omega) entries: it misses
 itself.
 
 The rotors are part of the model every controller is derived from (``rotor_mechanics``):
-rotor_inertia (J_m) and gear_ratio (N) are the last two entries of p (``derive.symbols.PARAMS``,
+rotor_inertia (J_m) and gear_ratio (N) are the last two entries of p
+(``derive.model.symbols.PARAMS``,
 defaults 0 and 1), so the model, the controllers, their linearisation and the steady state all
 see the reflected inertia and its tilt coupling; with J_m = 0 every function is the paper's.
 
@@ -99,7 +101,7 @@ def _m(name: str, latex: str, unit: str, description: str, constraint: str = "po
 
 # Order is the contract of every generated function's m argument: the electrical and friction
 # side of the motors. The gear ratio and the rotor inertia are mechanics: they are entries of p
-# (``derive.symbols.PARAMS``), so every derived function that takes p (the model, the
+# (``derive.model.symbols.PARAMS``), so every derived function that takes p (the model, the
 # controllers, their linearisation) sees the rotors.
 MOTOR_PARAMS: tuple[MotorParam, ...] = (
     _m("resistance", "R_a", "ohm", "winding (terminal) resistance", example=2.4),
@@ -176,13 +178,13 @@ class MotorModel:
     rotor_kinetic_per_wheel: sp.Expr  # 1/2 J_m (alpha_dot + N w)^2 in alpha_dot and w
 
 
-def _rotor_ke_in_w(alpha_dot: sp.Symbol, w: sp.Symbol) -> sp.Expr:
+def rotor_ke_in_w(alpha_dot: sp.Symbol, w: sp.Symbol) -> sp.Expr:
     return sp.Rational(1, 2) * J_m * (alpha_dot + N_g * w) ** 2
 
 
 def derive_motor_model(plain: Mechanics) -> MotorModel:
     """The mechanics with the rotors as bodies: the torque-input model plus the rotors' share
-    (``derive.mechanics.derive_rotors``, same frames, coordinates and constraints; the sum is
+    (``derive.model.mechanics.derive_rotors``, same frames, coordinates and constraints; the sum is
     ``derive_lagrange(rotors)``, checked in the tests), and checks of that share.
 
     Checks (each raises if it fails): the rotors' mass terms are the Hessian of their kinetic
@@ -216,7 +218,7 @@ def derive_motor_model(plain: Mechanics) -> MotorModel:
     delta = rot.mass.applyfunc(sp.factor)
     naive = sp.diag(0, 2 * N_g**2 * J_m / s.R**2, 2 * N_g**2 * J_m * s.b**2 / s.R**2)
     a_dot, w = sp.symbols("alpha_dot w", real=True)
-    return MotorModel(mech, plain, delta, naive, _rotor_ke_in_w(a_dot, w))
+    return MotorModel(mech, plain, delta, naive, rotor_ke_in_w(a_dot, w))
 
 
 # --- Programs --------------------------------------------------------------------------------
@@ -529,91 +531,3 @@ def motors_payload(mm: MotorModel, audit: dict[str, object]) -> dict[str, object
                     "the relative rate w",
         "audit": audit,
     }
-
-
-def motors_markdown(mm: MotorModel, audit: dict[str, object]) -> str:
-    """The derivation as Markdown: rotor energy and its cross term, mass matrices, equations."""
-    a_dot, w = sp.symbols(r"\dot{\alpha} w", real=True)
-    T = _rotor_ke_in_w(a_dot, w)
-    split = (sp.Rational(1, 2) * N_g**2 * J_m * w**2 + N_g * J_m * a_dot * w
-             + sp.Rational(1, 2) * J_m * a_dot**2)
-    if sp.expand(T - split) != 0:
-        raise RuntimeError("rotor energy split is wrong")
-    missed = (mm.delta_mass - mm.naive_delta_mass).applyfunc(sp.factor)
-    lines = [
-        "# DC motors and gearboxes",
-        "",
-        "Derived in `derive/actuators.py` (rotors as bodies of the Lagrangian in "
-        "`derive/mechanics.py`). Relative wheel rate w = phi_dot - alpha_dot (what an encoder on "
-        "the body measures); the rotor turns N w relative to the body, so its absolute spin "
-        "about the axle is alpha_dot + N w (and it turns with the yaw rate about the vertical; "
-        "its transverse inertia and mass belong to the body).",
-        "",
-        "## Rotor kinetic energy (per wheel)",
-        "",
-        f"$$\nT_m = {sp.latex(T)} = {sp.latex(sp.Rational(1, 2) * N_g**2 * J_m * w**2)}"
-        f" + {sp.latex(N_g * J_m * a_dot * w)} + {sp.latex(sp.Rational(1, 2) * J_m * a_dot**2)}"
-        "\n$$",
-        "",
-        "The middle term couples the rotor to the tilt rate. Adding N^2 J_m to the wheel "
-        "(1/2 N^2 J_m phi_dot^2) would put the reflected inertia on the absolute wheel rate and "
-        "drop the coupling.",
-        "",
-        "## Mass matrix in nu = [omega_alpha, v, omega]",
-        "",
-        "Both rotors add (derived: the rotors' Lagrangian reduced on the robot's constraints, "
-        "`derive.mechanics.derive_rotors`; it equals the Hessian of the rotors' energy, and "
-        "`derive_lagrange(rotors)` minus `derive_lagrange()`, tests/test_actuators.py):",
-        "",
-        f"$$\n\\Delta M = {sp.latex(mm.delta_mass)}\n$$",
-        "",
-        "N^2 J_m on each wheel would add",
-        "",
-        f"$$\n\\Delta M_{{naive}} = {sp.latex(mm.naive_delta_mass)}\n$$",
-        "",
-        "and miss",
-        "",
-        f"$$\n\\Delta M - \\Delta M_{{naive}} = {sp.latex(missed)}\n$$",
-        "",
-        "## Electrical and friction equations",
-        "",
-        "$$\nL \\frac{di}{dt} = V - R_a i - k_e N w, \\quad \\tau_{wheel} = N k_t i - "
-        "\\tau_f(w), \\quad \\tau_f(w) = c_v w + c_c \\tanh(w / \\omega_s)\n$$",
-        "",
-        "The factor N of the torque is found by the Lagrangian (k_t i acts on the rotor, the "
-        "reaction on the body). L = 0 is the first-order model (`dynamics_motors_l0`, current "
-        "algebraic). The supply clips V to +-voltage_max.",
-        "",
-        "## Energy balance",
-        "",
-        "$$\n\\frac{d}{dt}\\left(E_{bodies} + T_m + \\tfrac{1}{2} L (i_r^2 + i_l^2)\\right) = "
-        "\\sum (V i - R_a i^2 - \\tau_f(w) w - (k_e - k_t) N w i)\n$$",
-        "",
-        "## Output stage (`output_stage`)",
-        "",
-        "From the torque command tau and the measured relative wheel rate w (encoder on the body, "
-        "per wheel): i_req = (tau + k_f tau_f(w)) / (N k_t), clipped to +-current_max; "
-        "V = R_a i + k_e N w, clipped to +-min(supply, voltage_max); duty = V / supply. It also "
-        "returns the current and the wheel torque the motor is expected to give at V (L "
-        "neglected: the steady state of the electrical equation).",
-        "",
-        "## Layouts (`motors.json`)",
-        "",
-        "m = [" + ", ".join(mp.name for mp in MOTOR_PARAMS) + "]; gear_ratio and "
-        "rotor_inertia are entries of p (the model's parameters, so that the controllers' model "
-        "has the rotors); the state of "
-        "`dynamics_motors` is the state (1) followed by [i_r, i_l]; `dynamics_motors_l0` keeps "
-        "the 7 states of (1) and returns the algebraic currents.",
-        "",
-        "## Audit (random points, 30 digits)",
-        "",
-        "| check | max abs difference | scale |",
-        "|---|---|---|",
-        f"| J_m = 0: dynamics_motors = form (2) with u = N k_t i - tau_f | "
-        f"{audit['torque_input_max_abs']:.1e} | {audit['torque_input_scale']:.3g} |",
-        f"| energy balance (W) | {audit['energy_balance_max_abs_W']:.1e} | "
-        f"{audit['energy_balance_scale_W']:.3g} |",
-        f"| L = 0 model = L > 0 model at the algebraic current | "
-        f"{audit['l0_current_max_abs']:.1e} | |",
-    ]
-    return "\n".join(lines)

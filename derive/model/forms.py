@@ -2,7 +2,7 @@
 
 Form (2): x_dot = f(x) + g(x) u with x = [x, y, theta, alpha, omega_alpha, v, omega] and
 u = [tau_r, tau_l]. f1 = [v cos theta, v sin theta, omega, omega_alpha] comes from the null-space
-speeds of ``derive.mechanics``; f2 and g2 from solving its 3x3 mass-matrix system.
+speeds of ``derive.model.mechanics``; f2 and g2 from solving its 3x3 mass-matrix system.
 
 Groupings, as they fall out of the derivation (each computed, none copied):
 
@@ -44,7 +44,7 @@ T3 = sp.Matrix([[sp.Rational(1, 2), sp.Rational(1, 2)], [sp.Rational(1, 2), -sp.
 
 @dataclass(frozen=True)
 class Model:
-    """Form (2) and its pieces, all in plain symbols of ``derive.symbols``."""
+    """Form (2) and its pieces, all in plain symbols of ``derive.model.symbols``."""
 
     f: sp.Matrix  # 7x1
     g: sp.Matrix  # 7x2
@@ -81,7 +81,7 @@ def build_model(mech: Mechanics, groupings: bool = True) -> Model:
     """Bring the reduced dynamics to form (2) and compute the groupings (derived).
 
     ``groupings=False``: skip D_alpha, ..., H_bar and the term split (the paper's groupings,
-    for the audit of the printed model; the model with the rotors, ``derive.actuators.
+    for the audit of the printed model; the model with the rotors, ``derive.model.actuators.
     rotor_mechanics``, has terms the print's groupings do not, and is audited with J_m = 0).
     """
     M = mech.mass

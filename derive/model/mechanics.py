@@ -1,6 +1,7 @@
 """Lagrange's equations of the robot with its rolling constraints, from first principles.
 
-Three rigid bodies (see ``derive.symbols`` for the axes and signs): the pendulum body (mass Mb,
+Three rigid bodies (see ``derive.model.symbols`` for the axes and signs): the pendulum body (mass
+Mb,
 central inertia diag(Ixx, Iyy, Izz) in its own frame, centre of mass c_z above the axle
 midpoint) and two wheels (mass Mw, inertia Iwa about the axle and Iwd about a diameter) at -b
 (right) and +b (left) along the axle. Each wheel rolls without slipping: its contact point has
@@ -17,7 +18,8 @@ null space: with q_dot = S(q) nu (A S = 0), S^T A^T = 0, so
 a 3x3 system (block diagonal: pitch/forward 2x2, yaw 1x1). S is solved from the constraints and
 the definitions of nu, not written down by hand.
 
-With ``rotors`` (``derive.actuators``), two more bodies join the Lagrangian: each motor's rotor,
+With ``rotors`` (``derive.model.actuators``), two more bodies join the Lagrangian: each motor's
+rotor,
 on a frame fixed to the body turned by N (phi - alpha) about a_y (the gearbox makes it spin at N
 times its wheel's rate relative to the body), with spin inertia J_m and no mass of its own (its
 mass and transverse inertia are the body's). The electromagnetic torques tau_mr, tau_ml act on
@@ -38,8 +40,9 @@ from . import symbols as s
 @dataclass(frozen=True)
 class Kinematics:
     """The frames, points and coordinates of the derivation, for what else is derived from it
-    (``derive.sensors``). Expressions in them are functions of time (``dynamicsymbols``);
-    ``plainify`` turns them into the plain symbols of ``derive.symbols``.
+    (``derive.model.sensor_models``). Expressions in them are functions of time
+    (``dynamicsymbols``);
+    ``plainify`` turns them into the plain symbols of ``derive.model.symbols``.
 
     N world, A heading (yawed by theta), B body (A pitched by alpha about a_y), WR/WL wheels;
     P the axle midpoint (velocity set in N); q = [x, y, theta, alpha, phi_r, phi_l]; nu =
@@ -81,7 +84,7 @@ class Mechanics:
     mass: 3x3 in (alpha, parameters); forcing: 3x1 in (alpha, nu, tau_r, tau_l, parameters);
     speeds: (x_dot, y_dot, theta_dot, alpha_dot, phi_r_dot, phi_l_dot) in terms of nu;
     kinetic, potential: energies [J]; potential is measured from the ground;
-    kinematics: the frames and points behind it (``derive.sensors`` uses them).
+    kinematics: the frames and points behind it (``derive.model.sensor_models`` uses them).
     """
 
     mass: sp.Matrix
@@ -97,7 +100,7 @@ class Mechanics:
 
 @dataclass(frozen=True)
 class Rotors:
-    """The motors' rotors as bodies (``derive.actuators``): spin inertia and gear ratio, both
+    """The motors' rotors as bodies (``derive.model.actuators``): spin inertia and gear ratio, both
     wheels alike, and the electromagnetic torque symbol on each rotor (right, left)."""
 
     inertia: sp.Symbol

@@ -1,4 +1,4 @@
-"""The robot's sensors, derived from the frames and points of ``derive.mechanics``.
+"""The robot's sensors, derived from the frames and points of ``derive.model.mechanics``.
 
 * gyro: the body's angular velocity in N, in body axes (B): ``B.ang_vel_in(N)``;
 * accelerometer: the specific force at the IMU's mount point M, in body axes: the acceleration
@@ -18,7 +18,7 @@ model is exact for any plant, including one with friction or a changed payload.
 The wheel angles are not in the 7-state x: the simulator carries the absolute wheel angles
 phi = [phi_r, phi_l] (the mechanics' coordinates q[4], q[5]) as two more plant states and
 integrates their rates ``spin_rates`` = [(v + b omega)/R, (v - b omega)/R] (the null-space
-speeds of ``derive.mechanics``) with the same RK4 as x.
+speeds of ``derive.model.mechanics``) with the same RK4 as x.
 
 Generated functions (``sensor_programs``):
 
@@ -38,7 +38,7 @@ from ..functions import P, X
 from . import symbols as s
 from .mechanics import Mechanics
 
-SOURCE = "derive/sensors.py (sensor_model, sensor_programs)"
+SOURCE = "derive/model/sensor_models.py (sensor_model, sensor_programs)"
 
 m_x, m_y, m_z = s.IMU_MOUNT
 MOUNT_SYMBOLS: tuple[sp.Symbol, ...] = s.IMU_MOUNT

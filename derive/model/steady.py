@@ -4,15 +4,18 @@ With omega_alpha = 0 and omega_alpha_dot = 0, the pitch row of the decoupled mod
 0 = f21 + g21 C_theta, fixes C_theta = -f21/g21, and the forward row then gives the acceleration
 
     v_dot = a(alpha, omega) = f22 - g22 f21 / g21
-          = R sin(alpha) (M_b c_z g + omega^2 (...)) / (2 I_wa + (M_b + 2 M_w) R^2
+          = R sin(alpha) (M_b c_z g + omega^2 (...)) / (2 I_wa + 2 J_m N + (M_b + 2 M_w) R^2
             + M_b R c_z cos(alpha))                      (derived, ``steady_relation``),
 
 so a robot accelerating at a steadily holds the tilt alpha with a(alpha) = a: the relation
 between forward acceleration and tilt that the reference builder's default acceleration limit
-and the feasibility check (``runtime.feasibility``) use. Its small-angle slope at omega = 0 is
-da/dalpha = M_b R c_z g / (2 I_wa + (M_b + 2 M_w) R^2 + M_b R c_z) (4.43 m/s^2/rad with
-Table I). The yaw row gives the yaw torque for a yaw acceleration omega_dot: C_y = (omega_dot -
-f23)/g23, and (3) the wheel torques.
+and the feasibility check (``sbtwr.scenario.feasibility``) use. Its small-angle slope at
+omega = 0 is da/dalpha = M_b R c_z g / (2 I_wa + 2 J_m N + (M_b + 2 M_w) R^2 + M_b R c_z)
+(4.43 m/s^2/rad
+with Table I, whose J_m = 0). 2 J_m N is the rotors' cross term (the rotor spins at alpha_dot +
+N w, ``derive.model.actuators``): on the model with rotors the steady relation holds it. The
+yaw row gives the yaw torque for a yaw acceleration omega_dot: C_y = (omega_dot - f23)/g23,
+and (3) the wheel torques.
 
 steady(alpha[1], v[1], omega[1], omegadot[1], p[13]) -> (vdot[1], tau[2])
 """

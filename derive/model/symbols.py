@@ -299,7 +299,8 @@ _SENSOR_SETTINGS: tuple[Gain, ...] = (
              "one encoder count, 2 pi / counts_per_rev (2048)"),
 )
 
-# The EKF (derive/estimator.py): process noise of the model, the accelerometer model's error,
+# The EKF (derive/estimation/filters.py): process noise of the model, the accelerometer model's
+# error,
 # the initial uncertainty. Defaults tuned in the study (runtime/studies/designs, README).
 EKF_SETTINGS: tuple[Gain, ...] = (
     *_SENSOR_SETTINGS,
@@ -333,7 +334,7 @@ EKF_SETTINGS: tuple[Gain, ...] = (
              "time constant of the roll-gyro bias low-pass (roll is not in the model)"),
 )
 
-# The complementary filter (derive/estimator.py): fixed time constants and bandwidths.
+# The complementary filter (derive/estimation/filters.py): fixed time constants and bandwidths.
 CF_SETTINGS: tuple[Gain, ...] = (
     *_SENSOR_SETTINGS,
     _setting("tau_tilt", 0.3, "s", (0, 0, 1),

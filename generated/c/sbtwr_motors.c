@@ -6,7 +6,7 @@
  * derive.codegen.c_backend, the 'dynamics_motors_l0' Program given to derive.codegen.c_backend,
  * the 'wheel_rates' Program given to derive.codegen.c_backend, the 'energy_motors' Program given
  * to derive.codegen.c_backend, the 'power_motors' Program given to derive.codegen.c_backend;
- * rendered by derive/codegen/c_backend.py. Do not edit.
+ * rendered by derive/codegen/c/backend.py. Do not edit.
  * Operations after CSE (+ - * / and function calls, per call):
  *   sbtwr_motors_dynamics_motors 154
  *   sbtwr_motors_dynamics_motors_l0 150
@@ -14,7 +14,7 @@
  *   sbtwr_motors_energy_motors 78
  *   sbtwr_motors_power_motors 39
  *
- * The arithmetic is printed by derive/codegen/c_printer.py after sympy.cse (c_lower.py).
+ * The arithmetic is printed by derive/codegen/c/printer.py after sympy.cse (c_lower.py).
  */
 /* Build flags. The finiteness checks compare bit patterns (no flag can fold them away), but
  * -ffast-math and -ffinite-math-only let the compiler assume that no value is NaN or infinite

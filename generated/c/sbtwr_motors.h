@@ -7,7 +7,7 @@
  * derive.codegen.c_backend, the 'dynamics_motors_l0' Program given to derive.codegen.c_backend,
  * the 'wheel_rates' Program given to derive.codegen.c_backend, the 'energy_motors' Program given
  * to derive.codegen.c_backend, the 'power_motors' Program given to derive.codegen.c_backend;
- * rendered by derive/codegen/c_backend.py. Do not edit.
+ * rendered by derive/codegen/c/backend.py. Do not edit.
  * Operations after CSE (+ - * / and function calls, per call):
  *   sbtwr_motors_dynamics_motors 154
  *   sbtwr_motors_dynamics_motors_l0 150

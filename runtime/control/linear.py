@@ -8,7 +8,7 @@ derived model (2) is in a relative equilibrium with zero wheel torques: x, y and
     d(x - x0)/dt = A (x - x0) + B (u - u0),   A = d xdot/dx,  B = d xdot/du at (x0, u0),
 
 with A and B from the generated ``jacobians`` function: differentiated symbolically from the
-derived model in ``derive/linear.py`` (not finite differences; the tests compare it with
+derived model in ``derive/model/linear.py`` (not finite differences; the tests compare it with
 CasADi's automatic differentiation of ``dynamics``).
 """
 

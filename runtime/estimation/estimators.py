@@ -1,4 +1,4 @@
-"""The generated state estimators (``derive/estimator.py``) behind one interface.
+"""The generated state estimators (``derive/estimation/filters.py``) behind one interface.
 
 An estimator maps (est, u, gyro, accel, dphi, valid, p, config) -> (est_next, xhat), est its
 whole state (``est_names``), xhat the estimate of x the controllers take; ``<name>_init`` gives

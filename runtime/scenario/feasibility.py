@@ -2,7 +2,7 @@
 
 Along a reference the robot must accelerate at v_r_dot while turning at omega_r and omega_r_dot.
 Holding the tilt constant (omega_alpha = 0) that takes the tilt alpha with a(alpha, omega_r) =
-v_r_dot, the steady relation of ``derive/steady.py`` (generated ``steady``), and the wheel
+v_r_dot, the steady relation of ``derive/model/steady.py`` (generated ``steady``), and the wheel
 torques that ``steady`` gives at that tilt with the yaw acceleration omega_r_dot. A reference is
 refused when that tilt exceeds ``tilt_limit`` (0.2 rad, the tilt bound of the tracking targets)
 or a torque exceeds the actuator limit: the feedback needs headroom beyond these feedforward

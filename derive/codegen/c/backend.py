@@ -2,19 +2,19 @@
 
 Generic over Programs: ``write_c`` gets every Program the derivation produced and a ``CConfig``
 whose ``units`` say, as data, which Programs go into which header/source pair and of which kind
-(``derive.codegen.c_config``). Per kind the backend builds the render context and renders the
+(``derive.codegen.c.config``). Per kind the backend builds the render context and renders the
 kind's templates:
 
 * ``controller``: controllers (``<prefix>_init/_step``), generic over Programs with the
-  signature ``derive.codegen.c_render.check_controller`` accepts; adaptive ones (an argument
+  signature ``derive.codegen.c.render.check_controller`` accepts; adaptive ones (an argument
   ``theta``, an output ``theta_next``) keep theta in their state, its initial value from
   ``Program.initial`` (or the ``theta0`` argument);
 * ``functions``: pure functions (``<unit.c_prefix><name>``), e.g. the plant model;
 * ``estimator``: state estimators (``<prefix>_init/_step`` on a caller-owned state, each step
-  Program with its ``<name>_init``; ``derive.codegen.c_estimator``).
+  Program with its ``<name>_init``; ``derive.codegen.c.estimator``).
 
 Besides the units it writes ``sbtwr_c.json`` (the C API manifest the runtime's ctypes binding
-reads), ``README.md``, ``MISRA.md`` (deviations, ``derive.codegen.c_misra``) and ``example/``.
+reads), ``README.md``, ``MISRA.md`` (deviations, ``derive.codegen.c.misra``) and ``example/``.
 Where a Program comes from is ``Program.source``; nothing here imports a derivation module.
 
 Nothing here compiles or runs the C: sizes, stack and instruction counts are measurements
@@ -39,7 +39,7 @@ from . import render as c_render
 from .config import CConfig, CUnit
 from .render import CheckedFunction, ControllerSpec, ModelFunction, SymbolInfo
 
-BACKEND = "derive/codegen/c_backend.py"
+BACKEND = "derive/codegen/c/backend.py"
 
 
 def resolve_theta0(program: Program, theta0: Mapping[str, Sequence[float]] | None

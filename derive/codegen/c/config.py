@@ -3,7 +3,7 @@
 One ``CConfig`` drives the whole render, as SymForce's per-language codegen configs do. The
 library is a tuple of ``CUnit``s, each a header/source pair holding Programs of one *kind*; a
 kind names the template pair (``templates/c/<kind>.h.j2``, ``<kind>.c.j2``) and the render
-context ``derive.codegen.c_backend`` builds for it. Provenance (``Program.source``) and titles
+context ``derive.codegen.c.backend`` builds for it. Provenance (``Program.source``) and titles
 (``Program.title``) travel with the Programs, so nothing here names a derivation module.
 """
 

@@ -7,9 +7,10 @@ An estimator unit lists step Programs with the signature
 
 each with its ``<name>_init(x0[7], config[C]) -> (est[E])`` among the Programs. The C API
 (``templates/c/estimator.{h,c}.j2``) keeps est in a caller-owned, double-buffered state; its
-config entries carry units and sign constraints from ``derive.symbols`` (like gains). The
+config entries carry units and sign constraints from ``derive.model.symbols`` (like gains). The
 entries of est are named by their symbols; a covariance is the trailing block of symbols
-``P_<a>_<b>`` (upper triangle, row by row, as ``derive.estimator`` lays it out), and the step
+``P_<a>_<b>`` (upper triangle, row by row, as ``derive.estimation.filters`` lays it out), and the
+step
 checks that every variance ``P_<a>_<a>`` stays > 0.
 """
 
@@ -142,7 +143,7 @@ def render_estimators(specs: Sequence[EstimatorSpec], config: CConfig, unit: CUn
     env = environment(config)
     sources = ", ".join(dict.fromkeys(e.source for e in specs))
     ctx = {**common_context(config), "unit": unit, "estimators": specs,
-           "sources": sources + "; rendered by derive/codegen/c_backend.py",
+           "sources": sources + "; rendered by derive/codegen/c/backend.py",
            "sample_bits": SAMPLE_BITS}
     return {f"{unit.stem}{ext}": render(env, f"estimator{ext}.j2", **ctx)
             for ext in (".h", ".c")}

@@ -72,10 +72,10 @@ def markdown() -> str:
         "Checked with `cppcheck --addon=misra` (Debian's cppcheck; the addon checks the "
         "decidable rules it implements) on `sbtwr_controller.c` and `sbtwr_model.c`, in the "
         "float and the double configuration, by `tests/test_c_misra.py`. Findings are fixed in "
-        "the printer (`derive/codegen/c_printer.py`) or the templates (`templates/c/`) where "
+        "the printer (`derive/codegen/c/printer.py`) or the templates (`templates/c/`) where "
         "reasonable; what remains is listed here as a deviation with its reason, as MISRA "
         "Compliance:2020 asks. The test fails on a finding without a row and on a row without a "
-        "finding. The table is generated from `derive/codegen/c_misra.py`.",
+        "finding. The table is generated from `derive/codegen/c/misra.py`.",
         "",
         "Fixed rather than deviated: explicit operator precedence in every generated "
         "expression (12.1), a single exit per function (15.5), Boolean conditions without "

@@ -2,7 +2,7 @@
 
 The templates hold layout only; every arithmetic expression comes from ``c_lower`` (CSE,
 ordering) and ``c_printer`` (text). This module gathers what the templates show: layouts with
-units and sign constraints (from ``derive.symbols``), default values, the lowered bodies and
+units and sign constraints (from ``derive.model.symbols``), default values, the lowered bodies and
 their operation counts, and the C API manifest the runtime binds to (``sbtwr_c.json``).
 
 A controller Program must have the arguments ``x[7], ref[7], p[13], gains[G]`` and optionally
@@ -122,7 +122,7 @@ class Entry:
 
 
 def symbol_table() -> dict[sp.Symbol, SymbolInfo]:
-    """Parameters, gains (every tuple of ``Gain`` in ``derive.symbols``), state, reference."""
+    """Parameters, gains (every tuple of ``Gain`` in ``derive.model.symbols``), state, reference."""
     table: dict[sp.Symbol, SymbolInfo] = {}
     for p in s.PARAMS:
         table[p.symbol] = SymbolInfo(p.name, p.unit, p.positive, p.value, p.description)

@@ -5,7 +5,7 @@ The hobby robot on the figure-eight (40 s, 40 000 periods, L = 0, 4 RK4 substeps
 sliding-mode controller, voltage output:
 
 * ``compiled``: ``sbtwr.sim.loop.ClosedLoop`` (one CasADi-generated C period: controller,
-  output stage, the plant with motors by RK4, the C driver ``csrc/closed_loop.c``);
+  output stage, the plant with motors by RK4, the C driver ``sbtwr/sim/csrc/loop.c``);
 * ``plain C``: ``sbtwr.host_c.sil_motors.SilMotorLoop`` in double (the generated C controller, the
   generated C output stage ``sbtwr_output_stage``, the generated C plant with motors, the loop
   ``csrc/sil_motor_loop.c``): the same work written as a C program would;

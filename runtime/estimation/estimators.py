@@ -8,7 +8,6 @@ the covariance's packing) are read from ``generated/estimators.json``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
@@ -49,7 +48,7 @@ class Estimator:
             vals.update(m_x=imu.mount[0], m_y=imu.mount[1], m_z=imu.mount[2],
                         gyro_noise=max(imu.gyro_noise, floor),
                         accel_noise=max(imu.accel_noise, floor),
-                        enc_resolution=2.0 * math.pi / spec.encoders.counts_per_rev)
+                        enc_resolution=spec.encoders.resolution)
         if dt is not None:
             vals["dt"] = dt
         for k, v in (overrides or {}).items():

@@ -75,7 +75,13 @@ class EncoderSpec:
     @property
     def resolution(self) -> float:
         """One count [rad]."""
-        return 2.0 * math.pi / self.counts_per_rev
+        return count_resolution(self.counts_per_rev)
+
+
+def count_resolution(counts_per_rev: Any) -> Any:
+    """One encoder count [rad]: 2 pi / counts_per_rev (a number or a CasADi expression; the
+    one place of this rule)."""
+    return 2 * math.pi / counts_per_rev
 
 
 @dataclass(frozen=True)
@@ -88,8 +94,14 @@ class SensorSpec:
     encoders: EncoderSpec = field(default_factory=EncoderSpec)
 
     def delay_steps(self, h: float) -> int:
-        """The delay in plant steps of ``h`` seconds (validated to be a whole number)."""
-        return round(self.delay / h)
+        """The delay in plant steps of ``h`` seconds [s]; ValueError (the reason, to be prefixed
+        with where the delay came from) if it is not a whole number of them. The one place of
+        this rule: ``check_delay`` and ``sbtwr.sim.config.delay_steps`` call it."""
+        k = self.delay / h
+        if abs(k - round(k)) > 1e-9 * max(1.0, k):
+            raise ValueError(f"must be a multiple of the plant step dt / substeps = {h:g} s "
+                             f"(0, {h:g}, {2 * h:g}, ...)")
+        return round(k)
 
 
 @dataclass(frozen=True)
@@ -260,8 +272,7 @@ def check_delay(spec: SensorSpec | None, dt: float, substeps: int, loc: Loc) -> 
     ``sensors.delay``)."""
     if spec is None:
         return
-    h = dt / substeps
-    k = spec.delay / h
-    if abs(k - round(k)) > 1e-9 * max(1.0, k):
-        raise loc.error(spec.delay, f"must be a multiple of the plant step dt / substeps = "
-                                    f"{h:g} s (0, {h:g}, {2 * h:g}, ...)")
+    try:
+        spec.delay_steps(dt / substeps)
+    except ValueError as err:
+        raise loc.error(spec.delay, str(err)) from None

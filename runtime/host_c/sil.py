@@ -30,18 +30,16 @@ import numpy as np
 from ..core import cbuild, layout
 from ..estimation import estimators
 from ..estimation.sensors import draw_errors
-from ..sim.loop import (
+from ..sim.args import check_run_args
+from ..sim.config import (
     THETA_EVERY,
-    Layout,
     Sensing,
     SimConfig,
-    SimResult,
     SimulationError,
-    _vector,
-    assemble_result,
-    check_run_args,
     delay_steps,
+    vector,
 )
+from ..sim.result import Layout, SimResult, assemble_result
 from . import controllers as cctl
 
 CSRC = Path(__file__).resolve().parent / "csrc"
@@ -215,7 +213,7 @@ class SilLoop:
             return assemble_result(cfg, args, np.hstack([X[:done], LOGU[:done]]), SLOW, lay,
                                    self.diag_names)
         spec = self.sensing.spec
-        xh0 = args.x0 if xhat0 is None else _vector("xhat0", xhat0, len(layout.state()))
+        xh0 = args.x0 if xhat0 is None else vector("xhat0", xhat0, len(layout.state()))
         cfg_vec = np.zeros(0)
         est0 = None
         if self.estimator is not None:

@@ -20,17 +20,9 @@ import numpy as np
 
 from ..core import cbuild, layout
 from ..robot import motors
-from ..sim.loop import (
-    MOTOR_SERIES,
-    THETA_EVERY,
-    Layout,
-    MotorDrive,
-    SimConfig,
-    SimResult,
-    SimulationError,
-    assemble_result,
-    check_run_args,
-)
+from ..sim.args import check_run_args
+from ..sim.config import MOTOR_SERIES, THETA_EVERY, MotorDrive, SimConfig, SimulationError
+from ..sim.result import Layout, SimResult, assemble_result
 from . import controllers as cctl
 from . import sil
 

@@ -1,43 +1,45 @@
-/* The measured closed loop's driver around a CasADi-generated step `ml_step`
- * (runtime/simulate.py, build_measured_step).
+/* The closed loop's driver around a CasADi-generated step `loop_step` (runtime/sim/step.py,
+ * build_step): the one compiled loop, whatever stages (sensors, estimator, delay, motors) the
+ * step has.
  *
- * ml_step(z[nz], ref[ML_N_REF], p_plant[np], p_ctrl[np], gains[ng], sens[ns], consts[nc])
+ * loop_step(z[nz], ref[LOOP_N_REF], p_plant[np], p_ctrl[np], gains[ng], sens[ns], consts[nc])
  *   -> (z_next[nz], log[nlog], slow[nslow])
  * z is the loop's whole state; the last log entry is a status code (1 ok, 0 stopped, -1 fell,
  * -2 non-finite). Per step the loop writes the log to row k of LOG (C order) and, every
- * `slow_every` steps, the slow log (adapted parameters, estimator state) to a row of SLOW. It
+ * `slow_every` steps, the slow log (estimator state, adapted parameters) to a row of SLOW. It
  * stops after the first step whose code is not 1. Work arrays are allocated once per run.
- * ml_config.h (written by runtime/simulate.py from the generated layouts) gives the sizes.
+ * loop_config.h (written by runtime/sim/loop.py from the generated layouts) gives the sizes;
+ * a step without sensors has ns = nc = 0 and takes sens = consts = NULL.
  */
 #include <stdlib.h>
 #include <string.h>
 
-#include "ml_config.h"
-#include "ml_step.h"
+#include "loop_config.h"
+#include "loop_step.h"
 
-#define ML_MAX_ARG 16
-#define ML_MAX_RES 8
+#define LOOP_MAX_ARG 16
+#define LOOP_MAX_RES 8
 
 /* Returns the number of steps taken (n if the run completed), or -1 if the work arrays cannot
  * be sized or allocated. *_stride: 0 for an input constant over the run, its length for one row
  * per step. SLOW receives floor(steps / slow_every) rows (after steps slow_every,
  * 2 slow_every, ...). */
-int ml_run(const double *z0, const double *ref, const double *pp, int pp_stride,
-           const double *pc, int pc_stride, const double *gains, const double *sens,
-           int sens_stride, const double *consts, int n, int slow_every, double *LOG,
-           double *SLOW) {
+int loop_run(const double *z0, const double *ref, const double *pp, int pp_stride,
+             const double *pc, int pc_stride, const double *gains, const double *sens,
+             int sens_stride, const double *consts, int n, int slow_every, double *LOG,
+             double *SLOW) {
     casadi_int sz_arg, sz_res, sz_iw, sz_w;
-    const casadi_real *arg[ML_MAX_ARG];
-    casadi_real *res[ML_MAX_RES];
+    const casadi_real *arg[LOOP_MAX_ARG];
+    casadi_real *res[LOOP_MAX_RES];
     casadi_int *iw;
     casadi_real *w, *zbuf, *zcur, *znext, *tmp, *slow;
     int k, done = 0;
-    const int nz = (int)ml_step_sparsity_out(0)[0];
-    const int nlog = (int)ml_step_sparsity_out(1)[0];
-    const int nslow = (int)ml_step_sparsity_out(2)[0];
+    const int nz = (int)loop_step_sparsity_out(0)[0];
+    const int nlog = (int)loop_step_sparsity_out(1)[0];
+    const int nslow = (int)loop_step_sparsity_out(2)[0];
 
-    if (ml_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w) || sz_arg > ML_MAX_ARG ||
-        sz_res > ML_MAX_RES || slow_every < 1)
+    if (loop_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w) || sz_arg > LOOP_MAX_ARG ||
+        sz_res > LOOP_MAX_RES || slow_every < 1)
         return -1;
     iw = (casadi_int *)malloc((size_t)(sz_iw > 0 ? sz_iw : 1) * sizeof(casadi_int));
     w = (casadi_real *)malloc((size_t)(sz_w > 0 ? sz_w : 1) * sizeof(casadi_real));
@@ -55,7 +57,7 @@ int ml_run(const double *z0, const double *ref, const double *pp, int pp_stride,
     for (k = 0; k < n; ++k) {
         double *log = LOG + (size_t)k * (size_t)nlog;
         arg[0] = zcur;
-        arg[1] = ref + (size_t)k * (size_t)ML_N_REF;
+        arg[1] = ref + (size_t)k * (size_t)LOOP_N_REF;
         arg[2] = pp + (size_t)k * (size_t)pp_stride;
         arg[3] = pc + (size_t)k * (size_t)pc_stride;
         arg[4] = gains;
@@ -64,7 +66,7 @@ int ml_run(const double *z0, const double *ref, const double *pp, int pp_stride,
         res[0] = znext;
         res[1] = log;
         res[2] = slow;
-        ml_step(arg, res, iw, w, 0);
+        loop_step(arg, res, iw, w, 0);
         if (nslow > 0 && (k + 1) % slow_every == 0)
             memcpy(SLOW + (size_t)((k + 1) / slow_every - 1) * (size_t)nslow, slow,
                    (size_t)nslow * sizeof(double));

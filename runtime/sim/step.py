@@ -1,0 +1,318 @@
+"""One control period of the closed loop as a CasADi expression graph (``build_step``), with
+the loop's optional stages: sensors (sampling, sensor errors, encoder counts), estimator,
+delay, and the output stage of the motors.
+
+Here, once each: the RK4 step (``rk4``), the status check (``status``), the plant's rate under
+a held input (``plant_rate``), the motor series (``motor_log``) and the layout of the loop's
+state z (``z_parts``); the encoder count is ``sbtwr.estimation.sensors.count_resolution``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+
+from ..control.controllers import Controller
+from ..core import artifacts, layout
+from ..estimation import estimators
+from ..estimation.sensors import count_resolution
+from .config import LoopShape, SimConfig, n_motor
+from .result import CODE_FELL, CODE_NONFINITE, reading_sizes
+
+#: Per period, a measured loop reads [gyro errors, accel errors, imu valid, encoders valid]
+#: (``sbtwr.estimation.sensors.SensorErrors``): the two valid flags after the errors.
+N_VALID = 2
+
+
+def rk4(f: Callable[[ca.SX], ca.SX], s: ca.SX, h: float) -> ca.SX:
+    """One classical Runge-Kutta step of ds/dt = f(s) over h [s] (the loop's only
+    integrator; the input is held over the step)."""
+    k1 = f(s)
+    k2 = f(s + h / 2 * k1)
+    k3 = f(s + h / 2 * k2)
+    k4 = f(s + h * k3)
+    return s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def status(alive: ca.SX, values: Sequence[ca.SX], alpha_next: ca.SX, fall_angle: float
+           ) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """(ok, code, finite): the step is kept if alive, every entry of ``values`` finite and the
+    robot standing (|alpha| < fall_angle after the step). Code per step: 1 ok, 0 already
+    stopped, -1 fell, -2 non-finite."""
+    # A NaN fails every comparison, so "|v| < 1e300" is false for NaN and for inf.
+    finite = ca.SX(1)
+    for v in values:
+        for k in range(v.numel()):
+            finite = ca.logic_and(finite, ca.fabs(v[k]) < 1e300)
+    standing = ca.fabs(alpha_next) < fall_angle
+    ok = ca.logic_and(alive > 0.5, ca.logic_and(finite, standing))
+    code = ca.if_else(alive < 0.5, 0, ca.if_else(ok, 1, ca.if_else(finite, CODE_FELL,
+                                                                   CODE_NONFINITE)))
+    return ok, code, finite
+
+
+def friction_torque(x: ca.SX, p: ca.SX, c: float) -> ca.SX:
+    """Viscous wheel friction -c w [N m], w the relative spin of each wheel (v +- b omega)/R -
+    omega_alpha (derived: derive.model's wheel kinematics); the right wheel (+) first, as u."""
+    ps, xs = layout.parameters(), layout.state()
+    R, b = p[ps.index("R")], p[ps.index("b")]
+    om_a, v, om = x[xs.index("omega_alpha")], x[xs.index("v")], x[xs.index("omega")]
+    return -c * ca.vertcat((v + b * om) / R - om_a, (v - b * om) / R - om_a)
+
+
+def _motor_index(name: str) -> int:
+    return [str(r["name"]) for r in artifacts.load_json("motors.json")["parameters"]].index(name)
+
+
+def motor_friction(w: ca.SX, m: ca.SX) -> ca.SX:
+    """Gearbox friction at the wheel (derived: derive.actuators.friction), for the logged
+    motor torque: c_v w + c_c tanh(w / omega_s)."""
+    c_v, c_c, w_s = (m[_motor_index(n)] for n in ("viscous", "coulomb", "coulomb_speed"))
+    return c_v * w + c_c * ca.tanh(w / w_s)
+
+
+def motor_log(u: ca.SX, V: ca.SX, duty: ca.SX, i_end: ca.SX, xn: ca.SX, pp: ca.SX, m_p: ca.SX,
+              tau_exp: ca.SX) -> ca.SX:
+    """The motor series of a period (``MOTOR_SERIES``): voltages and duties of the output
+    stage, currents and motor torques at the period's end, saturated (the output stage's
+    expected torque differs from the command)."""
+    k_t = m_p[_motor_index("torque_constant")]
+    ratio = pp[layout.parameters().index("gear_ratio")]
+    tau_m = ratio * k_t * i_end - motor_friction(artifacts.function("wheel_rates")(xn, pp), m_p)
+    sat = ca.logic_or(ca.fabs(tau_exp[0] - u[0]) > 1e-9 * (1 + ca.fabs(u[0])),
+                      ca.fabs(tau_exp[1] - u[1]) > 1e-9 * (1 + ca.fabs(u[1])))
+    return ca.vertcat(V, duty, i_end, tau_m, sat)
+
+
+def n_voltage() -> int:
+    """Motor voltages the output stage gives (``generated/motors.json``, output_stage)."""
+    return artifacts.function("output_stage").size1_out(0)
+
+
+def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tuple[str, int]]:
+    """The layout of the loop's state z, (name, size) in order; the one definition.
+
+    [x; alive; cur (the motor currents, inductive motors only); <measured: phi (absolute wheel
+    angles), counts_last (the encoder counts last delivered), u0 .. u{d+1} (the queue entries
+    of the last d + 2 periods: the torque [and the motor voltages], d = delay // substeps)>;
+    est (the estimator's state); theta (the adaptive parameters)].
+    """
+    nx, nu = len(layout.state()), len(layout.inputs())
+    parts = [("x", nx), ("alive", 1), ("cur", cfg.n_current)]
+    n_est = 0
+    if shape.measured:
+        n_w = reading_sizes()[2]
+        nq = nu + (n_voltage() if cfg.voltage else 0)
+        d = shape.delay_steps // cfg.substeps
+        parts += [("phi", n_w), ("counts_last", n_w), *((f"u{i}", nq) for i in range(d + 2))]
+        if shape.estimator != "ideal":
+            n_est = estimators.load(shape.estimator).n_est
+    return [*parts, ("est", n_est), ("theta", controller.n_theta)]
+
+
+@dataclass
+class _Period:
+    """The symbols of one period: the step's inputs and z split by ``z_parts``."""
+
+    z: ca.SX
+    ref: ca.SX
+    pp: ca.SX
+    pc: ca.SX
+    g_all: ca.SX
+    sens: ca.SX
+    consts: ca.SX
+    part: dict[str, ca.SX]
+    gains: ca.SX
+    m_p: ca.SX
+    m_c: ca.SX
+    drive: ca.SX
+
+    @property
+    def inputs(self) -> list[ca.SX]:
+        return [self.z, self.ref, self.pp, self.pc, self.g_all, self.sens, self.consts]
+
+    def queue(self, n: int) -> list[ca.SX]:
+        """The delay queue u_{k-n}, ..., u_{k-1}."""
+        return [self.part[f"u{i}"] for i in range(n)]
+
+
+def _symbols(controller: Controller, cfg: SimConfig, shape: LoopShape) -> _Period:
+    parts = z_parts(controller, cfg, shape)
+    npar = len(layout.parameters())
+    ng, nm = len(controller.gain_names), (n_motor() if cfg.voltage else 0)
+    g_all = ca.SX.sym("gains", ng + (2 * nm + len(_drive_names()) if cfg.voltage else 0))
+    n_sens = n_consts = 0
+    if shape.measured:
+        n_g, n_a, _ = reading_sizes()
+        n_sens = n_g + n_a + N_VALID
+        est = None if shape.estimator == "ideal" else estimators.load(shape.estimator)
+        n_consts = _n_mount() + 1 + (0 if est is None else len(est.config_names))
+    z = ca.SX.sym("z", sum(n for _, n in parts))
+    part, k0 = {}, 0
+    for name, n in parts:
+        part[name] = z[k0:k0 + n]
+        k0 += n
+    return _Period(z, ca.SX.sym("ref", len(layout.reference())), ca.SX.sym("p_plant", npar),
+                   ca.SX.sym("p_ctrl", npar), g_all, ca.SX.sym("sens", n_sens),
+                   ca.SX.sym("consts", n_consts), part, g_all[:ng], g_all[ng:ng + nm],
+                   g_all[ng + nm:ng + 2 * nm], g_all[ng + 2 * nm:])
+
+
+def _drive_names() -> list[str]:
+    return [str(r["name"]) for r in artifacts.load_json("motors.json")["drive"]]
+
+
+def _n_mount() -> int:
+    return artifacts.function("sensors").size1_in(3)
+
+
+def held_input(cfg: SimConfig, pp: ca.SX, s: ca.SX, q: ca.SX) -> ca.SX:
+    """What the plant holds over one RK4 step from state s under queue entry q: the torque
+    (with the wheel friction at s), or the motor voltages (q's tail)."""
+    nu = len(layout.inputs())
+    if cfg.voltage:
+        return q[nu:]
+    return q + friction_torque(s, pp, cfg.friction) if cfg.friction else q
+
+
+def plant_rate(cfg: SimConfig, pp: ca.SX, m_p: ca.SX, s: ca.SX, held: ca.SX) -> ca.SX:
+    """d[x; cur]/dt under the held input: the generated ``dynamics`` (torque output),
+    ``dynamics_motors`` (inductive motors) or ``dynamics_motors_l0``."""
+    if not cfg.voltage:
+        return artifacts.function("dynamics")(s, held, pp)
+    if cfg.inductive:
+        return artifacts.function("dynamics_motors")(s, held, pp, m_p)
+    return artifacts.function("dynamics_motors_l0")(s, held, pp, m_p)[0]
+
+
+@dataclass
+class _Samples:
+    """What the sensors deliver at t_k (after their errors): the stage a fault injector or a
+    sensor-log writer plugs into, between the sensors and the estimator."""
+
+    gyro: ca.SX
+    accel: ca.SX
+    counts: ca.SX
+    valid: ca.SX
+    counts_next: ca.SX
+    dphi: ca.SX
+
+
+def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
+    """The sensors at t_k: the accelerometer with the state derivative under the torque in
+    effect just before t_k (u_{k-d-1} = queue[1]), the run's errors added, the encoders
+    truncated to counts."""
+    nx = len(layout.state())
+    n_g, n_a, _ = reading_sizes()
+    x, cur, phi = io.part["x"], io.part["cur"], io.part["phi"]
+    q1 = io.queue(2)[1]
+    s = ca.vertcat(x, cur)
+    xdot = plant_rate(cfg, io.pp, io.m_p, s, held_input(cfg, io.pp, s, q1))[:nx]
+    mount, cpr = io.consts[:_n_mount()], io.consts[_n_mount()]
+    gyro, accel, wheel = artifacts.function("sensors")(x, xdot, io.pp, mount, phi)
+    count = count_resolution(cpr)
+    counts = ca.floor(wheel / count)  # truncation to counts
+    valid = io.sens[n_g + n_a:]
+    counts_last = io.part["counts_last"]
+    return _Samples(gyro + io.sens[:n_g], accel + io.sens[n_g:n_g + n_a], counts, valid,
+                    ca.if_else(valid[1] > 0.5, counts, counts_last),
+                    (counts - counts_last) * count)
+
+
+def _estimate(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
+              ) -> tuple[ca.SX, ca.SX]:
+    """(est_next, xhat): the estimator fuses the samples with the mean torque of the last
+    period; "ideal" gives the true state."""
+    nu, S = len(layout.inputs()), cfg.substeps
+    r = shape.delay_steps % S
+    q = io.queue(2)
+    if shape.estimator == "ideal":
+        return io.part["est"], io.part["x"]
+    u_last = (r * q[0][:nu] + (S - r) * q[1][:nu]) / S  # mean torque, last period
+    est_cfg = io.consts[_n_mount() + 1:]
+    return estimators.load(shape.estimator).function(
+        io.part["est"], u_last, smp.gyro, smp.accel, smp.dphi, smp.valid, io.pc, est_cfg)
+
+
+def _output(io: _Period, cfg: SimConfig, shape: LoopShape, u: ca.SX, xhat: ca.SX
+            ) -> tuple[ca.SX, tuple[ca.SX, ...]]:
+    """(q, motor outputs): the queue entry of this period (the torque clipped to
+    ``torque_limit``; voltage output: [expected torque; voltages] of the output stage, which
+    sees the plant's exact wheel rates, or in a measured loop those of the estimate) and
+    (V, duty, tau_expected) with voltage output."""
+    if not cfg.voltage:
+        return ca.fmin(cfg.torque_limit, ca.fmax(-cfg.torque_limit, u)), ()
+    rates = artifacts.function("wheel_rates")
+    w = rates(xhat, io.pc) if shape.measured else rates(io.part["x"], io.pp)
+    V, duty, _, tau_exp = artifacts.function("output_stage")(u, w, io.pc, io.m_c, io.drive)
+    return ca.vertcat(tau_exp, V), (V, duty, tau_exp)
+
+
+def _integrate(io: _Period, cfg: SimConfig, shape: LoopShape, before: ca.SX, after: ca.SX
+               ) -> ca.SX:
+    """[x; cur; <measured: phi>] after ``substeps`` RK4 steps, holding the queue entry
+    ``before`` (u_{k-d-1}) for the first delay_steps % substeps of them, then ``after``
+    (u_{k-d}); without a delay stage both are this period's."""
+    nx, nc = len(layout.state()), cfg.n_current
+    r = shape.delay_steps % cfg.substeps
+    rates = artifacts.function("spin_rates")
+    zn = ca.vertcat(io.part["x"], io.part["cur"], *([io.part["phi"]] if shape.measured else []))
+    for j in range(cfg.substeps):
+        held = held_input(cfg, io.pp, zn[:nx], before if j < r else after)
+
+        def rhs(zz: ca.SX, held: ca.SX = held) -> ca.SX:
+            dx = plant_rate(cfg, io.pp, io.m_p, zz[:nx + nc], held)
+            return ca.vertcat(dx, rates(zz[:nx], io.pp)) if shape.measured else dx
+
+        zn = rk4(rhs, zn, cfg.h)
+    return zn
+
+
+def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None = None
+               ) -> ca.Function:
+    """One control period as an SX Function ``loop_step``.
+
+    (z (``z_parts``), ref[n_ref], p_plant[n_params], p_ctrl[n_params], gains, sens, consts) ->
+    (z_next, log, slow), log and slow as ``sbtwr.sim.result.Layout``. gains: the
+    controller's, then with voltage output ``MotorDrive.vector()``; sens (measured loop only):
+    the run's errors of one period (``SensorErrors.rows()``); consts (measured only): [mount,
+    counts_per_rev, estimator config].
+    """
+    shape = shape or LoopShape()
+    io = _symbols(controller, cfg, shape)
+    nx, nu, nc = len(layout.state()), len(layout.inputs()), cfg.n_current
+    x, alive = io.part["x"], io.part["alive"]
+    smp = _sample(io, cfg, shape) if shape.measured else None
+    est_next, xhat = _estimate(io, cfg, shape, smp) if smp else (io.part["est"], x)
+    u, theta_next, diag = controller.step_sx(xhat, io.ref, io.pc, io.gains, io.part["theta"])
+    q, motor = _output(io, cfg, shape, u, xhat)
+    # the delay queue u_{k-d-2}, ..., u_k: the plant gets u_{k-d-1} (``before``) until the delay
+    # has passed within this period, then u_{k-d} (``after``)
+    ext = [*io.queue(shape.delay_steps // cfg.substeps + 2), q] if smp else [q, q, q]
+    before, after = ext[1], ext[2]
+    zn = _integrate(io, cfg, shape, before, after)
+    xn, curn, phin = zn[:nx], zn[nx:nx + nc], zn[nx + nc:]
+    S, r = cfg.substeps, shape.delay_steps % cfg.substeps
+    if cfg.voltage:
+        u_applied = u  # the command (the motors' torques are in the motor series)
+        i_end = curn if cfg.inductive else artifacts.function("dynamics_motors_l0")(
+            xn, after[nu:], io.pp, io.m_p)[1]
+        mlog = motor_log(u, motor[0], motor[1], i_end, xn, io.pp, io.m_p, motor[2])
+    else:
+        u_applied = (r * before + (S - r) * after) / S if smp else q
+        mlog = ca.SX(0, 1)
+    ok, code, _ = status(alive, [zn, u, *([xhat] if smp else [])], xn[layout.state()
+                                                                      .index("alpha")],
+                         cfg.fall_angle)
+    sensing = [phin, smp.counts_next, *ext[1:]] if smp else []
+    moved = ca.vertcat(xn, 1, curn, *sensing, est_next, theta_next)
+    z_next = ca.if_else(ok, moved, ca.vertcat(x, 0, io.z[nx + 1:]))
+    readings = [xhat, smp.gyro, smp.accel, smp.counts] if smp else []
+    log = ca.vertcat(ca.if_else(ok, xn, x), ca.if_else(ok, 1, 0), u_applied, diag, *readings,
+                     mlog, code)
+    # one elimination over the whole period: the inlined functions share subexpressions (the
+    # sampled xdot and the first RK4 stage, the estimator's and the controller's trigonometry)
+    outs = ca.cse([z_next, log, ca.vertcat(est_next, theta_next)])
+    return ca.Function("loop_step", io.inputs, outs)

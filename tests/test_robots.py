@@ -143,12 +143,12 @@ def test_defaults_and_layout():
 
 
 @pytest.mark.parametrize(("change", "needle"), [
-    ({"resistance": -1.0}, "motors.resistance = -1.0: must be a finite number > 0 (ohm)"),
-    ({"gear_ratio": 0}, "motors.gear_ratio = 0: must be a finite number > 0 (1)"),
-    ({"viscous": -0.1}, "motors.viscous = -0.1: must be a finite number >= 0 (N m s/rad)"),
-    ({"inductance": True}, "motors.inductance = True: must be a finite number >= 0 (H)"),
-    ({"current_max": "3 A"}, "motors.current_max = '3 A': must be a finite number > 0 (A)"),
-    ({"coulomb": float("nan")}, "motors.coulomb = nan: must be a finite number >= 0 (N m)"),
+    ({"resistance": -1.0}, "motors.resistance = -1.0: must be a number > 0 [ohm]"),
+    ({"gear_ratio": 0}, "motors.gear_ratio = 0: must be a number > 0"),
+    ({"viscous": -0.1}, "motors.viscous = -0.1: must be a number >= 0 [N m s/rad]"),
+    ({"inductance": True}, "motors.inductance = True: must be a number >= 0 [H]"),
+    ({"current_max": "3 A"}, "motors.current_max = '3 A': must be a number > 0 [A]"),
+    ({"coulomb": float("nan")}, "motors.coulomb = nan: not finite: must be a number >= 0 [N m]"),
     ({"gearratio": 30}, "motors.gearratio = 30: unknown key; did you mean 'gear_ratio'? "
                         "allowed: resistance"),
     ({"coulomb_speed": 0.1}, "motors.coulomb_speed = 0.1: unknown key"),

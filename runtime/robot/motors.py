@@ -13,7 +13,6 @@ the vector each fills are ``generated/motors.json`` ``table``; m's order is its
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,8 +21,10 @@ import numpy as np
 
 from ..core.artifacts import load_json
 from ..core.errors import InputError, describe, did_you_mean, key
+from ..core.schema import Loc, Number
+from . import files
 
-ROBOT_DIR = Path(__file__).resolve().parent / "robots"
+ROBOT_DIR = files.ROBOT_DIR
 
 
 class MotorError(InputError):
@@ -99,9 +100,14 @@ def keys() -> tuple[str, ...]:
     return tuple(str(r["name"]) for r in table_layout())
 
 
+def _number(rec: Mapping[str, object]) -> Number:
+    """The check of one [motors] value from its record's constraint and unit."""
+    bound = {"gt": 0.0} if rec["constraint"] == "positive" else {"ge": 0.0}
+    return Number(str(rec["unit"]), **bound)
+
+
 def _allowed(rec: Mapping[str, object]) -> str:
-    bound = "> 0" if rec["constraint"] == "positive" else ">= 0"
-    return f"must be a finite number {bound} ({rec['unit']})"
+    return _number(rec).allowed()
 
 
 def validate(raw: Mapping[str, object], where: str = "[motors]", *,
@@ -128,14 +134,11 @@ def validate(raw: Mapping[str, object], where: str = "[motors]", *,
             if rec["default"] is None:
                 problems.append(f"motors.{name} is missing: required, {_allowed(rec)}")
             continue
-        val = raw[name]
-        ok = not isinstance(val, bool) and isinstance(val, int | float) and math.isfinite(val)
-        if ok:
-            ok = val > 0 if rec["constraint"] == "positive" else val >= 0
-        if not ok:
-            problems.append(describe(None, f"motors.{name}", val, _allowed(rec)))
-            continue
-        vals[name] = float(val)
+        try:
+            vals[name] = float(_number(rec).check(raw[name], Loc(None, f"motors.{name}",
+                                                                 MotorError)))
+        except MotorError as err:
+            problems.append(str(err))
     if problems:
         raise MotorError(f"{where}: " + "; ".join(problems))
     for rec in table:
@@ -157,15 +160,7 @@ def validate(raw: Mapping[str, object], where: str = "[motors]", *,
 def load(source: str | Path, *, coulomb_speed: float | None = None) -> MotorSet | None:
     """The [motors] table of a parameter file (a path, or the name of a bundled robot in
     ``runtime/robot/robots/``), validated; None if the file has none (torque actuation)."""
-    path = Path(source)
-    if not path.exists() and path.suffix != ".toml" and (ROBOT_DIR / f"{source}.toml").exists():
-        path = ROBOT_DIR / f"{source}.toml"
-    if not path.exists():
-        raise MotorError(f"parameter file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise MotorError(f"parameter file {str(path)!r} is not valid TOML: {err}") from None
+    path, data = files.read(source, MotorError)
     if "motors" not in data:
         return None
     table = data["motors"]

@@ -11,7 +11,6 @@ default to 0 and 1, the paper's model (a file without [motors] may give them in
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
@@ -21,8 +20,9 @@ import numpy as np
 
 from ..core import layout
 from ..core.artifacts import load_json
-from ..core.errors import MISSING, InputError, describe, did_you_mean, key, show
-from ..core.schema import REQUIRED, Loc, Number, path_kind
+from ..core.errors import MISSING, InputError, describe, did_you_mean, key
+from ..core.schema import REQUIRED, Loc, Number
+from . import files
 from . import motors as motors_mod
 
 # Table I's wheel (Iwa = 0.1563, Iwd = 0.0781) sits at the thin-disk limit Iwa = 2 Iwd; 0.0781 is
@@ -174,23 +174,7 @@ def load(source: str | Path | Mapping[str, object] | None = None) -> ParameterSe
         return table_i()
     if isinstance(source, Mapping):
         return validate(source)
-    path = Path(source)
-    bundled = motors_mod.ROBOT_DIR / f"{source}.toml"
-    if (path_kind(path) is None and path.suffix != ".toml" and "/" not in str(source)
-            and path_kind(bundled) == "file"):
-        path = bundled
-    kind = path_kind(path)
-    if kind != "file":
-        what = "is a directory" if kind == "dir" else "does not exist"
-        robots = ", ".join(sorted(q.stem for q in motors_mod.ROBOT_DIR.glob("*.toml")))
-        raise ParameterError(f"parameter file {show(str(path))} {what}: give a TOML file, "
-                             f"'table1' or a bundled robot ({robots})")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ParameterError(f"{path}: not valid TOML: {err}") from None
-    except OSError as err:
-        raise ParameterError(f"{path}: cannot be read: {err.strerror}") from None
+    path, data = files.read(source, ParameterError)
     has_motors = "motors" in data
     table = data.get("parameters", data)
     if not isinstance(table, Mapping):

@@ -1,0 +1,49 @@
+"""Robot files: resolving a robot's name or path, and reading its TOML, in one place.
+
+A robot is given as a bundled name (``robots/<name>.toml``, e.g. ``hobby``) or a path to a TOML
+file; both ``params.load`` and ``motors.load`` (and every command that takes ``--robot``) read it
+through ``read``, so a missing file, a directory or bad TOML gives the same one-line error.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from ..core.errors import InputError, show
+from ..core.schema import path_kind
+
+ROBOT_DIR = Path(__file__).resolve().parent / "robots"
+
+
+def bundled() -> tuple[str, ...]:
+    """The names of the bundled robots."""
+    return tuple(sorted(p.stem for p in ROBOT_DIR.glob("*.toml")))
+
+
+def resolve(source: str | Path) -> Path:
+    """The file of a robot: a bundled name (without ``.toml`` or ``/``) or a path."""
+    path = Path(source)
+    named = ROBOT_DIR / f"{source}.toml"
+    if (path_kind(path) is None and path.suffix != ".toml" and "/" not in str(source)
+            and path_kind(named) == "file"):
+        return named
+    return path
+
+
+def read(source: str | Path, kind: type[InputError] = InputError) -> tuple[Path, dict[str, Any]]:
+    """(path, document) of a robot file; ``kind`` (an InputError) for a file that does not
+    exist, is a directory, cannot be read or is not valid TOML."""
+    path = resolve(source)
+    found = path_kind(path)
+    if found != "file":
+        what = "is a directory" if found == "dir" else "does not exist"
+        raise kind(f"parameter file {show(str(path))} {what}: give a TOML file, 'table1' or a "
+                   f"bundled robot ({', '.join(bundled())})")
+    try:
+        return path, tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise kind(f"{path}: not valid TOML: {err}") from None
+    except OSError as err:
+        raise kind(f"{path}: cannot be read: {err.strerror}") from None

@@ -177,7 +177,8 @@ def measured_loop_section() -> list[str]:
              "The bundled `circle_sensors` scenario cut to 20 s: the sensor models, their "
              "errors (seed 1), the EKF, the sliding-mode controller, the 1 ms delay, RK4 with "
              "the wheel angles. The plain C program runs the same generated C (sensors, EKF, "
-             "controller, plant; double) in `runtime/host_c/csrc/sil_measured.c`'s loop.", "",
+             "controller, plant; double) in `runtime/host_c/csrc/sil_loop.c` (its measured "
+             "stages).", "",
              "| variant | wall [ms] | real-time factor | ratio to plain C | abs(x_final - "
              "x_final ours) | spread |", "|---|---|---|---|---|---|"]
     for name, wall, spread, d in rows:

@@ -8,7 +8,7 @@ sliding-mode controller, voltage output:
   output stage, the plant with motors by RK4, the C driver ``sbtwr/sim/csrc/loop.c``);
 * ``plain C``: ``sbtwr.host_c.sil_motors.SilMotorLoop`` in double (the generated C controller, the
   generated C output stage ``sbtwr_output_stage``, the generated C plant with motors, the loop
-  ``csrc/sil_motor_loop.c``): the same work written as a C program would;
+  ``csrc/sil_loop.c``, its motor stages): the same work written as a C program would;
 * ``compiled, torque``: the torque-output loop (no motors) for scale;
 * ``measured``: the compiled loop with the sensors, the EKF and the motors
   (hobby_figure8_sensors), and without the motors (torque output) for scale.
@@ -70,7 +70,7 @@ def section() -> list[str]:
              "The hobby robot on the figure-eight, 40 s at 1 kHz, voltage output through the "
              "generated output stage to the plant with motors (RK4); `plain C` is the same work "
              "as a C program (the generated C controller, output stage and plant with motors, "
-             "`csrc/sil_motor_loop.c`); medians of 5 runs after a warm-up.", "",
+             "`csrc/sil_loop.c`, its motor stages); medians of 5 runs after a warm-up.", "",
              "| loop | s per 40 s run | us per period | ratio to plain C |", "|---|---|---|---|"]
     lines += [f"| {k} | {v:.3f} | {v / n * 1e6:.2f} | {v / t['plain C']:.2f} |"
               for k, v in t.items()]

@@ -52,7 +52,10 @@ def build_shared(
     """
     cc = host_compiler()
     all_flags = [*flags, *extra_flags]
-    parts: list[str] = ["host-so-v1", _compiler_identity(cc), "\0".join(all_flags), *libs]
+    # the library's name is part of the key: the same sources built under two names are two
+    # entries (the entry holds <name>.so)
+    parts: list[str] = ["host-so-v1", name, _compiler_identity(cc), "\0".join(all_flags),
+                        *libs]
     for fname in sorted(sources):
         parts += [fname, sources[fname]]
     key = sha256(*parts)

@@ -1,21 +1,21 @@
-"""Software-in-the-loop: the generated C controller (and estimator) driving the generated C plant.
+"""Software-in-the-loop: the generated C controller (estimator, output stage) driving the
+generated C plant; the one SIL loop.
 
-``SilLoop`` has the interface of ``runtime.simulate.ClosedLoop`` (same ``run`` arguments, a
+``SilLoop`` has the interface of ``sbtwr.sim.loop.ClosedLoop`` (same ``run`` arguments, a
 ``SimResult`` out, the same status codes, stop rules and log layout) but runs nothing from
 CasADi: the controller is ``generated/c/sbtwr_controller.c`` (in float or double, as firmware
 would build it), the plant ``generated/c/sbtwr_model.c`` (always double: the plant is the world,
-not the firmware) integrated by RK4 in ``csrc/sil_plant.c``. Unmeasured (``csrc/sil_loop.c``):
-one period is the C step at the sampled state (zero-order hold over dt), torques clipped to
-``torque_limit``, ``substeps`` RK4 steps (with the optional wheel friction). Measured, given a
-``Sensing`` (``csrc/sil_measured.c``): the generated C sensor models (double) read the true
-state, the run's sensor errors are added, the encoders truncate to counts, the generated C
-estimator (``sbtwr_estimator.c``, in the controller's precision) fuses the samples and the C
-controller acts on its estimate, with the delay; the same semantics as the compiled loop.
-The run stops at the first step that falls or whose state, torque or C status is not finite /
-OK.
+not the firmware) integrated by RK4 in ``csrc/sil_plant.c``, the loop ``csrc/sil_loop.c`` with
+the same optional stages as the compiled loop: given a ``Sensing``, the generated C sensor
+models (double) read the true state, the run's sensor errors are added, the encoders truncate
+to counts, the generated C estimator (``sbtwr_estimator.c``, in the controller's precision)
+fuses the samples and the C controller acts on its estimate, with the delay; with ``output =
+"voltage"`` the generated C output stage (``sbtwr_drive.c``) turns the torques into motor
+voltages for the plant with motors (``sbtwr_motors.c``, double). The run stops at the first
+step that falls or whose state, torque or C status is not finite / OK.
 
-The library is compiled once per (controller, estimator, precision, generated sources) and
-cached by content hash (``runtime.cbuild``).
+The library is compiled once per (controller, stages, precision, generated sources) and cached
+by content hash (``sbtwr.core.cbuild``).
 """
 
 from __future__ import annotations
@@ -27,106 +27,150 @@ from typing import Any
 
 import numpy as np
 
-from ..core import cbuild, layout
+from ..core import artifacts, cbuild, layout
 from ..estimation import estimators
-from ..estimation.sensors import draw_errors
-from ..sim.args import check_run_args
+from ..robot import motors
+from ..sim.args import RunArgs
+from ..sim.backend import LoopBackend, MeasuredInputs
 from ..sim.config import (
+    MOTOR_SERIES,
     THETA_EVERY,
+    MotorDrive,
     Sensing,
     SimConfig,
     SimulationError,
     delay_steps,
-    vector,
 )
-from ..sim.result import Layout, SimResult, assemble_result
-from . import controllers as cctl
+from ..sim.result import Layout, SimResult
+from ..sim.step import drive_names, n_voltage, sens_columns
+from . import library as clib
 
 CSRC = Path(__file__).resolve().parent / "csrc"
 
 
-def _config_header(spec: dict[str, Any], est: dict[str, Any] | None,
-                   sensors: dict[str, Any]) -> str:
+def _define(name: str, value: Any) -> str:
+    return f"#define {name} {value}"
+
+
+def _controller_lines(spec: dict[str, Any], est: dict[str, Any] | None) -> list[str]:
+    """The controller's (and estimator's) functions and sizes."""
     p = spec["prefix"]
-    sizes = dict(sensors["args"]) | dict(sensors["outs"])
-    lines = [
-        "/* Written by runtime/sil.py: the controller (and estimator) the SIL loop drives. */",
-        *(f"#define SIL_N_{name.upper()} {sizes[name]}" for name in ("gyro", "accel", "wheel",
-                                                                    "mount")),
-        f"#define SIL_STATE {spec['state_type']}",
-        f"#define SIL_INIT {spec['init']}",
-        f"#define SIL_SET_PARAMS {spec['set_params']}",
-        f"#define SIL_STEP {spec['step']}",
-        f"#define SIL_N_GAINS {spec['n_gains']}",
-        f"#define SIL_N_DIAG {spec['n_diag']}",
-        f"#define SIL_N_THETA {spec['n_theta']}",
-        "#define SIL_DIAG_ARG(d) , d" if spec["n_diag"] else "#define SIL_DIAG_ARG(d)",
-    ]
-    lines = ["#ifndef SIL_CONFIG_H", "#define SIL_CONFIG_H", *lines]
+    lines = [_define(f"SIL_{k.upper()}", spec[k]) for k in ("init", "set_params", "step")]
+    lines += [_define("SIL_STATE", spec["state_type"]),
+              *(_define(f"SIL_N_{k.upper()}", spec[f"n_{k}"]) for k in ("gains", "diag",
+                                                                         "theta")),
+              "#define SIL_DIAG_ARG(d) , d" if spec["n_diag"] else "#define SIL_DIAG_ARG(d)"]
     if spec["n_theta"]:
-        lines.append(f"#define SIL_SET_THETA {p}_set_theta")
-        lines.append(f"#define SIL_THETA {p}_theta")
+        lines += [_define("SIL_SET_THETA", f"{p}_set_theta"), _define("SIL_THETA", f"{p}_theta")]
     if est is None:
-        lines += ["#define SIL_EST_IDEAL 1", "#define SIL_EST_N 0"]
-    else:
-        lines += ["#define SIL_EST_IDEAL 0", f"#define SIL_EST_STATE {est['state_type']}",
-                  f"#define SIL_EST_INIT {est['init']}",
-                  f"#define SIL_EST_SET_PARAMS {est['set_params']}",
-                  f"#define SIL_EST_STEP {est['step']}",
-                  f"#define SIL_EST_ESTIMATE {est['estimate']}",
-                  f"#define SIL_EST_N {est['n_est']}",
-                  f"#define SIL_EST_N_CONFIG {est['n_config']}"]
-    return "\n".join([*lines, "#endif"]) + "\n"
+        return [*lines, _define("SIL_EST_IDEAL", 1), _define("SIL_EST_N", 0)]
+    return [*lines, _define("SIL_EST_IDEAL", 0),
+            *(_define(f"SIL_EST_{k.upper()}", est[k]) for k in ("init", "set_params", "step",
+                                                                 "estimate")),
+            _define("SIL_EST_STATE", est["state_type"]), _define("SIL_EST_N", est["n_est"]),
+            _define("SIL_EST_N_CONFIG", est["n_config"])]
 
 
-def sources(name: str, directory: Path | None = None, estimator: str | None = None
-            ) -> dict[str, str]:
-    """File name -> C text of the SIL loop for controller ``name``: ``sil_run`` in
-    ``sil_loop.c``, and with ``estimator`` ("ekf", "cf", or "ideal") ``sil_run_measured`` in
-    ``sil_measured.c``; the benchmarks compile the same files into a plain C program."""
-    d = cctl.c_dir(directory)
-    api = cctl.manifest(d)
+def _layout_lines(lay: Layout, cfg: SimConfig) -> list[str]:
+    """The stages, the log's columns (``Layout``) and the plant's sizes."""
+    cols = lay.columns()
+    lines = [_define("SIL_MEASURED", int(lay.measured)), _define("SIL_MOTORS", int(cfg.voltage)),
+             _define("SIL_INDUCTIVE", int(cfg.inductive)),
+             _define("SIL_N_CUR", cfg.n_current), _define("SIL_N_LOG", lay.n_log),
+             _define("SIL_N_SLOW", lay.n_slow),
+             *(_define(f"SIL_COL_{k.upper()}", cols[k].start if k in cols else -1)
+               for k in ("u", "diag", "xhat", "gyro", "accel", "counts", "motor"))]
+    nv = n_voltage() if cfg.voltage else 0
+    lines += [_define("SIL_N_V", nv), _define("SIL_NQ", len(layout.inputs()) + nv),
+              _define("SIL_N_W", artifacts.function("wheel_rates").size1_out(0)),
+              _define("SIL_N_I", artifacts.function("dynamics_motors_l0").size1_out(1))]
+    sens = sens_columns()
+    lines += [_define("SIL_N_SENS", sens["enc_valid"].stop),
+              _define("SIL_SENS_GYRO", sens["gyro"].start),
+              _define("SIL_SENS_ACCEL", sens["accel"].start),
+              _define("SIL_SENS_IMU", sens["imu_valid"].start),
+              _define("SIL_SENS_ENC", sens["enc_valid"].start)]
+    names = [n for n, _ in MOTOR_SERIES]
+    lines += [_define(f"SIL_MOTOR_{k.upper()}", names.index(first))
+              for k, first in (("v", "V_r"), ("duty", "duty_r"), ("i", "i_r"),
+                               ("tau", "tau_motor_r"), ("saturated", "saturated"))]
+    idx = {str(r["name"]): int(r["index"]) for r in motors.layout()}
+    lines += [_define("SIL_N_M", len(idx)), _define("SIL_N_DRIVE", len(drive_names())),
+              *(_define(f"SIL_M_{k}", idx[n]) for k, n in (
+                  ("KT", "torque_constant"), ("CV", "viscous"), ("CC", "coulomb"),
+                  ("WS", "coulomb_speed")))]
+    return lines
+
+
+def _config_header(spec: dict[str, Any], est: dict[str, Any] | None,
+                   sensors: dict[str, Any], lay: Layout, cfg: SimConfig) -> str:
+    sizes = dict(sensors["args"]) | dict(sensors["outs"])
+    n_mount = sizes["mount"]
+    lines = [
+        "/* Written by runtime/host_c/sil.py: the controller (and estimator) the SIL loop drives,",
+        " * its stages and the columns of its log (sbtwr.sim.result.Layout). */",
+        "#ifndef SIL_CONFIG_H", "#define SIL_CONFIG_H",
+        *(_define(f"SIL_N_{name.upper()}", sizes[name]) for name in ("gyro", "accel", "wheel",
+                                                                     "mount")),
+        _define("SIL_N_PHI", sizes["wheel"] if lay.measured else 0),
+        # consts = [mount, counts_per_rev, estimator config] (ClosedLoop._inputs)
+        _define("SIL_C_MOUNT", 0), _define("SIL_C_CPR", n_mount),
+        _define("SIL_C_EST", n_mount + 1),
+        *_controller_lines(spec, est), *_layout_lines(lay, cfg), "#endif"]
+    return "\n".join(lines) + "\n"
+
+
+def sources(name: str, directory: Path | None = None, estimator: str | None = None, *,
+            cfg: SimConfig | None = None) -> dict[str, str]:
+    """File name -> C text of the SIL loop ``sil_run`` for controller ``name``; measured with
+    ``estimator`` ("ekf", "cf", or "ideal"), voltage output (the output stage, the plant with
+    motors) with ``cfg.output = "voltage"``; the benchmarks compile the same files into a plain
+    C program."""
+    cfg = cfg or SimConfig()
+    d = clib.c_dir(directory)
+    api = clib.manifest(d)
     spec = api["controllers"][name]
-    est = None
-    if estimator not in (None, "ideal"):
-        est = api["estimators"][estimator]
-    files = ("sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_model.h", "sbtwr_sensors.h",
-             "sbtwr_estimator.h")
+    est = None if estimator in (None, "ideal") else api["estimators"][estimator]
+    n_est = 0 if est is None else int(est["n_est"])
+    lay = Layout(int(spec["n_diag"]), int(spec["n_theta"]), estimator is not None, n_est,
+                 motors=cfg.voltage)
+    files = ["sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_model.h", "sbtwr_sensors.h"]
+    inc = ["sbtwr_model.c", "sbtwr_sensors.c"]  # compiled in double by sil_plant.c
+    if est is not None:
+        files += ["sbtwr_estimator.h", "sbtwr_estimator.c"]
+    if cfg.voltage:
+        files += ["sbtwr_drive.h", "sbtwr_drive.c", "sbtwr_motors.h"]
+        inc.append("sbtwr_motors.c")
     out = {f: (d / f).read_text() for f in files}
+    out.update({f"{f}.inc": (d / f).read_text() for f in inc})
     out.update({
-        "sbtwr_model.c.inc": (d / "sbtwr_model.c").read_text(),  # compiled by sil_plant.c
-        "sbtwr_sensors.c.inc": (d / "sbtwr_sensors.c").read_text(),
-        "sil_config.h": _config_header(spec, est, api["sensors"]["sensors"]),
+        "sil_config.h": _config_header(spec, est, api["sensors"]["sensors"], lay, cfg),
         "sil_plant.h": (CSRC / "sil_plant.h").read_text(),
         "sil_plant.c": (CSRC / "sil_plant.c").read_text(),
         "sil_loop.c": (CSRC / "sil_loop.c").read_text(),
     })
-    if estimator is not None:
-        out["sil_measured.c"] = (CSRC / "sil_measured.c").read_text()
-        out["sbtwr_estimator.c"] = (d / "sbtwr_estimator.c").read_text()
     return out
 
 
 @functools.cache
-def _library(name: str, real: str, directory: str, stamp: float, estimator: str | None
-             ) -> ctypes._CFuncPtr:
-    lib = ctypes.CDLL(str(cbuild.build_shared(sources(name, Path(directory), estimator),
-                                              "sil_loop", extra_flags=cctl.real_flags(real))))
+def _library(name: str, real: str, directory: str, stamp: float, estimator: str | None,
+             cfg: SimConfig) -> Any:
+    srcs = sources(name, Path(directory), estimator, cfg=cfg)
+    lib = ctypes.CDLL(str(cbuild.build_shared(srcs, "sil_loop",
+                                              extra_flags=clib.real_flags(real))))
     dp, ci, cd = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_double
-    if estimator is None:
-        fn = lib.sil_run
-        fn.argtypes = [dp, dp, dp, dp, ci, dp, ci, dp, ci, ci, cd, ci, cd, cd, cd, dp, dp, dp]
-    else:
-        fn = lib.sil_run_measured
-        fn.argtypes = [dp, dp, dp, dp, dp, ci, dp, ci, dp, dp, dp, ci, ci, cd, ci, ci, cd, cd,
-                       cd, dp, dp]
+    fn = lib.sil_run
+    fn.argtypes = [dp, dp, dp, dp, dp, ci, dp, ci, dp, dp, dp, dp, ci, ci, cd, ci, ci, cd, cd,
+                   cd, dp, dp]
     fn.restype = ci
     return fn
 
 
-class SilLoop:
+class SilLoop(LoopBackend):
     """The C controller on the C plant, for one controller, one ``SimConfig``, one precision;
-    measured (C sensors, C estimator, delay) when given a ``Sensing``."""
+    measured (C sensors, C estimator, delay) when given a ``Sensing``; with the C output stage
+    and the plant with motors when ``cfg.output = "voltage"``. ``run`` is ``LoopBackend.run``
+    (the arguments of ``ClosedLoop.run``)."""
 
     def __init__(self, controller: Any = "smc", cfg: SimConfig | None = None, *,
                  real: str = "double", directory: Path | None = None,
@@ -135,9 +179,9 @@ class SilLoop:
         self.cfg = cfg or SimConfig()
         self.cfg.validate()
         self.real = real
-        cctl.real_flags(real)
-        d = cctl.c_dir(directory)
-        api = cctl.manifest(d)
+        clib.real_flags(real)
+        d = clib.c_dir(directory)
+        api = clib.manifest(d)
         if self.name not in api["controllers"]:
             raise KeyError(f"no generated C controller {self.name!r}")
         self.spec = api["controllers"][self.name]
@@ -147,16 +191,21 @@ class SilLoop:
         self.status_codes: dict[str, int] = dict(api["status"])
         self.sensing = sensing
         self.estimator = None
+        self.delay = 0
         if sensing is not None:
             self.delay = delay_steps(sensing.spec, self.cfg)
             if sensing.estimator != "ideal":
                 self.estimator = estimators.load(sensing.estimator)
         kind = None if sensing is None else sensing.estimator
-        files = ("sbtwr_controller.c", "sbtwr_model.c", "sbtwr_sensors.c", "sbtwr_estimator.c")
+        files = [f for f in ("sbtwr_controller.c", "sbtwr_model.c", "sbtwr_sensors.c",
+                             "sbtwr_estimator.c", "sbtwr_drive.c", "sbtwr_motors.c")
+                 if (d / f).is_file()]
         stamp = max((d / f).stat().st_mtime for f in files)
-        self._run = _library(self.name, real, str(d.resolve()), stamp, kind)
+        self._run = _library(self.name, real, str(d.resolve()), stamp, kind,
+                             SimConfig(output=self.cfg.output, inductive=self.cfg.inductive))
         self.layout = Layout(len(self.diag_names), self.n_theta, sensing is not None,
-                             0 if self.estimator is None else self.estimator.n_est)
+                             0 if self.estimator is None else self.estimator.n_est,
+                             motors=self.cfg.voltage)
 
     def _refused(self, done: int) -> SimulationError:
         code = -done - 100
@@ -164,72 +213,51 @@ class SilLoop:
         return SimulationError(f"the C controller or estimator refused its parameters, gains, "
                                f"settings or initial values: {label}")
 
-    def run(
-        self,
-        x0: np.ndarray,
-        ref: np.ndarray,
-        p_plant: np.ndarray,
-        p_ctrl: np.ndarray,
-        gains: np.ndarray,
-        theta0: np.ndarray | None = None,
-        theta_every: int = THETA_EVERY,
-        *,
-        xhat0: np.ndarray | None = None,
-        errors: Any = None,
-    ) -> SimResult:
-        """Simulate len(ref) - 1 control periods (arguments as ``ClosedLoop.run``).
-
-        x0 (n_state,); ref (n+1, n_ref); p_plant, p_ctrl (n_params,) or (n, n_params); gains
-        in the controller's layout (an adaptive controller's ``dt`` gain equal to the control
-        period); theta0 (n_theta,) for an adaptive controller; theta (and the estimator state)
-        logged every ``theta_every`` periods; measured only: xhat0, errors as in
-        ``ClosedLoop.run``. Raises SimulationError on bad input, including parameters, gains
-        or settings the C inits refuse.
-        """
-        cfg = self.cfg
-        args = check_run_args(self.name, self.gain_names, self.n_theta, x0, ref, p_plant,
-                              p_ctrl, gains, theta0, theta_every, cfg.dt)
-        n = args.n
-        lay = self.layout
+    def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None
+                 ) -> tuple[np.ndarray, np.ndarray, int]:
+        """``sil_run`` over the run (``csrc/sil_loop.c``); SimulationError if a C init refuses
+        its parameters, gains or settings."""
+        cfg, n, lay = self.cfg, args.n, self.layout
         LOG = np.empty((n, lay.n_log))  # the loop writes every row up to the steps it took
-        SLOW = np.empty((n // theta_every if lay.n_slow else 0, lay.n_slow))
-        refc = np.ascontiguousarray(args.ref[:n])
+        SLOW = np.empty((n // args.theta_every if lay.n_slow else 0, lay.n_slow))
         dp = ctypes.POINTER(ctypes.c_double)
 
-        def c(a: np.ndarray) -> Any:
-            return a.ctypes.data_as(dp) if a.size else None
+        def c(a: np.ndarray | None) -> Any:
+            return a.ctypes.data_as(dp) if a is not None and a.size else None
 
         pp, pc = args.pp, args.pc
-        ps, cs = pp.shape[-1] if pp.ndim == 2 else 0, pc.shape[-1] if pc.ndim == 2 else 0
-        if self.sensing is None:
-            X = np.zeros((n, len(layout.state()) + 1))
-            LOGU = np.zeros((n, len(layout.inputs()) + len(self.diag_names) + 1))
-            done = self._run(c(args.x0), c(args.theta0), c(refc), c(pp), ps, c(pc), cs,
-                             c(args.gains), n, theta_every, cfg.dt, cfg.substeps,
-                             cfg.torque_limit, cfg.fall_angle, cfg.friction, c(X), c(LOGU),
-                             c(SLOW))
-            if done < 0:
-                raise self._refused(done)
-            return assemble_result(cfg, args, np.hstack([X[:done], LOGU[:done]]), SLOW, lay,
-                                   self.diag_names)
-        spec = self.sensing.spec
-        xh0 = args.x0 if xhat0 is None else vector("xhat0", xhat0, len(layout.state()))
-        cfg_vec = np.zeros(0)
-        est0 = None
-        if self.estimator is not None:
-            cfg_vec = self.estimator.config(spec, cfg.dt, dict(self.sensing.overrides))
-            est0 = self.estimator.init(xh0, cfg_vec)
-        errs = errors if errors is not None else draw_errors(spec, n, cfg.dt)
-        sens = errs.rows()
-        if sens.shape[0] != n:
-            raise SimulationError(f"errors must have {n} rows; got {sens.shape[0]}")
-        consts = np.concatenate([spec.imu.mount, [spec.encoders.counts_per_rev], cfg_vec])
-        done = self._run(c(args.x0), c(np.ascontiguousarray(xh0)), c(args.theta0), c(refc),
-                         c(pp), ps, c(pc), cs, c(args.gains), c(sens), c(consts), n,
-                         theta_every, cfg.dt, cfg.substeps, self.delay, cfg.torque_limit,
-                         cfg.fall_angle, cfg.friction, c(LOG), c(SLOW))
+        dv = None if drive is None else np.ascontiguousarray(drive.vector())
+        xh0, sens, consts = (None, None, None) if meas is None else (meas.xhat0, meas.sens,
+                                                                      meas.consts)
+        done = self._run(c(args.x0), c(xh0), c(args.theta0),
+                         c(np.ascontiguousarray(args.ref[:n])), c(pp),
+                         pp.shape[-1] if pp.ndim == 2 else 0, c(pc),
+                         pc.shape[-1] if pc.ndim == 2 else 0, c(args.gains), c(dv), c(sens),
+                         c(consts), n, args.theta_every, cfg.dt, cfg.substeps, self.delay,
+                         cfg.torque_limit, cfg.fall_angle, cfg.friction, c(LOG), c(SLOW))
         if done < 0:
             raise self._refused(done)
-        est_names = () if self.estimator is None else self.estimator.est_names
-        return assemble_result(cfg, args, LOG[:done], SLOW, lay, self.diag_names,
-                               est0=est0, est_names=est_names)
+        return LOG, SLOW, done
+
+
+class SilMotorLoop(SilLoop):
+    """``SilLoop`` of a voltage-output ``SimConfig`` (the former ``sil_motors`` loop): the C
+    controller and output stage on the C plant with motors."""
+
+    def __init__(self, controller: Any = "smc", cfg: SimConfig | None = None, *,
+                 real: str = "double", directory: Path | None = None) -> None:
+        cfg = cfg or SimConfig(output="voltage")
+        if cfg.output != "voltage":
+            raise SimulationError("SilMotorLoop needs SimConfig(output='voltage'); "
+                                  "sbtwr.host_c.sil.SilLoop runs torque output")
+        super().__init__(controller, cfg, real=real, directory=directory)
+
+    def run(self, x0: np.ndarray, ref: np.ndarray, p_plant: np.ndarray, p_ctrl: np.ndarray,
+            gains: np.ndarray, theta0: np.ndarray | None = None,
+            theta_every: int = THETA_EVERY, drive: MotorDrive | None = None,
+            **kw: Any) -> SimResult:
+        """``SilLoop.run``; ``drive`` is required."""
+        if drive is None:
+            raise SimulationError("SilMotorLoop.run needs the MotorDrive (drive=...)")
+        return super().run(x0, ref, p_plant, p_ctrl, gains, theta0, theta_every, drive=drive,
+                           **kw)

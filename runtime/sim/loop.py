@@ -53,8 +53,9 @@ import numpy as np
 from ..control.controllers import Controller
 from ..core import cbuild, layout
 from ..estimation import estimators
-from ..estimation.sensors import SensorErrors, SensorSpec, count_resolution, draw_errors
+from ..estimation.sensors import SensorSpec, count_resolution
 from .args import RunArgs, check_run_args
+from .backend import LoopBackend, MeasuredInputs
 from .config import (
     DT_RANGE,
     MOTOR_SERIES,
@@ -71,7 +72,6 @@ from .config import (
     delay_steps,
     n_motor,
     settings_spec,
-    vector,
 )
 from .result import Layout, SimResult, assemble_result, reading_sizes
 from .step import build_step, z_parts
@@ -206,13 +206,15 @@ def encoder_start(x0: np.ndarray, spec: SensorSpec) -> np.ndarray:
     return np.floor(wheel0 / count_resolution(spec.encoders.counts_per_rev))
 
 
-class ClosedLoop:
+class ClosedLoop(LoopBackend):
     """A compiled closed loop for one controller and one ``SimConfig``; measured (sensors,
-    delay, estimator) when given a ``Sensing``."""
+    delay, estimator) when given a ``Sensing``. ``run`` is ``LoopBackend.run``."""
 
     def __init__(self, controller: Controller, cfg: SimConfig | None = None,
                  sensing: Sensing | None = None) -> None:
         self.controller = controller
+        self.name, self.n_theta = controller.name, controller.n_theta
+        self.gain_names, self.diag_names = controller.gain_names, controller.diag_names
         self.cfg = cfg or SimConfig()
         self.cfg.validate()
         self.sensing = sensing
@@ -233,70 +235,19 @@ class ClosedLoop:
         """Former name of ``runner`` in a measured loop."""
         return self.runner
 
-    def estimator_config(self) -> np.ndarray:
-        """The estimator's settings for this loop (the sensor spec, dt, the overrides)."""
-        if self.estimator is None or self.sensing is None:
-            return np.zeros(0)
-        return self.estimator.config(self.sensing.spec, self.cfg.dt,
-                                     dict(self.sensing.overrides))
-
-    def run(
-        self,
-        x0: np.ndarray,
-        ref: np.ndarray,
-        p_plant: np.ndarray,
-        p_ctrl: np.ndarray,
-        gains: np.ndarray,
-        theta0: np.ndarray | None = None,
-        theta_every: int = THETA_EVERY,
-        *,
-        xhat0: np.ndarray | None = None,
-        errors: SensorErrors | None = None,
-        drive: MotorDrive | None = None,
-    ) -> SimResult:
-        """Simulate len(ref) - 1 control periods.
-
-        x0 (n_state,); ref (n+1, n_ref) sampled at k dt; p_plant and p_ctrl (n_params,) or
-        (n, n_params), one row per period (a payload change mid-run; a controller told the
-        truth); gains as the controller's layout (an adaptive controller's ``dt`` gain must be
-        the control period); theta0 the initial adaptive state (required if the controller is
-        adaptive), logged every ``theta_every`` periods (SimResult.theta_t gives the times),
-        as is the estimator's state in a measured loop. Measured loop only: xhat0 the
-        estimator's initial estimate (default x0), errors the sensor errors of the run
-        (default: drawn from the spec's seed). drive: the motors (required with ``output =
-        "voltage"``; the currents start at 0). Sizes are those of
-        ``generated/parameters.json``, ``controllers.json`` and ``motors.json``.
-        """
-        ctl = self.controller
-        args = check_run_args(ctl.name, ctl.gain_names, ctl.n_theta, x0, ref, p_plant,
-                              p_ctrl, gains, theta0, theta_every, self.cfg.dt)
-        if self.cfg.voltage != (drive is not None):
-            raise SimulationError("a MotorDrive is required with output = 'voltage' and "
-                                  "only then")
-        g = np.concatenate([args.gains, drive.vector()]) if drive is not None else args.gains
-        z0, sens, consts, est0 = self._inputs(args, xhat0, errors)
-        LOG, SLOW, done = self.runner(z0, np.ascontiguousarray(args.ref[:-1]), args.pp,
-                                      args.pc, g, sens, consts, theta_every)
-        return assemble_result(self.cfg, args, LOG[:done], SLOW, self.layout, ctl.diag_names,
-                               est0=est0, est_names=() if self.estimator is None
-                               else self.estimator.est_names)
-
-    def _inputs(self, args: RunArgs, xhat0: np.ndarray | None, errors: SensorErrors | None
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """(z0, sens (n, n_sens), consts, est0) of a run: the stages' inputs."""
+    def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None
+                 ) -> tuple[np.ndarray, np.ndarray, int]:
+        """The runner over the run: z0 by part, the stages' inputs (``sbtwr.sim.step``)."""
         ctl, cfg, shape = self.controller, self.cfg, self.shape
-        if self.sensing is None:
+        g = np.concatenate([args.gains, drive.vector()]) if drive is not None else args.gains
+        if meas is None:
             z0 = initial_state(ctl, cfg, shape, x=args.x0, theta=args.theta0)
-            return z0, np.zeros((args.n, 0)), np.zeros(0), None
-        spec = self.sensing.spec
-        xh0 = args.x0 if xhat0 is None else vector("xhat0", xhat0, len(layout.state()))
-        cfg_vec = self.estimator_config()
-        est0 = np.zeros(0) if self.estimator is None else self.estimator.init(xh0, cfg_vec)
-        z0 = initial_state(ctl, cfg, shape, x=args.x0, counts_last=encoder_start(args.x0, spec),
-                           est=est0, theta=args.theta0)
-        errs = errors if errors is not None else draw_errors(spec, args.n, cfg.dt)
-        sens = errs.rows()
-        if sens.shape[0] != args.n:
-            raise SimulationError(f"errors must have {args.n} rows; got {sens.shape[0]}")
-        consts = np.concatenate([spec.imu.mount, [spec.encoders.counts_per_rev], cfg_vec])
-        return z0, sens, consts, est0
+            sens, consts = np.zeros((args.n, 0)), np.zeros(0)
+        else:
+            assert self.sensing is not None
+            z0 = initial_state(ctl, cfg, shape, x=args.x0,
+                               counts_last=encoder_start(args.x0, self.sensing.spec),
+                               est=meas.est0, theta=args.theta0)
+            sens, consts = meas.sens, meas.consts
+        return self.runner(z0, np.ascontiguousarray(args.ref[:-1]), args.pp, args.pc, g, sens,
+                           consts, args.theta_every)

@@ -21,9 +21,17 @@ from ..estimation.sensors import count_resolution
 from .config import LoopShape, SimConfig, n_motor
 from .result import CODE_FELL, CODE_NONFINITE, reading_sizes
 
-#: Per period, a measured loop reads [gyro errors, accel errors, imu valid, encoders valid]
-#: (``sbtwr.estimation.sensors.SensorErrors``): the two valid flags after the errors.
-N_VALID = 2
+
+def sens_columns() -> dict[str, slice]:
+    """The columns of a measured loop's per-period input row (``SensorErrors.rows()``): the
+    gyro and accel errors (sizes of the generated ``sensors``), then the imu and encoder valid
+    flags (1.0 where the sample arrives)."""
+    n_g, n_a, _ = reading_sizes()
+    out, k = {}, 0
+    for name, size in (("gyro", n_g), ("accel", n_a), ("imu_valid", 1), ("enc_valid", 1)):
+        out[name] = slice(k, k + size)
+        k += size
+    return out
 
 
 def rk4(f: Callable[[ca.SX], ca.SX], s: ca.SX, h: float) -> ca.SX:
@@ -142,11 +150,10 @@ def _symbols(controller: Controller, cfg: SimConfig, shape: LoopShape) -> _Perio
     parts = z_parts(controller, cfg, shape)
     npar = len(layout.parameters())
     ng, nm = len(controller.gain_names), (n_motor() if cfg.voltage else 0)
-    g_all = ca.SX.sym("gains", ng + (2 * nm + len(_drive_names()) if cfg.voltage else 0))
+    g_all = ca.SX.sym("gains", ng + (2 * nm + len(drive_names()) if cfg.voltage else 0))
     n_sens = n_consts = 0
     if shape.measured:
-        n_g, n_a, _ = reading_sizes()
-        n_sens = n_g + n_a + N_VALID
+        n_sens = sens_columns()["enc_valid"].stop
         est = None if shape.estimator == "ideal" else estimators.load(shape.estimator)
         n_consts = _n_mount() + 1 + (0 if est is None else len(est.config_names))
     z = ca.SX.sym("z", sum(n for _, n in parts))
@@ -160,7 +167,7 @@ def _symbols(controller: Controller, cfg: SimConfig, shape: LoopShape) -> _Perio
                    g_all[ng + nm:ng + 2 * nm], g_all[ng + 2 * nm:])
 
 
-def _drive_names() -> list[str]:
+def drive_names() -> list[str]:
     return [str(r["name"]) for r in artifacts.load_json("motors.json")["drive"]]
 
 
@@ -205,7 +212,7 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
     effect just before t_k (u_{k-d-1} = queue[1]), the run's errors added, the encoders
     truncated to counts."""
     nx = len(layout.state())
-    n_g, n_a, _ = reading_sizes()
+    cols = sens_columns()
     x, cur, phi = io.part["x"], io.part["cur"], io.part["phi"]
     q1 = io.queue(2)[1]
     s = ca.vertcat(x, cur)
@@ -214,9 +221,9 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
     gyro, accel, wheel = artifacts.function("sensors")(x, xdot, io.pp, mount, phi)
     count = count_resolution(cpr)
     counts = ca.floor(wheel / count)  # truncation to counts
-    valid = io.sens[n_g + n_a:]
+    valid = io.sens[cols["imu_valid"].start:cols["enc_valid"].stop]
     counts_last = io.part["counts_last"]
-    return _Samples(gyro + io.sens[:n_g], accel + io.sens[n_g:n_g + n_a], counts, valid,
+    return _Samples(gyro + io.sens[cols["gyro"]], accel + io.sens[cols["accel"]], counts, valid,
                     ca.if_else(valid[1] > 0.5, counts, counts_last),
                     (counts - counts_last) * count)
 

@@ -1,21 +1,38 @@
-/* Software-in-the-loop closed loop: the generated C controller (sbtwr_controller.c, in
- * sbtwr_real) on the generated C plant (sil_plant.c, double), with runtime/simulate.py's
- * semantics: the controller is sampled every dt and its torques held (ZOH), clipped to
- * +-torque_limit, the plant integrated by RK4 substeps; the run stops after the first step
- * that falls (|alpha| >= fall_angle: code -1) or whose state or torque is not finite, or whose
- * controller step fails (code -2). sil_config.h (written by runtime/sil.py) names the
- * controller's functions and sizes.
+/* Software-in-the-loop closed loop: the generated C controller (sbtwr_controller.c) and, as
+ * the stages chosen by sil_config.h (written by runtime/host_c/sil.py) require, the generated C
+ * estimator (sbtwr_estimator.c) and output stage (sbtwr_drive.c), all in sbtwr_real as firmware
+ * builds them, on the generated C plant (sil_plant.c, double), with the compiled loop's
+ * semantics (runtime/sim/step.py, build_step):
  *
- * Row k of X gets [x_{k+1}; alive] (SBTWR_N_X + 1 values), row k of LOG [u_applied(SBTWR_N_U);
- * diag; code] (sizes from the generated sbtwr_controller.h), TH the
- * controller's theta after steps theta_every, 2 theta_every, ... Returns the number of steps
- * taken, or -(100 + status) if init / set_params / set_theta refused its input. */
+ * - SIL_MEASURED: at t_k the sensors read the true state under the entry in effect just before
+ *   t_k, the run's errors (sens row k) are added, the encoders truncate to counts; the
+ *   estimator (or, SIL_EST_IDEAL, the true state) fuses the samples with the mean torque of the
+ *   last period; the controller acts on its estimate; its output is applied `delay_steps` plant
+ *   steps later. Without: the controller sees the true state and its output holds at once.
+ * - SIL_MOTORS: the torques go through the output stage (the measured wheel rates: the
+ *   plant's exact ones, or those of the estimate) to motor voltages, held over the period, on
+ *   the plant with motors; drive = [m_plant; m_ctrl; supply; friction_compensation]. Without:
+ *   the torques, clipped to +-torque_limit (with the viscous wheel friction), on the plant.
+ *
+ * Row k of LOG and every slow_every steps a row of SLOW are sbtwr.sim.result.Layout's (the
+ * columns SIL_COL_* from it). The run stops after the first step that falls (code -1) or whose
+ * state, torque, estimate or a C status is not finite / OK (code -2). Returns the steps taken,
+ * or -(100 + status) if an init refused its input. */
 #include <math.h>
 #include <string.h>
 
 #include "sbtwr_controller.h"
 #include "sil_config.h"
+#if SIL_MEASURED && !SIL_EST_IDEAL
+#include "sbtwr_estimator.h"
+#endif
+#if SIL_MOTORS
+#include "sbtwr_drive.h"
+#endif
 #include "sil_plant.h"
+
+#define SIL_QMAX 64 /* queue entries kept for the delay: d + 2 <= SIL_QMAX */
+#define SIL_HAS_EST (SIL_MEASURED && !SIL_EST_IDEAL)
 
 static void to_real(sbtwr_real *dst, const double *src, unsigned n)
 {
@@ -24,86 +41,292 @@ static void to_real(sbtwr_real *dst, const double *src, unsigned n)
         dst[i] = (sbtwr_real)src[i];
 }
 
-int sil_run(const double *x0, const double *theta0, const double *ref, const double *pp,
-            int pp_stride, const double *pc, int pc_stride, const double *gains, int n,
-            int theta_every, double dt, int substeps, double torque_limit, double fall_angle,
-            double friction, double *X, double *LOG, double *TH)
-{
+/* The C side of a run: the controller's (and estimator's) state, the controller's parameters
+ * in sbtwr_real, and the encoder counts last delivered. */
+typedef struct {
     SIL_STATE st;
-    sbtwr_real buf[SBTWR_N_PARAMS];
-    sbtwr_real xr[SBTWR_N_X], rr[SBTWR_N_REF], ur[SBTWR_N_U];
-    sbtwr_real dr[SIL_N_DIAG > 0 ? SIL_N_DIAG : 1];
-    double x[SBTWR_N_X], xn[SBTWR_N_X], u[SBTWR_N_U], ua[SBTWR_N_U];
-    const size_t nx1 = (size_t)SBTWR_N_X + 1u;
-    const int nlog = (int)SBTWR_N_U + SIL_N_DIAG + 1;
-    int k, i, status, done = 0;
+#if SIL_HAS_EST
+    SIL_EST_STATE es;
+#endif
+    sbtwr_real pc[SBTWR_N_PARAMS];
+    double counts_last[SIL_N_WHEEL];
+} sil_side;
 
-    to_real(buf, pc, SBTWR_N_PARAMS);
-    {
-        sbtwr_real g[SIL_N_GAINS];
-        to_real(g, gains, SIL_N_GAINS);
-        status = (int)SIL_INIT(buf, g, &st);
-    }
-    if (status != 0)
-        return -(100 + status);
+static int setup(sil_side *c, const double *pc, const double *gains, const double *theta0,
+                 const double *xhat0, const double *consts)
+{
+    sbtwr_real g[SIL_N_GAINS];
+    int status;
+    to_real(c->pc, pc, SBTWR_N_PARAMS);
+    to_real(g, gains, SIL_N_GAINS);
+    status = (int)SIL_INIT(c->pc, g, &c->st);
 #if SIL_N_THETA > 0
-    {
+    if (status == 0) {
         sbtwr_real th[SIL_N_THETA];
         to_real(th, theta0, SIL_N_THETA);
-        status = (int)SIL_SET_THETA(th, &st);
-        if (status != 0)
-            return -(100 + status);
+        status = (int)SIL_SET_THETA(th, &c->st);
     }
 #else
     (void)theta0;
 #endif
-    memcpy(x, x0, sizeof x);
+#if SIL_HAS_EST
+    if (status == 0) {
+        sbtwr_real cfg[SIL_EST_N_CONFIG], xr[SBTWR_N_X];
+        to_real(cfg, consts + SIL_C_EST, SIL_EST_N_CONFIG);
+        to_real(xr, xhat0, SBTWR_N_X);
+        status = (int)SIL_EST_INIT(c->pc, cfg, xr, &c->es);
+    }
+#else
+    (void)xhat0;
+    (void)consts;
+#endif
+    return status;
+}
+
+static int set_params(sil_side *c, const double *pc)
+{
+    int status;
+    to_real(c->pc, pc, SBTWR_N_PARAMS);
+    status = (int)SIL_SET_PARAMS(c->pc, &c->st);
+#if SIL_HAS_EST
+    if (status == 0)
+        status = (int)SIL_EST_SET_PARAMS(c->pc, &c->es);
+#endif
+    return status;
+}
+
+#if SIL_MEASURED
+/* The samples at t_k and the estimate: log gets xhat, gyro, accel, counts; returns the
+ * estimator's status (0 for the ideal one). q1: the entry in effect just before t_k, q0 the
+ * one before it (their torques' mean over the last period goes to the estimator). */
+static int sample_and_estimate(sil_side *c, const double s[SIL_N_S], const double q0[SIL_NQ],
+                               const double q1[SIL_NQ], int split, int substeps,
+                               const double *p, const double *m, double friction,
+                               const double *err, const double *consts, double xh[SBTWR_N_X],
+                               double *log)
+{
+    /* one count [rad]: 2 pi / counts_per_rev (sbtwr.estimation.sensors.count_resolution) */
+    const double count = 2.0 * 3.14159265358979323846 / consts[SIL_C_CPR];
+    double *gyro = log + SIL_COL_GYRO, *accel = log + SIL_COL_ACCEL;
+    double *counts = log + SIL_COL_COUNTS, wheel[SIL_N_WHEEL];
+    const int enc = err[SIL_SENS_ENC] > 0.5;
+    int i, status = 0;
+    sil_sense(s, q1, p, m, friction, consts + SIL_C_MOUNT, gyro, accel, wheel);
+    for (i = 0; i < SIL_N_GYRO; ++i)
+        gyro[i] += err[SIL_SENS_GYRO + i];
+    for (i = 0; i < SIL_N_ACCEL; ++i)
+        accel[i] += err[SIL_SENS_ACCEL + i];
+    for (i = 0; i < SIL_N_WHEEL; ++i)
+        counts[i] = floor(wheel[i] / count);
+#if SIL_HAS_EST
+    {
+        const int imu = err[SIL_SENS_IMU] > 0.5;
+        sbtwr_real ul[SBTWR_N_U], gr[SIL_N_GYRO], ar[SIL_N_ACCEL], dpr[SIL_N_WHEEL];
+        sbtwr_real xo[SBTWR_N_X];
+        double u_last[SBTWR_N_U], dp[SIL_N_WHEEL];
+        for (i = 0; i < (int)SBTWR_N_U; ++i)
+            u_last[i] = ((double)split * q0[i] + (double)(substeps - split) * q1[i]) /
+                        (double)substeps;
+        for (i = 0; i < SIL_N_WHEEL; ++i)
+            dp[i] = (counts[i] - c->counts_last[i]) * count;
+        to_real(ul, u_last, SBTWR_N_U);
+        to_real(gr, gyro, SIL_N_GYRO);
+        to_real(ar, accel, SIL_N_ACCEL);
+        to_real(dpr, dp, SIL_N_WHEEL);
+        status = (int)SIL_EST_STEP(&c->es, ul, gr, ar, dpr,
+                                   (imu ? SBTWR_SAMPLE_IMU : 0u) |
+                                       (enc ? SBTWR_SAMPLE_ENCODERS : 0u),
+                                   xo);
+        for (i = 0; i < (int)SBTWR_N_X; ++i)
+            xh[i] = (double)xo[i];
+    }
+#else
+    (void)q0;
+    (void)split;
+    (void)substeps;
+    memcpy(xh, s, sizeof(double) * SBTWR_N_X);
+#endif
+    if (enc)
+        memcpy(c->counts_last, counts, sizeof c->counts_last);
+    memcpy(log + SIL_COL_XHAT, xh, sizeof(double) * SBTWR_N_X);
+    return status;
+}
+#endif
+
+/* The queue entry of this period from the controller's torque u: the torque clipped to
+ * +-torque_limit, or (SIL_MOTORS) [expected torque; voltages] of the output stage with the
+ * motor series' voltages, duties and saturation flag in log. Returns the output stage's
+ * status (0 without motors). */
+static int output(sil_side *c, const sbtwr_real ur[SBTWR_N_U], const double u[SBTWR_N_U],
+                  const double w[SIL_N_W], const double *drive, double torque_limit,
+                  double q[SIL_NQ], double *log)
+{
+    int i, status = 0;
+#if SIL_MOTORS
+    sbtwr_real mc[SIL_N_M], dr[SIL_N_DRIVE], wr[SIL_N_W], Vr[SIL_N_V], dutyr[SIL_N_V];
+    sbtwr_real iexp[SBTWR_N_U], texp[SBTWR_N_U];
+    double *mo = log + SIL_COL_MOTOR;
+    int sat = 0;
+    (void)torque_limit;
+    to_real(mc, drive + SIL_N_M, SIL_N_M);
+    to_real(dr, drive + 2 * SIL_N_M, SIL_N_DRIVE);
+    to_real(wr, w, SIL_N_W);
+    status = (int)sbtwr_output_stage(ur, wr, c->pc, mc, dr, Vr, dutyr, iexp, texp);
+    for (i = 0; i < (int)SBTWR_N_U; ++i) {
+        q[i] = (double)texp[i];
+        sat = sat || fabs((double)texp[i] - u[i]) > 1e-9 * (1 + fabs(u[i])) * (
+            sizeof(sbtwr_real) == 4 ? 1e3 : 1.0);
+    }
+    for (i = 0; i < SIL_N_V; ++i) {
+        q[SBTWR_N_U + i] = mo[SIL_MOTOR_V + i] = (double)Vr[i];
+        mo[SIL_MOTOR_DUTY + i] = (double)dutyr[i];
+    }
+    mo[SIL_MOTOR_SATURATED] = sat ? 1.0 : 0.0;
+#else
+    (void)c;
+    (void)ur;
+    (void)w;
+    (void)drive;
+    (void)log;
+    for (i = 0; i < (int)SBTWR_N_U; ++i)
+        q[i] = fmin(torque_limit, fmax(-torque_limit, u[i]));
+#endif
+    return status;
+}
+
+#if SIL_MOTORS
+/* The motor series' currents and motor torques at the period's end (s after the step). */
+static void motor_end(const double s[SIL_N_S], const double q[SIL_NQ], const double *p,
+                      const double *m, double *log)
+{
+    double *mo = log + SIL_COL_MOTOR, cur[SIL_N_I], wn[SIL_N_W];
+    const double ratio = p[SBTWR_PARAM_gear_ratio];
+    int i;
+    sil_currents(s, q + SBTWR_N_U, p, m, cur);
+    sil_wheel_rates(s, p, wn);
+    for (i = 0; i < SIL_N_I; ++i) {
+        mo[SIL_MOTOR_I + i] = cur[i];
+        mo[SIL_MOTOR_TAU + i] = ratio * m[SIL_M_KT] * cur[i] -
+                                  (m[SIL_M_CV] * wn[i] + m[SIL_M_CC] * tanh(wn[i] /
+                                                                           m[SIL_M_WS]));
+    }
+}
+#endif
+
+static void write_slow(sil_side *c, double *row)
+{
+    int i;
+#if SIL_HAS_EST
+    const sbtwr_real *e = SIL_EST_ESTIMATE(&c->es);
+    for (i = 0; i < SIL_EST_N; ++i)
+        row[i] = (double)e[i];
+#endif
+#if SIL_N_THETA > 0
+    for (i = 0; i < SIL_N_THETA; ++i)
+        row[SIL_EST_N + i] = (double)SIL_THETA(&c->st)[i];
+#endif
+    (void)c;
+    (void)row;
+    (void)i;
+}
+
+int sil_run(const double *x0, const double *xhat0, const double *theta0, const double *ref,
+            const double *pp, int pp_stride, const double *pc, int pc_stride,
+            const double *gains, const double *drive, const double *sens, const double *consts,
+            int n, int slow_every, double dt, int substeps, int delay_steps,
+            double torque_limit, double fall_angle, double friction, double *LOG, double *SLOW)
+{
+    sil_side c;
+    sbtwr_real xr[SBTWR_N_X], rr[SBTWR_N_REF], ur[SBTWR_N_U];
+    sbtwr_real dr[SIL_N_DIAG > 0 ? SIL_N_DIAG : 1];
+    double s[SIL_N_S], sn[SIL_N_S], xh[SBTWR_N_X], u[SBTWR_N_U], q[SIL_NQ], w[SIL_N_W];
+    double queue[SIL_QMAX][SIL_NQ];
+    const double *m = drive; /* the plant's motor vector heads the drive vector */
+    const int d = delay_steps / substeps, L = d + 2;
+    const int r = SIL_MEASURED ? delay_steps % substeps : 0;
+    int k, i, status, done = 0;
+
+    if (L > SIL_QMAX)
+        return -(100 + 2);
+    memset(&c, 0, sizeof c);
+    status = setup(&c, pc, gains, theta0, xhat0, consts);
+    if (status != 0)
+        return -(100 + status);
+    memset(s, 0, sizeof s);
+    memcpy(s, x0, sizeof(double) * SBTWR_N_X);
+#if SIL_MEASURED
+    for (i = 0; i < SIL_N_WHEEL; ++i) /* phi = 0: the counts of -alpha */
+        c.counts_last[i] = floor(-x0[SBTWR_X_alpha] /
+                                 (2.0 * 3.14159265358979323846 / consts[SIL_C_CPR]));
+#endif
+    memset(queue, 0, sizeof queue);
     for (k = 0; k < n; ++k) {
-        double *log = LOG + (size_t)k * (size_t)nlog;
-        int finite = 1, ok, code;
+        double *log = LOG + (size_t)k * (size_t)SIL_N_LOG;
+        const double *p = pp + (size_t)k * (size_t)pp_stride;
+        const double *before = q, *after = q;
+        int finite = 1, ok, est_status = 0, stage;
         if (pc_stride != 0 && k > 0) {
-            to_real(buf, pc + (size_t)k * (size_t)pc_stride, SBTWR_N_PARAMS);
-            status = (int)SIL_SET_PARAMS(buf, &st);
+            status = set_params(&c, pc + (size_t)k * (size_t)pc_stride);
             if (status != 0)
                 return -(100 + status);
         }
-        to_real(xr, x, SBTWR_N_X);
+#if SIL_MEASURED
+        est_status = sample_and_estimate(&c, s, queue[0], queue[1], r, substeps, p, m, friction,
+                                         sens + (size_t)k * (size_t)SIL_N_SENS, consts, xh,
+                                         log);
+        before = queue[1];
+        after = L > 2 ? queue[2] : q;
+#else
+        (void)sens;
+        memcpy(xh, s, sizeof xh);
+#endif
+        to_real(xr, xh, SBTWR_N_X);
         to_real(rr, ref + (size_t)k * SBTWR_N_REF, SBTWR_N_REF);
         for (i = 0; i < SIL_N_DIAG; ++i)
             dr[i] = (sbtwr_real)0;
-        status = (int)SIL_STEP(&st, xr, rr, ur SIL_DIAG_ARG(dr));
-        for (i = 0; i < (int)SBTWR_N_U; ++i) {
+        status = (int)SIL_STEP(&c.st, xr, rr, ur SIL_DIAG_ARG(dr));
+        for (i = 0; i < (int)SBTWR_N_U; ++i)
             u[i] = (double)ur[i];
-            ua[i] = fmin(torque_limit, fmax(-torque_limit, u[i]));
-        }
-        memcpy(xn, x, sizeof x);
-        sil_plant_advance(xn, ua, pp + (size_t)k * (size_t)pp_stride, dt, substeps, friction);
+#if SIL_MOTORS
+        if (SIL_MEASURED)
+            sil_wheel_rates(xh, pc + (size_t)k * (size_t)pc_stride, w);
+        else
+            sil_wheel_rates(s, p, w);
+#else
+        memset(w, 0, sizeof w);
+#endif
+        stage = output(&c, ur, u, w, drive, torque_limit, q, log);
+        memcpy(sn, s, sizeof s);
+        sil_plant_advance(sn, before, after, r, p, m, dt, substeps, friction);
         /* A NaN fails every comparison, so "|v| < 1e300" is false for NaN and for inf. */
-        for (i = 0; i < (int)SBTWR_N_X; ++i)
-            finite = finite && fabs(xn[i]) < 1e300;
+        for (i = 0; i < (int)SIL_N_S; ++i)
+            finite = finite && fabs(sn[i]) < 1e300;
         for (i = 0; i < (int)SBTWR_N_U; ++i)
             finite = finite && fabs(u[i]) < 1e300;
-        finite = finite && status == 0;
-        ok = finite && fabs(xn[SBTWR_X_alpha]) < fall_angle;
-        code = ok ? 1 : (finite ? -1 : -2);
-        if (ok)
-            memcpy(x, xn, sizeof x);
-        memcpy(X + (size_t)k * nx1, x, sizeof x);
-        X[(size_t)k * nx1 + SBTWR_N_X] = ok ? 1.0 : 0.0;
-        for (i = 0; i < (int)SBTWR_N_U; ++i)
-            log[i] = ua[i];
-        for (i = 0; i < SIL_N_DIAG; ++i)
-            log[(int)SBTWR_N_U + i] = (double)dr[i];
-        log[nlog - 1] = (double)code;
-#if SIL_N_THETA > 0
-        if ((k + 1) % theta_every == 0)
-            for (i = 0; i < SIL_N_THETA; ++i)
-                TH[(size_t)((k + 1) / theta_every - 1) * (size_t)SIL_N_THETA + (size_t)i] =
-                    (double)SIL_THETA(&st)[i];
-#else
-        (void)TH;
-        (void)theta_every;
+        for (i = 0; SIL_MEASURED && i < (int)SBTWR_N_X; ++i)
+            finite = finite && fabs(xh[i]) < 1e300;
+        finite = finite && status == 0 && est_status == 0 && stage == 0;
+        ok = finite && fabs(sn[SBTWR_X_alpha]) < fall_angle;
+        for (i = 0; i < (int)SBTWR_N_U; ++i) /* the command, or the torque applied */
+            log[SIL_COL_U + i] = SIL_MOTORS ? u[i] : !SIL_MEASURED ? q[i] :
+                ((double)r * before[i] + (double)(substeps - r) * after[i]) / (double)substeps;
+#if SIL_MOTORS
+        motor_end(sn, after, p, m, log);
 #endif
+        if (ok) {
+            memcpy(s, sn, sizeof s);
+            for (i = 0; SIL_MEASURED && i + 1 < L; ++i)
+                memcpy(queue[i], queue[i + 1], sizeof queue[i]);
+            if (SIL_MEASURED)
+                memcpy(queue[L - 1], q, sizeof q);
+        }
+        memcpy(log, s, sizeof(double) * SBTWR_N_X);
+        log[SBTWR_N_X] = ok ? 1.0 : 0.0;
+        for (i = 0; i < SIL_N_DIAG; ++i)
+            log[SIL_COL_DIAG + i] = (double)dr[i];
+        log[SIL_N_LOG - 1] = ok ? 1.0 : (finite ? -1.0 : -2.0);
+        if (SIL_N_SLOW > 0 && (k + 1) % slow_every == 0)
+            write_slow(&c, SLOW + (size_t)((k + 1) / slow_every - 1) * (size_t)SIL_N_SLOW);
         done = k + 1;
         if (!ok)
             break;

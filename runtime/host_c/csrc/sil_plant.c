@@ -1,126 +1,130 @@
-/* RK4 on the generated C model (sbtwr_model.c, included here and compiled in double).
- * Same formulas, in the same order, as runtime/simulate.py's _rk4 and _friction_torque. */
+/* RK4 on the generated C plant (sbtwr_model.c, sbtwr_sensors.c, sbtwr_motors.c, included here
+ * and compiled in double). Same formulas, in the same order, as runtime/sim/step.py's rk4,
+ * held_input and plant_rate. */
 #ifndef SBTWR_DOUBLE
 #define SBTWR_DOUBLE 1
 #endif
+#include "sil_config.h" /* SIL_MOTORS, before the units it selects */
 #include "sbtwr_model.c.inc"
 #include "sbtwr_sensors.c.inc"
+#if SIL_MOTORS
+#include "sbtwr_motors.c.inc"
+#endif
 #include "sil_plant.h"
 
 #include <string.h>
 
-static void axpy(double out[SBTWR_N_X], const double x[SBTWR_N_X], double a,
-                 const double k[SBTWR_N_X])
-{
-    unsigned i;
-    for (i = 0; i < SBTWR_N_X; ++i)
-        out[i] = x[i] + a * k[i];
-}
-
-void sil_plant_advance(double x[SBTWR_N_X], const double u[SBTWR_N_U],
-                       const double p[SBTWR_N_PARAMS], double dt, int substeps, double friction)
-{
-    const double h = dt / (double)substeps;
-    double k1[SBTWR_N_X], k2[SBTWR_N_X], k3[SBTWR_N_X], k4[SBTWR_N_X], xs[SBTWR_N_X];
-    double tau[SBTWR_N_U];
-    int s;
-    unsigned i;
-    for (s = 0; s < substeps; ++s) {
-        if (friction != 0.0) {
-            const double R = p[SBTWR_PARAM_R], b = p[SBTWR_PARAM_b];
-            const double om_a = x[SBTWR_X_omega_alpha], v = x[SBTWR_X_v];
-            const double om = x[SBTWR_X_omega];
-            tau[SBTWR_U_tau_r] = u[SBTWR_U_tau_r] + -friction * ((v + b * om) / R - om_a);
-            tau[SBTWR_U_tau_l] = u[SBTWR_U_tau_l] + -friction * ((v - b * om) / R - om_a);
-        } else {
-            for (i = 0; i < SBTWR_N_U; ++i)
-                tau[i] = u[i];
-        }
-        sbtwr_model_dynamics(x, tau, p, k1);
-        axpy(xs, x, h / 2, k1);
-        sbtwr_model_dynamics(xs, tau, p, k2);
-        axpy(xs, x, h / 2, k2);
-        sbtwr_model_dynamics(xs, tau, p, k3);
-        axpy(xs, x, h, k3);
-        sbtwr_model_dynamics(xs, tau, p, k4);
-        for (i = 0; i < SBTWR_N_X; ++i)
-            x[i] = x[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    }
-}
-
-/* u + the viscous wheel friction at x (runtime/simulate.py's _friction_torque). */
-static void with_friction(const double x[SBTWR_N_X], const double u[SBTWR_N_U],
-                          const double p[SBTWR_N_PARAMS], double friction,
-                          double tau[SBTWR_N_U])
-{
-    unsigned i;
-    if (friction != 0.0) {
-        const double R = p[SBTWR_PARAM_R], b = p[SBTWR_PARAM_b];
-        const double om_a = x[SBTWR_X_omega_alpha], v = x[SBTWR_X_v];
-        const double om = x[SBTWR_X_omega];
-        tau[SBTWR_U_tau_r] = u[SBTWR_U_tau_r] + -friction * ((v + b * om) / R - om_a);
-        tau[SBTWR_U_tau_l] = u[SBTWR_U_tau_l] + -friction * ((v - b * om) / R - om_a);
-    } else {
-        for (i = 0; i < SBTWR_N_U; ++i)
-            tau[i] = u[i];
-    }
-}
-
-#define SIL_N_W SIL_N_WHEEL /* wheel angles carried beside x */
-#define SIL_N_Z (SBTWR_N_X + SIL_N_W)
-/* the sizes runtime/sil.py wrote are the generated functions' */
+/* the sizes sil.py wrote are the generated functions' */
 typedef char sil_sizes_match[(SIL_N_WHEEL == SBTWR_SPIN_RATES_N_PHIDOT &&
                               SIL_N_WHEEL == SBTWR_SENSORS_N_WHEEL &&
                               SIL_N_GYRO == SBTWR_SENSORS_N_GYRO &&
                               SIL_N_ACCEL == SBTWR_SENSORS_N_ACCEL &&
                               SIL_N_MOUNT == SBTWR_SENSORS_N_MOUNT) ? 1 : -1];
 
-static void rates_z(const double z[SIL_N_Z], const double tau[SBTWR_N_U],
-                    const double p[SBTWR_N_PARAMS], double k[SIL_N_Z])
+/* The input the plant holds over one RK4 step from s under queue entry q: the torque plus the
+ * viscous wheel friction -c w at s (runtime/sim/step.py's friction_torque), or q's voltages. */
+static void held_input(const double s[SIL_N_S], const double q[SIL_NQ],
+                       const double p[SBTWR_N_PARAMS], double friction, double held[SIL_NQ])
 {
-    sbtwr_model_dynamics(z, tau, p, k);
-    sbtwr_spin_rates(z, p, k + SBTWR_N_X);
+    unsigned i;
+#if SIL_MOTORS
+    (void)s;
+    (void)p;
+    (void)friction;
+    for (i = 0; i < SIL_N_V; ++i)
+        held[i] = q[SBTWR_N_U + i];
+#else
+    if (friction != 0.0) {
+        const double R = p[SBTWR_PARAM_R], b = p[SBTWR_PARAM_b];
+        const double om_a = s[SBTWR_X_omega_alpha], v = s[SBTWR_X_v];
+        const double om = s[SBTWR_X_omega];
+        held[SBTWR_U_tau_r] = q[SBTWR_U_tau_r] + -friction * ((v + b * om) / R - om_a);
+        held[SBTWR_U_tau_l] = q[SBTWR_U_tau_l] + -friction * ((v - b * om) / R - om_a);
+    } else {
+        for (i = 0; i < SBTWR_N_U; ++i)
+            held[i] = q[i];
+    }
+#endif
 }
 
-void sil_plant_advance_wheels(double x[SBTWR_N_X], double phi[SIL_N_WHEEL],
-                              const double u_before[SBTWR_N_U],
-                              const double u_after[SBTWR_N_U], int split,
-                              const double p[SBTWR_N_PARAMS], double dt, int substeps,
-                              double friction)
+/* ds/dt under the held input: dynamics (torque), dynamics_motors (inductive) or
+ * dynamics_motors_l0; the wheel angles' rates from spin_rates in a measured loop. */
+static void rate(const double s[SIL_N_S], const double held[SIL_NQ],
+                 const double p[SBTWR_N_PARAMS], const double *m, double k[SIL_N_S])
+{
+#if SIL_MOTORS && SIL_INDUCTIVE
+    sbtwr_motors_dynamics_motors(s, held, p, m, k);
+#elif SIL_MOTORS
+    double cur[SIL_N_I];
+    sbtwr_motors_dynamics_motors_l0(s, held, p, m, k, cur);
+#else
+    (void)m;
+    sbtwr_model_dynamics(s, held, p, k);
+#endif
+#if SIL_MEASURED
+    sbtwr_spin_rates(s, p, k + SBTWR_N_X + SIL_N_CUR);
+#endif
+}
+
+void sil_plant_advance(double s[SIL_N_S], const double q_before[SIL_NQ],
+                       const double q_after[SIL_NQ], int split, const double p[SBTWR_N_PARAMS],
+                       const double *m, double dt, int substeps, double friction)
 {
     const double h = dt / (double)substeps;
-    double z[SIL_N_Z], k1[SIL_N_Z], k2[SIL_N_Z], k3[SIL_N_Z], k4[SIL_N_Z], zs[SIL_N_Z];
-    double tau[SBTWR_N_U];
-    int s;
+    double k1[SIL_N_S], k2[SIL_N_S], k3[SIL_N_S], k4[SIL_N_S], zs[SIL_N_S], held[SIL_NQ];
+    int j;
     unsigned i;
-    memcpy(z, x, sizeof(double) * SBTWR_N_X);
-    memcpy(z + SBTWR_N_X, phi, sizeof(double) * SIL_N_W);
-    for (s = 0; s < substeps; ++s) {
-        with_friction(z, s < split ? u_before : u_after, p, friction, tau);
-        rates_z(z, tau, p, k1);
-        for (i = 0; i < SIL_N_Z; ++i)
-            zs[i] = z[i] + h / 2 * k1[i];
-        rates_z(zs, tau, p, k2);
-        for (i = 0; i < SIL_N_Z; ++i)
-            zs[i] = z[i] + h / 2 * k2[i];
-        rates_z(zs, tau, p, k3);
-        for (i = 0; i < SIL_N_Z; ++i)
-            zs[i] = z[i] + h * k3[i];
-        rates_z(zs, tau, p, k4);
-        for (i = 0; i < SIL_N_Z; ++i)
-            z[i] = z[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+    for (j = 0; j < substeps; ++j) {
+        held_input(s, j < split ? q_before : q_after, p, friction, held);
+        rate(s, held, p, m, k1);
+        for (i = 0; i < SIL_N_S; ++i)
+            zs[i] = s[i] + h / 2 * k1[i];
+        rate(zs, held, p, m, k2);
+        for (i = 0; i < SIL_N_S; ++i)
+            zs[i] = s[i] + h / 2 * k2[i];
+        rate(zs, held, p, m, k3);
+        for (i = 0; i < SIL_N_S; ++i)
+            zs[i] = s[i] + h * k3[i];
+        rate(zs, held, p, m, k4);
+        for (i = 0; i < SIL_N_S; ++i)
+            s[i] = s[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     }
-    memcpy(x, z, sizeof(double) * SBTWR_N_X);
-    memcpy(phi, z + SBTWR_N_X, sizeof(double) * SIL_N_W);
 }
 
-void sil_sense(const double x[SBTWR_N_X], const double u[SBTWR_N_U],
-               const double p[SBTWR_N_PARAMS], double friction,
-               const double mount[SIL_N_MOUNT], const double phi[SIL_N_WHEEL],
+#if SIL_MEASURED
+void sil_sense(const double s[SIL_N_S], const double q[SIL_NQ], const double p[SBTWR_N_PARAMS],
+               const double *m, double friction, const double mount[SIL_N_MOUNT],
                double gyro[SIL_N_GYRO], double accel[SIL_N_ACCEL], double wheel[SIL_N_WHEEL])
 {
-    double tau[SBTWR_N_U], xdot[SBTWR_N_X];
-    with_friction(x, u, p, friction, tau);
-    sbtwr_model_dynamics(x, tau, p, xdot);
-    sbtwr_sensors(x, xdot, p, mount, phi, gyro, accel, wheel);
+    double held[SIL_NQ], sdot[SIL_N_S];
+    held_input(s, q, p, friction, held);
+    rate(s, held, p, m, sdot);
+    sbtwr_sensors(s, sdot, p, mount, s + SBTWR_N_X + SIL_N_CUR, gyro, accel, wheel);
 }
+#endif
+
+#if SIL_MOTORS
+typedef char sil_motor_sizes_match[(SIL_N_W == SBTWR_MOTORS_WHEEL_RATES_N_W &&
+                                    SIL_N_I == SBTWR_MOTORS_DYNAMICS_MOTORS_L0_N_I &&
+                                    SIL_N_V == SBTWR_MOTORS_DYNAMICS_MOTORS_N_V &&
+                                    SIL_N_M == SBTWR_MOTORS_DYNAMICS_MOTORS_N_M) ? 1 : -1];
+
+void sil_wheel_rates(const double x[SBTWR_N_X], const double p[SBTWR_N_PARAMS], double w[SIL_N_W])
+{
+    sbtwr_motors_wheel_rates(x, p, w);
+}
+
+void sil_currents(const double s[SIL_N_S], const double V[SIL_N_V],
+                  const double p[SBTWR_N_PARAMS], const double m[SIL_N_M], double cur[SIL_N_I])
+{
+#if SIL_INDUCTIVE
+    (void)V;
+    (void)p;
+    (void)m;
+    memcpy(cur, s + SBTWR_N_X, sizeof(double) * SIL_N_I);
+#else
+    double xd[SBTWR_N_X];
+    sbtwr_motors_dynamics_motors_l0(s, V, p, m, xd, cur);
+#endif
+}
+#endif

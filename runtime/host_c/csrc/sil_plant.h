@@ -1,34 +1,44 @@
-/* The plant of the software-in-the-loop closed loop (runtime/sil.py): the generated C model,
- * always in double, integrated by RK4. Pure double interface, so it can be linked with a
- * controller built in float (sbtwr_real = float) in another translation unit. */
+/* The plant of the software-in-the-loop closed loop (runtime/host_c/sil.py): the generated C
+ * model, sensors and motors, always in double (the plant is the world, not the firmware),
+ * integrated by RK4. Pure double interface, so it links with a controller, estimator and output
+ * stage built in float in other translation units. Which plant it is comes from sil_config.h
+ * (written by sil.py from the generated layouts): SIL_MOTORS (the plant with DC motors, driven
+ * by voltages; SIL_INDUCTIVE: the currents are states), SIL_MEASURED (the absolute wheel
+ * angles phi are carried for the encoders). */
 #ifndef SIL_PLANT_H
 #define SIL_PLANT_H
 
 #include "sbtwr_controller.h" /* the layouts: SBTWR_N_X, SBTWR_N_U, SBTWR_N_PARAMS, ... */
-#include "sil_config.h" /* the sensor sizes SIL_N_GYRO, ... (runtime/sil.py) */
+#include "sil_config.h"
 
-/* substeps RK4 steps of h = dt / substeps on x_dot = f(x) + g(x) (u + tau_friction(x)), with
- * u held; tau_friction = -friction * (relative spin of each wheel), evaluated once per substep
- * (runtime/simulate.py's build_step). x[SBTWR_N_X] is updated in place. */
-void sil_plant_advance(double x[SBTWR_N_X], const double u[SBTWR_N_U],
-                       const double p[SBTWR_N_PARAMS], double dt,
-                       int substeps, double friction);
+/* The plant state s = [x (SBTWR_N_X); currents (SIL_N_CUR); phi (SIL_N_PHI)]. */
+#define SIL_N_S (SBTWR_N_X + SIL_N_CUR + SIL_N_PHI)
 
-/* The measured loop's plant (sil_config.h gives the sensor sizes SIL_N_*, from the generated
- * sbtwr_c.json): x[SBTWR_N_X] and the absolute wheel angles phi[SIL_N_WHEEL] (rates from the
- * generated spin_rates), the torque u_before over the first `split` substeps and u_after over
- * the rest (the delay), friction per substep as above. Updated in place. */
-void sil_plant_advance_wheels(double x[SBTWR_N_X], double phi[SIL_N_WHEEL],
-                              const double u_before[SBTWR_N_U],
-                              const double u_after[SBTWR_N_U], int split,
-                              const double p[SBTWR_N_PARAMS], double dt, int substeps,
-                              double friction);
+/* substeps RK4 steps of h = dt / substeps (runtime/sim/step.py's rk4), holding the queue
+ * entry q_before (SIL_NQ values: the torque [and the motor voltages]) over the first `split`
+ * substeps and q_after over the rest (the delay). The held input is the entry's torque plus
+ * the viscous wheel friction at the substep's start (torque output), or its voltages (motors).
+ * m: the plant's motor vector (SIL_N_M; unused without motors). s is updated in place. */
+void sil_plant_advance(double s[SIL_N_S], const double q_before[SIL_NQ],
+                       const double q_after[SIL_NQ], int split, const double p[SBTWR_N_PARAMS],
+                       const double *m, double dt, int substeps, double friction);
 
-/* The ideal sensor readings at x (the generated sbtwr_sensors, double) under the torque u
- * (plus friction) in effect: gyro, accel at the mount, the wheel angles relative to the body. */
-void sil_sense(const double x[SBTWR_N_X], const double u[SBTWR_N_U],
-               const double p[SBTWR_N_PARAMS], double friction,
-               const double mount[SIL_N_MOUNT], const double phi[SIL_N_WHEEL],
+#if SIL_MEASURED
+/* The ideal sensor readings at s under queue entry q in effect (the generated sbtwr_sensors,
+ * double, with the state derivative under q): gyro, accel at the mount, the wheel angles
+ * relative to the body. */
+void sil_sense(const double s[SIL_N_S], const double q[SIL_NQ], const double p[SBTWR_N_PARAMS],
+               const double *m, double friction, const double mount[SIL_N_MOUNT],
                double gyro[SIL_N_GYRO], double accel[SIL_N_ACCEL], double wheel[SIL_N_WHEEL]);
+#endif
+
+#if SIL_MOTORS
+/* The wheel rates relative to the body (what the output stage measures), double. */
+void sil_wheel_rates(const double x[SBTWR_N_X], const double p[SBTWR_N_PARAMS], double w[SIL_N_W]);
+
+/* The motor currents at s under the voltages V (the states, or the algebraic ones). */
+void sil_currents(const double s[SIL_N_S], const double V[SIL_N_V],
+                  const double p[SBTWR_N_PARAMS], const double m[SIL_N_M], double cur[SIL_N_I]);
+#endif
 
 #endif

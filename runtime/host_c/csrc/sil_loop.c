@@ -52,11 +52,20 @@ typedef struct {
     double counts_last[SIL_N_WHEEL];
 } sil_side;
 
-static int setup(sil_side *c, const double *pc, const double *gains, const double *theta0,
-                 const double *xhat0, const double *consts)
+static int setup(sil_side *c, const double *x0, const double *pc, const double *gains,
+                 const double *theta0, const double *xhat0, const double *consts)
 {
     sbtwr_real g[SIL_N_GAINS];
-    int status;
+    int status, i;
+    memset(c, 0, sizeof *c);
+#if SIL_MEASURED
+    for (i = 0; i < SIL_N_WHEEL; ++i) /* phi = 0: the counts of -alpha (one count 2 pi / cpr) */
+        c->counts_last[i] = floor(-x0[SBTWR_X_alpha] /
+                                  (2.0 * 3.14159265358979323846 / consts[SIL_C_CPR]));
+#else
+    (void)x0;
+    (void)i;
+#endif
     to_real(c->pc, pc, SBTWR_N_PARAMS);
     to_real(g, gains, SIL_N_GAINS);
     status = (int)SIL_INIT(c->pc, g, &c->st);
@@ -154,20 +163,22 @@ static int sample_and_estimate(sil_side *c, const double s[SIL_N_S], const doubl
 #endif
 
 /* The queue entry of this period from the controller's torque u: the torque clipped to
- * +-torque_limit, or (SIL_MOTORS) [expected torque; voltages] of the output stage with the
- * motor series' voltages, duties and saturation flag in log. Returns the output stage's
+ * +-torque_limit, or (SIL_MOTORS) [expected torque; voltages] of the output stage (measuring
+ * the wheel rates at x with parameters p) with the motor series' voltages, duties and
+ * saturation flag in log. Returns the output stage's
  * status (0 without motors). */
 static int output(sil_side *c, const sbtwr_real ur[SBTWR_N_U], const double u[SBTWR_N_U],
-                  const double w[SIL_N_W], const double *drive, double torque_limit,
-                  double q[SIL_NQ], double *log)
+                  const double x[SBTWR_N_X], const double *p, const double *drive,
+                  double torque_limit, double q[SIL_NQ], double *log)
 {
     int i, status = 0;
 #if SIL_MOTORS
     sbtwr_real mc[SIL_N_M], dr[SIL_N_DRIVE], wr[SIL_N_W], Vr[SIL_N_V], dutyr[SIL_N_V];
     sbtwr_real iexp[SBTWR_N_U], texp[SBTWR_N_U];
-    double *mo = log + SIL_COL_MOTOR;
+    double *mo = log + SIL_COL_MOTOR, w[SIL_N_W];
     int sat = 0;
     (void)torque_limit;
+    sil_wheel_rates(x, p, w);
     to_real(mc, drive + SIL_N_M, SIL_N_M);
     to_real(dr, drive + 2 * SIL_N_M, SIL_N_DRIVE);
     to_real(wr, w, SIL_N_W);
@@ -185,7 +196,8 @@ static int output(sil_side *c, const sbtwr_real ur[SBTWR_N_U], const double u[SB
 #else
     (void)c;
     (void)ur;
-    (void)w;
+    (void)x;
+    (void)p;
     (void)drive;
     (void)log;
     for (i = 0; i < (int)SBTWR_N_U; ++i)
@@ -230,6 +242,41 @@ static void write_slow(sil_side *c, double *row)
     (void)i;
 }
 
+/* The C controller at the estimate xh: ur (sbtwr_real) and u (double) its torques, its
+ * diagnostics into log; returns its status. */
+static int control(sil_side *c, const double xh[SBTWR_N_X], const double *ref,
+                   sbtwr_real ur[SBTWR_N_U], double u[SBTWR_N_U], double *log)
+{
+    sbtwr_real xr[SBTWR_N_X], rr[SBTWR_N_REF], dr[SIL_N_DIAG > 0 ? SIL_N_DIAG : 1];
+    int i, status;
+    to_real(xr, xh, SBTWR_N_X);
+    to_real(rr, ref, SBTWR_N_REF);
+    for (i = 0; i < SIL_N_DIAG; ++i)
+        dr[i] = (sbtwr_real)0;
+    status = (int)SIL_STEP(&c->st, xr, rr, ur SIL_DIAG_ARG(dr));
+    for (i = 0; i < (int)SBTWR_N_U; ++i)
+        u[i] = (double)ur[i];
+    for (i = 0; i < SIL_N_DIAG; ++i)
+        log[SIL_COL_DIAG + i] = (double)dr[i];
+    return status;
+}
+
+/* Whether the plant state after the step, the torque and (measured) the estimate are finite
+ * (runtime/sim/step.py's status). */
+static int all_finite(const double sn[SIL_N_S], const double u[SBTWR_N_U],
+                      const double xh[SBTWR_N_X])
+{
+    int i, finite = 1;
+    /* A NaN fails every comparison, so "|v| < 1e300" is false for NaN and for inf. */
+    for (i = 0; i < (int)SIL_N_S; ++i)
+        finite = finite && fabs(sn[i]) < 1e300;
+    for (i = 0; i < (int)SBTWR_N_U; ++i)
+        finite = finite && fabs(u[i]) < 1e300;
+    for (i = 0; SIL_MEASURED && i < (int)SBTWR_N_X; ++i)
+        finite = finite && fabs(xh[i]) < 1e300;
+    return finite;
+}
+
 int sil_run(const double *x0, const double *xhat0, const double *theta0, const double *ref,
             const double *pp, int pp_stride, const double *pc, int pc_stride,
             const double *gains, const double *drive, const double *sens, const double *consts,
@@ -237,9 +284,8 @@ int sil_run(const double *x0, const double *xhat0, const double *theta0, const d
             double torque_limit, double fall_angle, double friction, double *LOG, double *SLOW)
 {
     sil_side c;
-    sbtwr_real xr[SBTWR_N_X], rr[SBTWR_N_REF], ur[SBTWR_N_U];
-    sbtwr_real dr[SIL_N_DIAG > 0 ? SIL_N_DIAG : 1];
-    double s[SIL_N_S], sn[SIL_N_S], xh[SBTWR_N_X], u[SBTWR_N_U], q[SIL_NQ], w[SIL_N_W];
+    sbtwr_real ur[SBTWR_N_U];
+    double s[SIL_N_S], sn[SIL_N_S], xh[SBTWR_N_X], u[SBTWR_N_U], q[SIL_NQ];
     double queue[SIL_QMAX][SIL_NQ];
     const double *m = drive; /* the plant's motor vector heads the drive vector */
     const int d = delay_steps / substeps, L = d + 2;
@@ -248,23 +294,17 @@ int sil_run(const double *x0, const double *xhat0, const double *theta0, const d
 
     if (L > SIL_QMAX)
         return -(100 + 2);
-    memset(&c, 0, sizeof c);
-    status = setup(&c, pc, gains, theta0, xhat0, consts);
+    status = setup(&c, x0, pc, gains, theta0, xhat0, consts);
     if (status != 0)
         return -(100 + status);
     memset(s, 0, sizeof s);
     memcpy(s, x0, sizeof(double) * SBTWR_N_X);
-#if SIL_MEASURED
-    for (i = 0; i < SIL_N_WHEEL; ++i) /* phi = 0: the counts of -alpha */
-        c.counts_last[i] = floor(-x0[SBTWR_X_alpha] /
-                                 (2.0 * 3.14159265358979323846 / consts[SIL_C_CPR]));
-#endif
     memset(queue, 0, sizeof queue);
     for (k = 0; k < n; ++k) {
         double *log = LOG + (size_t)k * (size_t)SIL_N_LOG;
         const double *p = pp + (size_t)k * (size_t)pp_stride;
         const double *before = q, *after = q;
-        int finite = 1, ok, est_status = 0, stage;
+        int finite, ok, est_status = 0, stage;
         if (pc_stride != 0 && k > 0) {
             status = set_params(&c, pc + (size_t)k * (size_t)pc_stride);
             if (status != 0)
@@ -280,32 +320,15 @@ int sil_run(const double *x0, const double *xhat0, const double *theta0, const d
         (void)sens;
         memcpy(xh, s, sizeof xh);
 #endif
-        to_real(xr, xh, SBTWR_N_X);
-        to_real(rr, ref + (size_t)k * SBTWR_N_REF, SBTWR_N_REF);
-        for (i = 0; i < SIL_N_DIAG; ++i)
-            dr[i] = (sbtwr_real)0;
-        status = (int)SIL_STEP(&c.st, xr, rr, ur SIL_DIAG_ARG(dr));
-        for (i = 0; i < (int)SBTWR_N_U; ++i)
-            u[i] = (double)ur[i];
-#if SIL_MOTORS
-        if (SIL_MEASURED)
-            sil_wheel_rates(xh, pc + (size_t)k * (size_t)pc_stride, w);
-        else
-            sil_wheel_rates(s, p, w);
-#else
-        memset(w, 0, sizeof w);
-#endif
-        stage = output(&c, ur, u, w, drive, torque_limit, q, log);
+        status = control(&c, xh, ref + (size_t)k * SBTWR_N_REF, ur, u, log);
+        /* the output stage measures the plant's wheel rates, or in a measured loop those of
+         * the estimate with the controller's parameters */
+        stage = SIL_MEASURED ? output(&c, ur, u, xh, pc + (size_t)k * (size_t)pc_stride, drive,
+                                      torque_limit, q, log)
+                             : output(&c, ur, u, s, p, drive, torque_limit, q, log);
         memcpy(sn, s, sizeof s);
         sil_plant_advance(sn, before, after, r, p, m, dt, substeps, friction);
-        /* A NaN fails every comparison, so "|v| < 1e300" is false for NaN and for inf. */
-        for (i = 0; i < (int)SIL_N_S; ++i)
-            finite = finite && fabs(sn[i]) < 1e300;
-        for (i = 0; i < (int)SBTWR_N_U; ++i)
-            finite = finite && fabs(u[i]) < 1e300;
-        for (i = 0; SIL_MEASURED && i < (int)SBTWR_N_X; ++i)
-            finite = finite && fabs(xh[i]) < 1e300;
-        finite = finite && status == 0 && est_status == 0 && stage == 0;
+        finite = all_finite(sn, u, xh) && status == 0 && est_status == 0 && stage == 0;
         ok = finite && fabs(sn[SBTWR_X_alpha]) < fall_angle;
         for (i = 0; i < (int)SBTWR_N_U; ++i) /* the command, or the torque applied */
             log[SIL_COL_U + i] = SIL_MOTORS ? u[i] : !SIL_MEASURED ? q[i] :
@@ -322,8 +345,6 @@ int sil_run(const double *x0, const double *xhat0, const double *theta0, const d
         }
         memcpy(log, s, sizeof(double) * SBTWR_N_X);
         log[SBTWR_N_X] = ok ? 1.0 : 0.0;
-        for (i = 0; i < SIL_N_DIAG; ++i)
-            log[SIL_COL_DIAG + i] = (double)dr[i];
         log[SIL_N_LOG - 1] = ok ? 1.0 : (finite ? -1.0 : -2.0);
         if (SIL_N_SLOW > 0 && (k + 1) % slow_every == 0)
             write_slow(&c, SLOW + (size_t)((k + 1) / slow_every - 1) * (size_t)SIL_N_SLOW);

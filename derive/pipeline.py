@@ -16,6 +16,7 @@ from .audit.model import audit_model, consistency
 from .audit.report import equations_markdown, model_check_markdown
 from .codegen import casadi_backend
 from .codegen.c import backend as c_backend
+from .codegen.program import Program
 from .control import gain_rules
 from .control.adaptive import FBFN_DIAG_NAMES, Adaptive, fbfn_program
 from .control.fbfn import rates_payload, rates_program
@@ -29,13 +30,13 @@ from .model.actuators import (
     audit_motors,
     derive_motor_model,
     motor_programs,
-    motors_markdown,
     motors_payload,
     rotor_mechanics,
 )
 from .model.forms import build_model
 from .model.linear import jacobians_program, kinematic_program
 from .model.mechanics import derive_lagrange
+from .model.motors_report import motors_markdown
 from .model.sensor_models import sensor_model, sensor_programs
 from .model.steady import steady_program
 from .output import Writer, hash_inputs
@@ -106,7 +107,7 @@ def _controllers(model):
     return kin, sliding, (controller_program(model, kin, sliding), adaptive)
 
 
-def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
+def controllers_payload(smc: Program, adaptive: list[Adaptive]) -> dict[str, Any]:
     """Argument layouts of the generated controllers (the contract with runtime and C)."""
     gains = [{"index": i, "name": gn.name, "default": gn.default, "unit": gn.unit,
               "positive": gn.positive, "source": gn.source}
@@ -116,8 +117,7 @@ def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
     n_smc = len(s.GAINS)
     out: dict[str, Any] = {
         "smc": {
-            "signature": f"smc(x[7], ref[7], p[{len(s.PARAMS)}], gains[{n_smc}]) "
-                         f"-> (u[2], diag[{len(DIAG_NAMES)}])",
+            "signature": smc.signature,
             "ref": ref,
             "gains": gains[:n_smc],
             "diag": list(DIAG_NAMES),
@@ -129,10 +129,7 @@ def controllers_payload(adaptive: list[Adaptive]) -> dict[str, Any]:
         nt = a.theta0.size
         net_p, net_y = a.networks
         out[a.program.name] = {
-            "signature": f"{a.program.name}(x[7], ref[7], p[{len(s.PARAMS)}], "
-                         f"gains[{len(gains)}], "
-                         f"theta[{nt}]) -> (u[2], theta_next[{nt}], "
-                         f"diag[{len(FBFN_DIAG_NAMES)}])",
+            "signature": a.program.signature,
             "ref": ref,
             "gains": gains,
             "diag": list(FBFN_DIAG_NAMES),
@@ -190,23 +187,24 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
         writer.markdown("model_check.md",
                         model_check_markdown(sections, checks, [(t, b) for t, b, _ in
                                                                 extra_sections]),
-                        "derive/audit_model.py, derive/audit_control.py, "
-                        "derive/audit_adaptive.py")
+                        "derive/audit/model.py, derive/audit/control.py, "
+                        "derive/audit/adaptive.py")
         writer.json("model_check.json", {
             "records": [{"section": title, **r.as_json()} for title, _, recs in sections
                         for r in recs],
             "consistency": checks,
             "checks": {t: data for t, _, data in extra_sections},
-        }, "derive/audit_model.py, derive/audit_control.py, derive/audit_adaptive.py")
-        writer.markdown("equations.md", equations_markdown(paper), "derive/model.py")
-        writer.json("parameters.json", parameters_payload(), "derive/symbols.py")
-        writer.json("controllers.json", controllers_payload(adaptive),
+        }, "derive/audit/model.py, derive/audit/control.py, derive/audit/adaptive.py")
+        writer.markdown("equations.md", equations_markdown(paper), "derive/model/forms.py")
+        writer.json("parameters.json", parameters_payload(), "derive/model/symbols.py")
+        writer.json("controllers.json", controllers_payload(smc, adaptive),
                     "derive/control/laws.py, derive/control/adaptive.py")
         writer.json("estimators.json", {e.name: e.layout() for e in ests},
-                    "derive/estimator.py")
+                    "derive/estimation/filters.py")
         writer.json("motors.json", motors_payload(motors, motor_audit),
-                    "derive/actuators.py")
-        writer.markdown("motors.md", motors_markdown(motors, motor_audit), "derive/actuators.py")
+                    "derive/model/actuators.py")
+        writer.markdown("motors.md", motors_markdown(motors, motor_audit),
+                        "derive/model/actuators.py")
         writer.json("learning_rates.json", rates_payload(paper, sliding),
                     "derive/control/fbfn.py")
         writer.markdown("README.md", GENERATED_README, "derive/pipeline.py")

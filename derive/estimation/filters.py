@@ -19,7 +19,8 @@ b_y, b_z, d_tau]:
 
 * process model: the derived dynamics, omega_alpha_dot, v_dot, omega_dot = f2 + g2 (u + d_tau
   [1, 1]) (``derive.functions.compact_model``), alpha_dot = omega_alpha, e_dot = the wheels'
-  rates relative to the body (``derive.sensors``), biases and d_tau random walks; Euler over
+  rates relative to the body (``derive.model.sensor_models``), biases and d_tau random walks;
+  Euler over
   dt. d_tau is a torque disturbance on each wheel (friction, a motor constant off, a payload's
   moment): without it a torque the model does not know would be explained by a wrong tilt
   through the accelerometer model. e_r, e_l are the
@@ -81,7 +82,7 @@ def cf(model: Model, sensors: SensorModel) -> Estimator:
 
     * tilt: alpha_g = alpha + dt (gyro_y - b_y); the accelerometer's tilt
       alpha_a = atan2(-(accel_x - v_dot), accel_z) with v_dot the encoder tracker's speed change
-      (the static specific force is g [-sin(alpha), 0, cos(alpha)], ``derive.sensors``);
+      (the static specific force is g [-sin(alpha), 0, cos(alpha)], ``derive.model.sensor_models``);
       alpha = alpha_g + (dt / tau_tilt) (alpha_a - alpha_g); the bias integrates the same error,
       b_y -= dt (alpha_a - alpha_g) / (tau_tilt tau_bias) (a PI complementary filter).
     * speed: a critically damped tracker (bandwidth w) on the mean encoder residual e_m (the

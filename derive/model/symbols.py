@@ -308,7 +308,8 @@ _RANGE_SETTINGS: tuple[Gain, ...] = (
              "accelerometer full-scale range: |accel_i| beyond it rejects the accel sample"),
 )
 
-# The EKF (derive/estimator.py): process noise of the model, the accelerometer model's error,
+# The EKF (derive/estimation/ekf.py): process noise of the model, the accelerometer model's
+# error,
 # the initial uncertainty. Defaults tuned in the study (runtime/studies/designs, README).
 EKF_SETTINGS: tuple[Gain, ...] = (
     *_SENSOR_SETTINGS,
@@ -346,7 +347,7 @@ EKF_SETTINGS: tuple[Gain, ...] = (
              "itself (derive/estimation/robust.py)"),
 )
 
-# The complementary filter (derive/estimator.py): fixed time constants and bandwidths.
+# The complementary filter (derive/estimation/filters.py): fixed time constants and bandwidths.
 CF_SETTINGS: tuple[Gain, ...] = (
     *_SENSOR_SETTINGS,
     _setting("tau_tilt", 0.3, "s", (0, 0, 1),

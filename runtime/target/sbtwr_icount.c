@@ -1,5 +1,8 @@
 /* QEMU TCG plugin: counts the guest instructions executed between two marker functions
  * (runtime/qemu.py builds it on first use with the host C compiler: count_instructions).
+ * With marks=A:B:...  instead of begin=/end= it logs "m <index> <count>" at every entry of
+ * any of up to 8 marker addresses (the PIL firmware's stages: sbtwr.target.pil_profile),
+ * buffered (the lines reach the file when QEMU exits).
  *
  * ABI of QEMU 7.2's public plugin API (QEMU_PLUGIN_VERSION 1).
  * Debian ships no qemu-plugin.h, so the few declarations used are repeated here.
@@ -47,6 +50,15 @@ static uint64_t begin_addr, end_addr; /* marker entry points */
 static uint64_t start_mark;
 static bool armed;
 static FILE *out;
+#define MAX_MARKS 8
+static uint64_t mark_addr[MAX_MARKS];
+static uintptr_t n_marks;
+
+static void on_mark(unsigned int vcpu, void *udata)
+{
+    (void)vcpu;
+    fprintf(out, "m %u %" PRIu64 "\n", (unsigned)(uintptr_t)udata, insn_count);
+}
 
 static void on_begin(unsigned int vcpu, void *udata)
 {
@@ -82,6 +94,15 @@ static void tb_trans(qemu_plugin_id_t id, struct qemu_plugin_tb *tb)
         qemu_plugin_register_vcpu_insn_exec_inline(insn, QEMU_PLUGIN_INLINE_ADD_U64,
                                                    &insn_count, 1);
         uint64_t va = qemu_plugin_insn_vaddr(insn);
+        for (uintptr_t m = 0; m < n_marks; m++) {
+            if (va == mark_addr[m]) {
+                qemu_plugin_register_vcpu_insn_exec_cb(insn, on_mark, QEMU_PLUGIN_CB_NO_REGS,
+                                                       (void *)m);
+            }
+        }
+        if (n_marks) {
+            continue;
+        }
         if (va == begin_addr) {
             qemu_plugin_register_vcpu_insn_exec_cb(insn, on_begin, QEMU_PLUGIN_CB_NO_REGS, NULL);
         } else if (va == end_addr) {
@@ -103,6 +124,15 @@ QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_
         } else if (strncmp(argv[i], "end=", 4) == 0) {
             end_addr = strtoull(argv[i] + 4, NULL, 0);
             have_end = true;
+        } else if (strncmp(argv[i], "marks=", 6) == 0) {
+            char *p = argv[i] + 6;
+            while (*p && n_marks < MAX_MARKS) {
+                mark_addr[n_marks++] = strtoull(p, &p, 0);
+                if (*p == ':') {
+                    p++;
+                }
+            }
+            have_begin = have_end = true;
         } else if (strncmp(argv[i], "out=", 4) == 0) {
             path = argv[i] + 4;
         } else {
@@ -111,11 +141,14 @@ QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_
         }
     }
     if (!path || !have_begin || !have_end) {
-        fprintf(stderr, "sbtwr_icount: need begin=, end=, out=\n");
+        fprintf(stderr, "sbtwr_icount: need begin= and end= (or marks=), out=\n");
         return -1;
     }
     out = fopen(path, "w");
     if (!out) { perror(path); return -1; }
+    if (n_marks) {
+        setvbuf(out, NULL, _IOFBF, 1 << 20);
+    }
     fprintf(out, "ready begin=0x%" PRIx64 " end=0x%" PRIx64 "\n", begin_addr, end_addr);
     fflush(out);
     qemu_plugin_register_vcpu_tb_trans_cb(id, tb_trans);

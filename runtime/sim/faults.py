@@ -1,0 +1,125 @@
+"""Faults in the loop: a scenario's ``[[faults]]`` tables and their injection.
+
+Each fault has a ``kind``, a start ``t`` and a ``duration`` [s]; a control period k is hit
+when t <= k dt < t + duration. The kinds and their values:
+
+* ``imu_spike``: ``gyro`` [rad/s] and ``accel`` [m/s^2] vectors added to the IMU samples.
+* ``imu_stuck``: the IMU repeats the sample it gave when the fault began (marked new).
+* ``imu_missing``: no IMU sample (the sample flag cleared).
+* ``encoder_stuck``: the ``wheel``'s ("right" or "left") count stays at its value when the
+  fault began.
+* ``reset``: a watchdog holds the firmware in reset (outputs zero); it boots when the fault
+  ends and starts from the sensors (firmware backends: ``sil``, ``pil``).
+* ``overrun``: each period's work takes ``factor`` (> 1) times the period (firmware backends).
+
+The sensor faults change the samples on the host, before the firmware (or the estimator) sees
+them, so every backend sees the same samples; what the firmware does in each fault is
+specified in docs/firmware.md.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..core.schema import Array, Choice, Loc, Number, Table, TableList
+
+KINDS = ("imu_spike", "imu_stuck", "imu_missing", "encoder_stuck", "reset", "overrun")
+#: kinds only a firmware backend ("sil", "pil") can act out
+FIRMWARE_KINDS = ("reset", "overrun")
+WHEELS = ("right", "left")  # the order of u and of the encoders
+
+
+def spec() -> TableList:
+    """The ``[[faults]]`` tables of a scenario."""
+    vec = {"gyro": ("rad/s", "added to the gyro sample"),
+           "accel": ("m/s^2", "added to the accelerometer sample")}
+    return TableList(Table({
+        "kind": Choice(KINDS, help="what goes wrong"),
+        "t": Number("s", ge=0.0, help="when it begins"),
+        "duration": Number("s", gt=0.0, help="how long it lasts"),
+        **{k: Array(Number(unit), length=3, default=[0.0, 0.0, 0.0], help=f"imu_spike: {h}")
+           for k, (unit, h) in vec.items()},
+        "wheel": Choice(WHEELS, default=None, help="encoder_stuck: the stuck encoder"),
+        "factor": Number("1", gt=1.0, default=None,
+                         help="overrun: the period's work in periods (> 1)"),
+    }), help="faults injected into the loop (runtime/sim/faults.py)")
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One checked ``[[faults]]`` table."""
+
+    kind: str
+    t: float
+    duration: float
+    gyro: tuple[float, ...] = (0.0, 0.0, 0.0)
+    accel: tuple[float, ...] = (0.0, 0.0, 0.0)
+    wheel: str | None = None
+    factor: float | None = None
+
+    def periods(self, dt: float) -> tuple[int, int]:
+        """The first and one past the last control period it hits."""
+        first = int(np.ceil(self.t / dt - 1e-9))
+        return first, max(first + 1, int(np.ceil((self.t + self.duration) / dt - 1e-9)))
+
+
+def build(rows: Sequence[Mapping[str, Any]], loc: Loc) -> tuple[Fault, ...]:
+    """Faults from the checked tables; one-line errors for a value the kind needs."""
+    out = []
+    for i, r in enumerate(rows):
+        here = loc.child(i)
+        if r["kind"] == "encoder_stuck" and r["wheel"] is None:
+            raise here.child("wheel").error(None, "encoder_stuck needs wheel = 'right' or "
+                                                  "'left'")
+        if r["kind"] == "overrun" and r["factor"] is None:
+            raise here.child("factor").error(None, "overrun needs factor > 1 (the work in "
+                                                   "periods)")
+        if r["kind"] == "imu_spike" and not any(r["gyro"]) and not any(r["accel"]):
+            raise here.child("gyro").error(r["gyro"], "imu_spike needs a non-zero gyro or "
+                                                      "accel vector")
+        out.append(Fault(r["kind"], r["t"], r["duration"], tuple(r["gyro"]),
+                         tuple(r["accel"]), r["wheel"], r["factor"]))
+    return tuple(out)
+
+
+class Injector:
+    """Applies faults to one run's samples, period by period (``apply``), in order."""
+
+    def __init__(self, faults: Sequence[Fault], dt: float) -> None:
+        self.faults = tuple(faults)
+        self.windows = [f.periods(dt) for f in self.faults]
+        self._held: dict[int, tuple[np.ndarray, ...]] = {}
+
+    def active(self, k: int) -> list[Fault]:
+        """The faults that hit period k."""
+        return [f for f, (a, b) in zip(self.faults, self.windows, strict=True) if a <= k < b]
+
+    def apply(self, k: int, gyro: np.ndarray, accel: np.ndarray, counts: np.ndarray
+              ) -> tuple[bool, bool, float | None]:
+        """Change period k's samples in place; returns (imu sample new, reset, overrun
+        factor or None)."""
+        imu_new, reset, factor = True, False, None
+        for j, (f, (a, b)) in enumerate(zip(self.faults, self.windows, strict=True)):
+            if not a <= k < b:
+                self._held.pop(j, None)
+                continue
+            if f.kind == "imu_spike":
+                gyro += f.gyro
+                accel += f.accel
+            elif f.kind == "imu_stuck":
+                held = self._held.setdefault(j, (gyro.copy(), accel.copy()))
+                gyro[:], accel[:] = held
+            elif f.kind == "imu_missing":
+                imu_new = False
+            elif f.kind == "encoder_stuck":
+                w = WHEELS.index(f.wheel or "right")
+                counts[w] = self._held.setdefault(j, (counts[w].copy(),))[0]
+            elif f.kind == "reset":
+                reset = True
+            else:
+                factor = max(factor or 0.0, f.factor or 0.0)
+        return imu_new, reset, factor

@@ -1,0 +1,148 @@
+"""The two ways a PIL period's bytes reach the firmware: :class:`HostFirmware` (the firmware's
+application compiled for the host, the ``sil`` backend) and :class:`QemuFirmware` (the
+Cortex-M4F image in ``qemu-system-arm -M mps2-an386 -icount``, the ``pil`` backend).
+
+Both take the same blocks (``pil_protocol``) and return the same bytes, so the loop
+(``pil_loop``) cannot tell them apart except by speed. The QEMU bridge: two FIFOs in a private
+folder (the firmware opens them by semihosting, relative to QEMU's working folder); the host
+opens both ends read-write so no open blocks and QEMU's death is seen by polling it. The
+instruction-count plugin logs the firmware's stage markers (``pil_profile``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import select
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import pil_build, qemu
+from .pil_protocol import STOP, Blocks
+
+#: Virtual time: 2**shift ns per instruction, sleep=off (an idle CPU jumps to the next timer),
+#: so the run is deterministic and not tied to the host's clock.
+ICOUNT_SHIFT = 0
+#: Instructions of one 1 ms period on the virtual clock (the overrun fault's unit).
+BUDGET = 1_000_000 >> ICOUNT_SHIFT
+MARKS = ("pil_mark_begin", "pil_mark_est", "pil_mark_ctl", "pil_mark_stage", "pil_mark_end")
+
+
+class HostFirmware:
+    """The application compiled for the host (``pil_build.host_library``)."""
+
+    def __init__(self, blocks: Blocks, controller: str, estimator: str, voltage: bool
+                 ) -> None:
+        self.blocks = blocks
+        self.lib = pil_build.host_library(controller, estimator, voltage)
+        self._in = np.zeros(1, blocks.sample)
+        self._out = np.zeros(1, blocks.output)
+        self._pin, self._pout = self._in.ctypes.data, self._out.ctypes.data
+
+    def start(self, init: np.ndarray) -> int:
+        """Init; returns the status."""
+        buf = np.ascontiguousarray(init)
+        return int(self.lib.pil_app_init(ctypes.c_void_p(buf.ctypes.data)))
+
+    def period(self, sample: np.ndarray) -> np.ndarray:
+        """One period: the output block (a copy)."""
+        self._in[0] = sample
+        self.lib.pil_host_period(self._pin, self._pout)
+        return self._out[0].copy()
+
+    def stop(self) -> dict[str, int] | None:
+        """End of the run (nothing to report on the host)."""
+        return None
+
+
+class QemuFirmware:
+    """The firmware image on the emulated Cortex-M4F."""
+
+    def __init__(self, blocks: Blocks, fw: pil_build.Firmware, timeout: float = 30.0) -> None:
+        self.blocks, self.fw, self.timeout = blocks, fw, timeout
+        self.dir = Path(tempfile.mkdtemp(prefix="sbtwr-pil-"))
+        self.marks_file = self.dir / "marks.txt"
+        for name in ("pil.in", "pil.out"):
+            os.mkfifo(self.dir / name)
+        self.fd_in = os.open(self.dir / "pil.in", os.O_RDWR)
+        self.fd_out = os.open(self.dir / "pil.out", os.O_RDWR)
+        addrs = ":".join(f"{qemu.symbol_address(fw.elf, m):#x}" for m in MARKS)
+        plugin = ",".join([qemu._qemu_escape(str(qemu._plugin_path())), f"marks={addrs}",
+                           f"out={qemu._qemu_escape(str(self.marks_file))}"])
+        exe = shutil.which(qemu.QEMU)
+        if exe is None:
+            raise qemu.QemuError(f"{qemu.QEMU} not found on PATH")
+        self.log = open(self.dir / "qemu.log", "wb")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen(
+            [exe, *qemu.QEMU_ARGS, "-icount", f"shift={ICOUNT_SHIFT},sleep=off",
+             "-plugin", plugin, "-kernel", str(fw.elf)],
+            cwd=self.dir, stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT)
+
+    def _fail(self, what: str) -> qemu.QemuError:
+        self.proc.kill()
+        self.proc.wait()
+        text = (self.dir / "qemu.log").read_bytes().decode(errors="replace")[-2000:]
+        return qemu.QemuError(f"PIL firmware {what} (QEMU status {self.proc.returncode}):\n"
+                              f"{text}")
+
+    def _read(self, n: int) -> bytes:
+        got = b""
+        while len(got) < n:
+            ready, _, _ = select.select([self.fd_out], [], [], self.timeout)
+            if not ready:
+                raise self._fail(f"sent nothing for {self.timeout:g} s")
+            got += os.read(self.fd_out, n - len(got))
+        return got
+
+    def _write(self, data: bytes) -> None:
+        if self.proc.poll() is not None:
+            raise self._fail("stopped")
+        os.write(self.fd_in, data)
+
+    def start(self, init: np.ndarray) -> int:
+        """Send the init block; returns the firmware's init status."""
+        self._write(init.tobytes())
+        rep = np.frombuffer(self._read(self.blocks.report.itemsize), self.blocks.report)[0]
+        return int(rep["init_status"])
+
+    def period(self, sample: np.ndarray) -> np.ndarray:
+        """One period: the output block."""
+        self._write(sample.tobytes())
+        return np.frombuffer(self._read(self.blocks.output.itemsize), self.blocks.output)[0]
+
+    def stop(self) -> dict[str, int]:
+        """Stop the firmware; its final report (stack high-water mark, periods, missed
+        ticks) and the marker log's path in ``self.marks_file``."""
+        stop = np.zeros(1, self.blocks.sample)
+        stop["flags"] = STOP
+        self._write(stop.tobytes())
+        rep = np.frombuffer(self._read(self.blocks.report.itemsize), self.blocks.report)[0]
+        try:
+            self.proc.wait(timeout=self.timeout)
+        except subprocess.TimeoutExpired:
+            raise self._fail("did not exit") from None
+        self.close()
+        if self.proc.returncode != 0:
+            raise self._fail(f"exited with status {self.proc.returncode}")
+        return {k: int(rep[k]) for k in self.blocks.report.names}
+
+    def close(self) -> None:
+        """Release the FIFOs and QEMU (the marker log stays until ``cleanup``)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        for fd in (self.fd_in, self.fd_out):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self.log.close()
+
+    def cleanup(self) -> None:
+        """Remove the private folder."""
+        self.close()
+        shutil.rmtree(self.dir, ignore_errors=True)

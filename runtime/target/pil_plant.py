@@ -1,0 +1,185 @@
+"""The host's half of a processor-in-the-loop run: the plant with its motors and the sensor
+models, in double, one control period at a time (the firmware is the other half).
+
+The semantics are those of the measured loop (``sbtwr.sim.loop.build_measured_step``): at t_k
+the sensors read the true state under the actuation in effect just before t_k, the run's
+errors are added, the encoders truncate to counts; the firmware's actuation of period k
+(clipped torques, or the output stage's voltages) reaches the plant ``delay`` later; RK4
+substeps integrate the state, the currents (inductive motors) and the absolute wheel angles.
+The two functions are generated as C by CasADi and compiled (CasADi's VM without a compiler).
+
+plant state zp = [x; currents (inductive); phi; queue], the queue holding the last d + 2
+actuations (d = delay // substeps), each [tau] (torque output) or [tau_expected; V] (voltage).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..core import artifacts, cbuild, layout
+from ..sim.loop import SimConfig, _friction_torque, n_motor, reading_sizes
+
+
+@dataclass(frozen=True)
+class Plant:
+    """``sense(zp, p, m, err, consts) -> (gyro, accel, counts)`` with consts = [mount,
+    counts_per_rev]; ``advance(zp, act, p, m) -> (zp_next, u_applied, i_end, tau_motor)``."""
+
+    sense: ca.Function
+    advance: ca.Function
+    n_z: int
+    n_q: int
+    L: int
+
+
+def _rk4_rhs(cfg: SimConfig, pp: ca.SX, m_p: ca.SX, nx: int, nc: int):  # noqa: ANN202
+    """The rate of [x; currents; phi] under one queue entry (derived: derive.model's dynamics,
+    derive.actuators' motor dynamics, spin_rates)."""
+    dyn, rates = artifacts.function("dynamics"), artifacts.function("spin_rates")
+    nu = len(layout.inputs())
+
+    def f(zz: ca.SX, q: ca.SX) -> ca.SX:
+        x = zz[:nx]
+        if cfg.output == "voltage":
+            if cfg.inductive:
+                xc = artifacts.function("dynamics_motors")(zz[:nx + nc], q[nu:], pp, m_p)
+            else:
+                xc = artifacts.function("dynamics_motors_l0")(x, q[nu:], pp, m_p)[0]
+        else:
+            xc = dyn(x, q, pp)  # q: the torque with the friction of the substep's start
+        return ca.vertcat(xc, rates(x, pp))
+    return f
+
+
+def _with_friction(cfg: SimConfig, x: ca.SX, q: ca.SX, pp: ca.SX) -> ca.SX:
+    """Torque output: the entry plus the wheels' viscous friction at x (evaluated once per
+    substep, as sbtwr.sim.loop.build_measured_step); voltage output: the entry."""
+    if cfg.output == "voltage" or not cfg.friction:
+        return q
+    return q + _friction_torque(x, pp, cfg.friction)
+
+
+def build(cfg: SimConfig, delay_steps: int) -> Plant:
+    """The plant's two functions for one SimConfig and delay (in plant steps)."""
+    nx, nu, npar = len(layout.state()), len(layout.inputs()), len(layout.parameters())
+    voltage = cfg.output == "voltage"
+    nc = 2 if cfg.inductive else 0
+    nq = nu + 2 if voltage else nu
+    n_g, n_a, n_w = reading_sizes()
+    S = cfg.substeps
+    d, r = divmod(delay_steps, S)
+    L = d + 2
+    nz = nx + nc + n_w + L * nq
+    zp, pp = ca.SX.sym("zp", nz), ca.SX.sym("p", npar)
+    m_p = ca.SX.sym("m", n_motor())
+    act = ca.SX.sym("act", nq)
+    x, phi = zp[:nx], zp[nx + nc:nx + nc + n_w]
+    queue = [zp[nx + nc + n_w + i * nq:nx + nc + n_w + (i + 1) * nq] for i in range(L)]
+    rhs = _rk4_rhs(cfg, pp, m_p, nx, nc)
+
+    sensors = artifacts.function("sensors")
+    n_m = sensors.size1_in(3)
+    err, consts = ca.SX.sym("err", n_g + n_a), ca.SX.sym("consts", n_m + 1)
+    xdot = rhs(zp[:nx + nc + n_w], _with_friction(cfg, x, queue[1], pp))[:nx]
+    gyro, accel, wheel = sensors(x, xdot, pp, consts[:n_m], phi)
+    counts = ca.floor(wheel / (2 * math.pi / consts[n_m]))
+    sense = ca.Function("pil_sense", [zp, pp, m_p, err, consts],
+                        [gyro + err[:n_g], accel + err[n_g:], counts])
+
+    ext = [*queue, act]
+    h = cfg.dt / S
+    zn = zp[:nx + nc + n_w]
+    for j in range(S):
+        q = _with_friction(cfg, zn[:nx], ext[1] if j < r else ext[2], pp)
+        k1 = rhs(zn, q)
+        k2 = rhs(zn + h / 2 * k1, q)
+        k3 = rhs(zn + h / 2 * k2, q)
+        k4 = rhs(zn + h * k3, q)
+        zn = zn + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xn = zn[:nx]
+    if voltage:
+        i_end = zn[nx:nx + nc] if cfg.inductive else artifacts.function("dynamics_motors_l0")(
+            xn, ext[2][nu:], pp, m_p)[1]
+        names = [str(rr["name"]) for rr in artifacts.load_json("motors.json")["parameters"]]
+        w = artifacts.function("wheel_rates")(xn, pp)
+        fric = m_p[names.index("viscous")] * w + m_p[names.index("coulomb")] * ca.tanh(
+            w / m_p[names.index("coulomb_speed")])
+        tau_m = pp[layout.parameters().index("gear_ratio")] * m_p[
+            names.index("torque_constant")] * i_end - fric  # sbtwr.sim.loop._motor_log
+        u_applied = ca.SX.zeros(nu)
+    else:
+        i_end, tau_m = ca.SX.zeros(2), ca.SX.zeros(2)
+        u_applied = (r * ext[1] + (S - r) * ext[2]) / S
+    advance = ca.Function("pil_advance", [zp, act, pp, m_p],
+                          [ca.vertcat(zn, *ext[1:]), u_applied, i_end, tau_m])
+    return Plant(sense, advance, nz, nq, L)
+
+
+class CompiledPlant:
+    """``Plant`` compiled, called through ``pil/pil_plant_glue.c`` (ctypes) on buffers it
+    owns (their pointers are taken once: ctypes' conversions would cost more than the plant).
+    Write the inputs into the buffers (``zp``, ``act``, ``p``, ``m``, ``err``, ``consts``),
+    call ``sense`` / ``advance``, read ``gyro``, ``accel``, ``counts`` / ``zn``,
+    ``u_applied``, ``i_end``, ``tau_motor``."""
+
+    def __init__(self, plant: Plant, so: Path) -> None:
+        self.plant = plant
+        lib = ctypes.CDLL(str(so))
+        dp = ctypes.POINTER(ctypes.c_double)
+        for fn in (lib.pil_plant_sense, lib.pil_plant_advance):
+            fn.argtypes = [dp] * 8
+            fn.restype = ctypes.c_int
+        sizes = {"zp": plant.n_z, "act": plant.n_q, "p": len(layout.parameters()),
+                 "m": n_motor(), "err": plant.sense.size1_in(3),
+                 "consts": plant.sense.size1_in(4), "gyro": plant.sense.size1_out(0),
+                 "accel": plant.sense.size1_out(1), "counts": plant.sense.size1_out(2),
+                 "zn": plant.n_z, "u_applied": len(layout.inputs()), "i_end": 2,
+                 "tau_motor": 2}
+        for name, n in sizes.items():
+            setattr(self, name, np.zeros(n))
+
+        def ptrs(*names: str) -> list[Any]:
+            return [getattr(self, n).ctypes.data_as(dp) for n in names]
+
+        self._sense = functools.partial(lib.pil_plant_sense, *ptrs(
+            "zp", "p", "m", "err", "consts", "gyro", "accel", "counts"))
+        self._advance = functools.partial(lib.pil_plant_advance, *ptrs(
+            "zp", "act", "p", "m", "zn", "u_applied", "i_end", "tau_motor"))
+
+    def sense(self) -> None:
+        """gyro, accel, counts at zp."""
+        if self._sense() != 0:
+            raise RuntimeError("pil_plant_sense: work arrays too small")
+
+    def advance(self) -> None:
+        """zn, u_applied, i_end, tau_motor of one period from zp under act."""
+        if self._advance() != 0:
+            raise RuntimeError("pil_plant_advance: work arrays too small")
+
+
+@functools.cache
+def compiled(cfg: SimConfig, delay_steps: int) -> CompiledPlant | None:
+    """``build`` compiled to C with the glue (cached); None without a host C compiler."""
+    try:
+        cbuild.host_compiler()
+    except cbuild.CompileError:
+        return None
+    plant = build(cfg, delay_steps)
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("pil_plant.c", {"with_header": True})
+        cg.add(plant.sense)
+        cg.add(plant.advance)
+        cg.generate(tmp + "/")
+        src = {n: Path(tmp, n).read_text() for n in ("pil_plant.c", "pil_plant.h")}
+    src["pil_plant_glue.c"] = (Path(__file__).resolve().parent / "pil" /
+                               "pil_plant_glue.c").read_text()
+    return CompiledPlant(plant, cbuild.build_shared(src, "pil_plant"))

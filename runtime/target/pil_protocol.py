@@ -1,0 +1,64 @@
+"""The blocks the host and the PIL firmware exchange (``pil/pil_app.h``), as numpy dtypes.
+
+Every field is 4 bytes (float32, int32, uint32), little-endian, no padding, so a block's bytes
+are the C struct's on the Cortex-M4F and on the host alike. Sizes come from the generated
+layouts and the C manifest, never literals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core import layout
+from ..host_c import controllers as cctl
+from ..robot import motors
+
+MAGIC = 0x5042544C
+#: pil_sample.flags
+IMU, ENCODERS, NEW_PARAMS, RESET, OVERRUN, STOP = 1, 2, 4, 8, 16, 32
+#: pil_output.events
+EV_IN_RESET, EV_BOOTED, EV_OVERRUN, EV_EST_ERROR, EV_SAFE = 1, 2, 4, 8, 16
+EVENT_NAMES = {EV_IN_RESET: "in_reset", EV_BOOTED: "booted", EV_OVERRUN: "overrun",
+               EV_EST_ERROR: "estimator_error", EV_SAFE: "safe_output"}
+
+F4, I4, U4 = "<f4", "<i4", "<u4"
+
+
+@dataclass(frozen=True)
+class Blocks:
+    """The dtypes of one firmware build (controller and estimator)."""
+
+    init: np.dtype
+    sample: np.dtype
+    output: np.dtype
+    report: np.dtype
+
+
+def blocks(controller: str, estimator: str) -> Blocks:
+    """The block dtypes for controller and estimator names as in ``sbtwr_c.json``."""
+    api = cctl.manifest()
+    spec, est = api["controllers"][controller], api["estimators"][estimator]
+    sizes = dict(api["sensors"]["sensors"]["args"]) | dict(api["sensors"]["sensors"]["outs"])
+    nx, nu = len(layout.state()), len(layout.inputs())
+    npar, nref = len(layout.parameters()), len(layout.reference())
+    n_w = int(sizes["wheel"])
+    init = np.dtype([("magic", U4), ("delay_d", I4), ("delay_r", I4), ("substeps", I4),
+                     ("budget", U4), ("count", F4), ("torque_limit", F4),
+                     ("params", F4, npar), ("gains", F4, spec["n_gains"]),
+                     ("theta0", F4, max(spec["n_theta"], 1)),
+                     ("est_config", F4, est["n_config"]), ("xhat0", F4, nx),
+                     ("motors", F4, len(motors.layout())), ("drive", F4, 2),
+                     ("counts0", I4, n_w)])
+    sample = np.dtype([("flags", U4), ("factor", F4), ("gyro", F4, sizes["gyro"]),
+                       ("accel", F4, sizes["accel"]), ("counts", I4, n_w),
+                       ("ref", F4, nref), ("params", F4, npar)])
+    output = np.dtype([("seq", U4), ("events", U4), ("status_est", I4), ("status_ctl", I4),
+                       ("status_stage", I4), ("u", F4, nu), ("act", F4, nu),
+                       ("duty", F4, 2), ("tau_expected", F4, nu), ("xhat", F4, nx),
+                       ("diag", F4, max(spec["n_diag"], 1)), ("est", F4, est["n_est"]),
+                       ("theta", F4, max(spec["n_theta"], 1))])
+    report = np.dtype([("magic", U4), ("stack_bytes", U4), ("stack_size", U4),
+                       ("periods", U4), ("missed_ticks", U4), ("init_status", I4)])
+    return Blocks(init, sample, output, report)

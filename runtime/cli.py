@@ -163,8 +163,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         sc = sc.updated({"duration": args.duration}, origin="--duration")
     variant = Variant(controller=args.controller, paper_gains=args.paper_gains)
     with outdir.results_dir(args.out) as out:
-        res = run_scenario(sc, variant, allow_infeasible=args.allow_infeasible)
+        res = run_scenario(sc, variant, allow_infeasible=args.allow_infeasible,
+                           backend=getattr(args, "backend", None))
         written = res.save(out, plots=not args.no_plots, csv=args.csv)
+        if res.firmware is not None:
+            from .target import pil_report
+
+            written += pil_report.write(out, res, getattr(args, "mhz", 168.0))
+            if not args.json:
+                say((Path(out) / "firmware.md").read_text())
     row = json.loads((Path(args.out) / "metrics.json").read_text())
     if args.json:
         _print_json(row)
@@ -177,6 +184,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     elif not res.passed:
         print(f"sbtwr: targets {res.verdict}", file=sys.stderr)
     return 0 if res.passed else 1
+
+
+def cmd_pil(args: argparse.Namespace) -> int:
+    """``sbtwr simulate`` with the firmware on the emulated Cortex-M4F (backend "pil")."""
+    args.backend = "pil"
+    return cmd_simulate(args)
 
 
 def _slug(label: str) -> str:
@@ -430,22 +443,30 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
     from .studies import montecarlo
 
     mc = montecarlo.settings_spec()
+    simulate_opts = [
+        opt("--scenario", help="bundled scenario name or TOML file", required=True),
+        opt("--out", help="results directory, written fresh", type=Path, required=True),
+        opt("--controller", help="the controller", choices=controllers.kinds(),
+            shown="the scenario's [controller] kind"),
+        opt("--paper-gains", help="use the generated default gains (the paper's), not the "
+            "scenario's overrides", action="store_true"),
+        opt("--duration", help="simulated time", spec=Number("s", default=None, gt=0.0),
+            shown="the scenario's duration"),
+        _set_opt("the scenario"),
+        opt("--allow-infeasible", help="run even if the reference needs more tilt or "
+            "torque than the robot has (runtime/feasibility.py)", action="store_true"),
+        opt("--no-plots", help="write no figures", action="store_true"),
+        opt("--csv", help="also write timeseries.csv (the same series as timeseries.npz)",
+            action="store_true"),
+    ]
     return {
-        "simulate": ("simulate one scenario", cmd_simulate, [
-            opt("--scenario", help="bundled scenario name or TOML file", required=True),
-            opt("--out", help="results directory, written fresh", type=Path, required=True),
-            opt("--controller", help="the controller", choices=controllers.kinds(),
-                shown="the scenario's [controller] kind"),
-            opt("--paper-gains", help="use the generated default gains (the paper's), not the "
-                "scenario's overrides", action="store_true"),
-            opt("--duration", help="simulated time", spec=Number("s", default=None, gt=0.0),
-                shown="the scenario's duration"),
-            _set_opt("the scenario"),
-            opt("--allow-infeasible", help="run even if the reference needs more tilt or "
-                "torque than the robot has (runtime/feasibility.py)", action="store_true"),
-            opt("--no-plots", help="write no figures", action="store_true"),
-            opt("--csv", help="also write timeseries.csv (the same series as timeseries.npz)",
-                action="store_true"),
+        "simulate": ("simulate one scenario", cmd_simulate, [*simulate_opts, *_common()]),
+        "pil": ("processor-in-the-loop: the scenario with the firmware on the emulated "
+                "Cortex-M4F (QEMU), the host playing plant, motors and sensors "
+                "(docs/firmware.md)", cmd_pil, [
+            *simulate_opts,
+            opt("--mhz", help="clock of the utilisation figures (one cycle per instruction)",
+                spec=Number("MHz", default=168.0, gt=0.0)),
             *_common()]),
         "demo": ("the paper's scenarios, every bundled scenario side by side, the adaptive "
                  "study and the Monte Carlo study, with results/index.html",

@@ -24,12 +24,13 @@ from .control import controllers
 from .core import artifacts
 from .core.errors import InputError, describe, did_you_mean, one_of
 from .core.schema import Loc, Number
-from .estimation.sensors import SensorErrors
+from .estimation.sensors import SensorErrors, draw_errors
 from .results import metrics
 from .results.result import Result, RunInfo
 from .scenario import feasibility
 from .scenario.scenarios import Scenario
 from .scenario.scenarios import load as load_scenario
+from .sim import faults
 from .sim.loop import THETA_EVERY, ClosedLoop, Sensing
 
 MODELS = ("nominal", "plant")
@@ -234,7 +235,7 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
                  variant: Variant | str | None = None, *,
                  gains: Mapping[str, float] | None = None, theta_every: int = THETA_EVERY,
                  allow_infeasible: bool = False, xhat0: np.ndarray | None = None,
-                 errors: SensorErrors | None = None) -> Result:
+                 errors: SensorErrors | None = None, backend: str | None = None) -> Result:
     """Simulate a scenario.
 
     Parameters
@@ -256,6 +257,10 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
         A scenario with [sensors]: the estimator's initial estimate (n_state,), default x0.
     errors : SensorErrors, optional
         A scenario with [sensors]: the run's sensor errors, default drawn from its seed.
+    backend : str, optional
+        "host", "sil" or "pil" (``sbtwr.sim.faults.BACKENDS``); default the scenario's
+        [simulation] backend. "sil" and "pil" run the firmware (``sbtwr.target.pil_loop``);
+        its run (profile, events) is ``Result.firmware``.
 
     Raises
     ------
@@ -281,10 +286,25 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
     if not (allow_infeasible or sc.reference.allow_infeasible):
         check_feasible(sc, ref)
     sensing = sensing_for(sc)
+    chosen = backend or sc.backend
+    if sc.faults and sensing is None:
+        raise InputError(f"{sc.source}: [[faults]] act on the sensors and the firmware: the "
+                         "scenario needs a [sensors] section")
+    if sc.faults and chosen == "host" and sensing is not None:
+        drawn = errors or draw_errors(sensing.spec, len(ref) - 1, sc.sim.dt)
+        errors = SensorErrors(faults.host_errors(sc.faults, drawn.table, sc.sim.dt))
     measured = {} if sensing is None else {"xhat0": xhat0, "errors": errors}
-    res = ClosedLoop(ctl, sc.sim, sensing).run(sc.x0, ref, sc.plant_schedule(), pc, g, theta0,
-                                               theta_every=theta_every, drive=sc.drive,
-                                               **measured)
+    firmware = None
+    if chosen == "host":
+        res = ClosedLoop(ctl, sc.sim, sensing).run(sc.x0, ref, sc.plant_schedule(), pc, g,
+                                                   theta0, theta_every=theta_every,
+                                                   drive=sc.drive, **measured)
+    else:
+        from .target.pil_loop import FirmwareLoop
+        firmware = FirmwareLoop(name, sc.sim, sensing, chosen, sc.faults).run(
+            sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every, drive=sc.drive,
+            **measured)
+        res = firmware.sim
     m = metrics.metrics(res, sc.sim.dt)
     if res.theta is not None:
         m.update(_adaptation(res, ctl))
@@ -297,4 +317,4 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
                   gain_set="scenario" if overridden else "paper" if ctl.design is None
                   else "default", metrics=m, targets=checked,
                   verdict=metrics.verdict(m, checked), sim=res,
-                  info=RunInfo.of(sc, ctl.theta_names))
+                  info=RunInfo.of(sc, ctl.theta_names), firmware=firmware)

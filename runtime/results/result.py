@@ -157,6 +157,8 @@ class Result:
     times: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     #: read back from a folder: the run's estimator and sensors as metrics.json held them
     stored_run: dict[str, Any] = field(default_factory=dict, repr=False)
+    #: backend "sil" or "pil": the firmware's run (``sbtwr.target.pil_loop.FirmwareRun``)
+    firmware: Any = field(default=None, repr=False)
 
     @property
     def t(self) -> np.ndarray:

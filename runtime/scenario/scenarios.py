@@ -42,6 +42,7 @@ from ..results import metrics
 from ..robot import motors as motor_tables
 from ..robot import params
 from ..robot.params import ParameterError, ParameterSet
+from ..sim import faults
 from ..sim.loop import OUTPUTS, MotorDrive, SimConfig, settings_spec
 from .references import Reference, ReferenceSpecError, make_reference
 
@@ -144,10 +145,13 @@ def spec() -> Table:
                              "coulomb_speed": Number("rad/s", default=_coulomb_speed_default(),
                                                      gt=0.0,
                                                      help="tanh smoothing speed of the motors' "
-                                                          "Coulomb friction")},
+                                                          "Coulomb friction"),
+                             "backend": Choice(faults.BACKENDS, default="host",
+                                               help=faults.BACKEND_HELP)},
                             help="the closed loop's settings"),
         "sensors": sensing.sensors_spec(),
         "estimator": sensing.estimator_spec(),
+        "faults": faults.spec(),
         "targets": Map(Number(ge=0.0), keys=metrics.target_names,
                        what="metric -> upper limit",
                        help="upper limits on metrics; a run that misses one exits 1"),
@@ -186,6 +190,9 @@ class Scenario:
     sensors: sensing.SensorSpec | None = None
     #: [estimator] kind (``sensing.ESTIMATOR_KINDS``): "ideal" without [sensors]
     estimator: str = "ideal"
+    #: [[faults]] (``sbtwr.sim.faults``) and [simulation] backend
+    faults: tuple[faults.Fault, ...] = ()
+    backend: str = "host"
 
     @property
     def friction(self) -> float:
@@ -578,6 +585,8 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
         origins=origins,
         sensors=sensors,
         estimator=estimator,
+        faults=faults.build(s["faults"], root.child("faults")),
+        backend=sm["backend"],
     )
 
 

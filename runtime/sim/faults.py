@@ -25,8 +25,14 @@ from typing import Any
 
 import numpy as np
 
+from ..core.errors import InputError
 from ..core.schema import Array, Choice, Loc, Number, Table, TableList
 
+#: [simulation] backend: the compiled CasADi loop, or the firmware (pil_app.c) on the host or
+#: on the emulated Cortex-M4F (sbtwr.target.pil_loop)
+BACKENDS = ("host", "sil", "pil")
+BACKEND_HELP = ("'host': the compiled loop; 'sil': the firmware's C on the host; 'pil': the "
+                "firmware on the emulated Cortex-M4F (QEMU; docs/firmware.md)")
 KINDS = ("imu_spike", "imu_stuck", "imu_missing", "encoder_stuck", "reset", "overrun")
 #: kinds only a firmware backend ("sil", "pil") can act out
 FIRMWARE_KINDS = ("reset", "overrun")
@@ -123,3 +129,26 @@ class Injector:
             else:
                 factor = max(factor or 0.0, f.factor or 0.0)
         return imu_new, reset, factor
+
+
+#: kinds the compiled host loop takes (as changes of the run's sensor errors)
+HOST_KINDS = ("imu_spike", "imu_missing")
+
+
+def host_errors(faults: Sequence[Fault], table: np.ndarray, dt: float) -> np.ndarray:
+    """The host backend's faults: the sensor-error table (``SensorErrors.table``: gyro(3),
+    accel(3), imu_valid, enc_valid per period) with the spikes added and the missing IMU
+    samples cleared. InputError for a kind only the firmware backends act out."""
+    out = np.array(table, dtype=float)
+    for f in faults:
+        if f.kind not in HOST_KINDS:
+            raise InputError(f"[[faults]] kind = {f.kind!r}: backend 'host' takes "
+                             f"{', '.join(HOST_KINDS)}; run it with [simulation] backend = "
+                             "'sil' or 'pil' (or `sbtwr pil`)")
+        a, b = f.periods(dt)
+        if f.kind == "imu_spike":
+            out[a:b, 0:3] += f.gyro
+            out[a:b, 3:6] += f.accel
+        else:
+            out[a:b, 6] = 0.0
+    return out

@@ -30,6 +30,7 @@ from . import (
     embedded,
     float_adaptation,
     motor_loop_speed,
+    pil,
     plain_c,
     rules,
     scaling,
@@ -329,7 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     for fn in (lambda: closed_loop_section(args.quick)[0], measured_loop_section,
                motor_loop_speed.section, step_cost_section, montecarlo_section,
                derivation_section, scaling_section, embedded_section,
-               float_adaptation.section):
+               float_adaptation.section, pil.section):
         part = fn()
         print("\n".join(part), flush=True)
         sections.append(part)

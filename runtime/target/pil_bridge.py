@@ -76,7 +76,7 @@ class QemuFirmware:
         exe = shutil.which(qemu.QEMU)
         if exe is None:
             raise qemu.QemuError(f"{qemu.QEMU} not found on PATH")
-        self.log = open(self.dir / "qemu.log", "wb")  # noqa: SIM115 - closed in stop()
+        self.log = open(self.dir / "qemu.log", "wb")
         self.proc = subprocess.Popen(
             [exe, *qemu.QEMU_ARGS, "-icount", f"shift={ICOUNT_SHIFT},sleep=off",
              "-plugin", plugin, "-kernel", str(fw.elf)],

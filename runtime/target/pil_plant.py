@@ -41,7 +41,7 @@ class Plant:
     L: int
 
 
-def _rk4_rhs(cfg: SimConfig, pp: ca.SX, m_p: ca.SX, nx: int, nc: int):  # noqa: ANN202
+def _rk4_rhs(cfg: SimConfig, pp: ca.SX, m_p: ca.SX, nx: int, nc: int):
     """The rate of [x; currents; phi] under one queue entry (derived: derive.model's dynamics,
     derive.actuators' motor dynamics, spin_rates)."""
     dyn, rates = artifacts.function("dynamics"), artifacts.function("spin_rates")

@@ -34,7 +34,7 @@ def fault_table(res: Any) -> list[dict[str, Any]]:
     rows = []
     for f in sc.faults:
         a, b = f.periods(dt)
-        c = min(b + int(round(AFTER / dt)), fw.events.size)
+        c = min(b + round(AFTER / dt), fw.events.size)
         ev = fw.events[a:c]
         seen = {name: int(np.count_nonzero(ev & bit)) for bit, name in EVENT_NAMES.items()
                 if np.any(ev & bit)}

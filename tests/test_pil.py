@@ -1,0 +1,144 @@
+"""The firmware loop (backend "sil": the firmware's C on the host; "pil": on the emulated
+Cortex-M4F) and the [[faults]] of a scenario (runtime/sim/faults.py, runtime/target/pil_*)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sbtwr.cli import main
+from sbtwr.core.errors import InputError
+from sbtwr.core.schema import Loc
+from sbtwr.run import run_scenario
+from sbtwr.scenario import scenarios
+from sbtwr.sim import faults
+from sbtwr.target import pil_protocol as proto
+from tools import CORTEX_M4F
+
+HOBBY = "hobby_figure8_sensors"
+
+
+def _scenario(duration: float = 1.0, fault_rows: list | None = None, name: str = HOBBY
+              ) -> scenarios.Scenario:
+    changes: dict = {"duration": duration}
+    if fault_rows:
+        changes["faults"] = fault_rows
+    return scenarios.load(scenarios.resolve(name, None, "--scenario"), changes)
+
+
+# -- faults: schema and injection (Python only) -------------------------------------------
+
+@pytest.mark.parametrize("row, field", [
+    ({"kind": "encoder_stuck", "t": 0.1, "duration": 0.1}, "faults[0].wheel"),
+    ({"kind": "overrun", "t": 0.1, "duration": 0.1}, "faults[0].factor"),
+    ({"kind": "overrun", "t": 0.1, "duration": 0.1, "factor": 1.0}, "faults[0].factor"),
+    ({"kind": "imu_spike", "t": 0.1, "duration": 0.1}, "faults[0].gyro"),
+    ({"kind": "imu_glitch", "t": 0.1, "duration": 0.1}, "faults[0].kind"),
+    ({"kind": "reset", "t": -1.0, "duration": 0.1}, "faults[0].t"),
+    ({"kind": "reset", "t": 0.1, "duration": 0.0}, "faults[0].duration"),
+])
+def test_fault_tables_are_checked(row: dict, field: str) -> None:
+    with pytest.raises(InputError) as err:
+        _scenario(fault_rows=[row])
+    msg = str(err.value)
+    assert field in msg and "\n" not in msg
+
+
+def test_backend_is_checked() -> None:
+    with pytest.raises(InputError, match=r"simulation\.backend"):
+        scenarios.load(scenarios.resolve(HOBBY, None, "x"), {"simulation.backend": "fpga"})
+
+
+def test_injector_changes_only_the_window() -> None:
+    fs = faults.build([
+        {"kind": "imu_stuck", "t": 0.002, "duration": 0.002, "gyro": [0, 0, 0],
+         "accel": [0, 0, 0], "wheel": None, "factor": None},
+        {"kind": "encoder_stuck", "t": 0.001, "duration": 0.003, "gyro": [0, 0, 0],
+         "accel": [0, 0, 0], "wheel": "left", "factor": None},
+        {"kind": "imu_missing", "t": 0.005, "duration": 0.001, "gyro": [0, 0, 0],
+         "accel": [0, 0, 0], "wheel": None, "factor": None},
+    ], Loc("x", "faults"))
+    inj = faults.Injector(fs, 1e-3)
+    seen = []
+    for k in range(7):
+        g, a, c = np.full(3, float(k)), np.full(3, 10.0 + k), np.array([k, 100.0 + k])
+        new, reset, factor = inj.apply(k, g, a, c)
+        seen.append((g[0], a[0], c[0], c[1], new))
+        assert not reset and factor is None
+    assert [s[0] for s in seen] == [0, 1, 2, 2, 4, 5, 6]  # stuck at k = 2, 3
+    assert [s[1] for s in seen] == [10, 11, 12, 12, 14, 15, 16]
+    assert [s[3] for s in seen] == [100, 101, 101, 101, 104, 105, 106]  # left held k = 1..3
+    assert [s[2] for s in seen] == list(range(7))  # right untouched
+    assert [s[4] for s in seen] == [True] * 5 + [False, True]
+
+
+def test_host_backend_takes_sensor_faults_and_refuses_firmware_ones() -> None:
+    sc = _scenario(0.3, [{"kind": "imu_missing", "t": 0.1, "duration": 0.1}])
+    res = run_scenario(sc)
+    readings = res.sim.readings
+    assert readings is not None and not res.fell
+    with pytest.raises(InputError, match="backend 'host'"):
+        run_scenario(_scenario(0.3, [{"kind": "reset", "t": 0.1, "duration": 0.05}]))
+
+
+# -- the firmware's C on the host (sil) ----------------------------------------------------
+
+@pytest.mark.tools("cc")
+def test_sil_tracks_like_the_host_loop() -> None:
+    sc = _scenario(1.0)
+    host, sil = run_scenario(sc, backend="host"), run_scenario(sc, backend="sil")
+    assert sil.sim.status == "completed" and sil.sim.x.shape == host.sim.x.shape
+    # float firmware against the double CasADi loop: close, not equal
+    assert np.abs(sil.sim.x - host.sim.x).max() < 1e-3
+    assert sil.firmware.events.max() == 0
+
+
+@pytest.mark.tools("cc")
+def test_sil_reset_restarts_from_the_sensors() -> None:
+    sc = _scenario(1.5, [{"kind": "reset", "t": 0.5, "duration": 0.02}])
+    res = run_scenario(sc, backend="sil")
+    ev = res.firmware.events
+    assert np.all(ev[500:520] == proto.EV_IN_RESET)
+    assert ev[520] & proto.EV_BOOTED and not np.any(ev[:500]) and not np.any(ev[521:])
+    motor = res.sim.motor
+    assert motor is not None and np.all(motor[500:520, :2] == 0.0)  # held in reset: V = 0
+    assert res.sim.status == "completed"
+
+
+# -- the firmware on the emulated Cortex-M4F (pil) -----------------------------------------
+
+@pytest.mark.tools("cc", "make", *CORTEX_M4F)
+def test_pil_equals_sil_bit_for_bit_with_faults() -> None:
+    rows = [{"kind": "imu_spike", "t": 0.3, "duration": 0.002, "gyro": [0.0, 2.0, 0.0]},
+            {"kind": "overrun", "t": 0.6, "duration": 0.003, "factor": 1.5},
+            {"kind": "encoder_stuck", "t": 0.7, "duration": 0.05, "wheel": "right"}]
+    sc = _scenario(1.0, rows)
+    sil, pil = run_scenario(sc, backend="sil"), run_scenario(sc, backend="pil")
+    assert np.array_equal(pil.sim.x, sil.sim.x)
+    assert np.array_equal(pil.sim.xhat, sil.sim.xhat)
+    assert np.array_equal(pil.sim.motor, sil.sim.motor)
+    assert np.array_equal(pil.firmware.events, sil.firmware.events)
+    over = np.flatnonzero(pil.firmware.events & proto.EV_OVERRUN)
+    assert over.tolist() == [600, 601, 602]  # detected by the firmware from SysTick
+
+
+@pytest.mark.tools("cc", "make", *CORTEX_M4F)
+def test_pil_command_reports_the_budget(tmp_path: Path) -> None:
+    out = tmp_path / "pil"
+    code = main(["pil", "--scenario", HOBBY, "--out", str(out), "--duration", "1",
+                 "--no-plots", "--quiet", "--mhz", "84"])
+    assert code in (0, 1)  # 1: the 40 s scenario's targets are not met in 1 s
+    data = json.loads((out / "firmware.json").read_text())
+    prof = data["profile"]
+    st = prof["stages"]
+    assert prof["mhz"] == 84 and prof["periods_profiled"] == 1000
+    assert 0 < st["estimator"]["worst"] and 0 < st["controller"]["worst"]
+    parts = st["estimator"]["mean"] + st["controller"]["mean"] + st["output"]["mean"]
+    assert parts < st["period"]["mean"] < 33_600  # the target: 20 % of 168 MHz
+    assert st["period"]["utilisation_worst"] == pytest.approx(st["period"]["worst"] / 84_000)
+    assert 0 < prof["stack_high_water_bytes"] < prof["stack_reserved_bytes"]
+    assert prof["image"]["flash"] > prof["image"]["text"] > 0
+    assert sum(prof["histogram"]["counts"]) == 1000
+    assert json.loads((out / "metrics.json").read_text())["status"] == "completed"

@@ -5,6 +5,7 @@
   instructions (mean, worst) of the hobby figure-eight with sensors, EKF and output stage,
   40 s, for SMC and FBFN; the target is the whole period within 20 % of a 168 MHz M4F at one
   cycle per instruction (33,600 instructions);
+* the exchange alone, semihosting FIFOs against a polled UART (``bench.pil_transport``);
 * bit-identical PIL and SIL (the same firmware C compiled for the host, same flags)
   trajectories on every bundled scenario with sensors;
 * one run per fault kind (the hobby figure-eight, 5 s, the fault at 2 s): what the firmware
@@ -20,6 +21,8 @@ import numpy as np
 from sbtwr.run import Variant, run_scenario
 from sbtwr.scenario import scenarios
 from sbtwr.target import pil_profile, pil_report
+
+from . import pil_transport
 
 HOBBY = "hobby_figure8_sensors"
 BUDGET = 33_600  # 20 % of 168 MHz at CPI 1, per 1 ms period
@@ -103,6 +106,7 @@ def section(duration: float | None = None, fault_duration: float = 5.0) -> list[
              "worst at 168 MHz | <= 33,600 | stack [B] | flash / RAM [B] | status |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---|",
              *budget_rows(duration), "",
+             *pil_transport.section(), "",
              "PIL against SIL (the same firmware C built for the host with the same flags):", "",
              "| scenario | output | periods | trajectories | max abs x difference | status |",
              "|---|---|---:|---|---:|---|", *equivalence_rows(duration), "",

@@ -39,9 +39,14 @@ class HostFirmware:
                  ) -> None:
         self.blocks = blocks
         self.lib = pil_build.host_library(controller, estimator, voltage)
-        self._in = np.zeros(1, blocks.sample)
+        sizes = (ctypes.c_uint32 * 3)()
+        self.lib.pil_host_sizes(sizes)
+        want = (blocks.init.itemsize, blocks.sample.itemsize, blocks.output.itemsize)
+        if tuple(sizes) != want:
+            raise RuntimeError(f"pil_app.h's blocks are {tuple(sizes)} bytes, "
+                               f"pil_protocol's {want}")
         self._out = np.zeros(1, blocks.output)
-        self._pin, self._pout = self._in.ctypes.data, self._out.ctypes.data
+        self._pout = self._out.ctypes.data
 
     def start(self, init: np.ndarray) -> int:
         """Init; returns the status."""
@@ -49,10 +54,10 @@ class HostFirmware:
         return int(self.lib.pil_app_init(ctypes.c_void_p(buf.ctypes.data)))
 
     def period(self, sample: np.ndarray) -> np.ndarray:
-        """One period: the output block (a copy)."""
-        self._in[0] = sample
-        self.lib.pil_host_period(self._pin, self._pout)
-        return self._out[0].copy()
+        """One period: the sample block (1,) in, the output block (1,) out (reused: copy it
+        to keep it)."""
+        self.lib.pil_host_period(sample.ctypes.data, self._pout)
+        return self._out
 
     def stop(self) -> dict[str, int] | None:
         """End of the run (nothing to report on the host)."""
@@ -110,9 +115,9 @@ class QemuFirmware:
         return int(rep["init_status"])
 
     def period(self, sample: np.ndarray) -> np.ndarray:
-        """One period: the output block."""
+        """One period: the sample block (1,) in, the output block (1,) out."""
         self._write(sample.tobytes())
-        return np.frombuffer(self._read(self.blocks.output.itemsize), self.blocks.output)[0]
+        return np.frombuffer(self._read(self.blocks.output.itemsize), self.blocks.output)
 
     def stop(self) -> dict[str, int]:
         """Stop the firmware; its final report (stack high-water mark, periods, missed

@@ -18,7 +18,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import shutil
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -124,4 +123,3 @@ def tool_versions() -> dict[str, str]:
 
 __all__ = ["COMMON_FLAGS", "Firmware", "config_header", "firmware", "host_library",
            "make_available", "tool_versions"]
-_ = subprocess  # make is run through qemu._run_tool

@@ -154,98 +154,123 @@ class FirmwareLoop:
             profile = pil_profile.read(fw.marks_file, logs.events[:done], fw.fw)
             fw.cleanup()
         est0 = self.estimator.init(xh0, cfg_vec)
-        sim = assemble_result(self.cfg, args, logs.LOG[:done], logs.SLOW, logs.lay,
-                              ctl.diag_names, est0=est0, est_names=self.estimator.est_names)
+        LOG, SLOW = logs.rows(done)
+        sim = assemble_result(self.cfg, args, LOG, SLOW, logs.lay, ctl.diag_names, est0=est0,
+                              est_names=self.estimator.est_names)
         return FirmwareRun(self.backend, sim, logs.events[:done], logs.status[:done], wall,
                            profile, report or {})
 
     def _periods(self, fw: Any, args: Any, sens: np.ndarray, logs: _Logs) -> int:
-        pl, n_ga = self.plant, pl_err_size(self.plant)
+        """Run the periods; returns how many were taken. Flat 4-byte views of the blocks
+        keep numpy's per-field overhead out of the loop (it would cost more than the plant)."""
+        pl, n = self.plant, args.n
+        n_ga = int(pl.err.size)  # gyro and accel errors, then the two valid flags
         inj = Injector(self.faults, self.cfg.dt)
-        sample = np.zeros(1, self.blocks.sample)[0]
+        hit = np.zeros(n, bool)
+        for a, b in inj.windows:
+            hit[a:b] = True
+        pc = args.pc if args.pc.ndim == 2 else np.broadcast_to(args.pc, (n, args.pc.size))
+        flags = np.where(sens[:, n_ga] > 0.5, proto.IMU, 0) | np.where(
+            sens[:, n_ga + 1] > 0.5, proto.ENCODERS, 0)
+        flags[1:] |= np.where(np.any(pc[1:] != pc[:-1], axis=1), proto.NEW_PARAMS, 0)
+        ref32, pc32 = args.ref[:n].astype("<f4"), pc.astype("<f4")
+        sb = np.zeros(1, self.blocks.sample)
+        sf, si, su = sb.view("<f4"), sb.view("<i4"), sb.view("<u4")
+        w, wo = proto.words(self.blocks.sample), proto.words(self.blocks.output)
+        nu = len(layout.inputs())
+        i_alpha, fall = layout.state().index("alpha"), self.cfg.fall_angle
         prev_act = np.zeros(pl.plant.n_q)
-        pc_prev = None
-        for k in range(args.n):
+        for k in range(n):
             pl.err[:] = sens[k, :n_ga]
             if args.pp.ndim == 2:
                 pl.p[:] = args.pp[k]
             pl.sense()
-            gyro, accel, counts = pl.gyro.copy(), pl.accel.copy(), pl.counts.copy()
-            imu_new, reset, factor = inj.apply(k, gyro, accel, counts)
-            flags = (proto.IMU if imu_new and sens[k, n_ga] > 0.5 else 0) | (
-                proto.ENCODERS if sens[k, n_ga + 1] > 0.5 else 0)
-            pc = args.pc if args.pc.ndim == 1 else args.pc[k]
-            if pc_prev is not None and np.any(pc != pc_prev):
-                flags |= proto.NEW_PARAMS
-            pc_prev = pc
-            flags |= (proto.RESET if reset else 0) | (proto.OVERRUN if factor else 0)
-            sample["flags"], sample["factor"] = flags, factor or 0.0
-            sample["gyro"], sample["accel"], sample["counts"] = gyro, accel, counts
-            sample["ref"], sample["params"] = args.ref[k], pc
-            out = fw.period(sample)
-            if not out["events"] & proto.EV_OVERRUN:
-                prev_act = self._actuation(out)
+            sf[w["gyro"]], sf[w["accel"]], si[w["counts"]] = pl.gyro, pl.accel, pl.counts
+            su[0], sf[w["factor"]] = flags[k], 0.0
+            if hit[k]:
+                g, a, c = sf[w["gyro"]], sf[w["accel"]], pl.counts.copy()
+                g64, a64 = pl.gyro.copy(), pl.accel.copy()
+                imu_new, reset, factor = inj.apply(k, g64, a64, c)
+                g[:], a[:], si[w["counts"]] = g64, a64, c
+                su[0] = (flags[k] & ~(0 if imu_new else proto.IMU)) | (
+                    proto.RESET if reset else 0) | (proto.OVERRUN if factor else 0)
+                sf[w["factor"]] = factor or 0.0
+            sf[w["ref"]], sf[w["params"]] = ref32[k], pc32[k]
+            out = fw.period(sb)
+            of = out.view("<f4")
+            if not out.view("<u4")[wo["events"].start] & proto.EV_OVERRUN:
+                if self.voltage:
+                    prev_act[:nu], prev_act[nu:] = of[wo["tau_expected"]], of[wo["act"]]
+                else:
+                    prev_act[:] = of[wo["act"]]
             pl.act[:] = prev_act
             pl.advance()
-            if not logs.row(k, out, gyro, accel, counts):
+            logs.keep(k, sb, out)
+            total = float(pl.zn.sum()) + float(of[wo["u"]].sum()) + float(of[wo["xhat"]].sum())
+            if not (math.isfinite(total) and abs(pl.zn[i_alpha]) < fall):
                 return k + 1
             pl.zp[:] = pl.zn
-        return args.n
-
-    def _actuation(self, out: np.ndarray) -> np.ndarray:
-        """The queue entry of a period's output: [tau_expected; V] (voltage) or the torque."""
-        act = out["act"].astype(float)
-        return np.concatenate([out["tau_expected"].astype(float), act]) if self.voltage \
-            else act
-
-
-def pl_err_size(plant: pil_plant.CompiledPlant) -> int:
-    """Entries of a period's sensor errors (gyro and accel)."""
-    return int(plant.err.size)
+        return n
 
 
 class _Logs:
-    """The rows of one firmware run (``Layout``, measured, motors with voltage output)."""
+    """The raw records of one firmware run (samples sent, outputs received, the plant after
+    each period), turned into the rows of every loop (``Layout``: measured, the motor series
+    with voltage output) by ``rows``."""
 
     def __init__(self, loop: FirmwareLoop, args: Any, diag_names: tuple[str, ...]) -> None:
         self.loop, self.args = loop, args
-        est = loop.estimator
-        self.n_diag = len(diag_names)
-        self.n_theta = args.theta0.size
-        self.lay = Layout(self.n_diag, self.n_theta, True, est.n_est, motors=loop.voltage)
-        self.cols = self.lay.columns()
-        n = args.n
-        self.LOG = np.empty((n, self.lay.n_log))
-        self.SLOW = np.empty((n // args.theta_every if self.lay.n_slow else 0, self.lay.n_slow))
-        self.events = np.zeros(n, np.uint32)
-        self.status = np.zeros((n, 3), np.int32)
+        self.n_diag, self.n_theta = len(diag_names), args.theta0.size
+        self.lay = Layout(self.n_diag, self.n_theta, True, loop.estimator.n_est,
+                          motors=loop.voltage)
+        n, pl = args.n, loop.plant
+        self.samples = np.zeros(n, loop.blocks.sample)
+        self.outs = np.zeros(n, loop.blocks.output)
+        self.zn = np.zeros((n, pl.plant.n_z))
+        self.plant_out = np.zeros((n, pl.u_applied.size + pl.i_end.size + pl.tau_motor.size))
 
-    def row(self, k: int, out: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
-            counts: np.ndarray) -> bool:
-        """Log period k; False if the run stops there (fell, or not finite)."""
-        pl, c, log = self.loop.plant, self.cols, self.LOG[k]
-        nx = len(layout.state())
-        xn = pl.zn[:nx]
-        u = out["u"].astype(float)
-        xhat = out["xhat"].astype(float)
-        finite = bool(np.all(np.abs(pl.zn) < 1e300) and np.all(np.abs(u) < 1e300)
-                      and np.all(np.abs(xhat) < 1e300))
-        ok = finite and abs(xn[layout.state().index("alpha")]) < self.loop.cfg.fall_angle
-        log[c["x"]] = xn if ok else pl.zp[:nx]
-        log[c["alive"]] = 1.0 if ok else 0.0
-        log[c["u"]] = u if self.loop.voltage else pl.u_applied
-        log[c["diag"]] = out["diag"][:self.n_diag]
-        log[c["xhat"]], log[c["gyro"]], log[c["accel"]] = xhat, gyro, accel
-        log[c["counts"]] = counts
+    def keep(self, k: int, sample: np.ndarray, out: np.ndarray) -> None:
+        """Record period k."""
+        pl = self.loop.plant
+        self.samples[k], self.outs[k], self.zn[k] = sample[0], out[0], pl.zn
+        nu, ni = pl.u_applied.size, pl.i_end.size
+        po = self.plant_out[k]
+        po[:nu], po[nu:nu + ni], po[nu + ni:] = pl.u_applied, pl.i_end, pl.tau_motor
+
+    @property
+    def events(self) -> np.ndarray:
+        return self.outs["events"]
+
+    @property
+    def status(self) -> np.ndarray:
+        return np.stack([self.outs[f] for f in ("status_est", "status_ctl", "status_stage")],
+                        axis=1)
+
+    def rows(self, done: int) -> tuple[np.ndarray, np.ndarray]:
+        """(LOG (done, n_log), SLOW) of the first ``done`` periods."""
+        c, nx = self.lay.columns(), len(layout.state())
+        o, smp, zn = self.outs[:done], self.samples[:done], self.zn[:done]
+        nu = len(layout.inputs())
+        po = self.plant_out[:done]
+        u, xhat = o["u"].astype(float), o["xhat"].astype(float)
+        finite = (np.all(np.abs(zn) < 1e300, axis=1) & np.all(np.abs(u) < 1e300, axis=1)
+                  & np.all(np.abs(xhat) < 1e300, axis=1))
+        ok = finite & (np.abs(zn[:, layout.state().index("alpha")]) < self.loop.cfg.fall_angle)
+        LOG = np.empty((done, self.lay.n_log))
+        x_before = np.vstack([self.args.x0, zn[:-1, :nx]])
+        LOG[:, c["x"]] = np.where(ok[:, None], zn[:, :nx], x_before)
+        LOG[:, c["alive"]] = ok[:, None]
+        LOG[:, c["u"]] = u if self.loop.voltage else po[:, :nu]
+        LOG[:, c["diag"]] = o["diag"][:, :self.n_diag]
+        LOG[:, c["xhat"]], LOG[:, c["gyro"]] = xhat, smp["gyro"]
+        LOG[:, c["accel"]], LOG[:, c["counts"]] = smp["accel"], smp["counts"]
         if self.loop.voltage:
-            tau_e = out["tau_expected"].astype(float)
-            sat = np.any(np.abs(tau_e - u) > 1e-9 * (1 + np.abs(u)))
-            log[c["motor"]] = [*out["act"], *out["duty"], *pl.i_end, *pl.tau_motor,
-                               float(sat)]
-        log[c["code"]] = 1.0 if ok else (-1.0 if finite else -2.0)
-        self.events[k] = out["events"]
-        self.status[k] = [out["status_est"], out["status_ctl"], out["status_stage"]]
+            tau_e = o["tau_expected"].astype(float)
+            sat = np.any(np.abs(tau_e - u) > 1e-9 * (1 + np.abs(u)), axis=1)
+            LOG[:, c["motor"]] = np.hstack([o["act"], o["duty"], po[:, nu:], sat[:, None]])
+        LOG[:, c["code"]] = np.where(ok, 1.0, np.where(finite, -1.0, -2.0))[:, None]
         every = self.args.theta_every
-        if self.SLOW.shape[0] and (k + 1) % every == 0 and (k + 1) // every <= len(self.SLOW):
-            self.SLOW[(k + 1) // every - 1] = [*out["est"], *out["theta"][:self.n_theta]]
-        return ok
+        rows = done // every if self.lay.n_slow else 0
+        pick = o[every - 1::every][:rows]
+        SLOW = np.hstack([pick["est"], pick["theta"][:, :self.n_theta]]).astype(float)
+        return LOG, SLOW

@@ -62,3 +62,13 @@ def blocks(controller: str, estimator: str) -> Blocks:
     report = np.dtype([("magic", U4), ("stack_bytes", U4), ("stack_size", U4),
                        ("periods", U4), ("missed_ticks", U4), ("init_status", I4)])
     return Blocks(init, sample, output, report)
+
+
+def words(dtype: np.dtype) -> dict[str, slice]:
+    """Field name -> its 4-byte words in a block (for flat float32/int32/uint32 views)."""
+    out = {}
+    for name in dtype.names or ():
+        sub, offset = dtype.fields[name][:2]
+        n = sub.itemsize // 4
+        out[name] = slice(offset // 4, offset // 4 + n)
+    return out

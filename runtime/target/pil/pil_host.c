@@ -24,3 +24,11 @@ uint32_t pil_host_period(const pil_sample *in, pil_output *out)
     current = in;
     return pil_app_period(in, out);
 }
+
+/* sizeof the init, sample and output blocks: the host checks its dtypes against them. */
+void pil_host_sizes(uint32_t out[3])
+{
+    out[0] = (uint32_t)sizeof(pil_init_block);
+    out[1] = (uint32_t)sizeof(pil_sample);
+    out[2] = (uint32_t)sizeof(pil_output);
+}

@@ -8,6 +8,7 @@
 * the exchange alone, semihosting FIFOs against a polled UART (``bench.pil_transport``);
 * bit-identical PIL and SIL (the same firmware C compiled for the host, same flags)
   trajectories on every bundled scenario with sensors;
+* the C library functions the generated C calls, newlib against glibc (``bench.pil_libm``);
 * one run per fault kind (the hobby figure-eight, 5 s, the fault at 2 s): what the firmware
   did, the tilt-estimate error, the recovery and the position error.
 """
@@ -22,7 +23,7 @@ from sbtwr.run import Variant, run_scenario
 from sbtwr.scenario import scenarios
 from sbtwr.target import pil_profile, pil_report
 
-from . import pil_transport
+from . import pil_libm, pil_transport
 
 HOBBY = "hobby_figure8_sensors"
 BUDGET = 33_600  # 20 % of 168 MHz at CPI 1, per 1 ms period
@@ -110,6 +111,7 @@ def section(duration: float | None = None, fault_duration: float = 5.0) -> list[
              "PIL against SIL (the same firmware C built for the host with the same flags):", "",
              "| scenario | output | periods | trajectories | max abs x difference | status |",
              "|---|---|---:|---|---:|---|", *equivalence_rows(duration), "",
+             *pil_libm.section(), "",
              f"One fault per run (hobby_figure8_sensors, {fault_duration:g} s, the fault at "
              "2 s; effects followed for 1 s after it ends):", "",
              "| fault | duration [s] | firmware | tilt error max [rad] | recovery [s] | "

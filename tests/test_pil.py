@@ -142,3 +142,16 @@ def test_pil_command_reports_the_budget(tmp_path: Path) -> None:
     assert prof["image"]["flash"] > prof["image"]["text"] > 0
     assert sum(prof["histogram"]["counts"]) == 1000
     assert json.loads((out / "metrics.json").read_text())["status"] == "completed"
+
+
+@pytest.mark.tools("cc")
+def test_scenario_backend_runs_the_firmware(tmp_path: Path) -> None:
+    out = tmp_path / "sil"
+    code = main(["simulate", "--scenario", HOBBY, "--out", str(out), "--duration", "0.5",
+                 "--no-plots", "--quiet", "--set", "simulation.backend=sil", "--set",
+                 'faults=[{kind = "imu_missing", t = 0.1, duration = 0.05}]'])
+    assert code in (0, 1)
+    data = json.loads((out / "firmware.json").read_text())
+    assert data["backend"] == "sil" and data["periods"] == 500 and "profile" not in data
+    (fault,) = data["faults"]
+    assert fault["kind"] == "imu_missing" and fault["tilt_error_max_rad"] < 0.05

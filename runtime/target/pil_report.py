@@ -79,7 +79,11 @@ def markdown(data: dict[str, Any]) -> str:
                   "bound on the chip).", "",
                   f"Image: flash {img['flash']:,} B (text {img['text']:,}, data {img['data']:,}),"
                   f" RAM {img['ram']:,} B static + stack high-water "
-                  f"{prof.get('stack_high_water_bytes', 0):,} B (painted).", ""]
+                  f"{prof.get('stack_high_water_bytes', 0):,} B (painted).", "",
+                  "Instructions per period (histogram): "
+                  + ", ".join(f"{lo:,.0f}-{hi:,.0f}: {n}" for lo, hi, n in zip(
+                      prof["histogram"]["edges"][:-1], prof["histogram"]["edges"][1:],
+                      prof["histogram"]["counts"], strict=True) if n), ""]
     if data["faults"]:
         lines += ["| fault | t [s] | duration [s] | firmware | tilt error max [rad] | "
                   "recovery [s] | position error max [m] |", "|---|---:|---:|---|---:|---:|---:|"]

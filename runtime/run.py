@@ -32,6 +32,7 @@ from .scenario.scenarios import Scenario
 from .scenario.scenarios import load as load_scenario
 from .sim import faults
 from .sim.loop import THETA_EVERY, ClosedLoop, Sensing
+from .target.pil_loop import FirmwareLoop
 
 MODELS = ("nominal", "plant")
 OPTIONS = ("model", "rules", "gains", "rates")  # and any gain name
@@ -231,6 +232,31 @@ def sensing_for(sc: Scenario) -> Sensing | None:
     return Sensing(sc.sensors, sc.estimator)
 
 
+def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
+          theta_every: int, backend: str, xhat0: np.ndarray | None,
+          errors: SensorErrors | None) -> tuple[Any, Any]:
+    """(SimResult, the firmware's run or None) of the scenario on ``backend``; inputs =
+    (ref, p_ctrl, gains, theta0). The host backend takes the sensor faults as changes of the
+    sensor errors, the firmware backends (sil, pil) every fault."""
+    ref, pc, g, theta0 = inputs
+    sensing = sensing_for(sc)
+    if sc.faults and sensing is None:
+        raise InputError(f"{sc.source}: [[faults]] act on the sensors and the firmware: the "
+                         "scenario needs a [sensors] section")
+    if sc.faults and backend == "host" and sensing is not None:
+        drawn = errors or draw_errors(sensing.spec, len(ref) - 1, sc.sim.dt)
+        errors = SensorErrors(faults.host_errors(sc.faults, drawn.table, sc.sim.dt))
+    measured = {} if sensing is None else {"xhat0": xhat0, "errors": errors}
+    if backend == "host":
+        return ClosedLoop(ctl, sc.sim, sensing).run(
+            sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every=theta_every,
+            drive=sc.drive, **measured), None
+    run = FirmwareLoop(ctl.name, sc.sim, sensing, backend, sc.faults).run(
+        sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every, drive=sc.drive,
+        **measured)
+    return run.sim, run
+
+
 def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
                  variant: Variant | str | None = None, *,
                  gains: Mapping[str, float] | None = None, theta_every: int = THETA_EVERY,
@@ -285,26 +311,8 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
     ref = sc.reference_samples()
     if not (allow_infeasible or sc.reference.allow_infeasible):
         check_feasible(sc, ref)
-    sensing = sensing_for(sc)
-    chosen = backend or sc.backend
-    if sc.faults and sensing is None:
-        raise InputError(f"{sc.source}: [[faults]] act on the sensors and the firmware: the "
-                         "scenario needs a [sensors] section")
-    if sc.faults and chosen == "host" and sensing is not None:
-        drawn = errors or draw_errors(sensing.spec, len(ref) - 1, sc.sim.dt)
-        errors = SensorErrors(faults.host_errors(sc.faults, drawn.table, sc.sim.dt))
-    measured = {} if sensing is None else {"xhat0": xhat0, "errors": errors}
-    firmware = None
-    if chosen == "host":
-        res = ClosedLoop(ctl, sc.sim, sensing).run(sc.x0, ref, sc.plant_schedule(), pc, g,
-                                                   theta0, theta_every=theta_every,
-                                                   drive=sc.drive, **measured)
-    else:
-        from .target.pil_loop import FirmwareLoop
-        firmware = FirmwareLoop(name, sc.sim, sensing, chosen, sc.faults).run(
-            sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every, drive=sc.drive,
-            **measured)
-        res = firmware.sim
+    res, firmware = _loop(sc, ctl, (ref, pc, g, theta0), theta_every, backend or sc.backend,
+                          xhat0, errors)
     m = metrics.metrics(res, sc.sim.dt)
     if res.theta is not None:
         m.update(_adaptation(res, ctl))

@@ -76,8 +76,8 @@ class QemuFirmware:
         self.fd_in = os.open(self.dir / "pil.in", os.O_RDWR)
         self.fd_out = os.open(self.dir / "pil.out", os.O_RDWR)
         addrs = ":".join(f"{qemu.symbol_address(fw.elf, m):#x}" for m in MARKS)
-        plugin = ",".join([qemu._qemu_escape(str(qemu._plugin_path())), f"marks={addrs}",
-                           f"out={qemu._qemu_escape(str(self.marks_file))}"])
+        plugin = ",".join([qemu.qemu_escape(str(qemu.plugin_path())), f"marks={addrs}",
+                           f"out={qemu.qemu_escape(str(self.marks_file))}"])
         exe = shutil.which(qemu.QEMU)
         if exe is None:
             raise qemu.QemuError(f"{qemu.QEMU} not found on PATH")

@@ -65,13 +65,13 @@ def firmware(controller: str, estimator: str, voltage: bool) -> Firmware:
     Raises ``qemu.BuildError`` with make's output when the build fails."""
     config = config_header(controller, estimator, voltage)
     parts = [p for name, data in _inputs() for p in (name, data)]
-    key = sha256("pil-fw-v1", qemu._tool_identity(qemu.GCC), config, *parts)
+    key = sha256("pil-fw-v1", qemu.tool_identity(qemu.GCC), config, *parts)
     entry = cache_dir() / "pil" / key[:2] / key
     if not (entry / "firmware.elf").is_file():
         tmp = new_tmp_dir()
         try:
             (tmp / "pil_config.h").write_text(config)
-            qemu._run_tool(["make", "-s", "-f", str(PIL_DIR / "Makefile"),
+            qemu.run_tool(["make", "-s", "-f", str(PIL_DIR / "Makefile"),
                             f"SBTWR_DIR={cctl.c_dir().resolve()}"], "building the PIL firmware",
                            cwd=tmp)
             for su in tmp.rglob("*.su"):
@@ -114,7 +114,7 @@ def tool_versions() -> dict[str, str]:
     out = {}
     for tool in (qemu.GCC, qemu.QEMU):
         try:
-            out[tool] = qemu._tool_identity(tool).splitlines()[-1]
+            out[tool] = qemu.tool_identity(tool).splitlines()[-1]
         except qemu.HarnessError:
             out[tool] = "missing"
     out["make"] = "found" if shutil.which("make") else "missing"

@@ -20,9 +20,11 @@ from typing import Any
 
 import numpy as np
 
+from ..control import controllers
 from ..core import layout
 from ..estimation import estimators
 from ..estimation.sensors import SensorErrors, draw_errors
+from ..host_c import controllers as cctl
 from ..sim.faults import Fault, Injector
 from ..sim.loop import (
     THETA_EVERY,
@@ -70,6 +72,10 @@ class FirmwareLoop:
             raise SimulationError(f"backend = {backend!r} runs the firmware, which sees only "
                                   "its sensors: the scenario needs [sensors] and an [estimator] "
                                   "kind 'ekf' or 'cf'")
+        in_c = tuple(cctl.manifest()["controllers"])
+        if controller not in in_c:
+            raise SimulationError(f"backend = {backend!r}: the generated C library has no "
+                                  f"controller {controller!r} (it has {', '.join(in_c)})")
         self.name, self.cfg, self.sensing, self.backend = controller, cfg, sensing, backend
         self.faults = faults
         self.voltage = cfg.output == "voltage"
@@ -115,7 +121,6 @@ class FirmwareLoop:
         if self.voltage != (drive is not None):
             raise SimulationError("a MotorDrive is required with output = 'voltage' and "
                                   "only then")
-        from ..control import controllers  # the controller's sizes and names
         ctl = controllers.load(self.name)
         args = check_run_args(self.name, ctl.gain_names, ctl.n_theta, x0, ref, p_plant,
                               p_ctrl, gains, theta0, theta_every, self.cfg.dt)

@@ -150,14 +150,14 @@ def _require(tool: str) -> str:
 
 
 @functools.cache
-def _tool_identity(tool: str) -> str:
+def tool_identity(tool: str) -> str:
     """Resolved path plus ``--version`` banner, so the cache key changes with the tool."""
     exe = _require(tool)
     out = subprocess.run([exe, "--version"], capture_output=True, text=True, check=False)
     return f"{os.path.realpath(exe)}\n{out.stdout.splitlines()[0] if out.stdout else ''}"
 
 
-def _run_tool(
+def run_tool(
     cmd: Sequence[str], what: str, *, cwd: Path | None = None
 ) -> subprocess.CompletedProcess[str]:
     proc = subprocess.run(list(cmd), capture_output=True, text=True, cwd=cwd, check=False)
@@ -201,13 +201,13 @@ def _cached_object(source: Path, flags: Sequence[str]) -> tuple[Path, str]:
     pre = subprocess.run([gcc, *flags, "-E", str(source)], capture_output=True, check=False)
     if pre.returncode != 0:
         raise BuildError(f"preprocessing {source} failed:\n{pre.stderr.decode(errors='replace')}")
-    key = sha256("obj-v1", _tool_identity(GCC), "\0".join(flags), str(source), pre.stdout)
+    key = sha256("obj-v1", tool_identity(GCC), "\0".join(flags), str(source), pre.stdout)
     entry = cache_dir() / "obj" / key[:2] / key
     if (entry / "obj.o").is_file():
         return entry, key
     tmp = new_tmp_dir()
     try:
-        _run_tool(
+        run_tool(
             [gcc, *flags, "-fstack-usage", "-c", str(source), "-o", str(tmp / "obj.o")],
             f"compiling {source}",
         )
@@ -291,14 +291,14 @@ def build_elf(
 
     ldflags = [*CFLAGS_M4, opt, *LDFLAGS_M4, f"-T{LINKER_SCRIPT}", *extra_ldflags]
     link_key = sha256(
-        "elf-v1", _tool_identity(GCC), "\0".join(ldflags), LINKER_SCRIPT.read_bytes(),
+        "elf-v1", tool_identity(GCC), "\0".join(ldflags), LINKER_SCRIPT.read_bytes(),
         *[key for _, _, key in objects],
     )
     entry = cache_dir() / "elf" / link_key[:2] / link_key
     if not (entry / "firmware.elf").is_file():
         tmp = new_tmp_dir()
         try:
-            _run_tool(
+            run_tool(
                 [gcc, *ldflags,
                  "-Xlinker", f"-Map={tmp / 'firmware.map'}",  # -Wl, would split on commas
                  *[str(e / "obj.o") for _, e, _ in objects],
@@ -345,7 +345,7 @@ class RunResult:
     wall_time_s: float = 0.0
 
 
-def _qemu_escape(value: str) -> str:
+def qemu_escape(value: str) -> str:
     """Escape a value for a QEMU ``key=value,...`` option (commas are doubled)."""
     return value.replace(",", ",,")
 
@@ -412,7 +412,7 @@ def run_elf(elf: Path, *, timeout: float = 60.0) -> RunResult:
 
 def symbol_address(elf: Path, name: str) -> int:
     """Address (bytes) of symbol ``name`` in ``elf``, Thumb bit cleared."""
-    proc = _run_tool([_require(NM), "--defined-only", str(elf)], f"nm {elf}")
+    proc = run_tool([_require(NM), "--defined-only", str(elf)], f"nm {elf}")
     found = {
         int(parts[0], 16) & ~1
         for parts in (line.split() for line in proc.stdout.splitlines())
@@ -432,17 +432,17 @@ def _host_cc() -> str:
     raise HarnessError("no host C compiler (gcc/cc/clang) found to build the QEMU plugin")
 
 
-def _plugin_path() -> Path:
+def plugin_path() -> Path:
     """Build (once, cached by source hash) and return the instruction-count plugin."""
     cc = _host_cc()
-    key = sha256("plugin-v2", _tool_identity(cc), _tool_identity(QEMU), PLUGIN_C.read_text())
+    key = sha256("plugin-v2", tool_identity(cc), tool_identity(QEMU), PLUGIN_C.read_text())
     entry = cache_dir() / "plugin" / key[:16]
     so = entry / "sbtwr_icount.so"
     if so.is_file():
         return so
     tmp = new_tmp_dir()
     try:
-        _run_tool(
+        run_tool(
             [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall",
              str(PLUGIN_C), "-o", str(tmp / "sbtwr_icount.so")],
             "building the QEMU instruction-count plugin",
@@ -456,12 +456,12 @@ def _plugin_path() -> Path:
 def _intervals_plugin(
     elf: Path, begin: int, end: int, timeout: float
 ) -> tuple[list[int], RunResult]:
-    plugin = _plugin_path()
+    plugin = plugin_path()
     with tempfile.TemporaryDirectory(prefix="sbtwr-icount-") as td:
         report = Path(td) / "icount.txt"
         arg = ",".join([
-            _qemu_escape(str(plugin)), f"begin={begin:#x}", f"end={end:#x}",
-            f"out={_qemu_escape(str(report))}",
+            qemu_escape(str(plugin)), f"begin={begin:#x}", f"end={end:#x}",
+            f"out={qemu_escape(str(report))}",
         ])
         result = _run_qemu(elf, ["-plugin", arg], timeout)
         text = report.read_text() if report.is_file() else ""
@@ -581,7 +581,7 @@ def section_sizes(obj: Path) -> dict[str, int]:
     ``text`` includes read-only data and vectors, ``data`` initialised RAM
     (also stored in flash), ``bss`` zero-initialised RAM.  Archive members are summed.
     """
-    proc = _run_tool([_require(SIZE), "--format=berkeley", str(obj)], f"size {obj}")
+    proc = run_tool([_require(SIZE), "--format=berkeley", str(obj)], f"size {obj}")
     totals = {"text": 0, "data": 0, "bss": 0}
     rows = 0
     for line in proc.stdout.splitlines()[1:]:

@@ -9,11 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from sbtwr.cli import main
-from sbtwr.core.errors import InputError
+from sbtwr.core.errors import InputError, ToolMissingError
 from sbtwr.core.schema import Loc
 from sbtwr.run import run_scenario
 from sbtwr.scenario import scenarios
 from sbtwr.sim import faults
+from sbtwr.target import pil_loop
 from sbtwr.target import pil_protocol as proto
 from tools import CORTEX_M4F
 
@@ -155,3 +156,9 @@ def test_scenario_backend_runs_the_firmware(tmp_path: Path) -> None:
     assert data["backend"] == "sil" and data["periods"] == 500 and "profile" not in data
     (fault,) = data["faults"]
     assert fault["kind"] == "imu_missing" and fault["tilt_error_max_rad"] < 0.05
+
+
+def test_pil_without_its_tools_says_which(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(pil_loop.shutil, "which", lambda tool: None)
+    with pytest.raises(ToolMissingError, match="arm-none-eabi-gcc, qemu-system-arm"):
+        run_scenario(_scenario(0.1), backend="pil")

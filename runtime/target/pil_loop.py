@@ -14,6 +14,7 @@ stops at the first period that falls or whose state, torque or estimate is not f
 from __future__ import annotations
 
 import math
+import shutil
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,6 +23,7 @@ import numpy as np
 
 from ..control import controllers
 from ..core import layout
+from ..core.errors import ToolMissingError
 from ..estimation import estimators
 from ..estimation.sensors import SensorErrors, draw_errors
 from ..host_c import controllers as cctl
@@ -39,7 +41,7 @@ from ..sim.loop import (
     check_run_args,
     delay_steps,
 )
-from . import pil_bridge, pil_build, pil_plant, pil_profile
+from . import pil_bridge, pil_build, pil_plant, pil_profile, qemu
 from . import pil_protocol as proto
 
 BACKENDS = ("sil", "pil")
@@ -80,9 +82,15 @@ class FirmwareLoop:
         self.faults = faults
         self.voltage = cfg.output == "voltage"
         self.delay = delay_steps(sensing.spec, cfg)
+        need = ["make", qemu.GCC, qemu.QEMU] if backend == "pil" else []
+        absent = [t for t in need if shutil.which(t) is None]
+        if absent:
+            raise ToolMissingError(f"backend = 'pil' needs {', '.join(absent)} on PATH (the "
+                                   "cross build and the emulator: docs/firmware.md)")
         plant = pil_plant.compiled(cfg, self.delay)
         if plant is None:
-            raise SimulationError(f"backend = {backend!r} needs a host C compiler for the plant")
+            raise ToolMissingError(f"backend = {backend!r} needs a host C compiler (cc, or $CC) "
+                                   "for the plant and the firmware's host build")
         self.plant = plant
         self.blocks = proto.blocks(controller, sensing.estimator)
         self.estimator = estimators.load(sensing.estimator)

@@ -11,7 +11,7 @@ import pytest
 from sbtwr.cli import main
 from sbtwr.core.errors import InputError, ToolMissingError
 from sbtwr.core.schema import Loc
-from sbtwr.run import run_scenario
+from sbtwr.run import gains_for, run_scenario, sensing_for
 from sbtwr.scenario import scenarios
 from sbtwr.sim import faults
 from sbtwr.target import pil_loop
@@ -162,3 +162,20 @@ def test_pil_without_its_tools_says_which(monkeypatch: pytest.MonkeyPatch) -> No
     monkeypatch.setattr(pil_loop.shutil, "which", lambda tool: None)
     with pytest.raises(ToolMissingError, match="arm-none-eabi-gcc, qemu-system-arm"):
         run_scenario(_scenario(0.1), backend="pil")
+
+
+@pytest.mark.tools("cc", "make", *CORTEX_M4F)
+def test_block_counting_equals_instruction_counting() -> None:
+    sc = _scenario(0.3, [{"kind": "reset", "t": 0.1, "duration": 0.01},
+                         {"kind": "overrun", "t": 0.2, "duration": 0.002, "factor": 1.2}])
+    runs = []
+    for per_insn in (False, True):
+        loop = pil_loop.FirmwareLoop("smc", sc.sim, sensing_for(sc), "pil", sc.faults,
+                                     per_insn=per_insn)
+        runs.append(loop.run(sc.x0, sc.reference_samples(), sc.plant_schedule(),
+                             sc.controller_params.vector(), gains_for(sc), drive=sc.drive))
+    fast, exact = (r.profile for r in runs)
+    assert fast is not None and exact is not None and fast.periods.size == 290
+    for stage in ("estimator", "controller", "output", "period"):
+        assert np.array_equal(fast.counts[stage], exact.counts[stage]), stage
+    assert np.array_equal(runs[0].sim.x, runs[1].sim.x)

@@ -67,7 +67,8 @@ class HostFirmware:
 class QemuFirmware:
     """The firmware image on the emulated Cortex-M4F."""
 
-    def __init__(self, blocks: Blocks, fw: pil_build.Firmware, timeout: float = 30.0) -> None:
+    def __init__(self, blocks: Blocks, fw: pil_build.Firmware, timeout: float = 30.0,
+                 per_insn: bool = False) -> None:
         self.blocks, self.fw, self.timeout = blocks, fw, timeout
         self.dir = Path(tempfile.mkdtemp(prefix="sbtwr-pil-"))
         self.marks_file = self.dir / "marks.txt"
@@ -77,7 +78,8 @@ class QemuFirmware:
         self.fd_out = os.open(self.dir / "pil.out", os.O_RDWR)
         addrs = ":".join(f"{qemu.symbol_address(fw.elf, m):#x}" for m in MARKS)
         plugin = ",".join([qemu.qemu_escape(str(qemu.plugin_path())), f"marks={addrs}",
-                           f"out={qemu.qemu_escape(str(self.marks_file))}"])
+                           f"out={qemu.qemu_escape(str(self.marks_file))}",
+                           *(["per_insn=1"] if per_insn else [])])
         exe = shutil.which(qemu.QEMU)
         if exe is None:
             raise qemu.QemuError(f"{qemu.QEMU} not found on PATH")

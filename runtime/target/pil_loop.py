@@ -66,7 +66,8 @@ class FirmwareLoop:
     """The firmware loop for one controller, one SimConfig and one Sensing."""
 
     def __init__(self, controller: str, cfg: SimConfig, sensing: Sensing | None,
-                 backend: str = "pil", faults: tuple[Fault, ...] = ()) -> None:
+                 backend: str = "pil", faults: tuple[Fault, ...] = (), *,
+                 per_insn: bool = False) -> None:
         if backend not in BACKENDS:
             raise SimulationError(f"backend = {backend!r}: the firmware loop runs "
                                   f"{' or '.join(BACKENDS)}")
@@ -79,7 +80,7 @@ class FirmwareLoop:
             raise SimulationError(f"backend = {backend!r}: the generated C library has no "
                                   f"controller {controller!r} (it has {', '.join(in_c)})")
         self.name, self.cfg, self.sensing, self.backend = controller, cfg, sensing, backend
-        self.faults = faults
+        self.faults, self.per_insn = faults, per_insn  # per_insn: the plugin's exact mode
         self.voltage = cfg.output == "voltage"
         self.delay = delay_steps(sensing.spec, cfg)
         need = ["make", qemu.GCC, qemu.QEMU] if backend == "pil" else []
@@ -100,7 +101,7 @@ class FirmwareLoop:
             return pil_bridge.HostFirmware(self.blocks, self.name, self.sensing.estimator,
                                            self.voltage)
         fw = pil_build.firmware(self.name, self.sensing.estimator, self.voltage)
-        return pil_bridge.QemuFirmware(self.blocks, fw)
+        return pil_bridge.QemuFirmware(self.blocks, fw, per_insn=self.per_insn)
 
     def _init_block(self, args: Any, xh0: np.ndarray, cfg_vec: np.ndarray,
                     drive: MotorDrive | None, counts0: np.ndarray) -> np.ndarray:

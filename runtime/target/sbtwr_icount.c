@@ -2,7 +2,8 @@
  * (runtime/qemu.py builds it on first use with the host C compiler: count_instructions).
  * With marks=A:B:...  instead of begin=/end= it logs "m <index> <count>" at every entry of
  * any of up to 8 marker addresses (the PIL firmware's stages: sbtwr.target.pil_profile),
- * buffered (the lines reach the file when QEMU exits).
+ * buffered (the lines reach the file when QEMU exits), counting per translated block
+ * (per_insn=1: per instruction, slower; the tests compare the two).
  *
  * ABI of QEMU 7.2's public plugin API (QEMU_PLUGIN_VERSION 1).
  * Debian ships no qemu-plugin.h, so the few declarations used are repeated here.
@@ -40,6 +41,8 @@ uint64_t qemu_plugin_insn_vaddr(const struct qemu_plugin_insn *insn);
 void qemu_plugin_register_vcpu_insn_exec_cb(struct qemu_plugin_insn *insn,
                                             qemu_plugin_vcpu_udata_cb_t cb,
                                             enum qemu_plugin_cb_flags flags, void *userdata);
+void qemu_plugin_register_vcpu_tb_exec_inline(struct qemu_plugin_tb *tb, enum qemu_plugin_op op,
+                                              void *ptr, uint64_t imm);
 void qemu_plugin_register_vcpu_insn_exec_inline(struct qemu_plugin_insn *insn,
                                                 enum qemu_plugin_op op, void *ptr, uint64_t imm);
 
@@ -53,6 +56,7 @@ static FILE *out;
 #define MAX_MARKS 8
 static uint64_t mark_addr[MAX_MARKS];
 static uintptr_t n_marks;
+static bool per_insn; /* marks mode: count per instruction (exact everywhere), not per block */
 
 static void on_mark(unsigned int vcpu, void *udata)
 {
@@ -89,6 +93,24 @@ static void tb_trans(qemu_plugin_id_t id, struct qemu_plugin_tb *tb)
 {
     (void)id;
     size_t n = qemu_plugin_tb_n_insns(tb);
+    if (n_marks && !per_insn) {
+        /* One add per translated block at its entry: a marker (the target of a call) starts
+         * its block, so a snapshot there counts every instruction before the marker plus the
+         * marker's own block; markers of equal length make every difference exact. (A block
+         * left early by an exception would count in full: none is, between the markers.) */
+        qemu_plugin_register_vcpu_tb_exec_inline(tb, QEMU_PLUGIN_INLINE_ADD_U64, &insn_count, n);
+        for (size_t i = 0; i < n; i++) {
+            struct qemu_plugin_insn *insn = qemu_plugin_tb_get_insn(tb, i);
+            uint64_t va = qemu_plugin_insn_vaddr(insn);
+            for (uintptr_t m = 0; m < n_marks; m++) {
+                if (va == mark_addr[m]) {
+                    qemu_plugin_register_vcpu_insn_exec_cb(insn, on_mark,
+                                                           QEMU_PLUGIN_CB_NO_REGS, (void *)m);
+                }
+            }
+        }
+        return;
+    }
     for (size_t i = 0; i < n; i++) {
         struct qemu_plugin_insn *insn = qemu_plugin_tb_get_insn(tb, i);
         qemu_plugin_register_vcpu_insn_exec_inline(insn, QEMU_PLUGIN_INLINE_ADD_U64,
@@ -133,6 +155,8 @@ QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_
                 }
             }
             have_begin = have_end = true;
+        } else if (strcmp(argv[i], "per_insn=1") == 0) {
+            per_insn = true;
         } else if (strncmp(argv[i], "out=", 4) == 0) {
             path = argv[i] + 4;
         } else {

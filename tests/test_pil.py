@@ -179,3 +179,20 @@ def test_block_counting_equals_instruction_counting() -> None:
     for stage in ("estimator", "controller", "output", "period"):
         assert np.array_equal(fast.counts[stage], exact.counts[stage]), stage
     assert np.array_equal(runs[0].sim.x, runs[1].sim.x)
+
+
+@pytest.mark.tools("cc")
+def test_sil_an_estimator_error_keeps_the_last_good_estimate() -> None:
+    # the glitch of the issue: one finite garbage accelerometer sample
+    sc = _scenario(0.4, [{"kind": "imu_spike", "t": 0.2, "duration": 0.001,
+                          "accel": [1e30, 0.0, 0.0]}])
+    res = run_scenario(sc, backend="sil")
+    fw, sim = res.firmware, res.sim
+    assert sim.readings is not None and sim.readings[200, 3] > 1e29  # the firmware got it
+    bad = np.flatnonzero(fw.statuses[:, 0] != 0)
+    assert np.all(fw.events[bad] & proto.EV_EST_ERROR)
+    assert not np.any(fw.events[fw.statuses[:, 0] == 0] & proto.EV_EST_ERROR)
+    for k in bad[bad > 0]:
+        assert np.array_equal(sim.xhat[k], sim.xhat[k - 1])  # held, not garbage
+    safe = np.flatnonzero(fw.events & proto.EV_SAFE)
+    assert sim.motor is not None and np.all(sim.motor[safe, :4] == 0.0)  # V and duty zero

@@ -143,6 +143,9 @@ def test_pil_command_reports_the_budget(tmp_path: Path) -> None:
     assert prof["image"]["flash"] > prof["image"]["text"] > 0
     assert sum(prof["histogram"]["counts"]) == 1000
     assert json.loads((out / "metrics.json").read_text())["status"] == "completed"
+    with np.load(out / "firmware.npz") as per:
+        assert per["instructions_period"].size == 1000
+        assert per["instructions_period"].max() == st["period"]["worst"]
 
 
 @pytest.mark.tools("cc")

@@ -97,9 +97,19 @@ def markdown(data: dict[str, Any]) -> str:
 
 
 def write(out: Path, res: Any, mhz: float = pil_profile.DEFAULT_MHZ) -> list[Path]:
-    """Write firmware.json and firmware.md into the results folder ``out``."""
+    """Write firmware.json, firmware.md and firmware.npz (per period: the events, the three
+    statuses and, for pil, the instructions of each stage with the periods they belong to)
+    into the results folder ``out``."""
     data = summary(res, mhz)
-    paths = [Path(out) / "firmware.json", Path(out) / "firmware.md"]
+    paths = [Path(out) / "firmware.json", Path(out) / "firmware.md", Path(out) / "firmware.npz"]
     paths[0].write_text(json.dumps(data, indent=2) + "\n")
     paths[1].write_text(markdown(data))
+    fw = res.firmware
+    series = {"events": fw.events, "status_estimator": fw.statuses[:, 0],
+              "status_controller": fw.statuses[:, 1], "status_output": fw.statuses[:, 2]}
+    if fw.profile is not None:
+        series["profiled_period"] = fw.profile.periods
+        series |= {f"instructions_{s}": fw.profile.counts[s] for s in pil_profile.STAGES}
+    with paths[2].open("wb") as fh:
+        np.savez(fh, **series)
     return paths

@@ -46,11 +46,16 @@ class Firmware:
 def config_header(controller: str, estimator: str, voltage: bool) -> str:
     """``pil_config.h`` for controller and estimator names as in ``sbtwr_c.json``."""
     api = cctl.manifest()
-    base = sil._config_header(api["controllers"][controller], api["estimators"][estimator],
-                              api["sensors"]["sensors"])
-    extra = (f"#define PIL_VOLTAGE {int(voltage)}\n"
-             f"#define PIL_N_M {len(motors.layout())}\n")
-    return "/* Written by sbtwr.target.pil_build. */\n" + base + extra
+    sens = api["sensors"]["sensors"]
+    sizes = dict(sens["args"]) | dict(sens["outs"])
+    lines = ["/* Written by sbtwr.target.pil_build: the controller and estimator the firmware",
+             " * runs (sbtwr.host_c.sil's SIL_* names), the sensors' sizes, the output. */",
+             "#ifndef PIL_CONFIG_H", "#define PIL_CONFIG_H",
+             *(f"#define SIL_N_{n.upper()} {sizes[n]}" for n in ("gyro", "accel", "wheel")),
+             *sil._controller_lines(api["controllers"][controller], api["estimators"][estimator]),
+             f"#define PIL_VOLTAGE {int(voltage)}", f"#define PIL_N_M {len(motors.layout())}",
+             "#endif"]
+    return "\n".join(lines) + "\n"
 
 
 def _inputs() -> list[tuple[str, bytes]]:

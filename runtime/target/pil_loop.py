@@ -27,20 +27,18 @@ from ..core.errors import ToolMissingError
 from ..estimation import estimators
 from ..estimation.sensors import SensorErrors, draw_errors
 from ..host_c import controllers as cctl
-from ..sim.faults import Fault, Injector
-from ..sim.loop import (
+from ..sim.args import check_run_args
+from ..sim.config import (
     THETA_EVERY,
-    Layout,
     MotorDrive,
     Sensing,
     SimConfig,
-    SimResult,
     SimulationError,
-    _vector,
-    assemble_result,
-    check_run_args,
     delay_steps,
+    vector,
 )
+from ..sim.faults import Fault, Injector
+from ..sim.result import Layout, SimResult, assemble_result
 from . import pil_bridge, pil_build, pil_plant, pil_profile, qemu
 from . import pil_protocol as proto
 
@@ -134,7 +132,7 @@ class FirmwareLoop:
         args = check_run_args(self.name, ctl.gain_names, ctl.n_theta, x0, ref, p_plant,
                               p_ctrl, gains, theta0, theta_every, self.cfg.dt)
         spec = self.sensing.spec
-        xh0 = args.x0 if xhat0 is None else _vector("xhat0", xhat0, len(layout.state()))
+        xh0 = args.x0 if xhat0 is None else vector("xhat0", xhat0, len(layout.state()))
         cfg_vec = self.estimator.config(spec, self.cfg.dt, dict(self.sensing.overrides))
         errs = errors if errors is not None else draw_errors(spec, args.n, self.cfg.dt)
         sens = errs.rows()

@@ -26,7 +26,9 @@ import casadi as ca
 import numpy as np
 
 from ..core import artifacts, cbuild, layout
-from ..sim.loop import SimConfig, _friction_torque, n_motor, reading_sizes
+from ..sim.config import SimConfig, n_motor
+from ..sim.result import reading_sizes
+from ..sim.step import friction_torque
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,7 @@ def _with_friction(cfg: SimConfig, x: ca.SX, q: ca.SX, pp: ca.SX) -> ca.SX:
     substep, as sbtwr.sim.loop.build_measured_step); voltage output: the entry."""
     if cfg.output == "voltage" or not cfg.friction:
         return q
-    return q + _friction_torque(x, pp, cfg.friction)
+    return q + friction_torque(x, pp, cfg.friction)
 
 
 def build(cfg: SimConfig, delay_steps: int) -> Plant:

@@ -7,7 +7,7 @@ the faults applied) and the reference go to the firmware as a ``pil_sample`` blo
 firmware's ``pil_output`` comes back; its actuation (the voltages, or the clipped torques; the
 previous period's when the firmware reports an overrun; zero in reset) enters the plant's
 delay queue and the plant advances one period (``advance``). The log rows are those of every
-loop (``sbtwr.sim.loop.Layout``), so the results are those of ``sbtwr simulate``. The run
+loop (``sbtwr.sim.result.Layout``), so the results are those of ``sbtwr simulate``. The run
 stops at the first period that falls or whose state, torque or estimate is not finite.
 """
 

@@ -1,7 +1,7 @@
 """The host's half of a processor-in-the-loop run: the plant with its motors and the sensor
 models, in double, one control period at a time (the firmware is the other half).
 
-The semantics are those of the measured loop (``sbtwr.sim.loop.build_measured_step``): at t_k
+The semantics are those of the measured loop (``sbtwr.sim.step.build_step`` with sensors): at t_k
 the sensors read the true state under the actuation in effect just before t_k, the run's
 errors are added, the encoders truncate to counts; the firmware's actuation of period k
 (clipped torques, or the output stage's voltages) reaches the plant ``delay`` later; RK4
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,9 +25,11 @@ import casadi as ca
 import numpy as np
 
 from ..core import artifacts, cbuild, layout
+from ..estimation.sensors import count_resolution
+from ..robot import motors
 from ..sim.config import SimConfig, n_motor
 from ..sim.result import reading_sizes
-from ..sim.step import friction_torque
+from ..sim.step import held_input, motor_friction, n_voltage, plant_rate, rk4
 
 
 @dataclass(frozen=True)
@@ -43,81 +44,52 @@ class Plant:
     L: int
 
 
-def _rk4_rhs(cfg: SimConfig, pp: ca.SX, m_p: ca.SX, nx: int, nc: int):
-    """The rate of [x; currents; phi] under one queue entry (derived: derive.model's dynamics,
-    derive.actuators' motor dynamics, spin_rates)."""
-    dyn, rates = artifacts.function("dynamics"), artifacts.function("spin_rates")
-    nu = len(layout.inputs())
-
-    def f(zz: ca.SX, q: ca.SX) -> ca.SX:
-        x = zz[:nx]
-        if cfg.output == "voltage":
-            if cfg.inductive:
-                xc = artifacts.function("dynamics_motors")(zz[:nx + nc], q[nu:], pp, m_p)
-            else:
-                xc = artifacts.function("dynamics_motors_l0")(x, q[nu:], pp, m_p)[0]
-        else:
-            xc = dyn(x, q, pp)  # q: the torque with the friction of the substep's start
-        return ca.vertcat(xc, rates(x, pp))
-    return f
-
-
-def _with_friction(cfg: SimConfig, x: ca.SX, q: ca.SX, pp: ca.SX) -> ca.SX:
-    """Torque output: the entry plus the wheels' viscous friction at x (evaluated once per
-    substep, as sbtwr.sim.loop.build_measured_step); voltage output: the entry."""
-    if cfg.output == "voltage" or not cfg.friction:
-        return q
-    return q + friction_torque(x, pp, cfg.friction)
+def _motor_torque(xn: ca.SX, i_end: ca.SX, pp: ca.SX, m_p: ca.SX) -> ca.SX:
+    """The motors' torque at the wheels at the period's end (the motor series' tau_motor,
+    sbtwr.sim.step.motor_log): N k_t i - gearbox friction."""
+    k_t = m_p[[str(r["name"]) for r in motors.layout()].index("torque_constant")]
+    ratio = pp[layout.parameters().index("gear_ratio")]
+    return ratio * k_t * i_end - motor_friction(artifacts.function("wheel_rates")(xn, pp), m_p)
 
 
 def build(cfg: SimConfig, delay_steps: int) -> Plant:
-    """The plant's two functions for one SimConfig and delay (in plant steps)."""
+    """The plant's two functions for one SimConfig and delay (in plant steps); the rates,
+    the held input and the RK4 step are the closed loop's (sbtwr.sim.step)."""
     nx, nu, npar = len(layout.state()), len(layout.inputs()), len(layout.parameters())
-    voltage = cfg.output == "voltage"
-    nc = 2 if cfg.inductive else 0
-    nq = nu + 2 if voltage else nu
+    nc = cfg.n_current
+    nq = nu + (n_voltage() if cfg.voltage else 0)
     n_g, n_a, n_w = reading_sizes()
     S = cfg.substeps
     d, r = divmod(delay_steps, S)
     L = d + 2
     nz = nx + nc + n_w + L * nq
     zp, pp = ca.SX.sym("zp", nz), ca.SX.sym("p", npar)
-    m_p = ca.SX.sym("m", n_motor())
-    act = ca.SX.sym("act", nq)
+    m_p, act = ca.SX.sym("m", n_motor()), ca.SX.sym("act", nq)
     x, phi = zp[:nx], zp[nx + nc:nx + nc + n_w]
     queue = [zp[nx + nc + n_w + i * nq:nx + nc + n_w + (i + 1) * nq] for i in range(L)]
-    rhs = _rk4_rhs(cfg, pp, m_p, nx, nc)
 
     sensors = artifacts.function("sensors")
     n_m = sensors.size1_in(3)
     err, consts = ca.SX.sym("err", n_g + n_a), ca.SX.sym("consts", n_m + 1)
-    xdot = rhs(zp[:nx + nc + n_w], _with_friction(cfg, x, queue[1], pp))[:nx]
+    s = zp[:nx + nc]
+    xdot = plant_rate(cfg, pp, m_p, s, held_input(cfg, pp, s, queue[1]))[:nx]
     gyro, accel, wheel = sensors(x, xdot, pp, consts[:n_m], phi)
-    counts = ca.floor(wheel / (2 * math.pi / consts[n_m]))
+    counts = ca.floor(wheel / count_resolution(consts[n_m]))
     sense = ca.Function("pil_sense", [zp, pp, m_p, err, consts],
                         [gyro + err[:n_g], accel + err[n_g:], counts])
 
     ext = [*queue, act]
-    h = cfg.dt / S
+    spin = artifacts.function("spin_rates")
     zn = zp[:nx + nc + n_w]
     for j in range(S):
-        q = _with_friction(cfg, zn[:nx], ext[1] if j < r else ext[2], pp)
-        k1 = rhs(zn, q)
-        k2 = rhs(zn + h / 2 * k1, q)
-        k3 = rhs(zn + h / 2 * k2, q)
-        k4 = rhs(zn + h * k3, q)
-        zn = zn + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        held = held_input(cfg, pp, zn[:nx], ext[1] if j < r else ext[2])
+        zn = rk4(lambda zz, held=held: ca.vertcat(plant_rate(cfg, pp, m_p, zz[:nx + nc], held),
+                                                  spin(zz[:nx], pp)), zn, cfg.h)
     xn = zn[:nx]
-    if voltage:
+    if cfg.voltage:
         i_end = zn[nx:nx + nc] if cfg.inductive else artifacts.function("dynamics_motors_l0")(
             xn, ext[2][nu:], pp, m_p)[1]
-        names = [str(rr["name"]) for rr in artifacts.load_json("motors.json")["parameters"]]
-        w = artifacts.function("wheel_rates")(xn, pp)
-        fric = m_p[names.index("viscous")] * w + m_p[names.index("coulomb")] * ca.tanh(
-            w / m_p[names.index("coulomb_speed")])
-        tau_m = pp[layout.parameters().index("gear_ratio")] * m_p[
-            names.index("torque_constant")] * i_end - fric  # sbtwr.sim.loop._motor_log
-        u_applied = ca.SX.zeros(nu)
+        tau_m, u_applied = _motor_torque(xn, i_end, pp, m_p), ca.SX.zeros(nu)
     else:
         i_end, tau_m = ca.SX.zeros(2), ca.SX.zeros(2)
         u_applied = (r * ext[1] + (S - r) * ext[2]) / S

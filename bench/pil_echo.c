@@ -55,41 +55,19 @@ int main(void)
     return 0;
 }
 #else
-static uint32_t semihost(uint32_t op, void *arg)
-{
-    register uint32_t r0 __asm__("r0") = op;
-    register void *r1 __asm__("r1") = arg;
-    __asm__ volatile("bkpt 0xab" : "+r"(r0) : "r"(r1) : "memory");
-    return r0;
-}
-
-static int32_t sh_open(const char *name, uint32_t mode)
-{
-    uint32_t blk[3] = {(uint32_t)name, mode, (uint32_t)strlen(name)};
-    return (int32_t)semihost(0x01u, blk);
-}
-
-static void sh_xfer(uint32_t op, int32_t fd, uint8_t *p, uint32_t n)
-{
-    while (n > 0u) {
-        uint32_t blk[3] = {(uint32_t)fd, (uint32_t)p, n};
-        uint32_t done = n - semihost(op, blk);
-        if (done == 0u)
-            return;
-        p += done;
-        n -= done;
-    }
-}
+#include "pil_semihost.h"
 
 int main(void)
 {
     uint32_t k, zero = 0u;
-    const int32_t fin = sh_open("pil.in", 1u), fout = sh_open("pil.out", 5u);
+    const int32_t fin = pil_sh_open("pil.in", 1u), fout = pil_sh_open("pil.out", 5u);
     for (k = 0; k < PIL_ECHO_N; ++k) {
-        sh_xfer(0x06u, fin, buf, sizeof buf);
+        if (pil_sh_transfer(PIL_SYS_READ, fin, buf, sizeof buf) != 0)
+            return 2;
         if (k + 1u == PIL_ECHO_N)
             memcpy(buf, &zero, sizeof zero); /* no polling: the read blocks */
-        sh_xfer(0x05u, fout, buf, sizeof buf);
+        if (pil_sh_transfer(PIL_SYS_WRITE, fout, buf, sizeof buf) != 0)
+            return 3;
     }
     return 0;
 }

@@ -46,21 +46,13 @@ uint32_t libm_eval(uint32_t i, uint32_t *out)
 uint32_t libm_functions(void) { return (uint32_t)(sizeof table / sizeof table[0]); }
 
 #ifdef __arm__
-static uint32_t semihost(uint32_t op, void *arg)
-{
-    register uint32_t r0 __asm__("r0") = op;
-    register void *r1 __asm__("r1") = arg;
-    __asm__ volatile("bkpt 0xab" : "+r"(r0) : "r"(r1) : "memory");
-    return r0;
-}
+#include "pil_semihost.h"
 
 static uint32_t chunk[1u << 19]; /* 2 MB of the 16 MB PSRAM */
 
 int main(void)
 {
-    const char *name = "libm.out";
-    uint32_t blk[3] = {(uint32_t)name, 5u, 8u}; /* "wb" */
-    const int32_t fd = (int32_t)semihost(0x01u, blk);
+    const int32_t fd = pil_sh_open("libm.out", 5u); /* "wb" */
     uint32_t i;
     if (fd < 0)
         return 2;
@@ -69,10 +61,7 @@ int main(void)
         if (n > sizeof chunk / sizeof chunk[0])
             return 3;
         (void)libm_eval(i, chunk);
-        blk[0] = (uint32_t)fd;
-        blk[1] = (uint32_t)chunk;
-        blk[2] = n * 4u;
-        if (semihost(0x05u, blk) != 0u)
+        if (pil_sh_transfer(PIL_SYS_WRITE, fd, chunk, n * 4u) != 0)
             return 4;
     }
     return 0;

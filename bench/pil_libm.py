@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from sbtwr.core import cbuild
-from sbtwr.target import qemu
+from sbtwr.target import pil_build, qemu
 
 SRC = Path(__file__).resolve().parent / "pil_libm.c"
 NAMES = ("tanhf", "sinf", "cosf", "expf")
@@ -45,7 +45,7 @@ def compare(stride: int = 997) -> dict[str, dict[str, float]]:
     d = Path(tempfile.mkdtemp(prefix="sbtwr-libm-"))
     try:
         elf = qemu.build_elf([SRC], d / "libm.elf", defines=defines,
-                             extra_cflags=("-ffp-contract=off",))
+                             include_dirs=[pil_build.PIL_DIR], extra_cflags=("-ffp-contract=off",))
         proc = subprocess.run([shutil.which(qemu.QEMU) or qemu.QEMU, *qemu.QEMU_ARGS,
                                "-kernel", str(elf)], cwd=d, capture_output=True, timeout=600,
                               check=False)
@@ -87,10 +87,5 @@ def section() -> list[str]:
     return lines
 
 
-def main() -> int:
-    print("\n".join(section()))
-    return 0
-
-
 if __name__ == "__main__":
-    raise SystemExit(main())
+    print("\n".join(section()))

@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from sbtwr.target import qemu
+from sbtwr.target import pil_build, qemu
 
 ECHO_C = Path(__file__).resolve().parent / "pil_echo.c"
 N, BLOCK = 2000, 128
@@ -49,7 +49,8 @@ def measure(kind: str) -> dict[str, float]:
         defines["PIL_ECHO_UART"] = None
     d = Path(tempfile.mkdtemp(prefix="sbtwr-echo-"))
     try:
-        elf = qemu.build_elf([ECHO_C], d / "echo.elf", defines=defines)
+        elf = qemu.build_elf([ECHO_C], d / "echo.elf", defines=defines,
+                             include_dirs=[pil_build.PIL_DIR])
         names = ("uart.in", "uart.out") if kind == "uart" else ("pil.in", "pil.out")
         for n in names:
             os.mkfifo(d / n)
@@ -88,10 +89,5 @@ def section() -> list[str]:
     return lines
 
 
-def main() -> int:
-    print("\n".join(section()))
-    return 0
-
-
 if __name__ == "__main__":
-    raise SystemExit(main())
+    print("\n".join(section()))

@@ -19,7 +19,7 @@ firmware.elf: $(LIB_OBJS) $(APP_OBJS)
 	$(CC) $(M4) -O2 -nostartfiles --specs=rdimon.specs -Wl,--gc-sections \
 	    -T$(TARGET_DIR)/mps2_an386.ld -Wl,-Map=firmware.map $^ $(SBTWR_LDLIBS) -o $@
 
-$(SBTWR_BUILD)/pil_%.o: $(PIL_DIR)/pil_%.c $(PIL_DIR)/pil_app.h pil_config.h
+$(SBTWR_BUILD)/pil_%.o: $(PIL_DIR)/pil_%.c $(PIL_DIR)/pil_app.h $(PIL_DIR)/pil_semihost.h pil_config.h
 	@mkdir -p $(@D)
 	$(CC) $(SBTWR_CFLAGS) -I. $(CFLAGS) -Wall -Wextra -c $< -o $@
 

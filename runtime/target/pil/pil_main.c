@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "pil_app.h"
+#include "pil_semihost.h"
 
 #define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
 #define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
@@ -41,36 +42,6 @@ void pil_burn(uint32_t instructions)
     __asm__ volatile("1: subs %0, %0, #1\n\tbne 1b" : "+r"(n) : : "cc");
 }
 
-static uint32_t semihost(uint32_t op, void *arg)
-{
-    register uint32_t r0 __asm__("r0") = op;
-    register void *r1 __asm__("r1") = arg;
-    __asm__ volatile("bkpt 0xab" : "+r"(r0) : "r"(r1) : "memory");
-    return r0;
-}
-
-static int32_t sh_open(const char *name, uint32_t mode)
-{
-    uint32_t blk[3] = {(uint32_t)name, mode, (uint32_t)strlen(name)};
-    return (int32_t)semihost(0x01u, blk); /* SYS_OPEN */
-}
-
-/* Whole blocks or nothing: a FIFO may deliver a block in pieces. */
-static int sh_transfer(uint32_t op, int32_t fd, void *buf, uint32_t len)
-{
-    uint8_t *p = buf;
-    while (len > 0u) {
-        uint32_t blk[3] = {(uint32_t)fd, (uint32_t)p, len};
-        uint32_t left = semihost(op, blk); /* SYS_READ / SYS_WRITE: bytes not transferred */
-        uint32_t done = len - left;
-        if (left > len || done == 0u)
-            return -1; /* end of file or an error */
-        p += done;
-        len -= done;
-    }
-    return 0;
-}
-
 static uint32_t stack_high_water(void)
 {
     const uint32_t *w = &__StackLimit;
@@ -100,15 +71,15 @@ int main(void)
 {
     pil_report rep;
     uint32_t seen;
-    const int32_t fin = sh_open("pil.in", 1u), fout = sh_open("pil.out", 5u); /* rb, wb */
+    const int32_t fin = pil_sh_open("pil.in", 1u), fout = pil_sh_open("pil.out", 5u); /* rb, wb */
     memset(&rep, 0, sizeof rep);
     rep.magic = PIL_MAGIC;
     rep.stack_size = (uint32_t)((uintptr_t)&__StackTop - (uintptr_t)&__StackLimit);
-    if (fin < 0 || fout < 0 || sh_transfer(0x06u, fin, &init, sizeof init) != 0)
+    if (fin < 0 || fout < 0 || pil_sh_transfer(PIL_SYS_READ, fin, &init, sizeof init) != 0)
         return 2;
     paint_stack();
     rep.init_status = pil_app_init(&init);
-    if (sh_transfer(0x05u, fout, &rep, sizeof rep) != 0 || rep.init_status != 0)
+    if (pil_sh_transfer(PIL_SYS_WRITE, fout, &rep, sizeof rep) != 0 || rep.init_status != 0)
         return 3;
     SYST_RVR = PIL_SYSCLK_HZ / 1000u - 1u;
     SYST_CVR = 0u;
@@ -119,16 +90,16 @@ int main(void)
             __asm__ volatile("wfi");
         rep.missed_ticks += ticks - seen - 1u;
         seen = ticks;
-        if (sh_transfer(0x06u, fin, &in, sizeof in) != 0)
+        if (pil_sh_transfer(PIL_SYS_READ, fin, &in, sizeof in) != 0)
             return 4;
         if (in.flags & PIL_STOP)
             break;
         period_start = ticks;
         (void)pil_app_period(&in, &out);
         rep.periods++;
-        if (sh_transfer(0x05u, fout, &out, sizeof out) != 0)
+        if (pil_sh_transfer(PIL_SYS_WRITE, fout, &out, sizeof out) != 0)
             return 5;
     }
     rep.stack_bytes = stack_high_water();
-    return sh_transfer(0x05u, fout, &rep, sizeof rep) == 0 ? 0 : 6;
+    return pil_sh_transfer(PIL_SYS_WRITE, fout, &rep, sizeof rep) == 0 ? 0 : 6;
 }

@@ -41,6 +41,15 @@ static void to_real(sbtwr_real *dst, const double *src, unsigned n)
         dst[i] = (sbtwr_real)src[i];
 }
 
+#if SIL_MEASURED
+/* One encoder count [rad]: 2 pi / counts_per_rev (sbtwr.estimation.sensors.count_resolution);
+ * consts = [mount, counts_per_rev, estimator config]. */
+static double count_size(const double *consts)
+{
+    return 2.0 * 3.14159265358979323846 / consts[SIL_C_CPR];
+}
+#endif
+
 /* The C side of a run: the controller's (and estimator's) state, the controller's parameters
  * in sbtwr_real, and the encoder counts last delivered. */
 typedef struct {
@@ -59,9 +68,8 @@ static int setup(sil_side *c, const double *x0, const double *pc, const double *
     int status, i;
     memset(c, 0, sizeof *c);
 #if SIL_MEASURED
-    for (i = 0; i < SIL_N_WHEEL; ++i) /* phi = 0: the counts of -alpha (one count 2 pi / cpr) */
-        c->counts_last[i] = floor(-x0[SBTWR_X_alpha] /
-                                  (2.0 * 3.14159265358979323846 / consts[SIL_C_CPR]));
+    for (i = 0; i < SIL_N_WHEEL; ++i) /* phi = 0: the counts of -alpha */
+        c->counts_last[i] = floor(-x0[SBTWR_X_alpha] / count_size(consts));
 #else
     (void)x0;
     (void)i;
@@ -114,8 +122,7 @@ static int sample_and_estimate(sil_side *c, const double s[SIL_N_S], const doubl
                                const double *err, const double *consts, double xh[SBTWR_N_X],
                                double *log)
 {
-    /* one count [rad]: 2 pi / counts_per_rev (sbtwr.estimation.sensors.count_resolution) */
-    const double count = 2.0 * 3.14159265358979323846 / consts[SIL_C_CPR];
+    const double count = count_size(consts);
     double *gyro = log + SIL_COL_GYRO, *accel = log + SIL_COL_ACCEL;
     double *counts = log + SIL_COL_COUNTS, wheel[SIL_N_WHEEL];
     const int enc = err[SIL_SENS_ENC] > 0.5;
@@ -293,7 +300,7 @@ int sil_run(const double *x0, const double *xhat0, const double *theta0, const d
     int k, i, status, done = 0;
 
     if (L > SIL_QMAX)
-        return -(100 + 2);
+        return -(100 + (int)SBTWR_ERR_PARAM); /* the delay is longer than the queue */
     status = setup(&c, x0, pc, gains, theta0, xhat0, consts);
     if (status != 0)
         return -(100 + status);

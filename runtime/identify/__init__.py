@@ -1,0 +1,1 @@
+"""Grey-box identification from a robot's sensor log (README.md)."""

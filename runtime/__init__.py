@@ -11,6 +11,7 @@ library) and simulates the closed loop; it never imports SymPy. The public API::
     fig = sbtwr.plot(res)                                    # a matplotlib Figure
     f = sbtwr.function("smc")                                # a generated casadi.Function
     sys = sbtwr.linearize(v=0.5, omega=0.0)                  # a control.StateSpace
+    ident = sbtwr.identify("log.csv", "prior.toml", "out")  # robot file, intervals, verdict
 
 Every user-input error is an ``sbtwr.InputError`` with a one-line message naming the file,
 the field, the value and what is allowed. Names are imported on first use, so ``import sbtwr``
@@ -29,6 +30,7 @@ __all__ = [  # noqa: RUF022 - grouped: types, then functions
     "Scenario",
     "__version__",
     "function",
+    "identify",
     "linearize",
     "load_parameters",
     "load_result",
@@ -45,6 +47,7 @@ _EXPORTS = {
     "Result": ("results.result", "Result"),
     "Scenario": ("scenario.scenarios", "Scenario"),
     "function": ("core.artifacts", "function"),
+    "identify": ("identify.run", "identify"),
     "linearize": ("control.linear", "linearize"),
     "load_result": ("results.result", "load"),
     "load_parameters": ("robot.params", "load"),

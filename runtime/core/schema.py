@@ -158,6 +158,24 @@ class Choice(Spec):
 
 
 @dataclass(frozen=True)
+class Boolean(Spec):
+    """true or false."""
+
+    default: Any = REQUIRED
+    help: str = ""
+
+    def allowed(self) -> str:
+        return "must be true or false"
+
+    def check(self, value: Any, loc: Loc) -> Any:
+        if value is MISSING:
+            return self._missing(loc)
+        if not isinstance(value, bool):
+            raise loc.error(value, self.allowed())
+        return value
+
+
+@dataclass(frozen=True)
 class Text(Spec):
     """A string."""
 

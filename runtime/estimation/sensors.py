@@ -8,6 +8,7 @@ seed = 1                     # of the noise, bias walks and dropouts (one run = 
 imu = { mount = [0.0, 0.0, 0.10], gyro_noise = 8.7e-5, gyro_bias = [0.01, -0.005, 0.008],
         accel_noise = 3.9e-3, accel_bias = [0.05, -0.03, 0.02] }
 encoders = { counts_per_rev = 2048 }
+log = false                  # true: sbtwr simulate writes sensor_log.csv (sbtwr.identify.logs)
 [estimator]                  # optional: with [sensors] and no [estimator], "ekf" runs
 kind = "ekf"                 # ekf | cf | ideal (the true state, sampled with the delay)
 ```
@@ -26,6 +27,9 @@ Units and meaning (SI):
   (optional, 0 by default): bias random walks, b_{k+1} = b_k + N(0, walk^2 dt).
 * ``imu.dropout``, ``encoders.dropout`` (optional, 0 by default): probability that a sample is
   missing (the estimator then predicts only); drawn independently per sample and sensor.
+* ``log``: ``sbtwr simulate`` writes the run's readings and drive as ``sensor_log.csv`` in
+  the results folder (the log contract of ``sbtwr.identify.logs``; the delay must then be a
+  whole number of control periods).
 * ``encoders.counts_per_rev``: each encoder reads the wheel's angle relative to the body
   quantised by truncation to counts, floor(angle counts_per_rev / (2 pi)).
 
@@ -45,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from ..core.errors import MISSING, InputError
-from ..core.schema import REQUIRED, Array, Choice, Loc, Number, Spec, Table
+from ..core.schema import REQUIRED, Array, Boolean, Choice, Loc, Number, Spec, Table
 
 #: Estimator kinds of ``[estimator] kind``: the generated estimators and "ideal".
 ESTIMATOR_KINDS = ("ekf", "cf", "ideal")
@@ -86,6 +90,7 @@ class SensorSpec:
     seed: int = 1
     imu: ImuSpec = field(default_factory=ImuSpec)
     encoders: EncoderSpec = field(default_factory=EncoderSpec)
+    log: bool = False  # sbtwr simulate writes sensor_log.csv
 
     def delay_steps(self, h: float) -> int:
         """The delay in plant steps of ``h`` seconds (validated to be a whole number)."""
@@ -214,6 +219,8 @@ def sensors_spec() -> Table:
                                           "the body is truncated to counts"),
             "dropout": Number(default=de.dropout, ge=0.0, lt=1.0, help=dropout),
         }, help="the two wheel encoders (on the motors)"),
+        "log": Boolean(default=False, help="sbtwr simulate writes sensor_log.csv (the log "
+                       "sbtwr identify reads) in the results folder"),
     }, default=None, help="sensor errors and delay; absent: the controller sees the true state")
 
 
@@ -238,7 +245,8 @@ def build(section: Mapping[str, Any] | None) -> SensorSpec | None:
                     gyro_bias=imu["gyro_bias"], accel_noise=imu["accel_noise"],
                     accel_bias=imu["accel_bias"], gyro_bias_walk=imu["gyro_bias_walk"],
                     accel_bias_walk=imu["accel_bias_walk"], dropout=imu["dropout"]),
-        encoders=EncoderSpec(counts_per_rev=enc["counts_per_rev"], dropout=enc["dropout"]))
+        encoders=EncoderSpec(counts_per_rev=enc["counts_per_rev"], dropout=enc["dropout"]),
+        log=bool(section.get("log", False)))
 
 
 def estimator_kind(section: Mapping[str, Any] | None, sensors: SensorSpec | None,

@@ -155,7 +155,9 @@ def solve(pb: Problem, segments: Sequence[Segment], *, max_iter: int = 200,
     stats = solver.stats()
     xo = np.asarray(sol["x"]).ravel()
     n_free = len(pb.free)
-    delta = xo[:n_free]
+    # IPOPT may end a hair outside a bound (its bound relaxation): back onto it
+    q_free = pb.q0[list(pb.free)]
+    delta = np.clip(xo[:n_free], (pb.lower - q_free) / pb.scale, (pb.upper - q_free) / pb.scale)
     q = pb.q0.copy()
     q[list(pb.free)] += pb.scale * delta
     if covariance:
@@ -193,7 +195,7 @@ def _gauss_newton(nlp: dict) -> ca.Function:
     weighted residuals (J their Jacobian; the constraints' curvature left out): the second
     derivatives of the model cost the most and vanish at a zero-residual fit. IPOPT still
     solves the problem (its line search and barrier); only its Hessian is approximated."""
-    x, f = nlp["x"], nlp["f"]
+    x = nlp["x"]
     r = nlp["r"]
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", nlp["g"].shape[0])
     J = ca.jacobian(r, x)

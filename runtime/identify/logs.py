@@ -261,6 +261,21 @@ def write(path: str | Path, log: SensorLog) -> Path:
     return path
 
 
+def loggable(sc: Any) -> int:
+    """The delay of a scenario that can write a sensor log, in control periods; LogError if
+    it has no [sensors] or its delay is not a whole number of periods."""
+    if sc is None or sc.sensors is None:
+        raise LogError(f"{getattr(sc, 'source', 'scenario')}: a sensor log needs a scenario "
+                       "with [sensors] (the readings are those of its sensors)")
+    dt, delay = sc.sim.dt, sc.sensors.delay
+    steps = delay / dt
+    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+        raise LogError(describe(sc.origins.get("sensors", sc.source), "sensors.delay", delay,
+                                f"must be a whole number of control periods dt = {dt:g} s "
+                                "for a sensor log (the log's voltage acts from t to the next t)"))
+    return round(steps)
+
+
 def from_result(res: Any) -> SensorLog:
     """The log of a measured simulation (``sbtwr.Result`` of a scenario with [sensors]): the
     readings the estimator got (errors included; a dropout an empty cell), the encoders'
@@ -271,21 +286,16 @@ def from_result(res: Any) -> SensorLog:
     from .simlog import applied_drive, currents_at_rows
 
     sc = res.scenario
-    if sc is None or sc.sensors is None or res.sim.readings is None:
-        raise LogError(f"{getattr(res, 'name', 'run')}: a sensor log needs a scenario with "
-                       "[sensors] (a measured run)")
+    steps = loggable(sc)
+    if res.sim.readings is None:
+        raise LogError(f"{res.name}: a sensor log needs a measured run")
     spec, dt = sc.sensors, sc.sim.dt
-    steps = spec.delay / dt
-    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
-        raise LogError(describe(sc.source, "sensors.delay", spec.delay,
-                                f"must be a whole number of control periods dt = {dt:g} s "
-                                "for a sensor log (the log's voltage acts from t to the next t)"))
     n = res.sim.readings.shape[0]
     rd = res.sim.readings
     err = draw_errors(spec, n, dt)
     imu = np.where(err.imu_valid[:, None] > 0.5, rd[:, :6], np.nan)
     enc = np.where(err.enc_valid[:, None] > 0.5, rd[:, 6:8], np.nan)
-    drive, kind = applied_drive(res, round(steps))
+    drive, kind = applied_drive(res, steps)
     current = currents_at_rows(res, drive) if kind == "voltage" else None
     return SensorLog(t=res.t[:n].copy(), imu=imu, enc=enc, drive=drive, drive_kind=kind,
                      current=current, source=f"{res.name} (simulated)")

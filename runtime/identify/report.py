@@ -143,7 +143,7 @@ def robot_toml(prior: Prior, q: np.ndarray, source: str) -> str:
     """A complete robot file: [parameters], [motors] and [sensors] with the estimates."""
     from .model import q_names
 
-    vals = dict(zip(q_names(), q, strict=True))
+    vals = {n: float(v) for n, v in zip(q_names(), q, strict=True)}
     lines = [f"# Identified by `sbtwr identify` from {source} on the prior {prior.source}.",
              f'name = "{Path(prior.source).stem}_identified"',
              'description = "identified from a sensor log"', "", "[parameters]"]

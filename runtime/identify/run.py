@@ -95,7 +95,7 @@ def identify(log: str | Path | logs.SensorLog, robot: str | Path | prior_mod.Pri
     lg = checked(lg)
     _quiet(lg)
     if valid is None:
-        n_est = int(round(lg.n * (1 - HELD_OUT)))
+        n_est = round(lg.n * (1 - HELD_OUT))
         vlog, held = lg.rows(n_est, lg.n), f"the last quarter of the log, rows {n_est + 2}-"
         held += f"{lg.n + 1}"
     else:
@@ -121,10 +121,33 @@ def identify(log: str | Path | logs.SensorLog, robot: str | Path | prior_mod.Pri
         "statistics": stats, "held_out": {k: v for k, v in ho.items() if k != "example"},
         "warnings": warnings, "channels": list(CHANNELS),
     }
-    ident = Identification(res.q, report.robot_toml(pr, res.q, lg.source), summary)
+    text = report.robot_toml(pr, res.q, lg.source)
+    problem_text = _robot_problem(text)
+    if problem_text:
+        warnings.append(f"the identified robot.toml does not load as a robot file: "
+                        f"{problem_text}")
+    ident = Identification(res.q, text, summary)
     if out is not None:
         write(Path(out), ident, ho.get("example"), vlog.dt, plots)
     return ident
+
+
+def _robot_problem(text: str) -> str | None:
+    """Why the identified robot file would not load (a weakly identified inertia can break
+    the triangle inequality), or None."""
+    import tempfile
+
+    from ..core.errors import InputError
+    from ..robot import params
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp, "robot.toml")
+        path.write_text(text)
+        try:
+            params.load(path)
+        except InputError as err:
+            return str(err).replace(str(path) + ": ", "")
+    return None
 
 
 def write(out: Path, ident: Identification, example: Mapping[str, Any] | None, dt: float,

@@ -128,7 +128,9 @@ def build(pb: Problem, segments: Sequence[Segment]) -> tuple[dict, dict, list[in
         x0.append(pb.S0[seg.start:seg.start + n_int * M:M].T.ravel(order="F"))
         counts.append(n_int)
     x = ca.vertcat(*xs)
-    r = ca.vertcat(*res)
+    # the prior, weakly: delta ~ N(0, PRIOR_SPREAD^2), so an entry the log cannot determine
+    # stays near its prior instead of wandering to a bound (and the problem stays regular)
+    r = ca.vertcat(*res, delta / PRIOR_SPREAD)
     g = ca.vertcat(*gs)
     lo = np.full(x.shape[0], -np.inf)
     hi = np.full(x.shape[0], np.inf)
@@ -225,14 +227,16 @@ def interval_function(model: Model, rows: int) -> ca.Function:
                        ["s0", "U", "q"], ["s_end", "Y"])
 
 
-#: The ridge added to the delta block of J'J (``_covariance``); its inverse is removed again in
-#: ``information``.
-RIDGE = 1e-6
+#: The prior's spread in units of each entry's scale (100 %: a prior 30-50 % off is well
+#: inside it); its information, 1 / PRIOR_SPREAD^2 per entry, is negligible beside a log's
+#: for what the log determines.
+PRIOR_SPREAD = 1.0
 
 
 def information(cov_delta: np.ndarray) -> np.ndarray:
-    """The Fisher information of delta (unit weights) from the ridged covariance."""
-    return np.linalg.inv(cov_delta) - RIDGE * np.eye(cov_delta.shape[0])
+    """The Fisher information of delta (unit weights) the log alone gives: the posterior's
+    less the prior's."""
+    return np.linalg.inv(cov_delta) - np.eye(cov_delta.shape[0]) / PRIOR_SPREAD ** 2
 
 
 def _covariance(rfun: ca.Function, xo: np.ndarray, n_free: int
@@ -245,13 +249,10 @@ def _covariance(rfun: ca.Function, xo: np.ndarray, n_free: int
     jac = ca.Function("jacobians", [x], [ca.jacobian(r, x), ca.jacobian(g, x), r])
     J, C, rv = (v for v in jac(xo))
     J, C = _sparse(J), _sparse(C)
-    rv = np.asarray(rv).ravel()
-    n_r = int(np.count_nonzero(J.getnnz(axis=1)))
+    rv = np.asarray(rv).ravel()[:-n_free or None]  # the data's residuals, not the prior's
+    n_r = int(np.count_nonzero(J[:rv.size].getnnz(axis=1)))
     n_x, n_g = xo.size, C.shape[0]
-    # A ridge of RIDGE on delta (relative units: a prior of +-1000 x the prior's scale) keeps
-    # K regular when the log cannot determine some direction; the verdict then sees it.
-    ridge = sp.diags(np.r_[np.full(n_free, RIDGE), np.zeros(n_x - n_free)])
-    K = sp.bmat([[J.T @ J + ridge, C.T], [C, None]], format="csc")
+    K = sp.bmat([[J.T @ J, C.T], [C, None]], format="csc")  # J holds the prior's rows
     rhs = np.zeros((n_x + n_g, n_free))
     rhs[:n_free, :n_free] = np.eye(n_free)
     try:

@@ -179,9 +179,9 @@ def check(log: SensorLog) -> SensorLog:
     dt = np.diff(log.t)
     back = np.flatnonzero(dt <= 0)
     if back.size:
-        raise LogError(f"{where}: {rows_text(list(back + 1))}: t = {log.t[back[0] + 1]!r} does "
-                       f"not increase (previous row t = {log.t[back[0]]!r}); t must be strictly "
-                       "increasing")
+        now, before = float(log.t[back[0] + 1]), float(log.t[back[0]])
+        raise LogError(f"{where}: {rows_text(list(back + 1))}: t = {now!r} does not increase "
+                       f"(previous row t = {before!r}); t must be strictly increasing")
     period = float(np.median(dt))
     odd = np.flatnonzero(np.abs(dt - period) > JITTER * period) + 1
     if odd.size > JITTER_ROWS * dt.size:
@@ -196,7 +196,8 @@ def check(log: SensorLog) -> SensorLog:
     fast = np.flatnonzero(np.nanmax(np.abs(gyro), axis=1) > GYRO_FULL_SCALE)
     if fast.size:
         k = int(fast[0])
-        raise LogError(f"{where}: {rows_text(list(fast))}: gyro = {np.nanmax(np.abs(gyro[k]))!r} "
+        top = float(np.nanmax(np.abs(gyro[k])))
+        raise LogError(f"{where}: {rows_text(list(fast))}: gyro = {top!r} "
                        f"beyond a gyro's full scale {GYRO_FULL_SCALE:.3g} rad/s: degrees per "
                        "second? the log is in rad/s")
     frac = log.enc[np.isfinite(log.enc)]

@@ -1,0 +1,208 @@
+"""Grey-box identification from a sensor log: the log contract and its bad logs, the prior
+file, the sensor-log writer of sbtwr simulate, and a short round trip (one seed; the 20-seed
+targets are ``make bench``'s identify section)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sbtwr
+from sbtwr import cli
+from sbtwr.identify import logs, prior
+from sbtwr.robot.motors import ROBOT_DIR
+
+HEADER = logs.COLUMNS
+#: The issue's free list.
+FREE = ('["cz", "Iyy", "Ixx", "Izz", "Iwa", "Iwd", "rotor_inertia", "viscous", "coulomb", '
+        '"imu.mount", "imu.gyro_bias", "imu.accel_bias"]')
+
+
+def run(capsys, *argv) -> tuple[int, str, str]:
+    try:
+        code = cli.main([str(a) for a in argv])
+    except SystemExit as stop:
+        code = int(stop.code)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def prior_text(free: str = FREE, extra: str = "") -> str:
+    """The hobby robot 30-50 % off in what is free, with the logged robot's sensors."""
+    text = (ROBOT_DIR / "hobby.toml").read_text().split("\n[source]")[0]
+    for old, new in (("cz = 0.0666", "cz = 0.095"), ("Iyy = 6.45e-3", "Iyy = 9.2e-3"),
+                     ("Izz = 2.19e-3", "Izz = 3.0e-3"),
+                     ("rotor_inertia = 3.8e-6", "rotor_inertia = 5.4e-6"),
+                     ("coulomb = 0.0669", "coulomb = 0.04")):
+        assert old in text
+        text = text.replace(old, new)
+    return text + f"""
+[sensors]
+delay = 0.001
+imu = {{ mount = [0.0, 0.0, 0.07], gyro_bias = 0.0, accel_bias = 0.0 }}
+encoders = {{ counts_per_rev = 1920 }}
+[identify]
+free = {free}
+segments = 2
+{extra}"""
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory) -> dict:
+    """One 8 s log of the hobby robot on the figure eight with its sensors and motors."""
+    d = tmp_path_factory.mktemp("ident")
+    sc = sbtwr.load_scenario("hobby_figure8_sensors", {"duration": 8.0})
+    res = sbtwr.run_scenario(sc)
+    path = logs.write(d / "log.csv", logs.from_result(res))
+    (d / "prior.toml").write_text(prior_text())
+    return {"dir": d, "log": path, "prior": d / "prior.toml", "scenario": sc, "result": res}
+
+
+def write_csv(path: Path, rows: list[list[object]], header=HEADER) -> Path:
+    lines = [",".join(header)] + [",".join(str(c) for c in r) for r in rows]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def good_rows(n: int = 50, dt: float = 0.001) -> list[list[object]]:
+    return [[k * dt, 0.0, 0.01, 0.0, 0.0, 0.0, 9.81, k, k, 1.0, 1.0, 0.1, 0.1]
+            for k in range(n)]
+
+
+def test_the_log_reads_back_what_the_run_wrote(simulated):
+    res, lg = simulated["result"], logs.read(simulated["log"])
+    assert lg.drive_kind == "voltage" and lg.n == res.sim.readings.shape[0]
+    assert lg.dt == pytest.approx(simulated["scenario"].sim.dt)
+    np.testing.assert_allclose(lg.imu, res.sim.readings[:, :6], rtol=1e-8, atol=1e-9)
+    np.testing.assert_array_equal(lg.enc, res.sim.readings[:, 6:8])
+    # the voltage of row k is the command of row k - 1 (the 1 ms delay), 0 before it
+    np.testing.assert_allclose(lg.drive[1:], res.sim.motor[:-1, :2], rtol=1e-8, atol=1e-9)
+    assert np.all(lg.drive[0] == 0.0)
+    assert lg.current is not None and np.all(np.isfinite(lg.current))
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    (lambda r, h: (r, [c if c != "gyro_z" else "gyroz" for c in h]),
+     "column = 'gyro_z': is missing"),
+    (lambda r, h: ([*r[:10], r[9], *r[11:]], h), "does not increase"),
+    (lambda r, h: ([[x[0] + (3e-4 if k % 3 == 0 else 0), *x[1:]] for k, x in enumerate(r)], h),
+     "t is irregular"),
+    (lambda r, h: ([*r[:5], [r[5][0], "nan", *r[5][2:]], *r[6:]], h), "must be finite"),
+    (lambda r, h: ([*r[:5], [*r[5][:2], 57.3, *r[5][3:]], *r[6:]], h), "degrees per second"),
+    (lambda r, h: ([*r[:5], [*r[5][:9], "", *r[5][10:]], *r[6:]], h), "column voltage/torque "
+     "is empty"),
+    (lambda r, h: ([*r[:5], [*r[5][:7], 2.5, *r[5][8:]], *r[6:]], h), "must be integers"),
+    (lambda r, h: (r[:1], h), "1 data rows"),
+])
+def test_bad_logs_are_one_line_errors(tmp_path, edit, message):
+    rows, head = edit(good_rows(), list(HEADER))
+    path = write_csv(tmp_path / "bad.csv", rows, head)
+    with pytest.raises(logs.LogError) as err:
+        logs.read(path)
+    text = str(err.value)
+    assert message in text and "\n" not in text and str(path) in text
+
+
+def test_a_little_jitter_is_a_warning_naming_the_row(tmp_path):
+    rows = good_rows(300)
+    rows[100][0] = rows[100][0] + 0.0002
+    lg = logs.read(write_csv(tmp_path / "j.csv", rows))
+    assert len(lg.warnings) == 1 and "rows 102, 103" in lg.warnings[0]  # into and out of it
+
+
+def test_an_empty_cell_is_a_missing_sample_not_a_zero(tmp_path):
+    rows = good_rows()
+    rows[7][4] = ""
+    lg = logs.read(write_csv(tmp_path / "d.csv", rows))
+    assert math.isnan(lg.imu[7, 3]) and np.isfinite(lg.imu[6]).all()
+
+
+def test_counts_that_jump_and_a_saturated_log_are_refused(tmp_path):
+    rows = good_rows()
+    rows[20][7] = 5000
+    lg = logs.read(write_csv(tmp_path / "e.csv", rows))
+    with pytest.raises(logs.LogError, match="rows 22, 23: the encoder counts jump by 4981"):
+        logs.check_robot(lg, 100.0, 1920, 12.0)
+    sat = [[*r[:9], 12.0, -12.0, *r[11:]] for r in good_rows()]
+    lg = logs.read(write_csv(tmp_path / "s.csv", sat))
+    with pytest.raises(logs.LogError, match="mostly saturated"):
+        logs.check_robot(lg, 100.0, 1920, 12.0)
+
+
+def test_a_quiet_or_short_log_is_refused_by_identify(tmp_path, simulated):
+    quiet = [[*r[:9], 0.0, 0.0, 0.0, 0.0] for r in good_rows(3000)]
+    for r in quiet:
+        r[2] = 0.0
+    with pytest.raises(logs.LogError, match="too quiet"):
+        sbtwr.identify(write_csv(tmp_path / "q.csv", quiet), simulated["prior"])
+    short = logs.read(simulated["log"]).rows(0, 1500)
+    with pytest.raises(logs.LogError, match="too short"):
+        sbtwr.identify(short, simulated["prior"])
+
+
+@pytest.mark.parametrize(("free", "extra", "message"), [
+    ('["cz", "Iyz"]', "", "identify.free[1] = 'Iyz': unknown"),
+    ('["cz"]', "bounds = { Iyy = [0.001, 0.1] }", "bounds an entry that is not free"),
+    ('["cz"]', "bounds = { cz = [0.5, 0.1] }", "lower < upper"),
+    ('["voltage_max"]', "", "not identifiable"),
+])
+def test_bad_priors_are_one_line_errors(tmp_path, free, extra, message):
+    path = tmp_path / "p.toml"
+    path.write_text(prior_text(free, extra))
+    with pytest.raises(sbtwr.InputError) as err:
+        prior.load(path)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_simulate_writes_the_sensor_log(tmp_path, capsys):
+    sc = tmp_path / "sc.toml"
+    sc.write_text('base = "hobby_line"\nname = "logged"\nduration = 0.5\n'
+                  '[sensors]\ndelay = 0.001\nlog = true\n')
+    code, _, err = run(capsys, "simulate", "--scenario", sc, "--out", tmp_path / "r",
+                       "--no-plots", "--sensor-log", tmp_path / "copy.csv")
+    assert code in (0, 1), err
+    written = (tmp_path / "r" / "sensor_log.csv").read_text()
+    assert written.splitlines()[0] == ",".join(HEADER)
+    assert written == (tmp_path / "copy.csv").read_text()
+    assert logs.read(tmp_path / "r" / "sensor_log.csv").n == 500
+
+
+def test_a_sensor_log_needs_sensors_and_a_whole_delay(tmp_path, capsys):
+    code, _, err = run(capsys, "simulate", "--scenario", "hobby_line", "--out", tmp_path / "a",
+                       "--sensor-log", tmp_path / "x.csv")
+    assert code == 2 and "needs a scenario with [sensors]" in err
+    sc = tmp_path / "sc.toml"
+    sc.write_text('base = "hobby_line"\nname = "odd"\n[sensors]\ndelay = 0.0005\nlog = true\n')
+    code, _, err = run(capsys, "simulate", "--scenario", sc, "--out", tmp_path / "b")
+    assert code == 2 and "sensors.delay = 0.0005: must be a whole number" in err
+    assert not (tmp_path / "b").exists()
+
+
+def test_round_trip_of_one_short_log(simulated, capsys):
+    """The hobby robot's 8 s log under a 30-50 % wrong prior: the estimates near the truth,
+    their 95 % intervals covering it, the files written (the bench runs 20 longer seeds)."""
+    out = simulated["dir"] / "out"
+    code, _text, err = run(capsys, "identify", simulated["log"], "--robot", simulated["prior"],
+                          "--out", out)
+    assert code == 0, err
+    summary = json.loads((out / "identify.json").read_text())
+    est = {r["name"]: r for r in summary["statistics"]["parameters"]}
+    plant = simulated["scenario"].plant
+    truth = {**plant.as_dict(), **plant.motors.as_dict()}
+    for name, tol in (("cz", 0.02), ("Iyy", 0.03), ("rotor_inertia", 0.05), ("coulomb", 0.2)):
+        assert est[name]["estimate"] == pytest.approx(truth[name], rel=tol), name
+    truth["imu.mount[2]"] = simulated["scenario"].sensors.imu.mount[2]
+    for name in ("cz", "Iyy", "rotor_inertia", "imu.mount[2]"):
+        assert est[name]["low95"] <= truth[name] <= est[name]["high95"], name
+    # 4 s of estimation rows leave the mount's height at +-4 mm (the bench's 60 s logs: 3 mm)
+    assert est["imu.mount[2]"]["high95"] - est["imu.mount[2]"]["low95"] < 0.01
+    verdict = summary["statistics"]["verdict"]
+    assert any("Iwd" in d["entries"] for d in verdict["directions"])  # no yaw in 4 s
+    ident = sbtwr.load_parameters(out / "robot.toml")
+    assert ident["cz"] == pytest.approx(est["cz"]["estimate"])
+    assert "Identifiability" in (out / "identify.md").read_text()
+    assert set(summary["held_out"]["channels"]) >= {"gyro_y", "enc_r"}
+    assert summary["held_out"]["channels"]["enc_r"]["nrmse"] < 0.05

@@ -63,6 +63,8 @@ class Problem:
     upper: np.ndarray
     S0: np.ndarray  # (n, n_s) initial guess of the state at every row
     interval_rows: int = 20
+    #: rows of A with A q >= 0 that must hold (physical inequalities among q's entries)
+    inequalities: np.ndarray | None = None
 
 
 @dataclass
@@ -132,14 +134,18 @@ def build(pb: Problem, segments: Sequence[Segment]) -> tuple[dict, dict, list[in
     # stays near its prior instead of wandering to a bound (and the problem stays regular)
     r = ca.vertcat(*res, delta / PRIOR_SPREAD)
     g = ca.vertcat(*gs)
+    n_eq = g.shape[0]
+    if pb.inequalities is not None and len(pb.inequalities):
+        g = ca.vertcat(g, ca.mtimes(ca.DM(pb.inequalities), q))
     lo = np.full(x.shape[0], -np.inf)
     hi = np.full(x.shape[0], np.inf)
     q_free = pb.q0[list(pb.free)]
     lo[:n_free] = (pb.lower - q_free) / pb.scale
     hi[:n_free] = (pb.upper - q_free) / pb.scale
     nlp = {"x": x, "f": 0.5 * ca.dot(r, r), "g": g, "r": r}
-    start = {"x0": np.concatenate(x0), "lbx": lo, "ubx": hi, "lbg": 0.0, "ubg": 0.0}
-    return nlp, start, counts, ca.Function("r", [x], [r, g])
+    ubg = np.r_[np.zeros(n_eq), np.full(g.shape[0] - n_eq, np.inf)]
+    start = {"x0": np.concatenate(x0), "lbx": lo, "ubx": hi, "lbg": 0.0, "ubg": ubg}
+    return nlp, start, counts, ca.Function("r", [x], [r, g[:n_eq]])
 
 
 def solve(pb: Problem, segments: Sequence[Segment], *, max_iter: int = 200,

@@ -9,7 +9,7 @@ import numpy as np
 from ..robot import motors as motors_mod
 from . import initial, logs
 from .fit import Problem
-from .model import Model
+from .model import Model, q_names
 from .prior import Prior
 
 #: A white-noise density of 0 in the prior still gets this floor of a sample's std (the
@@ -64,7 +64,29 @@ def build(log: logs.SensorLog, prior: Prior) -> Problem:
     lo, hi = prior.limits()
     M = max(1, round(float(prior.settings["interval"]) / log.dt))
     return Problem(model, Y, log.drive, sigmas(log, prior), q0, prior.free_index(),
-                   prior.scales(), lo, hi, S0, M)
+                   prior.scales(), lo, hi, S0, M, physical_inequalities(prior))
+
+
+#: The physical-body rules a robot file must satisfy (``sbtwr.robot.params._triangle``): the
+#: body's principal inertias obey the triangle inequality, a wheel has Iwa <= 2 Iwd. As rows
+#: of A q >= 0 over q's entries.
+TRIANGLES = ((("Ixx", 1.0), ("Iyy", 1.0), ("Izz", -1.0)),
+             (("Iyy", 1.0), ("Izz", 1.0), ("Ixx", -1.0)),
+             (("Izz", 1.0), ("Ixx", 1.0), ("Iyy", -1.0)),
+             (("Iwd", 2.0), ("Iwa", -1.0)))
+
+
+def physical_inequalities(prior: Prior) -> np.ndarray:
+    """The rows of ``TRIANGLES`` that involve a free entry (the others hold at the prior)."""
+    names = q_names()
+    rows = []
+    for rule in TRIANGLES:
+        if any(n in prior.free for n, _ in rule):
+            a = np.zeros(len(names))
+            for n, c in rule:
+                a[names.index(n)] = c
+            rows.append(a)
+    return np.array(rows).reshape(len(rows), len(names))
 
 
 def excitation(log: logs.SensorLog) -> np.ndarray:

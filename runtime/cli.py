@@ -219,6 +219,20 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_excite(args: argparse.Namespace) -> int:
+    from .identify import excite
+
+    design = excite.design(args.robot, args.out, duration=args.duration,
+                           say=lambda *a: print(*a, file=sys.stderr))
+    if args.json:
+        _print_json(design)
+        return 0
+    say(f"expected 95 % intervals of the experiment {design['scenario']} "
+        "(the prior model, its sensors' noise):")
+    say(excite.table(design["expected"]))
+    return 0
+
+
 def _slug(label: str) -> str:
     return re.sub(r"[:=,]+", "-", label).strip("-")
 
@@ -501,6 +515,14 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             opt("--valid", help="a held-out log to judge the fit on", type=Path,
                 shown="the last quarter of LOG"),
             opt("--no-plots", help="write no figures", action="store_true"),
+            *_common()]),
+        "excite": ("design an identification experiment on the prior model (a multisine "
+                   "scenario, D-optimal over a family; docs/identify.md)", cmd_excite, [
+            opt("--robot", help="the prior robot file with [sensors] and [identify]",
+                required=True),
+            opt("--out", help="directory for excite.toml", type=Path, required=True),
+            opt("--duration", help="length of the experiment",
+                spec=Number("s", default=30.0, gt=0.0)),
             *_common()]),
         "demo": ("the paper's scenarios, every bundled scenario side by side, the adaptive "
                  "study and the Monte Carlo study, with results/index.html",

@@ -207,3 +207,33 @@ def test_round_trip_of_one_short_log(simulated, capsys):
     assert "Identifiability" in (out / "identify.md").read_text()
     assert set(summary["held_out"]["channels"]) >= {"gyro_y", "enc_r"}
     assert summary["held_out"]["channels"]["enc_r"]["nrmse"] < 0.05
+
+
+def test_the_multisine_reference_follows_8_and_checks_its_keys():
+    from sbtwr.scenario import references
+
+    spec = {"shape": "multisine", "frequencies": [0.2, 0.5, 1.1],
+            "speed_amplitudes": [0.2, 0.0, 0.05], "yaw_amplitudes": [0.0, 0.6, 0.0]}
+    ref = references.make_reference(spec)
+    t = np.linspace(0.0, 12.0, 1201)
+    references.check_consistency(ref.sample, t, "multisine")
+    rows = ref.sample(t)
+    assert np.all(rows[0, 3:] == 0.0) and np.ptp(rows[:, 3]) > 0.2  # from rest, then moving
+    with pytest.raises(references.ReferenceSpecError, match=r"yaw_amplitudes .* 3 finite"):
+        references.make_reference({**spec, "yaw_amplitudes": [0.1]})
+    with pytest.raises(references.ReferenceSpecError, match=r"frequencies .* > 0"):
+        references.make_reference({**spec, "frequencies": [0.2, -1.0, 1.0]})
+
+
+def test_excite_writes_a_scenario_that_runs_and_expects_intervals(simulated, capsys):
+    out = simulated["dir"] / "excite"
+    code, text, err = run(capsys, "excite", "--robot", simulated["prior"], "--out", out,
+                          "--duration", "12", "--json")
+    assert code == 0, err
+    design = json.loads(text)
+    sc = sbtwr.load_scenario(out / "excite.toml")
+    assert sc.reference.shape == "multisine" and sc.sensors.log
+    res = sbtwr.run_scenario(sc)
+    assert not res.fell
+    half = {r["name"]: r["expected_half_width95"] for r in design["expected"]}
+    assert half["cz"] < 0.1 * 0.095 and half["rotor_inertia"] < 0.1 * 5.4e-6

@@ -144,7 +144,10 @@ def build(pb: Problem, segments: Sequence[Segment]) -> tuple[dict, dict, list[in
     hi[:n_free] = (pb.upper - q_free) / pb.scale
     nlp = {"x": x, "f": 0.5 * ca.dot(r, r), "g": g, "r": r}
     ubg = np.r_[np.zeros(n_eq), np.full(g.shape[0] - n_eq, np.inf)]
-    start = {"x0": np.concatenate(x0), "lbx": lo, "ubx": hi, "lbg": 0.0, "ubg": ubg}
+    lbg = np.zeros(g.shape[0])
+    if g.shape[0] > n_eq:  # a margin of 1e-6 of the terms: IPOPT's tolerance stays inside
+        lbg[n_eq:] = INEQUALITY_MARGIN * (np.abs(pb.inequalities) @ np.abs(pb.q0))
+    start = {"x0": np.concatenate(x0), "lbx": lo, "ubx": hi, "lbg": lbg, "ubg": ubg}
     return nlp, start, counts, ca.Function("r", [x], [r, g[:n_eq]])
 
 
@@ -233,6 +236,8 @@ def interval_function(model: Model, rows: int) -> ca.Function:
                        ["s0", "U", "q"], ["s_end", "Y"])
 
 
+#: Physical inequalities hold with this relative margin (``build``).
+INEQUALITY_MARGIN = 1e-6
 #: The prior's spread in units of each entry's scale (100 %: a prior 30-50 % off is well
 #: inside it); its information, 1 / PRIOR_SPREAD^2 per entry, is negligible beside a log's
 #: for what the log determines.
@@ -245,11 +250,23 @@ def information(cov_delta: np.ndarray) -> np.ndarray:
     return np.linalg.inv(cov_delta) - np.eye(cov_delta.shape[0]) / PRIOR_SPREAD ** 2
 
 
-def _covariance(rfun: ca.Function, xo: np.ndarray, n_free: int
+def covariance_at(rfun: ca.Function, x: np.ndarray, n_free: int) -> np.ndarray:
+    """The covariance of delta (unit weights) expected at the point ``x`` of the NLP (the
+    true states and the prior's values): what ``sbtwr excite`` scores designs by."""
+    return _covariance(rfun, x, n_free, per_channel=False)[0]
+
+
+def _covariance(rfun: ca.Function, xo: np.ndarray, n_free: int, per_channel: bool = True
                 ) -> tuple[np.ndarray, float, int]:
     """Covariance of delta from the linearised constrained least squares: the delta block of
     the inverse of the KKT matrix [[J'J, C'], [C, 0]] (J the weighted residuals' Jacobian, C
-    the continuity constraints'), and the residual variance factor r'r / (N - dof)."""
+    the continuity constraints'), and the residual variance factor r'r / (N - dof).
+
+    With ``per_channel``, each channel's rows of J are first divided by the square root of
+    its own variance factor times its correlation time (``channel_factors``): the residuals
+    of a channel are neither of the assumed variance nor white (the encoders' quantisation
+    error is correlated while a wheel turns slowly), and treating them as white would make
+    the intervals too narrow; the factor returned is then 1."""
     x = ca.MX.sym("x", xo.size)
     r, g = rfun(x)
     jac = ca.Function("jacobians", [x], [ca.jacobian(r, x), ca.jacobian(g, x), r])
@@ -257,6 +274,10 @@ def _covariance(rfun: ca.Function, xo: np.ndarray, n_free: int
     J, C = _sparse(J), _sparse(C)
     rv = np.asarray(rv).ravel()[:-n_free or None]  # the data's residuals, not the prior's
     n_r = int(np.count_nonzero(J[:rv.size].getnnz(axis=1)))
+    if per_channel:
+        f = channel_factors(rv, len(CHANNELS))
+        rows = np.r_[np.tile(1.0 / np.sqrt(f), rv.size // len(CHANNELS)), np.ones(n_free)]
+        J = sp.diags(rows) @ J
     n_x, n_g = xo.size, C.shape[0]
     K = sp.bmat([[J.T @ J, C.T], [C, None]], format="csc")  # J holds the prior's rows
     rhs = np.zeros((n_x + n_g, n_free))
@@ -267,7 +288,35 @@ def _covariance(rfun: ca.Function, xo: np.ndarray, n_free: int
     except RuntimeError:  # singular: some direction is not determined at all
         cov = np.full((n_free, n_free), np.inf)
     dof = max(1, n_r - (n_x - n_g))
-    return 0.5 * (cov + cov.T), float(rv @ rv) / dof, n_r
+    chi2 = 1.0 if per_channel else float(rv @ rv) / dof
+    return 0.5 * (cov + cov.T), chi2, n_r
+
+
+#: Lags summed for a channel's correlation time (``channel_factors``), at most.
+MAX_LAG = 200
+
+
+def channel_factors(rv: np.ndarray, n_ch: int) -> np.ndarray:
+    """Per channel: mean(r^2) (the variance factor of its weighted residuals) times its
+    correlation time 1 + 2 sum_k rho(k), summed over the lags until rho first drops below
+    0.05 (the effective number of independent samples is N over it)."""
+    out = np.ones(n_ch)
+    for c in range(n_ch):
+        z = rv[c::n_ch]
+        z = z[z != 0.0]  # weight 0: missing samples, unused channels
+        if z.size < 10:
+            continue
+        var = float(np.mean(z ** 2))
+        zc = z - z.mean()
+        denom = float(zc @ zc)
+        tau = 1.0
+        for k in range(1, min(MAX_LAG, z.size // 4)):
+            rho = float(zc[k:] @ zc[:-k]) / denom
+            if rho < 0.05:
+                break
+            tau += 2.0 * rho
+        out[c] = max(var * tau, 1e-12)
+    return out
 
 
 def _sparse(m: ca.DM) -> sp.csc_matrix:

@@ -15,6 +15,8 @@ theta_r_dot = omega_r (tests check it by finite differences). Shapes of a scenar
   with a speed profile under v_max, a_max and a lateral-acceleration limit, forwards or
   backwards, with cusps where the points turn back (``runtime.paths``); it then holds still.
 * turn: turning in place (v_r = 0) by an angle, from rest to rest; it then holds still.
+* multisine: speed and yaw rate as sums of sines under a rising envelope, for identification
+  experiments (``runtime.scenario.multisine``).
 
 From Python, ``from_points`` builds a waypoint path from an array and ``from_function`` wraps a
 callable of time; both go through the same validation as a scenario's table.
@@ -47,6 +49,9 @@ SHAPES: dict[str, str] = {
                  "v_max [m/s], a_max [m/s^2], a_lat [m/s^2], closed, ramp [s]; stops at the end",
     "turn": "turn in place by angle [rad] (+ counter-clockwise) at rate [rad/s], start [x, y], "
             "heading [rad]; stops at the end",
+    "multisine": "speed and yaw rate as sums of sines (runtime/scenario/multisine.py): speed "
+                 "[m/s] (mean), frequencies [Hz], speed_amplitudes [m/s], yaw_amplitudes "
+                 "[rad/s], phases [rad] (Schroeder's by default), ramp [s]",
 }
 _COMMON = {"shape", "ramp", "allow_infeasible"}
 _KEYS: dict[str, set[str]] = {
@@ -55,6 +60,8 @@ _KEYS: dict[str, set[str]] = {
     "figure8": _COMMON | {"size", "period", "start"},
     "waypoints": _COMMON | {"points", "file", "speed", "v_max", "a_max", "a_lat", "closed"},
     "turn": _COMMON | {"angle", "rate", "heading", "start"},
+    "multisine": _COMMON | {"speed", "frequencies", "speed_amplitudes", "yaw_amplitudes",
+                            "phases"},
 }
 
 
@@ -301,6 +308,10 @@ def make_reference(spec: Mapping[str, object], base_dir: Path | None = None,
         raise ReferenceSpecError(f"reference: ramp = {ramp!r} must be >= 0")
     frozen = tuple(sorted((k, _freeze(v)) for k, v in spec.items()))
     allow = _flag(spec, "allow_infeasible")
+    if shape == "multisine":
+        from . import multisine
+
+        return multisine.make(spec, frozen, ramp, allow)
     if shape in ("waypoints", "turn"):
         from . import waypoints as paths
 

@@ -1,0 +1,165 @@
+"""Benchmark of ``sbtwr identify`` (a section of ``make bench``; run alone:
+``python -m bench.identify [--seeds 20] [--duration 60]``).
+
+Round trip: logs that ``sbtwr simulate`` writes for the bundled hobby robot with its sensors
+and motors on the figure eight (the truth: hobby.toml with a viscous gearbox loss of
+``TRUE_VISCOUS``, so that the viscous estimate has something to find; the IMU 5 cm up, biased),
+one sensor seed per run, identified under a prior 30-50 % off (a random sign and size per
+entry and seed) with the issue's free list. Targets (issue): cz and Iyy within 2 %,
+rotor_inertia within 5 %, viscous and coulomb within 20 %, the mount within 3 mm on each axis;
+the 95 % intervals of cz, Iyy, rotor_inertia, coulomb and the mount's height cover the truth
+in at least 90 % of the runs. Speed: the wall time of each identification (a 60 s log at
+1 kHz: target 60 s). It matters: the sliding-mode controller built from the identified, the
+true and the prior robot file, on the true plant, on hobby_figure8_sensors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sbtwr
+from sbtwr.identify import logs
+from sbtwr.robot.motors import ROBOT_DIR
+
+TRUE_VISCOUS = 2e-3  # N m s/rad at the wheel
+MOUNT = (0.0, 0.0, 0.05)
+GYRO_BIAS = (0.01, -0.005, 0.008)
+ACCEL_BIAS = (0.05, -0.03, 0.02)
+FREE = ["cz", "Iyy", "Ixx", "Izz", "Iwa", "Iwd", "rotor_inertia", "viscous", "coulomb",
+        "imu.mount", "imu.gyro_bias", "imu.accel_bias"]
+OFF = ("cz", "Iyy", "Ixx", "Izz", "Iwa", "Iwd", "rotor_inertia", "coulomb")
+TARGETS = {"cz": 0.02, "Iyy": 0.02, "rotor_inertia": 0.05, "viscous": 0.2, "coulomb": 0.2}
+COVER = ("cz", "Iyy", "rotor_inertia", "coulomb", "imu.mount[2]")
+
+
+def robot_text(values: dict[str, float]) -> str:
+    """hobby.toml's [parameters] and [motors] with ``values`` replaced."""
+    text = (ROBOT_DIR / "hobby.toml").read_text().split("\n[source]")[0]
+    out = []
+    for line in text.splitlines():
+        key = line.split("=")[0].strip()
+        if key in values and "=" in line and not line.lstrip().startswith("#"):
+            line = f"{key} = {values[key]!r}"
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def truth() -> dict[str, float]:
+    p = sbtwr.load_parameters("hobby")
+    return {**p.as_dict(), **p.motors.as_dict(), "viscous": TRUE_VISCOUS}
+
+
+def prior_values(seed: int, true: dict[str, float]) -> dict[str, float]:
+    """30-50 % off, a random sign per entry; kept a physical body (re-drawn otherwise)."""
+    rng = np.random.default_rng(1000 + seed)
+    while True:
+        vals = {k: float(true[k] * (1 + rng.choice([-1, 1]) * rng.uniform(0.3, 0.5)))
+                for k in OFF}
+        vals["viscous"] = 0.0
+        ok = (vals["Ixx"] + vals["Iyy"] >= vals["Izz"] and vals["Iyy"] + vals["Izz"] >= vals["Ixx"]
+              and vals["Izz"] + vals["Ixx"] >= vals["Iyy"] and 2 * vals["Iwd"] >= vals["Iwa"])
+        if ok:
+            return vals
+
+
+def scenario_text(plant: Path, controller: str, seed: int, duration: float,
+                  log: bool = True) -> str:
+    return (f'base = "hobby_figure8_sensors"\nname = "identify_{seed}"\nduration = {duration}\n'
+            f'[plant]\nparameters = "{plant}"\n[controller]\nparameters = "{controller}"\n'
+            f"[sensors]\ndelay = 0.001\nseed = {seed}\nlog = {str(log).lower()}\n"
+            f"imu = {{ mount = {list(MOUNT)}, gyro_bias = {list(GYRO_BIAS)}, "
+            f"accel_bias = {list(ACCEL_BIAS)} }}\nencoders = {{ counts_per_rev = 1920 }}\n")
+
+
+def one(seed: int, duration: float, tmp: Path) -> dict[str, Any]:
+    true = truth()
+    plant = tmp / "truth.toml"
+    plant.write_text(robot_text({"viscous": TRUE_VISCOUS}))
+    sc = sbtwr.load_scenario(_write(tmp / f"sc{seed}.toml",
+                                    scenario_text(plant, str(plant), seed, duration)))
+    res = sbtwr.run_scenario(sc)
+    log = logs.write(tmp / f"log{seed}.csv", logs.from_result(res))
+    prior = tmp / f"prior{seed}.toml"
+    prior.write_text(robot_text(prior_values(seed, true)) + (
+        '\n[sensors]\ndelay = 0.001\nimu = { mount = [0.0, 0.0, 0.07], gyro_bias = 0.0, '
+        'accel_bias = 0.0 }\nencoders = { counts_per_rev = 1920 }\n[identify]\nfree = '
+        + str(FREE).replace("'", '"') + "\n"))
+    t0 = time.perf_counter()
+    ident = sbtwr.identify(log, prior, tmp / f"out{seed}", plots=False)
+    wall = time.perf_counter() - t0
+    for name, vec in (("mount", MOUNT), ("gyro_bias", GYRO_BIAS), ("accel_bias", ACCEL_BIAS)):
+        true.update({f"imu.{name}[{i}]": vec[i] for i in range(3)})
+    rows = {r["name"]: r for r in ident.summary["statistics"]["parameters"]}
+    return {"seed": seed, "wall_s": wall, "rows": rows, "truth": true,
+            "identified": tmp / f"out{seed}" / "robot.toml", "prior": prior, "plant": plant,
+            "verdict": ident.summary["statistics"]["verdict"]["summary"]}
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def matters(run: dict[str, Any], tmp: Path, duration: float) -> dict[str, float]:
+    """Final position error of the SMC built from each robot file on the true plant."""
+    out = {}
+    for label, robot in (("identified", run["identified"]), ("true", run["plant"]),
+                         ("prior", run["prior"])):
+        text = scenario_text(run["plant"], str(robot), 1, duration, log=False)
+        res = sbtwr.run_scenario(sbtwr.load_scenario(_write(tmp / f"m_{label}.toml", text)),
+                                 "smc")
+        out[label] = float("inf") if res.fell else float(res.metrics["final_position_error_m"])
+    return out
+
+
+def section(seeds: int = 20, duration: float = 60.0) -> list[str]:
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        runs = [one(s, duration, tmp) for s in range(1, seeds + 1)]
+        effect = matters(runs[0], tmp, 40.0)
+    names = list(runs[0]["rows"])
+    lines = [f"## Identification (`sbtwr identify`): round trip, {seeds} seeds, {duration:g} s "
+             "logs", "", "| parameter | truth | median error | max error | target | "
+             "95 % interval covers |", "|---|---|---|---|---|---|"]
+    for n in names:
+        t = runs[0]["truth"][n]
+        err = np.array([r["rows"][n]["estimate"] - t for r in runs])
+        absolute = not t or n.startswith("imu.")
+        rel = np.abs(err) if absolute else np.abs(err) / abs(t)
+        cover = np.mean([r["rows"][n]["low95"] <= t <= r["rows"][n]["high95"] for r in runs])
+        unit = " (abs)" if absolute else ""
+        target = (f"{TARGETS[n]:.0%}" if n in TARGETS else "3 mm" if "mount" in n else "")
+        fmt = (lambda v: f"{1000 * v:.2f} mm") if "mount" in n else (
+            (lambda v: f"{v:.3g}") if unit else (lambda v: f"{100 * v:.2f} %"))
+        lines.append(f"| {n} | {t:.4g} | {fmt(float(np.median(rel)))}{unit} | "
+                     f"{fmt(float(rel.max()))} | {target} | {cover:.0%} |")
+    pooled = np.mean([r["rows"][n]["low95"] <= r["truth"][n] <= r["rows"][n]["high95"]
+                      for r in runs for n in COVER])
+    walls = np.array([r["wall_s"] for r in runs])
+    lines += ["", f"Pooled coverage of the 95 % intervals of {', '.join(COVER)}: "
+              f"{pooled:.0%} (target >= 90 %).", "",
+              f"Wall time per identification: median {np.median(walls):.1f} s, max "
+              f"{walls.max():.1f} s (target 60 s for a 60 s log; the machine is shared).", "",
+              f"Verdict of seed 1: {runs[0]['verdict']}", "",
+              "It matters (SMC on the true plant, hobby_figure8_sensors, 40 s, final position "
+              f"error): identified {effect['identified']:.4f} m, true {effect['true']:.4f} m, "
+              f"prior {effect['prior']:.4f} m (target: identified within 1.5x of true)."]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.identify", description=__doc__)
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--duration", type=float, default=60.0)
+    args = ap.parse_args(argv)
+    print("\n".join(section(args.seeds, args.duration)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -29,6 +29,7 @@ from . import (
     derivation,
     embedded,
     float_adaptation,
+    identify,
     motor_loop_speed,
     plain_c,
     rules,
@@ -330,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
     for fn in (lambda: closed_loop_section(args.quick)[0], measured_loop_section,
                motor_loop_speed.section, step_cost_section, montecarlo_section,
                derivation_section, scaling_section, embedded_section,
-               float_adaptation.section):
+               float_adaptation.section, identify.section):
         part = fn()
         print("\n".join(part), flush=True)
         sections.append(part)

@@ -89,13 +89,13 @@ def one(seed: int, duration: float, tmp: Path) -> dict[str, Any]:
         '\n[sensors]\ndelay = 0.001\nimu = { mount = [0.0, 0.0, 0.07], gyro_bias = 0.0, '
         'accel_bias = 0.0 }\nencoders = { counts_per_rev = 1920 }\n[identify]\nfree = '
         + str(FREE).replace("'", '"') + "\n"))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ident = sbtwr.identify(log, prior, tmp / f"out{seed}", plots=False)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     for name, vec in (("mount", MOUNT), ("gyro_bias", GYRO_BIAS), ("accel_bias", ACCEL_BIAS)):
         true.update({f"imu.{name}[{i}]": vec[i] for i in range(3)})
     rows = {r["name"]: r for r in ident.summary["statistics"]["parameters"]}
-    return {"seed": seed, "wall_s": wall, "rows": rows, "truth": true,
+    return {"seed": seed, "wall_s": wall, "cpu_s": cpu, "rows": rows, "truth": true,
             "identified": tmp / f"out{seed}" / "robot.toml", "prior": prior, "plant": plant,
             "verdict": ident.summary["statistics"]["verdict"]["summary"]}
 
@@ -141,10 +141,12 @@ def section(seeds: int = 20, duration: float = 60.0) -> list[str]:
     pooled = np.mean([r["rows"][n]["low95"] <= r["truth"][n] <= r["rows"][n]["high95"]
                       for r in runs for n in COVER])
     walls = np.array([r["wall_s"] for r in runs])
+    cpus = np.array([r["cpu_s"] for r in runs])
     lines += ["", f"Pooled coverage of the 95 % intervals of {', '.join(COVER)}: "
               f"{pooled:.0%} (target >= 90 %).", "",
               f"Wall time per identification: median {np.median(walls):.1f} s, max "
-              f"{walls.max():.1f} s (target 60 s for a 60 s log; the machine is shared).", "",
+              f"{walls.max():.1f} s, CPU of this process median {np.median(cpus):.1f} s (target "
+              "60 s for a 60 s log; the machine is shared).", "",
               f"Verdict of seed 1: {runs[0]['verdict']}", "",
               "It matters (SMC on the true plant, hobby_figure8_sensors, 40 s, final position "
               f"error): identified {effect['identified']:.4f} m, true {effect['true']:.4f} m, "

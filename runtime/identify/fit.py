@@ -299,7 +299,7 @@ MAX_LAG = 200
 def channel_factors(rv: np.ndarray, n_ch: int) -> np.ndarray:
     """Per channel: mean(r^2) (the variance factor of its weighted residuals) times its
     correlation time 1 + 2 sum_k rho(k), summed over the lags until rho first drops below
-    0.05 (the effective number of independent samples is N over it)."""
+    0.05 (the effective number of independent samples is N over it), at least 1."""
     out = np.ones(n_ch)
     for c in range(n_ch):
         z = rv[c::n_ch]
@@ -315,7 +315,9 @@ def channel_factors(rv: np.ndarray, n_ch: int) -> np.ndarray:
             if rho < 0.05:
                 break
             tau += 2.0 * rho
-        out[c] = max(var * tau, 1e-12)
+        # never trusted beyond its stated noise: a channel fitted below it (a noise-free
+        # simulated current) would otherwise make the intervals as narrow as the model bias
+        out[c] = max(var * tau, 1.0)
     return out
 
 

@@ -23,6 +23,7 @@ from typing import Any, NoReturn
 
 from .core.errors import EXIT, Error, InputError, describe, one_line
 from .core.schema import Loc, Number, Spec
+from .identify import commands as identify_commands
 
 _out = sys.stdout  # human-readable output: stderr when --json owns stdout
 
@@ -164,14 +165,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     variant = Variant(controller=args.controller, paper_gains=args.paper_gains)
     sensor_log = args.sensor_log is not None or (sc.sensors is not None and sc.sensors.log)
     if sensor_log:
-        from .identify import logs as sensor_logs
-
-        sensor_logs.loggable(sc)
+        identify_commands.loggable(sc)
     with outdir.results_dir(args.out) as out:
         res = run_scenario(sc, variant, allow_infeasible=args.allow_infeasible)
         written = res.save(out, plots=not args.no_plots, csv=args.csv)
         if sensor_log:
-            written += _write_sensor_log(res, out, args.sensor_log)
+            written += identify_commands.write_sensor_log(res, out, args.sensor_log)
     row = json.loads((Path(args.out) / "metrics.json").read_text())
     if args.json:
         _print_json(row)
@@ -184,53 +183,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     elif not res.passed:
         print(f"sbtwr: targets {res.verdict}", file=sys.stderr)
     return EXIT["ok"] if res.passed else EXIT["missed"]
-
-
-def _write_sensor_log(res: Any, out: Path, path: Path | None) -> list[Path]:
-    """The run's sensor log: at ``path`` (--sensor-log) and, with [sensors] log = true,
-    sensor_log.csv in the results folder."""
-    from .identify import logs as sensor_logs
-
-    log = sensor_logs.from_result(res)
-    written = []
-    if res.scenario.sensors.log:
-        written.append(sensor_logs.write(out / "sensor_log.csv", log))
-    if path is not None:
-        sensor_logs.write(path, log)
-    return written
-
-
-def cmd_identify(args: argparse.Namespace) -> int:
-    from .identify.run import identify
-
-    ident = identify(args.log, args.robot, out=args.out, valid=args.valid,
-                     plots=not args.no_plots)
-    if args.json:
-        _print_json(ident.summary)
-        return 0
-    st = ident.summary["statistics"]
-    for row in st["parameters"]:
-        say(f"{row['name']:>20} = {row['estimate']:.6g}  (95 %: {row['low95']:.6g} .. "
-            f"{row['high95']:.6g})")
-    say(f"identifiability: {st['verdict']['summary']}")
-    for w in ident.summary["warnings"]:
-        say(f"warning: {w}")
-    say(f"results in {args.out}/ (robot.toml, identify.md, identify.json)")
-    return 0
-
-
-def cmd_excite(args: argparse.Namespace) -> int:
-    from .identify import excite
-
-    design = excite.design(args.robot, args.out, duration=args.duration,
-                           say=lambda *a: print(*a, file=sys.stderr))
-    if args.json:
-        _print_json(design)
-        return 0
-    say(f"expected 95 % intervals of the experiment {design['scenario']} "
-        "(the prior model, its sensors' noise):")
-    say(excite.table(design["expected"]))
-    return 0
 
 
 def _slug(label: str) -> str:
@@ -504,26 +456,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 "reads; needs [sensors])", type=Path, metavar="FILE.csv",
                 shown="none ([sensors] log = true writes sensor_log.csv)"),
             *_common()]),
-        "identify": ("grey-box identification of a robot's parameters from its sensor log "
-                     "(docs/identify.md)", cmd_identify, [
-            opt("log", help="the sensor log (CSV: t, gyro_*, accel_*, enc_*, voltage_* or "
-                "torque_*, [current_*])", shown="required"),
-            opt("--robot", help="the prior robot file with [sensors] and [identify]",
-                required=True),
-            opt("--out", help="results directory (robot.toml, identify.md, identify.json)",
-                type=Path, required=True),
-            opt("--valid", help="a held-out log to judge the fit on", type=Path,
-                shown="the last quarter of LOG"),
-            opt("--no-plots", help="write no figures", action="store_true"),
-            *_common()]),
-        "excite": ("design an identification experiment on the prior model (a multisine "
-                   "scenario, D-optimal over a family; docs/identify.md)", cmd_excite, [
-            opt("--robot", help="the prior robot file with [sensors] and [identify]",
-                required=True),
-            opt("--out", help="directory for excite.toml", type=Path, required=True),
-            opt("--duration", help="length of the experiment",
-                spec=Number("s", default=30.0, gt=0.0)),
-            *_common()]),
+        **identify_commands.commands(opt, _common),
         "demo": ("the paper's scenarios, every bundled scenario side by side, the adaptive "
                  "study and the Monte Carlo study, with results/index.html",
                  cmd_demo, [

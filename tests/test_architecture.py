@@ -24,6 +24,10 @@ LAZY_IMPORTS = {
     "sbtwr.cli": "start-up time: `sbtwr --help` and each command import only what they run",
     "sbtwr.derive.__main__": "start-up time: `python -m derive --if-stale` imports SymPy only "
                              "when it derives",
+    "sbtwr.identify": "the package is callable (sbtwr.identify(...)): the fit is imported on "
+                      "the first call, so importing the package's logs stays cheap",
+    "sbtwr.identify.commands": "start-up time, as sbtwr.cli: each command imports only what "
+                               "it runs",
 }
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,9 @@ from typing import Any
 import numpy as np
 
 from ..core.errors import InputError
+from ..run import run_scenario
+from ..scenario import scenarios
+from ..scenario.feasibility import FeasibilityError
 from . import fit, logs, problem
 from . import prior as prior_mod
 
@@ -112,10 +116,6 @@ def design(robot: str | Path, out: str | Path, duration: float = 30.0,
            say: Any = print) -> dict[str, Any]:
     """Simulate the family on the prior, pick the D-optimal candidate, write
     ``out/excite.toml``; returns the table of expected 95 % intervals."""
-    from ..run import run_scenario
-    from ..scenario import scenarios
-    from ..scenario.feasibility import FeasibilityError
-
     pr = prior_mod.load(robot)
     scale = pr.scales()
     best: tuple[float, dict[str, Any], np.ndarray] | None = None
@@ -150,8 +150,6 @@ def design(robot: str | Path, out: str | Path, duration: float = 30.0,
 
 
 def _parse(text: str) -> dict[str, Any]:
-    import tomllib
-
     return tomllib.loads(text)
 
 

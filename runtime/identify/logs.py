@@ -32,6 +32,8 @@ from typing import Any
 import numpy as np
 
 from ..core.errors import InputError, describe
+from ..estimation.sensors import draw_errors
+from .simlog import applied_drive, currents_at_rows
 
 IMU_COLUMNS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
 ENCODER_COLUMNS = ("enc_r", "enc_l")
@@ -283,9 +285,6 @@ def from_result(res: Any) -> SensorLog:
     counts, and the drive in effect over each period: the voltages (or torques) computed at
     t_k applied ``delay`` later, so row k holds the command of row k - delay / dt (the delay
     must be a whole number of periods; zero before the first command arrives)."""
-    from ..estimation.sensors import draw_errors
-    from .simlog import applied_drive, currents_at_rows
-
     sc = res.scenario
     steps = loggable(sc)
     if res.sim.readings is None:

@@ -24,6 +24,7 @@ import numpy as np
 from ..robot import motors as motors_mod
 from ..robot import params as params_mod
 from . import fit
+from .model import q_names
 from .prior import Prior
 
 #: A combination whose 95 % half-width exceeds this fraction is weakly identified ...
@@ -141,8 +142,6 @@ def _sharp_pair(mix: Sequence[tuple[str, float]], est: np.ndarray, free: Sequenc
 
 def robot_toml(prior: Prior, q: np.ndarray, source: str) -> str:
     """A complete robot file: [parameters], [motors] and [sensors] with the estimates."""
-    from .model import q_names
-
     vals = {n: float(v) for n, v in zip(q_names(), q, strict=True)}
     lines = [f"# Identified by `sbtwr identify` from {source} on the prior {prior.source}.",
              f'name = "{Path(prior.source).stem}_identified"',

@@ -9,6 +9,7 @@ segments of the rest (``fit``), and judges the estimate on the held-out rows (``
 from __future__ import annotations
 
 import math
+import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,8 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from ..core.errors import InputError
+from ..robot import params
 from . import fit, logs, problem, report, validate
 from . import prior as prior_mod
+from .figures import held_out_figure
 from .model import CHANNELS
 
 #: Held out when no validation log is given: the last quarter.
@@ -135,11 +139,6 @@ def identify(log: str | Path | logs.SensorLog, robot: str | Path | prior_mod.Pri
 def _robot_problem(text: str) -> str | None:
     """Why the identified robot file would not load (a weakly identified inertia can break
     the triangle inequality), or None."""
-    import tempfile
-
-    from ..core.errors import InputError
-    from ..robot import params
-
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp, "robot.toml")
         path.write_text(text)
@@ -159,7 +158,5 @@ def write(out: Path, ident: Identification, example: Mapping[str, Any] | None, d
     paths[1].write_text(report.markdown(ident.summary))
     report.write_json(paths[2], ident.summary)
     if plots and example is not None:
-        from .figures import held_out_figure
-
         paths.append(held_out_figure(out / "held_out.png", example, dt))
     return paths

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from .references import Reference, ReferenceSpecError
+from .trajectory import Reference, ReferenceSpecError
 
 KEYS = {"shape", "ramp", "allow_infeasible", "speed", "frequencies", "speed_amplitudes",
         "yaw_amplitudes", "phases"}

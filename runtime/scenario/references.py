@@ -34,6 +34,7 @@ import numpy as np
 
 from ..core import layout
 from ..robot.params import table_i
+from . import multisine
 from . import waypoints as paths
 from .feasibility import default_accel
 from .trajectory import Reference, ReferenceSpecError
@@ -279,8 +280,6 @@ def make_reference(spec: Mapping[str, object], base_dir: Path | None = None,
     frozen = tuple(sorted((k, _freeze(v)) for k, v in spec.items()))
     allow = _flag(spec, "allow_infeasible")
     if shape == "multisine":
-        from . import multisine
-
         return multisine.make(spec, frozen, ramp, allow)
     if shape in ("waypoints", "turn"):
 

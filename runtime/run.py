@@ -234,7 +234,8 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
                  variant: Variant | str | None = None, *,
                  gains: Mapping[str, float] | None = None, theta_every: int = THETA_EVERY,
                  allow_infeasible: bool = False, xhat0: np.ndarray | None = None,
-                 errors: SensorErrors | None = None) -> Result:
+                 errors: SensorErrors | None = None,
+                 reference: np.ndarray | None = None) -> Result:
     """Simulate a scenario.
 
     Parameters
@@ -256,6 +257,9 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
         A scenario with [sensors]: the estimator's initial estimate (n_state,), default x0.
     errors : SensorErrors, optional
         A scenario with [sensors]: the run's sensor errors, default drawn from its seed.
+    reference : ndarray, optional
+        ``scenario.reference_samples()`` if the caller has it already (a batch of runs of one
+        scenario samples its reference once, ``studies.batch``); default: sampled here.
 
     Raises
     ------
@@ -277,7 +281,7 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
     theta0 = controllers.initial_theta(ctl) if ctl.adaptive else None
     if ctl.adaptive and (v.rates or sc.rates) == "invariant":
         theta0 = invariant_rates(ctl, g, pc if pc.ndim == 1 else pc[0], sc.rho)[1]
-    ref = sc.reference_samples()
+    ref = sc.reference_samples() if reference is None else reference
     if not (allow_infeasible or sc.reference.allow_infeasible):
         check_feasible(sc, ref)
     sensing = sensing_for(sc)

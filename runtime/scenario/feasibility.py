@@ -16,12 +16,15 @@ tilt bound, the margin left for the feedback and the transients.
 
 from __future__ import annotations
 
+import sys
+import tempfile
 from functools import cache
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from ..core import artifacts, layout
+from ..core import artifacts, cbuild, layout
 from ..core.errors import InputError
 
 #: Tilt bound of the tracking targets [rad]; the feasibility check's tilt limit.
@@ -29,6 +32,8 @@ TILT_LIMIT = 0.2
 #: Fraction of TILT_LIMIT the default acceleration of waypoint paths may tilt the robot.
 TILT_MARGIN = 0.5
 _NEWTON = 12
+#: Rows per call of the compiled solver (the last call padded with zero rows).
+_CHUNK = 1024
 
 
 class FeasibilityError(InputError):
@@ -73,15 +78,65 @@ def ref_columns() -> dict[str, int]:
                                                 ["ref"])}
 
 
+@cache
+def _compiled(n: int) -> ca.Function | None:
+    """``_solver(n)`` generated as C by CasADi, compiled (``core.cbuild``, cached by content)
+    and loaded back (``casadi.external``): the same arithmetic, bit for bit, at the cost of C
+    rather than of CasADi's virtual machine (~0.9 us a row instead of ~3 us). None without a
+    C compiler (the virtual machine then)."""
+    try:
+        cbuild.host_compiler()
+    except cbuild.CompileError:
+        return None
+    fn = _solver(n)
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("feasibility.c", {"with_header": False})
+        cg.add(fn)
+        cg.generate(tmp + "/")
+        src = Path(tmp, "feasibility.c").read_text()
+    try:
+        lib = cbuild.build_shared({"feasibility.c": src}, "feasibility")
+    except cbuild.CompileError as err:
+        print(f"sbtwr: warning: {err}; the feasibility check runs in CasADi's virtual machine",
+              file=sys.stderr)
+        return None
+    return ca.external(fn.name(), str(lib))
+
+
+def _solve(cols: list[np.ndarray], p: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``_solver`` on the rows (four columns of n) in chunks of ``_CHUNK``, compiled if it can
+    be: (alpha (n,), residual (n,), tau (n, 2))."""
+    n = cols[0].size
+    fn = _compiled(_CHUNK)
+    if fn is None:
+        alpha, res, tau = _solver(n)(*cols, p)
+        return np.asarray(alpha).ravel(), np.asarray(res).ravel(), np.asarray(tau).T
+    parts: list[list[np.ndarray]] = [[], [], []]
+    for s in range(0, n, _CHUNK):
+        k = min(_CHUNK, n - s)
+        args = [np.pad(c[s:s + k], (0, _CHUNK - k)) for c in cols]  # zero rows: alpha = 0
+        alpha, res, tau = fn(*args, p)
+        parts[0].append(np.asarray(alpha).ravel()[:k])
+        parts[1].append(np.asarray(res).ravel()[:k])
+        parts[2].append(np.asarray(tau)[:, :k].T)
+    return tuple(np.concatenate(q) for q in parts)
+
+
 def requirements(ref: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Steady tilt (n,), its residual (n,; not ~0 where no tilt holds v_r_dot) and wheel
-    torques (n, 2) for reference rows ``ref`` (n, 7) and parameters p (n_params,)."""
+    torques (n, 2) for reference rows ``ref`` (n, 7) and parameters p (n_params,).
+
+    A row whose four inputs equal the previous row's is not solved again (references hold
+    their rates over long stretches: a circle's 40,001 rows have 3,002 changes), so the
+    values are those of solving every row."""
     col = ref_columns()
     rows = np.atleast_2d(ref)
-    alpha, res, tau = _solver(rows.shape[0])(rows[:, col["vdot_r"]], rows[:, col["v_r"]],
-                                              rows[:, col["omega_r"]],
-                                              rows[:, col["omegadot_r"]], p)
-    return (np.asarray(alpha).ravel(), np.asarray(res).ravel(), np.asarray(tau).T)
+    cols = np.stack([rows[:, col[k]] for k in ("vdot_r", "v_r", "omega_r", "omegadot_r")])
+    new = np.ones(rows.shape[0], dtype=bool)
+    new[1:] = np.any(cols[:, 1:] != cols[:, :-1], axis=0)
+    which = np.cumsum(new) - 1  # row -> its solved row
+    alpha, res, tau = _solve(list(np.ascontiguousarray(cols[:, new])), p)
+    return alpha[which], res[which], tau[which]
 
 
 def check(ref: np.ndarray, t: np.ndarray, p: np.ndarray, torque_limit: float,

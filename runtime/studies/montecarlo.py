@@ -10,6 +10,8 @@ workers or on the order they finish in.
 
 Work is spread over local processes (both cores by default) or, given a scheduler address, a
 Dask cluster (``dask.distributed``, the optional ``dask`` extra): the same command either way.
+Runs go to the workers in batches (``studies.batch``): a worker loads the scenario and samples
+its reference once a batch and runs every draw of it through the one compiled loop.
 ``Settings`` holds every default (the CLI's too).
 """
 
@@ -17,9 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -27,7 +27,6 @@ from typing import Any
 
 import numpy as np
 
-from ..core import progress
 from ..core.errors import InputError, describe
 from ..core.schema import Array, Integer, Loc, Number, Spec, Text
 from ..results import plots
@@ -36,6 +35,7 @@ from ..robot import params
 from ..robot.params import ParameterError
 from ..run import Variant, run_scenario
 from ..scenario import scenarios
+from .batch import map_batches
 from .study import THETA_EVERY, has_layer, layer_gains, layer_value
 
 #: Not drawn: gravity is no property of the robot, a gearbox's ratio is exact.
@@ -128,17 +128,33 @@ def draw(n: int, seed: int, spread: float = Settings.spread) -> np.ndarray:
 
 def run_task(task: Task) -> dict[str, Any]:
     """Run one task; returns its metrics and success flag (importable by Dask workers)."""
-    sc = scenarios.load(task.scenario, dict(task.changes))
-    plant = params.validate(dict(zip(params.names(), task.plant, strict=True)))
-    sc = sc.with_changes(plant=plant, plant_events=())
+    return run_tasks([task])[0]
+
+
+def run_tasks(tasks: list[Task]) -> list[dict[str, Any]]:
+    """Run a batch of tasks (``studies.batch``): each scenario loaded and its reference sampled
+    once (the drawn plant does not change the reference), then every task through
+    ``run_scenario``, the per-run path; results in task order."""
     from ..run import resolve
 
-    gains = dict(task.gains) if has_layer(resolve(sc, task.variant)[0]) else {}
-    res = run_scenario(sc, task.variant, gains=gains, theta_every=THETA_EVERY)
-    m = res.metrics
-    ok = (not m["fell"]) and m["final_position_error_m"] < task.success_error
-    return {"index": task.index, "variant": res.variant, "success": bool(ok),
-            "plant": list(task.plant), **m}
+    loaded: dict[tuple[str, tuple[tuple[str, Any], ...]], tuple[Any, np.ndarray]] = {}
+    out = []
+    for task in tasks:
+        key = (task.scenario, task.changes)
+        if key not in loaded:
+            sc0 = scenarios.load(task.scenario, dict(task.changes))
+            loaded[key] = (sc0, sc0.reference_samples())
+        sc0, ref = loaded[key]
+        plant = params.validate(dict(zip(params.names(), task.plant, strict=True)))
+        sc = sc0.with_changes(plant=plant, plant_events=())
+        gains = dict(task.gains) if has_layer(resolve(sc, task.variant)[0]) else {}
+        res = run_scenario(sc, task.variant, gains=gains, theta_every=THETA_EVERY,
+                           reference=ref)
+        m = res.metrics
+        ok = (not m["fell"]) and m["final_position_error_m"] < task.success_error
+        out.append({"index": task.index, "variant": res.variant, "success": bool(ok),
+                    "plant": list(task.plant), **m})
+    return out
 
 
 def _changes(s: Settings) -> dict[str, Any]:
@@ -170,23 +186,7 @@ def run(settings: Settings | None = None, *, workers: int | None = None,
                   s.success_error, gains)
              for v in labels for i, p in enumerate(plants)]
     desc = f"Monte Carlo {s.scenario}, {layer_text(s)}"
-    if scheduler:
-        from dask.distributed import Client, as_completed
-
-        with Client(scheduler) as client, progress.bar(len(tasks), desc) as bar:
-            futures = client.map(run_task, tasks, pure=False)
-            for _ in as_completed(futures):
-                bar.update()
-            results = client.gather(futures)
-    else:
-        workers = workers or os.cpu_count() or 1
-        if workers == 1:
-            results = [run_task(t) for t in progress.track(tasks, desc)]
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                chunk = max(1, min(8, len(tasks) // (8 * workers)))
-                results = list(progress.track(pool.map(run_task, tasks, chunksize=chunk),
-                                              desc, total=len(tasks)))
+    results = map_batches(run_tasks, tasks, desc, workers=workers, scheduler=scheduler)
     order = {lab: k for k, lab in enumerate(labels)}
     return sorted(results, key=lambda r: (order.get(r["variant"], len(order)), r["index"]))
 

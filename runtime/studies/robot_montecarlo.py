@@ -31,16 +31,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..core import progress
 from ..core.errors import InputError
 from ..core.schema import Array, Integer, Map, Number, Table, Text
 from ..results import tables as report
@@ -48,6 +45,7 @@ from ..robot import params
 from ..robot.params import ParameterError
 from ..run import run_scenario
 from ..scenario import scenarios
+from .batch import map_batches
 from .montecarlo import EXCLUDED
 
 #: z of the two-sided 95 % interval.
@@ -205,21 +203,12 @@ def run(study: Study, *, workers: int | None = None, scheduler: str | None = Non
     address)."""
     todo = tasks(study)
     desc = f"whole-robot Monte Carlo ({len(todo)} runs)"
-    if scheduler:
-        from dask.distributed import Client, as_completed
+    return map_batches(run_tasks, todo, desc, workers=workers, scheduler=scheduler)
 
-        with Client(scheduler) as client, progress.bar(len(todo), desc) as bar:
-            futures = client.map(run_task, todo, pure=False)
-            for _ in as_completed(futures):
-                bar.update()
-            return list(client.gather(futures))
-    workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        return [run_task(t) for t in progress.track(todo, desc)]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        chunk = max(1, min(8, len(todo) // (8 * workers)))
-        return list(progress.track(pool.map(run_task, todo, chunksize=chunk), desc,
-                                   total=len(todo)))
+
+def run_tasks(batch: list[Task]) -> list[dict[str, Any]]:
+    """``run_task`` over a batch (``studies.batch``: one worker call, one compiled loop)."""
+    return [run_task(t) for t in batch]
 
 
 def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:

@@ -1,0 +1,96 @@
+"""Many runs per worker: a study's tasks in batches, each batch one call in one process.
+
+A study is many closed-loop runs of one compiled loop that differ only in data (a plant, a
+seed, sensor errors). Sent one by one to a pool, every run pays its own pickling, its own
+scenario load and reference sampling, and the pool's round trip; sent in batches, a worker
+loads what the batch shares once (``group``) and keeps the compiled loop it built for the
+first run (``sim.loop.compiled_runner`` is cached per process) for every other one. Results
+come back in task order whatever the number of workers or the order batches finish in, so a
+study's numbers do not depend on how it was spread.
+
+``map_batches`` runs a batch function over batches locally (processes; 1 worker: this
+process) or on a Dask cluster (``dask.distributed``): the same call either way.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any, TypeVar
+
+from ..core import progress
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: Batches per worker: enough that the last batches balance the load, few enough that the
+#: per-batch cost (a process round trip, a scenario load) stays small against the runs.
+BATCHES_PER_WORKER = 4
+
+
+def batches(tasks: Sequence[T], workers: int,
+            per_worker: int = BATCHES_PER_WORKER) -> list[list[T]]:
+    """``tasks`` cut into contiguous batches of nearly equal size (order kept): about
+    ``per_worker`` a worker, at least one task each."""
+    n = len(tasks)
+    count = max(1, min(n, workers * per_worker))
+    edges = [round(k * n / count) for k in range(count + 1)]
+    return [list(tasks[a:b]) for a, b in itertools.pairwise(edges) if b > a]
+
+
+def map_batches(run_batch: Callable[[list[T]], list[R]], tasks: Sequence[T], desc: str, *,
+                workers: int | None = None, scheduler: str | None = None) -> list[R]:
+    """``run_batch`` over batches of ``tasks``; the results of every task, in task order.
+
+    Parameters
+    ----------
+    run_batch : callable
+        list of tasks -> list of results (one per task, in order); importable by the workers
+        (a module-level function), tasks picklable.
+    tasks : sequence
+        The study's tasks.
+    desc : str
+        The progress bar's text (one step per task).
+    workers : int, optional
+        Local processes (default: all cores; 1 runs in this process).
+    scheduler : str, optional
+        A Dask scheduler address (``tcp://host:8786``); then ``workers`` is not used.
+    """
+    if scheduler:
+        return _on_dask(run_batch, tasks, desc, scheduler)
+    workers = workers or os.cpu_count() or 1
+    parts = batches(tasks, workers)
+    done: dict[int, list[R]] = {}
+    with progress.bar(len(tasks), desc) as bar:
+        if workers == 1:
+            for k, part in enumerate(parts):
+                done[k] = run_batch(part)
+                bar.update(len(part))
+        else:
+            with ProcessPoolExecutor(max_workers=min(workers, len(parts))) as pool:
+                futures = {pool.submit(run_batch, part): k for k, part in enumerate(parts)}
+                for fut in as_completed(futures):
+                    k = futures[fut]
+                    done[k] = fut.result()
+                    bar.update(len(parts[k]))
+    return [r for k in range(len(parts)) for r in done[k]]
+
+
+def _on_dask(run_batch: Callable[[list[T]], list[R]], tasks: Sequence[T], desc: str,
+             scheduler: str) -> list[R]:
+    """``map_batches`` on the Dask cluster at ``scheduler`` (its workers' threads as workers)."""
+    from dask.distributed import Client
+    from dask.distributed import as_completed as dask_completed
+
+    with Client(scheduler) as client:
+        workers = max(1, sum(client.nthreads().values()))
+        parts = batches(tasks, workers)
+        futures = client.map(run_batch, parts, pure=False)
+        index = {f.key: k for k, f in enumerate(futures)}
+        with progress.bar(len(tasks), desc) as bar:
+            for fut in dask_completed(futures):
+                bar.update(len(parts[index[fut.key]]))
+        results: list[Any] = client.gather(futures)
+    return [r for part in results for r in part]

@@ -1,0 +1,62 @@
+"""Batched study runs: the same numbers as the per-run path, in task order; the compiled
+feasibility solve equals CasADi's virtual machine."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sbtwr.robot import params
+from sbtwr.run import run_scenario
+from sbtwr.scenario import feasibility, scenarios
+from sbtwr.studies import batch, montecarlo
+
+
+def test_batches_keep_order_and_cover_every_task():
+    tasks = list(range(23))
+    for workers in (1, 2, 5, 40):
+        parts = batch.batches(tasks, workers)
+        assert [t for p in parts for t in p] == tasks
+        assert all(parts) and len(parts) <= max(1, workers * batch.BATCHES_PER_WORKER)
+        sizes = [len(p) for p in parts]
+        assert max(sizes) - min(sizes) <= 1
+
+
+def test_a_batch_gives_the_metrics_of_the_per_run_path():
+    plants = montecarlo.draw(2, seed=4)
+    changes = (("duration", 1.5),)
+    tasks = [montecarlo.Task(i, tuple(map(float, p)), v, "circle", changes, 0.05)
+             for v in ("smc", "fbfn") for i, p in enumerate(plants)]
+    got = montecarlo.run_tasks(tasks)
+    for task, r in zip(tasks, got, strict=True):
+        sc = scenarios.load("circle", dict(changes))  # the per-run path, from scratch
+        plant = params.validate(dict(zip(params.names(), task.plant, strict=True)))
+        res = run_scenario(sc.with_changes(plant=plant, plant_events=()), task.variant)
+        assert r["index"] == task.index and r["variant"] == res.variant
+        assert {k: r[k] for k in res.metrics} == res.metrics  # bit for bit, every metric
+    assert got[0]["rms_position_error_m"] != got[1]["rms_position_error_m"]  # the draws differ
+
+
+def test_map_batches_in_this_process_and_in_workers_agree():
+    kw = {"desc": "test"}
+    one = batch.map_batches(_squares, list(range(7)), workers=1, **kw)
+    two = batch.map_batches(_squares, list(range(7)), workers=2, **kw)
+    assert one == two == [k * k for k in range(7)]
+
+
+def _squares(part: list[int]) -> list[int]:
+    return [k * k for k in part]
+
+
+@pytest.mark.tools("cc")
+def test_compiled_feasibility_equals_the_virtual_machine():
+    sc = scenarios.load("figure8", {"duration": 3.0})
+    ref = sc.reference_samples()
+    p = sc.plant.vector()
+    got = feasibility.requirements(ref, p)
+    cols = [ref[:, feasibility.ref_columns()[k]]
+            for k in ("vdot_r", "v_r", "omega_r", "omegadot_r")]
+    alpha, res, tau = feasibility._solver(ref.shape[0])(*cols, p)
+    assert feasibility._compiled(feasibility._CHUNK) is not None
+    np.testing.assert_array_equal(got[0], np.asarray(alpha).ravel())
+    np.testing.assert_array_equal(got[1], np.asarray(res).ravel())
+    np.testing.assert_array_equal(got[2], np.asarray(tau).T)

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from sbtwr.core import cbuild
 from sbtwr.host_c import sil
+
+from .timing import Paired, interleave, timed
 
 MAIN = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -31,7 +34,7 @@ int sil_run(const double *x0, const double *theta0, const double *ref, const dou
             double friction, double *X, double *LOG, double *TH);
 
 /* argv: input file (x0[7], p[NP], gains[G], ref[n*7]), n, G, nlog, repeats; prints the
- * seconds of each run, then the final state. */
+ * seconds of each run (wall clock, then the process's CPU time), then the final state. */
 int main(int argc, char **argv)
 {
     int n = atoi(argv[2]), G = atoi(argv[3]), nlog = atoi(argv[4]), reps = atoi(argv[5]);
@@ -46,14 +49,17 @@ int main(int argc, char **argv)
     if (f) fclose(f);
     if (!ok || !g || !ref || !X || !LOG) return 2;
     for (int r = 0; r <= reps; r++) {  /* run 0 is the warm-up */
-        struct timespec t0, t1;
+        struct timespec t0, t1, c0, c1;
         clock_gettime(CLOCK_MONOTONIC, &t0);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
         int done = sil_run(x0, NULL, ref, p, 0, p, 0, g, n, 1, 1e-3, 1, 50.0, 1.0, 0.0,
                            X, LOG, NULL);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
         clock_gettime(CLOCK_MONOTONIC, &t1);
         if (done != n) return 3;
         double sec = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
-        if (r > 0) printf("%.9f\n", sec);
+        double cpu = (double)(c1.tv_sec - c0.tv_sec) + 1e-9 * (double)(c1.tv_nsec - c0.tv_nsec);
+        if (r > 0) printf("%.9f %.9f\n", sec, cpu);
     }
     for (int i = 0; i < 7; i++) printf("%.17g ", X[8 * (n - 1) + i]);
     printf("\n");
@@ -62,30 +68,45 @@ int main(int argc, char **argv)
 """
 
 
-def run(x0: np.ndarray, p: np.ndarray, gains: np.ndarray, ref: np.ndarray,
-        repeats: int = 9) -> dict[str, Any]:
-    """Median wall time of the plain C loop over ``ref`` (n+1, 7) and its final state."""
+def _build_plain(d: Path, x0: np.ndarray, p: np.ndarray, gains: np.ndarray, ref: np.ndarray
+                 ) -> tuple[list[str], str]:
+    """The plain C loop's program built in ``d`` and its input written: (the command without
+    its repeat count, the compiler)."""
     srcs = sil.sources("smc")
     n = ref.shape[0] - 1
     cc = cbuild.host_compiler()
-    with tempfile.TemporaryDirectory() as td:
-        d = Path(td)
-        for name, text in srcs.items():
-            (d / name).write_text(text)
-        (d / "main.c").write_text(MAIN)
-        exe = d / "plain"
-        c_files = [str(d / f) for f in ("main.c", "sil_loop.c", "sil_plant.c",
-                                         "sbtwr_controller.c")]
-        subprocess.run([cc, "-O2", "-std=c99", "-DSBTWR_DOUBLE", "-I", str(d), *c_files,
-                        "-o", str(exe), "-lm"], check=True, capture_output=True)
-        inp = d / "in.bin"
-        inp.write_bytes(np.concatenate([x0, p, gains, ref[:n].ravel()]).astype("<f8").tobytes())
-        nlog = 2 + 12 + 1
-        out = subprocess.run([str(exe), str(inp), str(n), str(gains.size), str(nlog),
-                              str(repeats)], check=True, capture_output=True, text=True)
+    for name, text in srcs.items():
+        (d / name).write_text(text)
+    (d / "main.c").write_text(MAIN)
+    exe = d / "plain"
+    c_files = [str(d / f) for f in ("main.c", "sil_loop.c", "sil_plant.c",
+                                     "sbtwr_controller.c")]
+    subprocess.run([cc, "-O2", "-std=c99", "-DSBTWR_DOUBLE", "-I", str(d), *c_files,
+                    "-o", str(exe), "-lm"], check=True, capture_output=True)
+    inp = d / "in.bin"
+    inp.write_bytes(np.concatenate([x0, p, gains, ref[:n].ravel()]).astype("<f8").tobytes())
+    nlog = 2 + 12 + 1
+    return [str(exe), str(inp), str(n), str(gains.size), str(nlog)], cc
+
+
+def _run_plain(cmd: list[str], repeats: int) -> tuple[list[tuple[float, float]], np.ndarray]:
+    """(wall, CPU) seconds of each of ``repeats`` runs (after the program's warm-up run) and
+    the final state."""
+    out = subprocess.run([*cmd, str(repeats)], check=True, capture_output=True, text=True)
     lines = out.stdout.split("\n")
-    times = [float(t) for t in lines[:repeats]]
-    x_final = np.array([float(v) for v in lines[repeats].split()])
+    times = [tuple(float(v) for v in t.split()) for t in lines[:repeats]]
+    return ([(w, c) for w, c in times],
+            np.array([float(v) for v in lines[repeats].split()]))
+
+
+def run(x0: np.ndarray, p: np.ndarray, gains: np.ndarray, ref: np.ndarray,
+        repeats: int = 9) -> dict[str, Any]:
+    """Median wall time of the plain C loop over ``ref`` (n+1, 7) and its final state."""
+    n = ref.shape[0] - 1
+    with tempfile.TemporaryDirectory() as td:
+        cmd, cc = _build_plain(Path(td), x0, p, gains, ref)
+        clocks, x_final = _run_plain(cmd, repeats)
+    times = [w for w, _ in clocks]
     med = float(np.median(times))
     return {"name": "plain C loop: generated C model (RK4) + generated C controller, "
                     "timed in C",
@@ -93,6 +114,18 @@ def run(x0: np.ndarray, p: np.ndarray, gains: np.ndarray, ref: np.ndarray,
                        "sbtwr_controller.c; clock_gettime around sil_run (bench/plain_c.py)",
             "wall_s": med, "spread": (max(times) - min(times)) / med, "sim_s": n * 1e-3,
             "x_final": x_final}
+
+
+def interleaved(ours: Callable[[], object], x0: np.ndarray, p: np.ndarray, gains: np.ndarray,
+                ref: np.ndarray, alternations: int = 21) -> tuple[Paired, Paired]:
+    """``ours`` (a callable running the same loop) and the plain C loop timed alternately
+    (``timing.interleave``): a = ours, b = plain C, each pair one right after the other; (wall
+    clock, CPU time). The plain C program times its loop inside (its start and its input's
+    reading are outside)."""
+    with tempfile.TemporaryDirectory() as td:
+        cmd, _ = _build_plain(Path(td), x0, p, gains, ref)
+        wall, cpu = interleave(timed(ours), lambda: _run_plain(cmd, 1)[0][0], alternations)
+    return wall, cpu
 
 
 MAIN_MEASURED = r"""

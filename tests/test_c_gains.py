@@ -78,9 +78,10 @@ def test_init_refuses_unusable_gains_and_names_the_gain(libs, name, changes, ref
 @pytest.mark.tools("cc")
 def test_what_the_floor_protects(libs, name):
     """With Delta_p = 0 (here r1 = r2 = 0, written into an initialised state behind init's
-    back) the regularised 1/Delta_p is 0 / eps_delta^2: finite at eps_delta's float floor, but
-    at 1e-25 eps_delta^2 underflows in float and every step fails (the reported r1 = r2 = 0
-    with a tiny eps_delta), which is why init refuses both."""
+    back, then set_params so that the values of params and gains alone the state keeps are
+    those of the new gains) the regularised 1/Delta_p is 0 / eps_delta^2: finite at eps_delta's
+    float floor, but at 1e-25 eps_delta^2 underflows in float and every step fails (the
+    reported r1 = r2 = 0 with a tiny eps_delta), which is why init refuses both."""
     spec = cctl.manifest()["controllers"][name]
     floor = next(r["floor"] for r in spec["gain_rules"] if r["gains"] == ["eps_delta"])
     c = libs["float"].controller(name)
@@ -89,6 +90,7 @@ def test_what_the_floor_protects(libs, name):
         assert c.init(st, table_i().vector(), c.default_gains) == 0
         for k, v in (("r1", 0.0), ("r2", 0.0), ("eps_delta", eps)):
             st.struct.gains[c.gain_names.index(k)] = v
+        assert c.set_params(st, table_i().vector()) == 0  # prepares the state's values anew
         status, u, _ = c.step(st, X, REF)
         if ok:
             assert status == 0 and np.all(np.isfinite(u))

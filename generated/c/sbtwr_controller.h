@@ -6,8 +6,8 @@
  * derive/control/adaptive.py (fbfn_program), derive/control/fbfn.py; rendered by
  * derive/codegen/c_backend.py. Do not edit.
  * Operations after CSE (+ - * / and function calls, per step):
- *   sbtwr_smc_step 218
- *   sbtwr_fbfn_step 3557
+ *   sbtwr_smc_step 175
+ *   sbtwr_fbfn_step 3514
  *
  * Contract: C99 (C++ callers: the declarations are extern "C"); no heap, no static mutable
  * state, re-entrant (the caller owns the state struct and may run any number of controllers
@@ -381,6 +381,7 @@ extern const sbtwr_real sbtwr_table1_params[SBTWR_N_PARAMS];
 /* From derive/control/laws.py (controller_program): backstepping sliding-mode tracking controller, Section III, derived. */
 #define SBTWR_SMC_N_GAINS 14u
 #define SBTWR_SMC_N_DIAG 12u
+#define SBTWR_SMC_N_PRE 18u /* values of params and gains alone, in the state */
 /* gains: index, unit, "> 0" if init requires it positive. */
 #define SBTWR_SMC_GAIN_k1 0u /* k1 [1/s], > 0 */
 #define SBTWR_SMC_GAIN_k2 1u /* k2 [1/s], > 0 */
@@ -420,6 +421,9 @@ extern const sbtwr_real sbtwr_table1_params[SBTWR_N_PARAMS];
 typedef struct {
     sbtwr_real params[SBTWR_N_PARAMS]; /* the controller's model parameters (copied by init) */
     sbtwr_real gains[SBTWR_SMC_N_GAINS]; /* gains (copied by init) */
+    /* The step's values of params and gains alone, written by init and set_params. */
+    sbtwr_real pre[SBTWR_SMC_N_PRE];
+    uint32_t pre_ok; /* 1 if every entry of pre is finite (else every step fails NUMERIC) */
     uint32_t magic; /* 0xBAA76671u after a successful init, 0 after a failed one */
 } sbtwr_smc_state;
 
@@ -457,6 +461,7 @@ sbtwr_status sbtwr_smc_step(const sbtwr_smc_state *state, const sbtwr_real x[SBT
 #define SBTWR_FBFN_N_GAINS 35u
 #define SBTWR_FBFN_N_DIAG 17u
 #define SBTWR_FBFN_N_THETA 325u /* adapted parameters held in the state */
+#define SBTWR_FBFN_N_PRE 27u /* values of params and gains alone, in the state */
 /* gains: index, unit, "> 0" if init requires it positive. */
 #define SBTWR_FBFN_GAIN_k1 0u /* k1 [1/s], > 0 */
 #define SBTWR_FBFN_GAIN_k2 1u /* k2 [1/s], > 0 */
@@ -523,6 +528,9 @@ sbtwr_status sbtwr_smc_step(const sbtwr_smc_state *state, const sbtwr_real x[SBT
 typedef struct {
     sbtwr_real params[SBTWR_N_PARAMS]; /* the controller's model parameters (copied by init) */
     sbtwr_real gains[SBTWR_FBFN_N_GAINS]; /* gains (copied by init) */
+    /* The step's values of params and gains alone, written by init and set_params. */
+    sbtwr_real pre[SBTWR_FBFN_N_PRE];
+    uint32_t pre_ok; /* 1 if every entry of pre is finite (else every step fails NUMERIC) */
     /* Adapted parameters, double-buffered: theta[active] is the current theta (theta0 at init,
      * then each OK step's theta_next); a step computes into the other half and, only if it
      * succeeds, makes it current, so nothing is copied per step. Read it with

@@ -26,6 +26,7 @@ import sympy as sp
 from ...model import symbols as s
 from ...output import header_line
 from ..program import Program
+from . import prepare as prep
 from .config import CConfig, CUnit
 from .lower import CBody, c_identifier, lower, without_output
 from .printer import MATH_MACROS, c_literal
@@ -204,6 +205,10 @@ class ControllerSpec:
     #: The body without the diagnostics, for steps with diag_out == NULL (``CConfig``'s
     #: ``lean_max_ops``); None if there is none.
     lean: CBody | None = None
+    #: The values of p and gains alone, computed by init and set_params into the state's
+    #: ``pre`` (``prepare.split``); None if the step has none.
+    prepare: CBody | None = None
+    n_pre: int = 0
 
     @property
     def adaptive(self) -> bool:
@@ -226,6 +231,8 @@ class ControllerSpec:
         """The state struct's fields in order: [name, C type, shape] (for FFI mirrors)."""
         out: list[list[Any]] = [["params", "sbtwr_real", [n_params]],
                                 ["gains", "sbtwr_real", [len(self.gains)]]]
+        if self.prepare is not None:
+            out += [["pre", "sbtwr_real", [self.n_pre]], ["pre_ok", "uint32_t", []]]
         if self.adaptive:
             out.append(["theta", "sbtwr_real", [2, self.n_theta]])
             if self.compensated:
@@ -292,8 +299,14 @@ def controller_spec(program: Program, config: CConfig, table: Mapping[sp.Symbol,
         d = outs["diag"]
         diag_names = _listed_names(d.doc, d.exprs.rows * d.exprs.cols, "diag")
     positive = frozenset(sym for sym, info in table.items() if info.positive)
-    body = lower(program, {n: n for n in args}, {n: n for n in outs}, config.printer,
-                 positive)
+    cut = prep.split(program)
+    prepared = None
+    if cut is not None:
+        prepared = lower(cut.prepare, {"p": "p", "gains": "gains"}, {"pre": "pre"},
+                         config.printer, positive)
+        program = cut.step
+    body = lower(program, {a.name: a.name for a in program.args}, {n: n for n in outs},
+                 config.printer, positive)
     magic = int(hashlib.sha256(prefix.encode()).hexdigest()[:8], 16) | 1
     lean = None
     if "diag" in outs and 0 < body.ops <= config.lean_max_ops:
@@ -315,6 +328,8 @@ def controller_spec(program: Program, config: CConfig, table: Mapping[sp.Symbol,
         body=body,
         magic=f"0x{magic:08X}u",
         lean=lean,
+        prepare=prepared,
+        n_pre=0 if cut is None else cut.n,
         relations=c_relations(program, args["gains"].symbols,
                               [e.name for e in _entries(args["gains"].symbols, table,
                                                         "gains", need_info=True)]),

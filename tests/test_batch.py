@@ -48,8 +48,12 @@ def _squares(part: list[int]) -> list[int]:
 
 
 @pytest.mark.tools("cc")
-def test_compiled_feasibility_equals_the_virtual_machine():
-    sc = scenarios.load("figure8", {"duration": 3.0})
+@pytest.mark.parametrize("name", ["figure8", "circle"])
+def test_compiled_feasibility_equals_the_virtual_machine(name):
+    """Compiled, on the rows that change by more than rounding (``SAME``): the values of
+    solving every row in CasADi's virtual machine (figure8: every row changes; the circle's
+    rates are constant but for rounding after the ramp)."""
+    sc = scenarios.load(name, {"duration": 6.0})
     ref = sc.reference_samples()
     p = sc.plant.vector()
     got = feasibility.requirements(ref, p)
@@ -57,6 +61,9 @@ def test_compiled_feasibility_equals_the_virtual_machine():
             for k in ("vdot_r", "v_r", "omega_r", "omegadot_r")]
     alpha, res, tau = feasibility._solver(ref.shape[0])(*cols, p)
     assert feasibility._compiled(feasibility._CHUNK) is not None
-    np.testing.assert_array_equal(got[0], np.asarray(alpha).ravel())
-    np.testing.assert_array_equal(got[1], np.asarray(res).ravel())
-    np.testing.assert_array_equal(got[2], np.asarray(tau).T)
+    tol = {"rtol": 0.0, "atol": 0.0 if name == "figure8" else 1e-12}
+    np.testing.assert_allclose(got[0], np.asarray(alpha).ravel(), **tol)
+    np.testing.assert_allclose(got[1], np.asarray(res).ravel(), **tol)
+    np.testing.assert_allclose(got[2], np.asarray(tau).T, **tol)
+    solved = np.unique(feasibility._anchors(np.stack(cols))).size
+    assert solved < ref.shape[0] if name == "circle" else solved == ref.shape[0]

@@ -122,20 +122,37 @@ def _solve(cols: list[np.ndarray], p: np.ndarray) -> tuple[np.ndarray, ...]:
     return tuple(np.concatenate(q) for q in parts)
 
 
+#: Reference rows within this of a solved row (relative, each input: |change| <= SAME (1 +
+#: |value|)) reuse its solution: a circle's rates are constant but for rounding (40,001 rows,
+#: 3,002 real changes, 14,000 rounding-level ones). The solution moves by about its slope times
+#: that (the tilt by ~1e-13 rad), far below the 3 decimals the check reports.
+SAME = 1e-12
+
+
+def _anchors(cols: np.ndarray) -> np.ndarray:
+    """Index (n,) of the row each row reuses the solution of (``SAME``): itself, or an earlier
+    row it is within SAME of; the anchors are the rows solved."""
+    n = cols.shape[1]
+    new = np.ones(n, dtype=bool)
+    new[1:] = np.any(np.abs(np.diff(cols, axis=1)) > SAME * (1 + np.abs(cols[:, 1:])), axis=0)
+    while True:  # a row drifted beyond SAME from its anchor becomes one (a few passes)
+        anchor = np.flatnonzero(new)[np.cumsum(new) - 1]
+        far = np.any(np.abs(cols - cols[:, anchor]) > SAME * (1 + np.abs(cols)), axis=0)
+        if not far.any():
+            return anchor
+        new |= far
+
+
 def requirements(ref: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Steady tilt (n,), its residual (n,; not ~0 where no tilt holds v_r_dot) and wheel
-    torques (n, 2) for reference rows ``ref`` (n, 7) and parameters p (n_params,).
-
-    A row whose four inputs equal the previous row's is not solved again (references hold
-    their rates over long stretches: a circle's 40,001 rows have 3,002 changes), so the
-    values are those of solving every row."""
+    torques (n, 2) for reference rows ``ref`` (n, 7) and parameters p (n_params,); a row within
+    ``SAME`` of an earlier solved row takes that row's values."""
     col = ref_columns()
     rows = np.atleast_2d(ref)
     cols = np.stack([rows[:, col[k]] for k in ("vdot_r", "v_r", "omega_r", "omegadot_r")])
-    new = np.ones(rows.shape[0], dtype=bool)
-    new[1:] = np.any(cols[:, 1:] != cols[:, :-1], axis=0)
-    which = np.cumsum(new) - 1  # row -> its solved row
-    alpha, res, tau = _solve(list(np.ascontiguousarray(cols[:, new])), p)
+    anchor = _anchors(cols)
+    solved, which = np.unique(anchor, return_inverse=True)
+    alpha, res, tau = _solve(list(np.ascontiguousarray(cols[:, solved])), p)
     return alpha[which], res[which], tau[which]
 
 

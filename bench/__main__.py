@@ -25,6 +25,7 @@ from sbtwr.scenario import scenarios
 from sbtwr.sim.loop import ClosedLoop, Sensing, SimConfig
 
 from . import (
+    active_rules,
     closed_loop,
     derivation,
     embedded,
@@ -121,9 +122,22 @@ def closed_loop_section(quick: bool) -> tuple[list[str], dict[str, Any]]:
         lines.append(f"| {r['name']} | {r['wall_s'] * 1e3:.2f} | {r['sim_s'] / r['wall_s']:.0f}x"
                      f" | {r['wall_s'] / ours:.2f} | {dx:.1e} | {r['spread']:.0%} |")
     lines += ["", "Commands:", ""] + [f"* {r['name']}: `{r['command']}`" for r in rows]
-    plain_ratio = ours / plain["wall_s"]
-    lines += ["", f"* ours within 1.5x of the plain C loop: {_met(plain_ratio <= 1.5)} "
-              f"(ours / plain C = {plain_ratio:.2f})",
+    wall, cpu = plain_c.interleaved(lambda: ClosedLoop(ctl, SimConfig()).run(sc.x0, ref, p, p, g),
+                                    sc.x0, p, g, ref, alternations=21)
+    lines += ["", "Ours against the plain C loop, interleaved (`bench.timing.interleave`: 21 "
+              "alternations, ours then plain C then plain C then ours ..., each pair one right "
+              "after the other, so a load that comes and goes hits both alike):", "",
+              "| clock | ratio (median of the pairs) | 10th-90th percentile of the pairs | "
+              "min / min | ours min [ms] | plain C min [ms] |", "|---|---|---|---|---|---|"]
+    for clock, pr in (("wall", wall), ("CPU (this process; the C program's)", cpu)):
+        lo, hi = pr.ratio_range
+        lines.append(f"| {clock} | {pr.ratio:.2f} | {lo:.2f}-{hi:.2f} | "
+                     f"{pr.ratio_of_minima:.2f} | {min(pr.a) * 1e3:.2f} | "
+                     f"{min(pr.b) * 1e3:.2f} |")
+    plain_ratio = cpu.ratio
+    lines += ["", f"* ours within 1.2x of the plain C loop (CPU, median of the pairs): "
+              f"{_met(plain_ratio <= 1.2)} ({plain_ratio:.2f}; load average "
+              f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores while measured)",
               f"* issue #3: a 20 s circle at 1 kHz in under 20 ms once compiled: "
               f"{_met(ours < 0.020)} ({ours * 1e3:.2f} ms)"]
     zoh = [r for r in rows if "ZOH" in r["name"] or "python-control" in r["name"]]
@@ -209,7 +223,7 @@ def step_cost_section() -> list[str]:
              "float | CasADi Function.generate x86-64 double | ours / CasADi | M4 float | "
              "M4 double |", "|---|---|---|---|---|---|---|---|"]
     ok_casadi = True
-    targets = {"smc": 650, "fbfn": 6000}  # issue #13
+    targets = {"smc": 600, "fbfn": 4000}  # issue #21 (the firmware call: diag_out NULL)
     m4_ok = []
     for r in host:
         prefix = manifest["controllers"][r["controller"]]["prefix"]
@@ -235,8 +249,11 @@ def step_cost_section() -> list[str]:
     for name, d, target in m4_ok:
         lines.append(f"* {name} at most {target:,} instructions per step on the M4 in float "
                      f"(typical): {_met(d['typical'] <= target)} ({d['typical']:,}); worst "
-                     f"within 1.2x of typical: {_met(d['worst'] <= 1.2 * d['typical'])} "
+                     f"within 1.05x of typical: {_met(d['worst'] <= 1.05 * d['typical'])} "
                      f"({d['worst'] / d['typical']:.2f})")
+    lines += ["", "The step's values of params and gains alone are computed by init and "
+              "set_params (`derive/codegen/c/prepare.py`), not by the step.", ""]
+    lines += active_rules.section(bare[manifest["controllers"]["fbfn"]["prefix"]]["typical"])
     lines += ["", "Estimators (issue #10): one step with every sample delivered "
               "(`bench.embedded`, M4 -O2).", "",
               "| estimator | ops after CSE | M4 float | M4 double |", "|---|---|---|---|"]
@@ -250,19 +267,6 @@ def step_cost_section() -> list[str]:
     lines += ["", "Commands: `bench/step_cost.py` (callgrind `--toggle-collect=bench_region` "
               "over 1000 calls after a warm-up call), `bench.embedded."
               "instruction_counts` (QEMU mps2-an386, TCG plugin, -O2)."]
-    return lines
-
-
-def montecarlo_section() -> list[str]:
-    rows = throughput.run(n=60)
-    lines = ["## 3. Monte Carlo throughput (40 s circle runs, +-30 % plants)", "",
-             "| controller | workers | runs | wall [s] | runs / s |", "|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['controller']} | {r['workers']} | {r['runs']} | {r['wall_s']:.2f} |"
-                     f" {r['runs_per_s']:.1f} |")
-    lines += ["", "Command: `" + rows[-1]["command"] + "` (and the same with 1 worker). Wall "
-              "time includes starting the worker processes and their first load of the "
-              "compiled loop."]
     return lines
 
 
@@ -317,31 +321,45 @@ def embedded_section() -> list[str]:
             embedded.report(files, cctl.manifest(d)).rstrip("\n")]
 
 
+def sections(quick: bool) -> dict[str, Any]:
+    """The sections of BENCHMARKS.md in order: name -> function returning its lines."""
+    return {"closed-loop": lambda: closed_loop_section(quick)[0],
+            "measured-loop": measured_loop_section, "motor-loop": motor_loop_speed.section,
+            "step-cost": step_cost_section, "montecarlo": throughput.section,
+            "derivation": derivation_section, "scaling": scaling_section,
+            "embedded": embedded_section, "float-adaptation": float_adaptation.section}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench", description=__doc__)
     ap.add_argument("--quick", action="store_true", help="skip the slow baselines")
-    ap.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="default: BENCHMARKS.md (every section), none (--only)")
+    ap.add_argument("--only", choices=list(sections(False)), action="append",
+                    help="run only this section (repeatable); printed, written only to --out")
     args = ap.parse_args(argv)
+    out = args.out or (None if args.only else ROOT / "BENCHMARKS.md")
     t0 = time.perf_counter()
     controllers.load("smc")
     scenarios.load("circle")
-    sections = []
-    for fn in (lambda: closed_loop_section(args.quick)[0], measured_loop_section,
-               motor_loop_speed.section, step_cost_section, montecarlo_section,
-               derivation_section, scaling_section, embedded_section,
-               float_adaptation.section):
+    parts = []
+    for name, fn in sections(args.quick).items():
+        if args.only and name not in args.only:
+            continue
         part = fn()
         print("\n".join(part), flush=True)
-        sections.append(part)
+        parts.append(part)
+    if out is None:
+        return 0
     head = ["# Benchmarks", "", "Written by `make bench` (`python -m bench"
             + (" --quick" if args.quick else "") + "`): every figure below was measured in "
             "one run on this machine; timings are medians of at least 5 runs after a warm-up, "
             "ratios are between figures of the same run, instruction counts are exact.", "",
             "Machine:", "", *[f"* {m}" for m in machine()], ""]
     tail = ["", f"Total benchmark time: {time.perf_counter() - t0:.0f} s."]
-    text = "\n".join(head + [line for part in sections for line in [*part, ""]] + tail) + "\n"
-    args.out.write_text(text)
-    print(f"\nwrote {args.out}")
+    text = "\n".join(head + [line for part in parts for line in [*part, ""]] + tail) + "\n"
+    out.write_text(text)
+    print(f"\nwrote {out}")
     return 0
 
 

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core import defaults
 from ..core.errors import InputError
 from ..core.schema import Array, Integer, Map, Number, Table, Text
 from ..results import tables as report
@@ -45,6 +46,7 @@ from ..robot import params
 from ..robot.params import ParameterError
 from ..run import run_scenario
 from ..scenario import scenarios
+from . import study as study_files
 from .batch import map_batches
 from .montecarlo import EXCLUDED
 
@@ -89,10 +91,10 @@ class Study:
     scenarios: tuple[str, ...]
     variants: tuple[str, ...]
     n: int
-    seed: int = 0
-    success_error: float = 0.05
+    seed: int = defaults.get("robot_montecarlo.seed")
+    success_error: float = defaults.get("robot_montecarlo.success_error")
     duration: float | None = None  # [s]; None: the scenario's
-    spread: float = 0.3
+    spread: float = defaults.get("robot_montecarlo.spread")
     spread_of: tuple[tuple[str, float], ...] = ()  # per-parameter spreads
     mount_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gyro_bias: float = 0.0
@@ -104,7 +106,6 @@ class Study:
 def load(name_or_file: str | Path = "robot", **overrides: Any) -> Study:
     """A study file (bundled name or TOML file) checked against ``robot_spec()``; scenarios
     and variants resolved; ``overrides`` replace fields (``n=20``)."""
-    from . import study as study_files
 
     d = study_files.load(name_or_file, robot_spec())
     dr = d["draw"]

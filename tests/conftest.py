@@ -16,13 +16,60 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import tools  # noqa: E402  (tests/ is on sys.path from here on)
 
+#: Tools ``--quick`` keeps: the host compiler, whose builds are cached (~/.cache/sbtwr).
+QUICK_TOOLS = frozenset({"cc"})
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--quick", action="store_true",
+                     help="`make test-quick`: leave out the slow tests, those that need a tool "
+                          "other than the host compiler, and those that run the derivation "
+                          "(SymPy); the summary lists what was left out")
+
+
+def _derives(path: Path, memo: dict[Path, bool] = {}) -> bool:  # noqa: B006 (a cache)
+    """The test module runs the derivation (imports ``sbtwr.derive``)."""
+    if path not in memo:
+        text = path.read_text()
+        memo[path] = "sbtwr.derive" in text or "from sbtwr import derive" in text
+    return memo[path]
+
+
+def quick_reason(item: pytest.Item) -> str | None:
+    """Why ``--quick`` leaves ``item`` out, or None if it runs."""
+    if item.get_closest_marker("slow"):
+        return "slow (fuzzing, MISRA, Cortex-M4F under QEMU, wheel install)"
+    needs = sorted({t for m in item.iter_markers("tools") for t in m.args} - QUICK_TOOLS)
+    if needs:
+        return "needs " + ", ".join(needs)
+    if {"mech", "model"} & set(getattr(item, "fixturenames", ())) or _derives(item.path):
+        return "runs the derivation (SymPy; `make derive`, the full `make test`)"
+    return None
+
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Long tests first (slow ones, and the xdist groups: modules kept on one worker for a costly
-    module fixture): xdist hands tests out in this order, so a long test collected last would
-    leave the other worker idle at the end."""
+    """``--quick``: deselect what ``quick_reason`` names. Then long tests first (slow ones, and
+    the xdist groups: modules kept on one worker for a costly module fixture): xdist hands tests
+    out in this order, so a long test collected last would leave the other worker idle at the
+    end."""
+    if config.getoption("--quick"):
+        left: dict[str, int] = {}
+        keep, dropped = [], []
+        for item in items:
+            why = quick_reason(item)
+            if why is None:
+                keep.append(item)
+            else:
+                dropped.append(item)
+                left[why] = left.get(why, 0) + 1
+        config.hook.pytest_deselected(items=dropped)
+        items[:] = keep
+        config.stash[QUICK_LEFT] = left
     items.sort(key=lambda item: not (item.get_closest_marker("slow")
                                      or item.get_closest_marker("xdist_group")))
+
+
+QUICK_LEFT = pytest.StashKey[dict]()
 
 
 def pytest_runtest_setup(item: pytest.Item) -> None:
@@ -55,6 +102,12 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
         entry[0] += 1
         entry[1].update(names)
     tr = terminalreporter
+    left = config.stash.get(QUICK_LEFT, None)
+    if left:
+        tr.write_sep("=", f"--quick left out {sum(left.values())} tests (`make test` runs them)",
+                     yellow=True)
+        for why, n in sorted(left.items()):
+            tr.write_line(f"  [{n}] {why}")
     if by_file:
         absent = sorted(set().union(*(e[1] for f in by_file.values() for e in f.values())))
         total = sum(e[0] for f in by_file.values() for e in f.values())

@@ -125,7 +125,6 @@ def test_the_cycle_finder_sees_a_cycle():
     assert cycles(edges) == [["a", "b", "c"]]
 
 
-@pytest.mark.xfail(strict=True, reason=PENDING)
 def test_no_private_names_of_other_modules():
     bad = [(importer, f"{imported}.{name}")
            for importer, imported, name, _ in imports(modules())

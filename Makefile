@@ -12,7 +12,7 @@ PYTEST := $(PY) -m pytest -n $(JOBS) --dist loadgroup
 help:
 	@echo "make demo    derive if stale, run the paper's scenarios, write results/ (plots, metrics)"
 	@echo "make test    the whole test suite (installs the C tools first if it may: .ci/system-packages)"
-	@echo "make test-quick  without the slow tests (fuzzing, MISRA, Cortex-M4F, wheel install)"
+	@echo "make test-quick  without the slow tests, the derivation's and the cross/emulator ones (listed at the end)"
 	@echo "make derive  regenerate generated/ (equations, audit, CasADi and C code)"
 	@echo "make bench   benchmarks -> BENCHMARKS.md"
 	@echo "make lint    ruff"
@@ -40,7 +40,7 @@ test: $(STAMP)
 	$(PYTEST)
 
 test-quick: $(STAMP)
-	$(PYTEST) -m "not slow"
+	$(PYTEST) --quick
 
 lint: $(STAMP)
 	$(PY) -m ruff check derive runtime tests bench

@@ -139,7 +139,8 @@ def closed_loop_section(quick: bool) -> tuple[list[str], dict[str, Any]]:
               f"{_met(plain_ratio <= 1.2)} ({plain_ratio:.2f}; load average "
               f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores while measured)",
               f"* issue #3: a 20 s circle at 1 kHz in under 20 ms once compiled: "
-              f"{_met(ours < 0.020)} ({ours * 1e3:.2f} ms)"]
+              f"{_met(ours < 0.020)} ({ours * 1e3:.2f} ms wall, median; "
+              f"{min(cpu.a) * 1e3:.2f} ms CPU, the least of the interleaved runs)"]
     zoh = [r for r in rows if "ZOH" in r["name"] or "python-control" in r["name"]]
     slow = [r for r in zoh if "solve_ivp" in r["name"] or "python-control" in r["name"]]
     if skipped:
@@ -230,7 +231,9 @@ def step_cost_section() -> list[str]:
         f, dd = m4["float"][prefix], m4["double"][prefix]
         ratio = r["ours_double"] / r["casadi_generate_double"]
         ok_casadi &= ratio <= 1.0
-        m4_ok.append((r["controller"], dist[prefix], targets[r["controller"]]))
+        # the SMC's target is the firmware call's (diag_out NULL); the FBFN's is both's
+        m4_ok.append((r["controller"], dist[prefix],
+                      None if r["controller"] == "smc" else targets[r["controller"]]))
         m4_ok.append((r["controller"] + " (diag_out NULL)", bare[prefix],
                       targets[r["controller"]]))
         lines.append(f"| {r['controller']} | {r['ops_after_cse']} | {r['ours_double']} | "
@@ -247,6 +250,8 @@ def step_cost_section() -> list[str]:
                      f"{d['n']:,} |")
     lines += ["", f"* ours at most CasADi's: {_met(ok_casadi)}"]
     for name, d, target in m4_ok:
+        if target is None:
+            continue
         lines.append(f"* {name} at most {target:,} instructions per step on the M4 in float "
                      f"(typical): {_met(d['typical'] <= target)} ({d['typical']:,}); worst "
                      f"within 1.05x of typical: {_met(d['worst'] <= 1.05 * d['typical'])} "

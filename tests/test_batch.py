@@ -67,3 +67,21 @@ def test_compiled_feasibility_equals_the_virtual_machine(name):
     np.testing.assert_allclose(got[2], np.asarray(tau).T, **tol)
     solved = np.unique(feasibility._anchors(np.stack(cols))).size
     assert solved < ref.shape[0] if name == "circle" else solved == ref.shape[0]
+
+
+def test_a_read_only_reference_keeps_its_rows_and_a_writable_one_does_not():
+    sc = scenarios.load("circle", {"duration": 3.0})
+    ref = sc.reference_samples()
+    p = sc.plant.vector()
+    expected = feasibility.requirements(ref.copy(), p)
+    ref.flags.writeable = False
+    feasibility.requirements(ref, p)
+    assert feasibility._last[0] is ref  # kept for the next draw of a batch
+    for got, want in zip(feasibility.requirements(ref, 1.1 * p), feasibility.requirements(
+            ref.copy(), 1.1 * p), strict=True):
+        np.testing.assert_array_equal(got, want)
+    writable = ref.copy()
+    feasibility.requirements(writable, p)
+    assert feasibility._last[0] is ref  # a writable array is never kept (it could change)
+    for got, want in zip(feasibility.requirements(ref, p), expected, strict=True):
+        np.testing.assert_array_equal(got, want)

@@ -20,6 +20,7 @@ import sys
 import tempfile
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -143,16 +144,31 @@ def _anchors(cols: np.ndarray) -> np.ndarray:
         new |= far
 
 
+#: The rows to solve of the last read-only reference asked about (``_rows``): a batch of runs
+#: of one scenario asks about the same array for every drawn plant.
+_last: list[Any] = [None, None]
+
+
+def _rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(the inputs of the rows to solve (4, m), their indices (m,), the solved row of every row
+    (n,)); kept for a read-only array that owns its data (it cannot have changed since)."""
+    if _last[0] is rows:
+        return _last[1]
+    col = ref_columns()
+    cols = np.stack([rows[:, col[k]] for k in ("vdot_r", "v_r", "omega_r", "omegadot_r")])
+    solved, which = np.unique(_anchors(cols), return_inverse=True)
+    out = (np.ascontiguousarray(cols[:, solved]), solved, which)
+    if not rows.flags.writeable and rows.base is None:
+        _last[:] = [rows, out]
+    return out
+
+
 def requirements(ref: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Steady tilt (n,), its residual (n,; not ~0 where no tilt holds v_r_dot) and wheel
     torques (n, 2) for reference rows ``ref`` (n, 7) and parameters p (n_params,); a row within
     ``SAME`` of an earlier solved row takes that row's values."""
-    col = ref_columns()
-    rows = np.atleast_2d(ref)
-    cols = np.stack([rows[:, col[k]] for k in ("vdot_r", "v_r", "omega_r", "omegadot_r")])
-    anchor = _anchors(cols)
-    solved, which = np.unique(anchor, return_inverse=True)
-    alpha, res, tau = _solve(list(np.ascontiguousarray(cols[:, solved])), p)
+    cols, _, which = _rows(np.atleast_2d(ref))
+    alpha, res, tau = _solve(list(cols), p)
     return alpha[which], res[which], tau[which]
 
 
@@ -162,32 +178,36 @@ def check(ref: np.ndarray, t: np.ndarray, p: np.ndarray, torque_limit: float,
     """Raise ``FeasibilityError`` naming the sample that exceeds a limit the most.
 
     ref (n, 7) reference rows at times t (n,) [s]; p (n_params,) the robot's parameters;
-    ``locate(k)`` an optional description of sample k's place (default its x_r, y_r)."""
-    alpha, res, tau = requirements(ref, p)
+    ``locate(k)`` an optional description of sample k's place (default its x_r, y_r).
+    Evaluated on the solved rows (``requirements``): a row that reuses a solution comes after
+    the row it reuses, so the first worst row is a solved one."""
+    cols, rows, _ = _rows(np.atleast_2d(ref))
+    alpha, res, tau = _solve(list(cols), p)
     c = ref_columns()
-    x, y, v, om, a, omd = (ref[:, c[n]] for n in ("x_r", "y_r", "v_r", "omega_r", "vdot_r",
-                                                   "omegadot_r"))
-    solved = np.abs(res) <= 1e-6 * (1 + np.abs(a))
+    solved = np.abs(res) <= 1e-6 * (1 + np.abs(cols[0]))
     tilt_ratio = np.where(solved, np.abs(alpha) / tilt_limit, np.inf)
     tau_ratio = np.max(np.abs(tau), axis=1) / torque_limit
     ratio = np.maximum(tilt_ratio, tau_ratio)
     if not np.any(ratio > 1.0):
         return
-    k = int(np.argmax(ratio))  # the worst sample (the first one if no tilt holds it)
+    j = int(np.argmax(ratio))  # the worst sample (the first one if no tilt holds it)
     if not np.all(solved):
-        k = int(np.flatnonzero(~solved)[0])
-    place = locate(k) if locate else f"(x_r, y_r) = ({x[k]:.3f}, {y[k]:.3f}) m"
+        j = int(np.flatnonzero(~solved)[0])
+    k = int(rows[j])
+    x, y, v, om, a, omd = (ref[k, c[n]] for n in ("x_r", "y_r", "v_r", "omega_r", "vdot_r",
+                                                   "omegadot_r"))
+    place = locate(k) if locate else f"(x_r, y_r) = ({x:.3f}, {y:.3f}) m"
     head = f"{where}: at t = {t[k]:.3f} s, {place}"
     override = ("refused before the run (set [reference] allow_infeasible = true, or pass "
                 "--allow-infeasible, to run it anyway)")
-    if tilt_ratio[k] >= tau_ratio[k]:
-        need = f"{abs(alpha[k]):.3f} rad" if solved[k] else "more than any tilt gives"
+    if tilt_ratio[j] >= tau_ratio[j]:
+        need = f"{abs(alpha[j]):.3f} rad" if solved[j] else "more than any tilt gives"
         raise FeasibilityError(
-            f"{head}, v_r_dot = {a[k]:.3f} m/s^2 at omega_r = {om[k]:.3f} rad/s needs a steady "
+            f"{head}, v_r_dot = {a:.3f} m/s^2 at omega_r = {om:.3f} rad/s needs a steady "
             f"tilt of {need}; the limit is {tilt_limit:g} rad: {override}")
-    wheel = int(np.argmax(np.abs(tau[k])))
+    wheel = int(np.argmax(np.abs(tau[j])))
     name = artifacts.load_json("parameters.json")["input"][wheel]["name"]
     raise FeasibilityError(
-        f"{head}, v_r = {v[k]:.3f} m/s, omega_r = {om[k]:.3f} rad/s, omega_r_dot = "
-        f"{omd[k]:.3f} rad/s^2 need {name} = {abs(tau[k, wheel]):.1f} N m; the limit is "
+        f"{head}, v_r = {v:.3f} m/s, omega_r = {om:.3f} rad/s, omega_r_dot = "
+        f"{omd:.3f} rad/s^2 need {name} = {abs(tau[j, wheel]):.1f} N m; the limit is "
         f"{torque_limit:g} N m: {override}")

@@ -142,7 +142,9 @@ def run_tasks(tasks: list[Task]) -> list[dict[str, Any]]:
         key = (task.scenario, task.changes)
         if key not in loaded:
             sc0 = scenarios.load(task.scenario, dict(task.changes))
-            loaded[key] = (sc0, sc0.reference_samples())
+            ref = sc0.reference_samples()
+            ref.flags.writeable = False  # shared by the batch's runs (feasibility keeps its rows)
+            loaded[key] = (sc0, ref)
         sc0, ref = loaded[key]
         plant = params.validate(dict(zip(params.names(), task.plant, strict=True)))
         sc = sc0.with_changes(plant=plant, plant_events=())

@@ -35,8 +35,31 @@ def _derives(path: Path, memo: dict[Path, bool] = {}) -> bool:  # noqa: B006 (a 
     return memo[path]
 
 
+#: Whole modules ``--quick`` leaves out besides, and why (the longest of the rest, measured).
+QUICK_LEFT_OUT = {
+    "test_c_flags.py": "builds the C library under every flag of the matrix",
+    "test_c_example.py": "builds the C example as a user does (make, CMake)",
+    "test_c_concurrency.py": "threaded stress of the C library's snapshots",
+    "test_results_figures.py": "renders whole results folders (a short demo, figures, HTML)",
+    "test_inputs_property.py": "property tests (hypothesis, 2,000+ examples)",
+}
+#: Single tests ``--quick`` leaves out besides (their function name), and why.
+QUICK_LEFT_OUT_TESTS = {
+    "test_casadi_vm_within_1e_12": "CasADi's virtual machine on whole scenarios (the compiled "
+                                   "loop's golden test runs)",
+    "test_dask_local_cluster_gives_the_same_results": "starts a Dask cluster",
+    "test_local_processes_equal_a_dask_cluster": "starts a Dask cluster",
+    "test_the_api_example_runs_verbatim": "runs the README's API example whole",
+}
+
+
 def quick_reason(item: pytest.Item) -> str | None:
     """Why ``--quick`` leaves ``item`` out, or None if it runs."""
+    if item.path.name in QUICK_LEFT_OUT:
+        return QUICK_LEFT_OUT[item.path.name]
+    name = getattr(item, "originalname", item.name)
+    if name in QUICK_LEFT_OUT_TESTS:
+        return QUICK_LEFT_OUT_TESTS[name]
     if item.get_closest_marker("slow"):
         return "slow (fuzzing, MISRA, Cortex-M4F under QEMU, wheel install)"
     needs = sorted({t for m in item.iter_markers("tools") for t in m.args} - QUICK_TOOLS)

@@ -59,7 +59,7 @@ def test_dask_local_cluster_gives_the_same_results():
     kw = {"n": 3, "seed": 5, "duration": 2.0, "variants": ("smc",)}
     local = montecarlo.run(workers=1, **kw)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         remote = montecarlo.run(scheduler=cluster.scheduler_address, **kw)
     assert [r["rms_position_error_m"] for r in remote] == [r["rms_position_error_m"]
                                                            for r in local]

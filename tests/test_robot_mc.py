@@ -89,7 +89,7 @@ def test_local_processes_equal_a_dask_cluster(tmp_path):
     st = _study(tmp_path)
     local = robot_mc.run(st, workers=1)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         remote = robot_mc.run(st, scheduler=cluster.scheduler_address)
     assert [r["index"] for r in remote] == [0, 1, 2]
     assert [r["final_position_error_m"] for r in remote] == [

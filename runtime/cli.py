@@ -23,6 +23,7 @@ from typing import Any, NoReturn
 
 from .core.errors import EXIT, Error, InputError, describe, one_line
 from .core.schema import Loc, Number, Spec
+from .identify import commands as identify_commands
 
 _out = sys.stdout  # human-readable output: stderr when --json owns stdout
 
@@ -162,10 +163,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.duration is not None:
         sc = sc.updated({"duration": args.duration}, origin="--duration")
     variant = Variant(controller=args.controller, paper_gains=args.paper_gains)
+    sensor_log = args.sensor_log is not None or (sc.sensors is not None and sc.sensors.log)
+    if sensor_log:
+        identify_commands.loggable(sc)
     with outdir.results_dir(args.out) as out:
         res = run_scenario(sc, variant, allow_infeasible=args.allow_infeasible,
                            backend=getattr(args, "backend", None))
         written = res.save(out, plots=not args.no_plots, csv=args.csv)
+        if sensor_log:
+            written += identify_commands.write_sensor_log(res, out, args.sensor_log)
         if res.firmware is not None:
             from .target import pil_report
 
@@ -458,6 +464,9 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
         opt("--no-plots", help="write no figures", action="store_true"),
         opt("--csv", help="also write timeseries.csv (the same series as timeseries.npz)",
             action="store_true"),
+        opt("--sensor-log", help="write the run's sensor log (the CSV sbtwr identify "
+            "reads; needs [sensors])", type=Path, metavar="FILE.csv",
+            shown="none ([sensors] log = true writes sensor_log.csv)"),
     ]
     return {
         "simulate": ("simulate one scenario", cmd_simulate, [*simulate_opts, *_common()]),
@@ -468,6 +477,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             opt("--mhz", help="clock of the utilisation figures (one cycle per instruction)",
                 spec=Number("MHz", default=168.0, gt=0.0)),
             *_common()]),
+        **identify_commands.commands(opt, _common),
         "demo": ("the paper's scenarios, every bundled scenario side by side, the adaptive "
                  "study and the Monte Carlo study, with results/index.html",
                  cmd_demo, [

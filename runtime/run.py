@@ -261,7 +261,8 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
                  variant: Variant | str | None = None, *,
                  gains: Mapping[str, float] | None = None, theta_every: int = THETA_EVERY,
                  allow_infeasible: bool = False, xhat0: np.ndarray | None = None,
-                 errors: SensorErrors | None = None, backend: str | None = None) -> Result:
+                 errors: SensorErrors | None = None,
+                 reference: np.ndarray | None = None, backend: str | None = None) -> Result:
     """Simulate a scenario.
 
     Parameters
@@ -283,6 +284,9 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
         A scenario with [sensors]: the estimator's initial estimate (n_state,), default x0.
     errors : SensorErrors, optional
         A scenario with [sensors]: the run's sensor errors, default drawn from its seed.
+    reference : ndarray, optional
+        ``scenario.reference_samples()`` if the caller has it already (a batch of runs of one
+        scenario samples its reference once, ``studies.batch``); default: sampled here.
     backend : str, optional
         "host", "sil" or "pil" (``sbtwr.sim.faults.BACKENDS``); default the scenario's
         [simulation] backend. "sil" and "pil" run the firmware (``sbtwr.target.pil_loop``);
@@ -308,7 +312,7 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
     theta0 = controllers.initial_theta(ctl) if ctl.adaptive else None
     if ctl.adaptive and (v.rates or sc.rates) == "invariant":
         theta0 = invariant_rates(ctl, g, pc if pc.ndim == 1 else pc[0], sc.rho)[1]
-    ref = sc.reference_samples()
+    ref = sc.reference_samples() if reference is None else reference
     if not (allow_infeasible or sc.reference.allow_infeasible):
         check_feasible(sc, ref)
     res, firmware = _loop(sc, ctl, (ref, pc, g, theta0), theta_every, backend or sc.backend,

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from sbtwr.derive.codegen.c import render as c_render
 from sbtwr.derive.codegen.c.render import signed_literal
-from sbtwr.target import qemu
+from sbtwr.target import qemu, reports
 
 #: The step's input: on a 0.5 m/s line along +X, 0.3 m to its right, turned and tilted a little.
 BENCH_X = (0.0, -0.3, -0.2, 0.02, 0.1, 0.3, 0.05)
@@ -73,8 +73,8 @@ def _measure_object(work: Path, real: str, opt: str) -> dict[str, Any]:
     obj = qemu.compile_object(work / "sbtwr_controller.c",
                               work / f"ctl-{real}{opt}.o", include_dirs=[work],
                               defines=_defines(real), opt=opt)
-    su = qemu.stack_usage([obj.with_suffix(".su")])
-    return {"sections": qemu.section_sizes(obj), "symbols": _symbol_sizes(obj),
+    su = reports.stack_usage([obj.with_suffix(".su")])
+    return {"sections": reports.section_sizes(obj), "symbols": _symbol_sizes(obj),
             "stack": dict(su), "non_static": su.non_static}
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tools
-from sbtwr.target import qemu
+from sbtwr.target import qemu, reports
 
 pytestmark = pytest.mark.tools(*tools.CORTEX_M4F)
 
@@ -377,12 +377,12 @@ def test_section_sizes_and_stack_usage(tmp_path: Path) -> None:
     src = tmp_path / "sizes.c"
     src.write_text(SIZES_SRC)
     obj = qemu.compile_object(src, tmp_path / "sizes.o")
-    sizes = qemu.section_sizes(obj)
+    sizes = reports.section_sizes(obj)
     assert set(sizes) == {"text", "data", "bss"}
     assert sizes["data"] == 40 and sizes["bss"] == 100
     assert 20 < sizes["text"] < 1000
 
-    su = qemu.stack_usage([obj.with_suffix(".su")])
+    su = reports.stack_usage([obj.with_suffix(".su")])
     assert set(su) == {"fixed_frame", "variable_frame"}
     assert 256 <= su["fixed_frame"] < 512
     assert su.qualifiers["fixed_frame"] == "static"
@@ -392,11 +392,11 @@ def test_section_sizes_and_stack_usage(tmp_path: Path) -> None:
 
 def test_elf_sizes_and_artifacts(tmp_path: Path) -> None:
     elf = _build(tmp_path, "int main(void) { return 0; }\n", name="tiny")
-    sizes = qemu.section_sizes(elf)
+    sizes = reports.section_sizes(elf)
     assert sizes["text"] > 1000  # vectors + startup + newlib exit path
     assert sizes["data"] > 0 and sizes["bss"] >= 0
     art = qemu.artifacts_dir(elf)
-    su = qemu.stack_usage(sorted(art.glob("*.su")))
+    su = reports.stack_usage(sorted(art.glob("*.su")))
     assert {"main", "Reset_Handler", "Default_Handler"} <= set(su)
     assert su.non_static == {}
     assert (art / "firmware.map").is_file()

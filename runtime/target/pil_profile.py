@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from . import qemu
+from . import qemu, reports
 from .pil_protocol import EV_IN_RESET, EV_OVERRUN
 
 STAGES = ("estimator", "controller", "output", "period")
@@ -71,7 +71,7 @@ class Profile:
 
 def image_sizes(elf: Path) -> dict[str, int]:
     """flash = text + data (the initial values), ram = data + bss (the stack's reserve apart)."""
-    s = qemu.section_sizes(elf)
+    s = reports.section_sizes(elf)
     return {"text": s["text"], "data": s["data"], "bss": s["bss"],
             "flash": s["text"] + s["data"], "ram": s["data"] + s["bss"]}
 
@@ -88,7 +88,7 @@ def read(marks_file: Path, events: np.ndarray, fw: Any) -> Profile:
     c = seq[:, :, 1]
     counts = {"estimator": c[:, 1] - c[:, 0], "controller": c[:, 2] - c[:, 1],
               "output": c[:, 3] - c[:, 2], "period": c[:, 4] - c[:, 0]}
-    per_fn = qemu.stack_usage(list(fw.su_files))
+    per_fn = reports.stack_usage(list(fw.su_files))
     return Profile(counts, ran[:n], (events[ran[:n]] & EV_OVERRUN) != 0, image_sizes(fw.elf),
                    {f: int(per_fn[f]) for f in sorted(per_fn, key=per_fn.get, reverse=True)[:8]})
 

@@ -52,6 +52,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 from ..core.cache import cache_dir, new_tmp_dir, publish, sha256
+from ..core.errors import ToolMissingError
 
 __all__ = [
     "CFLAGS_M4",
@@ -63,7 +64,6 @@ __all__ = [
     "HarnessError",
     "QemuError",
     "RunResult",
-    "StackUsage",
     "artifacts_dir",
     "build_elf",
     "cache_dir",
@@ -71,8 +71,6 @@ __all__ = [
     "count_instructions",
     "instruction_intervals",
     "run_elf",
-    "section_sizes",
-    "stack_usage",
     "symbol_address",
     "toolchain_available",
 ]
@@ -133,6 +131,10 @@ class QemuError(HarnessError):
     """QEMU failed to start, timed out, or the measurement was inconsistent."""
 
 
+class ToolNotFoundError(HarnessError, ToolMissingError):
+    """The cross compiler, its binutils or QEMU is not on PATH (the CLI's exit code 4)."""
+
+
 # --------------------------------------------------------------------------
 # Tools and cache
 # --------------------------------------------------------------------------
@@ -142,17 +144,20 @@ def toolchain_available() -> bool:
     return shutil.which(GCC) is not None and shutil.which(QEMU) is not None
 
 
-def _require(tool: str) -> str:
+def require(tool: str) -> str:
+    """The path of ``tool``; ``ToolNotFoundError`` naming it and its package if it is missing."""
     exe = shutil.which(tool)
     if exe is None:
-        raise HarnessError(f"{tool} not found on PATH")
+        package = "qemu-system-arm" if tool == QEMU else "gcc-arm-none-eabi"
+        raise ToolNotFoundError(f"{tool} is not on PATH (Debian/Ubuntu: apt-get install "
+                                f"{package} libnewlib-arm-none-eabi)")
     return exe
 
 
 @functools.cache
 def tool_identity(tool: str) -> str:
     """Resolved path plus ``--version`` banner, so the cache key changes with the tool."""
-    exe = _require(tool)
+    exe = require(tool)
     out = subprocess.run([exe, "--version"], capture_output=True, text=True, check=False)
     return f"{os.path.realpath(exe)}\n{out.stdout.splitlines()[0] if out.stdout else ''}"
 
@@ -194,7 +199,7 @@ def _cached_object(source: Path, flags: Sequence[str]) -> tuple[Path, str]:
     or system) is covered, together with the flags and the compiler identity.
     The entry holds ``obj.o`` and ``obj.su`` (``-fstack-usage`` is always on).
     """
-    gcc = _require(GCC)
+    gcc = require(GCC)
     source = source.resolve()
     if not source.is_file():
         raise BuildError(f"source file not found: {source}")
@@ -274,7 +279,7 @@ def build_elf(
     """
     if not sources:
         raise BuildError("build_elf needs at least one source file")
-    gcc = _require(GCC)
+    gcc = require(GCC)
     flags = _compile_flags(include_dirs, defines, opt, extra_cflags)
     startup_flags = [*CFLAGS_M4, opt, *_STARTUP_WARN]
 
@@ -412,7 +417,7 @@ def run_elf(elf: Path, *, timeout: float = 60.0) -> RunResult:
 
 def symbol_address(elf: Path, name: str) -> int:
     """Address (bytes) of symbol ``name`` in ``elf``, Thumb bit cleared."""
-    proc = run_tool([_require(NM), "--defined-only", str(elf)], f"nm {elf}")
+    proc = run_tool([require(NM), "--defined-only", str(elf)], f"nm {elf}")
     found = {
         int(parts[0], 16) & ~1
         for parts in (line.split() for line in proc.stdout.splitlines())
@@ -569,75 +574,3 @@ def count_instructions(
     excluded instructions: see :func:`instruction_intervals`.
     """
     return sum(instruction_intervals(elf, begin_symbol, end_symbol, timeout=timeout, method=method))
-
-
-# --------------------------------------------------------------------------
-# Size and stack reports
-# --------------------------------------------------------------------------
-
-def section_sizes(obj: Path) -> dict[str, int]:
-    """Berkeley sizes in bytes of an object, archive or ELF: keys text, data, bss.
-
-    ``text`` includes read-only data and vectors, ``data`` initialised RAM
-    (also stored in flash), ``bss`` zero-initialised RAM.  Archive members are summed.
-    """
-    proc = run_tool([_require(SIZE), "--format=berkeley", str(obj)], f"size {obj}")
-    totals = {"text": 0, "data": 0, "bss": 0}
-    rows = 0
-    for line in proc.stdout.splitlines()[1:]:
-        fields = line.split()
-        if len(fields) >= 3 and all(f.isdigit() for f in fields[:3]):
-            totals["text"] += int(fields[0])
-            totals["data"] += int(fields[1])
-            totals["bss"] += int(fields[2])
-            rows += 1
-    if rows == 0:
-        raise HarnessError(f"could not parse {SIZE} output for {obj}:\n{proc.stdout}")
-    return totals
-
-
-class StackUsage(dict[str, int]):
-    """Function name -> stack frame size in bytes, parsed from ``.su`` files.
-
-    ``qualifiers`` maps every function to GCC's qualifier (``static``,
-    ``dynamic`` or ``dynamic,bounded``); :attr:`non_static` lists those whose
-    size is not a compile-time constant (alloca/VLA: the byte count is then a
-    lower bound).  Sizes are per frame, not including callees.
-    """
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.qualifiers: dict[str, str] = {}
-
-    @property
-    def non_static(self) -> dict[str, str]:
-        """Functions whose qualifier is not ``static`` -> their qualifier."""
-        return {f: q for f, q in self.qualifiers.items() if q != "static"}
-
-
-def stack_usage(su_files: Sequence[Path]) -> StackUsage:
-    """Parse GCC ``-fstack-usage`` files into a :class:`StackUsage` (bytes per function).
-
-    Line format: ``file.c:LINE:COL:function<TAB>bytes<TAB>qualifier``.  If
-    the same function name (e.g. two ``static`` helpers) appears more than once
-    the largest frame is kept and qualifiers are joined conservatively.
-    """
-    usage = StackUsage()
-    for su in su_files:
-        for lineno, line in enumerate(Path(su).read_text().splitlines(), 1):
-            if not line.strip():
-                continue
-            try:
-                where, nbytes, qualifier = line.rsplit("\t", 2)
-                size = int(nbytes)
-            except ValueError:
-                raise HarnessError(f"{su}:{lineno}: not a stack-usage line: {line!r}") from None
-            name = where.rsplit(":", 1)[-1]
-            qualifier = qualifier.strip()
-            if name in usage:
-                size = max(size, usage[name])
-                if usage.qualifiers[name] != "static":
-                    qualifier = usage.qualifiers[name] if qualifier == "static" else qualifier
-            usage[name] = size
-            usage.qualifiers[name] = qualifier
-    return usage

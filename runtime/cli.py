@@ -161,8 +161,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sc = scenarios.load(path, changes, origin="--set")
     if args.duration is not None:
         sc = sc.updated({"duration": args.duration}, origin="--duration")
+    if args.log_every is not None:
+        sc = sc.updated({"simulation.log_every": args.log_every}, origin="--log-every")
     variant = Variant(controller=args.controller, paper_gains=args.paper_gains)
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="simulate", force=args.force) as out:
         res = run_scenario(sc, variant, allow_infeasible=args.allow_infeasible)
         written = res.save(out, plots=not args.no_plots, csv=args.csv)
     row = json.loads((Path(args.out) / "metrics.json").read_text())
@@ -224,7 +226,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     st = study.load(args.study, study.demo_spec())
     extra: dict[str, Any] = {}
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="demo", force=args.force) as out:
         say(audit_summary())
         say()
         rows, ok = _tracking(st["tracking"], out)
@@ -288,7 +290,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
         for n in names:
             scenarios.resolve(n, None, "--scenarios")
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="compare", force=args.force) as out:
         rows = study.run_compare(st, out, names)
     if args.json:
         _print_json(rows)
@@ -307,10 +309,16 @@ def cmd_animate(args: argparse.Namespace) -> int:
 
     res = results.load(args.results)
     fmt = args.format or ("mp4" if animate.ffmpeg() else "gif")
-    path = args.out or (Path(args.results) / f"animation.{fmt}")
-    animate.write(res, path, fps=args.fps, fmt=fmt)
-    if Path(path).resolve().parent == Path(args.results).resolve():
-        outdir.register(Path(args.results), [Path(path)])
+    path = Path(args.out or (Path(args.results) / f"animation.{fmt}"))
+    # written beside under a temporary name, then renamed: never a half-written animation
+    part = path.with_name(f".{path.name}.part-{os.getpid()}{path.suffix}")
+    try:
+        animate.write(res, part, fps=args.fps, fmt=fmt)
+        os.replace(part, path)
+    finally:
+        part.unlink(missing_ok=True)
+    if path.resolve().parent == Path(args.results).resolve():
+        outdir.register(Path(args.results), [path])
     size = Path(path).stat().st_size / 1e6
     if args.json:
         _print_json({"animation": str(path), "bytes": Path(path).stat().st_size})
@@ -331,7 +339,7 @@ def cmd_adaptive(args: argparse.Namespace) -> int:
         names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
         for n in names:
             scenarios.resolve(n, None, "--scenarios")
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="adaptive", force=args.force) as out:
         rows = study.run_adaptive(st, out, names)
     if args.json:
         _print_json(rows)
@@ -356,7 +364,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         spread=args.spread, success_error=args.success_error, duration=args.duration,
         boundary_layer=args.phi, changes=_set_pairs(args.set))
     montecarlo.check(s, where=None)
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="montecarlo", force=args.force) as out:
         results = montecarlo.run(s, workers=args.workers, scheduler=args.scheduler)
         summ = montecarlo.write(out, results, s)
     if args.json:
@@ -376,7 +384,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
 
     overrides = {"n": args.n} if args.n is not None else {}
     st = robot_mc.load(args.study, **overrides)
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="robot", force=args.force) as out:
         results = robot_mc.run(st, workers=args.workers, scheduler=args.scheduler)
         summ = robot_mc.write(out, results, st)
     if args.json:
@@ -391,9 +399,11 @@ def cmd_robot(args: argparse.Namespace) -> int:
 
 def cmd_estimation(args: argparse.Namespace) -> int:
     """The estimation study (runtime/estimation_study.py)."""
+    from .results import export as outdir
     from .studies import estimation as estimation_study
 
-    estimation_study.write(args.out, quick=args.quick)
+    with outdir.results_dir(args.out, command="estimation", force=args.force) as out:
+        estimation_study.write(out, quick=args.quick)
     say((args.out / "estimation.md").read_text())
     return 0
 
@@ -414,6 +424,11 @@ def _common() -> list[Opt]:
                 action="store_true"),
             opt("--quiet", help="no progress bars (they are drawn on stderr, and only when it "
                 "is a terminal)", action="store_true")]
+
+
+def _force_opt() -> Opt:
+    return opt("--force", help="replace a results folder written by `sbtwr demo`",
+               action="store_true")
 
 
 def _set_opt(what: str) -> Opt:
@@ -446,7 +461,10 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             opt("--no-plots", help="write no figures", action="store_true"),
             opt("--csv", help="also write timeseries.csv (the same series as timeseries.npz)",
                 action="store_true"),
-            *_common()]),
+            opt("--log-every", help="timeseries.npz keeps every N-th sample (the metrics and "
+                "figures use every sample)", spec=Integer(default=None, ge=1), metavar="N",
+                shown="the scenario's [simulation] log_every: 1 up to 100 s, 10 beyond"),
+            _force_opt(), *_common()]),
         "demo": ("the paper's scenarios, every bundled scenario side by side, the adaptive "
                  "study and the Monte Carlo study, with results/index.html",
                  cmd_demo, [
@@ -456,7 +474,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 "study, no Monte Carlo)", action="store_true"),
             opt("--study", help="the demo's study file (bundled name or TOML file)",
                 default="demo"),
-            *_common()]),
+            _force_opt(), *_common()]),
         "compare": ("every bundled scenario with each controller, side by side (smc, fbfn, "
                     "lqr)", cmd_compare, [
             opt("--out", help="results directory, written fresh", type=Path,
@@ -464,7 +482,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             opt("--study", help="the comparison file (bundled name or TOML file)",
                 default="compare"),
             opt("--scenarios", help="comma-separated scenarios", shown="the study's"),
-            *_common()]),
+            _force_opt(), *_common()]),
         "animate": ("an animation of a results folder (GIF, or MP4 where ffmpeg is "
                     "installed)", cmd_animate, [
             opt("results", help="a results folder written by simulate or demo",
@@ -483,7 +501,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 default="adaptive"),
             opt("--scenarios", help="comma-separated scenarios for the comparison",
                 shown="the study's"),
-            *_common()]),
+            _force_opt(), *_common()]),
         "montecarlo": ("Monte Carlo over plants within +-spread of Table I",
                        cmd_montecarlo, [
             opt("--n", help="number of parameter draws", spec=mc["n"]),
@@ -507,7 +525,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             _set_opt("the scenario"),
             opt("--out", help="results directory, written fresh", type=Path,
                 default=Path("results/montecarlo")),
-            *_common()]),
+            _force_opt(), *_common()]),
         "robot": ("whole-robot Monte Carlo: sensors, estimator, motors and parameter spread "
                   "drawn per run (a study file, runtime/studies/designs/robot.toml)", cmd_robot, [
             opt("--study", help="the study file (bundled name or TOML file)", default="robot"),
@@ -519,14 +537,14 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 spec=Text(default=None, nonempty=True), shown="local processes"),
             opt("--out", help="results directory, written fresh", type=Path,
                 default=Path("results/robot")),
-            *_common()]),
+            _force_opt(), *_common()]),
         "estimation": ("ideal vs estimated state, the boundary layer under noise, the "
                        "estimators' consistency", cmd_estimation, [
             opt("--out", help="results directory", type=Path,
                 default=Path("results/estimation")),
             opt("--quick", help="line, circle and figure-eight only, three layers",
                 action="store_true"),
-            *_common()]),
+            _force_opt(), *_common()]),
         "audit": ("print the audit summary", cmd_audit, _common()),
     }
 

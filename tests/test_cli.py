@@ -87,7 +87,7 @@ ERRORS = [
                           "'simulation'? known keys of the top level: ..."),
     ((*SIM, "typo_key.toml"), "typo_key.toml: simulation.dtt = 0.001: unknown key; did you "
                               "mean 'dt'? known keys of [simulation]: dt, substeps, "
-                              "torque_limit, fall_angle, coulomb_speed"),
+                              "torque_limit, fall_angle, coulomb_speed, log_every"),
     ((*SIM, "noref.toml"), "noref.toml: reference is missing: required (must be a table: "
                            "shape = 'line', 'circle', 'figure8', 'waypoints' or 'turn' and "
                            "its fields ..."),

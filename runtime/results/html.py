@@ -13,7 +13,11 @@ from __future__ import annotations
 import html
 import json
 import re
+import sys
 from pathlib import Path
+
+from ..core.errors import InputError, one_line
+from .result import verify
 
 IMAGES = (".png", ".gif", ".svg", ".jpg")
 VIDEOS = (".mp4",)
@@ -28,7 +32,7 @@ img { max-width: 100%; border: 1px solid #ddd; margin: .3em 0; }
 .figs { display: flex; flex-wrap: wrap; gap: .8em; align-items: flex-start; }
 .figs figure { margin: 0; max-width: 100%; } figcaption { font-size: .8em; color: #555; }
 nav a { margin-right: .8em; } code { background: #f4f4f4; padding: 0 .2em; }
-.files { font-size: .85em; }
+.files { font-size: .85em; } .error { color: #a00; }
 """
 
 
@@ -142,6 +146,12 @@ def write(root: str | Path, title: str = "sbtwr results") -> Path:
                      '<a href="metrics.json">metrics.json</a></p>')
     for folder in runs:
         rel = folder.relative_to(root).as_posix()
+        try:
+            verify(folder)
+        except InputError as err:  # named on the page (and on stderr), not drawn
+            print(f"sbtwr: warning: {one_line(str(err))}", file=sys.stderr)
+            parts.append(f'<p class="error">not shown: {html.escape(str(err))}</p>')
+            continue
         meta = json.loads((folder / "metrics.json").read_text())
         head = f"{meta.get('scenario', rel)}: {meta.get('variant', '')}"
         parts.append(f'<h3 id="{_anchor(rel)}">{html.escape(head)} <small>({html.escape(rel)}/,'

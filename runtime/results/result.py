@@ -158,6 +158,15 @@ class Result:
     #: read back from a folder: the run's estimator and sensors as metrics.json held them
     stored_run: dict[str, Any] = field(default_factory=dict, repr=False)
 
+    def __repr__(self) -> str:
+        """One line: scenario, variant, simulated time, samples, status and verdict (the
+        arrays are ``sim``'s; ``summary()`` has every metric)."""
+        t = self.t
+        span = f"{t[-1] - t[0]:g} s" if t.size else "no samples"
+        every = f", every {self.info.log_every}th" if self.info.log_every > 1 else ""
+        return (f"Result({self.name!r}, {self.variant!r}, {span}, {t.size} samples{every}, "
+                f"{self.status}, verdict {self.verdict!r})")
+
     @property
     def t(self) -> np.ndarray:
         """Sample times, shape (n+1,) [s]."""
@@ -383,7 +392,9 @@ class Result:
         arrays: dict[str, np.ndarray] = {}
         series_meta = {}
         for s in self.series_list():
-            arrays[s.key] = np.asarray(getattr(self.sim, s.key), dtype=float)
+            # float32 (7 significant digits: 0.1 mm at 1 km, 1e-7 of any angle or torque)
+            # halves the file; the time bases stay float64 (t_k = k dt exactly)
+            arrays[s.key] = np.asarray(getattr(self.sim, s.key), dtype=np.float32)
             arrays[f"{s.key}_names"] = np.array(s.names(self), dtype=str)
             arrays.setdefault(s.time, np.asarray(self.time(s.time), dtype=float))
             series_meta[s.key] = {"time": s.time, "units": list(s.units(self)),
@@ -405,16 +416,19 @@ class Result:
         names, data = self.columns()
         return pd.DataFrame(data, columns=names).set_index("t")
 
-    def save(self, out: str | Path, plots: bool = True, log_every: int = 1,
+    def save(self, out: str | Path, plots: bool = True, log_every: int | None = None,
              csv: bool = False) -> list[Path]:
-        """Write into the directory ``out``: timeseries.npz (every ``log_every``-th sample),
-        metrics.json, with ``csv`` timeseries.csv, and with ``plots`` the figures of
-        ``sbtwr.results.plots.kinds_for`` (summary.png, xy.png, learned.png for an adaptive
-        controller), drawn from the full run. Returns the paths written."""
+        """Write into the directory ``out``: timeseries.npz (every ``log_every``-th sample;
+        default the scenario's ``[simulation] log_every``, 1 for a result read back), metrics.json,
+        with ``csv`` timeseries.csv, and with ``plots`` the figures of
+        ``sbtwr.results.plots.kinds_for`` (summary, xy, learned for an adaptive controller;
+        in ``style.formats()``), drawn from the full run. Returns the paths written."""
         from . import plots as figs
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
+        if log_every is None:
+            log_every = self.scenario.log_every if self.scenario is not None else 1
         stored = self.every(log_every)
         written = [stored.to_npz(out / "timeseries.npz")]
         if csv:
@@ -442,43 +456,89 @@ def _info_json(info: RunInfo) -> dict[str, Any]:
 def load(path: str | Path) -> Result:
     """A run read back from a results folder (or its timeseries.npz) that ``Result.save``
     wrote: its series (as stored: every ``info.log_every``-th sample), metrics, targets and
-    description; ``scenario`` is None. InputError for a folder that holds no run."""
-    from ..core.errors import InputError, describe
+    description; ``scenario`` is None. InputError (one line) for a folder that does not exist,
+    holds no run, holds incomplete results (an interrupted run), or a file that is truncated,
+    corrupt or of another version."""
+    import zipfile
+    import zlib
+
+    from ..core.errors import InputError, describe, one_line
+    from . import export
 
     path = Path(path)
+    if not path.exists():
+        raise InputError(describe(str(path), None, None, "does not exist (a folder "
+                                  "written by `sbtwr simulate` or `sbtwr demo`)"))
+    if path.is_dir():
+        export.check_complete(path)
     npz = path / "timeseries.npz" if path.is_dir() else path
     if not npz.is_file():
-        raise InputError(describe(None, "results", str(path), "holds no timeseries.npz (a "
+        raise InputError(describe(str(path), None, None, "holds no timeseries.npz (a "
                                   "folder written by `sbtwr simulate` or `sbtwr demo`)"))
     try:
-        with np.load(npz, allow_pickle=False) as data:
+        with npz.open("rb") as fh, np.load(fh, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
         meta = json.loads(str(arrays["meta"]))
-    except (OSError, ValueError, KeyError) as err:
-        raise InputError(describe(None, "results", str(npz), f"is not a timeseries.npz of "
-                                  f"this version of sbtwr ({err})")) from None
-    if meta.get("format") != FORMAT:
-        raise InputError(describe(None, "results", str(npz), f"has format "
-                                  f"{meta.get('format')!r}; this sbtwr reads {FORMAT}: "
-                                  "simulate it again"))
+        fmt = meta.get("format")
+        if fmt == FORMAT:
+            return _from_arrays(arrays, meta)
+    except (OSError, ValueError, KeyError, TypeError, IndexError, EOFError,
+            zipfile.BadZipFile, zlib.error) as err:
+        raise InputError(describe(str(npz), None, None, (
+            f"is truncated or corrupt ({one_line(str(err)) or type(err).__name__}); "
+            "simulate it again"))) from None
+    raise InputError(describe(str(npz), None, None, f"has format {fmt!r}; this sbtwr "
+                              f"reads {FORMAT}: simulate it again"))
+
+
+def verify(folder: str | Path) -> None:
+    """InputError (one line) unless ``folder`` holds a complete run whose metrics.json and
+    timeseries.npz read back (every member's checksum; without loading the series)."""
+    import zipfile
+    import zlib
+
+    from ..core.errors import InputError, describe, one_line
+    from . import export
+
+    folder = Path(folder)
+    export.check_complete(folder)
+    try:
+        json.loads((folder / "metrics.json").read_text())
+    except (OSError, ValueError, UnicodeDecodeError) as err:
+        raise InputError(describe(str(folder / "metrics.json"), None, None, (
+            f"is truncated or corrupt ({one_line(str(err))})"))) from None
+    npz = folder / "timeseries.npz"
+    try:
+        with zipfile.ZipFile(npz) as z:
+            bad = z.testzip()
+    except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+        bad = one_line(str(err)) or type(err).__name__
+    if bad is not None:
+        raise InputError(describe(str(npz), None, None, (
+            f"is truncated or corrupt ({bad}); simulate it again")))
+
+
+def _from_arrays(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Result:
+    """The Result of a timeseries.npz's arrays and meta (KeyError where one is missing)."""
     inf = meta["info"]
     info = RunInfo(scenario=inf["scenario"], description=inf["description"],
                    source=inf["source"], dt=float(inf["dt"]), plant=tuple(inf["plant"]),
                    events=tuple((float(t), str(w)) for t, w in inf["events"]),
                    theta_names=tuple(inf["theta_names"]), log_every=int(inf["log_every"]))
-    nd = len(arrays["diag_names"]) if "diag_names" in arrays else 0
-    sim = SimResult(t=arrays["t"], x=arrays["x"], u=arrays["u"],
-                    diag=arrays.get("diag", np.zeros((arrays["u"].shape[0], nd))),
-                    ref=arrays["ref"], theta=arrays.get("theta"), status=meta["status"],
+    as64 = {k: (v.astype(float) if v.dtype == np.float32 else v) for k, v in arrays.items()}
+    nd = len(as64["diag_names"]) if "diag_names" in as64 else 0
+    sim = SimResult(t=as64["t"], x=as64["x"], u=as64["u"],
+                    diag=as64.get("diag", np.zeros((as64["u"].shape[0], nd))),
+                    ref=as64["ref"], theta=as64.get("theta"), status=meta["status"],
                     message=meta["message"],
-                    diag_names=tuple(map(str, arrays.get("diag_names", ()))))
+                    diag_names=tuple(map(str, as64.get("diag_names", ()))))
     for s in SERIES:
-        if s.key in arrays:
-            setattr(sim, s.key, arrays[s.key])
-    if "est_names" in arrays:
-        sim.est_names = tuple(map(str, arrays["est_names"]))
+        if s.key in as64:
+            setattr(sim, s.key, as64[s.key])
+    if "est_names" in as64:
+        sim.est_names = tuple(map(str, as64["est_names"]))
     run = meta["run"]
-    times = {k: arrays[k] for k in ("t", "t_u", "theta_t") if k in arrays}
+    times = {k: as64[k] for k in ("t", "t_u", "theta_t") if k in as64}
     metric_keys = set(run) - {"scenario", "source", "description", "controller", "options",
                               "variant", "function", "gain_set", "gains", "targets",
                               "verdict", "passed", "estimator", "sensors"}

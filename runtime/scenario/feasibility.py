@@ -45,6 +45,10 @@ def default_accel(p: np.ndarray) -> float:
     return steady_accel(TILT_MARGIN * TILT_LIMIT, p)
 
 
+#: Reference rows per call of the mapped solver (``requirements``).
+CHUNK = 4096
+
+
 @cache
 def _solver(n: int) -> ca.Function:
     """(v_dot[n], v[n], omega[n], omega_dot[n], p[n_params]) -> (alpha[n], residual[n], tau[2, n]):
@@ -78,10 +82,16 @@ def requirements(ref: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray
     torques (n, 2) for reference rows ``ref`` (n, 7) and parameters p (n_params,)."""
     col = ref_columns()
     rows = np.atleast_2d(ref)
-    alpha, res, tau = _solver(rows.shape[0])(rows[:, col["vdot_r"]], rows[:, col["v_r"]],
-                                              rows[:, col["omega_r"]],
-                                              rows[:, col["omegadot_r"]], p)
-    return (np.asarray(alpha).ravel(), np.asarray(res).ravel(), np.asarray(tau).T)
+    parts = []
+    # in blocks of CHUNK rows: Python sees a Ctrl-C between blocks (one call over a 1000 s
+    # horizon takes seconds)
+    for k in range(0, rows.shape[0], CHUNK):
+        r = rows[k:k + CHUNK]
+        alpha, res, tau = _solver(r.shape[0])(r[:, col["vdot_r"]], r[:, col["v_r"]],
+                                              r[:, col["omega_r"]], r[:, col["omegadot_r"]], p)
+        parts.append((np.asarray(alpha).ravel(), np.asarray(res).ravel(), np.asarray(tau).T))
+    return (np.concatenate([a for a, _, _ in parts]), np.concatenate([r for _, r, _ in parts]),
+            np.concatenate([t for _, _, t in parts]))
 
 
 def check(ref: np.ndarray, t: np.ndarray, p: np.ndarray, torque_limit: float,

@@ -28,6 +28,7 @@ from ..core.schema import (
     Anything,
     Array,
     Choice,
+    Integer,
     Loc,
     Map,
     Number,
@@ -144,7 +145,10 @@ def spec() -> Table:
                              "coulomb_speed": Number("rad/s", default=_coulomb_speed_default(),
                                                      gt=0.0,
                                                      help="tanh smoothing speed of the motors' "
-                                                          "Coulomb friction")},
+                                                          "Coulomb friction"),
+                             "log_every": Integer(default=None, ge=1, help=(
+                                 "timeseries.npz keeps every N-th sample (default: 1 up to "
+                                 f"{LOG_ALL_UP_TO:g} s simulated, {LOG_EVERY_LONG} beyond)"))},
                             help="the closed loop's settings"),
         "sensors": sensing.sensors_spec(),
         "estimator": sensing.estimator_spec(),
@@ -152,6 +156,12 @@ def spec() -> Table:
                        what="metric -> upper limit",
                        help="upper limits on metrics; a run that misses one exits 1"),
     })
+
+
+#: Runs up to this simulated time [s] keep every sample in timeseries.npz ...
+LOG_ALL_UP_TO = 100.0
+#: ... longer ones every this many (``[simulation] log_every`` overrides both).
+LOG_EVERY_LONG = 10
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,6 +201,15 @@ class Scenario:
     def friction(self) -> float:
         """Viscous friction per wheel [N m s/rad] (``sim.friction``)."""
         return self.sim.friction
+
+    @property
+    def log_every(self) -> int:
+        """The stored series keep every N-th sample: ``[simulation] log_every``, by default 1
+        up to ``LOG_ALL_UP_TO`` s of simulated time and ``LOG_EVERY_LONG`` beyond."""
+        given = self.settings.get("simulation", {}).get("log_every")
+        if given is not None:
+            return int(given)
+        return 1 if self.duration <= LOG_ALL_UP_TO else LOG_EVERY_LONG
 
     @property
     def steps(self) -> int:

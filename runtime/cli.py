@@ -9,20 +9,25 @@ option's default is that of the module that owns it.
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import re
 import sys
-import traceback
-from collections import Counter
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
-from pathlib import Path
-from typing import Any, NoReturn
 
-from .core.errors import InputError, describe, one_line
-from .core.schema import Loc, Number, Spec
+try:  # Ctrl-C while the command starts: the one line and status 130, no traceback
+    import argparse
+    import json
+    import os
+    import re
+    import traceback
+    from collections import Counter
+    from collections.abc import Callable, Sequence
+    from dataclasses import dataclass, fields
+    from pathlib import Path
+    from typing import Any, NoReturn
+
+    from .core.errors import InputError, describe, one_line
+    from .core.schema import Loc, Number, Spec
+except KeyboardInterrupt:
+    print("sbtwr: interrupted", file=sys.stderr)
+    raise SystemExit(130) from None
 
 _out = sys.stdout  # human-readable output: stderr when --json owns stdout
 
@@ -597,15 +602,23 @@ def check_options(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ``sbtwr`` command; returns the exit status."""
+    try:
+        args = build_parser().parse_args(argv)
+    except KeyboardInterrupt:
+        print("sbtwr: interrupted", file=sys.stderr)
+        return 130
+    return _dispatch(args)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the parsed command; its errors as one line and an exit status."""
     global _out
-    parser = build_parser()
-    args = parser.parse_args(argv)
     debug = bool(getattr(args, "debug", False))
     _out = sys.stderr if getattr(args, "json", False) else sys.stdout
     from .core import progress
 
-    progress.quiet(bool(getattr(args, "quiet", False)))
     try:
+        progress.quiet(bool(getattr(args, "quiet", False)))
         check_options(args)
         return int(args.fn(args))
     except InputError as err:

@@ -233,3 +233,63 @@ def test_series_are_float32_and_time_float64(saved):
         np.testing.assert_allclose(z["x"], res.x, rtol=1e-6, atol=1e-7)
     back = results.load(out)
     assert back.x.dtype == np.float64 and "x=" not in repr(back)
+
+
+def _snapshot(folder) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+#: Moments [s] after the start of `sbtwr simulate` at which Ctrl-C is sent: loading the
+#: scenario, the feasibility check and the loop, the figures, the commit (on a loaded machine
+#: the later ones land later; each outcome is checked whatever stage it hit).
+MOMENTS = (0.8, 1.6, 2.6, 4.0, 6.0)
+
+
+def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_path, capsys):
+    """Ctrl-C (SIGINT) into a folder that holds complete results and a user's notes: exit 130
+    within 2 s, the previous results intact (or, once the run has finished, the new ones);
+    never a mix, never the notes lost, nothing left beside the folder."""
+    import signal
+    import time
+
+    old = tmp_path / "old"
+    code, _, err = run(capsys, "simulate", "--scenario", "line", "--duration", "0.2", "--out",
+                       old, "--no-plots")
+    assert code in (0, 1), err
+    outcomes = []
+    for i, delay in enumerate(MOMENTS):
+        out = tmp_path / f"r{i}"
+        out.mkdir()
+        for rel, data in _snapshot(old).items():
+            (out / rel).write_bytes(data)
+        (out / "my_notes.txt").write_text("mine")
+        before = _snapshot(out)
+        proc = subprocess.Popen([sys.executable, "-m", "sbtwr", "simulate", "--scenario",
+                                 "circle", "--duration", "20", "--out", str(out), "--quiet"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
+                                env={**os.environ, "PYTHONFAULTHANDLER": "1"})
+        time.sleep(delay)
+        sent = proc.poll() is None
+        proc.send_signal(signal.SIGINT)
+        try:
+            _, stderr = proc.communicate(timeout=2.0)  # the brief allows 2 s (0.5 s idle)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGABRT)  # the faulthandler prints where it is
+            _, stderr = proc.communicate()
+            pytest.fail(f"Ctrl-C at {delay} s: still running 2 s later, in\n"
+                        f"{stderr.decode(errors='replace')[-3000:]}")
+        m = _marker(out)
+        assert m["complete"] is True and (out / "my_notes.txt").read_text() == "mine"
+        assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+        if proc.returncode == 130:
+            assert b"sbtwr: interrupted" in stderr and stderr.count(b"\n") == 1, stderr
+            if _snapshot(out) == before:
+                outcomes.append("previous")
+                continue
+        else:
+            assert proc.returncode in (0, 1) and not sent, (delay, proc.returncode, stderr)
+        # the new results, complete: exactly the marker's files and the user's notes
+        assert set(_snapshot(out)) == {*m["files"], export.MARKER, "my_notes.txt"}
+        assert results.load(out).t[-1] == pytest.approx(20.0)
+        outcomes.append("new")
+    assert "previous" in outcomes, outcomes  # at least one interrupt landed inside the run

@@ -431,6 +431,15 @@ def _common() -> list[Opt]:
                 "is a terminal)", action="store_true")]
 
 
+def _figure_opts() -> list[Opt]:
+    from .core.schema import Integer
+
+    return [opt("--figure-format", help="formats of the figures, comma-separated: png, pdf, "
+                "svg (one or several)", default="png", metavar="FORMATS"),
+            opt("--dpi", help="resolution of PNG figures (PDF and SVG are vector)",
+                spec=Integer(default=None, ge=50, le=1200), shown="200")]
+
+
 def _force_opt() -> Opt:
     return opt("--force", help="replace a results folder written by `sbtwr demo`",
                action="store_true")
@@ -469,7 +478,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             opt("--log-every", help="timeseries.npz keeps every N-th sample (the metrics and "
                 "figures use every sample)", spec=Integer(default=None, ge=1), metavar="N",
                 shown="the scenario's [simulation] log_every: 1 up to 100 s, 10 beyond"),
-            _force_opt(), *_common()]),
+            *_figure_opts(), _force_opt(), *_common()]),
         "demo": ("the paper's scenarios, every bundled scenario side by side, the adaptive "
                  "study and the Monte Carlo study, with results/index.html",
                  cmd_demo, [
@@ -479,7 +488,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 "study, no Monte Carlo)", action="store_true"),
             opt("--study", help="the demo's study file (bundled name or TOML file)",
                 default="demo"),
-            _force_opt(), *_common()]),
+            *_figure_opts(), _force_opt(), *_common()]),
         "compare": ("every bundled scenario with each controller, side by side (smc, fbfn, "
                     "lqr)", cmd_compare, [
             opt("--out", help="results directory, written fresh", type=Path,
@@ -487,7 +496,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             opt("--study", help="the comparison file (bundled name or TOML file)",
                 default="compare"),
             opt("--scenarios", help="comma-separated scenarios", shown="the study's"),
-            _force_opt(), *_common()]),
+            *_figure_opts(), _force_opt(), *_common()]),
         "animate": ("an animation of a results folder (GIF, or MP4 where ffmpeg is "
                     "installed)", cmd_animate, [
             opt("results", help="a results folder written by simulate or demo",
@@ -506,7 +515,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 default="adaptive"),
             opt("--scenarios", help="comma-separated scenarios for the comparison",
                 shown="the study's"),
-            _force_opt(), *_common()]),
+            *_figure_opts(), _force_opt(), *_common()]),
         "montecarlo": ("Monte Carlo over plants within +-spread of Table I",
                        cmd_montecarlo, [
             opt("--n", help="number of parameter draws", spec=mc["n"]),
@@ -530,7 +539,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             _set_opt("the scenario"),
             opt("--out", help="results directory, written fresh", type=Path,
                 default=Path("results/montecarlo")),
-            _force_opt(), *_common()]),
+            *_figure_opts(), _force_opt(), *_common()]),
         "robot": ("whole-robot Monte Carlo: sensors, estimator, motors and parameter spread "
                   "drawn per run (a study file, runtime/studies/designs/robot.toml)", cmd_robot, [
             opt("--study", help="the study file (bundled name or TOML file)", default="robot"),
@@ -549,7 +558,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 default=Path("results/estimation")),
             opt("--quick", help="line, circle and figure-eight only, three layers",
                 action="store_true"),
-            _force_opt(), *_common()]),
+            *_figure_opts(), _force_opt(), *_common()]),
         "audit": ("print the audit summary", cmd_audit, _common()),
     }
 
@@ -616,10 +625,13 @@ def _dispatch(args: argparse.Namespace) -> int:
     debug = bool(getattr(args, "debug", False))
     _out = sys.stderr if getattr(args, "json", False) else sys.stdout
     from .core import progress
+    from .results import style
 
     try:
         progress.quiet(bool(getattr(args, "quiet", False)))
         check_options(args)
+        if getattr(args, "figure_format", None) is not None:
+            style.set_output(style.parse_formats(args.figure_format), args.dpi)
         return int(args.fn(args))
     except InputError as err:
         if debug:
@@ -645,6 +657,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     finally:
         _out = sys.stdout
         progress.quiet(False)
+        style.set_output(("png",), style.DPI)
 
 
 if __name__ == "__main__":

@@ -85,7 +85,8 @@ def test_torque_spike_is_clipped_with_a_note_and_events_are_labelled(payload_run
     u = payload_run.u[payload_run.t[:-1] > 0.06]
     assert lo <= u.min() and u.max() <= hi  # the transient is inside
     texts = [t.get_text() for a in fig.axes for t in a.texts]
-    assert any(t.startswith("off scale: tau_r = ") for t in texts)
+    texts += [a.get_title() for a in fig.axes]
+    assert any("off scale: $\\tau_r$ = " in t for t in texts)
     assert any("plant change: Mb x1.3" in t for t in texts)
     for a in fig.axes:
         if a.get_visible() and a.get_label() != "<colorbar>" and a.get_title():
@@ -101,8 +102,8 @@ def test_torque_spike_is_clipped_with_a_note_and_events_are_labelled(payload_run
 def test_learned_groups_parameters_and_labels_every_axis(payload_run):
     fig = plots.learned(payload_run, fig=plots.file_figure(plots.SIZES["learned"]))
     titles = [a.get_title() for a in fig.axes if a.get_title()]
-    assert any("weights W_p" in t for t in titles) and any("weights W_y" in t for t in titles)
-    assert any("centres c_p" in t for t in titles)
+    assert any("weights $W_p$" in t for t in titles) and any("weights $W_y$" in t for t in titles)
+    assert any("centres $c_p$" in t for t in titles)
     for a in fig.axes:
         if a.get_title():
             assert a.get_ylabel()

@@ -18,16 +18,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..core import layout
-from ..core import progress
+from ..core import layout, progress
 from ..core.errors import InputError, describe, one_of
 
 if TYPE_CHECKING:
     from .result import Result
 
 FORMATS = ("gif", "mp4")
-FIGSIZE = (11.0, 3.8)  # [in]
-DPI = 72
+FIGSIZE = (11.0, 4.6)  # [in]
+DPI = 100  # 1100 x 460 px
 FPS = 10.0
 COLOURS = 64  # of the GIF's palette
 
@@ -91,14 +90,13 @@ class _Scene:
         a_all.set_aspect("equal", adjustable="box")
         a_all.grid(alpha=0.3)
         a_all.set(xlabel="x [m]", ylabel="y [m]")
-        a_all.set_title("from above", fontsize=10)
-        a_all.legend(loc="upper right", fontsize=7)
+        a_all.set_title("from above (dashed: reference; o start)", fontsize=10)
         half = self.view / 2
         a_near.set_xlim(-half, half)
         a_near.set_ylim(-half, half)
         a_near.set_aspect("equal", adjustable="box")
         a_near.grid(alpha=0.3)
-        a_near.set(xlabel="x - x_robot [m]", ylabel="y - y_robot [m]")
+        a_near.set(xlabel=r"$x - x_\mathrm{robot}$ [m]", ylabel=r"$y - y_\mathrm{robot}$ [m]")
         a_near.set_title("following the robot (dotted: reference pose)", fontsize=10)
         self.ref_near = add(a_near.plot([], [], "k--", lw=1.0, zorder=4)[0])
         self.trail_near = add(a_near.plot([], [], color="C0", lw=1.6, zorder=3)[0])
@@ -129,8 +127,9 @@ class _Scene:
         a_side.set_title("side view (positive tilt: forward)", fontsize=10)
         self.readout = add(a_side.text(0.02, 0.97, "", transform=a_side.transAxes, va="top",
                                        fontsize=9, family="monospace"))
-        self.title = res.title
-        self.stamp = add(fig.text(0.5, 0.985, "", ha="center", va="top", fontsize=11))
+        from .style import wrap_title
+
+        fig.suptitle(wrap_title(fig, res.title, 11), fontsize=11)  # the time is in the readout
         self.moving = moving
         self.fig = fig
         self.background: Any = None
@@ -176,8 +175,8 @@ class _Scene:
         top = np.array([2 * self.cz * np.sin(al), R + 2 * self.cz * np.cos(al)])
         self.pendulum.set_data([0.0, top[0]], [R, top[1]])
         self.com.set_data([self.cz * np.sin(al)], [R + self.cz * np.cos(al)])
-        self.readout.set_text(f"tilt {np.degrees(al):+6.2f} deg\nv    {self.v[k]:+6.2f} m/s")
-        self.stamp.set_text(f"{self.title}    t = {self.res.t[k]:6.2f} s")
+        self.readout.set_text(f"t    {self.res.t[k]:7.2f} s\ntilt {al:+7.3f} rad\n"
+                              f"v    {self.v[k]:+7.2f} m/s")
 
     def draw(self) -> np.ndarray:
         """The current frame as RGB (height, width, 3): the saved background, then the moving
@@ -221,7 +220,7 @@ def render(res: Result, fps: float = FPS, dpi: int = DPI) -> Any:
         yield scene.draw()
 
 
-def frame_png(res: Result, path: str | Path, t: float | None = None, dpi: int = 90) -> Path:
+def frame_png(res: Result, path: str | Path, t: float | None = None, dpi: int = DPI) -> Path:
     """One frame (at time ``t`` [s], default: a third of the run) as a PNG."""
     fig = _figure(dpi)
     scene = _Scene(res, fig)

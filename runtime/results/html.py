@@ -104,6 +104,9 @@ def _figure(rel: str, caption: str) -> str:
 def _media(folder: Path, root: Path) -> list[Path]:
     order = {"animation": 0, "summary": 1, "xy": 2, "learned": 3}
     files = [p for p in folder.iterdir() if p.suffix in IMAGES + VIDEOS]
+    # a figure written in several formats is shown once: PNG first, else SVG
+    stems = {p.stem for p in files if p.suffix == ".png"}
+    files = [p for p in files if p.suffix != ".svg" or p.stem not in stems]
     return sorted(files, key=lambda p: (order.get(p.stem, 9), p.name))
 
 
@@ -161,7 +164,7 @@ def write(root: str | Path, title: str = "sbtwr results") -> Path:
         parts.append('<div class="figs">' + "".join(
             _figure(f"{rel}/{p.name}", p.stem) for p in _media(folder, root)) + "</div>")
         files = [p.name for p in sorted(folder.iterdir()) if p.suffix in (".json", ".npz",
-                                                                           ".csv")]
+                                                                           ".csv", ".pdf")]
         parts.append('<p class="files">' + " · ".join(
             f'<a href="{html.escape(rel)}/{html.escape(f)}">{html.escape(f)}</a>' for f in files)
             + "</p>")

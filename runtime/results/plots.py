@@ -15,7 +15,6 @@ clipped with a note giving its value.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import layout
+from . import style
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -32,40 +32,16 @@ if TYPE_CHECKING:
     from .result import Result
 
 KINDS = ("summary", "xy", "learned", "estimation")
-#: Size [in] and resolution [dpi] of each kind of figure.
-SIZES = {"summary": (11, 12), "xy": (6.5, 6), "learned": (11, 9), "estimation": (11, 7)}
-DPI = {"summary": 100, "xy": 100, "learned": 100, "estimation": 100}
-REF_STYLE = {"color": "k", "ls": "--", "lw": 1.2, "zorder": 5}
-ROBOT_STYLE = {"color": "C0", "lw": 2.0, "alpha": 0.85, "zorder": 3}
+#: Size [in] of each kind of figure (``style.SIZES``).
+SIZES = {k: style.SIZES[k] for k in KINDS}
+REF_STYLE = style.REF
+ROBOT_STYLE = style.ROBOT
 #: A value is clipped off an axis when it exceeds this many times the rest of the run's range.
 SPIKE_RATIO = 1.5
+#: Notes of clipped values list this many extremes per line at most.
+MAX_NOTED = 3
 
-
-def new_figure(figsize: tuple[float, float]) -> Figure:
-    """A pyplot figure (constrained layout): shown by the user's backend."""
-    import matplotlib.pyplot as plt
-
-    return plt.figure(figsize=figsize, layout="constrained")
-
-
-def file_figure(figsize: tuple[float, float]) -> Figure:
-    """A figure outside pyplot (constrained layout), for writing to a file: it needs no
-    backend, is never shown and is freed with its last reference."""
-    from matplotlib.figure import Figure
-
-    return Figure(figsize=figsize, layout="constrained")
-
-
-def save(fig: Figure, path: Path, dpi: int = 100) -> Path:
-    """Write ``fig`` to ``path`` (format from the suffix) and close it if pyplot holds it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    if getattr(fig.canvas, "manager", None) is not None and "matplotlib.pyplot" in sys.modules:
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
-    return path
+new_figure, file_figure, save = style.new_figure, style.file_figure, style.save
 
 
 # -- helpers shared by the figures ------------------------------------------------------------
@@ -101,11 +77,25 @@ def events(a: Axes, res: Result, label: bool = True) -> None:
                        fontsize=7, color="0.3", rotation=90)
 
 
+def _excursions(t: np.ndarray, y: np.ndarray, lo: float, hi: float) -> list[tuple[float, float]]:
+    """(t, value) of the extreme of each run of samples of ``y`` outside [lo, hi]."""
+    out = (y > hi) | (y < lo)
+    if not out.any():
+        return []
+    edges = np.flatnonzero(np.diff(np.r_[0, out.astype(np.int8), 0]))
+    found = []
+    for i, j in zip(edges[::2], edges[1::2], strict=True):
+        k = i + int(np.nanargmax(np.abs(y[i:j])))
+        found.append((float(t[k]), float(y[k])))
+    return found
+
+
 def clip_spike(a: Axes, t: np.ndarray, ys: Sequence[np.ndarray], labels: Sequence[str],
                unit: str, settle: float | None = None) -> bool:
     """Limit the y axis to the run after its first ``settle`` seconds (default: 2 % of the
     run, at most 0.5 s) when the values before exceed that range ``SPIKE_RATIO`` times, and
-    note the clipped peak; returns whether it clipped."""
+    note every clipped extreme (each excursion off the axis, per line: value and time);
+    returns whether it clipped. The note is placed by ``finish_figure``."""
     if t.size < 3:
         return False
     span = t[-1] - t[0]
@@ -125,75 +115,133 @@ def clip_spike(a: Axes, t: np.ndarray, ys: Sequence[np.ndarray], labels: Sequenc
     a.set_ylim(lo, hi)
     notes = []
     for y, name in zip(stacked, labels, strict=True):
-        k = int(np.nanargmax(np.abs(y)))
-        if abs(y[k]) > hi or y[k] < lo:
-            notes.append(f"{name} = {y[k]:.3g} {unit} at t = {t[k]:.3g} s")
-    a.annotate("off scale: " + "; ".join(notes), (0.01, 0.98), xycoords="axes fraction",
-               va="top", ha="left", fontsize=7.5, color="0.25",
-               bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.7", "alpha": 0.9},
-               zorder=10)
+        found = sorted(_excursions(t, y, lo, hi), key=lambda e: -abs(e[1]))
+        shown = sorted(found[:MAX_NOTED])
+        notes += [f"{style.symbol(name)} = {v:.3g} {unit} at t = {tk:.3g} s" for tk, v in shown]
+        if len(found) > MAX_NOTED:
+            notes.append(f"(and {len(found) - MAX_NOTED} smaller)")
+    a._sbtwr_note = "off scale: " + "; ".join(notes)  # type: ignore[attr-defined]
     return True
 
 
+def finish_figure(fig: Figure, title: str | None = None) -> Figure:
+    """The figure's title wrapped to its width, then every legend and note placed where it
+    covers no data (``style.place_legends``, ``style.note``)."""
+    if title is not None:
+        fig.suptitle(style.wrap_title(fig, title))
+    style.wrap_titles(fig)
+    style.place_legends(fig)
+    for a in fig.axes:
+        text = getattr(a, "_sbtwr_note", None)
+        if text:
+            style.note(a, _wrap_note(a, text))
+    return fig
+
+
+def _wrap_note(a: Axes, text: str) -> str:
+    """A note broken at its semicolons into lines no wider than about half its axes."""
+    width = max(30, int(a.get_position().width * a.figure.get_figwidth() * 72 / 4.3 * 0.5))
+    lines, line = [], ""
+    for part in text.split("; "):
+        if line and len(line) + len(part) + 2 > width:
+            lines.append(line + ";")
+            line = part
+        else:
+            line = f"{line}; {part}" if line else part
+    return "\n".join([*lines, line])
+
+
 def _finish(a: Axes, xlabel: str | None, ylabel: str, title: str, legend: bool = True) -> None:
+    """Labels, title and grid; the legend is placed by ``finish_figure`` (``legend=False``:
+    none)."""
     a.set(ylabel=ylabel, title=title)
     if xlabel:
         a.set_xlabel(xlabel)
     a.grid(alpha=0.3)
-    if legend and a.get_legend_handles_labels()[0]:
-        a.legend(loc="best", fontsize=8)
-
-
-def _empty_corner(a: Axes, xs: np.ndarray, ys: np.ndarray) -> tuple[float, float]:
-    """The lower-left corner (axes fraction) of the quadrant with the fewest path points."""
-    x0, x1 = a.get_xlim()
-    y0, y1 = a.get_ylim()
-    fx, fy = (xs - x0) / (x1 - x0), (ys - y0) / (y1 - y0)
-    corners = [(0.02, 0.56), (0.56, 0.56), (0.02, 0.04), (0.56, 0.04)]
-    counts = [np.sum((fx > cx - 0.02) & (fx < cx + 0.44) & (fy > cy - 0.02) & (fy < cy + 0.42))
-              for cx, cy in corners]
-    return corners[int(np.argmin(counts))]
+    if not legend:
+        for line in a.get_lines():
+            line.set_label("_nolegend_")
 
 
 # -- the path -----------------------------------------------------------------------------
 
-def path(a: Axes, res: Result, inset: bool = True) -> None:
-    """The robot's path against the reference: reference dashed on top, both starts and ends
-    marked, the initial offset drawn; an inset enlarges the start when the offset is small
-    against the path."""
+def _draw_path(ax: Axes, res: Result, legend: bool) -> None:
     xr, yr = _ref(res, "x_r"), _ref(res, "y_r")
     x, y = _state(res, "x"), _state(res, "y")
     offset = float(np.hypot(x[0] - xr[0], y[0] - yr[0]))
 
-    def draw(ax: Axes, legend: bool) -> None:
-        ax.plot(x, y, label="robot", **ROBOT_STYLE)
-        ax.plot(xr, yr, label="reference", **REF_STYLE)
-        ax.plot([x[0], xr[0]], [y[0], yr[0]], color="C3", lw=1.0, zorder=6,
-                label=f"initial offset {offset * 1e3:.0f} mm" if legend else None)
-        ax.plot(x[0], y[0], "o", color="C0", ms=6, zorder=7, label="start" if legend else None)
-        ax.plot(xr[0], yr[0], "s", mfc="none", mec="k", ms=7, zorder=7)
-        ax.plot(x[-1], y[-1], "X", color="C0", ms=8, zorder=7,
-                label="end (robot, reference)" if legend else None)
-        ax.plot(xr[-1], yr[-1], "D", mfc="none", mec="k", ms=7, zorder=7)
+    def lab(text: str) -> str | None:
+        return text if legend else None
 
-    draw(a, True)
+    style.plot(ax, x, y, label=lab("robot"), **ROBOT_STYLE)
+    style.plot(ax, xr, yr, label=lab("reference"), **REF_STYLE)
+    ax.plot([x[0], xr[0]], [y[0], yr[0]], color="C3", lw=1.0, zorder=6,
+            label=lab(f"initial offset {offset * 1e3:.0f} mm"))
+    ax.plot(x[0], y[0], "o", color="C0", ms=6, zorder=7, label=lab("start (robot)"))
+    ax.plot(xr[0], yr[0], "s", mfc="none", mec="k", ms=7, zorder=7,
+            label=lab("start (reference)"))
+    ax.plot(x[-1], y[-1], "X", color="C0", ms=8, zorder=7, label=lab("end (robot)"))
+    ax.plot(xr[-1], yr[-1], "D", mfc="none", mec="k", ms=7, zorder=7,
+            label=lab("end (reference)"))
+
+
+def _path_limits(a: Axes, xs: np.ndarray, ys: np.ndarray, aspect: float = 0.3) -> None:
+    """Equal scales on both axes, the data's span plus 6 %, and the narrower side at least
+    ``aspect`` of the wider (a straight line is not drawn in a square of empty space)."""
+    xs, ys = xs[np.isfinite(xs)], ys[np.isfinite(ys)]
+    sx, sy = np.ptp(xs), np.ptp(ys)
+    big = max(sx, sy, 1e-3)
+    sx, sy = max(sx, aspect * big) * 1.06, max(sy, aspect * big) * 1.06
+    cx, cy = (xs.max() + xs.min()) / 2, (ys.max() + ys.min()) / 2
+    a.set_xlim(cx - sx / 2, cx + sx / 2)
+    a.set_ylim(cy - sy / 2, cy + sy / 2)
+    a.set_aspect("equal", adjustable="box")
+    # the box shrinks to the aspect inside its layout cell: kept at the cell's left, so a
+    # legend beside it stays in the margin the layout made for it
+    a.set_anchor("W")
+
+
+def path(a: Axes, res: Result, inset: bool = True) -> None:
+    """The robot's path against the reference: reference dashed on top, both starts and ends
+    marked (each in the legend), the initial offset drawn, equal scales; the start enlarged
+    (``start_inset``, once the figure is laid out) when the offset is small against the
+    path."""
+    _draw_path(a, res, True)
     a.set(xlabel="x [m]", ylabel="y [m]", title="path")
-    a.set_aspect("equal", adjustable="datalim")
+    xs, ys = np.r_[_state(res, "x"), _ref(res, "x_r")], np.r_[_state(res, "y"), _ref(res, "y_r")]
+    _path_limits(a, xs, ys)
     a.grid(alpha=0.3)
-    a.legend(loc="best", fontsize=7.5)
+    a._sbtwr_inset = inset  # type: ignore[attr-defined]
+
+
+def start_inset(a: Axes, res: Result, size: float = 0.34) -> Axes | None:
+    """An inset enlarging the start, where it covers no point of the path nor the legend;
+    None when the offset is large against the path or no such place exists."""
+    xr, yr = _ref(res, "x_r"), _ref(res, "y_r")
+    x, y = _state(res, "x"), _state(res, "y")
+    offset = float(np.hypot(x[0] - xr[0], y[0] - yr[0]))
     extent = max(np.ptp(np.r_[x, xr]), np.ptp(np.r_[y, yr]), 1e-9)
-    if inset and 0 < offset < 0.08 * extent:
-        cx, cy = _empty_corner(a, np.r_[x, xr], np.r_[y, yr])
-        ins = a.inset_axes((cx, cy, 0.42, 0.4))
-        draw(ins, False)
-        half = max(2.0 * offset, 0.1)
-        mx, my = (x[0] + xr[0]) / 2, (y[0] + yr[0]) / 2
-        ins.set_xlim(mx - half, mx + half)
-        ins.set_ylim(my - half, my + half)
-        ins.set_aspect("equal", adjustable="box")
-        ins.tick_params(labelsize=6.5)
-        ins.set_title("start, enlarged", fontsize=7.5, pad=2)
-        ins.grid(alpha=0.3)
+    if not 0 < offset < 0.08 * extent:
+        return None
+    renderer = a.figure._get_renderer()
+    leg = a.get_legend()
+    avoid = [leg.get_window_extent(renderer)] if leg is not None else []
+    w = size
+    h = size * a.bbox.width / max(a.bbox.height, 1.0)  # square on the page
+    corner = style.free_box(a, w, h, avoid)
+    if corner is None:
+        return None
+    ins = a.inset_axes((*corner, w, h))
+    _draw_path(ins, res, False)
+    half = max(2.0 * offset, 0.1)
+    mx, my = (x[0] + xr[0]) / 2, (y[0] + yr[0]) / 2
+    ins.set_xlim(mx - half, mx + half)
+    ins.set_ylim(my - half, my + half)
+    ins.set_aspect("equal", adjustable="box")
+    ins.tick_params(labelsize=6.5)
+    ins.set_title("start, enlarged", fontsize=7.5, pad=2)
+    ins.grid(alpha=0.3)
+    return ins
 
 
 # -- the summary panels ---------------------------------------------------------------------
@@ -209,21 +257,23 @@ class Panel:
 
 def _position_errors(a: Axes, res: Result) -> None:
     td = res.time("t_u")
-    for k, what in (("e1", "along-track"), ("e2", "cross-track")):
-        e = _diag(res, k)
+    es = {k: _diag(res, k) for k in ("e1", "e2")}
+    f, unit = style.scaled([e for e in es.values() if e is not None], "m")
+    for (k, e), what in zip(es.items(), ("along-track", "cross-track"), strict=True):
         if e is not None:
-            a.plot(td, e, label=f"{k} ({what})")
+            style.plot(a, td, f * e, label=f"{style.symbol(k)} ({what})")
     a.axhline(0.0, color="k", lw=0.6)
     events(a, res)
-    _finish(a, None, "error [m]", "tracking errors in the robot's frame")
+    _finish(a, None, f"error [{unit}]", "tracking errors in the robot's frame")
 
 
 def _heading_error(a: Axes, res: Result) -> None:
     e3 = _diag(res, "e3")
-    a.plot(res.time("t_u"), e3, "C2", label="e3")
+    f, unit = style.scaled(e3, "rad")
+    style.plot(a, res.time("t_u"), f * e3, "C2", label=style.symbol("e3"))
     a.axhline(0.0, color="k", lw=0.6)
     events(a, res)
-    _finish(a, None, "e3 [rad]", "heading error", legend=False)
+    _finish(a, None, f"{style.symbol('e3')} [{unit}]", "heading error", legend=False)
 
 
 def _distance(a: Axes, res: Result) -> None:
@@ -232,50 +282,58 @@ def _distance(a: Axes, res: Result) -> None:
     e = position_error(res.sim)
     positive = e[e > 0]
     if positive.size and positive.max() / positive.min() > 10:
-        a.semilogy(res.t, np.maximum(e, 1e-7), "C0")
-        title = "distance to the reference (log scale)"
+        style.plot(a, res.t, np.maximum(e, 1e-7), "C0")
+        a.set_yscale("log")
+        title, f, unit = "distance to the reference (log scale)", 1.0, "m"
     else:  # within a decade a log axis has no readable ticks
-        a.plot(res.t, e, "C0")
+        f, unit = style.scaled(e, "m")
+        style.plot(a, res.t, f * e, "C0")
         title = "distance to the reference"
-    a.annotate(f"final {e[-1] * 1e3:.3g} mm", (1.0, e[-1]), xycoords=("axes fraction", "data"),
-               xytext=(-4, 6), textcoords="offset points", ha="right", fontsize=8)
+    a.annotate(f"final {e[-1] * 1e3:.3g} mm", (1.0, f * max(e[-1], 1e-7)),
+               xycoords=("axes fraction", "data"), xytext=(-4, 6), textcoords="offset points",
+               ha="right", fontsize=8)
     events(a, res)
     a.grid(alpha=0.3, which="both")
-    a.set(ylabel="|p - p_r| [m]", title=title)
+    a.set(ylabel=f"$|p - p_r|$ [{unit}]", title=title)
 
 
 def _tilt(a: Axes, res: Result) -> None:
-    a.plot(res.t, _state(res, "alpha"), "C3", label="alpha")
+    alpha = _state(res, "alpha")
+    f, unit = style.scaled(alpha, "rad")
+    style.plot(a, res.t, f * alpha, "C3", label=style.symbol("alpha"))
     est = _estimate(res, "alpha")
     if est is not None:
-        a.plot(*est, "C1", lw=0.8, ls=":", label="estimate")
+        style.plot(a, est[0], f * est[1], "C1", lw=0.8, ls=":", label="estimate")
     a.axhline(0.0, color="k", lw=0.6)
     events(a, res)
-    _finish(a, None, "alpha [rad]", "tilt (positive: forward)", legend=est is not None)
+    _finish(a, None, f"{style.symbol('alpha')} [{unit}]", "tilt (positive: forward)",
+            legend=est is not None)
 
 
 def _speed_panel(state: str, ref: str, phi: str, unit: str, title: str
                  ) -> Callable[[Axes, Result], None]:
     def draw(a: Axes, res: Result) -> None:
-        a.plot(res.t, _state(res, state), "C0", lw=1.6, label=state)
-        cmd = _diag(res, phi)
-        if cmd is not None:
-            a.plot(res.time("t_u"), cmd, "C2", lw=1.0, ls=":", label=f"commanded ({phi})")
+        style.plot(a, res.t, _state(res, state), label=style.symbol(state), **style.ROBOT)
         est = _estimate(res, state)
         if est is not None:
-            a.plot(*est, "C1", lw=0.8, ls=":", label="estimate")
-        a.plot(res.t, _ref(res, ref), label=ref, **REF_STYLE)
+            style.plot(a, *est, "C1", lw=0.8, ls=":", label="estimate")
+        style.plot(a, res.t, _ref(res, ref), label=style.symbol(ref), **REF_STYLE)
+        cmd = _diag(res, phi)
+        if cmd is not None:  # on top: it coincides with the others once tracking
+            style.plot(a, res.time("t_u"), cmd, label=f"commanded ({style.symbol(phi)})",
+                       **style.COMMAND)
         events(a, res)
-        _finish(a, None, f"{state} [{unit}]", title)
+        _finish(a, None, f"{style.symbol(state)} [{unit}]", title)
     return draw
 
 
 def _torques(a: Axes, res: Result) -> None:
     td = res.time("t_u")
     names = layout.inputs().names
-    labels = {"tau_r": "tau_r (right)", "tau_l": "tau_l (left)"}
+    sides = {"tau_r": "right", "tau_l": "left"}
     for k, name in enumerate(names):
-        a.plot(td, res.u[:, k], lw=1.0, label=labels.get(name, name))
+        side = f" ({sides[name]})" if name in sides else ""
+        style.plot(a, td, res.u[:, k], lw=1.0, label=style.symbol(name) + side)
     a.axhline(0.0, color="k", lw=0.6)
     clip_spike(a, td, [res.u[:, k] for k in range(len(names))], names, "N m")
     events(a, res, label=False)
@@ -312,36 +370,50 @@ def summary(res: Result, title: str | None = None, fig: Figure | None = None,
         Default ``SUMMARY_PANELS``.
     """
     fig = fig or new_figure(SIZES["summary"])
-    shown = [p for p in panels if p.when(res)]
-    rows = (len(shown) + 1) // 2
-    ax = np.atleast_1d(fig.subplots(rows, 2, squeeze=False)).ravel()
-    time_axes = []
-    for a, p in zip(ax, shown, strict=False):
-        p.draw(a, res)
-        if p.name != "path":
-            time_axes.append(a)
-    for a in ax[len(shown):]:
-        a.set_visible(False)
-    for a in time_axes:
-        a.set_xlabel("t [s]")
-        a.set_xlim(res.t[0], res.t[-1])
-    _suptitle(fig, res, title)
+    with style.rc():
+        shown = [p for p in panels if p.when(res)]
+        rows = (len(shown) + 1) // 2
+        ax = np.atleast_1d(fig.subplots(rows, 2, squeeze=False)).ravel()
+        time_axes = []
+        for a, p in zip(ax, shown, strict=False):
+            p.draw(a, res)
+            if p.name != "path":
+                time_axes.append(a)
+        for a in ax[len(shown):]:
+            a.set_visible(False)
+        for a in time_axes:
+            a.set_xlabel("t [s]")
+            a.set_xlim(res.t[0], res.t[-1])
+        finish_figure(fig, _title_text(res, title))
+        _insets(fig, res)
     return fig
 
 
-def _suptitle(fig: Figure, res: Result, title: str | None) -> None:
+def _title_text(res: Result, title: str | None) -> str:
     text = res.title if title is None else title
     if title is None and res.info.description:
         text += f"\n{res.info.description}"
-    fig.suptitle(text, fontsize=11)
+    return text
+
+
+def _insets(fig: Figure, res: Result) -> None:
+    for a in list(fig.axes):
+        if getattr(a, "_sbtwr_inset", False):
+            start_inset(a, res)
 
 
 def xy(res: Result, title: str | None = None, fig: Figure | None = None) -> Figure:
     """The path alone against the reference (default: a new pyplot figure)."""
     fig = fig or new_figure(SIZES["xy"])
-    a = fig.subplots()
-    path(a, res)
-    _suptitle(fig, res, title)
+    with style.rc():
+        a = fig.subplots()
+        path(a, res)
+        (x0, x1), (y0, y1) = a.get_xlim(), a.get_ylim()
+        width = fig.get_figwidth()  # the height follows the path's aspect: no empty bands
+        fig.set_size_inches(width, float(np.clip(0.62 * width * (y1 - y0) / (x1 - x0) + 1.9,
+                                                 3.2, 1.3 * width)))
+        finish_figure(fig, _title_text(res, title))
+        _insets(fig, res)
     return fig
 
 
@@ -375,55 +447,65 @@ def learned(res: Result, title: str | None = None, fig: Figure | None = None) ->
     if res.theta is None:
         raise ValueError(f"{res.controller} is not adaptive: no learned parameters to plot")
     fig = fig or new_figure(SIZES["learned"])
-    groups = _groups(res)
-    inputs = _network_inputs(res.controller)
-    tt, th = res.theta_t, res.theta
-    ax = fig.subplots(3, 2)
-    td = res.time("t_u")
-    for col, (net, what, fhat, fnom) in enumerate((
-            ("p", "posture/speed network", "fhat_p", "f_p_nominal"),
-            ("y", "yaw network", "fhat_y", "f_y_nominal"))):
-        W, c, w = (groups.get(f"{g}_{net}") for g in ("W", "c", "omega"))
-        a = ax[0, col]
-        if W is not None:
-            _rule_lines(a, tt, th[:, W] - th[0, W])
-        a.set(ylabel=f"W_{net} - W_{net}(0) [N m]", title=f"{what}: weights W_{net}")
-        if W is not None:
-            a.annotate(f"initial W_{net} = {th[0, W].mean():.3g} N m", (0.01, 0.02),
-                       xycoords="axes fraction", fontsize=7.5, color="0.3")
-        a.grid(alpha=0.3)
-        a.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useMathText=True)
-        a = ax[1, col]
-        if c is not None:
-            names = inputs.get(net, ())
-            nin = max(len(names), 1)
-            dc = np.abs(th[:, c] - th[0, c]).reshape(th.shape[0], -1, nin)
-            for k in range(nin):
-                a.plot(tt, dc[:, :, k].max(axis=1), lw=1.0,
-                       label=f"centres, input {names[k] if names else k}")
-        if w is not None:
-            rel = np.abs(th[:, w] / th[0, w] - 1.0)
-            a.plot(tt, rel.max(axis=1), "k--", lw=1.0, label="widths (relative)")
-        a.set(ylabel="largest change over the rules [1]",
-              title=f"centres c_{net} (scaled inputs), widths omega_{net}")
-        a.grid(alpha=0.3)
-        a.legend(loc="best", fontsize=7)
-        a = ax[2, col]
-        learned_term, nominal = _diag(res, fhat), _diag(res, fnom)
-        if learned_term is not None:
-            a.plot(td, learned_term, "C0", label=f"{fhat} (learned)")
-        if nominal is not None:
-            a.plot(td, nominal, "C1", lw=1.0, ls="--", label=f"{fnom} (nominal model)")
-        events(a, res)
-        if learned_term is not None:
-            clip_spike(a, td, [learned_term] + ([nominal] if nominal is not None else []),
-                       [fhat] + ([fnom] if nominal is not None else []), "N m")
-        _finish(a, "t [s]", "[N m]", f"learned term {fhat} and the nominal model's")
-    for a in ax[:2].ravel():
-        events(a, res, label=False)
-        a.set_xlabel("t [s]")
-    _suptitle(fig, res, title)
+    with style.rc():
+        ax = fig.subplots(3, 2)
+        for col, net in enumerate(("p", "y")):
+            _learned_column(ax[:, col], res, net)
+        for a in ax[:2].ravel():
+            events(a, res, label=False)
+            a.set_xlabel("t [s]")
+        finish_figure(fig, _title_text(res, title))
     return fig
+
+
+_NETWORKS = {"p": ("posture/speed network", "fhat_p", "f_p_nominal"),
+             "y": ("yaw network", "fhat_y", "f_y_nominal")}
+
+
+def _learned_column(ax: Sequence[Axes], res: Result, net: str) -> None:
+    """The three axes of one network of ``learned``."""
+    what, fhat, fnom = _NETWORKS[net]
+    groups = _groups(res)
+    tt, th, td = res.theta_t, res.theta, res.time("t_u")
+    W, c, w = (groups.get(f"{g}_{net}") for g in ("W", "c", "omega"))
+    sym_w = style.symbol(f"W_{net}")
+    a = ax[0]
+    head = f"{what}: weights {sym_w}"
+    unit = "N m"
+    if W is not None:
+        f, unit = style.scaled(th[:, W] - th[0, W], "N m")
+        _rule_lines(a, tt, f * (th[:, W] - th[0, W]))
+        head += f" (initial mean {th[0, W].mean():.3g} N m)"
+    a.set(ylabel=f"{sym_w} $-$ {sym_w}(0) [{unit}]", title=head)
+    a.grid(alpha=0.3)
+    a = ax[1]
+    names = _network_inputs(res.controller).get(net, ())
+    nin = max(len(names), 1)
+    dc = np.abs(th[:, c] - th[0, c]).reshape(th.shape[0], -1, nin) if c is not None else None
+    rel = np.abs(th[:, w] / th[0, w] - 1.0) if w is not None else None
+    f, times = style.power([v for v in (dc, rel) if v is not None])
+    if dc is not None:
+        for k in range(nin):
+            style.plot(a, tt, f * dc[:, :, k].max(axis=1), lw=1.0,
+                       label=f"centres, input {style.symbol(names[k]) if names else k}")
+    if rel is not None:
+        style.plot(a, tt, f * rel.max(axis=1), "k--", lw=1.0, label="widths (relative)")
+    a.set(ylabel=f"largest change over the rules{times}",
+          title=f"centres {style.symbol(f'c_{net}')} (scaled inputs), widths "
+                f"{style.symbol(f'omega_{net}')}")
+    a.grid(alpha=0.3)
+    a = ax[2]
+    learned_term, nominal = _diag(res, fhat), _diag(res, fnom)
+    if learned_term is not None:
+        style.plot(a, td, learned_term, "C0", label=f"{style.symbol(fhat)} (learned)")
+    if nominal is not None:
+        style.plot(a, td, nominal, "C1", lw=1.0, ls="--",
+                   label=f"{style.symbol(fnom)} (nominal model)")
+    events(a, res)
+    if learned_term is not None:
+        clip_spike(a, td, [learned_term] + ([nominal] if nominal is not None else []),
+                   [fhat] + ([fnom] if nominal is not None else []), "N m")
+    _finish(a, "t [s]", "[N m]", f"learned term {style.symbol(fhat)} and the nominal model's")
 
 
 def estimation(res: Result, title: str | None = None, fig: Figure | None = None) -> Figure:
@@ -438,36 +520,50 @@ def estimation(res: Result, title: str | None = None, fig: Figure | None = None)
     n = xh.shape[0]
     t, x = res.time("t_u")[:n], res.x[:n]
     ia, ix, iy = s.index("alpha"), s.index("x"), s.index("y")
-    ax = fig.subplots(2, 2)
-    a = ax[0, 0]
-    a.plot(t, x[:, ia], "C3", label="alpha")
-    a.plot(t, xh[:, ia], "C0", lw=0.8, label="alpha estimate")
-    a.set(xlabel="t [s]", ylabel="[rad]", title="tilt")
-    a.legend(loc="best")
-    a = ax[0, 1]
-    a.plot(t, xh[:, ia] - x[:, ia], "C0", lw=0.6)
-    a.set(xlabel="t [s]", ylabel="[rad]", title="alpha estimate - alpha")
-    a = ax[1, 0]
-    a.plot(t, ((xh[:, ix] - x[:, ix]) ** 2 + (xh[:, iy] - x[:, iy]) ** 2) ** 0.5, "C0")
-    a.set(xlabel="t [s]", ylabel="[m]", title="|position estimate - position| (odometry)")
-    a = ax[1, 1]
-    run = res.summary()
-    bias = run.get("sensors", {}).get("imu", {}).get("gyro_bias")
+    sa = style.symbol("alpha")
+    with style.rc():
+        ax = fig.subplots(2, 2)
+        a = ax[0, 0]
+        f, unit = style.scaled([x[:, ia], xh[:, ia]], "rad")
+        style.plot(a, t, f * x[:, ia], "C3", label=sa)
+        style.plot(a, t, f * xh[:, ia], "C0", lw=0.8, label=f"{sa} estimate")
+        a.set(xlabel="t [s]", ylabel=f"{sa} [{unit}]", title="tilt")
+        a = ax[0, 1]
+        err = xh[:, ia] - x[:, ia]
+        f, unit = style.scaled(err, "rad")
+        style.plot(a, t, f * err, "C0", lw=0.6)
+        a.set(xlabel="t [s]", ylabel=f"[{unit}]", title=f"{sa} estimate $-$ {sa}")
+        a = ax[1, 0]
+        dist = ((xh[:, ix] - x[:, ix]) ** 2 + (xh[:, iy] - x[:, iy]) ** 2) ** 0.5
+        f, unit = style.scaled(dist, "m")
+        style.plot(a, t, f * dist, "C0")
+        a.set(xlabel="t [s]", ylabel=f"[{unit}]",
+              title=r"$|\hat p - p|$: position estimate (odometry) $-$ position")
+        run = res.summary()
+        _biases(ax[1, 1], res, run.get("sensors", {}).get("imu", {}).get("gyro_bias"))
+        for a in ax.flat:
+            a.grid(alpha=0.3)
+        finish_figure(fig, (res.title + f", estimator {run.get('estimator', '?')}")
+                      if title is None else title)
+    return fig
+
+
+def _biases(a: Axes, res: Result, bias: Sequence[float] | None) -> None:
+    """The estimator's gyro biases against the true ones (dashed)."""
     if res.has("est"):
         est, names = res.sim.est, res.sim.est_names  # type: ignore[attr-defined]
         te = res.time("theta_t")[:est.shape[0]]
+        cols = [names.index(b) for b in ("b_x", "b_y", "b_z") if b in names]
+        f, unit = style.scaled([est[:, cols], np.asarray(bias or [0.0])], "rad/s")
         for k, axis in enumerate(("b_x", "b_y", "b_z")):
             if axis in names:
-                a.plot(te, est[:, names.index(axis)], f"C{k}", label=f"{axis} estimate")
+                style.plot(a, te, f * est[:, names.index(axis)], f"C{k}",
+                           label=f"{style.symbol(axis)} estimate")
                 if bias is not None:
-                    a.axhline(bias[k], color=f"C{k}", ls="--", lw=0.8)
-        a.legend(loc="best")
-    a.set(xlabel="t [s]", ylabel="[rad/s]", title="gyro biases (dashed: true)")
-    for a in ax.flat:
-        a.grid(alpha=0.3)
-    fig.suptitle((res.title + f", estimator {run.get('estimator', '?')}") if title is None
-                 else title)
-    return fig
+                    a.axhline(f * bias[k], color=f"C{k}", ls="--", lw=0.8)
+    else:
+        unit = "rad/s"
+    a.set(xlabel="t [s]", ylabel=f"[{unit}]", title="gyro biases (dashed: true)")
 
 
 def _network_inputs(controller: str) -> dict[str, tuple[str, ...]]:
@@ -490,9 +586,10 @@ def kinds_for(res: Result) -> tuple[str, ...]:
         ("estimation",) if res.has("xhat") else ())
 
 
-def save_kind(res: Result, kind: str, path: Path) -> Path:
-    """Write the ``kind`` figure of a run to ``path`` (without pyplot)."""
-    return save(plot(res, kind, fig=file_figure(SIZES[kind])), path, dpi=DPI[kind])
+def save_kind(res: Result, kind: str, path: Path) -> list[Path]:
+    """Write the ``kind`` figure of a run as ``path`` in each of ``style.formats()`` (without
+    pyplot); returns the files."""
+    return save(plot(res, kind, fig=file_figure(SIZES[kind])), path)
 
 
 def plot(res: Result, kind: str = "summary", **kw: Any) -> Figure:

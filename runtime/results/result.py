@@ -441,7 +441,7 @@ class Result:
         written.append(out / "metrics.json")
         if plots:
             for kind in figs.kinds_for(self):
-                written.append(figs.save_kind(self, kind, out / f"{kind}.png"))
+                written += figs.save_kind(self, kind, out / f"{kind}.png")
         return written
 
 

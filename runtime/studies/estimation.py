@@ -215,7 +215,7 @@ def convergence(out: Path) -> list[dict[str, Any]]:
     for a in ax:
         a.grid(alpha=0.3, which="both")
         a.legend(loc="best", fontsize=8)
-    save(fig, out / "convergence.png", dpi=100)
+    save(fig, out / "convergence.png")
     return rows
 
 

@@ -246,6 +246,8 @@ def plot(results: list[dict[str, Any]], title: str, fig: Any = None,
         col = report.metric(key)
         allv = np.array([r[key] * col.scale for r in results if not r["fell"]])
         allv = allv[np.isfinite(allv) & (allv > 0)]
+        if success_error and key == "final_position_error_m":  # the threshold is drawn too
+            allv = np.r_[allv, success_error * col.scale]
         log = allv.size > 0 and allv.max() / allv.min() > 10
         for k, v in enumerate(variants):
             sel = [r for r in results if r["variant"] == v]
@@ -269,8 +271,7 @@ def plot(results: list[dict[str, Any]], title: str, fig: Any = None,
         a.set(xlabel=col.title, ylabel="fraction of the plants", ylim=(0, 1.02),
               title=col.header)
         a.grid(alpha=0.3, which="both")
-    ax[-1].legend(loc="lower right", fontsize=7.5)
-    fig.suptitle(title)
+    plots.finish_figure(fig, title)
     return fig
 
 
@@ -304,10 +305,10 @@ def write(out: Path, results: list[dict[str, Any]], s: Settings) -> list[dict[st
     (out / "montecarlo.json").write_text(json.dumps({"meta": m, "runs": results}) + "\n")
     (out / "summary.json").write_text(json.dumps({"meta": m, "summary": summ}, indent=2)
                                       + "\n")
-    title = (f"{s.n} plants within +-{s.spread:.0%} of Table I, {Path(s.scenario).stem}, "
+    title = (f"{s.n} plants within ±{s.spread:.0%} of Table I, {Path(s.scenario).stem}, "
              f"{layer_text(s)}")
     plots.save(plot(results, title, plots.file_figure(FIGSIZE), s.success_error),
-               out / f"{file_stem(s)}.png", dpi=100)
+               out / f"{file_stem(s)}.png")
     no_layer = [v for v in m["variants"] if not has_layer(v.partition(":")[0] or "smc")]
     note = (f" {', '.join(no_layer)} has no boundary layer: the setting does not apply to it."
             if no_layer and s.boundary_layer else "")

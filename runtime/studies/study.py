@@ -381,7 +381,7 @@ def run_adaptive(st: Mapping[str, Any], out: Path,
         fig = error_plot(sc, st["variants"], layer_gains(layer),
                          f"{sc.name}: {sc.description}\nboundary layer {phi:g} rad/s "
                          "(lqr: none)", plots.file_figure(ERROR_FIGSIZE))
-        plots.save(fig, out / f"errors_{sc.name}_phi{phi:g}.png", dpi=100)
+        plots.save(fig, out / f"errors_{sc.name}_phi{phi:g}.png")
     lp = st["learned_plots"]
     sc = scenarios.load(lp["scenario"])
     phi = layer_value(lp["boundary_layer"])
@@ -392,7 +392,7 @@ def run_adaptive(st: Mapping[str, Any], out: Path,
         fig = plots.learned(res, f"{sc.name}, {res.variant}, learning rates x{mult:g} the "
                             f"paper's, boundary layer {phi:g} rad/s",
                             plots.file_figure(plots.SIZES["learned"]))
-        plots.save(fig, out / f"learned_{sc.name}_x{mult:g}.png", dpi=plots.DPI["learned"])
+        plots.save(fig, out / f"learned_{sc.name}_x{mult:g}.png")
     text = [f"# Adaptive tracking under parameter variations (`sbtwr adaptive`, "
             f"{Path(st['source']).name})", "", st["description"], "",
             "## Comparison", "", report.table(rows, STUDY_COLUMNS), "",
@@ -474,8 +474,9 @@ def wins(rows: Sequence[Mapping[str, Any]], baseline: str, metric: str
 
 def compare_plot(rows: Sequence[Mapping[str, Any]], title: str, fig: Figure | None = None
                  ) -> Figure:
-    """Final distance and RMS distance over the last 10 s per scenario, one bar per variant
-    (log scale; a fall marked)."""
+    """Final distance and RMS distance over the last 10 s per scenario, one marker per
+    variant (log scale: markers, not bars, whose length on a log axis has no origin; a fall
+    marked), and the scenario's target where it sets one (a grey bar)."""
     names = list(dict.fromkeys(r["scenario"] for r in rows))
     variants = list(dict.fromkeys(r["variant"] for r in rows))
     fig = fig or plots.new_figure(COMPARE_FIGSIZE)
@@ -483,9 +484,11 @@ def compare_plot(rows: Sequence[Mapping[str, Any]], title: str, fig: Figure | No
     by = {(r["scenario"], r["variant"]): r for r in rows}
     h = 0.8 / len(variants)
     y = np.arange(len(names))
+    markers = "osD^vP*X"
     for a, key in zip(ax, ("final_position_error_m", "rms_position_error_last10s_m"),
                       strict=True):
         col = report.metric(key)
+        _targets(a, names, rows, key, col.scale)
         for k, v in enumerate(variants):
             vals = []
             for n in names:
@@ -493,7 +496,8 @@ def compare_plot(rows: Sequence[Mapping[str, Any]], title: str, fig: Figure | No
                 ok = r is not None and r["status"] == "completed"
                 vals.append(max(r[key] * col.scale, 1e-4) if ok else np.nan)
             pos = y - 0.4 + h * (k + 0.5)
-            a.barh(pos, vals, height=h, label=v, color=f"C{k}")
+            a.plot(vals, pos, markers[k % len(markers)], ms=5, ls="none", label=v,
+                   color=f"C{k}", zorder=4)
             for p_, val in zip(pos, vals, strict=True):
                 if not np.isfinite(val):
                     a.annotate("fell", (1.0, p_), xycoords=("axes fraction", "data"),
@@ -503,9 +507,23 @@ def compare_plot(rows: Sequence[Mapping[str, Any]], title: str, fig: Figure | No
         a.grid(alpha=0.3, axis="x", which="both")
     ax[0].set_yticks(y, names, fontsize=8)
     ax[0].invert_yaxis()
-    ax[0].legend(loc="lower right", fontsize=8)
-    fig.suptitle(title)
+    plots.finish_figure(fig, title)
     return fig
+
+
+def _targets(a: Any, names: Sequence[str], rows: Sequence[Mapping[str, Any]], key: str,
+             scale: float) -> None:
+    """Each scenario's ``[targets]`` limit on ``key`` as a short grey bar across its row."""
+    limits = {}
+    for r in rows:
+        t = (r.get("targets") or {}).get(key)
+        if isinstance(t, Mapping) and t.get("limit") is not None:
+            limits[r["scenario"]] = float(t["limit"]) * scale
+    for i, n in enumerate(names):
+        if n in limits:
+            a.plot([limits[n]] * 2, [i - 0.45, i + 0.45], color="0.45", lw=2.2, zorder=2,
+                   solid_capstyle="butt", label="target" if not a.get_legend_handles_labels()[0]
+                   else "_nolegend_")
 
 
 COMPARE_FIGSIZE = (11, 9)

@@ -34,13 +34,13 @@ from typing import Any
 
 from ..core.errors import InputError, describe
 from . import lock as locks
+from .. import __version__
 
 MARKER = ".sbtwr-results"
 TMP = ".sbtwr-tmp-"
 
 
 def _version() -> str:
-    from .. import __version__
 
     return __version__
 

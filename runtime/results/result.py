@@ -28,7 +28,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import layout
+from . import plots as figs
 from ..sim.loop import MOTOR_SERIES, SimResult
+from ..core.errors import InputError, describe
+from ..core.errors import InputError, describe, did_you_mean
+from ..sim.loop import reading_sizes
 
 if TYPE_CHECKING:
     import pandas
@@ -304,7 +308,6 @@ class Result:
         for s in self.series_list():
             if s.time in ("t", "t_u") and name in s.names(self):
                 return getattr(self.sim, s.key)[:, s.names(self).index(name)]
-        from ..core.errors import InputError, describe, did_you_mean
 
         names = self.columns()[0]
         raise InputError(describe(None, "series", name, f"not a column; "
@@ -314,7 +317,6 @@ class Result:
     def reading_names(self) -> tuple[str, ...]:
         """The columns of ``sim.readings`` (a measured run): the generated sensors' outputs,
         the gyro and accelerometer with their errors, the encoders' counts."""
-        from ..sim.loop import reading_sizes
 
         g, a, w = reading_sizes()
         wheels = [n.removeprefix("tau_") for n in self.input_names][:w]

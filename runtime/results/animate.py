@@ -19,10 +19,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import layout, progress
-from ..core import layout
-from ..robot.params import table_i
-from ..core import progress
 from ..core.errors import InputError, describe, one_of
+from ..robot.params import table_i
+from .style import wrap_title
 
 if TYPE_CHECKING:
     from .result import Result
@@ -133,8 +132,6 @@ class _Scene:
         a_side.set_title("side view (positive tilt: forward)", fontsize=10)
         self.readout = add(a_side.text(0.02, 0.97, "", transform=a_side.transAxes, va="top",
                                        fontsize=9, family="monospace"))
-        from .style import wrap_title
-
         fig.suptitle(wrap_title(fig, res.title, 11), fontsize=11)  # the time is in the readout
         self.moving = moving
         self.fig = fig

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import csv
 import json
+import zipfile
+import zlib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -30,8 +32,8 @@ import numpy as np
 from ..core import layout
 from . import plots as figs
 from ..sim.loop import MOTOR_SERIES, SimResult
-from ..core.errors import InputError, describe
-from ..core.errors import InputError, describe, did_you_mean
+from ..core.errors import InputError, describe, did_you_mean, one_line
+from . import export
 from ..sim.loop import reading_sizes
 
 if TYPE_CHECKING:
@@ -425,8 +427,6 @@ class Result:
         with ``csv`` timeseries.csv, and with ``plots`` the figures of
         ``sbtwr.results.plots.kinds_for`` (summary, xy, learned for an adaptive controller;
         in ``style.formats()``), drawn from the full run. Returns the paths written."""
-        from . import plots as figs
-
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         if log_every is None:
@@ -461,12 +461,6 @@ def load(path: str | Path) -> Result:
     description; ``scenario`` is None. InputError (one line) for a folder that does not exist,
     holds no run, holds incomplete results (an interrupted run), or a file that is truncated,
     corrupt or of another version."""
-    import zipfile
-    import zlib
-
-    from ..core.errors import InputError, describe, one_line
-    from . import export
-
     path = Path(path)
     if not path.exists():
         raise InputError(describe(str(path), None, None, "does not exist (a folder "
@@ -496,12 +490,6 @@ def load(path: str | Path) -> Result:
 def verify(folder: str | Path) -> None:
     """InputError (one line) unless ``folder`` holds a complete run whose metrics.json and
     timeseries.npz read back (every member's checksum; without loading the series)."""
-    import zipfile
-    import zlib
-
-    from ..core.errors import InputError, describe, one_line
-    from . import export
-
     folder = Path(folder)
     export.check_complete(folder)
     try:

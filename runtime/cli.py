@@ -23,7 +23,7 @@ try:  # Ctrl-C while the command starts: the one line and status 130, no traceba
     from pathlib import Path
     from typing import Any, NoReturn
 
-    from .core.errors import EXIT, Error, InputError, describe, one_line
+    from .core.errors import EXIT, MAX_ERRORS, Error, InputError, describe, one_line
     from .core.schema import Loc, Number, Spec
 except KeyboardInterrupt:
     print("sbtwr: interrupted", file=sys.stderr)
@@ -146,6 +146,21 @@ def _set_pairs(items: Sequence[str] | None, flag: str = "--set") -> dict[str, An
 
 # -- commands -------------------------------------------------------------------------------
 
+def shown_paths(text: str) -> str:
+    """``text`` with the paths of sbtwr's own files as a user sees them: a bundled scenario,
+    robot or study by its name (``bundled scenario circle.toml``), never the path inside the
+    installed package (a pip user has no ``runtime/...``)."""
+    from .core.artifacts import PACKAGE_DIR
+    from .robot.motors import ROBOT_DIR
+    from .scenario.scenarios import SCENARIO_DIR
+    from .studies.study import STUDY_DIR
+
+    for folder, what in ((SCENARIO_DIR, "bundled scenario "), (ROBOT_DIR, "bundled robot "),
+                         (STUDY_DIR, "bundled study "), (PACKAGE_DIR, "sbtwr's ")):
+        text = text.replace(f"{folder}{os.sep}", what)
+    return text
+
+
 def _print_json(payload: Any) -> None:
     json.dump(payload, sys.stdout, indent=2)
     sys.stdout.write("\n")
@@ -176,7 +191,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(row)
     else:
-        say(report.table([row], report.RUN_COLUMNS))
+        say(report.terminal([row], report.RUN_COLUMNS))
         say(f"results in {args.out}/ ({', '.join(p.name for p in written)}; "
             f"`sbtwr animate {args.out}` adds an animation)")
     if res.fell:
@@ -250,7 +265,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             f"series: `<folder>/timeseries.npz` (every {log}th sample; the figures and "
             "metrics use every sample), `sbtwr.load_result(<folder>)` reads it.\n")
         (out / "metrics.json").write_text(json.dumps(rows, indent=2) + "\n")
-        say(text)
+        say(report.terminal(rows, cols))
         say(verdict)
         if not args.quick:
             if st["compare"]["study"]:
@@ -274,7 +289,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 with outdir.results_dir(out / mc["out"]) as sub:
                     results = montecarlo.run(s)
                     summ = montecarlo.write(sub, results, s)
-                say(report.table(summ, montecarlo.SUMMARY_COLUMNS))
+                say(report.terminal(summ, montecarlo.SUMMARY_COLUMNS))
                 extra[mc["out"]] = summ
         index.write(out, "sbtwr demo: " + st["description"])
     if args.json:
@@ -301,7 +316,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         _print_json(rows)
     else:
         table, cols = study.pivot(rows)
-        say(report.table(table, cols))
+        say(report.terminal(table, cols))
         say(f"\nthe controllers side by side in {args.out}/ (compare.md, compare.json, "
             "compare.png)")
     return EXIT["ok"]
@@ -349,7 +364,7 @@ def cmd_adaptive(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(rows)
     else:
-        say(report.table(rows, study.STUDY_COLUMNS))
+        say(report.terminal(rows, study.STUDY_COLUMNS))
         say(f"\nadaptive study in {args.out}/ (adaptive.md, *.json, *.png)")
     return EXIT["ok"]
 
@@ -375,7 +390,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     if args.json:
         _print_json({"meta": montecarlo.meta(s), "summary": summ})
     else:
-        say(report.table(summ, montecarlo.SUMMARY_COLUMNS))
+        say(report.terminal(summ, montecarlo.SUMMARY_COLUMNS))
         say(f"\nMonte Carlo results in {args.out}/ (summary.md, summary.json, "
             f"montecarlo.json, {montecarlo.file_stem(s)}.png)")
     return EXIT["ok"]
@@ -395,7 +410,7 @@ def cmd_robot(args: argparse.Namespace) -> int:
     if args.json:
         _print_json({"summary": summ})
     else:
-        say(report.table(summ, robot_mc.SUMMARY_COLUMNS))
+        say(report.terminal(summ, robot_mc.SUMMARY_COLUMNS))
         n_fail = sum(not r["success"] for r in results)
         say(f"\nwhole-robot Monte Carlo in {args.out}/ (summary.md, summary.json, "
             f"robot_mc.json{', failures/*.toml' if n_fail else ''})")
@@ -471,7 +486,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 shown="the scenario's duration"),
             _set_opt("the scenario"),
             opt("--allow-infeasible", help="run even if the reference needs more tilt or "
-                "torque than the robot has (runtime/feasibility.py)", action="store_true"),
+                "torque than the robot has", action="store_true"),
             opt("--no-plots", help="write no figures", action="store_true"),
             opt("--csv", help="also write timeseries.csv (the same series as timeseries.npz)",
                 action="store_true"),
@@ -541,7 +556,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 default=Path("results/montecarlo")),
             *_figure_opts(), _force_opt(), *_common()]),
         "robot": ("whole-robot Monte Carlo: sensors, estimator, motors and parameter spread "
-                  "drawn per run (a study file, runtime/studies/designs/robot.toml)", cmd_robot, [
+                  "drawn per run (a study file, the bundled study robot)", cmd_robot, [
             opt("--study", help="the study file (bundled name or TOML file)", default="robot"),
             opt("--n", help="draws per scenario", spec=Integer(default=None, ge=1),
                 shown="the study's"),
@@ -636,7 +651,11 @@ def _dispatch(args: argparse.Namespace) -> int:
     except Error as err:
         if debug or err.exit_code == EXIT["internal"]:
             traceback.print_exc()
-        print(f"sbtwr: error: {one_line(str(err))}", file=sys.stderr)
+        for e in getattr(err, "errors", [err])[:MAX_ERRORS]:  # one line each
+            print(f"sbtwr: error: {shown_paths(one_line(str(e)))}", file=sys.stderr)
+        if len(getattr(err, "errors", ())) > MAX_ERRORS:
+            print(f"sbtwr: error: ... and {len(err.errors) - MAX_ERRORS} more errors",
+                  file=sys.stderr)
         return err.exit_code
     except BrokenPipeError:  # stdout closed early (| head): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sbtwr
+from sbtwr.core import layout
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -71,10 +72,15 @@ def test_result_exports_named_columns(tmp_path):
     with pytest.raises(sbtwr.InputError, match="did you mean 'alpha'"):
         res.series("alpah")
     csv = res.to_csv(tmp_path / "r.csv").read_text().splitlines()
-    assert csv[0].split(",") == names and len(csv) == 502
+    units = dict(zip(res.state_names, layout.state().units, strict=True))
+    assert csv[0].split(",")[:3] == ["t [s]", f"x [{units['x']}]", f"y [{units['y']}]"]
+    assert [h.split(" [")[0] for h in csv[0].split(",")] == names and len(csv) == 502
     npz = np.load(res.to_npz(tmp_path / "r.npz"))
-    assert np.array_equal(npz["x"], res.x) and tuple(npz["x_names"]) == res.state_names
-    assert np.array_equal(npz["u"], res.u) and np.array_equal(npz["t_u"], res.t[:-1])
+    # the series float32 (the time bases float64): exactly the float32 rounding of the run
+    assert np.array_equal(npz["x"], res.x.astype(np.float32))
+    assert tuple(npz["x_names"]) == res.state_names
+    assert np.array_equal(npz["u"], res.u.astype(np.float32))
+    assert np.array_equal(npz["t_u"], res.t[:-1])
 
 
 def test_to_dataframe_with_and_without_pandas(monkeypatch):

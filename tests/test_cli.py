@@ -183,7 +183,7 @@ def test_exit_status_follows_the_targets(tmp_path, capsys):
                     "final_position_error_m = 10.0\n")
     code, out, _ = run(capsys, "simulate", "--scenario", met, "--out", tmp_path / "a",
                        "--no-plots")
-    assert code == 0 and "| met |" in out
+    assert code == 0 and any(ln.rstrip().endswith("  met") for ln in out.splitlines()), out
     m = json.loads((tmp_path / "a" / "metrics.json").read_text())
     assert m["verdict"] == "met" and m["passed"] is True
     assert m["targets"]["max_abs_alpha_rad"]["met"] is True

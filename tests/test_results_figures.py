@@ -42,13 +42,14 @@ def test_npz_holds_each_series_once_and_reads_back(tmp_path, payload_run):
     assert not {"data", "columns"} & keys  # no second copy as a table
     back = sbtwr.load_result(tmp_path / "r")
     assert back.scenario is None and back.name == res.name and back.variant == "fbfn"
-    for key in ("x", "u", "ref", "diag", "theta"):
-        assert np.array_equal(getattr(back, key), getattr(res, key)), key
+    for key in ("x", "u", "ref", "diag", "theta"):  # stored float32, read back as float64
+        assert np.array_equal(getattr(back, key), getattr(res, key).astype(np.float32)), key
     assert np.array_equal(back.theta_t, res.theta_t) and back.metrics == res.metrics
     assert back.info.events == ((1.5, "Mb x1.3"),) and back.info.plant == res.info.plant
     assert not (tmp_path / "r" / "timeseries.csv").exists()
     res.save(tmp_path / "c", plots=False, csv=True)
-    assert (tmp_path / "c" / "timeseries.csv").read_text().splitlines()[0].startswith("t,x,y")
+    assert (tmp_path / "c" / "timeseries.csv").read_text().splitlines()[0].startswith(
+        "t [s],x [m],y [m]")
 
 
 def test_log_every_keeps_every_mth_sample_and_the_full_runs_metrics(tmp_path, payload_run):

@@ -53,6 +53,24 @@ class GeneratedError(Error, RuntimeError):
     exit_code = EXIT["generated"]
 
 
+#: ``combined`` reports at most this many errors of one document.
+MAX_ERRORS = 10
+
+
+def combined(errors: list[InputError]) -> InputError:
+    """One error for several of one document: the first's class, one line per error (at most
+    ``MAX_ERRORS``, then how many more), the errors themselves in ``.errors``."""
+    flat = [e for err in errors for e in getattr(err, "errors", [err])]
+    if len(flat) == 1:
+        return flat[0]
+    lines = [str(e) for e in flat[:MAX_ERRORS]]
+    if len(flat) > MAX_ERRORS:
+        lines.append(f"... and {len(flat) - MAX_ERRORS} more errors")
+    err = type(flat[0])("\n".join(lines))
+    err.errors = flat  # type: ignore[attr-defined]
+    return err
+
+
 class _Missing:
     """The value of a field that is not given."""
 

@@ -17,7 +17,7 @@ from dataclasses import field as _field
 from pathlib import Path
 from typing import Any
 
-from .errors import MISSING, InputError, bad, did_you_mean, one_of
+from .errors import MISSING, InputError, bad, combined, did_you_mean, one_of
 from .errors import key as quote
 
 #: The default of a field that must be given.
@@ -261,10 +261,18 @@ class Table(Spec):
             value = self.default
         tab = _table(value, loc, "keys " + ", ".join(self.fields))
         section = f"[{loc.field}]" if loc.field else "the top level"
-        for k, v in tab.items():
-            if k not in self.fields:
-                raise _unknown(loc, str(k), v, list(self.fields), section)
-        return {k: spec.check(tab.get(k, MISSING), loc.child(k)) for k, spec in self.fields.items()}
+        # every error of the table at once (``combined``), not only the first
+        errors = [_unknown(loc, str(k), v, list(self.fields), section) for k, v in tab.items()
+                  if k not in self.fields]
+        out = {}
+        for k, spec in self.fields.items():
+            try:
+                out[k] = spec.check(tab.get(k, MISSING), loc.child(k))
+            except InputError as err:
+                errors.append(err)
+        if errors:
+            raise combined(errors)
+        return out
 
 
 @dataclass(frozen=True)

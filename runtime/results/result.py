@@ -379,13 +379,24 @@ class Result:
         return replace(self, sim=sim, times=times,
                        info=replace(self.info, log_every=self.info.log_every * m))
 
+    def column_units(self) -> list[str]:
+        """The unit of each of ``columns()``'s names (``""`` where a series has none)."""
+        units = {"t": "s"}
+        for s in self.series_list():
+            if s.time in ("t", "t_u"):
+                units.update(zip(s.names(self), s.units(self), strict=True))
+        return [units.get(n, "") for n in self.columns()[0]]
+
     def to_csv(self, path: str | Path) -> Path:
-        """The ``columns()`` table as CSV (empty cells for the padding); returns the path."""
+        """The ``columns()`` table as CSV (empty cells for the padding), each header
+        ``<name> [<unit>]`` where the column has a unit (``t [s]``, ``x [m]``); returns the
+        path."""
         path = Path(path)
         names, data = self.columns()
         with path.open("w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(names)
+            w.writerow([f"{n} [{u}]" if u and u != "1" else n
+                        for n, u in zip(names, self.column_units(), strict=True)])
             for row in data:
                 w.writerow(["" if np.isnan(v) else f"{v:.9g}" for v in row])
         return path

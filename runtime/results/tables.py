@@ -128,3 +128,41 @@ def table(rows: Sequence[Mapping[str, Any]], cols: Sequence[Col]) -> str:
     sep = "|" + "|".join("---" if c.kind in ("text", "targets") else "--:" for c in cols) + "|"
     body = ["| " + " | ".join(c.cell(r) for c in cols) + " |" for r in rows]
     return "\n".join([head, sep, *body])
+
+
+#: Terminal tables fit this many columns (the files keep the whole Markdown table).
+TERMINAL_WIDTH = 100
+
+
+def terminal(rows: Sequence[Mapping[str, Any]], cols: Sequence[Col],
+             width: int = TERMINAL_WIDTH) -> str:
+    """The table for a terminal: columns aligned, and, where it is wider than ``width``,
+    split into blocks of columns that fit, each repeating the leading text columns (the
+    row's name)."""
+    cells = [[c.title for c in cols]] + [[c.cell(r) for c in cols] for r in rows]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(cols))]
+    keys = []
+    for i, c in enumerate(cols[:2]):
+        if c.kind != "text":
+            break
+        keys.append(i)
+    blocks: list[list[int]] = []
+    used = sum(widths[i] + 2 for i in keys)
+    for i in range(len(cols)):
+        if i in keys:
+            continue
+        if not blocks or used + widths[i] + 2 > width and len(blocks[-1]) > len(keys):
+            blocks.append(list(keys))
+            used = sum(widths[k] + 2 for k in keys)
+        blocks[-1].append(i)
+        used += widths[i] + 2
+    out = []
+    for block in blocks or [keys]:
+        for r, row in enumerate(cells):
+            line = "  ".join(row[i].ljust(widths[i]) if cols[i].kind in ("text", "targets")
+                             else row[i].rjust(widths[i]) for i in block)
+            out.append(line.rstrip())
+            if r == 0:
+                out.append("  ".join("-" * widths[i] for i in block))
+        out.append("")
+    return "\n".join(out).rstrip("\n")

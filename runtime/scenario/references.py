@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from ..core import layout
+from ..core.errors import did_you_mean
 from ..robot.params import table_i
 from . import waypoints as paths
 from .feasibility import default_accel
@@ -261,11 +262,15 @@ def make_reference(spec: Mapping[str, object], base_dir: Path | None = None,
     (Table I if None)."""
     shape = spec.get("shape")
     if shape not in SHAPES:
-        raise ReferenceSpecError(f"reference: shape = {shape!r}; known shapes: {', '.join(SHAPES)}")
+        raise ReferenceSpecError(f"reference: shape = {shape!r}; "
+                                 f"{did_you_mean(str(shape), SHAPES)}known shapes: "
+                                 f"{', '.join(SHAPES)}")
     unknown = sorted(set(spec) - _KEYS[str(shape)])
     if unknown:
+        hints = "".join(did_you_mean(str(k), sorted(_KEYS[str(shape)])) for k in unknown)
         raise ReferenceSpecError(f"reference: unknown key(s) {', '.join(unknown)} for shape "
-                                 f"{shape!r}; allowed: {', '.join(sorted(_KEYS[str(shape)]))}")
+                                 f"{shape!r}; {hints}allowed: "
+                                 f"{', '.join(sorted(_KEYS[str(shape)]))}")
     ramp = _num(spec, "ramp", 3.0)
     if ramp < 0:
         raise ReferenceSpecError(f"reference: ramp = {ramp!r} must be >= 0")

@@ -96,11 +96,11 @@ def spec() -> Table:
         "base": Text(default=None, help="a scenario (bundled name or file) this one changes"),
         "duration": Number("s", gt=0.0, help="simulated time"),
         "reference": Raw(what="a table: shape = 'line', 'circle', 'figure8', 'waypoints' or "
-                              "'turn' and its fields (runtime/scenario/bundled/README.md)",
-                         help="the reference trajectory (runtime/references.py)"),
+                              "'turn' and its fields (docs: the bundled scenarios' README)",
+                         help="the reference trajectory"),
         "initial": Table({
             "state": Array(Number(), length=lambda: len(layout.state()), default=None,
-                           help="the full initial state x0 (generated/parameters.json order)"),
+                           help="the full initial state x0 (x, y, theta, alpha, ...: the model's order)"),
             "offset": Table({
                 "along": Number("m", default=0.0, help="ahead of the reference start"),
                 "lateral": Number("m", default=0.0, help="to the left of it"),
@@ -488,7 +488,12 @@ def _reference(raw: Mapping[str, Any], loc: Loc, base_dir: Path,
         with np.errstate(all="ignore"):
             return make_reference(raw, base_dir=base_dir, params=model.vector())
     except ReferenceSpecError as err:
-        raise ScenarioError(f"{loc.source}: {one_line(str(err))}") from None
+        text = one_line(str(err))
+        # the origin of the key the message names ("reference: radius = -2 ..."): the user's
+        # file, --set, or the base it was inherited from; else the table's
+        named = text.removeprefix("reference: ").split(" ", 1)[0]
+        where = loc.child(named).source if named in raw else loc.source
+        raise ScenarioError(f"{where}: {text}") from None
     except (TypeError, ValueError, ArithmeticError) as err:
         # a value references.py / paths.py does not expect (found by the property test):
         # still one line, naming the table

@@ -100,7 +100,8 @@ def spec() -> Table:
                          help="the reference trajectory"),
         "initial": Table({
             "state": Array(Number(), length=lambda: len(layout.state()), default=None,
-                           help="the full initial state x0 (x, y, theta, alpha, ...: the model's order)"),
+                           help="the full initial state x0, in the model's order "
+                                "(x, y, theta, alpha, ...)"),
             "offset": Table({
                 "along": Number("m", default=0.0, help="ahead of the reference start"),
                 "lateral": Number("m", default=0.0, help="to the left of it"),

@@ -8,15 +8,7 @@ import pytest
 from sbtwr import cli
 from sbtwr.results import tables as report
 from sbtwr.scenario.scenarios import SCENARIO_DIR
-
-
-def run(capsys, *argv) -> tuple[int, str, str]:
-    try:
-        code = cli.main([str(a) for a in argv])
-    except SystemExit as stop:
-        code = int(stop.code)
-    out, err = capsys.readouterr()
-    return code, out, err
+from test_cli import run
 
 
 @pytest.fixture

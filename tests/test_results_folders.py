@@ -13,19 +13,10 @@ import zipfile
 
 import numpy as np
 import pytest
-from sbtwr import cli
 from sbtwr.core.errors import InputError
 from sbtwr.results import export, lock
 from sbtwr.results import result as results
-
-
-def run(capsys, *argv) -> tuple[int, str, str]:
-    try:
-        code = cli.main([str(a) for a in argv])
-    except SystemExit as stop:
-        code = int(stop.code)
-    out, err = capsys.readouterr()
-    return code, out, err
+from test_cli import run
 
 
 def _marker(folder) -> dict:

@@ -37,7 +37,8 @@ def test_the_api_example_runs_verbatim(tmp_path, monkeypatch):
     assert res.variant == "fbfn:nominal_weight=1" and res.gains["k1"] == 0.3
     assert env["alpha"].shape == (10001,) and np.array_equal(env["alpha"], res.x[:, 3])
     assert np.asarray(env["xdot"]).shape == (7, 1)
-    assert np.array_equal(env["back"].x, res.x) and env["back"].scenario is None
+    assert np.array_equal(env["back"].x, res.x.astype(np.float32))  # stored float32
+    assert env["back"].scenario is None
     assert env["sys"].A.shape == (7, 7) and env["sys"].state_labels[3] == "alpha"
     plt.close("all")
 

@@ -57,7 +57,9 @@ def test_log_every_keeps_every_mth_sample_and_the_full_runs_metrics(tmp_path, pa
     res.save(tmp_path / "d", plots=False, log_every=10)
     back = sbtwr.load_result(tmp_path / "d")
     assert np.array_equal(back.t, res.t[::10]) and back.t[-1] == res.t[-1]
-    assert np.array_equal(back.x, res.x[::10]) and np.array_equal(back.u, res.u[::10])
+    f32 = np.float32  # the series are stored float32 (the time bases float64)
+    assert np.array_equal(back.x, res.x[::10].astype(f32))
+    assert np.array_equal(back.u, res.u[::10].astype(f32))
     assert back.info.log_every == 10 and back.metrics == res.metrics
     meta = json.loads((tmp_path / "d" / "metrics.json").read_text())["series"]
     assert meta["log_every"] == 10 and meta["log_period_s"] == pytest.approx(0.01)

@@ -272,7 +272,9 @@ def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_p
         m = _marker(out)
         assert m["complete"] is True and (out / "my_notes.txt").read_text() == "mine"
         assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
-        if proc.returncode == 130:
+        # 130, or death by SIGINT (-2), which a shell reports as 130 too (Python ends that way
+        # when the interrupt lands while it shuts down)
+        if proc.returncode in (130, -signal.SIGINT):
             assert b"sbtwr: interrupted" in stderr and stderr.count(b"\n") == 1, stderr
             if _snapshot(out) == before:
                 outcomes.append("previous")

@@ -489,8 +489,11 @@ def load(path: str | Path) -> Result:
         fmt = meta.get("format")
         if fmt == FORMAT:
             return _from_arrays(arrays, meta)
-    except (OSError, ValueError, KeyError, TypeError, IndexError, EOFError,
-            zipfile.BadZipFile, zlib.error) as err:
+    except (KeyError, TypeError, IndexError) as err:  # read, but not what sbtwr writes
+        raise InputError(describe(str(npz), None, None, (
+            f"is not a timeseries.npz of this version of sbtwr (no {one_line(str(err))}); "
+            "simulate it again"))) from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
         raise InputError(describe(str(npz), None, None, (
             f"is truncated or corrupt ({one_line(str(err)) or type(err).__name__}); "
             "simulate it again"))) from None

@@ -486,7 +486,7 @@ def run_compare(st: Mapping[str, Any], out: Path, names: Sequence[str] | None = 
     variants = list(dict.fromkeys(r["variant"] for r in rows))
     title = f"{len(names)} scenarios, each with {', '.join(variants)}"
     plots.save(compare_plot(rows, title, plots.file_figure(COMPARE_FIGSIZE)),
-               out / "compare.png", dpi=100)
+               out / "compare.png")
     table, cols = pivot(rows)
     text = [f"# The controllers side by side (`sbtwr compare`, {Path(st['source']).name})", "",
             st["description"], ""]

@@ -58,15 +58,15 @@ MAX_ERRORS = 10
 
 
 def combined(errors: list[InputError]) -> InputError:
-    """One error for several of one document: the first's class, one line per error (at most
-    ``MAX_ERRORS``, then how many more), the errors themselves in ``.errors``."""
+    """One error for several of one document: the first's class, ``str`` still one line (the
+    first message, then the others, at most ``MAX_ERRORS`` in all), the errors themselves in
+    ``.errors`` (the CLI prints one line each)."""
     flat = [e for err in errors for e in getattr(err, "errors", [err])]
     if len(flat) == 1:
         return flat[0]
-    lines = [str(e) for e in flat[:MAX_ERRORS]]
-    if len(flat) > MAX_ERRORS:
-        lines.append(f"... and {len(flat) - MAX_ERRORS} more errors")
-    err = type(flat[0])("\n".join(lines))
+    rest = "; ".join(str(e) for e in flat[1:MAX_ERRORS])
+    more = f"; and {len(flat) - MAX_ERRORS} more" if len(flat) > MAX_ERRORS else ""
+    err = type(flat[0])(f"{flat[0]} (and {len(flat) - 1} more errors: {rest}{more})")
     err.errors = flat  # type: ignore[attr-defined]
     return err
 

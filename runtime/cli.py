@@ -16,6 +16,7 @@ try:  # Ctrl-C while the command starts: the one line and status 130, no traceba
     import json
     import os
     import re
+    import threading
     import traceback
     from collections import Counter
     from collections.abc import Callable, Sequence
@@ -626,11 +627,24 @@ def check_options(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ``sbtwr`` command; returns the exit status."""
+    import signal
+
+    # Building the parser imports the studies (numpy, scipy, casadi: seconds on a loaded
+    # machine, in C calls that see no KeyboardInterrupt). Nothing is written yet, so Ctrl-C
+    # there ends the process at once (by SIGINT: a shell reports 130), unless the caller
+    # chose its own handling of SIGINT.
+    default = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    main_thread = threading.current_thread() is threading.main_thread()
+    if default and main_thread:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
     try:
         args = build_parser().parse_args(argv)
     except KeyboardInterrupt:
         print("sbtwr: interrupted", file=sys.stderr)
         return EXIT["interrupted"]
+    finally:
+        if default and main_thread:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
     return _dispatch(args)
 
 

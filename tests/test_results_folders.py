@@ -272,10 +272,11 @@ def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_p
         m = _marker(out)
         assert m["complete"] is True and (out / "my_notes.txt").read_text() == "mine"
         assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
-        # 130, or death by SIGINT (-2), which a shell reports as 130 too (Python ends that way
-        # when the interrupt lands while it shuts down)
+        # 130 with one line, or death by SIGINT (-2, which a shell reports as 130 too: while
+        # the command starts, before it writes anything, cli.main lets SIGINT end it at once)
         if proc.returncode in (130, -signal.SIGINT):
-            assert b"sbtwr: interrupted" in stderr and stderr.count(b"\n") == 1, stderr
+            assert b"Traceback" not in stderr and stderr.count(b"\n") <= 1, stderr
+            assert proc.returncode == -signal.SIGINT or b"sbtwr: interrupted" in stderr
             if _snapshot(out) == before:
                 outcomes.append("previous")
                 continue

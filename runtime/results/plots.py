@@ -291,12 +291,10 @@ def _distance(a: Axes, res: Result) -> None:
         f, unit = style.scaled(e, "m")
         style.plot(a, res.t, f * e, "C0")
         title = "distance to the reference"
-    a.annotate(f"final {e[-1] * 1e3:.3g} mm", (1.0, f * max(e[-1], 1e-7)),
-               xycoords=("axes fraction", "data"), xytext=(-4, 6), textcoords="offset points",
-               ha="right", fontsize=8)
     events(a, res)
     a.grid(alpha=0.3, which="both")
-    a.set(ylabel=f"$|p - p_r|$ [{unit}]", title=title)
+    # the final value in the title: a label beside the line's end would sit on the line
+    a.set(ylabel=f"$|p - p_r|$ [{unit}]", title=f"{title}; final {e[-1] * 1e3:.3g} mm")
 
 
 def _tilt(a: Axes, res: Result) -> None:

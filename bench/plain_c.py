@@ -12,12 +12,16 @@ from __future__ import annotations
 
 import subprocess
 import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from sbtwr.core import cbuild, layout
 from sbtwr.host_c import sil
+
+from .timing import Paired, interleave, timed
 
 MAIN = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -35,9 +39,10 @@ int sil_run(const double *x0, const double *xhat0, const double *theta0, const d
             double torque_limit, double fall_angle, double friction, double *LOG, double *SLOW);
 
 /* argv: input file (x0[N_X], p[N_PARAMS], gains[G], consts[C], ref[n*N_REF], measured:
- * sens[n*SIL_N_SENS]), n, G, C, delay_steps, repeats; prints the seconds of each run, then the
- * final state. Each run writes its log into fresh memory, as a simulator returning new arrays
- * does (the time includes allocating and first touching it). */
+ * sens[n*SIL_N_SENS]), n, G, C, delay_steps, repeats; prints the seconds of each run (wall
+ * clock, then the process's CPU time), then the final state. Each run writes its log into
+ * fresh memory, as a simulator returning new arrays does (the time includes allocating and
+ * first touching it). */
 int main(int argc, char **argv)
 {
     int n = atoi(argv[2]), G = atoi(argv[3]), C = atoi(argv[4]), delay = atoi(argv[5]);
@@ -59,19 +64,22 @@ int main(int argc, char **argv)
     if (f) fclose(f);
     if (!ok || !g || !c || !ref || !sens) return 2;
     for (int r = 0; r <= reps; r++) {  /* run 0 is the warm-up */
-        struct timespec t0, t1;
+        struct timespec t0, t1, c0, c1;
         free(LOG);
         free(SLOW);
         clock_gettime(CLOCK_MONOTONIC, &t0);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
         LOG = malloc(sizeof(double) * SIL_N_LOG * (size_t)n);
         SLOW = malloc(sizeof(double) * (SIL_N_SLOW > 0 ? SIL_N_SLOW : 1) * (size_t)n);
         if (!LOG || !SLOW) return 2;
         int done = sil_run(x0, x0, NULL, ref, p, 0, p, 0, g, NULL, sens, c, n, 10, 1e-3, 1,
                            delay, 50.0, 1.0, 0.0, LOG, SLOW);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
         clock_gettime(CLOCK_MONOTONIC, &t1);
         if (done != n) return 3;
         double sec = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
-        if (r > 0) printf("%.9f\n", sec);
+        double cpu = (double)(c1.tv_sec - c0.tv_sec) + 1e-9 * (double)(c1.tv_nsec - c0.tv_nsec);
+        if (r > 0) printf("%.9f %.9f\n", sec, cpu);
     }
     for (int i = 0; i < SBTWR_N_X; i++) printf("%.17g ", LOG[(size_t)SIL_N_LOG * (n - 1) + i]);
     printf("\n");
@@ -80,10 +88,11 @@ int main(int argc, char **argv)
 """
 
 
-def _plain(srcs: dict[str, str], inputs: list[np.ndarray], n: int, n_gains: int,
-           n_consts: int, delay: int, repeats: int) -> tuple[str, list[float], np.ndarray]:
-    """Compile the SIL sources with ``MAIN`` and run it: (compile command, run times [s],
-    final state)."""
+@contextmanager
+def _program(srcs: dict[str, str], inputs: list[np.ndarray], n: int, n_gains: int,
+             n_consts: int, delay: int) -> Iterator[tuple[str, Callable[[int], Any]]]:
+    """The SIL sources compiled with ``MAIN`` in a temporary folder, its input written:
+    (compile command, ``run(repeats)`` -> ((wall, CPU) seconds of each run, final state))."""
     cc = cbuild.host_compiler()
     c_files = ["main.c", *sorted(f for f in srcs if f.endswith(".c"))]
     with tempfile.TemporaryDirectory() as td:
@@ -97,13 +106,38 @@ def _plain(srcs: dict[str, str], inputs: list[np.ndarray], n: int, n_gains: int,
                        capture_output=True)
         inp = d / "in.bin"
         inp.write_bytes(np.concatenate([np.ravel(a) for a in inputs]).astype("<f8").tobytes())
-        out = subprocess.run([str(exe), str(inp), str(n), str(n_gains), str(n_consts),
-                              str(delay), str(repeats)], check=True, capture_output=True,
-                             text=True)
-    lines = out.stdout.split("\n")
-    command = f"{cc} -O2 -std=c99 -DSBTWR_DOUBLE {' '.join(c_files)}"
-    return command, [float(t) for t in lines[:repeats]], np.array(
-        [float(v) for v in lines[repeats].split()])
+
+        def run(repeats: int) -> tuple[list[tuple[float, float]], np.ndarray]:
+            out = subprocess.run([str(exe), str(inp), str(n), str(n_gains), str(n_consts),
+                                  str(delay), str(repeats)], check=True, capture_output=True,
+                                 text=True)
+            lines = out.stdout.split("\n")
+            times = [tuple(float(v) for v in t.split()) for t in lines[:repeats]]
+            return [(w, c) for w, c in times], np.array(
+                [float(v) for v in lines[repeats].split()])
+
+        yield f"{cc} -O2 -std=c99 -DSBTWR_DOUBLE {' '.join(c_files)}", run
+
+
+def _plain(srcs: dict[str, str], inputs: list[np.ndarray], n: int, n_gains: int,
+           n_consts: int, delay: int, repeats: int) -> tuple[str, list[float], np.ndarray]:
+    """Compile the SIL sources with ``MAIN`` and run it: (compile command, run times [s, wall],
+    final state)."""
+    with _program(srcs, inputs, n, n_gains, n_consts, delay) as (command, run):
+        clocks, x_final = run(repeats)
+    return command, [w for w, _ in clocks], x_final
+
+
+def interleaved(ours: Callable[[], object], x0: np.ndarray, p: np.ndarray, gains: np.ndarray,
+                ref: np.ndarray, alternations: int = 21) -> tuple[Paired, Paired]:
+    """``ours`` (a callable running the same loop) and the plain C loop of ``run`` timed
+    alternately (``timing.interleave``): a = ours, b = plain C, each pair one right after the
+    other; (wall clock, CPU time). The plain C program times its loop inside (its start and
+    its input's reading are outside)."""
+    n = ref.shape[0] - 1
+    with _program(sil.sources("smc"), [x0, p, gains, ref[:n]], n, gains.size, 0, 0) as (_, run):
+        wall, cpu = interleave(timed(ours), lambda: run(1)[0][0], alternations)
+    return wall, cpu
 
 
 def run(x0: np.ndarray, p: np.ndarray, gains: np.ndarray, ref: np.ndarray,

@@ -26,6 +26,7 @@ try:  # Ctrl-C while the command starts: the one line and status 130, no traceba
 
     from .core.errors import EXIT, MAX_ERRORS, Error, InputError, describe, one_line
     from .core.schema import Loc, Number, Spec
+    from .identify import commands as identify_commands
 except KeyboardInterrupt:
     print("sbtwr: interrupted", file=sys.stderr)
     raise SystemExit(130) from None
@@ -185,9 +186,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.log_every is not None:
         sc = sc.updated({"simulation.log_every": args.log_every}, origin="--log-every")
     variant = Variant(controller=args.controller, paper_gains=args.paper_gains)
+    sensor_log = args.sensor_log is not None or (sc.sensors is not None and sc.sensors.log)
+    if sensor_log:
+        identify_commands.loggable(sc)
     with outdir.results_dir(args.out, command="simulate", force=args.force) as out:
         res = run_scenario(sc, variant, allow_infeasible=args.allow_infeasible)
         written = res.save(out, plots=not args.no_plots, csv=args.csv)
+        if sensor_log:
+            written += identify_commands.write_sensor_log(res, out, args.sensor_log)
     row = json.loads((Path(args.out) / "metrics.json").read_text())
     if args.json:
         _print_json(row)
@@ -494,7 +500,11 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             opt("--log-every", help="timeseries.npz keeps every N-th sample (the metrics and "
                 "figures use every sample)", spec=Integer(default=None, ge=1), metavar="N",
                 shown="the scenario's [simulation] log_every: 1 up to 100 s, 10 beyond"),
+            opt("--sensor-log", help="write the run's sensor log (the CSV sbtwr identify "
+                "reads; needs [sensors])", type=Path, metavar="FILE.csv",
+                shown="none ([sensors] log = true writes sensor_log.csv)"),
             *_figure_opts(), _force_opt(), *_common()]),
+        **identify_commands.commands(opt, _common),
         "demo": ("the paper's scenarios, every bundled scenario side by side, the adaptive "
                  "study and the Monte Carlo study, with results/index.html",
                  cmd_demo, [

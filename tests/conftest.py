@@ -16,13 +16,83 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import tools  # noqa: E402  (tests/ is on sys.path from here on)
 
+#: Tools ``--quick`` keeps: the host compiler, whose builds are cached (~/.cache/sbtwr).
+QUICK_TOOLS = frozenset({"cc"})
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--quick", action="store_true",
+                     help="`make test-quick`: leave out the slow tests, those that need a tool "
+                          "other than the host compiler, and those that run the derivation "
+                          "(SymPy); the summary lists what was left out")
+
+
+def _derives(path: Path, memo: dict[Path, bool] = {}) -> bool:  # noqa: B006 (a cache)
+    """The test module runs the derivation (imports ``sbtwr.derive``)."""
+    if path not in memo:
+        text = path.read_text()
+        memo[path] = "sbtwr.derive" in text or "from sbtwr import derive" in text
+    return memo[path]
+
+
+#: Whole modules ``--quick`` leaves out besides, and why (the longest of the rest, measured).
+QUICK_LEFT_OUT = {
+    "test_c_flags.py": "builds the C library under every flag of the matrix",
+    "test_c_example.py": "builds the C example as a user does (make, CMake)",
+    "test_c_concurrency.py": "threaded stress of the C library's snapshots",
+    "test_results_figures.py": "renders whole results folders (a short demo, figures, HTML)",
+    "test_inputs_property.py": "property tests (hypothesis, 2,000+ examples)",
+}
+#: Single tests ``--quick`` leaves out besides (their function name), and why.
+QUICK_LEFT_OUT_TESTS = {
+    "test_casadi_vm_within_1e_12": "CasADi's virtual machine on whole scenarios (the compiled "
+                                   "loop's golden test runs)",
+    "test_dask_local_cluster_gives_the_same_results": "starts a Dask cluster",
+    "test_local_processes_equal_a_dask_cluster": "starts a Dask cluster",
+    "test_the_api_example_runs_verbatim": "runs the README's API example whole",
+}
+
+
+def quick_reason(item: pytest.Item) -> str | None:
+    """Why ``--quick`` leaves ``item`` out, or None if it runs."""
+    if item.path.name in QUICK_LEFT_OUT:
+        return QUICK_LEFT_OUT[item.path.name]
+    name = getattr(item, "originalname", item.name)
+    if name in QUICK_LEFT_OUT_TESTS:
+        return QUICK_LEFT_OUT_TESTS[name]
+    if item.get_closest_marker("slow"):
+        return "slow (fuzzing, MISRA, Cortex-M4F under QEMU, wheel install)"
+    needs = sorted({t for m in item.iter_markers("tools") for t in m.args} - QUICK_TOOLS)
+    if needs:
+        return "needs " + ", ".join(needs)
+    if {"mech", "model"} & set(getattr(item, "fixturenames", ())) or _derives(item.path):
+        return "runs the derivation (SymPy; `make derive`, the full `make test`)"
+    return None
+
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Long tests first (slow ones, and the xdist groups: modules kept on one worker for a costly
-    module fixture): xdist hands tests out in this order, so a long test collected last would
-    leave the other worker idle at the end."""
+    """``--quick``: deselect what ``quick_reason`` names. Then long tests first (slow ones, and
+    the xdist groups: modules kept on one worker for a costly module fixture): xdist hands tests
+    out in this order, so a long test collected last would leave the other worker idle at the
+    end."""
+    if config.getoption("--quick"):
+        left: dict[str, int] = {}
+        keep, dropped = [], []
+        for item in items:
+            why = quick_reason(item)
+            if why is None:
+                keep.append(item)
+            else:
+                dropped.append(item)
+                left[why] = left.get(why, 0) + 1
+        config.hook.pytest_deselected(items=dropped)
+        items[:] = keep
+        config.stash[QUICK_LEFT] = left
     items.sort(key=lambda item: not (item.get_closest_marker("slow")
                                      or item.get_closest_marker("xdist_group")))
+
+
+QUICK_LEFT = pytest.StashKey[dict]()
 
 
 def pytest_runtest_setup(item: pytest.Item) -> None:
@@ -55,6 +125,12 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
         entry[0] += 1
         entry[1].update(names)
     tr = terminalreporter
+    left = config.stash.get(QUICK_LEFT, None)
+    if left:
+        tr.write_sep("=", f"--quick left out {sum(left.values())} tests (`make test` runs them)",
+                     yellow=True)
+        for why, n in sorted(left.items()):
+            tr.write_line(f"  [{n}] {why}")
     if by_file:
         absent = sorted(set().union(*(e[1] for f in by_file.values() for e in f.values())))
         total = sum(e[0] for f in by_file.values() for e in f.values())

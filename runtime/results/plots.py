@@ -137,21 +137,8 @@ def finish_figure(fig: Figure, title: str | None = None) -> Figure:
     for a in fig.axes:
         text = getattr(a, "_sbtwr_note", None)
         if text:
-            style.note(a, _wrap_note(a, text))
+            style.note(a, style.wrap_note(a, text))
     return fig
-
-
-def _wrap_note(a: Axes, text: str) -> str:
-    """A note broken at its semicolons into lines no wider than about half its axes."""
-    width = max(30, int(a.get_position().width * a.figure.get_figwidth() * 72 / 4.3 * 0.5))
-    lines, line = [], ""
-    for part in text.split("; "):
-        if line and len(line) + len(part) + 2 > width:
-            lines.append(line + ";")
-            line = part
-        else:
-            line = f"{line}; {part}" if line else part
-    return "\n".join([*lines, line])
 
 
 def _finish(a: Axes, xlabel: str | None, ylabel: str, title: str, legend: bool = True) -> None:

@@ -32,6 +32,7 @@ from . import (
     float_adaptation,
     identify,
     motor_loop_speed,
+    pil,
     plain_c,
     rules,
     scaling,
@@ -335,7 +336,7 @@ def sections(quick: bool) -> dict[str, Any]:
             "step-cost": step_cost_section, "montecarlo": throughput.section,
             "derivation": derivation_section, "scaling": scaling_section,
             "embedded": embedded_section, "float-adaptation": float_adaptation.section,
-            "identify": identify.section}
+            "identify": identify.section, "pil": pil.section}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,13 +24,15 @@ from .control import controllers
 from .core import artifacts
 from .core.errors import InputError, describe, did_you_mean, one_of
 from .core.schema import Loc, Number
-from .estimation.sensors import SensorErrors
+from .estimation.sensors import SensorErrors, draw_errors
 from .results import metrics
 from .results.result import Result, RunInfo
 from .scenario import feasibility
 from .scenario.scenarios import Scenario
 from .scenario.scenarios import load as load_scenario
+from .sim import faults
 from .sim.loop import THETA_EVERY, ClosedLoop, Sensing
+from .target.pil_loop import FirmwareLoop
 
 MODELS = ("nominal", "plant")
 OPTIONS = ("model", "rules", "gains", "rates")  # and any gain name
@@ -230,12 +232,37 @@ def sensing_for(sc: Scenario) -> Sensing | None:
     return Sensing(sc.sensors, sc.estimator)
 
 
+def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
+          theta_every: int, backend: str, xhat0: np.ndarray | None,
+          errors: SensorErrors | None) -> tuple[Any, Any]:
+    """(SimResult, the firmware's run or None) of the scenario on ``backend``; inputs =
+    (ref, p_ctrl, gains, theta0). The host backend takes the sensor faults as changes of the
+    sensor errors, the firmware backends (sil, pil) every fault."""
+    ref, pc, g, theta0 = inputs
+    sensing = sensing_for(sc)
+    if sc.faults and sensing is None:
+        raise InputError(f"{sc.source}: [[faults]] act on the sensors and the firmware: the "
+                         "scenario needs a [sensors] section")
+    if sc.faults and backend == "host" and sensing is not None:
+        drawn = errors or draw_errors(sensing.spec, len(ref) - 1, sc.sim.dt)
+        errors = SensorErrors(faults.host_errors(sc.faults, drawn.table, sc.sim.dt))
+    measured = {} if sensing is None else {"xhat0": xhat0, "errors": errors}
+    if backend == "host":
+        return ClosedLoop(ctl, sc.sim, sensing).run(
+            sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every=theta_every,
+            drive=sc.drive, **measured), None
+    run = FirmwareLoop(ctl.name, sc.sim, sensing, backend, sc.faults).run(
+        sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every, drive=sc.drive,
+        **measured)
+    return run.sim, run
+
+
 def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
                  variant: Variant | str | None = None, *,
                  gains: Mapping[str, float] | None = None, theta_every: int = THETA_EVERY,
                  allow_infeasible: bool = False, xhat0: np.ndarray | None = None,
                  errors: SensorErrors | None = None,
-                 reference: np.ndarray | None = None) -> Result:
+                 reference: np.ndarray | None = None, backend: str | None = None) -> Result:
     """Simulate a scenario.
 
     Parameters
@@ -260,6 +287,10 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
     reference : ndarray, optional
         ``scenario.reference_samples()`` if the caller has it already (a batch of runs of one
         scenario samples its reference once, ``studies.batch``); default: sampled here.
+    backend : str, optional
+        "host", "sil" or "pil" (``sbtwr.sim.faults.BACKENDS``); default the scenario's
+        [simulation] backend. "sil" and "pil" run the firmware (``sbtwr.target.pil_loop``);
+        its run (profile, events) is ``Result.firmware``.
 
     Raises
     ------
@@ -284,11 +315,8 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
     ref = sc.reference_samples() if reference is None else reference
     if not (allow_infeasible or sc.reference.allow_infeasible):
         check_feasible(sc, ref)
-    sensing = sensing_for(sc)
-    measured = {} if sensing is None else {"xhat0": xhat0, "errors": errors}
-    res = ClosedLoop(ctl, sc.sim, sensing).run(sc.x0, ref, sc.plant_schedule(), pc, g, theta0,
-                                               theta_every=theta_every, drive=sc.drive,
-                                               **measured)
+    res, firmware = _loop(sc, ctl, (ref, pc, g, theta0), theta_every, backend or sc.backend,
+                          xhat0, errors)
     m = metrics.metrics(res, sc.sim.dt)
     if res.theta is not None:
         m.update(_adaptation(res, ctl))
@@ -301,4 +329,4 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
                   gain_set="scenario" if overridden else "paper" if ctl.design is None
                   else "default", metrics=m, targets=checked,
                   verdict=metrics.verdict(m, checked), sim=res,
-                  info=RunInfo.of(sc, ctl.theta_names))
+                  info=RunInfo.of(sc, ctl.theta_names), firmware=firmware)

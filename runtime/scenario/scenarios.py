@@ -43,6 +43,7 @@ from ..results import metrics
 from ..robot import motors as motor_tables
 from ..robot import params
 from ..robot.params import ParameterError, ParameterSet
+from ..sim import faults
 from ..sim.loop import OUTPUTS, MotorDrive, SimConfig, settings_spec
 from .references import Reference, ReferenceSpecError, make_reference
 
@@ -149,10 +150,13 @@ def spec() -> Table:
                                                           "Coulomb friction"),
                              "log_every": Integer(default=None, ge=1, help=(
                                  "timeseries.npz keeps every N-th sample (default: 1 up to "
-                                 f"{LOG_ALL_UP_TO:g} s simulated, {LOG_EVERY_LONG} beyond)"))},
+                                 f"{LOG_ALL_UP_TO:g} s simulated, {LOG_EVERY_LONG} beyond)")),
+                             "backend": Choice(faults.BACKENDS, default="host",
+                                               help=faults.BACKEND_HELP)},
                             help="the closed loop's settings"),
         "sensors": sensing.sensors_spec(),
         "estimator": sensing.estimator_spec(),
+        "faults": faults.spec(),
         "targets": Map(Number(ge=0.0), keys=metrics.target_names,
                        what="metric -> upper limit",
                        help="upper limits on metrics; a run that misses one exits 1"),
@@ -197,6 +201,9 @@ class Scenario:
     sensors: sensing.SensorSpec | None = None
     #: [estimator] kind (``sensing.ESTIMATOR_KINDS``): "ideal" without [sensors]
     estimator: str = "ideal"
+    #: [[faults]] (``sbtwr.sim.faults``) and [simulation] backend
+    faults: tuple[faults.Fault, ...] = ()
+    backend: str = "host"
 
     @property
     def friction(self) -> float:
@@ -603,6 +610,8 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
         origins=origins,
         sensors=sensors,
         estimator=estimator,
+        faults=faults.build(s["faults"], root.child("faults")),
+        backend=sm["backend"],
     )
 
 

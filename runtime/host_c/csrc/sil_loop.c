@@ -153,6 +153,8 @@ static int sample_and_estimate(sil_side *c, const double s[SIL_N_S], const doubl
                                    (imu ? SBTWR_SAMPLE_IMU : 0u) |
                                        (enc ? SBTWR_SAMPLE_ENCODERS : 0u),
                                    xo);
+        if (status == (int)SBTWR_REINIT) /* the estimator re-initialised itself: valid */
+            status = 0;
         for (i = 0; i < (int)SBTWR_N_X; ++i)
             xh[i] = (double)xo[i];
     }

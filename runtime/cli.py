@@ -9,21 +9,27 @@ option's default is that of the module that owns it.
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import re
 import sys
-import traceback
-from collections import Counter
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
-from pathlib import Path
-from typing import Any, NoReturn
 
-from .core.errors import EXIT, Error, InputError, describe, one_line
-from .core.schema import Loc, Number, Spec
-from .identify import commands as identify_commands
+try:  # Ctrl-C while the command starts: the one line and status 130, no traceback
+    import argparse
+    import json
+    import os
+    import re
+    import threading
+    import traceback
+    from collections import Counter
+    from collections.abc import Callable, Sequence
+    from dataclasses import dataclass, fields
+    from pathlib import Path
+    from typing import Any, NoReturn
+
+    from .core.errors import EXIT, MAX_ERRORS, Error, InputError, describe, one_line
+    from .core.schema import Loc, Number, Spec
+    from .identify import commands as identify_commands
+except KeyboardInterrupt:
+    print("sbtwr: interrupted", file=sys.stderr)
+    raise SystemExit(130) from None
 
 _out = sys.stdout  # human-readable output: stderr when --json owns stdout
 
@@ -142,6 +148,21 @@ def _set_pairs(items: Sequence[str] | None, flag: str = "--set") -> dict[str, An
 
 # -- commands -------------------------------------------------------------------------------
 
+def shown_paths(text: str) -> str:
+    """``text`` with the paths of sbtwr's own files as a user sees them: a bundled scenario,
+    robot or study by its name (``bundled scenario circle.toml``), never the path inside the
+    installed package (a pip user has no ``runtime/...``)."""
+    from .core.artifacts import PACKAGE_DIR
+    from .robot.motors import ROBOT_DIR
+    from .scenario.scenarios import SCENARIO_DIR
+    from .studies.study import STUDY_DIR
+
+    for folder, what in ((SCENARIO_DIR, "bundled scenario "), (ROBOT_DIR, "bundled robot "),
+                         (STUDY_DIR, "bundled study "), (PACKAGE_DIR, "sbtwr's ")):
+        text = text.replace(f"{folder}{os.sep}", what)
+    return text
+
+
 def _print_json(payload: Any) -> None:
     json.dump(payload, sys.stdout, indent=2)
     sys.stdout.write("\n")
@@ -162,11 +183,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sc = scenarios.load(path, changes, origin="--set")
     if args.duration is not None:
         sc = sc.updated({"duration": args.duration}, origin="--duration")
+    if args.log_every is not None:
+        sc = sc.updated({"simulation.log_every": args.log_every}, origin="--log-every")
     variant = Variant(controller=args.controller, paper_gains=args.paper_gains)
     sensor_log = args.sensor_log is not None or (sc.sensors is not None and sc.sensors.log)
     if sensor_log:
         identify_commands.loggable(sc)
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="simulate", force=args.force) as out:
         res = run_scenario(sc, variant, allow_infeasible=args.allow_infeasible,
                            backend=getattr(args, "backend", None))
         written = res.save(out, plots=not args.no_plots, csv=args.csv)
@@ -182,7 +205,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(row)
     else:
-        say(report.table([row], report.RUN_COLUMNS))
+        say(report.terminal([row], report.RUN_COLUMNS))
         say(f"results in {args.out}/ ({', '.join(p.name for p in written)}; "
             f"`sbtwr animate {args.out}` adds an animation)")
     if res.fell:
@@ -243,7 +266,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     st = study.load(args.study, study.demo_spec())
     extra: dict[str, Any] = {}
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="demo", force=args.force) as out:
         say(audit_summary())
         say()
         rows, ok = _tracking(st["tracking"], out)
@@ -262,7 +285,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             f"series: `<folder>/timeseries.npz` (every {log}th sample; the figures and "
             "metrics use every sample), `sbtwr.load_result(<folder>)` reads it.\n")
         (out / "metrics.json").write_text(json.dumps(rows, indent=2) + "\n")
-        say(text)
+        say(report.terminal(rows, cols))
         say(verdict)
         if not args.quick:
             if st["compare"]["study"]:
@@ -286,7 +309,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 with outdir.results_dir(out / mc["out"]) as sub:
                     results = montecarlo.run(s)
                     summ = montecarlo.write(sub, results, s)
-                say(report.table(summ, montecarlo.SUMMARY_COLUMNS))
+                say(report.terminal(summ, montecarlo.SUMMARY_COLUMNS))
                 extra[mc["out"]] = summ
         index.write(out, "sbtwr demo: " + st["description"])
     if args.json:
@@ -307,13 +330,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
         names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
         for n in names:
             scenarios.resolve(n, None, "--scenarios")
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="compare", force=args.force) as out:
         rows = study.run_compare(st, out, names)
     if args.json:
         _print_json(rows)
     else:
         table, cols = study.pivot(rows)
-        say(report.table(table, cols))
+        say(report.terminal(table, cols))
         say(f"\nthe controllers side by side in {args.out}/ (compare.md, compare.json, "
             "compare.png)")
     return EXIT["ok"]
@@ -326,10 +349,16 @@ def cmd_animate(args: argparse.Namespace) -> int:
 
     res = results.load(args.results)
     fmt = args.format or ("mp4" if animate.ffmpeg() else "gif")
-    path = args.out or (Path(args.results) / f"animation.{fmt}")
-    animate.write(res, path, fps=args.fps, fmt=fmt)
-    if Path(path).resolve().parent == Path(args.results).resolve():
-        outdir.register(Path(args.results), [Path(path)])
+    path = Path(args.out or (Path(args.results) / f"animation.{fmt}"))
+    # written beside under a temporary name, then renamed: never a half-written animation
+    part = path.with_name(f".{path.name}.part-{os.getpid()}{path.suffix}")
+    try:
+        animate.write(res, part, fps=args.fps, fmt=fmt)
+        os.replace(part, path)
+    finally:
+        part.unlink(missing_ok=True)
+    if path.resolve().parent == Path(args.results).resolve():
+        outdir.register(Path(args.results), [path])
     size = Path(path).stat().st_size / 1e6
     if args.json:
         _print_json({"animation": str(path), "bytes": Path(path).stat().st_size})
@@ -350,12 +379,12 @@ def cmd_adaptive(args: argparse.Namespace) -> int:
         names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
         for n in names:
             scenarios.resolve(n, None, "--scenarios")
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="adaptive", force=args.force) as out:
         rows = study.run_adaptive(st, out, names)
     if args.json:
         _print_json(rows)
     else:
-        say(report.table(rows, study.STUDY_COLUMNS))
+        say(report.terminal(rows, study.STUDY_COLUMNS))
         say(f"\nadaptive study in {args.out}/ (adaptive.md, *.json, *.png)")
     return EXIT["ok"]
 
@@ -375,13 +404,13 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         spread=args.spread, success_error=args.success_error, duration=args.duration,
         boundary_layer=args.phi, changes=_set_pairs(args.set))
     montecarlo.check(s, where=None)
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="montecarlo", force=args.force) as out:
         results = montecarlo.run(s, workers=args.workers, scheduler=args.scheduler)
         summ = montecarlo.write(out, results, s)
     if args.json:
         _print_json({"meta": montecarlo.meta(s), "summary": summ})
     else:
-        say(report.table(summ, montecarlo.SUMMARY_COLUMNS))
+        say(report.terminal(summ, montecarlo.SUMMARY_COLUMNS))
         say(f"\nMonte Carlo results in {args.out}/ (summary.md, summary.json, "
             f"montecarlo.json, {montecarlo.file_stem(s)}.png)")
     return EXIT["ok"]
@@ -395,13 +424,13 @@ def cmd_robot(args: argparse.Namespace) -> int:
 
     overrides = {"n": args.n} if args.n is not None else {}
     st = robot_mc.load(args.study, **overrides)
-    with outdir.results_dir(args.out) as out:
+    with outdir.results_dir(args.out, command="robot", force=args.force) as out:
         results = robot_mc.run(st, workers=args.workers, scheduler=args.scheduler)
         summ = robot_mc.write(out, results, st)
     if args.json:
         _print_json({"summary": summ})
     else:
-        say(report.table(summ, robot_mc.SUMMARY_COLUMNS))
+        say(report.terminal(summ, robot_mc.SUMMARY_COLUMNS))
         n_fail = sum(not r["success"] for r in results)
         say(f"\nwhole-robot Monte Carlo in {args.out}/ (summary.md, summary.json, "
             f"robot_mc.json{', failures/*.toml' if n_fail else ''})")
@@ -410,9 +439,11 @@ def cmd_robot(args: argparse.Namespace) -> int:
 
 def cmd_estimation(args: argparse.Namespace) -> int:
     """The estimation study (runtime/estimation_study.py)."""
+    from .results import export as outdir
     from .studies import estimation as estimation_study
 
-    estimation_study.write(args.out, quick=args.quick)
+    with outdir.results_dir(args.out, command="estimation", force=args.force) as out:
+        estimation_study.write(out, quick=args.quick)
     say((args.out / "estimation.md").read_text())
     return EXIT["ok"]
 
@@ -433,6 +464,20 @@ def _common() -> list[Opt]:
                 action="store_true"),
             opt("--quiet", help="no progress bars (they are drawn on stderr, and only when it "
                 "is a terminal)", action="store_true")]
+
+
+def _figure_opts() -> list[Opt]:
+    from .core.schema import Integer
+
+    return [opt("--figure-format", help="formats of the figures, comma-separated: png, pdf, "
+                "svg (one or several)", default="png", metavar="FORMATS"),
+            opt("--dpi", help="resolution of PNG figures (PDF and SVG are vector)",
+                spec=Integer(default=None, ge=50, le=1200), shown="200")]
+
+
+def _force_opt() -> Opt:
+    return opt("--force", help="replace a results folder written by `sbtwr demo`",
+               action="store_true")
 
 
 def _set_opt(what: str) -> Opt:
@@ -460,13 +505,17 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             shown="the scenario's duration"),
         _set_opt("the scenario"),
         opt("--allow-infeasible", help="run even if the reference needs more tilt or "
-            "torque than the robot has (runtime/feasibility.py)", action="store_true"),
+            "torque than the robot has", action="store_true"),
         opt("--no-plots", help="write no figures", action="store_true"),
         opt("--csv", help="also write timeseries.csv (the same series as timeseries.npz)",
             action="store_true"),
+        opt("--log-every", help="timeseries.npz keeps every N-th sample (the metrics and "
+            "figures use every sample)", spec=Integer(default=None, ge=1), metavar="N",
+            shown="the scenario's [simulation] log_every: 1 up to 100 s, 10 beyond"),
         opt("--sensor-log", help="write the run's sensor log (the CSV sbtwr identify "
             "reads; needs [sensors])", type=Path, metavar="FILE.csv",
             shown="none ([sensors] log = true writes sensor_log.csv)"),
+        *_figure_opts(), _force_opt(),
     ]
     return {
         "simulate": ("simulate one scenario", cmd_simulate, [*simulate_opts, *_common()]),
@@ -487,7 +536,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 "study, no Monte Carlo)", action="store_true"),
             opt("--study", help="the demo's study file (bundled name or TOML file)",
                 default="demo"),
-            *_common()]),
+            *_figure_opts(), _force_opt(), *_common()]),
         "compare": ("every bundled scenario with each controller, side by side (smc, fbfn, "
                     "lqr)", cmd_compare, [
             opt("--out", help="results directory, written fresh", type=Path,
@@ -495,7 +544,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             opt("--study", help="the comparison file (bundled name or TOML file)",
                 default="compare"),
             opt("--scenarios", help="comma-separated scenarios", shown="the study's"),
-            *_common()]),
+            *_figure_opts(), _force_opt(), *_common()]),
         "animate": ("an animation of a results folder (GIF, or MP4 where ffmpeg is "
                     "installed)", cmd_animate, [
             opt("results", help="a results folder written by simulate or demo",
@@ -514,7 +563,7 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 default="adaptive"),
             opt("--scenarios", help="comma-separated scenarios for the comparison",
                 shown="the study's"),
-            *_common()]),
+            *_figure_opts(), _force_opt(), *_common()]),
         "montecarlo": ("Monte Carlo over plants within +-spread of Table I",
                        cmd_montecarlo, [
             opt("--n", help="number of parameter draws", spec=mc["n"]),
@@ -538,9 +587,9 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
             _set_opt("the scenario"),
             opt("--out", help="results directory, written fresh", type=Path,
                 default=Path("results/montecarlo")),
-            *_common()]),
+            *_figure_opts(), _force_opt(), *_common()]),
         "robot": ("whole-robot Monte Carlo: sensors, estimator, motors and parameter spread "
-                  "drawn per run (a study file, runtime/studies/designs/robot.toml)", cmd_robot, [
+                  "drawn per run (a study file, the bundled study robot)", cmd_robot, [
             opt("--study", help="the study file (bundled name or TOML file)", default="robot"),
             opt("--n", help="draws per scenario", spec=Integer(default=None, ge=1),
                 shown="the study's"),
@@ -550,14 +599,14 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 spec=Text(default=None, nonempty=True), shown="local processes"),
             opt("--out", help="results directory, written fresh", type=Path,
                 default=Path("results/robot")),
-            *_common()]),
+            _force_opt(), *_common()]),
         "estimation": ("ideal vs estimated state, the boundary layer under noise, the "
                        "estimators' consistency", cmd_estimation, [
             opt("--out", help="results directory", type=Path,
                 default=Path("results/estimation")),
             opt("--quick", help="line, circle and figure-eight only, three layers",
                 action="store_true"),
-            *_common()]),
+            *_figure_opts(), _force_opt(), *_common()]),
         "audit": ("print the audit summary", cmd_audit, _common()),
     }
 
@@ -610,21 +659,49 @@ def check_options(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ``sbtwr`` command; returns the exit status."""
+    import signal
+
+    # Building the parser imports the studies (numpy, scipy, casadi: seconds on a loaded
+    # machine, in C calls that see no KeyboardInterrupt). Nothing is written yet, so Ctrl-C
+    # there ends the process at once (by SIGINT: a shell reports 130), unless the caller
+    # chose its own handling of SIGINT.
+    default = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    main_thread = threading.current_thread() is threading.main_thread()
+    if default and main_thread:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+    try:
+        args = build_parser().parse_args(argv)
+    except KeyboardInterrupt:
+        print("sbtwr: interrupted", file=sys.stderr)
+        return EXIT["interrupted"]
+    finally:
+        if default and main_thread:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+    return _dispatch(args)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the parsed command; its errors as one line and an exit status."""
     global _out
-    parser = build_parser()
-    args = parser.parse_args(argv)
     debug = bool(getattr(args, "debug", False))
     _out = sys.stderr if getattr(args, "json", False) else sys.stdout
     from .core import progress
+    from .results import style
 
-    progress.quiet(bool(getattr(args, "quiet", False)))
     try:
+        progress.quiet(bool(getattr(args, "quiet", False)))
         check_options(args)
+        if getattr(args, "figure_format", None) is not None:
+            style.set_output(style.parse_formats(args.figure_format), args.dpi)
         return int(args.fn(args))
     except Error as err:
         if debug or err.exit_code == EXIT["internal"]:
             traceback.print_exc()
-        print(f"sbtwr: error: {one_line(str(err))}", file=sys.stderr)
+        for e in getattr(err, "errors", [err])[:MAX_ERRORS]:  # one line each
+            print(f"sbtwr: error: {shown_paths(one_line(str(e)))}", file=sys.stderr)
+        if len(getattr(err, "errors", ())) > MAX_ERRORS:
+            print(f"sbtwr: error: ... and {len(err.errors) - MAX_ERRORS} more errors",
+                  file=sys.stderr)
         return err.exit_code
     except BrokenPipeError:  # stdout closed early (| head): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
@@ -645,6 +722,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _out = sys.stdout
         progress.quiet(False)
+        style.set_output(("png",), style.DPI)
 
 
 if __name__ == "__main__":

@@ -87,7 +87,7 @@ ERRORS = [
                           "'simulation'? known keys of the top level: ..."),
     ((*SIM, "typo_key.toml"), "typo_key.toml: simulation.dtt = 0.001: unknown key; did you "
                               "mean 'dt'? known keys of [simulation]: dt, substeps, "
-                              "torque_limit, fall_angle, coulomb_speed, backend"),
+                              "torque_limit, fall_angle, coulomb_speed, log_every, backend"),
     ((*SIM, "noref.toml"), "noref.toml: reference is missing: required (must be a table: "
                            "shape = 'line', 'circle', 'figure8', 'waypoints' or 'turn' and "
                            "its fields ..."),
@@ -183,7 +183,7 @@ def test_exit_status_follows_the_targets(tmp_path, capsys):
                     "final_position_error_m = 10.0\n")
     code, out, _ = run(capsys, "simulate", "--scenario", met, "--out", tmp_path / "a",
                        "--no-plots")
-    assert code == 0 and "| met |" in out
+    assert code == 0 and any(ln.rstrip().endswith("  met") for ln in out.splitlines()), out
     m = json.loads((tmp_path / "a" / "metrics.json").read_text())
     assert m["verdict"] == "met" and m["passed"] is True
     assert m["targets"]["max_abs_alpha_rad"]["met"] is True

@@ -42,13 +42,14 @@ def test_npz_holds_each_series_once_and_reads_back(tmp_path, payload_run):
     assert not {"data", "columns"} & keys  # no second copy as a table
     back = sbtwr.load_result(tmp_path / "r")
     assert back.scenario is None and back.name == res.name and back.variant == "fbfn"
-    for key in ("x", "u", "ref", "diag", "theta"):
-        assert np.array_equal(getattr(back, key), getattr(res, key)), key
+    for key in ("x", "u", "ref", "diag", "theta"):  # stored float32, read back as float64
+        assert np.array_equal(getattr(back, key), getattr(res, key).astype(np.float32)), key
     assert np.array_equal(back.theta_t, res.theta_t) and back.metrics == res.metrics
     assert back.info.events == ((1.5, "Mb x1.3"),) and back.info.plant == res.info.plant
     assert not (tmp_path / "r" / "timeseries.csv").exists()
     res.save(tmp_path / "c", plots=False, csv=True)
-    assert (tmp_path / "c" / "timeseries.csv").read_text().splitlines()[0].startswith("t,x,y")
+    assert (tmp_path / "c" / "timeseries.csv").read_text().splitlines()[0].startswith(
+        "t [s],x [m],y [m]")
 
 
 def test_log_every_keeps_every_mth_sample_and_the_full_runs_metrics(tmp_path, payload_run):
@@ -56,7 +57,9 @@ def test_log_every_keeps_every_mth_sample_and_the_full_runs_metrics(tmp_path, pa
     res.save(tmp_path / "d", plots=False, log_every=10)
     back = sbtwr.load_result(tmp_path / "d")
     assert np.array_equal(back.t, res.t[::10]) and back.t[-1] == res.t[-1]
-    assert np.array_equal(back.x, res.x[::10]) and np.array_equal(back.u, res.u[::10])
+    f32 = np.float32  # the series are stored float32 (the time bases float64)
+    assert np.array_equal(back.x, res.x[::10].astype(f32))
+    assert np.array_equal(back.u, res.u[::10].astype(f32))
     assert back.info.log_every == 10 and back.metrics == res.metrics
     meta = json.loads((tmp_path / "d" / "metrics.json").read_text())["series"]
     assert meta["log_every"] == 10 and meta["log_period_s"] == pytest.approx(0.01)
@@ -85,7 +88,8 @@ def test_torque_spike_is_clipped_with_a_note_and_events_are_labelled(payload_run
     u = payload_run.u[payload_run.t[:-1] > 0.06]
     assert lo <= u.min() and u.max() <= hi  # the transient is inside
     texts = [t.get_text() for a in fig.axes for t in a.texts]
-    assert any(t.startswith("off scale: tau_r = ") for t in texts)
+    texts += [a.get_title() for a in fig.axes]
+    assert any("off scale: $\\tau_r$ = " in t for t in texts)
     assert any("plant change: Mb x1.3" in t for t in texts)
     for a in fig.axes:
         if a.get_visible() and a.get_label() != "<colorbar>" and a.get_title():
@@ -101,8 +105,8 @@ def test_torque_spike_is_clipped_with_a_note_and_events_are_labelled(payload_run
 def test_learned_groups_parameters_and_labels_every_axis(payload_run):
     fig = plots.learned(payload_run, fig=plots.file_figure(plots.SIZES["learned"]))
     titles = [a.get_title() for a in fig.axes if a.get_title()]
-    assert any("weights W_p" in t for t in titles) and any("weights W_y" in t for t in titles)
-    assert any("centres c_p" in t for t in titles)
+    assert any("weights $W_p$" in t for t in titles) and any("weights $W_y$" in t for t in titles)
+    assert any("centres $c_p$" in t for t in titles)
     for a in fig.axes:
         if a.get_title():
             assert a.get_ylabel()

@@ -53,6 +53,24 @@ class GeneratedError(Error, RuntimeError):
     exit_code = EXIT["generated"]
 
 
+#: ``combined`` reports at most this many errors of one document.
+MAX_ERRORS = 10
+
+
+def combined(errors: list[InputError]) -> InputError:
+    """One error for several of one document: the first's class, ``str`` still one line (the
+    first message, then the others, at most ``MAX_ERRORS`` in all), the errors themselves in
+    ``.errors`` (the CLI prints one line each)."""
+    flat = [e for err in errors for e in getattr(err, "errors", [err])]
+    if len(flat) == 1:
+        return flat[0]
+    rest = "; ".join(str(e) for e in flat[1:MAX_ERRORS])
+    more = f"; and {len(flat) - MAX_ERRORS} more" if len(flat) > MAX_ERRORS else ""
+    err = type(flat[0])(f"{flat[0]} (and {len(flat) - 1} more errors: {rest}{more})")
+    err.errors = flat  # type: ignore[attr-defined]
+    return err
+
+
 class _Missing:
     """The value of a field that is not given."""
 

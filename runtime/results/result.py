@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import csv
 import json
+import zipfile
+import zlib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -30,8 +32,8 @@ import numpy as np
 from ..core import layout
 from . import plots as figs
 from ..sim.loop import MOTOR_SERIES, SimResult
-from ..core.errors import InputError, describe
-from ..core.errors import InputError, describe, did_you_mean
+from ..core.errors import InputError, describe, did_you_mean, one_line
+from . import export
 from ..sim.loop import reading_sizes
 
 if TYPE_CHECKING:
@@ -163,6 +165,15 @@ class Result:
     stored_run: dict[str, Any] = field(default_factory=dict, repr=False)
     #: backend "sil" or "pil": the firmware's run (``sbtwr.target.pil_loop.FirmwareRun``)
     firmware: Any = field(default=None, repr=False)
+
+    def __repr__(self) -> str:
+        """One line: scenario, variant, simulated time, samples, status and verdict (the
+        arrays are ``sim``'s; ``summary()`` has every metric)."""
+        t = self.t
+        span = f"{t[-1] - t[0]:g} s" if t.size else "no samples"
+        every = f", every {self.info.log_every}th" if self.info.log_every > 1 else ""
+        return (f"Result({self.name!r}, {self.variant!r}, {span}, {t.size} samples{every}, "
+                f"{self.status}, verdict {self.verdict!r})")
 
     @property
     def t(self) -> np.ndarray:
@@ -370,13 +381,24 @@ class Result:
         return replace(self, sim=sim, times=times,
                        info=replace(self.info, log_every=self.info.log_every * m))
 
+    def column_units(self) -> list[str]:
+        """The unit of each of ``columns()``'s names (``""`` where a series has none)."""
+        units = {"t": "s"}
+        for s in self.series_list():
+            if s.time in ("t", "t_u"):
+                units.update(zip(s.names(self), s.units(self), strict=True))
+        return [units.get(n, "") for n in self.columns()[0]]
+
     def to_csv(self, path: str | Path) -> Path:
-        """The ``columns()`` table as CSV (empty cells for the padding); returns the path."""
+        """The ``columns()`` table as CSV (empty cells for the padding), each header
+        ``<name> [<unit>]`` where the column has a unit (``t [s]``, ``x [m]``); returns the
+        path."""
         path = Path(path)
         names, data = self.columns()
         with path.open("w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(names)
+            w.writerow([f"{n} [{u}]" if u and u != "1" else n
+                        for n, u in zip(names, self.column_units(), strict=True)])
             for row in data:
                 w.writerow(["" if np.isnan(v) else f"{v:.9g}" for v in row])
         return path
@@ -387,7 +409,9 @@ class Result:
         arrays: dict[str, np.ndarray] = {}
         series_meta = {}
         for s in self.series_list():
-            arrays[s.key] = np.asarray(getattr(self.sim, s.key), dtype=float)
+            # float32 (7 significant digits: 0.1 mm at 1 km, 1e-7 of any angle or torque)
+            # halves the file; the time bases stay float64 (t_k = k dt exactly)
+            arrays[s.key] = np.asarray(getattr(self.sim, s.key), dtype=np.float32)
             arrays[f"{s.key}_names"] = np.array(s.names(self), dtype=str)
             arrays.setdefault(s.time, np.asarray(self.time(s.time), dtype=float))
             series_meta[s.key] = {"time": s.time, "units": list(s.units(self)),
@@ -409,14 +433,17 @@ class Result:
         names, data = self.columns()
         return pd.DataFrame(data, columns=names).set_index("t")
 
-    def save(self, out: str | Path, plots: bool = True, log_every: int = 1,
+    def save(self, out: str | Path, plots: bool = True, log_every: int | None = None,
              csv: bool = False) -> list[Path]:
-        """Write into the directory ``out``: timeseries.npz (every ``log_every``-th sample),
-        metrics.json, with ``csv`` timeseries.csv, and with ``plots`` the figures of
-        ``sbtwr.results.plots.kinds_for`` (summary.png, xy.png, learned.png for an adaptive
-        controller), drawn from the full run. Returns the paths written."""
+        """Write into the directory ``out``: timeseries.npz (every ``log_every``-th sample;
+        default the scenario's ``[simulation] log_every``, 1 for a result read back), metrics.json,
+        with ``csv`` timeseries.csv, and with ``plots`` the figures of
+        ``sbtwr.results.plots.kinds_for`` (summary, xy, learned for an adaptive controller;
+        in ``style.formats()``), drawn from the full run. Returns the paths written."""
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
+        if log_every is None:
+            log_every = self.scenario.log_every if self.scenario is not None else 1
         stored = self.every(log_every)
         written = [stored.to_npz(out / "timeseries.npz")]
         if csv:
@@ -429,7 +456,7 @@ class Result:
         written.append(out / "metrics.json")
         if plots:
             for kind in figs.kinds_for(self):
-                written.append(figs.save_kind(self, kind, out / f"{kind}.png"))
+                written += figs.save_kind(self, kind, out / f"{kind}.png")
         return written
 
 
@@ -444,42 +471,80 @@ def _info_json(info: RunInfo) -> dict[str, Any]:
 def load(path: str | Path) -> Result:
     """A run read back from a results folder (or its timeseries.npz) that ``Result.save``
     wrote: its series (as stored: every ``info.log_every``-th sample), metrics, targets and
-    description; ``scenario`` is None. InputError for a folder that holds no run."""
-
+    description; ``scenario`` is None. InputError (one line) for a folder that does not exist,
+    holds no run, holds incomplete results (an interrupted run), or a file that is truncated,
+    corrupt or of another version."""
     path = Path(path)
+    if not path.exists():
+        raise InputError(describe(str(path), None, None, "does not exist (a folder "
+                                  "written by `sbtwr simulate` or `sbtwr demo`)"))
+    if path.is_dir():
+        export.check_complete(path)
     npz = path / "timeseries.npz" if path.is_dir() else path
     if not npz.is_file():
-        raise InputError(describe(None, "results", str(path), "holds no timeseries.npz (a "
+        raise InputError(describe(str(path), None, None, "holds no timeseries.npz (a "
                                   "folder written by `sbtwr simulate` or `sbtwr demo`)"))
     try:
-        with np.load(npz, allow_pickle=False) as data:
+        with npz.open("rb") as fh, np.load(fh, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
         meta = json.loads(str(arrays["meta"]))
-    except (OSError, ValueError, KeyError) as err:
-        raise InputError(describe(None, "results", str(npz), f"is not a timeseries.npz of "
-                                  f"this version of sbtwr ({err})")) from None
-    if meta.get("format") != FORMAT:
-        raise InputError(describe(None, "results", str(npz), f"has format "
-                                  f"{meta.get('format')!r}; this sbtwr reads {FORMAT}: "
-                                  "simulate it again"))
+        fmt = meta.get("format")
+        if fmt == FORMAT:
+            return _from_arrays(arrays, meta)
+    except (KeyError, TypeError, IndexError) as err:  # read, but not what sbtwr writes
+        raise InputError(describe(str(npz), None, None, (
+            f"is not a timeseries.npz of this version of sbtwr (no {one_line(str(err))}); "
+            "simulate it again"))) from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+        raise InputError(describe(str(npz), None, None, (
+            f"is truncated or corrupt ({one_line(str(err)) or type(err).__name__}); "
+            "simulate it again"))) from None
+    raise InputError(describe(str(npz), None, None, f"has format {fmt!r}; this sbtwr "
+                              f"reads {FORMAT}: simulate it again"))
+
+
+def verify(folder: str | Path) -> None:
+    """InputError (one line) unless ``folder`` holds a complete run whose metrics.json and
+    timeseries.npz read back (every member's checksum; without loading the series)."""
+    folder = Path(folder)
+    export.check_complete(folder)
+    try:
+        json.loads((folder / "metrics.json").read_text())
+    except (OSError, ValueError, UnicodeDecodeError) as err:
+        raise InputError(describe(str(folder / "metrics.json"), None, None, (
+            f"is truncated or corrupt ({one_line(str(err))})"))) from None
+    npz = folder / "timeseries.npz"
+    try:
+        with zipfile.ZipFile(npz) as z:
+            bad = z.testzip()
+    except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+        bad = one_line(str(err)) or type(err).__name__
+    if bad is not None:
+        raise InputError(describe(str(npz), None, None, (
+            f"is truncated or corrupt ({bad}); simulate it again")))
+
+
+def _from_arrays(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Result:
+    """The Result of a timeseries.npz's arrays and meta (KeyError where one is missing)."""
     inf = meta["info"]
     info = RunInfo(scenario=inf["scenario"], description=inf["description"],
                    source=inf["source"], dt=float(inf["dt"]), plant=tuple(inf["plant"]),
                    events=tuple((float(t), str(w)) for t, w in inf["events"]),
                    theta_names=tuple(inf["theta_names"]), log_every=int(inf["log_every"]))
-    nd = len(arrays["diag_names"]) if "diag_names" in arrays else 0
-    sim = SimResult(t=arrays["t"], x=arrays["x"], u=arrays["u"],
-                    diag=arrays.get("diag", np.zeros((arrays["u"].shape[0], nd))),
-                    ref=arrays["ref"], theta=arrays.get("theta"), status=meta["status"],
+    as64 = {k: (v.astype(float) if v.dtype == np.float32 else v) for k, v in arrays.items()}
+    nd = len(as64["diag_names"]) if "diag_names" in as64 else 0
+    sim = SimResult(t=as64["t"], x=as64["x"], u=as64["u"],
+                    diag=as64.get("diag", np.zeros((as64["u"].shape[0], nd))),
+                    ref=as64["ref"], theta=as64.get("theta"), status=meta["status"],
                     message=meta["message"],
-                    diag_names=tuple(map(str, arrays.get("diag_names", ()))))
+                    diag_names=tuple(map(str, as64.get("diag_names", ()))))
     for s in SERIES:
-        if s.key in arrays:
-            setattr(sim, s.key, arrays[s.key])
-    if "est_names" in arrays:
-        sim.est_names = tuple(map(str, arrays["est_names"]))
+        if s.key in as64:
+            setattr(sim, s.key, as64[s.key])
+    if "est_names" in as64:
+        sim.est_names = tuple(map(str, as64["est_names"]))
     run = meta["run"]
-    times = {k: arrays[k] for k in ("t", "t_u", "theta_t") if k in arrays}
+    times = {k: as64[k] for k in ("t", "t_u", "theta_t") if k in as64}
     metric_keys = set(run) - {"scenario", "source", "description", "controller", "options",
                               "variant", "function", "gain_set", "gains", "targets",
                               "verdict", "passed", "estimator", "sensors"}

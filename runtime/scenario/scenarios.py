@@ -28,6 +28,7 @@ from ..core.schema import (
     Anything,
     Array,
     Choice,
+    Integer,
     Loc,
     Map,
     Number,
@@ -96,11 +97,12 @@ def spec() -> Table:
         "base": Text(default=None, help="a scenario (bundled name or file) this one changes"),
         "duration": Number("s", gt=0.0, help="simulated time"),
         "reference": Raw(what="a table: shape = 'line', 'circle', 'figure8', 'waypoints' or "
-                              "'turn' and its fields (runtime/scenario/bundled/README.md)",
-                         help="the reference trajectory (runtime/references.py)"),
+                              "'turn' and its fields (docs: the bundled scenarios' README)",
+                         help="the reference trajectory"),
         "initial": Table({
             "state": Array(Number(), length=lambda: len(layout.state()), default=None,
-                           help="the full initial state x0 (generated/parameters.json order)"),
+                           help="the full initial state x0, in the model's order "
+                                "(x, y, theta, alpha, ...)"),
             "offset": Table({
                 "along": Number("m", default=0.0, help="ahead of the reference start"),
                 "lateral": Number("m", default=0.0, help="to the left of it"),
@@ -146,6 +148,9 @@ def spec() -> Table:
                                                      gt=0.0,
                                                      help="tanh smoothing speed of the motors' "
                                                           "Coulomb friction"),
+                             "log_every": Integer(default=None, ge=1, help=(
+                                 "timeseries.npz keeps every N-th sample (default: 1 up to "
+                                 f"{LOG_ALL_UP_TO:g} s simulated, {LOG_EVERY_LONG} beyond)")),
                              "backend": Choice(faults.BACKENDS, default="host",
                                                help=faults.BACKEND_HELP)},
                             help="the closed loop's settings"),
@@ -156,6 +161,12 @@ def spec() -> Table:
                        what="metric -> upper limit",
                        help="upper limits on metrics; a run that misses one exits 1"),
     })
+
+
+#: Runs up to this simulated time [s] keep every sample in timeseries.npz ...
+LOG_ALL_UP_TO = 100.0
+#: ... longer ones every this many (``[simulation] log_every`` overrides both).
+LOG_EVERY_LONG = 10
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,6 +209,15 @@ class Scenario:
     def friction(self) -> float:
         """Viscous friction per wheel [N m s/rad] (``sim.friction``)."""
         return self.sim.friction
+
+    @property
+    def log_every(self) -> int:
+        """The stored series keep every N-th sample: ``[simulation] log_every``, by default 1
+        up to ``LOG_ALL_UP_TO`` s of simulated time and ``LOG_EVERY_LONG`` beyond."""
+        given = self.settings.get("simulation", {}).get("log_every")
+        if given is not None:
+            return int(given)
+        return 1 if self.duration <= LOG_ALL_UP_TO else LOG_EVERY_LONG
 
     @property
     def steps(self) -> int:
@@ -476,7 +496,12 @@ def _reference(raw: Mapping[str, Any], loc: Loc, base_dir: Path,
         with np.errstate(all="ignore"):
             return make_reference(raw, base_dir=base_dir, params=model.vector())
     except ReferenceSpecError as err:
-        raise ScenarioError(f"{loc.source}: {one_line(str(err))}") from None
+        text = one_line(str(err))
+        # the origin of the key the message names ("reference: radius = -2 ..."): the user's
+        # file, --set, or the base it was inherited from; else the table's
+        named = text.removeprefix("reference: ").split(" ", 1)[0]
+        where = loc.child(named).source if named in raw else loc.source
+        raise ScenarioError(f"{where}: {text}") from None
     except (TypeError, ValueError, ArithmeticError) as err:
         # a value references.py / paths.py does not expect (found by the property test):
         # still one line, naming the table

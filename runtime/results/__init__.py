@@ -1,0 +1,1 @@
+"""What a run leaves behind: results, metrics, figures, animation, tables, the results page."""

@@ -1,0 +1,357 @@
+"""The one style of every figure sbtwr draws: sizes, fonts, symbols, output formats, and the
+placement of legends, insets and notes where they cover no data.
+
+Every figure is drawn in ``figure(...)`` (constrained layout, so titles and labels stay inside
+the canvas) and written by ``save``: in each of ``formats()`` (``--figure-format png,pdf,svg``)
+at ``dpi()`` (``--dpi``, default ``DPI`` for PNG; PDF and SVG are vector). Names of the model
+are written as mathtext symbols (``symbol``); values are put in units with an SI prefix that
+gives readable ticks (``scaled``) instead of an offset text over the title.
+"""
+
+from __future__ import annotations
+
+import sys
+import textwrap
+from collections.abc import Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..core.errors import InputError, describe, did_you_mean, one_of
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+#: Formats a figure can be written in, and the default resolution of PNG [dpi].
+FORMATS = ("png", "pdf", "svg")
+DPI = 200
+#: Sizes [in] of each kind of figure.
+SIZES = {"summary": (11, 12), "xy": (7.5, 6), "learned": (11, 9), "estimation": (11, 7),
+         "compare": (11, 9), "montecarlo": (11, 4.2), "study": (11, 7)}
+#: The figures' matplotlib settings (applied while each is drawn and written).
+RC = {"font.size": 9, "axes.titlesize": 9.5, "axes.labelsize": 9, "legend.fontsize": 8,
+      "xtick.labelsize": 8, "ytick.labelsize": 8, "figure.titlesize": 11,
+      "axes.formatter.useoffset": False, "axes.formatter.limits": (-4, 5),
+      "axes.formatter.use_mathtext": True, "mathtext.fontset": "dejavusans",
+      "svg.fonttype": "none", "pdf.fonttype": 42, "legend.framealpha": 0.9}
+#: Robot, reference and commanded lines: the same in every figure.
+ROBOT = {"color": "C0", "lw": 1.8, "alpha": 0.9, "zorder": 3}
+REF = {"color": "k", "ls": "--", "lw": 1.1, "zorder": 5}
+COMMAND = {"color": "C3", "ls": "-.", "lw": 1.2, "zorder": 6}
+#: Lines longer than this are drawn from their min/max envelope (the file keeps every sample).
+MAX_POINTS = 6000
+
+_output: dict[str, Any] = {"formats": ("png",), "dpi": DPI}
+
+#: Names of the model as mathtext (``symbol``); any other name is shown as written.
+SYMBOLS = {
+    "alpha": r"\alpha", "theta": r"\theta", "omega": r"\omega", "v": "v", "x": "x", "y": "y",
+    "alpha_dot": r"\dot\alpha", "v_r": "v_r", "omega_r": r"\omega_r", "x_r": "x_r",
+    "y_r": "y_r", "e1": "e_1", "e2": "e_2", "e3": "e_3", "phi2": r"\varphi_2",
+    "phi3": r"\varphi_3", "tau_r": r"\tau_r", "tau_l": r"\tau_l", "fhat_p": r"\hat f_p",
+    "fhat_y": r"\hat f_y", "f_p_nominal": r"f_{p,\mathrm{nom}}",
+    "f_y_nominal": r"f_{y,\mathrm{nom}}", "W_p": "W_p", "W_y": "W_y", "c_p": "c_p",
+    "c_y": "c_y", "omega_p": r"\omega_p", "omega_y": r"\omega_y", "b_x": "b_x", "b_y": "b_y",
+    "b_z": "b_z", "omega_alpha": r"\omega_\alpha", "theta_dot": r"\dot\theta",
+    "phi2_dot": r"\dot\varphi_2", "phi3_dot": r"\dot\varphi_3",
+}
+
+
+def symbol(name: str) -> str:
+    """``name`` as mathtext (``"alpha"`` -> ``"$\\alpha$"``), or as written if not a symbol."""
+    return f"${SYMBOLS[name]}$" if name in SYMBOLS else name
+
+
+def set_output(formats: Sequence[str] | None = None, dpi: int | None = None) -> None:
+    """The formats and PNG resolution every ``save`` writes (the CLI's ``--figure-format``
+    and ``--dpi``); None keeps the current one."""
+    if formats is not None:
+        _output["formats"] = tuple(formats)
+    if dpi is not None:
+        _output["dpi"] = int(dpi)
+
+
+def formats() -> tuple[str, ...]:
+    return tuple(_output["formats"])
+
+
+def dpi() -> int:
+    return int(_output["dpi"])
+
+
+def parse_formats(text: str, where: str = "--figure-format") -> tuple[str, ...]:
+    """``"png,pdf"`` -> ``("png", "pdf")``; InputError naming ``where`` otherwise."""
+    items = tuple(dict.fromkeys(p.strip().lower() for p in str(text).split(",") if p.strip()))
+    for f in items:
+        if f not in FORMATS:
+            raise InputError(describe(None, where, text, f"{did_you_mean(f, FORMATS)}formats: "
+                                      f"{one_of(FORMATS)}, one or several, comma-separated"))
+    if not items:
+        raise InputError(describe(None, where, text, f"name one or more of {one_of(FORMATS)}"))
+    return items
+
+
+@contextmanager
+def rc() -> Iterator[None]:
+    """The figures' settings (``RC``) inside the block."""
+    import matplotlib as mpl
+
+    with mpl.rc_context(RC):
+        yield
+
+
+def file_figure(figsize: tuple[float, float]) -> Figure:
+    """A figure outside pyplot (constrained layout), for writing to a file: it needs no
+    backend, is never shown and is freed with its last reference."""
+    from matplotlib.figure import Figure
+
+    with rc():
+        return Figure(figsize=figsize, layout="constrained")
+
+
+def new_figure(figsize: tuple[float, float]) -> Figure:
+    """A pyplot figure (constrained layout): shown by the user's backend."""
+    import matplotlib.pyplot as plt
+
+    with rc():
+        return plt.figure(figsize=figsize, layout="constrained")
+
+
+def save(fig: Figure, path: str | Path) -> list[Path]:
+    """Write ``fig`` as ``path`` with each suffix of ``formats()`` (PNG at ``dpi()``), and close
+    it if pyplot holds it; returns the files written."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    written = []
+    with rc():
+        for fmt in formats():
+            out = path.with_suffix(f".{fmt}")
+            fig.savefig(out, dpi=dpi() if fmt == "png" else 72,
+                        metadata={"Software": "sbtwr"} if fmt == "png" else None)
+            written.append(out)
+    if getattr(fig.canvas, "manager", None) is not None and "matplotlib.pyplot" in sys.modules:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return written
+
+
+def wrap_title(fig: Figure, text: str, fontsize: float = 11.0) -> str:
+    """``text`` wrapped (each of its lines) to the width of ``fig``: a title never leaves the
+    canvas."""
+    chars = max(20, int(fig.get_figwidth() * 72 / (0.56 * fontsize)))
+    return "\n".join(fill(line, chars) for line in text.split("\n"))
+
+
+def fill(text: str, chars: int) -> str:
+    """``textwrap.fill`` that never breaks inside ``$...$`` (mathtext must stay whole)."""
+    parts = text.split("$")
+    kept = "$".join(p.replace(" ", "\0") if i % 2 else p for i, p in enumerate(parts))
+    return textwrap.fill(kept, chars).replace("\0", " ")
+
+
+def thin(t: np.ndarray, y: np.ndarray, n: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """At most about ``n`` points of the line (t, y) for drawing: in each of n/2 buckets its
+    first, lowest and highest sample (every peak and dip kept), in time order."""
+    t, y = np.asarray(t), np.asarray(y)
+    if t.size <= n:
+        return t, y
+    m = int(np.ceil(t.size / (n // 2)))
+    pad = (-t.size) % m
+    yy = np.r_[y, np.full(pad, np.nan)].reshape(-1, m)
+    base = np.arange(yy.shape[0]) * m
+    with np.errstate(invalid="ignore"):
+        full = np.where(np.isnan(yy), np.inf, yy)
+        lo = base + np.argmin(full, axis=1)
+        hi = base + np.argmax(np.where(np.isnan(yy), -np.inf, yy), axis=1)
+    k = np.unique(np.r_[base, lo, hi, t.size - 1])
+    k = k[k < t.size]
+    return t[k], y[k]
+
+
+def plot(a: Axes, t: np.ndarray, y: np.ndarray, *args: Any, **kw: Any) -> Any:
+    """``a.plot`` of the line thinned by ``thin``."""
+    return a.plot(*thin(t, y), *args, **kw)
+
+
+_PREFIXES = ((1.0, ""), (1e3, "m"), (1e6, "µ"), (1e9, "n"))
+
+
+#: Units that ``scaled`` may give an SI prefix.
+SCALABLE = ("m", "rad", "N m", "rad/s", "m/s", "m/s^2", "rad/s^2", "V", "A", "s")
+
+
+def scaled(values: Sequence[np.ndarray] | np.ndarray, unit: str) -> tuple[float, str]:
+    """(factor, unit) that put ``values`` in a unit with an SI prefix where their largest
+    magnitude is at least 1 (``m`` -> ``mm``, ``rad`` -> ``mrad``): ticks without an offset."""
+    parts = values if isinstance(values, list | tuple) else [values]
+    finite = np.concatenate([np.asarray(v, dtype=float).ravel() for v in parts] or [[]])
+    finite = finite[np.isfinite(finite)]
+    peak = float(np.max(np.abs(finite))) if finite.size else 0.0
+    if unit not in SCALABLE or peak == 0.0 or peak >= 1.0:
+        return 1.0, unit
+    for factor, prefix in _PREFIXES:
+        if peak * factor >= 1.0:
+            return factor, prefix + unit
+    return _PREFIXES[-1][0], _PREFIXES[-1][1] + unit
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def power(values: Sequence[np.ndarray] | np.ndarray) -> tuple[float, str]:
+    """(factor, text) for values without a unit: ``(1e8, " [×10⁻⁸]")`` when their largest
+    magnitude is below 1e-3 (the label says it, instead of an offset text over the title),
+    else ``(1.0, "")``."""
+    parts = values if isinstance(values, list | tuple) else [values]
+    finite = np.concatenate([np.asarray(v, dtype=float).ravel() for v in parts] or [[]])
+    finite = finite[np.isfinite(finite)]
+    peak = float(np.max(np.abs(finite))) if finite.size else 0.0
+    if peak == 0.0 or peak >= 1e-3:
+        return 1.0, ""
+    k = int(np.floor(np.log10(peak)))
+    return 10.0 ** -k, f" [×10{str(k).translate(_SUPERSCRIPT)}]"
+
+
+def unit_label(unit: str) -> str:
+    """``"m/s^2"`` -> ``"m/s²"``: a unit as printed in a label."""
+    return unit.replace("^2", "²").replace("^-1", "⁻¹").replace("^3", "³")
+
+
+# -- legends, insets and notes where they cover no data ------------------------------------
+
+#: Places tried for a legend or note inside the axes, in order of preference.
+PLACES = ("upper right", "upper left", "lower right", "lower left", "center right",
+          "center left", "upper center", "lower center")
+
+
+def vertices(a: Axes) -> np.ndarray:
+    """Display coordinates (k, 2) of every plotted point of the lines of ``a`` inside it."""
+    pts = []
+    box = a.bbox
+    for line in a.get_lines():
+        if not line.get_visible():
+            continue
+        xy = np.asarray(line.get_xydata(), dtype=float)
+        xy = xy[np.all(np.isfinite(xy), axis=1)]
+        if xy.size:
+            d = line.get_transform().transform(xy)
+            pts.append(d[(d[:, 0] >= box.x0) & (d[:, 0] <= box.x1) & (d[:, 1] >= box.y0)
+                         & (d[:, 1] <= box.y1)])
+    return np.vstack(pts) if pts else np.zeros((0, 2))
+
+
+def covered(bbox: Any, pts: np.ndarray, margin: float = 1.0) -> int:
+    """How many of ``pts`` (display coordinates) lie inside ``bbox`` (grown by ``margin``
+    pixels)."""
+    if pts.size == 0:
+        return 0
+    return int(np.sum((pts[:, 0] > bbox.x0 - margin) & (pts[:, 0] < bbox.x1 + margin)
+                      & (pts[:, 1] > bbox.y0 - margin) & (pts[:, 1] < bbox.y1 + margin)))
+
+
+def place_legends(fig: Figure, axes: Sequence[Axes] | None = None, **kw: Any) -> None:
+    """Give each axes with labelled lines a legend inside it where it covers no plotted point
+    (``PLACES`` in order), else outside to its right. A legend moved outside changes the
+    layout, so the placement is checked again (up to three passes). Call when the figure is
+    drawn."""
+    todo = [a for a in (axes if axes is not None else fig.axes)
+            if a.get_legend_handles_labels()[0]]
+    outside: set[int] = set()
+    for _ in range(3):
+        fig.draw_without_rendering()  # the layout, so the points are where they will be
+        renderer = fig._get_renderer()  # any canvas's (matplotlib >= 3.6)
+        moved = False
+        for a in todo:
+            if id(a) in outside:
+                continue
+            pts = vertices(a)
+            leg = a.get_legend()
+            if leg is not None and covered(leg.get_window_extent(renderer), pts) == 0:
+                continue
+            moved = True
+            for loc in PLACES:
+                leg = a.legend(loc=loc, **kw)
+                if covered(leg.get_window_extent(renderer), pts) == 0:
+                    break
+            else:
+                a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, **kw)
+                outside.add(id(a))
+        if not moved:
+            return
+
+
+def wrap_titles(fig: Figure) -> None:
+    """Every axes title wrapped to its axes' width (a title wider than its axes would run
+    into its neighbour or off the canvas)."""
+    fig.draw_without_rendering()
+    for a in fig.axes:
+        title = a.get_title()
+        if not title:
+            continue
+        size = a.title.get_fontsize()
+        chars = max(16, int(a.bbox.width / (0.56 * size * fig.dpi / 72)))
+        a.set_title("\n".join(fill(line, chars) for line in title.split("\n")))
+
+
+def free_box(a: Axes, width: float, height: float, avoid: Sequence[Any] = ()
+             ) -> tuple[float, float] | None:
+    """The lower-left corner (axes fraction) of a ``width`` x ``height`` box (axes fraction)
+    inside ``a`` that covers none of its plotted points nor the boxes ``avoid`` (display
+    bboxes), or None."""
+    from matplotlib.transforms import Bbox
+
+    pts = vertices(a)
+    lo_x, lo_y, top = 0.09, 0.06, 0.07  # clear of the axes' edges, the box's labels inside
+    for cx, cy in ((1 - width - 0.02, 1 - height - top), (lo_x, 1 - height - top),
+                   (1 - width - 0.02, lo_y), (lo_x, lo_y), ((1 - width) / 2, 1 - height - top),
+                   ((1 - width) / 2, lo_y), (lo_x, (1 - height) / 2),
+                   (1 - width - 0.02, (1 - height) / 2), ((1 - width) / 2, (1 - height) / 2)):
+        box = Bbox.from_bounds(cx, cy, width, height).transformed(a.transAxes)
+        # with room for the box's own tick labels (left, below) and title (above)
+        room = Bbox([[box.x0 - 30, box.y0 - 16], [box.x1 + 3, box.y1 + 16]])
+        if covered(room, pts) == 0 and not any(room.overlaps(b) for b in avoid):
+            return cx, cy
+    return None
+
+
+def wrap_note(a: Axes, text: str) -> str:
+    """A note broken at its semicolons into lines no wider than about half its axes."""
+    width = max(30, int(a.get_position().width * a.figure.get_figwidth() * 72 / 4.3 * 0.5))
+    lines, line = [], ""
+    for part in text.split("; "):
+        if line and len(line) + len(part) + 2 > width:
+            lines.append(line + ";")
+            line = part
+        else:
+            line = f"{line}; {part}" if line else part
+    return "\n".join([*lines, line])
+
+
+def note(a: Axes, text: str, **kw: Any) -> Any:
+    """A boxed note inside ``a`` where it covers no plotted point (``PLACES``), else above the
+    axes under its title. Call when the lines are drawn and the limits final."""
+    a.figure.draw_without_rendering()
+    renderer = a.figure._get_renderer()
+    pts = vertices(a)
+    style = {"fontsize": 7.5, "color": "0.2", "zorder": 10,
+             "bbox": {"boxstyle": "round,pad=0.25", "fc": "white", "ec": "0.7"}, **kw}
+    spots = {"upper right": (0.99, 0.98, "right", "top"), "upper left": (0.01, 0.98, "left",
+                                                                          "top"),
+             "lower right": (0.99, 0.02, "right", "bottom"),
+             "lower left": (0.01, 0.02, "left", "bottom")}
+    for x, y, ha, va in spots.values():
+        t = a.text(x, y, text, transform=a.transAxes, ha=ha, va=va, **style)
+        leg = a.get_legend()
+        clash = leg is not None and t.get_window_extent(renderer).overlaps(
+            leg.get_window_extent(renderer))
+        if covered(t.get_window_extent(renderer), pts) == 0 and not clash:
+            return t
+        t.remove()
+    a.set_title(f"{a.get_title()}\n{text}")  # no free place: under the title, over no data
+    return a.title

@@ -1,0 +1,1 @@
+"""The subcommands of ``sbtwr`` (the entry point is ``sbtwr.cli``)."""

@@ -32,9 +32,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .. import __version__
 from ..core.errors import InputError, describe
 from . import lock as locks
-from .. import __version__
 
 MARKER = ".sbtwr-results"
 TMP = ".sbtwr-tmp-"

@@ -9,8 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..core import layout
-from ..sim.loop import SimResult
-from ..sim.loop import MOTOR_SERIES
+from ..sim.loop import MOTOR_SERIES, SimResult
 
 #: The scalar metrics of a run: name -> (unit, what). Every one but duration_s can be a
 #: [targets] entry (an upper limit).

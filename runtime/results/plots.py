@@ -22,11 +22,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..control import controllers
 from ..core import layout
+from ..core.errors import InputError, describe, one_of
 from . import style
 from .metrics import position_error
-from ..control import controllers
-from ..core.errors import InputError, describe, one_of
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

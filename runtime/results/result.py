@@ -30,11 +30,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import layout
-from . import plots as figs
-from ..sim.loop import MOTOR_SERIES, SimResult
 from ..core.errors import InputError, describe, did_you_mean, one_line
+from ..sim.loop import MOTOR_SERIES, SimResult, reading_sizes
 from . import export
-from ..sim.loop import reading_sizes
+from . import plots as figs
 
 if TYPE_CHECKING:
     import pandas
@@ -137,7 +136,8 @@ class Result:
     gain_set : str
         ``"paper"`` (the generated defaults) or ``"scenario"`` (the scenario's overrides).
     metrics : dict
-        Status and scalar metrics (``sbtwr.results.metrics.METRICS``), with the adaptive controller's
+        Status and scalar metrics (``sbtwr.results.metrics.METRICS``), with the adaptive
+        controller's
         parameter drift when it has one.
     targets : dict
         Per ``[targets]`` entry of the scenario: ``{"limit", "value", "met"}``.

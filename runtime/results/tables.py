@@ -151,7 +151,7 @@ def terminal(rows: Sequence[Mapping[str, Any]], cols: Sequence[Col],
     for i in range(len(cols)):
         if i in keys:
             continue
-        if not blocks or used + widths[i] + 2 > width and len(blocks[-1]) > len(keys):
+        if not blocks or (used + widths[i] + 2 > width and len(blocks[-1]) > len(keys)):
             blocks.append(list(keys))
             used = sum(widths[k] + 2 for k in keys)
         blocks[-1].append(i)

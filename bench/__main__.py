@@ -39,7 +39,8 @@ from . import (
 
 ROOT = Path(__file__).resolve().parent.parent
 #: The generated C the embedded measurements compile.
-C_FILES = ("sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_estimator.h", "sbtwr_estimator.c")
+C_FILES = ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_estimator.h",
+           "sbtwr_estimator.c")
 
 
 def _version(cmd: list[str]) -> str:

@@ -172,7 +172,7 @@ def _write_work(work: Path, files: Mapping[str, str], manifest: Mapping[str, Any
                             bench_gyro=[lit(v) for v in BENCH_GYRO],
                             bench_accel=[lit(v) for v in BENCH_ACCEL],
                             bench_dphi=[lit(v) for v in BENCH_DPHI])
-    names = ["sbtwr_controller.h", "sbtwr_controller.c"]
+    names = ["sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c"]
     if ests:
         names += ["sbtwr_estimator.h", "sbtwr_estimator.c"]
     for name in names:
@@ -235,7 +235,7 @@ def cost_distribution(files: Mapping[str, str], manifest: Mapping[str, Any], *,
     specs = [{**s, "pass_diag": diag} for s in _bench_specs(manifest)]
     with tempfile.TemporaryDirectory(prefix="sbtwr-states-") as td:
         work = Path(td)
-        for name in ("sbtwr_controller.h", "sbtwr_controller.c"):
+        for name in ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c"):
             (work / name).write_text(files[name])
         with ThreadPoolExecutor(max_workers=2) as pool:
             jobs = {(r, s["prefix"]): pool.submit(_measure_distribution, work, s, r, states)

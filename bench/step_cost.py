@@ -109,7 +109,8 @@ def ours_in(d_c: Path, name: str, real: str, theta0: np.ndarray | None = None) -
              f"void bench_region(void) {{ for (int i = 0; i < {CALLS}; i++) "
              f"sink += (int){p}_step(&state, x, ref, u{diag}); }}\n")
     setup = f"    if ({p}_init(sbtwr_table1_params, {p}_default_gains, &state)) return 1;"
-    srcs = {"sbtwr_controller.h": (d_c / "sbtwr_controller.h").read_text(),
+    srcs = {"sbtwr_common.h": (d_c / "sbtwr_common.h").read_text(),
+            "sbtwr_controller.h": (d_c / "sbtwr_controller.h").read_text(),
             "sbtwr_controller.c": (d_c / "sbtwr_controller.c").read_text()}
     with tempfile.TemporaryDirectory() as td:
         exe = _build(Path(td), srcs, "sbtwrctl", cctl.real_flags(real),

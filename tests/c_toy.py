@@ -80,10 +80,10 @@ def toy_program() -> Program:
 
 
 def render_files() -> dict[str, str]:
-    """sbtwr_controller.h/.c of the toy controller alone."""
+    """sbtwr_controller.h/.c of the toy controller alone, and the shared sbtwr_common.h."""
     specs = c_backend.controller_specs([toy_program()], CONFIG, {"toy_adaptive": THETA0},
                                        SYMBOL_INFO)
-    return c_backend.render_controllers(specs, CONFIG)
+    return {**c_backend.render_common(CONFIG), **c_backend.render_controllers(specs, CONFIG)}
 
 
 def write(directory: Path) -> Path:
@@ -91,7 +91,7 @@ def write(directory: Path) -> Path:
     specs = c_backend.controller_specs([toy_program()], CONFIG, {"toy_adaptive": THETA0},
                                        SYMBOL_INFO)
     writer = Writer(directory)
-    for name, text in c_backend.render_controllers(specs, CONFIG).items():
+    for name, text in render_files().items():
         writer.c_source(name, text)
     writer.json("sbtwr_c.json", c_backend.api_manifest(specs, [], CONFIG), "tests/c_toy.py")
     return directory

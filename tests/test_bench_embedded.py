@@ -22,7 +22,8 @@ def test_embedded_report_without_the_toolchain_says_so(monkeypatch):
 @pytest.mark.tools(*tools.CORTEX_M4F)
 def test_embedded_report_has_every_controller_and_no_mutable_state():
     cdir = generated_dir() / "c"
-    files = {n: (cdir / n).read_text() for n in ("sbtwr_controller.h", "sbtwr_controller.c")}
+    files = {n: (cdir / n).read_text()
+             for n in ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c")}
     api = json.loads((cdir / "sbtwr_c.json").read_text())["data"]
     text = embedded.report(files, api)
     assert "arm-none-eabi-gcc" in text and "QEMU emulator version" in text

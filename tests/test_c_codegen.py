@@ -134,7 +134,7 @@ def test_check_controller_rejects_unknown_signatures():
         check_controller(no_next)
 
 
-@pytest.mark.parametrize("name", ["sbtwr_controller.h", "sbtwr_controller.c"])
+@pytest.mark.parametrize("name", ["sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c"])
 def test_toy_adaptive_controller_matches_its_golden_file(name):
     text = c_toy.render_files()[name]
     golden = GOLDEN / name
@@ -190,12 +190,41 @@ def test_generated_header_op_counts_match_the_manifest(cdir):
         assert f" *   {spec['prefix']}_step {spec['ops']}\n" in head
 
 
-@pytest.mark.parametrize("name", C_FILES)
+#: Every file of the library: the units, and the header they share.
+ALL_C_FILES = (*C_FILES, "sbtwr_drive.h", "sbtwr_drive.c", "sbtwr_motors.h", "sbtwr_motors.c",
+               "sbtwr_common.h")
+
+
+def test_every_unit_shares_the_common_header(cdir):
+    """Each unit's header includes sbtwr_common.h (not another unit's header) and each .c
+    asks for its library part (SBTWR_LIBRARY_SOURCE) before including anything, so the flag
+    guard and the numeric helpers are written once, in sbtwr_common.h."""
+    units = sorted(p.name for p in cdir.glob("sbtwr_*.[ch]") if p.name != "sbtwr_common.h")
+    assert set(units) == set(ALL_C_FILES) - {"sbtwr_common.h"}
+    common = (cdir / "sbtwr_common.h").read_text()
+    for needle in ("typedef SBTWR_REAL_TYPE sbtwr_real;", "typedef int32_t sbtwr_status;",
+                   "#define SBTWR_N_PARAMS", "#pragma float_control(precise, on)",
+                   "static inline sbtwr_bits sbtwr_nonfinite(", "static inline _Bool sbtwr_enter("):
+        assert common.count(needle) == 1, needle
+    for name in units:
+        text = (cdir / name).read_text()
+        includes = re.findall(r'^#include "([^"]+)"', text, re.M)
+        if name.endswith(".h"):
+            assert includes == ["sbtwr_common.h"], (name, includes)
+        else:
+            assert includes == ["sbtwr_common.h", name[:-2] + ".h"], (name, includes)
+            first = re.search(r"^#(?!define SBTWR_LIBRARY_SOURCE 1$).*$", text, re.M)
+            assert first and first.group(0).startswith('#include "sbtwr_common.h"'), name
+        for needle in ("#pragma float_control", "__FAST_MATH__", "sbtwr_bits_of(sbtwr_real v)",
+                       "sbtwr_all_valid(const sbtwr_real v[]", "sbtwr_expf(float x)"):
+            assert needle not in text, (name, needle)
+
+
+@pytest.mark.parametrize("name", ALL_C_FILES)
 def test_generated_c_uses_only_the_allowed_headers_and_no_heap(cdir, name):
     text = (cdir / name).read_text()
     includes = set(re.findall(r'^#include [<"]([^>"]+)[>"]', text, re.M))
-    assert includes <= {"math.h", "stdint.h", "stddef.h", "string.h", "sbtwr_controller.h",
-                        "sbtwr_model.h", "sbtwr_sensors.h", "sbtwr_estimator.h"}
+    assert includes <= {"math.h", "stdint.h", "stddef.h", "string.h", *ALL_C_FILES}
     assert not re.search(r"\b(malloc|calloc|realloc|free|printf)\b", text)
     # static only for functions and const tables: no static mutable state
     for m in re.finditer(r"^\s*static (.*)$", text, re.M):

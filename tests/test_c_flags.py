@@ -267,7 +267,7 @@ def test_the_status_type_is_32_bits_on_the_host_and_the_cortex_m4(tmp_path, real
                                str(tmp_path / "size.o")], capture_output=True, text=True,
                               check=False)
         assert proc.returncode == 0, (cc, proc.stderr)
-    assert "typedef int32_t sbtwr_status;" in (d / "sbtwr_controller.h").read_text()
+    assert "typedef int32_t sbtwr_status;" in (d / "sbtwr_common.h").read_text()
 
 
 def test_the_harness_sees_a_broken_check(tmp_path):
@@ -280,7 +280,8 @@ def test_the_harness_sees_a_broken_check(tmp_path):
                       (d / "sbtwr_controller.c").read_text(), flags=re.M)
     assert n > 10
     (broken / "sbtwr_controller.c").write_text(text)
-    (broken / "sbtwr_controller.h").write_text((d / "sbtwr_controller.h").read_text())
+    for name in ("sbtwr_controller.h", "sbtwr_common.h"):
+        (broken / name).write_text((d / name).read_text())
     spec = cctl.manifest(d)["controllers"]["smc"]
     (tmp_path / "contract_config.h").write_text(_config(spec))
     exe = tmp_path / "harness"

@@ -85,7 +85,8 @@ def _library_object(real: str) -> Path:
     version = subprocess.run(["clang", "--version"], capture_output=True, text=True,
                              check=True).stdout
     key = sha256("fuzz-object-v1", version, "\0".join(flags),
-                 *[(d / f).read_text() for f in ("sbtwr_controller.c", "sbtwr_controller.h")])
+                 *[(d / f).read_text() for f in ("sbtwr_controller.c", "sbtwr_controller.h",
+                                                   "sbtwr_common.h")])
     entry = cache_dir() / "fuzz" / key[:16]
     if (entry / "sbtwr_controller.o").is_file():
         return entry / "sbtwr_controller.o"
@@ -158,7 +159,8 @@ def test_fuzz_harness_catches_a_broken_contract(tmp_path):
     text, n = re.subn(r"(ok = sbtwr_smc_eval\([^;]*\));", r"\1 || (0 == 0);", text)
     assert n == 1
     (broken / "sbtwr_controller.c").write_text(text)
-    (broken / "sbtwr_controller.h").write_text((d / "sbtwr_controller.h").read_text())
+    for name in ("sbtwr_controller.h", "sbtwr_common.h"):
+        (broken / name).write_text((d / name).read_text())
     spec = cctl.manifest(d)["controllers"]["smc"]
     (tmp_path / "fuzz_config.h").write_text(_config(spec))
     exe = tmp_path / "fuzz"

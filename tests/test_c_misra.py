@@ -25,6 +25,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.tools("cppcheck")]
 
 CONFIGS = {"float": "-DSBTWR_MISRA_FLOAT_CONFIG", "double": "-DSBTWR_DOUBLE"}
 SOURCES = ("sbtwr_controller.c", "sbtwr_model.c")
+HEADERS = ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_model.h")
 
 
 def _cppcheck(d: Path, define: str) -> list[tuple[str, int, str]]:
@@ -34,13 +35,12 @@ def _cppcheck(d: Path, define: str) -> list[tuple[str, int, str]]:
     cmd = ["cppcheck", "--addon=misra", "--std=c99", "--language=c", "-q", define,
            "--template={file}:{line}:{id}", *SOURCES]
     key = sha256("misra-v2", version, "\0".join(cmd),
-                 *[(d / f).read_text() for f in (*SOURCES, "sbtwr_controller.h",
-                                                 "sbtwr_model.h")])
+                 *[(d / f).read_text() for f in (*SOURCES, *HEADERS)])
     hit = cache_dir() / "misra" / f"{key}.json"
     if hit.is_file():
         return [tuple(f) for f in json.loads(hit.read_text())]
     with tempfile.TemporaryDirectory(prefix="sbtwr-misra-") as td:  # cppcheck writes .dump files
-        for f in (*SOURCES, "sbtwr_controller.h", "sbtwr_model.h"):
+        for f in (*SOURCES, *HEADERS):
             shutil.copyfile(d / f, Path(td) / f)
         proc = subprocess.run(cmd, cwd=td, capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]

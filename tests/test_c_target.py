@@ -124,7 +124,7 @@ def _perturbed_library(tmp_path: Path, real: str, mode: str) -> cctl.CLibrary:
     d = c_support.cdir()
     out = tmp_path / f"libm-{real}-{mode}"
     out.mkdir()
-    for name in ("sbtwr_controller.c", "sbtwr_c.json"):
+    for name in ("sbtwr_controller.c", "sbtwr_controller.h", "sbtwr_c.json"):
         (out / name).write_text((d / name).read_text())
     suffix = "f" if real == "float" else ""
     if mode in ("up", "down"):
@@ -133,13 +133,13 @@ def _perturbed_library(tmp_path: Path, real: str, mode: str) -> cctl.CLibrary:
         seed = (0x9E3779B9 * int(mode[-1])) % 2**32
         direction = (f"((((((unsigned)__LINE__ + {seed}u) * 2654435761u) >> 17) & 1u) != 0u "
                      "? INFINITY : -INFINITY)")
-    header = (d / "sbtwr_controller.h").read_text()
+    header = (d / "sbtwr_common.h").read_text()  # the math macros
     for fn in LIBM:
         pat = re.compile(rf"^#define SBTWR_{fn}\((a(?:, b)?)\) ({fn.lower()}{suffix})\((.*)\)$",
                          re.M)
         header = pat.sub(lambda m, fn=fn: f"#define SBTWR_{fn}({m[1]}) nextafter{suffix}("
                                          f"{m[2]}({m[3]}), {direction})", header)
-    (out / "sbtwr_controller.h").write_text(header)
+    (out / "sbtwr_common.h").write_text(header)
     return cctl.CLibrary(real, out)
 
 

@@ -11,217 +11,13 @@
  * The arithmetic is printed by derive/codegen/c_printer.py after sympy.cse (c_lower.py); see
  * sbtwr_controller.h for the contract.
  */
-/* Build flags. The finiteness checks compare bit patterns (no flag can fold them away), but
- * -ffast-math and -ffinite-math-only let the compiler assume that no value is NaN or infinite
- * anywhere (libm calls, comparisons, the saturations), so they are refused. Clang's
- * -fno-honor-nans, -fno-honor-infinities, -funsafe-math-optimizations and -fassociative-math
- * define no macro to test; the pragma below restores precise IEEE semantics for this file
- * under all of them. GCC's -fassociative-math (and so -funsafe-math-optimizations) is detected
- * by __ASSOCIATIVE_MATH__: the compensated sums then go through a volatile (SBTWR_OPAQUE). */
-#if defined(__FAST_MATH__)
-#error "sbtwr: -ffast-math assumes no NaN or inf and breaks the finiteness contract; build this file without it (-fno-fast-math)"
-#endif
-#if defined(__FINITE_MATH_ONLY__)
-#if __FINITE_MATH_ONLY__ != 0
-#error "sbtwr: -ffinite-math-only assumes no NaN or inf and breaks the finiteness contract; build this file with -fno-finite-math-only"
-#endif
-#endif
-#if defined(__clang__)
-#if __clang_major__ >= 11
-#pragma float_control(precise, on)
-#else
-#error "sbtwr: clang older than 11 cannot restore precise floating point (#pragma float_control); use clang >= 11 or GCC"
-#endif
-#endif
-
-#include <math.h>
-#include <stddef.h>
-#include <stdint.h>
-#include <string.h>
-
+/* The library part of sbtwr_common.h: the build-flag guard, then the helpers. */
+#define SBTWR_LIBRARY_SOURCE 1
+#include "sbtwr_common.h"
 #include "sbtwr_controller.h"
 
-/* ---- Bit patterns: finiteness tests that no optimisation flag can remove ----------------- */
-/* sbtwr_bits and the SBTWR_BITS_* masks are in the header (_common). */
-
-/* The IEEE 754 bit pattern of v (memcpy: the defined way; compilers emit one move). */
-static inline sbtwr_bits sbtwr_bits_of(sbtwr_real v)
-{
-    sbtwr_bits b;
-    (void)memcpy(&b, &v, sizeof b);
-    return b;
-}
-
-/* SBTWR_BITS_SIGN is set in the result iff b is a NaN or an infinity (exponent all ones: the
- * add carries into the sign position); OR-ing results over many values and testing the sign
- * bit once checks them all. Integer arithmetic: -funsafe-math-optimizations, -fno-honor-nans
- * and their kind cannot fold it away. */
-static inline sbtwr_bits sbtwr_nonfinite_bits(sbtwr_bits b)
-{
-    return (b & SBTWR_BITS_EXP) + SBTWR_BITS_EXP_LSB;
-}
-
-static inline sbtwr_bits sbtwr_nonfinite(sbtwr_real v)
-{
-    return sbtwr_nonfinite_bits(sbtwr_bits_of(v));
-}
-
-/* True if v[0..n-1] are all finite (read as integers from memory: no float load). */
-static inline _Bool sbtwr_all_finite(const sbtwr_real v[], size_t n)
-{
-    sbtwr_bits bad = 0u;
-    for (size_t i = 0u; i < n; i++) {
-        sbtwr_bits b;
-        (void)memcpy(&b, &v[i], sizeof b);
-        bad |= sbtwr_nonfinite_bits(b);
-    }
-    return ((bad & SBTWR_BITS_SIGN) == 0u);
-}
-
-/* True if v is finite and > 0 (+0, negatives, inf and NaN fail), from its bit pattern. */
-static inline _Bool sbtwr_positive(sbtwr_real v)
-{
-    return ((sbtwr_bits_of(v) - 1u) < (SBTWR_BITS_EXP - 1u));
-}
-
-/* Monotone key of a bit pattern: unsigned order of keys = the order of the values (-NaN below
- * -inf, +NaN above +inf), so one unsigned comparison tests a range. */
-static inline sbtwr_bits sbtwr_key(sbtwr_bits b)
-{
-    const sbtwr_bits negative = (sbtwr_bits)0u - (b >> SBTWR_BITS_TOP); /* all ones if b < 0 */
-    return b ^ (negative | SBTWR_BITS_SIGN);
-}
-
-/* True if lo <= v <= hi (lo, hi finite; a NaN v is never in range). */
-static inline _Bool sbtwr_in_box(sbtwr_real v, sbtwr_real lo, sbtwr_real hi)
-{
-    const sbtwr_bits klo = sbtwr_key(sbtwr_bits_of(lo));
-    return ((sbtwr_key(sbtwr_bits_of(v)) - klo) <= (sbtwr_key(sbtwr_bits_of(hi)) - klo));
-}
-
-/* True if a <= b (both finite). */
-static inline _Bool sbtwr_le(sbtwr_real a, sbtwr_real b)
-{
-    return (sbtwr_key(sbtwr_bits_of(a)) <= sbtwr_key(sbtwr_bits_of(b)));
-}
-
-/* The float or the double expression, by the build's precision. */
-#if defined(SBTWR_DOUBLE)
-#define SBTWR_BY_PRECISION(f, d) (d)
-#else
-#define SBTWR_BY_PRECISION(f, d) (f)
-#endif
-
-/* True if |v| <= |b| (a NaN v is never in range). */
-static inline _Bool sbtwr_in_sym(sbtwr_real v, sbtwr_real b)
-{
-    return ((sbtwr_bits_of(v) & SBTWR_BITS_ABS) <= (sbtwr_bits_of(b) & SBTWR_BITS_ABS));
-}
-
-/* A pattern without its sign bit, as an unsigned number ordered like |v|: in float the sign
- * shifted out (Arm compares with a shifted operand: no instruction of its own), in double the
- * sign masked (a 64-bit shift takes several instructions on a 32-bit core). */
-#if defined(SBTWR_DOUBLE)
-#define SBTWR_MAGNITUDE(b) ((b) & SBTWR_BITS_ABS)
-#else
-#define SBTWR_MAGNITUDE(b) ((b) << 1u)
-#endif
-
-/* ---- Saturations: z limited to a range, a NaN z reported in *bad ------------------------- */
-/* The in-range test is one integer comparison (in range implies finite, so a saturated output
- * needs no check of its own). Out of range: a NaN sets SBTWR_BITS_SIGN in *bad and is
- * returned; an infinity saturates like any value beyond the bound. */
-static inline sbtwr_real sbtwr_clip_sym(sbtwr_real z, sbtwr_real b, sbtwr_bits *bad)
-{
-    sbtwr_real out = z;
-    if (SBTWR_MAGNITUDE(sbtwr_bits_of(z)) > SBTWR_MAGNITUDE(sbtwr_bits_of(b))) { /* |z| > |b| */
-        if ((sbtwr_bits_of(z) & SBTWR_BITS_ABS) > SBTWR_BITS_EXP) {
-            *bad |= SBTWR_BITS_SIGN;
-        } else {
-            out = ((sbtwr_bits_of(z) & SBTWR_BITS_SIGN) != 0u) ? -b : b;
-        }
-    }
-    return out;
-}
-
-
-/* ---- Compensated accumulation of adaptive parameters ------------------------------------- */
-/* An adaptive parameter is kept as a pair (hi, lo): its value is hi + lo, |lo| <= ulp(hi) / 2.
- * One explicit Euler step adds the increment d: y = lo + d, hi' = fl(hi + y), and Fast2Sum's
- * lo' = y - (hi' - hi) is the part of y that hi' could not hold (exact when |hi| >= |y|, the
- * usual case; when |y| > |hi| nothing is lost that a plain sum would have kept). So increments
- * far below the resolution of hi accumulate instead of being rounded away. Then the projection
- * onto the box: hi' out of it is saturated with lo' = 0; a non-finite hi' (an increment that
- * overflowed, or NaN) sets SBTWR_BITS_SIGN in *bad. Under GCC's -fassociative-math the sum is
- * passed through a volatile, or the compiler would simplify lo' to 0. */
-#if defined(__ASSOCIATIVE_MATH__)
-static inline sbtwr_real sbtwr_opaque(sbtwr_real v)
-{
-    volatile sbtwr_real held = v;
-    return held;
-}
-#define SBTWR_OPAQUE(v) sbtwr_opaque(v)
-#else
-#define SBTWR_OPAQUE(v) (v)
-#endif
-
-
-static inline sbtwr_real sbtwr_accumulate_sym(sbtwr_real hi, sbtwr_real lo, sbtwr_real d,
-    sbtwr_real b, sbtwr_real *lo_next, sbtwr_bits *bad)
-{
-    const sbtwr_real y = lo + d;
-    const sbtwr_real t = SBTWR_OPAQUE(hi + y);
-    sbtwr_real out = t;
-    /* |t| <= |b| as the patterns without their sign bits (SBTWR_MAGNITUDE); the out-of-range
-     * path recomputes what it needs, so nothing of it is scheduled before the branch. */
-    if (SBTWR_MAGNITUDE(sbtwr_bits_of(t)) <= SBTWR_MAGNITUDE(sbtwr_bits_of(b))) {
-        *lo_next = y - (t - hi);
-    } else {
-        *lo_next = SBTWR_R(0.0);
-        if ((sbtwr_bits_of(t) & SBTWR_BITS_ABS) >= SBTWR_BITS_EXP) {
-            *bad |= SBTWR_BITS_SIGN;
-        } else {
-            out = ((sbtwr_bits_of(t) & SBTWR_BITS_SIGN) != 0u) ? -b : b;
-        }
-    }
-    return out;
-}
-
-/* As sbtwr_accumulate for 0 < lower <= upper (gains init validates): positive floats order
- * like their bit patterns, so the range test is one subtraction and one comparison (a
- * negative or NaN t is out of range as an unsigned pattern). */
-static inline sbtwr_real sbtwr_accumulate_pos(sbtwr_real hi, sbtwr_real lo, sbtwr_real d,
-    sbtwr_real lower, sbtwr_real upper, sbtwr_real *lo_next, sbtwr_bits *bad)
-{
-    const sbtwr_real y = lo + d;
-    const sbtwr_real t = SBTWR_OPAQUE(hi + y);
-    sbtwr_real out = t;
-    const sbtwr_bits bt = sbtwr_bits_of(t);
-    const sbtwr_bits bl = sbtwr_bits_of(lower);
-    if ((bt - bl) <= (sbtwr_bits_of(upper) - bl)) {
-        *lo_next = y - (t - hi);
-    } else {
-        *lo_next = SBTWR_R(0.0);
-        if ((bt & SBTWR_BITS_ABS) >= SBTWR_BITS_EXP) {
-            *bad |= SBTWR_BITS_SIGN;
-        } else {
-            out = (((bt & SBTWR_BITS_SIGN) != 0u) || (bt < bl)) ? lower : upper;
-        }
-    }
-    return out;
-}
-
-
-/* ---- Ordering of the adaptive state against concurrent readers ------------------------------ */
-/* A full memory barrier between the writes of a new theta and the publication of its index
- * (and between the reads of a snapshot). Define SBTWR_BARRIER() yourself for a compiler that
- * is not GCC-compatible (on a single core a compiler barrier suffices). */
 #if !defined(SBTWR_BARRIER)
-#if defined(__GNUC__)
-#define SBTWR_BARRIER() __sync_synchronize()
-#else
-#define SBTWR_BARRIER() ((void)0)
-#endif
+#error "sbtwr: this file needs SBTWR_BARRIER(), unknown for a compiler that is not GCC-compatible: define it as a full memory barrier (see sbtwr_common.h)"
 #endif
 
 const sbtwr_real sbtwr_table1_params[SBTWR_N_PARAMS] = {
@@ -239,38 +35,6 @@ const sbtwr_real sbtwr_table1_params[SBTWR_N_PARAMS] = {
     SBTWR_R(0.0), /* rotor_inertia [kg m^2] */
     SBTWR_R(1.0) /* gear_ratio [1] */
 };
-
-/* True if every entry of v[0..n-1] is finite, and > 0 where positive[i] is not 0; else
- * *first is the index of the first that is not. */
-static _Bool sbtwr_all_valid(const sbtwr_real v[], const uint8_t positive[], size_t n,
-    size_t *first)
-{
-    _Bool ok = (1 == 1);
-    for (size_t i = n; i > 0u; i--) {
-        const size_t k = i - 1u;
-        if (!sbtwr_all_finite(&v[k], 1u) || ((positive[k] != 0u) && !sbtwr_positive(v[k]))) {
-            ok = (1 == 0);
-            *first = k;
-        }
-    }
-    return ok;
-}
-
-static void sbtwr_copy(sbtwr_real dst[], const sbtwr_real src[], size_t n)
-{
-    for (size_t i = 0u; i < n; i++) {
-        dst[i] = src[i];
-    }
-}
-
-static _Bool sbtwr_params_valid(const sbtwr_real params[])
-{
-    static const uint8_t positive[SBTWR_N_PARAMS] = {
-        1u, 1u, 1u, 1u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 0u, 1u
-    };
-    size_t first = 0u;
-    return sbtwr_all_valid(params, positive, SBTWR_N_PARAMS, &first);
-}
 
 /* True if x and reference are all finite: their bit patterns tested one by one, unrolled (a
  * load and three integer operations per entry; the loop of sbtwr_all_finite costs as much
@@ -2432,6 +2196,7 @@ sbtwr_status sbtwr_fbfn_init(const sbtwr_real params[SBTWR_N_PARAMS],
             }
             state->active = 0u;
             state->seq = 0u;
+            state->busy = 0u;
             state->magic = SBTWR_FBFN_MAGIC;
             status = SBTWR_OK;
         }
@@ -2571,6 +2336,8 @@ sbtwr_status sbtwr_fbfn_step(sbtwr_fbfn_state *state, const sbtwr_real x[SBTWR_N
             status = SBTWR_ERR_STATE;
         } else if (!sbtwr_inputs_finite(x, reference)) {
             status = SBTWR_ERR_INPUT;
+        } else if (!sbtwr_enter(&state->busy)) {
+            status = SBTWR_ERR_BUSY; /* a step on this state is running (re-entry) */
         } else {
             const uint32_t now = state->active;
             const uint32_t next = 1u - now;
@@ -2586,6 +2353,7 @@ sbtwr_status sbtwr_fbfn_step(sbtwr_fbfn_state *state, const sbtwr_real x[SBTWR_N
                 sbtwr_fbfn_publish(state, next); /* theta_next becomes current */
                 status = SBTWR_OK;
             }
+            sbtwr_leave(&state->busy);
         }
     }
     return status;

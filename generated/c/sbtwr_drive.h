@@ -11,9 +11,9 @@
  * Checked functions: no state, no heap, re-entrant. Each validates its arguments from their bit
  * patterns (parameters: finite, > 0 where marked; other inputs: finite), evaluates into locals,
  * tests every output for finiteness, and writes its outputs only on success; on any failure
- * every non-NULL output is zero and the status says why (the status codes of sbtwr_controller.h).
+ * every non-NULL output is zero and the status says why (the status codes of sbtwr_common.h).
  * sbtwr_real is float unless SBTWR_DOUBLE is defined (it and the layouts come from
- * sbtwr_controller.h, so both headers go together).
+ * sbtwr_common.h, so both headers go together).
  */
 #ifndef SBTWR_DRIVE_H
 #define SBTWR_DRIVE_H
@@ -22,13 +22,13 @@
 #include <stdint.h>
 
 /* sbtwr_real, sbtwr_status, the status codes, the math macros and the layouts of x, u, p. */
-#include "sbtwr_controller.h"
+#include "sbtwr_common.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-/* The ABI guard's names (SBTWR_ABI, sbtwr_controller.h): what the linker sees. */
+/* The ABI guard's names (SBTWR_ABI, sbtwr_common.h): what the linker sees. */
 #define sbtwr_output_stage SBTWR_ABI(sbtwr_output_stage)
 
 /* torque command -> motor voltage and PWM duty (inverse motor model with limits) (from the 'output_stage' Program given to derive.codegen.c_backend).

@@ -10,160 +10,14 @@
  * The arithmetic is printed by derive/codegen/c_printer.py after sympy.cse (c_lower.py); see
  * sbtwr_estimator.h for the contract.
  */
-/* Build flags. The finiteness checks compare bit patterns (no flag can fold them away), but
- * -ffast-math and -ffinite-math-only let the compiler assume that no value is NaN or infinite
- * anywhere (libm calls, comparisons, the saturations), so they are refused. Clang's
- * -fno-honor-nans, -fno-honor-infinities, -funsafe-math-optimizations and -fassociative-math
- * define no macro to test; the pragma below restores precise IEEE semantics for this file
- * under all of them. GCC's -fassociative-math (and so -funsafe-math-optimizations) is detected
- * by __ASSOCIATIVE_MATH__: the compensated sums then go through a volatile (SBTWR_OPAQUE). */
-#if defined(__FAST_MATH__)
-#error "sbtwr: -ffast-math assumes no NaN or inf and breaks the finiteness contract; build this file without it (-fno-fast-math)"
-#endif
-#if defined(__FINITE_MATH_ONLY__)
-#if __FINITE_MATH_ONLY__ != 0
-#error "sbtwr: -ffinite-math-only assumes no NaN or inf and breaks the finiteness contract; build this file with -fno-finite-math-only"
-#endif
-#endif
-#if defined(__clang__)
-#if __clang_major__ >= 11
-#pragma float_control(precise, on)
-#else
-#error "sbtwr: clang older than 11 cannot restore precise floating point (#pragma float_control); use clang >= 11 or GCC"
-#endif
-#endif
-
-#include <math.h>
-#include <stddef.h>
-#include <stdint.h>
-#include <string.h>
-
+/* The library part of sbtwr_common.h: the build-flag guard, then the helpers. */
+#define SBTWR_LIBRARY_SOURCE 1
+#include "sbtwr_common.h"
 #include "sbtwr_estimator.h"
 
-/* ---- Bit patterns: finiteness tests that no optimisation flag can remove ----------------- */
-/* sbtwr_bits and the SBTWR_BITS_* masks are in the header (_common). */
-
-/* The IEEE 754 bit pattern of v (memcpy: the defined way; compilers emit one move). */
-static inline sbtwr_bits sbtwr_bits_of(sbtwr_real v)
-{
-    sbtwr_bits b;
-    (void)memcpy(&b, &v, sizeof b);
-    return b;
-}
-
-/* SBTWR_BITS_SIGN is set in the result iff b is a NaN or an infinity (exponent all ones: the
- * add carries into the sign position); OR-ing results over many values and testing the sign
- * bit once checks them all. Integer arithmetic: -funsafe-math-optimizations, -fno-honor-nans
- * and their kind cannot fold it away. */
-static inline sbtwr_bits sbtwr_nonfinite_bits(sbtwr_bits b)
-{
-    return (b & SBTWR_BITS_EXP) + SBTWR_BITS_EXP_LSB;
-}
-
-static inline sbtwr_bits sbtwr_nonfinite(sbtwr_real v)
-{
-    return sbtwr_nonfinite_bits(sbtwr_bits_of(v));
-}
-
-/* True if v[0..n-1] are all finite (read as integers from memory: no float load). */
-static inline _Bool sbtwr_all_finite(const sbtwr_real v[], size_t n)
-{
-    sbtwr_bits bad = 0u;
-    for (size_t i = 0u; i < n; i++) {
-        sbtwr_bits b;
-        (void)memcpy(&b, &v[i], sizeof b);
-        bad |= sbtwr_nonfinite_bits(b);
-    }
-    return ((bad & SBTWR_BITS_SIGN) == 0u);
-}
-
-/* True if v is finite and > 0 (+0, negatives, inf and NaN fail), from its bit pattern. */
-static inline _Bool sbtwr_positive(sbtwr_real v)
-{
-    return ((sbtwr_bits_of(v) - 1u) < (SBTWR_BITS_EXP - 1u));
-}
-
-
-
-
-/* The float or the double expression, by the build's precision. */
-#if defined(SBTWR_DOUBLE)
-#define SBTWR_BY_PRECISION(f, d) (d)
-#else
-#define SBTWR_BY_PRECISION(f, d) (f)
-#endif
-
-
-
-
-
-/* ---- Compensated accumulation of adaptive parameters ------------------------------------- */
-/* An adaptive parameter is kept as a pair (hi, lo): its value is hi + lo, |lo| <= ulp(hi) / 2.
- * One explicit Euler step adds the increment d: y = lo + d, hi' = fl(hi + y), and Fast2Sum's
- * lo' = y - (hi' - hi) is the part of y that hi' could not hold (exact when |hi| >= |y|, the
- * usual case; when |y| > |hi| nothing is lost that a plain sum would have kept). So increments
- * far below the resolution of hi accumulate instead of being rounded away. Then the projection
- * onto the box: hi' out of it is saturated with lo' = 0; a non-finite hi' (an increment that
- * overflowed, or NaN) sets SBTWR_BITS_SIGN in *bad. Under GCC's -fassociative-math the sum is
- * passed through a volatile, or the compiler would simplify lo' to 0. */
-#if defined(__ASSOCIATIVE_MATH__)
-static inline sbtwr_real sbtwr_opaque(sbtwr_real v)
-{
-    volatile sbtwr_real held = v;
-    return held;
-}
-#define SBTWR_OPAQUE(v) sbtwr_opaque(v)
-#else
-#define SBTWR_OPAQUE(v) (v)
-#endif
-
-
-
-
-
-/* ---- Ordering of the adaptive state against concurrent readers ------------------------------ */
-/* A full memory barrier between the writes of a new theta and the publication of its index
- * (and between the reads of a snapshot). Define SBTWR_BARRIER() yourself for a compiler that
- * is not GCC-compatible (on a single core a compiler barrier suffices). */
 #if !defined(SBTWR_BARRIER)
-#if defined(__GNUC__)
-#define SBTWR_BARRIER() __sync_synchronize()
-#else
-#define SBTWR_BARRIER() ((void)0)
+#error "sbtwr: this file needs SBTWR_BARRIER(), unknown for a compiler that is not GCC-compatible: define it as a full memory barrier (see sbtwr_common.h)"
 #endif
-#endif
-
-/* True if every entry of v[0..n-1] is finite, and > 0 where positive[i] is not 0; else
- * *first is the index of the first that is not. */
-static _Bool sbtwr_all_valid(const sbtwr_real v[], const uint8_t positive[], size_t n,
-    size_t *first)
-{
-    _Bool ok = (1 == 1);
-    for (size_t i = n; i > 0u; i--) {
-        const size_t k = i - 1u;
-        if (!sbtwr_all_finite(&v[k], 1u) || ((positive[k] != 0u) && !sbtwr_positive(v[k]))) {
-            ok = (1 == 0);
-            *first = k;
-        }
-    }
-    return ok;
-}
-
-static void sbtwr_copy(sbtwr_real dst[], const sbtwr_real src[], size_t n)
-{
-    for (size_t i = 0u; i < n; i++) {
-        dst[i] = src[i];
-    }
-}
-
-static _Bool sbtwr_params_valid(const sbtwr_real params[])
-{
-    static const uint8_t positive[SBTWR_N_PARAMS] = {
-        1u, 1u, 1u, 1u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 0u, 1u
-    };
-    size_t first = 0u;
-    return sbtwr_all_valid(params, positive, SBTWR_N_PARAMS, &first);
-}
 
 #define SBTWR_SAMPLE_ALL (SBTWR_SAMPLE_IMU | SBTWR_SAMPLE_ENCODERS)
 
@@ -1021,6 +875,7 @@ sbtwr_status sbtwr_ekf_init(const sbtwr_real params[SBTWR_N_PARAMS],
             sbtwr_copy(state->params, params, SBTWR_N_PARAMS);
             sbtwr_copy(state->config, config, SBTWR_EKF_N_CONFIG);
             state->active = 0u;
+            state->busy = 0u;
             state->magic = SBTWR_EKF_MAGIC;
             status = SBTWR_OK;
         }
@@ -1066,6 +921,8 @@ sbtwr_status sbtwr_ekf_step(sbtwr_ekf_state *state, const sbtwr_real u[SBTWR_N_U
                (imu && (!sbtwr_all_finite(gyro, 3u) || !sbtwr_all_finite(accel, 3u))) ||
                (enc && !sbtwr_all_finite(dphi, 2u))) {
         status = SBTWR_ERR_INPUT;
+    } else if (!sbtwr_enter(&state->busy)) {
+        status = SBTWR_ERR_BUSY; /* a step on this state is running (re-entry) */
     } else {
         sbtwr_real *next = state->est[1u - state->active];
         sbtwr_take(g, gyro, 3u, imu);
@@ -1081,6 +938,7 @@ sbtwr_status sbtwr_ekf_step(sbtwr_ekf_state *state, const sbtwr_real u[SBTWR_N_U
             sbtwr_copy(x_out, xhat, SBTWR_N_X);
             status = SBTWR_OK;
         }
+        sbtwr_leave(&state->busy);
     }
     return status;
 }
@@ -1284,6 +1142,7 @@ sbtwr_status sbtwr_cf_init(const sbtwr_real params[SBTWR_N_PARAMS],
             sbtwr_copy(state->params, params, SBTWR_N_PARAMS);
             sbtwr_copy(state->config, config, SBTWR_CF_N_CONFIG);
             state->active = 0u;
+            state->busy = 0u;
             state->magic = SBTWR_CF_MAGIC;
             status = SBTWR_OK;
         }
@@ -1329,6 +1188,8 @@ sbtwr_status sbtwr_cf_step(sbtwr_cf_state *state, const sbtwr_real u[SBTWR_N_U],
                (imu && (!sbtwr_all_finite(gyro, 3u) || !sbtwr_all_finite(accel, 3u))) ||
                (enc && !sbtwr_all_finite(dphi, 2u))) {
         status = SBTWR_ERR_INPUT;
+    } else if (!sbtwr_enter(&state->busy)) {
+        status = SBTWR_ERR_BUSY; /* a step on this state is running (re-entry) */
     } else {
         sbtwr_real *next = state->est[1u - state->active];
         sbtwr_take(g, gyro, 3u, imu);
@@ -1344,6 +1205,7 @@ sbtwr_status sbtwr_cf_step(sbtwr_cf_state *state, const sbtwr_real u[SBTWR_N_U],
             sbtwr_copy(x_out, xhat, SBTWR_N_X);
             status = SBTWR_OK;
         }
+        sbtwr_leave(&state->busy);
     }
     return status;
 }

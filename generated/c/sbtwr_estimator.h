@@ -11,7 +11,7 @@
  * Contract: C99 (C++ callers: the declarations are extern "C"); no heap, no static mutable
  * state, re-entrant (the caller owns the state struct); needs only <math.h>, <stdint.h>,
  * <stddef.h> and <string.h>. sbtwr_real, the status codes, the ABI guard and the layouts of x,
- * u, p come from sbtwr_controller.h, so both headers go together (and the same precision for
+ * u, p come from sbtwr_common.h, so both headers go together (and the same precision for
  * both). Never SBTWR_OK with a non-finite output, whatever the optimisation flags: the checks
  * test bit patterns, and -ffast-math and -ffinite-math-only are refused by an #error.
  *
@@ -34,13 +34,13 @@
 #include <stdint.h>
 
 /* sbtwr_real, SBTWR_R, sbtwr_status, SBTWR_ABI and the layouts of x, u, p. */
-#include "sbtwr_controller.h"
+#include "sbtwr_common.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-/* The ABI guard's names (SBTWR_ABI, sbtwr_controller.h): what the linker sees. */
+/* The ABI guard's names (SBTWR_ABI, sbtwr_common.h): what the linker sees. */
 #define sbtwr_ekf_default_config SBTWR_ABI(sbtwr_ekf_default_config)
 #define sbtwr_ekf_init SBTWR_ABI(sbtwr_ekf_init)
 #define sbtwr_ekf_set_params SBTWR_ABI(sbtwr_ekf_set_params)
@@ -112,6 +112,7 @@ typedef struct {
     sbtwr_real config[SBTWR_EKF_N_CONFIG]; /* settings (copied by init) */
     sbtwr_real est[2][SBTWR_EKF_N_EST];
     uint32_t active; /* 0 or 1 */
+    volatile uint32_t busy; /* 1 while a step runs on this state (the re-entry guard) */
     uint32_t magic; /* 0x69402C21u after a successful init, 0 after a failed one */
 } sbtwr_ekf_state;
 
@@ -136,7 +137,8 @@ sbtwr_status sbtwr_ekf_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
  * (else SBTWR_ERR_INPUT, also for a bit of `valid` that is not SBTWR_SAMPLE_*). The new state
  * and x_out are checked for finiteness and every variance for > 0 before anything is committed
  * (else SBTWR_ERR_NUMERIC). On any error: state and x_out untouched (the inactive half of est
- * may hold scratch values). */
+ * may hold scratch values). A step called while another step on the same state runs (an
+ * interrupt inside the control loop's step) returns SBTWR_ERR_BUSY and changes nothing. */
 sbtwr_status sbtwr_ekf_step(sbtwr_ekf_state *state, const sbtwr_real u[SBTWR_N_U],
     const sbtwr_real gyro[3], const sbtwr_real accel[3], const sbtwr_real dphi[2],
     uint32_t valid, sbtwr_real x_out[SBTWR_N_X]);
@@ -184,6 +186,7 @@ typedef struct {
     sbtwr_real config[SBTWR_CF_N_CONFIG]; /* settings (copied by init) */
     sbtwr_real est[2][SBTWR_CF_N_EST];
     uint32_t active; /* 0 or 1 */
+    volatile uint32_t busy; /* 1 while a step runs on this state (the re-entry guard) */
     uint32_t magic; /* 0x04B4E227u after a successful init, 0 after a failed one */
 } sbtwr_cf_state;
 
@@ -208,7 +211,8 @@ sbtwr_status sbtwr_cf_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
  * (else SBTWR_ERR_INPUT, also for a bit of `valid` that is not SBTWR_SAMPLE_*). The new state
  * and x_out are checked for finiteness and every variance for > 0 before anything is committed
  * (else SBTWR_ERR_NUMERIC). On any error: state and x_out untouched (the inactive half of est
- * may hold scratch values). */
+ * may hold scratch values). A step called while another step on the same state runs (an
+ * interrupt inside the control loop's step) returns SBTWR_ERR_BUSY and changes nothing. */
 sbtwr_status sbtwr_cf_step(sbtwr_cf_state *state, const sbtwr_real u[SBTWR_N_U],
     const sbtwr_real gyro[3], const sbtwr_real accel[3], const sbtwr_real dphi[2],
     uint32_t valid, sbtwr_real x_out[SBTWR_N_X]);

@@ -13,93 +13,10 @@
  *
  * The arithmetic is printed by derive/codegen/c_printer.py after sympy.cse (c_lower.py).
  */
-/* Build flags. The finiteness checks compare bit patterns (no flag can fold them away), but
- * -ffast-math and -ffinite-math-only let the compiler assume that no value is NaN or infinite
- * anywhere (libm calls, comparisons, the saturations), so they are refused. Clang's
- * -fno-honor-nans, -fno-honor-infinities, -funsafe-math-optimizations and -fassociative-math
- * define no macro to test; the pragma below restores precise IEEE semantics for this file
- * under all of them. GCC's -fassociative-math (and so -funsafe-math-optimizations) is detected
- * by __ASSOCIATIVE_MATH__: the compensated sums then go through a volatile (SBTWR_OPAQUE). */
-#if defined(__FAST_MATH__)
-#error "sbtwr: -ffast-math assumes no NaN or inf and breaks the finiteness contract; build this file without it (-fno-fast-math)"
-#endif
-#if defined(__FINITE_MATH_ONLY__)
-#if __FINITE_MATH_ONLY__ != 0
-#error "sbtwr: -ffinite-math-only assumes no NaN or inf and breaks the finiteness contract; build this file with -fno-finite-math-only"
-#endif
-#endif
-#if defined(__clang__)
-#if __clang_major__ >= 11
-#pragma float_control(precise, on)
-#else
-#error "sbtwr: clang older than 11 cannot restore precise floating point (#pragma float_control); use clang >= 11 or GCC"
-#endif
-#endif
-
-#include <math.h>
-#include <stddef.h>
-#include <stdint.h>
-#include <string.h>
-
+/* The library part of sbtwr_common.h: the build-flag guard, then the helpers. */
+#define SBTWR_LIBRARY_SOURCE 1
+#include "sbtwr_common.h"
 #include "sbtwr_model.h"
-
-/* ---- Bit patterns: finiteness tests that no optimisation flag can remove ----------------- */
-/* sbtwr_bits and the SBTWR_BITS_* masks are in the header (_common). */
-
-
-
-
-
-
-
-
-
-/* The float or the double expression, by the build's precision. */
-#if defined(SBTWR_DOUBLE)
-#define SBTWR_BY_PRECISION(f, d) (d)
-#else
-#define SBTWR_BY_PRECISION(f, d) (f)
-#endif
-
-
-
-
-
-/* ---- Compensated accumulation of adaptive parameters ------------------------------------- */
-/* An adaptive parameter is kept as a pair (hi, lo): its value is hi + lo, |lo| <= ulp(hi) / 2.
- * One explicit Euler step adds the increment d: y = lo + d, hi' = fl(hi + y), and Fast2Sum's
- * lo' = y - (hi' - hi) is the part of y that hi' could not hold (exact when |hi| >= |y|, the
- * usual case; when |y| > |hi| nothing is lost that a plain sum would have kept). So increments
- * far below the resolution of hi accumulate instead of being rounded away. Then the projection
- * onto the box: hi' out of it is saturated with lo' = 0; a non-finite hi' (an increment that
- * overflowed, or NaN) sets SBTWR_BITS_SIGN in *bad. Under GCC's -fassociative-math the sum is
- * passed through a volatile, or the compiler would simplify lo' to 0. */
-#if defined(__ASSOCIATIVE_MATH__)
-static inline sbtwr_real sbtwr_opaque(sbtwr_real v)
-{
-    volatile sbtwr_real held = v;
-    return held;
-}
-#define SBTWR_OPAQUE(v) sbtwr_opaque(v)
-#else
-#define SBTWR_OPAQUE(v) (v)
-#endif
-
-
-
-
-
-/* ---- Ordering of the adaptive state against concurrent readers ------------------------------ */
-/* A full memory barrier between the writes of a new theta and the publication of its index
- * (and between the reads of a snapshot). Define SBTWR_BARRIER() yourself for a compiler that
- * is not GCC-compatible (on a single core a compiler barrier suffices). */
-#if !defined(SBTWR_BARRIER)
-#if defined(__GNUC__)
-#define SBTWR_BARRIER() __sync_synchronize()
-#else
-#define SBTWR_BARRIER() ((void)0)
-#endif
-#endif
 
 void sbtwr_model_dynamics(const sbtwr_real x[7], const sbtwr_real u[2], const sbtwr_real p[13], sbtwr_real xdot[7])
 {

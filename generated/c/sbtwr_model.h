@@ -14,7 +14,7 @@
  *
  * Pure functions: no state, no validation (NaN in, NaN out), no heap. Matrix outputs are
  * flattened column-major. sbtwr_real is float unless SBTWR_DOUBLE is defined
- * (it and the layouts come from sbtwr_controller.h, so both headers go together).
+ * (it and the layouts come from sbtwr_common.h, so both headers go together).
  */
 #ifndef SBTWR_MODEL_H
 #define SBTWR_MODEL_H
@@ -23,13 +23,13 @@
 #include <stdint.h>
 
 /* sbtwr_real, SBTWR_R, the math macros and the layouts of x, u, p. */
-#include "sbtwr_controller.h"
+#include "sbtwr_common.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-/* The ABI guard's names (SBTWR_ABI, sbtwr_controller.h): what the linker sees. */
+/* The ABI guard's names (SBTWR_ABI, sbtwr_common.h): what the linker sees. */
 #define sbtwr_model_dynamics SBTWR_ABI(sbtwr_model_dynamics)
 #define sbtwr_model_f SBTWR_ABI(sbtwr_model_f)
 #define sbtwr_model_g SBTWR_ABI(sbtwr_model_g)

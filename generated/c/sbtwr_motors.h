@@ -17,7 +17,7 @@
  *
  * Pure functions: no state, no validation (NaN in, NaN out), no heap. Matrix outputs are
  * flattened column-major. sbtwr_real is float unless SBTWR_DOUBLE is defined
- * (it and the layouts come from sbtwr_controller.h, so both headers go together).
+ * (it and the layouts come from sbtwr_common.h, so both headers go together).
  */
 #ifndef SBTWR_MOTORS_H
 #define SBTWR_MOTORS_H
@@ -26,13 +26,13 @@
 #include <stdint.h>
 
 /* sbtwr_real, SBTWR_R, the math macros and the layouts of x, u, p. */
-#include "sbtwr_controller.h"
+#include "sbtwr_common.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-/* The ABI guard's names (SBTWR_ABI, sbtwr_controller.h): what the linker sees. */
+/* The ABI guard's names (SBTWR_ABI, sbtwr_common.h): what the linker sees. */
 #define sbtwr_motors_dynamics_motors SBTWR_ABI(sbtwr_motors_dynamics_motors)
 #define sbtwr_motors_dynamics_motors_l0 SBTWR_ABI(sbtwr_motors_dynamics_motors_l0)
 #define sbtwr_motors_wheel_rates SBTWR_ABI(sbtwr_motors_wheel_rates)

@@ -59,7 +59,8 @@ def sources(directory: Path | None = None) -> dict[str, str]:
     """The controller's C sources (file name -> text) plus the layout shim."""
     d = c_dir(directory)
     api = manifest(d)
-    return {"sbtwr_controller.h": (d / "sbtwr_controller.h").read_text(),
+    return {"sbtwr_common.h": (d / "sbtwr_common.h").read_text(),
+            "sbtwr_controller.h": (d / "sbtwr_controller.h").read_text(),
             "sbtwr_controller.c": (d / "sbtwr_controller.c").read_text(),
             "sbtwr_host_shim.c": _shim(api)}
 

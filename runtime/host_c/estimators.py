@@ -35,7 +35,7 @@ def sources(directory: Path | None = None) -> dict[str, str]:
     the layout shim."""
     d = cctl.c_dir(directory)
     api = cctl.manifest(d)
-    names = ("sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_estimator.h",
+    names = ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_estimator.h",
              "sbtwr_estimator.c")
     return {**{n: (d / n).read_text() for n in names}, "sbtwr_est_shim.c": _shim(api)}
 
@@ -83,7 +83,7 @@ class CEstimator:
         real = lib.ctype
         fields = [("params", real * lib.api["n_params"]), ("config", real * self.n_config),
                   ("est", (real * self.n_est) * 2), ("active", ctypes.c_uint32),
-                  ("magic", ctypes.c_uint32)]
+                  ("busy", ctypes.c_uint32), ("magic", ctypes.c_uint32)]
         self.struct_type = type(f"{self.prefix}_state", (ctypes.Structure,),
                                 {"_fields_": fields})
         c = lib.cdll

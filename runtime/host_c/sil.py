@@ -92,8 +92,8 @@ def sources(name: str, directory: Path | None = None, estimator: str | None = No
     est = None
     if estimator not in (None, "ideal"):
         est = api["estimators"][estimator]
-    files = ("sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_model.h", "sbtwr_sensors.h",
-             "sbtwr_estimator.h")
+    files = ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_model.h",
+             "sbtwr_sensors.h", "sbtwr_estimator.h")
     out = {f: (d / f).read_text() for f in files}
     out.update({
         "sbtwr_model.c.inc": (d / "sbtwr_model.c").read_text(),  # compiled by sil_plant.c

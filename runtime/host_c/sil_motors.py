@@ -54,7 +54,8 @@ def sources(name: str, directory: Path | None = None) -> dict[str, str]:
     (``sil_motor_run``)."""
     d = cctl.c_dir(directory)
     base = sil.sources(name, directory)
-    out = {k: base[k] for k in ("sbtwr_controller.h", "sbtwr_controller.c", "sil_config.h")}
+    out = {k: base[k] for k in ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c",
+                                "sil_config.h")}
     out.update({
         "sbtwr_drive.h": (d / "sbtwr_drive.h").read_text(),
         "sbtwr_drive.c": (d / "sbtwr_drive.c").read_text(),

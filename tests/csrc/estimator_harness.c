@@ -18,6 +18,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "sbtwr_controller.h" /* sbtwr_table1_params */
 #include "sbtwr_estimator.h"
 #include "estimator_config.h"
 

@@ -87,6 +87,14 @@ def render_controllers(specs: Sequence[ControllerSpec], config: CConfig,
             for ext in (".h", ".c")}
 
 
+def render_common(config: CConfig) -> dict[str, str]:
+    """The header every unit shares (``CConfig.common_header``, ``templates/c/common.h.j2``)."""
+    env = c_render.environment(config)
+    ctx = {**c_render.common_context(config),
+           "sources": f"derive/model/symbols.py (the layouts); rendered by {BACKEND}"}
+    return {config.common_header: c_render.render(env, "common.h.j2", **ctx)}
+
+
 def render_functions(functions: Sequence[ModelFunction] | Sequence[CheckedFunction],
                      config: CConfig, unit: CUnit) -> dict[str, str]:
     """``<stem>.h`` and ``.c`` of a unit of pure functions (kind "functions") or of checked
@@ -231,7 +239,7 @@ def render_all(programs: Sequence[Program], *, config: CConfig | None = None,
     the units of ``config`` filled from ``programs`` (every Program the derivation made)."""
     config = config or CConfig()
     r = _render_units(programs, config, theta0, symbol_info)
-    files = {**r.files, **render_docs(r, config)}
+    files = {**render_common(config), **r.files, **render_docs(r, config)}
     more: dict[str, Sequence[Any]] = {k: v for k, v in r.functions.items() if k != "model"}
     more.update(r.checked)
     manifest = api_manifest(r.controllers, r.functions.get("model", []), config,

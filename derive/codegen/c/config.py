@@ -80,6 +80,9 @@ class CConfig:
     """Names and settings of the generated C library."""
 
     directory: str = "c"  # under generated/
+    #: The header every unit shares (templates/c/common.h.j2): sbtwr_real, the status codes,
+    #: the layouts, and for the library's own .c files the flag guard and the helpers.
+    common_header: str = "sbtwr_common.h"
     command: str = "make derive"
     default_real: str = "float"  # without -DSBTWR_DOUBLE
     double_macro: str = "SBTWR_DOUBLE"

@@ -47,7 +47,9 @@ STATUS_CODES: tuple[tuple[str, int, str], ...] = (
     ("SBTWR_ERR_NUMERIC", 6,
      "the result overflowed or is NaN (finite but extreme input), or a variance is not > 0"),
     ("SBTWR_ERR_BUSY", 7,
-     "copy_theta: steps kept replacing theta during every attempt; nothing was copied"),
+     "a step called while a step on the same state runs (re-entry, e.g. from an interrupt), "
+     "or copy_theta: steps kept replacing theta during every attempt; nothing was changed "
+     "or copied"),
 )
 
 #: Symbol suffix of each precision (the ABI guard: ``SBTWR_ABI`` in the headers).
@@ -230,7 +232,8 @@ class ControllerSpec:
             out.append(["theta", "sbtwr_real", [2, self.n_theta]])
             if self.compensated:
                 out.append(["theta_lo", "sbtwr_real", [2, self.n_theta]])
-            out += [["active", "uint32_t", []], ["seq", "uint32_t", []]]
+            out += [["active", "uint32_t", []], ["seq", "uint32_t", []],
+                    ["busy", "uint32_t", []]]
         out.append(["magic", "uint32_t", []])
         return out
 
@@ -406,11 +409,12 @@ def environment(config: CConfig | None = None) -> jinja2.Environment:
 def common_context(config: CConfig) -> dict[str, Any]:
     """Names shared by every template: status codes, math macros, layouts of x, ref, u, p."""
     table = symbol_table()
-    base = config.unit("controller")
     return {
         "config": config,
-        # The header that defines sbtwr_real, the status codes and the layouts.
-        "base_header": f"{base[0].stem}.h" if base else "sbtwr_controller.h",
+        # The header that defines sbtwr_real, the status codes and the layouts (every unit's
+        # header includes it; every .c its library part).
+        "common_header": config.common_header,
+        "base_header": config.common_header,
         "header_line": header_line,
         "status_codes": STATUS_CODES,
         "abi_suffix": ABI_SUFFIX,
@@ -423,45 +427,7 @@ def common_context(config: CConfig) -> dict[str, Any]:
     }
 
 
-#: The static inline helpers of templates/c/_numeric.c.j2 and the helpers each one calls.
-HELPERS: dict[str, tuple[str, ...]] = {
-    "sbtwr_bits_of": (),
-    "sbtwr_nonfinite_bits": (),
-    "sbtwr_nonfinite": ("sbtwr_nonfinite_bits", "sbtwr_bits_of"),
-    "sbtwr_all_finite": ("sbtwr_nonfinite_bits",),
-    "sbtwr_positive": ("sbtwr_bits_of",),
-    "sbtwr_key": (),
-    "sbtwr_in_box": ("sbtwr_key", "sbtwr_bits_of"),
-    "sbtwr_le": ("sbtwr_key", "sbtwr_bits_of"),
-    "sbtwr_in_sym": ("sbtwr_bits_of",),
-    "sbtwr_clip_sym": ("sbtwr_bits_of",),
-    "sbtwr_clip": ("sbtwr_in_box", "sbtwr_bits_of"),
-    "sbtwr_opaque": (),
-    "sbtwr_accumulate_free": ("sbtwr_nonfinite", "sbtwr_opaque"),
-    "sbtwr_accumulate_sym": ("sbtwr_bits_of", "sbtwr_opaque"),
-    "sbtwr_accumulate": ("sbtwr_in_box", "sbtwr_bits_of", "sbtwr_opaque"),
-    "sbtwr_accumulate_pos": ("sbtwr_bits_of", "sbtwr_opaque"),
-}
-
-
-def used_helpers(text: str) -> frozenset[str]:
-    """The helpers ``text`` calls, with everything they call (clang warns about an unused
-    static inline function in a .c file, so a unit gets only what it uses)."""
-    todo = [h for h in HELPERS if re.search(rf"\b{h}\(", text)]
-    done: set[str] = set()
-    while todo:
-        h = todo.pop()
-        if h not in done:
-            done.add(h)
-            todo.extend(HELPERS[h])
-    return frozenset(done)
-
-
 def render(env: jinja2.Environment, template: str, **context: Any) -> str:
-    """Render ``template``; a .c template gets in ``helpers`` the numeric helpers it uses
-    (rendered once without any to find them)."""
-    tpl = env.get_template(template)
-    if "helpers" not in context:
-        context = {**context, "helpers": used_helpers(tpl.render(**context, helpers=frozenset()))}
-    text = tpl.render(**context)
+    """Render ``template`` (one trailing newline)."""
+    text = env.get_template(template).render(**context)
     return text.rstrip("\n") + "\n"

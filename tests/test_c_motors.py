@@ -22,9 +22,8 @@ REAL = {"double": (ctypes.c_double, np.float64), "float": (ctypes.c_float, np.fl
 @pytest.fixture(scope="module", params=["double", "float"])
 def lib(request):
     d = c_support.cdir()
-    srcs = {f: (d / f).read_text() for f in ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_drive.h",
-                                              "sbtwr_drive.c", "sbtwr_motors.h",
-                                              "sbtwr_motors.c")}
+    srcs = {f: (d / f).read_text() for f in ("sbtwr_common.h", "sbtwr_drive.h", "sbtwr_drive.c",
+                                              "sbtwr_motors.h", "sbtwr_motors.c")}
     so = cbuild.build_shared(srcs, f"motors_{request.param}",
                              extra_flags=cctl.real_flags(request.param))
     return request.param, ctypes.CDLL(str(so))

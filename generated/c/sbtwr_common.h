@@ -111,6 +111,18 @@ typedef int32_t sbtwr_status;
 #define SBTWR_PARAM_rotor_inertia 11u /* rotor_inertia [kg m^2]: spin inertia of each motor's rotor, motor side (0: no rotors, the paper's model) */
 #define SBTWR_PARAM_gear_ratio 12u /* gear_ratio [1], > 0: rotor turns per wheel turn relative to the body (matters only with a rotor inertia) */
 
+/* The motor vector m of the output stage and the motor models (generated/motors.json). */
+#define SBTWR_N_MOTOR 9u
+#define SBTWR_MOTOR_resistance 0u /* resistance [ohm], > 0: winding (terminal) resistance */
+#define SBTWR_MOTOR_torque_constant 1u /* torque_constant [N m/A], > 0: torque per ampere, motor side */
+#define SBTWR_MOTOR_back_emf_constant 2u /* back_emf_constant [V s/rad], > 0: back-EMF per rad/s of the rotor, motor side */
+#define SBTWR_MOTOR_inductance 3u /* inductance [H], >= 0: winding inductance; 0 = neglected (dynamics_motors_l0) */
+#define SBTWR_MOTOR_voltage_max 4u /* voltage_max [V], > 0: supply: the applied voltage is clipped to +-voltage_max */
+#define SBTWR_MOTOR_current_max 5u /* current_max [A], > 0: current limit of the output stage (driver) */
+#define SBTWR_MOTOR_viscous 6u /* viscous [N m s/rad], >= 0: viscous gearbox friction at the wheel */
+#define SBTWR_MOTOR_coulomb 7u /* coulomb [N m], >= 0: Coulomb gearbox friction at the wheel (smoothed) */
+#define SBTWR_MOTOR_coulomb_speed 8u /* coulomb_speed [rad/s], > 0: numerical, not a motor datum: tanh smoothing speed of the Coulomb friction */
+
 #if defined(SBTWR_LIBRARY_SOURCE)
 /* ---- Math: SBTWR_SIN(x) etc. in the build's precision ------------------------------------ */
 /* Literals are written SBTWR_R(0.5) and math functions SBTWR_SIN(x) etc., so the float build

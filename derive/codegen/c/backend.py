@@ -159,7 +159,9 @@ def render_docs(r: Rendered, config: CConfig) -> dict[str, str]:
            "controllers": r.controllers, "functions": r.functions.get("model", []),
            "estimators": r.estimators,
            "sources": f"templates/c/example; rendered by {BACKEND}",
-           "deviations": c_misra.DEVIATIONS}
+           "deviations": c_misra.DEVIATIONS,
+           "firmware_units": [u.stem for u in config.units if u.firmware],
+           "sim_units": [u.stem for u in config.units if not u.firmware]}
     return {"README.md": c_render.render(env, "README.md.j2", **ctx),
             "MISRA.md": c_misra.markdown(),
             "example/main.c": c_render.render(env, "example/main.c.j2", **ctx),

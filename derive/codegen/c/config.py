@@ -44,6 +44,9 @@ class CUnit:
     #: "checked" units: the arguments validated as parameters (SBTWR_ERR_PARAM: finite, > 0
     #: where the symbol is positive); the others must be finite (SBTWR_ERR_INPUT)
     params: tuple[str, ...] = ()
+    #: Part of what a firmware links (the make fragment's SBTWR_OBJS, the CMake target); else
+    #: a model for a simulated board (SBTWR_SIM_OBJS).
+    firmware: bool = True
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -56,11 +59,12 @@ DEFAULT_UNITS: tuple[CUnit, ...] = (
     CUnit("sbtwr_model", "functions", ("dynamics", "f", "g", "energy", "decoupled"), "model",
           summary="the derived plant model of the self-balancing two-wheeled robot, form (2) "
                   "x_dot = f(x) + g(x) u",
-          use="for software-in-the-loop", c_prefix="sbtwr_model_"),
+          use="for software-in-the-loop", c_prefix="sbtwr_model_", firmware=False),
     CUnit("sbtwr_sensors", "functions", ("sensors", "spin_rates"), "sensors",
           summary="the derived sensor models of the self-balancing two-wheeled robot: gyro, "
                   "accelerometer at the IMU's mount, wheel encoders",
-          use="for simulation and for checking an estimator", c_prefix="sbtwr_"),
+          use="for simulation and for checking an estimator", c_prefix="sbtwr_",
+          firmware=False),
     CUnit("sbtwr_estimator", "estimator", ("ekf", "cf"), "estimators"),
     CUnit("sbtwr_motors", "functions", ("dynamics_motors", "dynamics_motors_l0", "wheel_rates",
                                         "energy_motors", "power_motors"), "motors",

@@ -5,7 +5,7 @@ printer or the templates must have a row here (``tests/test_c_misra.py`` checks 
 no finding without a row, no row without a finding). Fixed on the way, for the record: operator
 precedence made explicit everywhere (12.1, in the printer), one exit per function (15.5),
 Boolean-typed conditions without casts (10.5, 14.4), loop counters in the loop scope, one
-typedef of ``sbtwr_real`` (5.6: ``sbtwr_model.h`` includes ``sbtwr_controller.h``).
+typedef of ``sbtwr_real`` (5.6: every header includes ``sbtwr_common.h``).
 """
 
 from __future__ import annotations
@@ -27,12 +27,20 @@ class Deviation:
 DEVIATIONS: tuple[Deviation, ...] = (
     Deviation(
         "2.5", "advisory", "A project should not contain unused macro declarations",
-        "sbtwr_controller.h, sbtwr_model.h: the layout index macros (SBTWR_X_*, SBTWR_PARAM_*, "
+        "sbtwr_common.h, sbtwr_controller.h, sbtwr_model.h: the layout index macros (SBTWR_X_*, "
+        "SBTWR_PARAM_*, SBTWR_MOTOR_*, "
         "SBTWR_REF_*, SBTWR_<CTL>_GAIN_*, SBTWR_<CTL>_DIAG_*), the array sizes and the math "
         "macros of the precision not selected",
         "They are the library's interface: firmware names array entries through them "
         "(state[SBTWR_X_alpha]); the library itself indexes by generated number. Any one "
         "translation unit uses only a few of them."),
+    Deviation(
+        "2.3", "advisory", "A project should not contain unused type declarations",
+        "sbtwr_common.h: sbtwr_status, in a unit whose functions return nothing "
+        "(sbtwr_model.c: pure functions)",
+        "The status type is part of the header every unit shares (one definition of the "
+        "library's types, 5.6); the units with a status use it, the pure model functions "
+        "do not, and a per-unit copy would be the twin the shared header removes."),
     Deviation(
         "8.7", "advisory",
         "Functions and objects should not be defined with external linkage if they are "
@@ -45,7 +53,7 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "21.15", "required",
         "The pointer arguments to memcpy shall be pointers to qualified or unqualified "
         "versions of compatible types",
-        "sbtwr_controller.c, sbtwr_model.c: sbtwr_bits_of, sbtwr_all_finite (the bit pattern "
+        "sbtwr_common.h: sbtwr_bits_of, sbtwr_all_finite (the bit pattern "
         "of a sbtwr_real copied into a sbtwr_bits of the same size)",
         "Reading the representation is the point: the finiteness checks test the exponent "
         "field as an integer, because a floating-point test (isfinite, v - v, v != v) can be "
@@ -55,7 +63,7 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "uint64_t/double) and compilers emit one register move."),
     Deviation(
         "20.10", "advisory", "The # and ## preprocessor operators should not be used",
-        "sbtwr_controller.h: SBTWR_R(c), defined as (c##f) in the float build",
+        "sbtwr_common.h: SBTWR_R(c), defined as (c##f) in the float build",
         "Every literal must have the type of the selected precision so that the float build "
         "never promotes to double (-Wdouble-promotion) and reads each constant as the float "
         "nearest to its decimal value; a cast (float)0.1 would round twice. The operator is "

@@ -23,6 +23,7 @@ import jinja2
 import numpy as np
 import sympy as sp
 
+from ...model import actuators
 from ...model import symbols as s
 from ...output import header_line
 from ..program import Program
@@ -422,6 +423,9 @@ def common_context(config: CConfig) -> dict[str, Any]:
         "state": _entries(s.STATE, table, "x", need_info=False),
         "ref": _entries(s.REF, table, "ref", need_info=False),
         "params": _entries(s.PARAM_SYMBOLS, table, "p", need_info=True),
+        "motor": tuple(Entry(i, mp.name, _macro(mp.name), mp.unit, mp.constraint == "positive",
+                             "", mp.description)
+                       for i, mp in enumerate(actuators.MOTOR_PARAMS)),
         "inputs": (Entry(0, "tau_r", "tau_r", "N m", False, "", "right wheel torque"),
                    Entry(1, "tau_l", "tau_l", "N m", False, "", "left wheel torque")),
     }

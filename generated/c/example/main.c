@@ -5,9 +5,14 @@
  * derive/codegen/c_backend.py. Do not edit.
  *
  * Each period: read the IMU and the two encoder counters, fuse them with the EKF
- * (sbtwr_estimator.h) into the state estimate, run the controller on it, command the torques.
+ * (sbtwr_estimator.h) into the state estimate, run the controller on it (sbtwr_controller.h),
+ * turn its wheel torques into motor voltages and PWM duties with the output stage
+ * (sbtwr_drive.h, from the estimate's wheel rates, sbtwr_motors.h) and write the duties. The
+ * estimator is told, next period, the torque the output stage expects the motors to give
+ * (tau_expected: the command after the current and voltage limits), not the command itself.
  * So that this file compiles and runs anywhere, the board interface below is a simulated robot:
- * the library's own plant model (sbtwr_model.h, RK4 over each 1 ms period) starting upright at
+ * Table I with the 48 V gearmotors of robots/table1.toml, the library's own plant with its
+ * motors (sbtwr_motors_dynamics_motors_l0, RK4 over each 1 ms period) starting upright at
  * 0.5 m/s, 2 cm beside a straight line, and its sensor models (sbtwr_sensors.h: the IMU at the
  * estimator's default mount, the encoders truncated to counts; no noise); a timer that never
  * waits. Replace the board_* functions with your HAL (and drop sbtwr_model.c and
@@ -24,8 +29,9 @@
 #include <stdio.h>
 
 #include "sbtwr_controller.h"
+#include "sbtwr_drive.h"
 #include "sbtwr_estimator.h"
-#include "sbtwr_model.h"   /* the simulated board only */
+#include "sbtwr_motors.h"
 #include "sbtwr_sensors.h" /* the simulated board only */
 
 #ifndef SBTWR_EXAMPLE_CONTROLLER
@@ -53,15 +59,45 @@ typedef sbtwr_fbfn_state ctl_state;
 #error "SBTWR_EXAMPLE_CONTROLLER out of range"
 #endif
 
+/* ---- The robot: its parameters p and its motors m ------------------------------------ */
+
+/* p: Table I with the rotors of the gearmotors (robots/table1.toml: 25:1, 2.2e-4 kg m^2 at the
+ * motor), the same for the estimator, the controller and the output stage. */
+static sbtwr_real params[SBTWR_N_PARAMS];
+
+/* m: the gearmotor's electrical side (robots/table1.toml's [motors]; the inductance neglected,
+ * as the simulated board's plant does). */
+static sbtwr_real motor[SBTWR_N_MOTOR];
+
+static void robot_setup(void)
+{
+    for (uint32_t i = 0u; i < SBTWR_N_PARAMS; i++) {
+        params[i] = sbtwr_table1_params[i];
+    }
+    params[SBTWR_PARAM_rotor_inertia] = SBTWR_R(2.2e-4);
+    params[SBTWR_PARAM_gear_ratio] = SBTWR_R(25.0);
+    motor[SBTWR_MOTOR_resistance] = SBTWR_R(0.3);
+    motor[SBTWR_MOTOR_torque_constant] = SBTWR_R(0.15);
+    motor[SBTWR_MOTOR_back_emf_constant] = SBTWR_R(0.15);
+    motor[SBTWR_MOTOR_inductance] = SBTWR_R(0.0);
+    motor[SBTWR_MOTOR_voltage_max] = SBTWR_R(48.0);
+    motor[SBTWR_MOTOR_current_max] = SBTWR_R(20.0);
+    motor[SBTWR_MOTOR_viscous] = SBTWR_R(0.0);
+    motor[SBTWR_MOTOR_coulomb] = SBTWR_R(0.5);
+    motor[SBTWR_MOTOR_coulomb_speed] = SBTWR_R(0.05);
+}
+
 /* ---- Board interface (a simulated robot) ----------------------------------------------- */
 
 /* counts_per_rev of the encoders (config's enc_resolution is 2 pi / counts_per_rev). */
 #define COUNTS_PER_REV 2048
+/* The battery's voltage [V]. */
+#define SUPPLY SBTWR_R(48.0)
 
-/* The simulated robot: true state, absolute wheel angles [rad], the torques being applied. */
+/* The simulated robot: true state, absolute wheel angles [rad], the motor voltages applied. */
 static sbtwr_real sim_x[SBTWR_N_X];
 static sbtwr_real sim_phi[2];
-static sbtwr_real sim_u[SBTWR_N_U];
+static sbtwr_real sim_V[2];
 
 static void sim_start(void)
 {
@@ -72,15 +108,21 @@ static void sim_start(void)
     sim_x[SBTWR_X_v] = SBTWR_R(0.5);
     sim_phi[0] = SBTWR_R(0.0);
     sim_phi[1] = SBTWR_R(0.0);
-    sim_u[0] = SBTWR_R(0.0);
-    sim_u[1] = SBTWR_R(0.0);
+    /* the bridges start at the back-EMF of the rolling wheels (no current, no braking) */
+    sbtwr_real w[2];
+    sbtwr_motors_wheel_rates(sim_x, params, w);
+    for (uint32_t i = 0u; i < 2u; i++) {
+        sim_V[i] = motor[SBTWR_MOTOR_back_emf_constant] * params[SBTWR_PARAM_gear_ratio] * w[i];
+    }
 }
 
-/* d/dt [x, phi] at (x, sim_u): the derived dynamics and the rolling constraints. */
+/* d/dt [x, phi] at (x, sim_V): the derived dynamics with the motors and the rolling
+ * constraints. */
 static void sim_rates(const sbtwr_real x[SBTWR_N_X], sbtwr_real dx[SBTWR_N_X + 2u])
 {
-    sbtwr_model_dynamics(x, sim_u, sbtwr_table1_params, dx);
-    sbtwr_spin_rates(x, sbtwr_table1_params, &dx[SBTWR_N_X]);
+    sbtwr_real current[2];
+    sbtwr_motors_dynamics_motors_l0(x, sim_V, params, motor, dx, current);
+    sbtwr_spin_rates(x, params, &dx[SBTWR_N_X]);
 }
 
 /* One 1 ms period of the simulated robot (classical RK4 on [x, phi]). */
@@ -120,11 +162,12 @@ static void sim_advance(void)
 static void sim_sense(sbtwr_real gyro[3], sbtwr_real accel[3], sbtwr_real wheel[2])
 {
     sbtwr_real xdot[SBTWR_N_X];
+    sbtwr_real current[2];
     const sbtwr_real mount[3] = { sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_x],
                                   sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_y],
                                   sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_z] };
-    sbtwr_model_dynamics(sim_x, sim_u, sbtwr_table1_params, xdot);
-    sbtwr_sensors(sim_x, xdot, sbtwr_table1_params, mount, sim_phi, gyro, accel, wheel);
+    sbtwr_motors_dynamics_motors_l0(sim_x, sim_V, params, motor, xdot, current);
+    sbtwr_sensors(sim_x, xdot, params, mount, sim_phi, gyro, accel, wheel);
 }
 
 /* Block until the next 1 kHz timer tick (e.g. wait for a SysTick flag set by its ISR): here
@@ -159,6 +202,12 @@ static void board_read_counters(int32_t counts[2])
     }
 }
 
+/* The supply voltage as measured now (an ADC channel) [V]. */
+static sbtwr_real board_read_supply(void)
+{
+    return SUPPLY;
+}
+
 /* The reference at tick k (trajectory generator): here a 0.5 m/s line along +X. */
 static void board_reference(uint32_t tick, sbtwr_real ref[SBTWR_N_REF])
 {
@@ -170,11 +219,11 @@ static void board_reference(uint32_t tick, sbtwr_real ref[SBTWR_N_REF])
     ref[SBTWR_REF_v_r] = SBTWR_R(0.5);
 }
 
-/* Command the wheel torques u = [tau_r, tau_l] (N m) to the motor drivers. */
-static void board_set_torques(const sbtwr_real u[SBTWR_N_U])
+/* Write the PWM duties [-1, 1] (right, left) to the motor drivers' H-bridges. */
+static void board_set_duties(const sbtwr_real duty[2])
 {
-    sim_u[0] = u[0];
-    sim_u[1] = u[1];
+    sim_V[0] = duty[0] * SUPPLY;
+    sim_V[1] = duty[1] * SUPPLY;
 }
 
 /* ---- The control loop ------------------------------------------------------------------- */
@@ -190,11 +239,16 @@ int main(void)
     sbtwr_real x[SBTWR_N_X];
     sbtwr_real ref[SBTWR_N_REF];
     sbtwr_real u[SBTWR_N_U] = { SBTWR_R(0.0), SBTWR_R(0.0) };
-    sbtwr_real u_applied[SBTWR_N_U] = { SBTWR_R(0.0), SBTWR_R(0.0) };
+    sbtwr_real tau_expected[SBTWR_N_U] = { SBTWR_R(0.0), SBTWR_R(0.0) };
     sbtwr_real diag[CTL_N_DIAG];
     sbtwr_real gyro[3];
     sbtwr_real accel[3];
     sbtwr_real dphi[2];
+    sbtwr_real w[2];
+    sbtwr_real drive[2];
+    sbtwr_real V[2];
+    sbtwr_real duty[2];
+    sbtwr_real current[2];
     int32_t counts[2];
     int32_t counts_last[2];
     const sbtwr_real count = SBTWR_R(6.283185307179586) / (sbtwr_real)COUNTS_PER_REV;
@@ -203,17 +257,18 @@ int main(void)
     sbtwr_real u_min = SBTWR_R(0.0);
     sbtwr_real u_max = SBTWR_R(0.0);
 
-    /* Once: the model parameters of *your* robot (here Table I), the gains, the estimator's
+    /* Once: the model parameters of *your* robot and its motors, the gains, the estimator's
      * settings (the IMU's mount and noise, the encoders' resolution, 1 kHz) and the initial
      * estimate (upright at 0.5 m/s, 2 cm right of the line). */
+    robot_setup();
     for (uint32_t i = 0u; i < SBTWR_N_X; i++) {
         x[i] = SBTWR_R(0.0);
     }
     x[SBTWR_X_y] = -SBTWR_R(0.02);
     x[SBTWR_X_v] = SBTWR_R(0.5);
-    sbtwr_status status = CTL_INIT(sbtwr_table1_params, CTL_DEFAULT_GAINS, &controller);
+    sbtwr_status status = CTL_INIT(params, CTL_DEFAULT_GAINS, &controller);
     if (status == SBTWR_OK) {
-        status = sbtwr_ekf_init(sbtwr_table1_params, sbtwr_ekf_default_config, x, &estimator);
+        status = sbtwr_ekf_init(params, sbtwr_ekf_default_config, x, &estimator);
     }
     if (status != SBTWR_OK) {
         printf("%s: init refused its parameters, gains or settings (status %d)\n", CTL_NAME,
@@ -232,25 +287,33 @@ int main(void)
             dphi[i] = (sbtwr_real)delta * count;
             counts_last[i] = counts[i];
         }
-        /* u_applied: the torque the motors applied over the last period (here the command of
-         * the previous period, a one-period delay). */
-        status = sbtwr_ekf_step(&estimator, u_applied, gyro, accel, dphi,
+        /* 1. The estimate. u: the wheel torque the motors gave over the last period, as the
+         * output stage expected it (tau_expected of the previous period). */
+        status = sbtwr_ekf_step(&estimator, tau_expected, gyro, accel, dphi,
                                 ((imu != 0u) ? SBTWR_SAMPLE_IMU : 0u) | SBTWR_SAMPLE_ENCODERS, x);
+        /* 2. The wheel torques. On an error a step writes zero torque (and keeps its state:
+         * the estimator's current estimate stays in x). */
         if (status == SBTWR_OK) {
             board_reference(tick, ref);
             status = CTL_STEP(&controller, x, ref, u, diag);
         } else {
-            u[0] = SBTWR_R(0.0); /* no estimate: no torque (the estimate is kept for the next */
-            u[1] = SBTWR_R(0.0); /* period: an error leaves the estimator's state untouched) */
+            u[0] = SBTWR_R(0.0);
+            u[1] = SBTWR_R(0.0);
         }
-        /* On any error the step has written zero torque and left the state as it was: apply
-         * it, and let the application decide (count, brake, hand over to a safe mode). */
-        board_set_torques(u);
-        u_applied[0] = u[0];
-        u_applied[1] = u[1];
         if (status != SBTWR_OK) {
             failures++;
         }
+        /* 3. The output stage: torques to voltages and duties, from the estimate's wheel rates
+         * relative to the body and the measured supply, with full friction compensation. On an
+         * error every output is zero: the bridges get zero duty. */
+        sbtwr_motors_wheel_rates(x, params, w);
+        drive[0] = board_read_supply();
+        drive[1] = SBTWR_R(1.0);
+        if (sbtwr_output_stage(u, w, params, motor, drive, V, duty, current, tau_expected)
+            != SBTWR_OK) {
+            failures++;
+        }
+        board_set_duties(duty);
         for (uint32_t i = 0u; i < SBTWR_N_U; i++) {
             u_min = (u[i] < u_min) ? u[i] : u_min;
             u_max = (u[i] > u_max) ? u[i] : u_max;
@@ -260,8 +323,9 @@ int main(void)
             break;
         }
     }
-    printf("%s: %lu steps, %lu failed, torques in [%.4f, %.4f] N m, last u = [%.4f, %.4f] N m\n",
-           CTL_NAME, (unsigned long)tick, (unsigned long)failures, (double)u_min,
-           (double)u_max, (double)u[0], (double)u[1]);
+    printf("%s: %lu steps, %lu failed, torques in [%.4f, %.4f] N m, last u = [%.4f, %.4f] N m, "
+           "duty = [%.4f, %.4f]\n", CTL_NAME, (unsigned long)tick, (unsigned long)failures,
+           (double)u_min, (double)u_max, (double)u[0], (double)u[1], (double)duty[0],
+           (double)duty[1]);
     return failures == 0u ? 0 : 2;
 }

@@ -42,14 +42,6 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "library's types, 5.6); the units with a status use it, the pure model functions "
         "do not, and a per-unit copy would be the twin the shared header removes."),
     Deviation(
-        "8.7", "advisory",
-        "Functions and objects should not be defined with external linkage if they are "
-        "referenced in only one translation unit",
-        "sbtwr_controller.c: the exported constant tables (sbtwr_<ctl>_theta0, "
-        "sbtwr_<ctl>_default_gains, sbtwr_table1_params) and API functions",
-        "They are the library's interface, referenced by the integrating firmware and the "
-        "host tests (which the per-file analysis does not see)."),
-    Deviation(
         "21.15", "required",
         "The pointer arguments to memcpy shall be pointers to qualified or unqualified "
         "versions of compatible types",

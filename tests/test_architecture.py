@@ -24,6 +24,10 @@ LAZY_IMPORTS = {
     "sbtwr.cli": "start-up time: `sbtwr --help` and each command import only what they run",
     "sbtwr.derive.__main__": "start-up time: `python -m derive --if-stale` imports SymPy only "
                              "when it derives",
+    "sbtwr.identify": "the package is callable (sbtwr.identify(...)): the fit is imported on "
+                      "the first call, so importing the package's logs stays cheap",
+    "sbtwr.identify.commands": "start-up time, as sbtwr.cli: each command imports only what "
+                               "it runs",
 }
 
 
@@ -125,7 +129,6 @@ def test_the_cycle_finder_sees_a_cycle():
     assert cycles(edges) == [["a", "b", "c"]]
 
 
-@pytest.mark.xfail(strict=True, reason=PENDING)
 def test_no_private_names_of_other_modules():
     bad = [(importer, f"{imported}.{name}")
            for importer, imported, name, _ in imports(modules())

@@ -5,13 +5,14 @@
  * rendered by derive/codegen/c/backend.py. Do not edit.
  *
  * Every header of the library includes this one, so an application sees its public part: the
- * precision (sbtwr_real, SBTWR_R), the ABI guard (SBTWR_ABI), the status type and codes, and
- * the layouts of x, u and p (SBTWR_N_*, SBTWR_X_*, SBTWR_U_*, SBTWR_PARAM_*).
+ * precision (sbtwr_real, SBTWR_R), the ABI guard (SBTWR_ABI), the status type and codes, the
+ * layouts of x, u, p and m (SBTWR_N_*, SBTWR_X_*, SBTWR_U_*, SBTWR_PARAM_*, SBTWR_MOTOR_*), and
+ * the math macros (SBTWR_SIN etc., with the float build's inline exp/sin/cos/atan2/floor).
  *
  * Its library part is for the library's own .c files, which define SBTWR_LIBRARY_SOURCE before
  * including it: the build-flag guard (first, so that its #pragma covers all that follows), the
- * math macros and the float build's inline exp/sin/cos/atan2/floor, the bit-pattern tests,
- * saturations and compensated sums, parameter validation, the barriers and the re-entry guard.
+ * bit-pattern tests, saturations and compensated sums, parameter validation, the barriers and
+ * the re-entry guard.
  * All of it is static inline: a unit pays only for what it calls, and no symbol is shared
  * between translation units. An application's own files never see it (their flags are theirs).
  */
@@ -123,7 +124,6 @@ typedef int32_t sbtwr_status;
 #define SBTWR_MOTOR_coulomb 7u /* coulomb [N m], >= 0: Coulomb gearbox friction at the wheel (smoothed) */
 #define SBTWR_MOTOR_coulomb_speed 8u /* coulomb_speed [rad/s], > 0: numerical, not a motor datum: tanh smoothing speed of the Coulomb friction */
 
-#if defined(SBTWR_LIBRARY_SOURCE)
 /* ---- Math: SBTWR_SIN(x) etc. in the build's precision ------------------------------------ */
 /* Literals are written SBTWR_R(0.5) and math functions SBTWR_SIN(x) etc., so the float build
  * computes in float throughout (no double promotion) and the double build in double. */
@@ -370,6 +370,7 @@ typedef uint32_t sbtwr_bits;
 #endif
 
 
+#if defined(SBTWR_LIBRARY_SOURCE)
 /* ---- Bit patterns: finiteness tests that no optimisation flag can remove ----------------- */
 /* sbtwr_bits and the SBTWR_BITS_* masks are above. */
 

@@ -41,6 +41,8 @@ UNITS = {
     "motors": ("sbtwr_motors.h", "sbtwr_motors.c", ("motors",)),
     "drive": ("sbtwr_drive.h", "sbtwr_drive.c", ("drive",)),
 }
+#: The header every unit includes (sbtwr_real, the status codes, the layouts, the helpers).
+COMMON = "sbtwr_common.h"
 #: The manifest groups whose entries have a state struct (checked by the shim).
 STATEFUL = ("controllers", "estimators")
 
@@ -95,6 +97,8 @@ def sources(directory: Path | None = None) -> dict[str, str]:
     d = c_dir(directory)
     present = units(d)
     out = {f: (d / f).read_text() for u in present for f in UNITS[u][:2]}
+    if (d / COMMON).is_file():
+        out[COMMON] = (d / COMMON).read_text()
     out["sbtwr_host_shim.c"] = _shim(manifest(d), present)
     return out
 
@@ -316,7 +320,7 @@ class CEstimator(_Bound):
         self.struct_type = self._struct([
             ("params", real * lib.api["n_params"]), ("config", real * self.n_config),
             ("est", (real * self.n_est) * 2), ("active", ctypes.c_uint32),
-            ("magic", ctypes.c_uint32)])
+            ("busy", ctypes.c_uint32), ("magic", ctypes.c_uint32)])
         arr = ctypes.POINTER(real)
         sp = ctypes.POINTER(self.struct_type)
         self._init = self._fn(spec["init"], [arr, arr, arr, sp])

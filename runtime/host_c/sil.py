@@ -134,7 +134,8 @@ def sources(name: str, directory: Path | None = None, estimator: str | None = No
     n_est = 0 if est is None else int(est["n_est"])
     lay = Layout(int(spec["n_diag"]), int(spec["n_theta"]), estimator is not None, n_est,
                  motors=cfg.voltage)
-    files = ["sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_model.h", "sbtwr_sensors.h"]
+    files = ["sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_model.h",
+             "sbtwr_sensors.h"]
     inc = ["sbtwr_model.c", "sbtwr_sensors.c"]  # compiled in double by sil_plant.c
     if est is not None:
         files += ["sbtwr_estimator.h", "sbtwr_estimator.c"]

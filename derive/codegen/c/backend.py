@@ -87,6 +87,14 @@ def render_controllers(specs: Sequence[ControllerSpec], config: CConfig,
             for ext in (".h", ".c")}
 
 
+def render_common(config: CConfig) -> dict[str, str]:
+    """The header every unit shares (``CConfig.common_header``, ``templates/c/common.h.j2``)."""
+    env = c_render.environment(config)
+    ctx = {**c_render.common_context(config),
+           "sources": f"derive/model/symbols.py (the layouts); rendered by {BACKEND}"}
+    return {config.common_header: c_render.render(env, "common.h.j2", **ctx)}
+
+
 def render_functions(functions: Sequence[ModelFunction] | Sequence[CheckedFunction],
                      config: CConfig, unit: CUnit) -> dict[str, str]:
     """``<stem>.h`` and ``.c`` of a unit of pure functions (kind "functions") or of checked
@@ -151,7 +159,9 @@ def render_docs(r: Rendered, config: CConfig) -> dict[str, str]:
            "controllers": r.controllers, "functions": r.functions.get("model", []),
            "estimators": r.estimators,
            "sources": f"templates/c/example; rendered by {BACKEND}",
-           "deviations": c_misra.DEVIATIONS}
+           "deviations": c_misra.DEVIATIONS,
+           "firmware_units": [u.stem for u in config.units if u.firmware],
+           "sim_units": [u.stem for u in config.units if not u.firmware]}
     return {"README.md": c_render.render(env, "README.md.j2", **ctx),
             "MISRA.md": c_misra.markdown(),
             "example/main.c": c_render.render(env, "example/main.c.j2", **ctx),
@@ -231,7 +241,7 @@ def render_all(programs: Sequence[Program], *, config: CConfig | None = None,
     the units of ``config`` filled from ``programs`` (every Program the derivation made)."""
     config = config or CConfig()
     r = _render_units(programs, config, theta0, symbol_info)
-    files = {**r.files, **render_docs(r, config)}
+    files = {**render_common(config), **r.files, **render_docs(r, config)}
     more: dict[str, Sequence[Any]] = {k: v for k, v in r.functions.items() if k != "model"}
     more.update(r.checked)
     manifest = api_manifest(r.controllers, r.functions.get("model", []), config,

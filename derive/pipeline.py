@@ -38,6 +38,7 @@ from .model.linear import jacobians_program, kinematic_program
 from .model.mechanics import derive_lagrange
 from .model.sensor_models import sensor_model, sensor_programs
 from .model.steady import steady_program
+from .model.wheels import plant_model, wheel_programs
 from .output import Writer, hash_inputs
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -158,6 +159,8 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
     # (p's rotor_inertia, gear_ratio; derive.actuators). At rotor_inertia = 0 it is the paper's.
     motors = stage("motors", lambda: derive_motor_model(mech))
     model = stage("model-rotors", lambda: build_model(rotor_mechanics(motors), groupings=False))
+    # The plant with unequal wheels (plant-only radii), equal to the model with equal ones.
+    wheels = stage("wheels", lambda: plant_model(rotor_mechanics(motors)))
     kin, sliding, (smc, adaptive) = stage("controllers", lambda: _controllers(model))
     sensors = stage("sensors", lambda: sensor_model(mech))
     ests = stage("estimators", lambda: estimators(model, sensors))
@@ -174,7 +177,7 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
 
     def codegen() -> None:
         extra = [*motor_programs(motors, model), rates_program(model, sliding),
-                 jacobians_program(model), kinematic_program(kin)]
+                 jacobians_program(model), kinematic_program(kin), *wheel_programs(wheels)]
         emitted = [*model_programs(model), steady_program(model), *programs, *extra,
                    *sensor_programs(sensors), *(p for e in ests for p in (e.step, e.init))]
         for prog in emitted:

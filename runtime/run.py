@@ -227,7 +227,13 @@ def sensing_for(sc: Scenario) -> Sensing | None:
     no [sensors] (the controller sees the true state)."""
     if sc.sensors is None:
         return None
-    return Sensing(sc.sensors, sc.estimator)
+    odo = sc.controller_params.odometry
+    if odo is None or sc.estimator == "ideal":
+        return Sensing(sc.sensors, sc.estimator)
+    # the controller's robot file has [odometry]: the estimator's odometry uses it
+    p = sc.controller_params
+    return Sensing(sc.sensors, sc.estimator,
+                   tuple(sorted(odo.overrides(p.names, p.vector()).items())))
 
 
 def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
@@ -284,7 +290,7 @@ def run_scenario(scenario: Scenario | str | Path | Mapping[str, Any],
     measured = {} if sensing is None else {"xhat0": xhat0, "errors": errors}
     res = ClosedLoop(ctl, sc.sim, sensing).run(sc.x0, ref, sc.plant_schedule(), pc, g, theta0,
                                                theta_every=theta_every, drive=sc.drive,
-                                               **measured)
+                                               wheels=sc.wheels, **measured)
     m = metrics.metrics(res, sc.sim.dt)
     if res.theta is not None:
         m.update(_adaptation(res, ctl))

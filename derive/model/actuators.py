@@ -64,6 +64,7 @@ motor vector (the electrical and friction side) in the order of ``MOTOR_PARAMS``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -240,8 +241,8 @@ def rotor_mechanics(mm: MotorModel) -> Mechanics:
         rotor_kinetic=mm.mech.rotor_kinetic, rotor_rates=mm.mech.rotor_rates)
 
 
-def _wheel_rate_steps(plain: Mechanics) -> list[tuple[sp.Symbol, sp.Expr]]:
-    return [(w, rate) for w, rate in zip(WHEEL_RATES, plain.wheel_rates_relative, strict=True)]
+def _wheel_rate_steps(rates: tuple[sp.Expr, sp.Expr]) -> list[tuple[sp.Symbol, sp.Expr]]:
+    return [(w, rate) for w, rate in zip(WHEEL_RATES, rates, strict=True)]
 
 
 def _mechanics_steps(model: Model, currents: tuple[sp.Expr, sp.Expr]
@@ -249,12 +250,12 @@ def _mechanics_steps(model: Model, currents: tuple[sp.Expr, sp.Expr]
     """The rotor model's form (2) (``derive.functions.compact_model``: one Cramer solve for
     the model and the motors) driven by the wheel torques N k_t i - tau_f."""
     cm = compact_model(model)
-    steps = [(tw, N_g * k_t * i - tf) for tw, i, tf in zip(_tw, currents, _tf, strict=True)]
-    return [*steps, *cm.steps], cm.f2 + cm.g2 * sp.Matrix(_tw)
+    steps, tw = wheel_torque_steps(currents)
+    return [*steps, *cm.steps], cm.f2 + cm.g2 * tw
 
 
-def _common_steps(plain: Mechanics) -> list[tuple[sp.Symbol, sp.Expr]]:
-    return [*_wheel_rate_steps(plain),
+def _common_steps(rates: tuple[sp.Expr, sp.Expr]) -> list[tuple[sp.Symbol, sp.Expr]]:
+    return [*_wheel_rate_steps(rates),
             *((va, Clip(v, -V_max, V_max)) for va, v in zip(_Va, VOLTAGES, strict=True)),
             *((tf, friction(w)) for tf, w in zip(_tf, WHEEL_RATES, strict=True))]
 
@@ -275,32 +276,60 @@ def power_terms(currents: tuple[sp.Expr, sp.Expr], voltages: tuple[sp.Expr, sp.E
     ])
 
 
+MechanicsSteps = Callable[[tuple[sp.Expr, sp.Expr]],
+                          tuple[list[tuple[sp.Symbol, sp.Expr]], sp.Matrix]]
+
+
+def motor_dynamics_programs(kinematics: sp.Matrix, rates: tuple[sp.Expr, sp.Expr],
+                            mechanics: MechanicsSteps, extra: tuple[Arg, ...] = (),
+                            suffix: str = "", **program: str) -> tuple[Program, Program]:
+    """``dynamics_motors`` and ``dynamics_motors_l0`` (+ ``suffix``): the robot's x_dot
+    through the motors. ``kinematics``: x_dot[:4]; ``rates``: the wheels' rates relative to the
+    body; ``mechanics(currents)``: (steps, nu_dot) with the wheel torques N k_t i - tau_f;
+    ``extra``: arguments after m (the plant's wheels, ``derive.model.wheels``); ``program``:
+    more ``Program`` fields (source, title)."""
+    common = _common_steps(rates)
+    # L > 0: the currents are states.
+    mech_steps, nud = mechanics(CURRENTS)
+    di = sp.Matrix([(va - R_a * i - k_e * N_g * w) / L_a
+                    for va, i, w in zip(_Va, CURRENTS, WHEEL_RATES, strict=True)])
+    xdot = sp.Matrix.vstack(kinematics, nud, di)
+    dyn = Program(f"dynamics_motors{suffix}", (XM, VIN, P, M, *extra),
+                  (Out("xdot", xdot, "derived: derive.actuators (rotors in the Lagrangian, "
+                       "L di/dt = V - R i - k_e N w)"),),
+                  tuple(common + mech_steps),
+                  doc="robot with DC motors and gearboxes, currents as states (inductance > 0)",
+                  **program)
+    # L = 0: the currents are algebraic.
+    static = [(ia, (va - k_e * N_g * w) / R_a) for ia, va, w in zip(_ia, _Va, WHEEL_RATES,
+                                                                     strict=True)]
+    mech_steps0, nud0 = mechanics(_ia)
+    dyn0 = Program(f"dynamics_motors_l0{suffix}", (X, VIN, P, M, *extra),
+                   (Out("xdot", sp.Matrix.vstack(kinematics, nud0),
+                        "derived: derive.actuators with L = 0"),
+                    Out("i", sp.Matrix(_ia), "motor currents [i_r, i_l] (A), algebraic")),
+                   tuple(common + static + mech_steps0),
+                   doc="robot with DC motors and gearboxes, inductance neglected (first order)",
+                   **program)
+    return dyn, dyn0
+
+
+def wheel_torque_steps(currents: tuple[sp.Expr, sp.Expr]
+                       ) -> tuple[list[tuple[sp.Symbol, sp.Expr]], sp.Matrix]:
+    """Steps of the wheel torques N k_t i - tau_f and their symbols [tau_w_r, tau_w_l]."""
+    steps = [(tw, N_g * k_t * i - tf) for tw, i, tf in zip(_tw, currents, _tf, strict=True)]
+    return steps, sp.Matrix(_tw)
+
+
 def motor_programs(mm: MotorModel, model: Model) -> list[Program]:
     """dynamics_motors, dynamics_motors_l0, energy_motors, power_motors, wheel_rates,
     output_stage: the motor functions ``generated/casadi/`` holds. ``model``: form (2) of
     ``rotor_mechanics(mm)`` (``derive.model.build_model``)."""
     plain = mm.plain
-    common = _common_steps(plain)
-    # L > 0: the currents are states.
-    mech_steps, nud = _mechanics_steps(model, CURRENTS)
-    di = sp.Matrix([(va - R_a * i - k_e * N_g * w) / L_a
-                    for va, i, w in zip(_Va, CURRENTS, WHEEL_RATES, strict=True)])
-    xdot = sp.Matrix.vstack(_kinematics(plain), nud, di)
-    dyn = Program("dynamics_motors", (XM, VIN, P, M),
-                  (Out("xdot", xdot, "derived: derive.actuators (rotors in the Lagrangian, "
-                       "L di/dt = V - R i - k_e N w)"),),
-                  tuple(common + mech_steps),
-                  doc="robot with DC motors and gearboxes, currents as states (inductance > 0)")
-    # L = 0: the currents are algebraic.
-    static = [(ia, (va - k_e * N_g * w) / R_a) for ia, va, w in zip(_ia, _Va, WHEEL_RATES,
-                                                                     strict=True)]
-    mech_steps0, nud0 = _mechanics_steps(model, _ia)
-    dyn0 = Program("dynamics_motors_l0", (X, VIN, P, M),
-                   (Out("xdot", sp.Matrix.vstack(_kinematics(plain), nud0),
-                        "derived: derive.actuators with L = 0"),
-                    Out("i", sp.Matrix(_ia), "motor currents [i_r, i_l] (A), algebraic")),
-                   tuple(common + static + mech_steps0),
-                   doc="robot with DC motors and gearboxes, inductance neglected (first order)")
+    common = _common_steps(plain.wheel_rates_relative)
+    dyn, dyn0 = motor_dynamics_programs(
+        _kinematics(plain), plain.wheel_rates_relative,
+        lambda currents: _mechanics_steps(model, currents))
     e_bodies = plain.kinetic + plain.potential
     e_mag = L_a * (i_r**2 + i_l**2) / 2
     energy = Program("energy_motors", (XM, P, M),

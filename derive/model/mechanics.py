@@ -110,26 +110,30 @@ def _tidy(expr: sp.Expr) -> sp.Expr:
     return sp.trigsimp(sp.expand(expr))
 
 
-def derive_lagrange(rotors: Rotors | None = None) -> Mechanics:
+def derive_lagrange(rotors: Rotors | None = None,
+                    radii: tuple[sp.Expr, sp.Expr] | None = None) -> Mechanics:
     """Derive the reduced dynamics with ``LagrangesMethod`` and nonholonomic multipliers.
 
     ``rotors``: add the motors' rotors as bodies (see the module docstring); None (default): the
-    three bodies of the paper's model, the torque-input model.
+    three bodies of the paper's model, the torque-input model. ``radii``: the rolling radii
+    (right, left) of unequal wheels (``derive.model.wheels``); None: both R.
     """
-    return _derive(rotors, with_bodies=True)
+    return _derive(rotors, with_bodies=True, radii=radii)
 
 
-def derive_rotors(rotors: Rotors) -> Mechanics:
+def derive_rotors(rotors: Rotors, radii: tuple[sp.Expr, sp.Expr] | None = None) -> Mechanics:
     """The rotors' share alone: their Lagrangian and torques on the same frames, coordinates and
     constraints, reduced the same way. Lagrange's equations and the projection are linear in the
     Lagrangian and the forces, so ``derive_lagrange()`` plus this is ``derive_lagrange(rotors)``
     (tests/test_actuators.py checks it) at a fraction of the cost: mass and forcing are the
     rotors' terms only, kinetic their energy, potential 0; speeds as ``derive_lagrange``.
+    ``radii`` as ``derive_lagrange``.
     """
-    return _derive(rotors, with_bodies=False)
+    return _derive(rotors, with_bodies=False, radii=radii)
 
 
-def _derive(rotors: Rotors | None, with_bodies: bool) -> Mechanics:
+def _derive(rotors: Rotors | None, with_bodies: bool,
+            radii: tuple[sp.Expr, sp.Expr] | None = None) -> Mechanics:
     t = me.dynamicsymbols._t
     q = me.dynamicsymbols("x y theta alpha phi_r phi_l")
     qx, qy, qth, qal, qpr, qpl = q
@@ -173,10 +177,14 @@ def _derive(rotors: Rotors | None, with_bodies: bool) -> Mechanics:
     wheel_r.potential_energy = s.Mw * s.g * CR.pos_from(O).dot(N.z)
     wheel_l.potential_energy = s.Mw * s.g * CL.pos_from(O).dot(N.z)
 
-    def contact_velocity(centre: me.Point, wheel: me.ReferenceFrame) -> me.Vector:
-        return centre.vel(N) + wheel.ang_vel_in(N).cross(-s.R * N.z)
+    def contact_velocity(centre: me.Point, wheel: me.ReferenceFrame, r: sp.Expr) -> me.Vector:
+        return centre.vel(N) + wheel.ang_vel_in(N).cross(-r * N.z)
 
-    v_cr, v_cl = contact_velocity(CR, WR), contact_velocity(CL, WL)
+    # Unequal wheels (derive.model.wheels): each wheel rolls on its own effective radius; the
+    # axle stays horizontal at the height R of the bodies' positions (its roll, (R_l - R_r) /
+    # (2 b), about 1e-3 rad for wheels 0.5 % apart, is neglected).
+    r_r, r_l = radii if radii is not None else (s.R, s.R)
+    v_cr, v_cl = contact_velocity(CR, WR, r_r), contact_velocity(CL, WL, r_l)
     constraints = [v_cr.dot(A.x), v_cl.dot(A.x), v_cr.dot(A.y)]
     lateral_left = v_cl.dot(A.y)
 

@@ -6,7 +6,9 @@ whether it must be positive): Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, roto
 gear_ratio (SI units). The last two are the motors' rotors: a file's ``[motors]``
 table sets them (``sbtwr.robot.motors``; the set then carries its ``motors``); without one they
 default to 0 and 1, the paper's model (a file without [motors] may give them in
-[parameters], for torque actuators with known rotors).
+[parameters], for torque actuators with known rotors). A file's ``[odometry]``
+(``sbtwr.robot.odometry``) rides along as ``ParameterSet.odometry``: the estimators' odometry
+uses it; p keeps the body's R and b.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from ..core.artifacts import load_json
 from ..core.errors import MISSING, InputError, describe, did_you_mean, key, show
 from ..core.schema import REQUIRED, Loc, Number, path_kind
 from . import motors as motors_mod
+from . import odometry as odometry_mod
 
 # Table I's wheel (Iwa = 0.1563, Iwd = 0.0781) sits at the thin-disk limit Iwa = 2 Iwd; 0.0781 is
 # printed to 4 digits and 2 * 0.07815 = 0.1563, so the check allows the printed rounding (0.1 %).
@@ -43,6 +46,8 @@ class ParameterSet:
     values: tuple[tuple[str, float], ...]
     #: the file's [motors] table (its rotor entries equal p's), None: torque actuation
     motors: motors_mod.MotorSet | None = None
+    #: the file's [odometry] (calibrated radii and half-track), None: p's R and b
+    odometry: odometry_mod.Odometry | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -65,18 +70,23 @@ class ParameterSet:
     def with_motors(self, motors: motors_mod.MotorSet | None) -> ParameterSet:
         """This set with other motors (their rotor entries replace p's), or none."""
         if motors is None:
-            return ParameterSet(self.values, None)
+            return ParameterSet(self.values, None, self.odometry)
         return validate({**self.as_dict(), **dict(motors.rotor)}).with_motors_unchecked(
-            motors)
+            motors, self.odometry)
 
-    def with_motors_unchecked(self, motors: motors_mod.MotorSet | None) -> ParameterSet:
-        return ParameterSet(self.values, motors)
+    def with_motors_unchecked(self, motors: motors_mod.MotorSet | None,
+                              odometry: odometry_mod.Odometry | None = None) -> ParameterSet:
+        return ParameterSet(self.values, motors, odometry)
+
+    def with_odometry(self, odometry: odometry_mod.Odometry | None) -> ParameterSet:
+        """This set with another [odometry] (or none)."""
+        return ParameterSet(self.values, self.motors, odometry)
 
     def _with_motors(self, new: ParameterSet) -> ParameterSet:
         if self.motors is None:
-            return new
+            return new.with_odometry(self.odometry)
         rotor = {k: new[k] for k, _ in self.motors.rotor}
-        return ParameterSet(new.values, self.motors.with_rotor(**rotor))
+        return ParameterSet(new.values, self.motors.with_rotor(**rotor), self.odometry)
 
     def scaled(self, factors: Mapping[str, float], where: str | None = None,
                field: str = "scale") -> ParameterSet:
@@ -210,4 +220,10 @@ def load(source: str | Path | Mapping[str, object] | None = None) -> ParameterSe
         except motors_mod.MotorError as err:
             raise ParameterError(str(err)) from None
         table = {**table, **dict(motors.rotor)}
-    return validate(table, where=str(path)).with_motors_unchecked(motors)
+    odometry = None
+    if "odometry" in data:
+        try:
+            odometry = odometry_mod.validate(data["odometry"], str(path))
+        except odometry_mod.OdometryError as err:
+            raise ParameterError(str(err)) from None
+    return validate(table, where=str(path)).with_motors_unchecked(motors, odometry)

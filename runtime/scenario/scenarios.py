@@ -110,6 +110,14 @@ def spec() -> Table:
             "parameters": Text(default="table1", nonempty=True,
                                help="'table1' or a parameter TOML file"),
             "scale": scale,
+            "wheels": Table({
+                "right": Number("m", gt=0.0, help="the right wheel's rolling radius"),
+                "left": Number("m", gt=0.0, help="the left wheel's rolling radius"),
+            }, default=None, help="unequal wheels: the plant's own radii (default: both the "
+                                  "parameters' R, after scale)"),
+            "half_track": Number("m", default=None, gt=0.0,
+                                 help="the plant's half-track b (default: the parameters', "
+                                      "after scale)"),
             "friction": sim["friction"],
             "events": TableList(Table({
                 "t": Number("s", ge=0.0, help="from this time on"),
@@ -186,6 +194,9 @@ class Scenario:
     sensors: sensing.SensorSpec | None = None
     #: [estimator] kind (``sensing.ESTIMATOR_KINDS``): "ideal" without [sensors]
     estimator: str = "ideal"
+    #: [plant] wheels: the plant's radii (R_right, R_left) [m] when they differ (``sim.wheels``
+    #: is then set); None: both the plant's R
+    wheels: tuple[float, float] | None = None
 
     @property
     def friction(self) -> float:
@@ -483,6 +494,27 @@ def _scaled(base: ParameterSet, factors: Mapping[str, float], loc: Loc) -> Param
         raise ScenarioError(str(err)) from None
 
 
+def _plant_geometry(plant: ParameterSet, pl: Mapping[str, Any], loc: Loc
+                    ) -> tuple[ParameterSet, tuple[float, float] | None]:
+    """[plant] wheels and half_track over the (scaled) parameters: b = half_track, R = the
+    wheels' mean; the radii (right, left) when they differ (the plant then rolls on them,
+    ``derive/model/wheels.py``), else None."""
+    changes = {}
+    if pl["half_track"] is not None:
+        changes["b"] = pl["half_track"]
+    w = pl["wheels"]
+    if w is not None:
+        changes["R"] = (w["right"] + w["left"]) / 2
+    if changes:
+        try:
+            plant = plant.replace(**changes)
+        except ParameterError as err:
+            raise ScenarioError(f"{loc.source}: [{loc.field}]: {one_line(str(err))}") from None
+    if w is None or w["right"] == w["left"]:
+        return plant, None
+    return plant, (float(w["right"]), float(w["left"]))
+
+
 def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
            changes: Mapping[str, Any] | None, origin: str) -> Scenario:
     if changes:
@@ -494,6 +526,7 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
     pl_loc = root.child("plant")
     plant = _scaled(_param_set(pl_loc.child("parameters"), pl["parameters"]), pl["scale"],
                     pl_loc.child("scale"))
+    plant, wheels = _plant_geometry(plant, pl, pl_loc)
     events = []
     for i, ev in enumerate(pl["events"]):
         ev_loc = pl_loc.child("events").child(i)
@@ -536,7 +569,7 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
                     fall_angle=sm["fall_angle"], friction=pl["friction"],
                     output=ct["output"],
                     inductive=drive is not None and plant.motors is not None
-                    and plant.motors.inductive)
+                    and plant.motors.inductive, wheels=wheels is not None)
     if ct["rates"] == "invariant" and not controllers.load(
             controllers.with_rules(kind, None)).adaptive:
         raise ct_loc.child("rates").error("invariant", f"only for an adaptive controller; "
@@ -578,6 +611,7 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
         origins=origins,
         sensors=sensors,
         estimator=estimator,
+        wheels=wheels,
     )
 
 

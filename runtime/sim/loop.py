@@ -93,6 +93,10 @@ class SimConfig:
     compiled: bool = True  # False: CasADi's virtual machine (no C compiler needed)
     output: str = "torque"  # "torque" (ideal actuators) or "voltage" (motors, MotorDrive)
     inductive: bool = False  # voltage output: the currents are states (plant inductance > 0)
+    #: the plant rolls on wheel radii of its own, ``run(wheels=[R_right, R_left])``: the
+    #: generated ``dynamics_wheels``, ``spin_rates_wheels`` (with motors
+    #: ``dynamics_motors[_l0]_wheels``)
+    wheels: bool = False
 
     def validate(self) -> None:
         """SimulationError naming the first setting outside ``settings_spec()``."""
@@ -209,13 +213,46 @@ def _rk4(dyn: ca.Function, x: ca.SX, u: ca.SX, p: ca.SX, h: float) -> ca.SX:
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def _friction_torque(x: ca.SX, p: ca.SX, c: float) -> ca.SX:
+def _friction_torque(x: ca.SX, p: ca.SX, c: float, wheels: ca.SX | None = None) -> ca.SX:
     # Relative spin of each wheel: (v +- b omega)/R - omega_alpha (derive.mechanics); the right
-    # wheel (+) first, as u.
+    # wheel (+) first, as u. Unequal wheels: each on its own radius (derive.model.wheels).
     ps, xs = layout.parameters(), layout.state()
     R, b = p[ps.index("R")], p[ps.index("b")]
+    R_r, R_l = (R, R) if wheels is None else (wheels[0], wheels[1])
     om_a, v, om = x[xs.index("omega_alpha")], x[xs.index("v")], x[xs.index("omega")]
-    return -c * ca.vertcat((v + b * om) / R - om_a, (v - b * om) / R - om_a)
+    return -c * ca.vertcat((v + b * om) / R_r - om_a, (v - b * om) / R_l - om_a)
+
+
+#: Entries of the plant's wheel radii [R_right, R_left] at the tail of a loop's gains
+#: (``SimConfig.wheels``).
+N_WHEELS = 2
+
+
+def _plant_functions(cfg: SimConfig, wheels: ca.SX) -> tuple[Any, Any]:
+    """(dynamics(x, u, p), spin_rates(x, p)) of the plant: the generated model's, or with
+    ``cfg.wheels`` those of unequal wheels on the radii ``wheels`` (derive/model/wheels.py)."""
+    if not cfg.wheels:
+        return artifacts.function("dynamics"), artifacts.function("spin_rates")
+    dyn_w, rates_w = (artifacts.function("dynamics_wheels"),
+                      artifacts.function("spin_rates_wheels"))
+    return (lambda x, u, p: dyn_w(x, u, p, wheels)), (lambda x, p: rates_w(x, p, wheels))
+
+
+def _motor_functions(cfg: SimConfig, wheels: ca.SX | None) -> tuple[Any, Any, Any]:
+    """(dynamics_motors(s, V, p, m), dynamics_motors_l0(s, V, p, m), wheel_rates(x, p)) of the
+    plant: the generated ones, or with ``cfg.wheels`` those of unequal wheels; their relative
+    rates are then the spin rates minus omega_alpha (derive/model/sensor_models.py: the
+    encoders read phi - alpha)."""
+    if not cfg.wheels:
+        return tuple(artifacts.function(n) for n in
+                     ("dynamics_motors", "dynamics_motors_l0", "wheel_rates"))
+    dm, d0, spin = (artifacts.function(n) for n in
+                    ("dynamics_motors_wheels", "dynamics_motors_l0_wheels",
+                     "spin_rates_wheels"))
+    nx, i_oa = len(layout.state()), layout.state().index("omega_alpha")
+    return ((lambda s, V, p, m: dm(s, V, p, m, wheels)),
+            (lambda s, V, p, m: d0(s, V, p, m, wheels)),
+            (lambda x, p: spin(x[:nx], p, wheels) - x[i_oa]))
 
 
 @dataclass(frozen=True)
@@ -321,21 +358,24 @@ def build_step(controller: Controller, cfg: SimConfig) -> ca.Function:
     """
     if cfg.output == "voltage":
         return _build_motor_step(controller, cfg)
-    dyn = artifacts.function("dynamics")
     nx, nu, npar = len(layout.state()), len(layout.inputs()), len(layout.parameters())
     nt = controller.n_theta
     z = ca.SX.sym("z", nx + 1 + nt)
     ref = ca.SX.sym("ref", len(layout.reference()))
     pp = ca.SX.sym("p_plant", npar)
     pc = ca.SX.sym("p_ctrl", npar)
-    gains = ca.SX.sym("gains", len(controller.gain_names))
+    ng = len(controller.gain_names)
+    g_all = ca.SX.sym("gains", ng + (N_WHEELS if cfg.wheels else 0))
+    gains, wheels = (g_all[:ng], g_all[ng:]) if cfg.wheels else (g_all, None)
+    dyn, _ = _plant_functions(cfg, wheels)
     x, alive, theta = z[:nx], z[nx], z[nx + 1:]
     u, theta_next, diag = controller.step_sx(x, ref, pc, gains, theta)
     u_act = ca.fmin(cfg.torque_limit, ca.fmax(-cfg.torque_limit, u))
     h = cfg.dt / cfg.substeps
     xn = x
     for _ in range(cfg.substeps):
-        tau = u_act + _friction_torque(xn, pp, cfg.friction) if cfg.friction else u_act
+        tau = (u_act + _friction_torque(xn, pp, cfg.friction, wheels) if cfg.friction
+               else u_act)
         xn = _rk4(dyn, xn, tau, pp, h)
     # A NaN fails every comparison, so "|v| < 1e300" is false for NaN and for inf.
     finite = ca.SX(1)
@@ -349,7 +389,7 @@ def build_step(controller: Controller, cfg: SimConfig) -> ca.Function:
     # Status code per step: 1 ok, 0 already stopped, -1 fell, -2 non-finite.
     code = ca.if_else(alive < 0.5, 0, ca.if_else(ok, 1, ca.if_else(finite, -1, -2)))
     log = ca.vertcat(u_act, diag, code)
-    return ca.Function("cl_step", [z, ref, pp, pc, gains], [z_next, log])
+    return ca.Function("cl_step", [z, ref, pp, pc, g_all], [z_next, log])
 
 
 def _status(x: ca.SX, alive: ca.SX, values: list[ca.SX], xn: ca.SX, cfg: SimConfig
@@ -375,6 +415,7 @@ def _motor_friction(w: ca.SX, m: ca.SX) -> ca.SX:
 
 
 def _motor_log(u: ca.SX, V: ca.SX, duty: ca.SX, i_end: ca.SX, xn: ca.SX, pp: ca.SX, m_p: ca.SX,
+               rates: Any,
                tau_exp: ca.SX) -> ca.SX:
     """The motor series of a period (``MOTOR_SERIES``): voltages and duties of the output
     stage, currents and motor torques at the period's end, saturated (the output stage's
@@ -382,7 +423,7 @@ def _motor_log(u: ca.SX, V: ca.SX, duty: ca.SX, i_end: ca.SX, xn: ca.SX, pp: ca.
     k_t = m_p[[str(r["name"]) for r in artifacts.load_json("motors.json")["parameters"]]
               .index("torque_constant")]
     ratio = pp[layout.parameters().index("gear_ratio")]
-    tau_m = ratio * k_t * i_end - _motor_friction(artifacts.function("wheel_rates")(xn, pp), m_p)
+    tau_m = ratio * k_t * i_end - _motor_friction(rates(xn, pp), m_p)
     sat = ca.logic_or(ca.fabs(tau_exp[0] - u[0]) > 1e-9 * (1 + ca.fabs(u[0])),
                       ca.fabs(tau_exp[1] - u[1]) > 1e-9 * (1 + ca.fabs(u[1])))
     return ca.vertcat(V, duty, i_end, tau_m, sat)
@@ -397,24 +438,21 @@ def _build_motor_step(controller: Controller, cfg: SimConfig) -> ca.Function:
     ref = ca.SX.sym("ref", len(layout.reference()))
     pp = ca.SX.sym("p_plant", npar)
     pc = ca.SX.sym("p_ctrl", npar)
-    g_all = ca.SX.sym("gains", ng + 2 * nm + 2)
+    nw = N_WHEELS if cfg.wheels else 0
+    g_all = ca.SX.sym("gains", ng + 2 * nm + 2 + nw)
     gains, m_p, m_c = g_all[:ng], g_all[ng:ng + nm], g_all[ng + nm:ng + 2 * nm]
-    drive = g_all[ng + 2 * nm:]
+    drive = g_all[ng + 2 * nm:ng + 2 * nm + 2]
+    dyn, dyn0, rates = _motor_functions(cfg, g_all[ng + 2 * nm + 2:] if nw else None)
     x, alive, cur, theta = z[:nx], z[nx], z[nx + 1:nx + 1 + nc], z[nx + 1 + nc:]
     u, theta_next, diag = controller.step_sx(x, ref, pc, gains, theta)
-    rates = artifacts.function("wheel_rates")
     V, duty, _, tau_exp = artifacts.function("output_stage")(u, rates(x, pp), pc, m_c, drive)
     h = cfg.dt / cfg.substeps
     if cfg.inductive:
-        dyn = artifacts.function("dynamics_motors")
-
         def f(s: ca.SX) -> ca.SX:
             return dyn(s, V, pp, m_p)
 
         s = ca.vertcat(x, cur)
     else:
-        dyn0 = artifacts.function("dynamics_motors_l0")
-
         def f(s: ca.SX) -> ca.SX:
             return dyn0(s, V, pp, m_p)[0]
 
@@ -426,8 +464,7 @@ def _build_motor_step(controller: Controller, cfg: SimConfig) -> ca.Function:
         k4 = f(s + h * k3)
         s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     xn = s[:nx]
-    curn = s[nx:] if cfg.inductive else artifacts.function("dynamics_motors_l0")(
-        xn, V, pp, m_p)[1]
+    curn = s[nx:] if cfg.inductive else dyn0(xn, V, pp, m_p)[1]
     k_t = m_p[[str(r["name"]) for r in artifacts.load_json("motors.json")["parameters"]]
               .index("torque_constant")]
     ratio = pp[layout.parameters().index("gear_ratio")]
@@ -542,7 +579,6 @@ def build_measured_step(controller: Controller, cfg: SimConfig, shape: LoopShape
     run's errors of one period (``runtime.sensing.SensorErrors``: gyro, accel, imu valid,
     encoders valid), consts = [mount, counts_per_rev, estimator config].
     """
-    dyn = artifacts.function("dynamics")
     nx, nu, npar = len(layout.state()), len(layout.inputs()), len(layout.parameters())
     i_alpha = layout.state().index("alpha")
     nt = controller.n_theta
@@ -552,25 +588,30 @@ def build_measured_step(controller: Controller, cfg: SimConfig, shape: LoopShape
     voltage = cfg.output == "voltage"
     ng, nm = len(controller.gain_names), (n_motor() if voltage else 0)
     nc = 2 if cfg.inductive else 0
-    g_all = ca.SX.sym("gains", ng + (2 * nm + 2 if voltage else 0))
+    nw = N_WHEELS if cfg.wheels else 0
+    nd = 2 * nm + 2 if voltage else 0  # the motor drive's entries
+    g_all = ca.SX.sym("gains", ng + nd + nw)
     gains, m_p, m_c, drive = (g_all[:ng], g_all[ng:ng + nm], g_all[ng + nm:ng + 2 * nm],
-                              g_all[ng + 2 * nm:])
+                              g_all[ng + 2 * nm:ng + nd])
+    wheels = g_all[ng + nd:] if cfg.wheels else None
+    dyn, rates = _plant_functions(cfg, wheels)
+    dyn_m, dyn_m0, true_rates = _motor_functions(cfg, wheels) if voltage else (None,) * 3
     nq = nu + 2 if voltage else nu  # a queue entry: the torque [and the motor voltages]
     h = cfg.dt / cfg.substeps
     S = cfg.substeps
 
     def tau(x: ca.SX, u: ca.SX) -> ca.SX:
-        return u + _friction_torque(x, pp, cfg.friction) if cfg.friction else u
+        return u + _friction_torque(x, pp, cfg.friction, wheels) if cfg.friction else u
 
     def plant(s: ca.SX, q: ca.SX) -> ca.SX:
         """Rate of [x; currents] under queue entry q (its torque, or its voltages)."""
         if not voltage:
             return dyn(s, tau(s, q), pp)
         if cfg.inductive:
-            return artifacts.function("dynamics_motors")(s, q[nu:], pp, m_p)
-        return artifacts.function("dynamics_motors_l0")(s, q[nu:], pp, m_p)[0]
+            return dyn_m(s, q[nu:], pp, m_p)
+        return dyn_m0(s, q[nu:], pp, m_p)[0]
 
-    sensors, rates = artifacts.function("sensors"), artifacts.function("spin_rates")
+    sensors = artifacts.function("sensors")
     n_g, n_a, n_w = reading_sizes()
     n_m = sensors.size1_in(3)  # the mount
     est_fn = None if shape.estimator == "ideal" else estimators.load(shape.estimator)
@@ -636,9 +677,8 @@ def build_measured_step(controller: Controller, cfg: SimConfig, shape: LoopShape
     xn, curn, phin = zn[:nx], zn[nx:nx + nc], zn[nx + nc:]
     if voltage:
         u_applied = u  # the command (the motors' torques are in the motor series)
-        i_end = curn if cfg.inductive else artifacts.function("dynamics_motors_l0")(
-            xn, ext[2][nu:], pp, m_p)[1]
-        motor_log = _motor_log(u, V, duty, i_end, xn, pp, m_p, tau_exp)
+        i_end = curn if cfg.inductive else dyn_m0(xn, ext[2][nu:], pp, m_p)[1]
+        motor_log = _motor_log(u, V, duty, i_end, xn, pp, m_p, true_rates, tau_exp)
     else:
         u_applied = (r * ext[1] + (S - r) * ext[2]) / S
         motor_log = ca.SX(0, 1)
@@ -806,6 +846,7 @@ class ClosedLoop:
         xhat0: np.ndarray | None = None,
         errors: SensorErrors | None = None,
         drive: MotorDrive | None = None,
+        wheels: Sequence[float] | None = None,
     ) -> SimResult:
         """Simulate len(ref) - 1 control periods.
 
@@ -817,7 +858,8 @@ class ClosedLoop:
         as is the estimator's state in a measured loop. Measured loop only: xhat0 the
         estimator's initial estimate (default x0), errors the sensor errors of the run
         (default: drawn from the spec's seed). drive: the motors (required with ``output =
-        "voltage"``; the currents start at 0). Sizes are those of
+        "voltage"``; the currents start at 0). wheels: the plant's wheel radii [R_right,
+        R_left] (m), required with ``SimConfig.wheels`` and only then. Sizes are those of
         ``generated/parameters.json``, ``controllers.json`` and ``motors.json``.
         """
         ctl = self.controller
@@ -830,6 +872,14 @@ class ClosedLoop:
                                   "only then")
         nc = 2 if self.cfg.inductive else 0
         g = np.concatenate([args.gains, drive.vector()]) if drive is not None else args.gains
+        if self.cfg.wheels != (wheels is not None):
+            raise SimulationError("wheels [R_right, R_left] are required with SimConfig.wheels "
+                                  "and only then")
+        if wheels is not None:
+            w = _vector("wheels", np.asarray(wheels, dtype=float), N_WHEELS)
+            if np.any(w <= 0):
+                raise SimulationError(f"wheels = {w.tolist()!r}: radii must be > 0 m")
+            g = np.concatenate([g, w])
         if self.sensing is None:
             z0 = np.concatenate([args.x0, [1.0], np.zeros(nc), args.theta0])
             X, LOG, TH, done = self.runner(z0, refs, args.pp, args.pc, g, theta_every)

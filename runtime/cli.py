@@ -398,6 +398,21 @@ def cmd_estimation(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from .calibration import distance, umbmark
+
+    mod = umbmark if args.what == "umbmark" else distance
+    if args.measured is not None:
+        written = mod.calibrate(args.robot, args.measured, args.out)
+    elif args.what == "umbmark":
+        written = umbmark.forms(args.robot, args.out, args.side)
+    else:
+        written = distance.forms(args.robot, args.out, args.length)
+    for path in written:
+        say(f"wrote {path}")
+    return 0
+
+
 def cmd_audit(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(audit_records())
@@ -528,6 +543,17 @@ def commands() -> dict[str, tuple[str, Callable[[argparse.Namespace], int], list
                 action="store_true"),
             *_common()]),
         "audit": ("print the audit summary", cmd_audit, _common()),
+        "calibrate": ("odometry calibration with a tape measure: 'umbmark' (the radius ratio "
+                      "and the half-track) or 'distance' (the mean radius)", cmd_calibrate, [
+            opt("what", help="umbmark or distance", choices=("umbmark", "distance")),
+            opt("--robot", help="a bundled robot's name or a robot file", required=True),
+            opt("--out", help="directory to write into", type=Path, required=True),
+            opt("--measured", help="the filled form: write DIR/robot.toml with [odometry]",
+                type=Path, default=None),
+            opt("--side", help="umbmark: the square's side (m)", type=float, default=4.0),
+            opt("--length", help="distance: the straight run's length (m)", type=float,
+                default=5.0),
+            *_common()]),
     }
 
 

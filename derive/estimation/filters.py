@@ -209,12 +209,25 @@ def _scalar_update(st: _Steps, tag: str, s_cur: list[sp.Expr], s_lin: list[sp.Ex
     return s_new, P_new
 
 
-def _odometry(st: _Steps, dw_r: sp.Expr, dw_l: sp.Expr, d_alpha: sp.Expr) -> list[sp.Expr]:
+def _odometry(st: _Steps, dw_r: sp.Expr, dw_l: sp.Expr, d_alpha: sp.Expr,
+              cfg: dict[str, sp.Symbol]) -> list[sp.Expr]:
     """x, y, theta after the step from the increments of the wheel angles relative to the body
-    (dw_r, dw_l) and of alpha (module docstring): theta += R (dw_r - dw_l) / (2 b), path
-    ds = R ((dw_r + dw_l) / 2 + d_alpha) along the midpoint heading."""
-    dth = st.add("odo_dtheta", s.R * (dw_r - dw_l) / (2 * s.b))
-    ds = st.add("odo_ds", s.R * ((dw_r + dw_l) / 2 + d_alpha))
+    (dw_r, dw_l) and of alpha (module docstring): theta += (R_r dphi_r - R_l dphi_l) / (2 b),
+    path ds = (R_r dphi_r + R_l dphi_l) / 2 along the midpoint heading, dphi = dw + d_alpha
+    (derive.sensors: the encoders read phi - alpha), R_r = R + d_radius_right, R_l = R +
+    d_radius_left, b = p's b + d_half_track (the config's odometry settings, [odometry]).
+
+    Written as p's R times the increments plus the radii's differences times theirs: with the
+    differences 0 the second terms are exactly 0 and the EKF's odometry is bit for bit p's
+    (checked at random points; the complementary filter's within one rounding: the common-
+    subexpression pass regroups a sum of its increments)."""
+    dr_r, dr_l = cfg["d_radius_right"], cfg["d_radius_left"]
+    half_track = s.b + cfg["d_half_track"]
+    dphi_r, dphi_l = dw_r + d_alpha, dw_l + d_alpha
+    dth = st.add("odo_dtheta", s.R * (dw_r - dw_l) / (2 * half_track)
+                 + (dr_r * dphi_r - dr_l * dphi_l) / (2 * half_track))
+    ds = st.add("odo_ds", s.R * ((dw_r + dw_l) / 2 + d_alpha)
+                + (dr_r * dphi_r + dr_l * dphi_l) / 2)
     th_mid = s.theta + dth / 2
     return [st.add("odo_x", s.x + ds * sp.cos(th_mid)),
             st.add("odo_y", s.y + ds * sp.sin(th_mid)),
@@ -337,7 +350,7 @@ def ekf(model: Model, sensors: SensorModel) -> Estimator:
     fin = dict(zip(EKF_FILTER, s_fin, strict=True))
     dw_m = shift[ix["e_m"]] + fin["e_m"] - e_m
     dw_d = shift[ix["e_d"]] + fin["e_d"] - e_d
-    odom = _odometry(st, dw_m + dw_d, dw_m - dw_d, fin["alpha"] - s.alpha)
+    odom = _odometry(st, dw_m + dw_d, dw_m - dw_d, fin["alpha"] - s.alpha, cfg)
 
     est_next = [*odom, *(fin[n_] for n_ in ("alpha", "omega_alpha", "v", "omega", "e_m", "e_d",
                                            "b_y", "b_z", "d_tau", "b_ax")),
@@ -432,7 +445,7 @@ def cf(model: Model, sensors: SensorModel) -> Estimator:
     shift_m = _select(valid_enc, (dphi_r + dphi_l) / 2, 0)
     shift_d = _select(valid_enc, (dphi_r - dphi_l) / 2, 0)
     dw_m, dw_d = shift_m + em_n - e_m, shift_d + ed_n - e_d
-    odom = _odometry(st, dw_m + dw_d, dw_m - dw_d, alpha_n - s.alpha)
+    odom = _odometry(st, dw_m + dw_d, dw_m - dw_d, alpha_n - s.alpha, cfg)
     est_next = [*odom, alpha_n, om_a_n, v_n, om_n, by_n, bz_n, bx_n, em_n, ed_n, w_enc_n]
     step = Program(
         "cf", (EST, U, GYRO, ACCEL, DPHI, VALID, P, CONFIG),

@@ -299,6 +299,20 @@ _SENSOR_SETTINGS: tuple[Gain, ...] = (
              "one encoder count, 2 pi / counts_per_rev (2048)"),
 )
 
+# The odometry's geometry where it differs from p's R and b (a robot file's [odometry]
+# radius_right, radius_left, half_track, calibrated: runtime/calibration): differences from p's,
+# 0 = p's. Last in both estimators' config vectors.
+_ODOMETRY_SETTINGS: tuple[Gain, ...] = (
+    _setting("d_radius_right", 0.0, "m", (0, 1, 0),
+             "odometry: the right wheel's radius minus p's R ([odometry] radius_right - R)",
+             positive=False),
+    _setting("d_radius_left", 0.0, "m", (0, 1, 0),
+             "odometry: the left wheel's radius minus p's R ([odometry] radius_left - R)",
+             positive=False),
+    _setting("d_half_track", 0.0, "m", (0, 1, 0),
+             "odometry: the half-track minus p's b ([odometry] half_track - b)", positive=False),
+)
+
 # The EKF (derive/estimator.py): process noise of the model, the accelerometer model's error,
 # the initial uncertainty. Defaults tuned in the study (runtime/studies/designs, README).
 EKF_SETTINGS: tuple[Gain, ...] = (
@@ -331,6 +345,7 @@ EKF_SETTINGS: tuple[Gain, ...] = (
              "initial standard deviation of the forward accelerometer's bias"),
     _setting("tau_bias_x", 2.0, "s", (0, 0, 1),
              "time constant of the roll-gyro bias low-pass (roll is not in the model)"),
+    *_ODOMETRY_SETTINGS,
 )
 
 # The complementary filter (derive/estimator.py): fixed time constants and bandwidths.
@@ -344,4 +359,5 @@ CF_SETTINGS: tuple[Gain, ...] = (
              "bandwidth of the encoder speed trackers (critically damped)"),
     _setting("tau_bias_x", 2.0, "s", (0, 0, 1),
              "time constant of the roll-gyro bias low-pass"),
+    *_ODOMETRY_SETTINGS,
 )

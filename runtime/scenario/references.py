@@ -15,6 +15,9 @@ theta_r_dot = omega_r (tests check it by finite differences). Shapes of a scenar
   with a speed profile under v_max, a_max and a lateral-acceleration limit, forwards or
   backwards, with cusps where the points turn back (``runtime.paths``); it then holds still.
 * turn: turning in place (v_r = 0) by an angle, from rest to rest; it then holds still.
+* square: UMBmark's square (``runtime.scenario.square``): four legs of ``side`` m, each
+  followed by a turn in place of 90 degrees, clockwise or counter-clockwise, every leg and turn
+  from rest to rest; it then holds still at the start.
 
 From Python, ``from_points`` builds a waypoint path from an array and ``from_function`` wraps a
 callable of time; both go through the same validation as a scenario's table.
@@ -47,6 +50,9 @@ SHAPES: dict[str, str] = {
                  "v_max [m/s], a_max [m/s^2], a_lat [m/s^2], closed, ramp [s]; stops at the end",
     "turn": "turn in place by angle [rad] (+ counter-clockwise) at rate [rad/s], start [x, y], "
             "heading [rad]; stops at the end",
+    "square": "UMBmark square: side [m], direction 'cw' or 'ccw', speed [m/s] on the legs, "
+              "rate [rad/s] of the turns in place at the corners, start [x, y], heading [rad]; "
+              "stops at the start",
 }
 _COMMON = {"shape", "ramp", "allow_infeasible"}
 _KEYS: dict[str, set[str]] = {
@@ -55,6 +61,7 @@ _KEYS: dict[str, set[str]] = {
     "figure8": _COMMON | {"size", "period", "start"},
     "waypoints": _COMMON | {"points", "file", "speed", "v_max", "a_max", "a_lat", "closed"},
     "turn": _COMMON | {"angle", "rate", "heading", "start"},
+    "square": _COMMON | {"side", "direction", "speed", "rate", "heading", "start"},
 }
 
 
@@ -301,6 +308,8 @@ def make_reference(spec: Mapping[str, object], base_dir: Path | None = None,
         raise ReferenceSpecError(f"reference: ramp = {ramp!r} must be >= 0")
     frozen = tuple(sorted((k, _freeze(v)) for k, v in spec.items()))
     allow = _flag(spec, "allow_infeasible")
+    if shape == "square":
+        return _square(spec, frozen, ramp, allow)
     if shape in ("waypoints", "turn"):
         from . import waypoints as paths
 
@@ -338,6 +347,26 @@ def make_reference(spec: Mapping[str, object], base_dir: Path | None = None,
         size = _num(spec, "size", positive=True)
         curve, rate = _figure8(size, x0, y0), 2 * np.pi / _num(spec, "period", positive=True)
     return CurveReference(str(shape), frozen, curve, rate, ramp, allow_infeasible=allow)
+
+
+def _square(spec: Mapping[str, object], frozen: tuple[tuple[str, object], ...], ramp: float,
+            allow: bool) -> Reference:
+    from .square import DIRECTIONS, SquareReference
+
+    direction = spec.get("direction")
+    if direction not in DIRECTIONS:
+        raise ReferenceSpecError(f"reference: direction = {_short(direction)}: must be one of "
+                                 f"{', '.join(map(repr, DIRECTIONS))}")
+    if ramp <= 0:
+        raise ReferenceSpecError(f"reference: ramp = {ramp!r} must be > 0 for square (every "
+                                 "leg and turn is from rest to rest)")
+    x0, y0 = _start(spec)
+    return SquareReference("square", frozen, x0=x0, y0=y0, heading=_num(spec, "heading", 0.0),
+                           side=_num(spec, "side", positive=True),
+                           direction=DIRECTIONS[str(direction)],
+                           speed=_num(spec, "speed", positive=True),
+                           rate=_num(spec, "rate", positive=True), ramp=ramp,
+                           allow_infeasible=allow)
 
 
 def _nonzero(spec: Mapping[str, object], key: str) -> float:

@@ -1,0 +1,1 @@
+"""Odometry calibration with a tape measure (``sbtwr calibrate``; README.md)."""

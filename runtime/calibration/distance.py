@@ -1,0 +1,77 @@
+"""``sbtwr calibrate distance``: the absolute scale (the mean wheel radius), which neither
+UMBmark nor the gyro can see, from a straight run measured with a tape.
+
+``forms`` writes ``straight.toml`` (a straight path of ``length`` m from rest to rest, driven on
+the robot's odometry as the UMBmark runs) and ``measured.toml`` (``distance = `` m, the
+distance the axle midpoint travelled, refused until filled; optionally ``odometry_distance``,
+what the robot's odometry says it travelled if the firmware reports it: the controller stops
+near, not at, the end of its path; default ``length``). ``calibrate`` scales the odometry's
+radii by distance / odometry_distance (R_true = R_odometry distance / odometry_distance, the
+rolling constraint ds = R dphi) and writes ``robot.toml``; UMBmark then runs on that file.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from ..robot.odometry import Odometry
+from ..scenario import scenarios
+from . import files
+from .umbmark import RAMP, SETTLE, SPEED, odometry_of, scenario_doc
+
+FORM_HEADER = """\
+Straight-run measurement (sbtwr calibrate distance). Drive straight.toml from a marked start;
+measure the distance the axle midpoint travelled (m) with a tape and fill it in: an empty
+distance is refused. Then: sbtwr calibrate distance --robot ROBOT --measured THIS --out DIR"""
+
+
+def forms(robot: str, out: Path, length: float = 5.0) -> list[Path]:
+    """Write DIR/straight.toml and DIR/measured.toml; the paths written."""
+    if not length > 0:
+        raise files.CalibrationError(f"--length {length!r}: must be > 0 m")
+    path, pset, doc = files.robot(robot)
+    name = robot if path.parent == files.motors_mod.ROBOT_DIR else str(path.resolve())
+    ref = {"shape": "waypoints", "points": [[0.0, 0.0], [length, 0.0]], "speed": SPEED,
+           "ramp": RAMP}
+    end = scenarios.load({"duration": 1.0, "reference": ref,
+                          "controller": {"parameters": name}}).reference.end_time
+    files.write_text(out / "straight.toml", files.toml_text(
+        scenario_doc(name, pset, doc, "straight", ref, float(math.ceil(end + SETTLE))),
+        f"Written by `sbtwr calibrate distance`: a straight run of {length} m, driven on the "
+        "robot's odometry."))
+    form = files.toml_text({"length": length}, FORM_HEADER) + (
+        "distance = []  # m, the tape-measured distance: fill in\n")
+    files.write_text(out / "measured.toml", form)
+    return [out / "straight.toml", out / "measured.toml"]
+
+
+def read_distance(path: Path) -> tuple[float, float]:
+    """(distance the odometry drove, measured distance) [m] of a filled form."""
+    data = files.read_form(path)
+    if "odometry_distance" not in data and "length" in data:
+        data["odometry_distance"] = data["length"]
+    vals = []
+    for k, what in (("odometry_distance", "what the odometry travelled (default: length, "
+                                          "as written by the form)"),
+                    ("distance", "the tape-measured distance the axle midpoint travelled")):
+        v = data.get(k)
+        if not isinstance(v, int | float) or isinstance(v, bool) or not v > 0:
+            raise files.CalibrationError(f"{path}: {k} = {v!r}: fill in {what} (m, > 0)")
+        vals.append(float(v))
+    return vals[0], vals[1]
+
+
+def calibrate(robot: str, measured: Path, out: Path) -> list[Path]:
+    """Write DIR/robot.toml with [odometry] scaled by distance / length; the paths."""
+    path, pset, _ = files.robot(robot)
+    length, distance = read_distance(measured)
+    k = distance / length
+    odo = odometry_of(pset)
+    cal = Odometry(odo.radius_right * k, odo.radius_left * k, odo.half_track)
+    text = files.with_odometry(
+        path.read_text(), cal,
+        f"Written by `sbtwr calibrate distance` from {measured}: the odometry read "
+        f"{length} m, the tape {distance} m\n(radii scaled by {k:.6f}; half_track as before).")
+    files.write_text(out / "robot.toml", text)
+    return [out / "robot.toml"]

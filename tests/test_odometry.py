@@ -1,0 +1,102 @@
+"""[odometry] in the estimators (d_radius_right, d_radius_left, d_half_track) and
+``sbtwr calibrate`` (runtime/calibration)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sbtwr.calibration import distance, umbmark
+from sbtwr.calibration.files import CalibrationError
+from sbtwr.calibration.square import end_pose
+from sbtwr.cli import main
+from sbtwr.core import artifacts
+from sbtwr.robot import params
+from sbtwr.robot.odometry import Odometry
+
+
+def test_ekf_odometry_uses_the_half_track_and_radii_settings() -> None:
+    # doubling the half-track (d_half_track = b) halves the heading increment; a radius error
+    # on both wheels scales the path; the defaults (0) are p's
+    ekf = artifacts.function("ekf")
+    layout = artifacts.load_json("estimators.json")["ekf"]["config"]
+    names = [r["name"] for r in layout]
+    rng = np.random.default_rng(3)
+    args = [rng.normal(size=ekf.size1_in(i)) * 0.3 for i in range(8)]
+    args[5] = np.ones(2)
+    args[6][:] = np.abs(args[6]) + 0.05
+    args[6][9] = 0.2  # b
+    args[7] = np.array([r["default"] for r in layout], dtype=float)
+    theta0 = args[0][2]
+    base = np.asarray(ekf(*args)[1]).ravel()
+    cfg = args[7].copy()
+    cfg[names.index("d_half_track")] = 0.2
+    half = np.asarray(ekf(*args[:7], cfg)[1]).ravel()
+    assert half[2] - theta0 == pytest.approx((base[2] - theta0) / 2, rel=1e-12)
+    cfg = args[7].copy()
+    cfg[names.index("d_radius_right")] = cfg[names.index("d_radius_left")] = 1e-3
+    moved = np.asarray(ekf(*args[:7], cfg)[1]).ravel()
+    assert not np.array_equal(moved[:2], base[:2])
+
+
+def test_square_end_is_the_start_with_exact_odometry() -> None:
+    odo = (0.04, 0.04, 0.1)
+    for d in (-1.0, 1.0):
+        np.testing.assert_allclose(end_pose(4.0, d, odo, odo)[:2], 0.0, atol=1e-12)
+    # a larger right wheel curves every leg to the left: the cw and ccw ends move apart
+    cw, ccw = (end_pose(4.0, d, odo, (0.0401, 0.0399, 0.1)) for d in (-1.0, 1.0))
+    assert np.hypot(*(cw[:2] - ccw[:2])) > 0.1
+
+
+def test_umbmark_fit_recovers_ratio_and_half_track_from_noisy_ends() -> None:
+    odo = Odometry(0.04, 0.04, 0.1)
+    truth = (0.04 * 1.0025, 0.04 * 0.9975, 0.101)
+    rng = np.random.default_rng(0)
+    runs = [(d, end_pose(4.0, d, (0.04, 0.04, 0.1), truth)[:2] + rng.normal(0, 0.002, 2))
+            for d in (-1.0, 1.0) for _ in range(umbmark.RUNS)]
+    fit = umbmark.fit_runs(4.0, runs, odo)
+    assert fit["ratio"] == pytest.approx(truth[0] / truth[1], rel=5e-4)
+    assert fit["odometry"].half_track == pytest.approx(truth[2], rel=1e-3)
+    assert fit["sigma"] == pytest.approx(0.002, rel=0.6)
+
+
+def test_calibrate_umbmark_forms_refuse_empty_then_write_robot(tmp_path, capsys) -> None:
+    assert main(["calibrate", "umbmark", "--robot", "hobby", "--out", str(tmp_path),
+                 "--side", "1.0"]) == 0
+    for name in ("cw.toml", "ccw.toml", "measured.toml"):
+        assert (tmp_path / name).is_file()
+    out = tmp_path / "cal"
+    assert main(["calibrate", "umbmark", "--robot", "hobby", "--measured",
+                 str(tmp_path / "measured.toml"), "--out", str(out)]) == 2
+    assert "run[0].end = []: fill in [x, y]" in capsys.readouterr().err
+    text = (tmp_path / "measured.toml").read_text()
+    truth = (0.04 * 1.003, 0.04 * 0.997, 0.1)
+    for d, name in ((-1.0, "cw"), (1.0, "ccw")):
+        x, y = end_pose(1.0, d, (0.04, 0.04, 0.1), truth)[:2]
+        for _ in range(umbmark.RUNS):
+            text = text.replace(f'direction = "{name}"\nend = []',
+                                f'direction = "{name}"\nend = [{float(x)!r}, {float(y)!r}]', 1)
+    (tmp_path / "measured.toml").write_text(text)
+    assert main(["calibrate", "umbmark", "--robot", "hobby", "--measured",
+                 str(tmp_path / "measured.toml"), "--out", str(out)]) == 0
+    odo = params.load(out / "robot.toml").odometry
+    assert odo is not None
+    assert odo.radius_right / odo.radius_left == pytest.approx(1.003 / 0.997, rel=1e-6)
+    assert "ratio R_right / R_left" in (out / "umbmark.md").read_text()
+
+
+def test_calibrate_distance_scales_the_radii(tmp_path, capsys) -> None:
+    assert main(["calibrate", "distance", "--robot", "hobby", "--out", str(tmp_path),
+                 "--length", "2.0"]) == 0
+    form = tmp_path / "measured.toml"
+    assert main(["calibrate", "distance", "--robot", "hobby", "--measured", str(form),
+                 "--out", str(tmp_path / "cal")]) == 2
+    assert "distance = []: fill in" in capsys.readouterr().err
+    form.write_text(form.read_text().replace("distance = []", "distance = 2.02"))
+    distance.calibrate("hobby", form, tmp_path / "cal")
+    odo = params.load(tmp_path / "cal" / "robot.toml").odometry
+    assert odo.radius_right == pytest.approx(0.04 * 1.01) and odo.half_track == 0.1
+
+
+def test_bad_robot_is_one_line() -> None:
+    with pytest.raises(CalibrationError, match="--robot 'nope'"):
+        umbmark.forms("nope", __import__("pathlib").Path("/tmp/never"))

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .references import Reference
+from .trajectory import Reference
 from .waypoints import Motion, profile_limits, rest_to_rest
 
 #: UMBmark's two runs: the turn direction of each corner (+1 counter-clockwise).

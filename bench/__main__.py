@@ -25,6 +25,7 @@ from sbtwr.scenario import scenarios
 from sbtwr.sim.loop import ClosedLoop, Sensing, SimConfig
 
 from . import (
+    calibration,
     closed_loop,
     derivation,
     embedded,
@@ -329,7 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     for fn in (lambda: closed_loop_section(args.quick)[0], measured_loop_section,
                motor_loop_speed.section, step_cost_section, montecarlo_section,
                derivation_section, scaling_section, embedded_section,
-               float_adaptation.section):
+               float_adaptation.section, calibration.section):
         part = fn()
         print("\n".join(part), flush=True)
         sections.append(part)

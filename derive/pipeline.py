@@ -24,6 +24,7 @@ from .control.kinematic import derive_kinematic
 from .control.laws import DIAG_NAMES, controller_program
 from .control.sliding import derive_sliding
 from .estimation.filters import estimators
+from .estimation.track import track_payload, track_programs
 from .functions import model_programs
 from .model import symbols as s
 from .model.actuators import (
@@ -69,6 +70,10 @@ input read and every file written; `make demo` regenerates only when they differ
   output stage, the derived rotor terms (the cross term), the audit against the torque-input
   model and the energy balance. Every function taking p is derived from the model with the
   rotors; at rotor_inertia = 0 it is the paper's.
+* `track.json`: the layout of the track filter (`track`, `track_init`: the effective half-track
+  and the radius ratio from the gyro, derive/estimation/track.py).
+* `dynamics_wheels`, `spin_rates_wheels`, `dynamics_motors[_l0]_wheels` (CasADi only): the plant
+  with unequal wheels, plant-only radii (derive/model/wheels.py).
 * `learning_rates.json`: the robot-invariant learning rates of the FBFN controller (derivation,
   Table I's scales, `fbfn_rates`).
 * `estimators.json`: layouts of the estimators (`ekf`, `cf`): their state est, the settings
@@ -174,7 +179,8 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
 
     def codegen() -> None:
         extra = [*motor_programs(motors, model), rates_program(model, sliding),
-                 jacobians_program(model), kinematic_program(kin), *wheel_programs(wheels)]
+                 jacobians_program(model), kinematic_program(kin), *wheel_programs(wheels),
+                 *track_programs()]
         emitted = [*model_programs(model), steady_program(model), *programs, *extra,
                    *sensor_programs(sensors), *(p for e in ests for p in (e.step, e.init))]
         for prog in emitted:
@@ -204,6 +210,7 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
                     "derive/control/laws.py, derive/control/adaptive.py")
         writer.json("estimators.json", {e.name: e.layout() for e in ests},
                     "derive/estimator.py")
+        writer.json("track.json", track_payload(), "derive/estimation/track.py")
         writer.json("motors.json", motors_payload(motors, motor_audit),
                     "derive/actuators.py")
         writer.markdown("motors.md", motors_markdown(motors, motor_audit), "derive/actuators.py")

@@ -134,3 +134,34 @@ def test_cli_runs_a_study_file(tmp_path):
     summ = json.loads((out / "summary.json").read_text())["summary"]
     assert summ[0]["runs"] == 2 and math.isfinite(summ[0]["final_median_m"])
     assert "95 % CI" in proc.stdout
+
+
+def test_calibrated_draws_beat_uncalibrated_and_replay(tmp_path):
+    """Builder's wheels (1 % each, b 1 %): each draw calibrates first (a straight run and one
+    UMBmark square each way, taped with 2 mm noise, the gyro fused), and ends far closer than
+    without; a failed draw's file (plant.wheels, controller.odometry) replays bit for bit."""
+    extra = ("spread_of = { R = 0.01, b = 0.01 }\nwheels = 0.01\n\n[calibration]\nruns = 1\n"
+             "side = 1.0\nlength = 2.0\n")
+    st = _study(tmp_path, err=0.001, extra=extra, name="cal.toml")
+    st = robot_mc.Study(**{**st.__dict__, "n": 1, "duration": 20.0})
+    results = robot_mc.run(st, workers=1)
+    changes = results[0]["changes"]
+    R = params.load("hobby")["R"] * changes["plant.scale"]["R"]
+    w = changes["plant.wheels"]
+    assert abs(w["right"] / R - 1) <= 0.01 and abs(w["left"] / R - 1) <= 0.01
+    odo = changes["controller.odometry"]
+    assert odo["radius_right"] / odo["radius_left"] == pytest.approx(w["right"] / w["left"],
+                                                                      rel=2e-3)
+    plain = robot_mc.Study(**{**st.__dict__, "calibration": ()})
+    raw = robot_mc.run(plain, workers=1)
+    assert "controller.odometry" not in raw[0]["changes"]
+    assert results[0]["final_position_error_m"] < raw[0]["final_position_error_m"] / 3
+    robot_mc.write(tmp_path / "out", results, st)
+    (f,) = sorted((tmp_path / "out" / "failures").glob("*.toml"))
+    out = tmp_path / "replay"
+    proc = subprocess.run([sys.executable, "-m", "sbtwr", "simulate", "--scenario", str(f),
+                           "--out", str(out), "--no-plots", "--quiet"],
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode in (0, 1), proc.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m.get("data", m)["final_position_error_m"] == results[0]["final_position_error_m"]

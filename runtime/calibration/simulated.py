@@ -1,7 +1,10 @@
 """The builder's calibration, simulated: the written runs driven on a plant with other wheels
-(``[plant] wheels``, ``half_track``), the ends "measured with a tape" (the true end plus
-normal noise of ``tape`` m per coordinate), the forms filled and the commands' fits run. For
-the benchmark of the calibration's accuracy and the whole-robot Monte Carlo without a lab.
+(scenario changes: ``plant.wheels``, ``plant.half_track``, ``plant.scale``, the sensors'), the
+ends "measured with a tape" (the true end plus normal noise of ``tape`` m per coordinate), the
+forms filled and the commands' fits run; optionally the gyro's estimate of the half-track and
+the ratio over the same squares (``runtime.estimation.track``) fused with UMBmark's by their
+variances. For the benchmark of the calibration's accuracy and the whole-robot Monte Carlo
+without a lab.
 """
 
 from __future__ import annotations
@@ -13,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from ..estimation import track
+from ..estimation.track import TrackEstimate
 from ..robot import params
 from ..robot.odometry import Odometry
 from ..run import run_scenario
@@ -23,52 +28,98 @@ from .files import write_text
 TAPE = 0.002  # m, one standard deviation per tape reading
 
 
-def _drive(path: Path, plant: Mapping[str, Any], seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """(true end [x, y], the odometry's end [x, y]) of a written run on the plant ``plant``
-    ([plant] changes), with the sensors' errors of ``seed``."""
-    sc = scenarios.load(path, {**{f"plant.{k}": v for k, v in plant.items()},
-                               "sensors.seed": seed})
+def _drive(path: Path, changes: Mapping[str, Any], seed: int) -> tuple[Any, Any]:
+    """(the scenario, its result) of a written run on the plant of ``changes`` (scenario
+    changes, dotted), with the sensors' errors of ``seed``."""
+    sc = scenarios.load(path, {**changes, "sensors.seed": seed}, origin="calibration")
     res = run_scenario(sc)
     if res.sim.status != "completed":
         raise RuntimeError(f"{path}: the calibration run did not complete: {res.sim.message}")
+    return sc, res
+
+
+def _ends(res: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(true end [x, y], the odometry's end [x, y]) of a run."""
     return res.sim.x[-1, :2].copy(), res.sim.xhat[-1, :2].copy()
 
 
-def calibrate_distance(robot: str, plant: Mapping[str, Any], rng: np.random.Generator,
-                       work: Path, length: float = 2.0) -> Path:
+def calibrate_distance(robot: str, changes: Mapping[str, Any], rng: np.random.Generator,
+                       work: Path, length: float = 2.0, tape: float = TAPE) -> Path:
     """The straight run and its tape measure; the robot file with [odometry] scaled."""
     distance.forms(robot, work, length)
-    x_end, odo_end = _drive(work / "straight.toml", plant, int(rng.integers(1 << 30)))
-    measured = float(np.hypot(*x_end)) + rng.normal(0.0, TAPE)
+    x_end, odo_end = _ends(_drive(work / "straight.toml", changes,
+                                  int(rng.integers(1 << 30)))[1])
+    measured = float(np.hypot(*x_end)) + rng.normal(0.0, tape)
     write_text(work / "measured.toml", f"length = {length!r}\ndistance = {measured!r}\n"
                f"odometry_distance = {float(np.hypot(*odo_end))!r}\n")
     return distance.calibrate(robot, work / "measured.toml", work / "cal")[0]
 
 
-def calibrate_umbmark(robot: str, plant: Mapping[str, Any], rng: np.random.Generator,
-                      work: Path, side: float = 2.0, runs: int = umbmark.RUNS) -> Path:
-    """UMBmark's runs and their tape measures; the robot file with [odometry] fitted."""
+def calibrate_umbmark(robot: str, changes: Mapping[str, Any], rng: np.random.Generator,
+                      work: Path, side: float = 2.0, runs: int = umbmark.RUNS,
+                      tape: float = TAPE) -> tuple[Path, list[TrackEstimate]]:
+    """UMBmark's runs and their tape measures: the robot file with [odometry] fitted, and the
+    gyro's track estimate over each run."""
     umbmark.forms(robot, work, side)
     lines = [f"side = {side!r}"]
+    gyro = []
     for d in ("cw", "ccw"):
         for _ in range(runs):
-            end, odo_end = _drive(work / f"{d}.toml", plant, int(rng.integers(1 << 30)))
-            end = end + rng.normal(0.0, TAPE, 2)
+            sc, res = _drive(work / f"{d}.toml", changes, int(rng.integers(1 << 30)))
+            end, odo_end = _ends(res)
+            end = end + rng.normal(0.0, tape, 2)
+            assert sc.sensors is not None
+            gyro.append(track.estimate(res.sim.readings, res.sim.xhat, sc.sim.dt,
+                                       sc.sensors.encoders.counts_per_rev,
+                                       _odometry_mean(sc.controller_params)))
             lines += ["", "[[run]]", f'direction = "{d}"',
                       f"end = [{float(end[0])!r}, {float(end[1])!r}]",
                       f"odometry_end = [{float(odo_end[0])!r}, {float(odo_end[1])!r}]"]
     write_text(work / "measured.toml", "\n".join(lines) + "\n")
-    return umbmark.calibrate(robot, work / "measured.toml", work / "cal")[0]
+    return umbmark.calibrate(robot, work / "measured.toml", work / "cal")[0], gyro
 
 
-def calibrated(robot: str, plant: Mapping[str, Any], seed: int, *, length: float = 2.0,
-               side: float = 2.0, runs: int = umbmark.RUNS) -> Odometry:
-    """A builder's calibration of ``robot`` whose real wheels are ``plant`` ([plant] wheels,
-    half_track): the straight run, then UMBmark on its result; the [odometry] found."""
+def _odometry_mean(pset: params.ParameterSet) -> np.ndarray:
+    """p with R and b those of the set's [odometry] (the mean radius): the track filter's."""
+    odo = umbmark.odometry_of(pset)
+    return pset.replace(R=(odo.radius_right + odo.radius_left) / 2,
+                        b=odo.half_track).vector()
+
+
+def fuse(umb: Odometry, fit: Mapping[str, float], gyro: list[TrackEstimate]) -> Odometry:
+    """UMBmark's [odometry] and the gyro's estimates over its runs, weighted by their inverse
+    variances (b, and e = (R_r - R_l) / (R_r + R_l)); the mean radius UMBmark's."""
+    r0 = (umb.radius_right + umb.radius_left) / 2
+    e_u = (umb.radius_right - umb.radius_left) / (2 * r0)
+    b = [(umb.half_track, fit["sigma_b"])] + [(g.b[-1], g.sigma_b[-1]) for g in gyro]
+    e = [(e_u, fit["sigma_e"])] + [((g.ratio[-1] - 1) / (g.ratio[-1] + 1), g.sigma_e[-1])
+                                   for g in gyro]
+
+    def mean(pairs: list[tuple[float, float]]) -> float:
+        w = np.array([1 / s**2 for _, s in pairs])
+        return float(np.sum(w * np.array([v for v, _ in pairs])) / np.sum(w))
+
+    ef = mean(e)
+    return Odometry(r0 * (1 + ef), r0 * (1 - ef), mean(b))
+
+
+def calibrated(robot: str, changes: Mapping[str, Any], seed: int, *, length: float = 2.0,
+               side: float = 2.0, runs: int = umbmark.RUNS, tape: float = TAPE,
+               gyro: bool = True) -> dict[str, Odometry]:
+    """A builder's calibration of ``robot`` whose real robot is the scenario ``changes``
+    (``plant.wheels``, ...): the straight run, then UMBmark on its result; the [odometry]
+    found: "umbmark" (distance and UMBmark), "fused" (with the gyro's, if ``gyro``)."""
     rng = np.random.default_rng(seed)
     with tempfile.TemporaryDirectory() as tmp:
-        scaled = calibrate_distance(robot, plant, rng, Path(tmp, "distance"), length)
-        final = calibrate_umbmark(str(scaled), plant, rng, Path(tmp, "umbmark"), side, runs)
+        scaled = calibrate_distance(robot, changes, rng, Path(tmp, "distance"), length, tape)
+        work = Path(tmp, "umbmark")
+        final, estimates = calibrate_umbmark(str(scaled), changes, rng, work, side, runs,
+                                             tape)
         odo = params.load(final).odometry
-    assert odo is not None
-    return odo
+        assert odo is not None
+        out = {"umbmark": odo}
+        if gyro:
+            side_, runs_ = umbmark.read_runs(work / "measured.toml")
+            fit = umbmark.fit_runs(side_, runs_, umbmark.odometry_of(params.load(scaled)))
+            out["fused"] = fuse(odo, fit, estimates)
+    return out

@@ -40,6 +40,7 @@ from ..core.schema import (
 from ..estimation import sensors as sensing
 from ..results import metrics
 from ..robot import motors as motor_tables
+from ..robot import odometry as odometry_mod
 from ..robot import params
 from ..robot.params import ParameterError, ParameterSet
 from ..sim.loop import OUTPUTS, MotorDrive, SimConfig, settings_spec
@@ -146,6 +147,10 @@ def spec() -> Table:
                             help="fbfn: the printed lambda gains, or robot-invariant rates rho"),
             "rho": Number("1/s^2", default=_rho_default(), gt=0.0,
                           help="fbfn, rates = 'invariant': the six adaptation rates"),
+            "odometry": Table(dict(odometry_mod.spec().fields), default=None,
+                              help="the estimator's odometry (radius_right, radius_left, "
+                                   "half_track; default: the parameter file's [odometry], "
+                                   "else its R and b)"),
         }, help="the controller and its model"),
         "simulation": Table({**{k: sim[k] for k in ("dt", "substeps", "torque_limit",
                                                     "fall_angle")},
@@ -537,6 +542,8 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
     kind = ct["kind"]
     cparams = _scaled(_param_set(ct_loc.child("parameters"), ct["parameters"]), ct["scale"],
                       ct_loc.child("scale"))
+    if ct["odometry"] is not None:  # over the parameter file's [odometry]
+        cparams = cparams.with_odometry(odometry_mod.Odometry(**ct["odometry"]))
     # after the parameters: a waypoint path's default a_max follows from the model; a path's
     # file is found beside the scenario file being loaded
     base_dir = Path(source).parent if path_kind(source) == "file" else Path.cwd()

@@ -40,9 +40,10 @@ from typing import Any
 
 import numpy as np
 
+from ..calibration import simulated
 from ..core import defaults, progress
 from ..core.errors import InputError
-from ..core.schema import Array, Integer, Map, Number, Table, Text
+from ..core.schema import Array, Choice, Integer, Map, Number, Table, Text
 from ..results import tables as report
 from ..robot import params
 from ..robot.params import ParameterError
@@ -81,7 +82,20 @@ def robot_spec() -> Table:
                                 help="gyro bias per axis, uniform in +-"),
             "accel_bias": Number("m/s^2", default=0.0, ge=0.0,
                                  help="accelerometer bias per axis, uniform in +-"),
+            "wheels": Number("1", default=0.0, ge=0.0, lt=1.0,
+                             help="unequal wheels: each wheel's radius the drawn R times a "
+                                  "factor uniform in 1 +- wheels ([plant] wheels)"),
         }, help="what is drawn per run"),
+        "calibration": Table({
+            "runs": Integer(default=5, ge=1, help="UMBmark runs each way"),
+            "tape": Number("m", default=0.002, ge=0.0,
+                           help="standard deviation of a tape reading per coordinate"),
+            "side": Number("m", default=2.0, gt=0.0, help="UMBmark's square"),
+            "length": Number("m", default=2.0, gt=0.0, help="the straight run"),
+            "gyro": Choice(("on", "off"), default="on",
+                           help="fuse the gyro's track estimate over the squares"),
+        }, default=None, help="each draw calibrates its odometry first, as a builder "
+                              "would (runtime/calibration/simulated.py); absent: none"),
     })
 
 
@@ -100,6 +114,9 @@ class Study:
     mount_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gyro_bias: float = 0.0
     accel_bias: float = 0.0
+    wheels: float = 0.0  # relative spread of each wheel's radius around the drawn R
+    #: [calibration] (runs, tape, side, length, gyro) as sorted pairs; () none
+    calibration: tuple[tuple[str, Any], ...] = ()
     description: str = ""
     source: str = ""
 
@@ -118,6 +135,8 @@ def load(name_or_file: str | Path = "robot", **overrides: Any) -> Study:
                 spread_of=tuple(sorted((k, float(v)) for k, v in dr["spread_of"].items())),
                 mount_offset=tuple(dr["mount_offset"]),
                 gyro_bias=float(dr["gyro_bias"]), accel_bias=float(dr["accel_bias"]),
+                wheels=float(dr["wheels"]),
+                calibration=tuple(sorted((d["calibration"] or {}).items())),
                 description=str(d["description"]), source=str(d["source"]))
     out = Study(**{**out.__dict__, **overrides})
     for sc in out.scenarios:
@@ -154,9 +173,65 @@ def draw(sc: scenarios.Scenario, study: Study, index: int) -> dict[str, Any]:
     out: dict[str, Any] = {"plant.scale": factors, "sensors.seed": seed,
                            "sensors.imu.mount": mount, "sensors.imu.gyro_bias": gyro,
                            "sensors.imu.accel_bias": accel}
+    if study.wheels:  # drawn after the rest: the other draws stay those of a study without
+        R = sc.plant["R"] * drawn["R"]
+        u = rng.uniform(-study.wheels, study.wheels, 2)
+        out["plant.wheels"] = {"right": float(R * (1 + u[0])), "left": float(R * (1 + u[1]))}
     if study.duration is not None:
         out["duration"] = float(study.duration)
     return out
+
+
+def _real_robot(sc: scenarios.Scenario, changes: Mapping[str, Any]) -> dict[str, Any]:
+    """The changes that make a calibration run's robot the draw's: its plant and its sensors
+    (the scenario's [sensors] with the draw's mount and biases)."""
+    sens = json.loads(json.dumps(sc.document.get("sensors", {})))
+    imu = sens.setdefault("imu", {})
+    for k in ("mount", "gyro_bias", "accel_bias"):
+        imu[k] = changes[f"sensors.imu.{k}"]
+    out = {k: v for k, v in changes.items() if k.startswith("plant.")}
+    return {**out, "sensors": sens}
+
+
+def calibrate_draw(robot: str, real: Mapping[str, Any], seed: int,
+                   settings: Mapping[str, Any]) -> dict[str, float]:
+    """The [odometry] a builder finds on the draw's robot (``calibration.simulated``)."""
+    found = simulated.calibrated(robot, real, seed, length=float(settings["length"]),
+                                 side=float(settings["side"]), runs=int(settings["runs"]),
+                                 tape=float(settings["tape"]), gyro=settings["gyro"] == "on")
+    return (found["fused"] if "fused" in found else found["umbmark"]).as_dict()
+
+
+def _calibrations(study: Study, draws: dict[str, list[dict[str, Any]]],
+                  workers: int) -> None:
+    """Add ``controller.odometry`` to every draw: its calibration (one per distinct robot)."""
+    settings = dict(study.calibration)
+    jobs: dict[str, tuple[str, dict[str, Any], int]] = {}
+    for name, ds in draws.items():
+        sc = scenarios.load(name)
+        robot = str(sc.settings["controller"]["parameters"])
+        for i, d in enumerate(ds):
+            real = _real_robot(sc, d)
+            jobs.setdefault(json.dumps([robot, real], sort_keys=True),
+                            (robot, real, int(np.random.default_rng([study.seed, i, 1])
+                                              .integers(2**31 - 1))))
+    keys = list(jobs)
+    args = [jobs[k] for k in keys]
+    desc = f"calibrations ({len(args)})"
+    if workers == 1:
+        found = [calibrate_draw(*a, settings) for a in progress.track(args, desc)]
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            found = list(progress.track(pool.map(calibrate_draw, *zip(*args, strict=True),
+                                                 [settings] * len(args)), desc,
+                                        total=len(args)))
+    by_key = dict(zip(keys, found, strict=True))
+    for name, ds in draws.items():
+        sc = scenarios.load(name)
+        robot = str(sc.settings["controller"]["parameters"])
+        for d in ds:
+            d["controller.odometry"] = by_key[json.dumps([robot, _real_robot(sc, d)],
+                                                         sort_keys=True)]
 
 
 @dataclass(frozen=True)
@@ -186,15 +261,18 @@ def run_task(task: Task) -> dict[str, Any]:
             **{k: m[k] for k in keep if k in m}}
 
 
-def tasks(study: Study) -> list[Task]:
-    """Every run of a study, scenario by scenario, variant by variant, draw by draw."""
+def tasks(study: Study, workers: int = 1) -> list[Task]:
+    """Every run of a study, scenario by scenario, variant by variant, draw by draw; with
+    [calibration] each draw's calibration first (on ``workers`` processes)."""
     out = []
+    draws = {name: [draw(scenarios.load(name), study, i) for i in range(study.n)]
+             for name in study.scenarios}
+    if study.calibration:
+        _calibrations(study, draws, workers)
     for name in study.scenarios:
-        sc = scenarios.load(name)
-        draws = [draw(sc, study, i) for i in range(study.n)]
         for v in study.variants:
             out += [Task(name, v, i, tuple(sorted(d.items())), study.success_error)
-                    for i, d in enumerate(draws)]
+                    for i, d in enumerate(draws[name])]
     return out
 
 
@@ -203,7 +281,7 @@ def run(study: Study, *, workers: int | None = None, scheduler: str | None = Non
     """All runs of ``study`` in task order; local processes (default: all cores) or the Dask
     scheduler at ``scheduler`` (``tcp://host:8786``, or a ``dask.distributed`` cluster's
     address)."""
-    todo = tasks(study)
+    todo = tasks(study, workers or os.cpu_count() or 1)
     desc = f"whole-robot Monte Carlo ({len(todo)} runs)"
     if scheduler:
         from dask.distributed import Client, as_completed
@@ -297,6 +375,10 @@ def failure_toml(r: Mapping[str, Any], scenario_source: str) -> str:
              f"description = {json.dumps(desc)}",
              "", "[plant.scale]"]
     lines += [f"{k} = {float(v)!r}" for k, v in ch["plant.scale"].items()]
+    if "plant.wheels" in ch:
+        w = ch["plant.wheels"]
+        lines += ["", "[plant.wheels]", f"right = {float(w['right'])!r}",
+                  f"left = {float(w['left'])!r}"]
     lines += ["", "[sensors]", f"seed = {int(ch['sensors.seed'])}", "", "[sensors.imu]",
               f"mount = {arr(ch['sensors.imu.mount'])}",
               f"gyro_bias = {arr(ch['sensors.imu.gyro_bias'])}",
@@ -304,9 +386,13 @@ def failure_toml(r: Mapping[str, Any], scenario_source: str) -> str:
     if "duration" in ch:
         lines.insert(lines.index("[plant.scale]") - 1, f"duration = {float(ch['duration'])!r}")
     opts = dict(kv.split("=", 1) for kv in r["variant"].partition(":")[2].split(",") if kv)
-    if ctrl or opts:
+    odo = ch.get("controller.odometry")
+    if ctrl or opts or odo:
         lines += ["", "[controller]"]
         lines += [f"kind = {json.dumps(ctrl)}"] if ctrl else []
+        if odo:  # the draw's calibrated odometry
+            lines.append("odometry = { " + ", ".join(f"{k} = {float(v)!r}"
+                                                     for k, v in odo.items()) + " }")
         if "rates" in opts:
             lines.append(f"rates = {json.dumps(opts.pop('rates'))}")
         if opts:  # gain options of the variant

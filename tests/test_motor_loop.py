@@ -153,7 +153,6 @@ def test_sil_voltage_loop_equals_the_compiled_loop(kind):
     ({"controller.output": "volts"}, "controller.output = 'volts': did you mean 'voltage'?"),
     ({"controller.friction_compensation": 1.5}, "controller.friction_compensation = 1.5"),
     ({"controller.supply": -1.0}, "controller.supply = -1.0: must be a number > 0"),
-    ({"controller.rates": "invariant"}, "controller.rates = 'invariant': only for an adaptive"),
     ({"simulation.coulomb_speed": 0.0}, "simulation.coulomb_speed = 0.0: must be a number > 0"),
 ])
 def test_scenario_errors_are_one_line(changes, needle):

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..control import controllers
-from ..core import layout
+from ..core import defaults, layout
 from ..core.artifacts import load_json
 from ..core.errors import InputError, describe, did_you_mean, key, one_line
 from ..core.schema import (
@@ -50,6 +50,8 @@ from .references import Reference, ReferenceSpecError, make_reference
 #: turned into lambda on the controller's model by the generated ``fbfn_rates``, the initial
 #: weights in units of the networks' output scale; generated/learning_rates.json).
 RATES = ("printed", "invariant")
+#: the default (``core/defaults.toml`` controller.rates): what passes on every robot
+DEFAULT_RATES: str = defaults.get("controller.rates")
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "bundled"
 #: The longest run a scenario may ask for, in control periods (the time series of one run are
@@ -143,7 +145,7 @@ def spec() -> Table:
             "supply": Number("V", default=None, gt=0.0,
                              help="voltage output: the supply the output stage measures "
                                   "(default: the plant's [motors] voltage_max)"),
-            "rates": Choice(RATES, default="printed",
+            "rates": Choice(RATES, default=DEFAULT_RATES,
                             help="fbfn: the printed lambda gains, or robot-invariant rates rho"),
             "rho": Number("1/s^2", default=_rho_default(), gt=0.0,
                           help="fbfn, rates = 'invariant': the six adaptation rates"),
@@ -188,7 +190,7 @@ class Scenario:
     #: voltage output (``sim.output``): the plant's and the controller's motors, the supply
     drive: MotorDrive | None = None
     #: fbfn's learning rates: "printed" or "invariant" (with ``rho``, 1/s^2)
-    rates: str = "printed"
+    rates: str = DEFAULT_RATES
     rho: float = field(default_factory=lambda: _rho_default())
     #: every section as checked by ``spec()`` (defaults filled in)
     settings: Mapping[str, Any] = field(default_factory=dict)
@@ -577,10 +579,6 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
                     output=ct["output"],
                     inductive=drive is not None and plant.motors is not None
                     and plant.motors.inductive, wheels=wheels is not None)
-    if ct["rates"] == "invariant" and not controllers.load(
-            controllers.with_rules(kind, None)).adaptive:
-        raise ct_loc.child("rates").error("invariant", f"only for an adaptive controller; "
-                                                       f"kind = {kind!r}")
     dt_given = "simulation.dt" in origins
     changed_duration = changes is not None and "duration" in changes
     _check_steps(s["duration"], sim.dt, root,

@@ -98,5 +98,5 @@ def test_calibrate_distance_scales_the_radii(tmp_path, capsys) -> None:
 
 
 def test_bad_robot_is_one_line() -> None:
-    with pytest.raises(CalibrationError, match="--robot 'nope'"):
+    with pytest.raises(CalibrationError, match="'nope' does not exist"):
         umbmark.forms("nope", __import__("pathlib").Path("/tmp/never"))

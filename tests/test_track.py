@@ -39,6 +39,7 @@ def test_synthetic_turns_give_b_and_the_ratio() -> None:
     assert est.converged(0.101, 2e-3) is not None
 
 
+@pytest.mark.tools("cc")  # the compiled loop (CasADi's VM takes minutes for this run)
 def test_gyro_sees_b_of_a_simulated_hobby_robot() -> None:
     R = 0.04
     sc = load_scenario("hobby_figure8_sensors", {

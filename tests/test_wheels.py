@@ -65,6 +65,7 @@ def test_equal_wheels_given_run_as_the_parameters() -> None:
     np.testing.assert_array_equal(sc.plant.vector(), base.plant.vector())
 
 
+@pytest.mark.tools("cc")  # the compiled loop (CasADi's VM takes minutes for these runs)
 def test_a_larger_right_wheel_turns_the_robot_left() -> None:
     # The controller follows the line on its odometry's nominal R; the truth turns towards the
     # smaller wheel, by (R_right - R_left) / (2 b) per radian of wheel rotation.

@@ -313,7 +313,8 @@ _ODOMETRY_SETTINGS: tuple[Gain, ...] = (
              "odometry: the half-track minus p's b ([odometry] half_track - b)", positive=False),
 )
 
-# The EKF (derive/estimator.py): process noise of the model, the accelerometer model's error,
+# The EKF (derive/estimation/filters.py): process noise of the model, the accelerometer model's
+# error,
 # the initial uncertainty. Defaults tuned in the study (runtime/studies/designs, README).
 EKF_SETTINGS: tuple[Gain, ...] = (
     *_SENSOR_SETTINGS,
@@ -348,7 +349,7 @@ EKF_SETTINGS: tuple[Gain, ...] = (
     *_ODOMETRY_SETTINGS,
 )
 
-# The complementary filter (derive/estimator.py): fixed time constants and bandwidths.
+# The complementary filter (derive/estimation/filters.py): fixed time constants and bandwidths.
 CF_SETTINGS: tuple[Gain, ...] = (
     *_SENSOR_SETTINGS,
     _setting("tau_tilt", 0.3, "s", (0, 0, 1),

@@ -31,7 +31,7 @@ def forms(robot: str, out: Path, length: float = 5.0) -> list[Path]:
     if not length > 0:
         raise files.CalibrationError(f"--length {length!r}: must be > 0 m")
     path, pset, doc = files.robot(robot)
-    name = robot if path.parent == files.motors_mod.ROBOT_DIR else str(path.resolve())
+    name = files.robot_name(robot, path)
     ref = {"shape": "waypoints", "points": [[0.0, 0.0], [length, 0.0]], "speed": SPEED,
            "ramp": RAMP}
     end = scenarios.load({"duration": 1.0, "reference": ref,

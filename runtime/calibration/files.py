@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.errors import InputError
-from ..robot import motors as motors_mod
+from ..robot import files as robot_files
 from ..robot import params
 from ..robot.odometry import SETTINGS, Odometry
 
@@ -21,27 +21,21 @@ class CalibrationError(InputError):
     """A bad calibration input (names the file, the field and the value)."""
 
 
-def robot_path(robot: str) -> Path:
-    """The robot file of ``robot``: a bundled robot's name or a TOML file."""
-    bundled = motors_mod.ROBOT_DIR / f"{robot}.toml"
-    path = Path(robot)
-    if not path.is_file() and "/" not in robot and bundled.is_file():
-        return bundled
-    if not path.is_file():
-        names = ", ".join(sorted(q.stem for q in motors_mod.ROBOT_DIR.glob("*.toml")))
-        raise CalibrationError(f"--robot {robot!r}: not a robot file nor a bundled robot "
-                               f"({names})")
-    return path
-
-
 def robot(robot: str) -> tuple[Path, params.ParameterSet, dict[str, Any]]:
-    """(file, its parameter set, its TOML document)."""
-    path = robot_path(robot)
+    """(file, its parameter set, its TOML document) of a bundled robot's name or a robot
+    file (``sbtwr.robot.files``)."""
+    path, doc = robot_files.read(robot, CalibrationError)
     try:
         pset = params.load(path)
     except params.ParameterError as err:
         raise CalibrationError(str(err)) from None
-    return path, pset, tomllib.loads(path.read_text())
+    return path, pset, doc
+
+
+def robot_name(robot: str, path: Path) -> str:
+    """How the written scenarios name the robot: a bundled name as given, a file by its
+    absolute path (the scenarios are written elsewhere)."""
+    return robot if path.parent == robot_files.ROBOT_DIR else str(path.resolve())
 
 
 def _value(v: Any) -> str:

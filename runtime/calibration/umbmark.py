@@ -83,7 +83,7 @@ def forms(robot: str, out: Path, side: float = 4.0) -> list[Path]:
     if not side > 0:
         raise files.CalibrationError(f"--side {side!r}: must be > 0 m")
     path, pset, doc = files.robot(robot)
-    name = robot if path.parent == files.motors_mod.ROBOT_DIR else str(path.resolve())
+    name = files.robot_name(robot, path)
     written = []
     for d in DIRECTIONS:
         p = out / f"{d}.toml"

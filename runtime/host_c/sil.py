@@ -30,18 +30,16 @@ import numpy as np
 from ..core import cbuild, layout
 from ..estimation import estimators
 from ..estimation.sensors import draw_errors
-from ..sim.loop import (
+from ..sim.args import check_run_args
+from ..sim.config import (
     THETA_EVERY,
-    Layout,
     Sensing,
     SimConfig,
-    SimResult,
     SimulationError,
-    _vector,
-    assemble_result,
-    check_run_args,
     delay_steps,
+    vector,
 )
+from ..sim.result import Layout, SimResult, assemble_result
 from . import controllers as cctl
 
 CSRC = Path(__file__).resolve().parent / "csrc"
@@ -136,6 +134,9 @@ class SilLoop:
         self.name = controller if isinstance(controller, str) else controller.name
         self.cfg = cfg or SimConfig()
         self.cfg.validate()
+        if self.cfg.wheels:  # the C plant (csrc/sil_plant.c) has the model's equal wheels
+            raise SimulationError("SimConfig.wheels: the C SIL plant has equal wheels; run "
+                                  "unequal wheels in the compiled loop (sbtwr.sim)")
         self.real = real
         cctl.real_flags(real)
         d = cctl.c_dir(directory)
@@ -215,7 +216,7 @@ class SilLoop:
             return assemble_result(cfg, args, np.hstack([X[:done], LOGU[:done]]), SLOW, lay,
                                    self.diag_names)
         spec = self.sensing.spec
-        xh0 = args.x0 if xhat0 is None else _vector("xhat0", xhat0, len(layout.state()))
+        xh0 = args.x0 if xhat0 is None else vector("xhat0", xhat0, len(layout.state()))
         cfg_vec = np.zeros(0)
         est0 = None
         if self.estimator is not None:

@@ -20,17 +20,9 @@ import numpy as np
 
 from ..core import cbuild, layout
 from ..robot import motors
-from ..sim.loop import (
-    MOTOR_SERIES,
-    THETA_EVERY,
-    Layout,
-    MotorDrive,
-    SimConfig,
-    SimResult,
-    SimulationError,
-    assemble_result,
-    check_run_args,
-)
+from ..sim.args import check_run_args
+from ..sim.config import MOTOR_SERIES, THETA_EVERY, MotorDrive, SimConfig, SimulationError
+from ..sim.result import Layout, SimResult, assemble_result
 from . import controllers as cctl
 from . import sil
 
@@ -89,6 +81,9 @@ class SilMotorLoop:
         self.name = controller if isinstance(controller, str) else controller.name
         self.cfg = cfg or SimConfig(output="voltage")
         self.cfg.validate()
+        if self.cfg.wheels:  # the C plant (csrc/sil_plant.c) has the model's equal wheels
+            raise SimulationError("SimConfig.wheels: the C SIL plant has equal wheels; run "
+                                  "unequal wheels in the compiled loop (sbtwr.sim)")
         if self.cfg.output != "voltage":
             raise SimulationError("SilMotorLoop needs SimConfig(output='voltage'); "
                                   "runtime.sil.SilLoop runs torque output")

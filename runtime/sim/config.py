@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -36,6 +37,20 @@ class SimulationError(InputError):
 
 #: The plant's wheel radii [R_right, R_left] at the tail of a loop's gains (``SimConfig.wheels``).
 N_WHEELS = 2
+
+
+def wheel_tail(cfg: SimConfig, wheels: Sequence[float] | None) -> np.ndarray:
+    """The gains' tail of ``SimConfig.wheels``: the plant's radii [R_right, R_left] checked
+    (> 0 m), or nothing; SimulationError if given without ``cfg.wheels`` or missing with it."""
+    if cfg.wheels != (wheels is not None):
+        raise SimulationError("wheels [R_right, R_left] are required with SimConfig.wheels and "
+                              "only then")
+    if wheels is None:
+        return np.zeros(0)
+    w = vector("wheels", np.asarray(wheels, dtype=float), N_WHEELS)
+    if np.any(w <= 0):
+        raise SimulationError(f"wheels = {w.tolist()!r}: radii must be > 0 m")
+    return w
 
 
 @dataclass(frozen=True)

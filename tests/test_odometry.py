@@ -100,3 +100,13 @@ def test_calibrate_distance_scales_the_radii(tmp_path, capsys) -> None:
 def test_bad_robot_is_one_line() -> None:
     with pytest.raises(CalibrationError, match="'nope' does not exist"):
         umbmark.forms("nope", __import__("pathlib").Path("/tmp/never"))
+
+
+def test_distance_takes_the_arc_of_a_curved_straight_run() -> None:
+    # an arc of 5 m turning 0.125 rad: its chord is shorter by 5 (1 - sinc) = 3.3 mm
+    theta, arc = 0.125, 5.0
+    chord = arc * np.sin(theta / 2) / (theta / 2)
+    lateral = chord * np.sin(theta / 2)
+    assert distance.arc_length(chord, lateral) == pytest.approx(arc, rel=1e-12)
+    assert distance.arc_length(chord, 0.0) == chord
+

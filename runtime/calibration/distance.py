@@ -8,6 +8,12 @@ what the robot's odometry says it travelled if the firmware reports it: the cont
 near, not at, the end of its path; default ``length``). ``calibrate`` scales the odometry's
 radii by distance / odometry_distance (R_true = R_odometry distance / odometry_distance, the
 rolling constraint ds = R dphi) and writes ``robot.toml``; UMBmark then runs on that file.
+
+A tape from the start mark to the end measures the chord, not the path: with unequal wheels the
+robot, straight on its odometry, drives an arc of constant curvature. Given ``lateral`` too
+(m, how far left of the start line the axle midpoint stopped), the arc is taken as
+distance (theta / 2) / sin(theta / 2) with theta = 2 atan(lateral / along) the arc's heading
+change (the chord lies at half of it), along = sqrt(distance^2 - lateral^2).
 """
 
 from __future__ import annotations
@@ -46,8 +52,17 @@ def forms(robot: str, out: Path, length: float = 5.0) -> list[Path]:
     return [out / "straight.toml", out / "measured.toml"]
 
 
+def arc_length(chord: float, lateral: float) -> float:
+    """The length of the constant-curvature arc from the start pose whose chord is ``chord``
+    and whose end is ``lateral`` to the side of the start line [m] (module docstring)."""
+    along = math.sqrt(max(chord**2 - lateral**2, 0.0))
+    half = math.atan2(abs(lateral), along)  # the chord's angle: half the heading change
+    return chord if half == 0 else chord * half / math.sin(half)
+
+
 def read_distance(path: Path) -> tuple[float, float]:
-    """(distance the odometry drove, measured distance) [m] of a filled form."""
+    """(distance the odometry drove, distance travelled) [m] of a filled form (the chord
+    made an arc with ``lateral``)."""
     data = files.read_form(path)
     if "odometry_distance" not in data and "length" in data:
         data["odometry_distance"] = data["length"]
@@ -59,7 +74,13 @@ def read_distance(path: Path) -> tuple[float, float]:
         if not isinstance(v, int | float) or isinstance(v, bool) or not v > 0:
             raise files.CalibrationError(f"{path}: {k} = {v!r}: fill in {what} (m, > 0)")
         vals.append(float(v))
-    return vals[0], vals[1]
+    lateral = data.get("lateral", 0.0)
+    if not isinstance(lateral, int | float) or isinstance(lateral, bool) or not (
+            abs(lateral) < vals[1]):
+        raise files.CalibrationError(f"{path}: lateral = {lateral!r}: must be the end's "
+                                     "offset to the left of the start line (m), |lateral| < "
+                                     "distance (or left out)")
+    return vals[0], arc_length(vals[1], float(lateral))
 
 
 def calibrate(robot: str, measured: Path, out: Path) -> list[Path]:

@@ -50,8 +50,10 @@ def calibrate_distance(robot: str, changes: Mapping[str, Any], rng: np.random.Ge
     x_end, odo_end = _ends(_drive(work / "straight.toml", changes,
                                   int(rng.integers(1 << 30)))[1])
     measured = float(np.hypot(*x_end)) + rng.normal(0.0, tape)
+    lateral = float(x_end[1]) + rng.normal(0.0, tape)
+    odo = distance.arc_length(float(np.hypot(*odo_end)), float(odo_end[1]))
     write_text(work / "measured.toml", f"length = {length!r}\ndistance = {measured!r}\n"
-               f"odometry_distance = {float(np.hypot(*odo_end))!r}\n")
+               f"lateral = {lateral!r}\nodometry_distance = {odo!r}\n")
     return distance.calibrate(robot, work / "measured.toml", work / "cal")[0]
 
 

@@ -142,7 +142,7 @@ ERRORS = [
                                                    "scenario or file of that name; ..."),
     (("demo", "--study", "nonesuch"), "--study = 'nonesuch': no bundled study or file of that "
                                       "name; bundled: adaptive, compare, demo, robot, "
-                                      "robot_uncalibrated"),
+                                      "robot_calibrated, robot_uncalibrated, robot_wheels"),
     (("simulate", "--out", "o"), "the following arguments are required: --scenario (see "
                                  "`sbtwr simulate --help`)"),
     (("simulate", "--scenario", "circle", "--out", "o", "--controller", "pid"),

@@ -43,6 +43,7 @@ from ..robot import motors as motor_tables
 from ..robot import odometry as odometry_mod
 from ..robot import params
 from ..robot.params import ParameterError, ParameterSet
+from ..sim import faults
 from ..sim.loop import OUTPUTS, MotorDrive, SimConfig, settings_spec
 from .references import Reference, ReferenceSpecError, make_reference
 
@@ -159,10 +160,13 @@ def spec() -> Table:
                              "coulomb_speed": Number("rad/s", default=_coulomb_speed_default(),
                                                      gt=0.0,
                                                      help="tanh smoothing speed of the motors' "
-                                                          "Coulomb friction")},
+                                                          "Coulomb friction"),
+                             "backend": Choice(faults.BACKENDS, default="host",
+                                               help=faults.BACKEND_HELP)},
                             help="the closed loop's settings"),
         "sensors": sensing.sensors_spec(),
         "estimator": sensing.estimator_spec(),
+        "faults": faults.spec(),
         "targets": Map(Number(ge=0.0), keys=metrics.target_names,
                        what="metric -> upper limit",
                        help="upper limits on metrics; a run that misses one exits 1"),
@@ -204,6 +208,9 @@ class Scenario:
     #: [plant] wheels: the plant's radii (R_right, R_left) [m] when they differ (``sim.wheels``
     #: is then set); None: both the plant's R
     wheels: tuple[float, float] | None = None
+    #: [[faults]] (``sbtwr.sim.faults``) and [simulation] backend
+    faults: tuple[faults.Fault, ...] = ()
+    backend: str = "host"
 
     @property
     def friction(self) -> float:
@@ -617,6 +624,8 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
         sensors=sensors,
         estimator=estimator,
         wheels=wheels,
+        faults=faults.build(s["faults"], root.child("faults")),
+        backend=sm["backend"],
     )
 
 

@@ -31,9 +31,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from ..calibration import simulated
-from ..core import defaults, progress
+from ..core import defaults
 from ..core.errors import InputError
 from ..core.schema import Array, Choice, Integer, Map, Number, Table, Text
 from ..results import tables as report
@@ -50,6 +48,7 @@ from ..robot.params import ParameterError
 from ..run import run_scenario
 from ..scenario import scenarios
 from . import study as study_files
+from .batch import map_batches
 from .montecarlo import EXCLUDED
 
 #: z of the two-sided 95 % interval.
@@ -202,8 +201,14 @@ def calibrate_draw(robot: str, real: Mapping[str, Any], seed: int,
     return (found["fused"] if "fused" in found else found["umbmark"]).as_dict()
 
 
+def calibrate_batch(batch: list[tuple[str, dict[str, Any], int, dict[str, Any]]]
+                    ) -> list[dict[str, float]]:
+    """``calibrate_draw`` over a batch (``studies.batch``)."""
+    return [calibrate_draw(*job) for job in batch]
+
+
 def _calibrations(study: Study, draws: dict[str, list[dict[str, Any]]],
-                  workers: int) -> None:
+                  workers: int | None, scheduler: str | None = None) -> None:
     """Add ``controller.odometry`` to every draw: its calibration (one per distinct robot)."""
     settings = dict(study.calibration)
     jobs: dict[str, tuple[str, dict[str, Any], int]] = {}
@@ -216,15 +221,9 @@ def _calibrations(study: Study, draws: dict[str, list[dict[str, Any]]],
                             (robot, real, int(np.random.default_rng([study.seed, i, 1])
                                               .integers(2**31 - 1))))
     keys = list(jobs)
-    args = [jobs[k] for k in keys]
-    desc = f"calibrations ({len(args)})"
-    if workers == 1:
-        found = [calibrate_draw(*a, settings) for a in progress.track(args, desc)]
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            found = list(progress.track(pool.map(calibrate_draw, *zip(*args, strict=True),
-                                                 [settings] * len(args)), desc,
-                                        total=len(args)))
+    args = [(*jobs[k], settings) for k in keys]
+    found = map_batches(calibrate_batch, args, f"calibrations ({len(args)})", workers=workers,
+                        scheduler=scheduler)
     by_key = dict(zip(keys, found, strict=True))
     for name, ds in draws.items():
         sc = scenarios.load(name)
@@ -261,14 +260,15 @@ def run_task(task: Task) -> dict[str, Any]:
             **{k: m[k] for k in keep if k in m}}
 
 
-def tasks(study: Study, workers: int = 1) -> list[Task]:
+def tasks(study: Study, workers: int | None = 1, scheduler: str | None = None) -> list[Task]:
     """Every run of a study, scenario by scenario, variant by variant, draw by draw; with
-    [calibration] each draw's calibration first (on ``workers`` processes)."""
+    [calibration] each draw's calibration first (``workers`` processes or ``scheduler``, as
+    ``run``)."""
     out = []
     draws = {name: [draw(scenarios.load(name), study, i) for i in range(study.n)]
              for name in study.scenarios}
     if study.calibration:
-        _calibrations(study, draws, workers)
+        _calibrations(study, draws, workers, scheduler)
     for name in study.scenarios:
         for v in study.variants:
             out += [Task(name, v, i, tuple(sorted(d.items())), study.success_error)
@@ -281,23 +281,14 @@ def run(study: Study, *, workers: int | None = None, scheduler: str | None = Non
     """All runs of ``study`` in task order; local processes (default: all cores) or the Dask
     scheduler at ``scheduler`` (``tcp://host:8786``, or a ``dask.distributed`` cluster's
     address)."""
-    todo = tasks(study, workers or os.cpu_count() or 1)
+    todo = tasks(study, workers, scheduler)
     desc = f"whole-robot Monte Carlo ({len(todo)} runs)"
-    if scheduler:
-        from dask.distributed import Client, as_completed
+    return map_batches(run_tasks, todo, desc, workers=workers, scheduler=scheduler)
 
-        with Client(scheduler) as client, progress.bar(len(todo), desc) as bar:
-            futures = client.map(run_task, todo, pure=False)
-            for _ in as_completed(futures):
-                bar.update()
-            return list(client.gather(futures))
-    workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        return [run_task(t) for t in progress.track(todo, desc)]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        chunk = max(1, min(8, len(todo) // (8 * workers)))
-        return list(progress.track(pool.map(run_task, todo, chunksize=chunk), desc,
-                                   total=len(todo)))
+
+def run_tasks(batch: list[Task]) -> list[dict[str, Any]]:
+    """``run_task`` over a batch (``studies.batch``: one worker call, one compiled loop)."""
+    return [run_task(t) for t in batch]
 
 
 def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:

@@ -26,6 +26,7 @@ from sbtwr.sim.loop import ClosedLoop, Sensing, SimConfig
 
 from . import (
     active_rules,
+    calibration,
     closed_loop,
     derivation,
     embedded,
@@ -337,7 +338,8 @@ def sections(quick: bool) -> dict[str, Any]:
             "step-cost": step_cost_section, "montecarlo": throughput.section,
             "derivation": derivation_section, "scaling": scaling_section,
             "embedded": embedded_section, "float-adaptation": float_adaptation.section,
-            "identify": identify.section, "pil": pil.section}
+            "identify": identify.section, "pil": pil.section,
+            "calibration": calibration.section}
 
 
 def main(argv: list[str] | None = None) -> int:

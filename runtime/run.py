@@ -229,7 +229,13 @@ def sensing_for(sc: Scenario) -> Sensing | None:
     no [sensors] (the controller sees the true state)."""
     if sc.sensors is None:
         return None
-    return Sensing(sc.sensors, sc.estimator)
+    odo = sc.controller_params.odometry
+    if odo is None or sc.estimator == "ideal":
+        return Sensing(sc.sensors, sc.estimator)
+    # the controller's robot file has [odometry]: the estimator's odometry uses it
+    p = sc.controller_params
+    return Sensing(sc.sensors, sc.estimator,
+                   tuple(sorted(odo.overrides(p.names, p.vector()).items())))
 
 
 def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
@@ -250,7 +256,11 @@ def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
     if backend == "host":
         return ClosedLoop(ctl, sc.sim, sensing).run(
             sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every=theta_every,
-            drive=sc.drive, **measured), None
+            drive=sc.drive, wheels=sc.wheels, **measured), None
+    if sc.wheels is not None:
+        raise InputError(f"{sc.source}: plant.wheels: unequal wheels run on the host backend "
+                         f"only (the firmware loops' C plant has equal wheels); backend = "
+                         f"{backend!r}")
     run = FirmwareLoop(ctl.name, sc.sim, sensing, backend, sc.faults).run(
         sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every, drive=sc.drive,
         **measured)

@@ -4,7 +4,7 @@ With rolling, heading and path length are functions of the wheel angles (``deriv
 sensor_models``): each step adds the increments of the estimated wheel angles relative to the
 body (dw_r, dw_l) and of alpha,
 
-    dtheta = R (dw_r - dw_l) / (2 b),   ds = R ((dw_r + dw_l) / 2 + d_alpha),
+    dtheta = R (dw_r - dw_l) / (2 b),   ds = R ((dw_r + dw_l) / 2 + d_alpha)   ([odometry]: step),
     x += ds cos(theta_mid), y += ds sin(theta_mid), theta_mid = theta + dtheta / 2   (derived)
 
 Summed naively in float, x, y and theta lose resolution without bound (at theta ~ 3,000 rad a
@@ -67,8 +67,19 @@ def step(st: Steps, dw_r: sp.Expr, dw_l: sp.Expr, d_alpha: sp.Expr
     """(the absolute [x, y, theta], the parts ``NAMES``) after a step from the increments
     of the wheel angles relative to the body and of alpha (module docstring)."""
     x_o, y_o, turns, x_l, y_l, th_l, x_c, y_c, th_c = SYMBOLS
-    dth = st.add("odo_dtheta", s.R * (dw_r - dw_l) / (2 * s.b))
-    ds = st.add("odo_ds", s.R * ((dw_r + dw_l) / 2 + d_alpha))
+    # The geometry of [odometry] as differences from p's R and b (0: p's, bit for bit):
+    # theta += (R_r dphi_r - R_l dphi_l) / (2 b'), ds = (R_r dphi_r + R_l dphi_l) / 2, with
+    # dphi = dw + d_alpha (the encoders read phi - alpha), R_r = R + d_radius_right,
+    # R_l = R + d_radius_left, b' = b + d_half_track; written as p's R times the increments plus
+    # the differences times theirs, so that with the differences 0 the second terms vanish.
+    odo = {g.name: g.symbol for g in s.ODOMETRY_SETTINGS}
+    dr_r, dr_l = odo["d_radius_right"], odo["d_radius_left"]
+    half_track = s.b + odo["d_half_track"]
+    dphi_r, dphi_l = dw_r + d_alpha, dw_l + d_alpha
+    dth = st.add("odo_dtheta", s.R * (dw_r - dw_l) / (2 * half_track)
+                 + (dr_r * dphi_r - dr_l * dphi_l) / (2 * half_track))
+    ds = st.add("odo_ds", s.R * ((dw_r + dw_l) / 2 + d_alpha)
+                + (dr_r * dphi_r + dr_l * dphi_l) / 2)
     th_mid = st.add("odo_theta_mid", th_l + (th_c + dth / 2))
     one, zero = sp.Integer(1), sp.Integer(0)
     xo, xl, xc = _add(st, "x", x_o, x_l, x_c, ds * sp.cos(th_mid), one, zero, one)

@@ -308,6 +308,20 @@ _RANGE_SETTINGS: tuple[Gain, ...] = (
              "accelerometer full-scale range: |accel_i| beyond it rejects the accel sample"),
 )
 
+# The odometry's geometry where it differs from p's R and b (a robot file's [odometry]
+# radius_right, radius_left, half_track, calibrated: runtime/calibration): differences from p's,
+# 0 = p's. Last in both estimators' config vectors.
+ODOMETRY_SETTINGS: tuple[Gain, ...] = (
+    _setting("d_radius_right", 0.0, "m", (0, 1, 0),
+             "odometry: the right wheel's radius minus p's R ([odometry] radius_right - R)",
+             positive=False),
+    _setting("d_radius_left", 0.0, "m", (0, 1, 0),
+             "odometry: the left wheel's radius minus p's R ([odometry] radius_left - R)",
+             positive=False),
+    _setting("d_half_track", 0.0, "m", (0, 1, 0),
+             "odometry: the half-track minus p's b ([odometry] half_track - b)", positive=False),
+)
+
 # The EKF (derive/estimation/ekf.py): process noise of the model, the accelerometer model's
 # error,
 # the initial uncertainty. Defaults tuned in the study (runtime/studies/designs, README).
@@ -345,6 +359,7 @@ EKF_SETTINGS: tuple[Gain, ...] = (
     _setting("reject_limit", 25.0, "1", DIMLESS,
              "steps in a row with a rejected sample after which the EKF re-initialises "
              "itself (derive/estimation/robust.py)"),
+    *ODOMETRY_SETTINGS,
 )
 
 # The complementary filter (derive/estimation/filters.py): fixed time constants and bandwidths.
@@ -359,4 +374,5 @@ CF_SETTINGS: tuple[Gain, ...] = (
     _setting("tau_bias_x", 2.0, "s", (0, 0, 1),
              "time constant of the roll-gyro bias low-pass"),
     *_RANGE_SETTINGS,
+    *ODOMETRY_SETTINGS,
 )

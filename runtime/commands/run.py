@@ -95,3 +95,20 @@ def cmd_audit(args: argparse.Namespace) -> int:
     else:
         say(audit_summary())
     return EXIT["ok"]
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """``sbtwr calibrate umbmark|distance``: the forms and scenarios, or with ``--measured`` the
+    robot file with its calibrated ``[odometry]`` (``sbtwr.calibration``)."""
+    from ..calibration import distance, umbmark
+
+    mod = umbmark if args.what == "umbmark" else distance
+    if args.measured is not None:
+        written = mod.calibrate(args.robot, args.measured, args.out)
+    elif args.what == "umbmark":
+        written = umbmark.forms(args.robot, args.out, args.side)
+    else:
+        written = distance.forms(args.robot, args.out, args.length)
+    for path in written:
+        say(f"wrote {path}")
+    return EXIT["ok"]

@@ -10,7 +10,7 @@ from pathlib import Path
 from ..core.schema import Number
 from ..identify import commands as identify_commands
 from .options import Opt, common_opts, figure_opts, force_opt, opt, set_opt
-from .run import cmd_animate, cmd_audit, cmd_pil, cmd_simulate
+from .run import cmd_animate, cmd_audit, cmd_calibrate, cmd_pil, cmd_simulate
 from .studies import (
     cmd_adaptive,
     cmd_compare,
@@ -165,4 +165,15 @@ def _sweep_commands() -> Table:
                 action="store_true"),
             *figure_opts(), force_opt(), *common_opts()]),
         "audit": ("print the audit summary", cmd_audit, common_opts()),
+        "calibrate": ("odometry calibration with a tape measure: 'umbmark' (the radius ratio "
+                      "and the half-track) or 'distance' (the mean radius)", cmd_calibrate, [
+            opt("what", help="umbmark or distance", choices=("umbmark", "distance")),
+            opt("--robot", help="a bundled robot's name or a robot file", required=True),
+            opt("--out", help="directory to write into", type=Path, required=True),
+            opt("--measured", help="the filled form: write DIR/robot.toml with [odometry]",
+                type=Path, default=None),
+            opt("--side", help="umbmark: the square's side (m)", type=float, default=4.0),
+            opt("--length", help="distance: the straight run's length (m)", type=float,
+                default=5.0),
+            *common_opts()]),
     }

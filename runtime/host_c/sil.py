@@ -179,6 +179,9 @@ class SilLoop(LoopBackend):
         self.name = controller if isinstance(controller, str) else controller.name
         self.cfg = cfg or SimConfig()
         self.cfg.validate()
+        if self.cfg.wheels:  # the C plant (csrc/sil_plant.c) has the model's equal wheels
+            raise SimulationError("SimConfig.wheels: the C SIL plant has equal wheels; run "
+                                  "unequal wheels in the compiled loop (sbtwr.sim)")
         self.real = real
         clib.real_flags(real)
         d = clib.c_dir(directory)
@@ -214,10 +217,11 @@ class SilLoop(LoopBackend):
         return SimulationError(f"the C controller or estimator refused its parameters, gains, "
                                f"settings or initial values: {label}")
 
-    def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None
-                 ) -> tuple[np.ndarray, np.ndarray, int]:
+    def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None,
+                 wheels: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """``sil_run`` over the run (``csrc/sil_loop.c``); SimulationError if a C init refuses
-        its parameters, gains or settings."""
+        its parameters, gains or settings. ``wheels`` is empty: the C plant has equal wheels
+        (``__init__`` refuses ``SimConfig.wheels``)."""
         cfg, n, lay = self.cfg, args.n, self.layout
         LOG = np.empty((n, lay.n_log))  # the loop writes every row up to the steps it took
         SLOW = np.empty((n // args.theta_every if lay.n_slow else 0, lay.n_slow))

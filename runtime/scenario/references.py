@@ -17,6 +17,9 @@ theta_r_dot = omega_r (tests check it by finite differences). Shapes of a scenar
 * turn: turning in place (v_r = 0) by an angle, from rest to rest; it then holds still.
 * multisine: speed and yaw rate as sums of sines under a rising envelope, for identification
   experiments (``runtime.scenario.multisine``).
+* square: UMBmark's square (``runtime.scenario.square``): four legs of ``side`` m, each
+  followed by a turn in place of 90 degrees, clockwise or counter-clockwise, every leg and turn
+  from rest to rest; it then holds still at the start.
 
 From Python, ``from_points`` builds a waypoint path from an array and ``from_function`` wraps a
 callable of time; both go through the same validation as a scenario's table.
@@ -38,6 +41,7 @@ from ..robot.params import table_i
 from . import multisine
 from . import waypoints as paths
 from .feasibility import default_accel
+from .square import DIRECTIONS, SquareReference
 from .trajectory import Reference, ReferenceSpecError
 
 # psi -> (x, y, x', y', x'', y'', x''', y'''), primes d/dpsi
@@ -57,6 +61,9 @@ SHAPES: dict[str, str] = {
     "multisine": "speed and yaw rate as sums of sines (runtime/scenario/multisine.py): speed "
                  "[m/s] (mean), frequencies [Hz], speed_amplitudes [m/s], yaw_amplitudes "
                  "[rad/s], phases [rad] (Schroeder's by default), ramp [s]",
+    "square": "UMBmark square: side [m], direction 'cw' or 'ccw', speed [m/s] on the legs, "
+              "rate [rad/s] of the turns in place at the corners, start [x, y], heading [rad]; "
+              "stops at the start",
 }
 _COMMON = {"shape", "ramp", "allow_infeasible"}
 _KEYS: dict[str, set[str]] = {
@@ -67,6 +74,7 @@ _KEYS: dict[str, set[str]] = {
     "turn": _COMMON | {"angle", "rate", "heading", "start"},
     "multisine": _COMMON | {"speed", "frequencies", "speed_amplitudes", "yaw_amplitudes",
                             "phases"},
+    "square": _COMMON | {"side", "direction", "speed", "rate", "heading", "start"},
 }
 
 
@@ -286,6 +294,8 @@ def make_reference(spec: Mapping[str, object], base_dir: Path | None = None,
     allow = _flag(spec, "allow_infeasible")
     if shape == "multisine":
         return multisine.make(spec, frozen, ramp, allow)
+    if shape == "square":
+        return _square(spec, frozen, ramp, allow)
     if shape in ("waypoints", "turn"):
 
         if ramp <= 0:
@@ -321,6 +331,24 @@ def make_reference(spec: Mapping[str, object], base_dir: Path | None = None,
         size = _num(spec, "size", positive=True)
         curve, rate = _figure8(size, x0, y0), 2 * np.pi / _num(spec, "period", positive=True)
     return CurveReference(str(shape), frozen, curve, rate, ramp, allow_infeasible=allow)
+
+
+def _square(spec: Mapping[str, object], frozen: tuple[tuple[str, object], ...], ramp: float,
+            allow: bool) -> Reference:
+    direction = spec.get("direction")
+    if direction not in DIRECTIONS:
+        raise ReferenceSpecError(f"reference: direction = {_short(direction)}: must be one of "
+                                 f"{', '.join(map(repr, DIRECTIONS))}")
+    if ramp <= 0:
+        raise ReferenceSpecError(f"reference: ramp = {ramp!r} must be > 0 for square (every "
+                                 "leg and turn is from rest to rest)")
+    x0, y0 = _start(spec)
+    return SquareReference("square", frozen, x0=x0, y0=y0, heading=_num(spec, "heading", 0.0),
+                           side=_num(spec, "side", positive=True),
+                           direction=DIRECTIONS[str(direction)],
+                           speed=_num(spec, "speed", positive=True),
+                           rate=_num(spec, "rate", positive=True), ramp=ramp,
+                           allow_infeasible=allow)
 
 
 def _nonzero(spec: Mapping[str, object], key: str) -> float:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..control import controllers
-from ..core import layout
+from ..core import defaults, layout
 from ..core.artifacts import load_json
 from ..core.errors import InputError, describe, did_you_mean, key, one_line
 from ..core.schema import (
@@ -41,6 +41,7 @@ from ..core.schema import (
 from ..estimation import sensors as sensing
 from ..results import metrics
 from ..robot import motors as motor_tables
+from ..robot import odometry as odometry_mod
 from ..robot import params
 from ..robot.params import ParameterError, ParameterSet
 from ..sim import faults
@@ -51,6 +52,8 @@ from .references import Reference, ReferenceSpecError, make_reference
 #: turned into lambda on the controller's model by the generated ``fbfn_rates``, the initial
 #: weights in units of the networks' output scale; generated/learning_rates.json).
 RATES = ("printed", "invariant")
+#: the default (``core/defaults.toml`` controller.rates): what passes on every robot
+DEFAULT_RATES: str = defaults.get("controller.rates")
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "bundled"
 #: The longest run a scenario may ask for, in control periods (the time series of one run are
@@ -113,6 +116,14 @@ def spec() -> Table:
             "parameters": Text(default="table1", nonempty=True,
                                help="'table1' or a parameter TOML file"),
             "scale": scale,
+            "wheels": Table({
+                "right": Number("m", gt=0.0, help="the right wheel's rolling radius"),
+                "left": Number("m", gt=0.0, help="the left wheel's rolling radius"),
+            }, default=None, help="unequal wheels: the plant's own radii (default: both the "
+                                  "parameters' R, after scale)"),
+            "half_track": Number("m", default=None, gt=0.0,
+                                 help="the plant's half-track b (default: the parameters', "
+                                      "after scale)"),
             "friction": sim["friction"],
             "events": TableList(Table({
                 "t": Number("s", ge=0.0, help="from this time on"),
@@ -137,10 +148,14 @@ def spec() -> Table:
             "supply": Number("V", default=None, gt=0.0,
                              help="voltage output: the supply the output stage measures "
                                   "(default: the plant's [motors] voltage_max)"),
-            "rates": Choice(RATES, default="printed",
+            "rates": Choice(RATES, default=DEFAULT_RATES,
                             help="fbfn: the printed lambda gains, or robot-invariant rates rho"),
             "rho": Number("1/s^2", default=_rho_default(), gt=0.0,
                           help="fbfn, rates = 'invariant': the six adaptation rates"),
+            "odometry": Table(dict(odometry_mod.spec().fields), default=None,
+                              help="the estimator's odometry (radius_right, radius_left, "
+                                   "half_track; default: the parameter file's [odometry], "
+                                   "else its R and b)"),
         }, help="the controller and its model"),
         "simulation": Table({**{k: sim[k] for k in ("dt", "substeps", "torque_limit",
                                                     "fall_angle")},
@@ -190,7 +205,7 @@ class Scenario:
     #: voltage output (``sim.output``): the plant's and the controller's motors, the supply
     drive: MotorDrive | None = None
     #: fbfn's learning rates: "printed" or "invariant" (with ``rho``, 1/s^2)
-    rates: str = "printed"
+    rates: str = DEFAULT_RATES
     rho: float = field(default_factory=lambda: _rho_default())
     #: every section as checked by ``spec()`` (defaults filled in)
     settings: Mapping[str, Any] = field(default_factory=dict)
@@ -201,6 +216,9 @@ class Scenario:
     sensors: sensing.SensorSpec | None = None
     #: [estimator] kind (``sensing.ESTIMATOR_KINDS``): "ideal" without [sensors]
     estimator: str = "ideal"
+    #: [plant] wheels: the plant's radii (R_right, R_left) [m] when they differ (``sim.wheels``
+    #: is then set); None: both the plant's R
+    wheels: tuple[float, float] | None = None
     #: [[faults]] (``sbtwr.sim.faults``) and [simulation] backend
     faults: tuple[faults.Fault, ...] = ()
     backend: str = "host"
@@ -515,6 +533,27 @@ def _scaled(base: ParameterSet, factors: Mapping[str, float], loc: Loc) -> Param
         raise ScenarioError(str(err)) from None
 
 
+def _plant_geometry(plant: ParameterSet, pl: Mapping[str, Any], loc: Loc
+                    ) -> tuple[ParameterSet, tuple[float, float] | None]:
+    """[plant] wheels and half_track over the (scaled) parameters: b = half_track, R = the
+    wheels' mean; the radii (right, left) when they differ (the plant then rolls on them,
+    ``derive/model/wheels.py``), else None."""
+    changes = {}
+    if pl["half_track"] is not None:
+        changes["b"] = pl["half_track"]
+    w = pl["wheels"]
+    if w is not None:
+        changes["R"] = (w["right"] + w["left"]) / 2
+    if changes:
+        try:
+            plant = plant.replace(**changes)
+        except ParameterError as err:
+            raise ScenarioError(f"{loc.source}: [{loc.field}]: {one_line(str(err))}") from None
+    if w is None or w["right"] == w["left"]:
+        return plant, None
+    return plant, (float(w["right"]), float(w["left"]))
+
+
 def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
            changes: Mapping[str, Any] | None, origin: str) -> Scenario:
     if changes:
@@ -526,6 +565,7 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
     pl_loc = root.child("plant")
     plant = _scaled(_param_set(pl_loc.child("parameters"), pl["parameters"]), pl["scale"],
                     pl_loc.child("scale"))
+    plant, wheels = _plant_geometry(plant, pl, pl_loc)
     events = []
     for i, ev in enumerate(pl["events"]):
         ev_loc = pl_loc.child("events").child(i)
@@ -536,6 +576,8 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
     kind = ct["kind"]
     cparams = _scaled(_param_set(ct_loc.child("parameters"), ct["parameters"]), ct["scale"],
                       ct_loc.child("scale"))
+    if ct["odometry"] is not None:  # over the parameter file's [odometry]
+        cparams = cparams.with_odometry(odometry_mod.Odometry(**ct["odometry"]))
     # after the parameters: a waypoint path's default a_max follows from the model; a path's
     # file is found beside the scenario file being loaded
     base_dir = Path(source).parent if path_kind(source) == "file" else Path.cwd()
@@ -568,11 +610,7 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
                     fall_angle=sm["fall_angle"], friction=pl["friction"],
                     output=ct["output"],
                     inductive=drive is not None and plant.motors is not None
-                    and plant.motors.inductive)
-    if ct["rates"] == "invariant" and not controllers.load(
-            controllers.with_rules(kind, None)).adaptive:
-        raise ct_loc.child("rates").error("invariant", f"only for an adaptive controller; "
-                                                       f"kind = {kind!r}")
+                    and plant.motors.inductive, wheels=wheels is not None)
     dt_given = "simulation.dt" in origins
     changed_duration = changes is not None and "duration" in changes
     _check_steps(s["duration"], sim.dt, root,
@@ -610,6 +648,7 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
         origins=origins,
         sensors=sensors,
         estimator=estimator,
+        wheels=wheels,
         faults=faults.build(s["faults"], root.child("faults")),
         backend=sm["backend"],
     )

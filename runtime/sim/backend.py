@@ -5,6 +5,7 @@ backend (the compiled loop ``sbtwr.sim.loop.ClosedLoop``, the SIL loop
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,7 +14,15 @@ from ..core import layout
 from ..estimation.estimators import Estimator
 from ..estimation.sensors import SensorErrors, draw_errors
 from .args import RunArgs, check_run_args
-from .config import THETA_EVERY, MotorDrive, Sensing, SimConfig, SimulationError, vector
+from .config import (
+    THETA_EVERY,
+    MotorDrive,
+    Sensing,
+    SimConfig,
+    SimulationError,
+    vector,
+    wheel_tail,
+)
 from .result import Layout, SimResult, assemble_result
 
 
@@ -55,6 +64,7 @@ class LoopBackend:
         xhat0: np.ndarray | None = None,
         errors: SensorErrors | None = None,
         drive: MotorDrive | None = None,
+        wheels: Sequence[float] | None = None,
     ) -> SimResult:
         """Simulate len(ref) - 1 control periods.
 
@@ -66,7 +76,8 @@ class LoopBackend:
         as is the estimator's state in a measured loop. Measured loop only: xhat0 the
         estimator's initial estimate (default x0), errors the sensor errors of the run
         (default: drawn from the spec's seed). drive: the motors (required with ``output =
-        "voltage"`` and only then; the currents start at 0). Sizes are those of
+        "voltage"`` and only then; the currents start at 0). wheels: the plant's wheel radii
+        [R_right, R_left] (m), required with ``SimConfig.wheels`` and only then. Sizes are those of
         ``generated/parameters.json``, ``controllers.json`` and ``motors.json``. Raises
         SimulationError on bad input.
         """
@@ -76,16 +87,16 @@ class LoopBackend:
             raise SimulationError("a MotorDrive is required with output = 'voltage' and "
                                   "only then")
         meas = self._measured_inputs(args, xhat0, errors)
-        LOG, SLOW, done = self._execute(args, meas, drive)
+        LOG, SLOW, done = self._execute(args, meas, drive, wheel_tail(self.cfg, wheels))
         est = self.estimator
         return assemble_result(self.cfg, args, LOG[:done], SLOW, self.layout, self.diag_names,
                                est0=None if meas is None else meas.est0,
                                est_names=() if est is None else est.est_names)
 
-    def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None
-                 ) -> tuple[np.ndarray, np.ndarray, int]:
+    def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None,
+                 wheels: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """(LOG (>= done, n_log), SLOW (n // theta_every, n_slow), steps taken): rows as
-        ``Layout``."""
+        ``Layout``; ``wheels`` the gains' tail of ``SimConfig.wheels`` (``wheel_tail``)."""
         raise NotImplementedError
 
     def estimator_config(self) -> np.ndarray:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -34,6 +35,24 @@ class SimulationError(InputError):
     """Bad simulation input (names the bad value)."""
 
 
+#: The plant's wheel radii [R_right, R_left] at the tail of a loop's gains (``SimConfig.wheels``).
+N_WHEELS = 2
+
+
+def wheel_tail(cfg: SimConfig, wheels: Sequence[float] | None) -> np.ndarray:
+    """The gains' tail of ``SimConfig.wheels``: the plant's radii [R_right, R_left] checked
+    (> 0 m), or nothing; SimulationError if given without ``cfg.wheels`` or missing with it."""
+    if cfg.wheels != (wheels is not None):
+        raise SimulationError("wheels [R_right, R_left] are required with SimConfig.wheels and "
+                              "only then")
+    if wheels is None:
+        return np.zeros(0)
+    w = vector("wheels", np.asarray(wheels, dtype=float), N_WHEELS)
+    if np.any(w <= 0):
+        raise SimulationError(f"wheels = {w.tolist()!r}: radii must be > 0 m")
+    return w
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Fixed settings of a closed loop (changing them compiles a new loop). The defaults here
@@ -47,6 +66,10 @@ class SimConfig:
     compiled: bool = True  # False: CasADi's virtual machine (no C compiler needed)
     output: str = "torque"  # "torque" (ideal actuators) or "voltage" (motors, MotorDrive)
     inductive: bool = False  # voltage output: the currents are states (plant inductance > 0)
+    #: the plant rolls on wheel radii of its own, ``run(wheels=[R_right, R_left])``: the
+    #: generated ``dynamics_wheels``, ``spin_rates_wheels``, ``dynamics_motors[_l0]_wheels``
+    #: (derive/model/wheels.py); the radii travel at the gains' tail (``N_WHEELS``)
+    wheels: bool = False
 
     @property
     def voltage(self) -> bool:
@@ -57,6 +80,11 @@ class SimConfig:
     def n_current(self) -> int:
         """Motor currents among the plant's states (2 with inductive motors, else 0)."""
         return 2 if self.inductive else 0
+
+    @property
+    def n_wheels(self) -> int:
+        """Entries of the plant's wheel radii at the gains' tail (``N_WHEELS`` or 0)."""
+        return N_WHEELS if self.wheels else 0
 
     @property
     def h(self) -> float:

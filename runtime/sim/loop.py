@@ -235,11 +235,12 @@ class ClosedLoop(LoopBackend):
         """Former name of ``runner`` in a measured loop."""
         return self.runner
 
-    def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None
-                 ) -> tuple[np.ndarray, np.ndarray, int]:
+    def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None,
+                 wheels: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """The runner over the run: z0 by part, the stages' inputs (``sbtwr.sim.step``)."""
         ctl, cfg, shape = self.controller, self.cfg, self.shape
         g = np.concatenate([args.gains, drive.vector()]) if drive is not None else args.gains
+        g = np.concatenate([g, wheels])  # the plant's radii, SimConfig.wheels
         if meas is None:
             z0 = initial_state(ctl, cfg, shape, x=args.x0, theta=args.theta0)
             sens, consts = np.zeros((args.n, 0)), np.zeros(0)

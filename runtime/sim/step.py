@@ -61,13 +61,35 @@ def status(alive: ca.SX, values: Sequence[ca.SX], alpha_next: ca.SX, fall_angle:
     return ok, code, finite
 
 
-def friction_torque(x: ca.SX, p: ca.SX, c: float) -> ca.SX:
+def friction_torque(x: ca.SX, p: ca.SX, c: float, wheels: ca.SX | None = None) -> ca.SX:
     """Viscous wheel friction -c w [N m], w the relative spin of each wheel (v +- b omega)/R -
-    omega_alpha (derived: derive.model's wheel kinematics); the right wheel (+) first, as u."""
+    omega_alpha (derived: derive.model's wheel kinematics; unequal wheels: each on its own
+    radius, derive/model/wheels.py); the right wheel (+) first, as u."""
     ps, xs = layout.parameters(), layout.state()
     R, b = p[ps.index("R")], p[ps.index("b")]
+    R_r, R_l = (R, R) if wheels is None else (wheels[0], wheels[1])
     om_a, v, om = x[xs.index("omega_alpha")], x[xs.index("v")], x[xs.index("omega")]
-    return -c * ca.vertcat((v + b * om) / R - om_a, (v - b * om) / R - om_a)
+    return -c * ca.vertcat((v + b * om) / R_r - om_a, (v - b * om) / R_l - om_a)
+
+
+def true_wheel_rates(x: ca.SX, pp: ca.SX, wheels: ca.SX | None) -> ca.SX:
+    """The plant's wheel rates relative to the body: the generated ``wheel_rates``, or with
+    unequal wheels the spin rates minus omega_alpha (derive/model/sensor_models.py: the
+    encoders read phi - alpha)."""
+    if wheels is None:
+        return artifacts.function("wheel_rates")(x, pp)
+    nx = len(layout.state())
+    return (artifacts.function("spin_rates_wheels")(x[:nx], pp, wheels)
+            - x[layout.state().index("omega_alpha")])
+
+
+def _plant_fn(name: str, wheels: ca.SX | None) -> Callable[..., ca.SX]:
+    """The generated plant function ``name``, or its unequal-wheels twin ``<name>_wheels``
+    with the radii as its last argument."""
+    if wheels is None:
+        return artifacts.function(name)
+    fn = artifacts.function(f"{name}_wheels")
+    return lambda *args: fn(*args, wheels)
 
 
 def _motor_index(name: str) -> int:
@@ -82,13 +104,13 @@ def motor_friction(w: ca.SX, m: ca.SX) -> ca.SX:
 
 
 def motor_log(u: ca.SX, V: ca.SX, duty: ca.SX, i_end: ca.SX, xn: ca.SX, pp: ca.SX, m_p: ca.SX,
-              tau_exp: ca.SX) -> ca.SX:
+              tau_exp: ca.SX, wheels: ca.SX | None = None) -> ca.SX:
     """The motor series of a period (``MOTOR_SERIES``): voltages and duties of the output
     stage, currents and motor torques at the period's end, saturated (the output stage's
     expected torque differs from the command)."""
     k_t = m_p[_motor_index("torque_constant")]
     ratio = pp[layout.parameters().index("gear_ratio")]
-    tau_m = ratio * k_t * i_end - motor_friction(artifacts.function("wheel_rates")(xn, pp), m_p)
+    tau_m = ratio * k_t * i_end - motor_friction(true_wheel_rates(xn, pp, wheels), m_p)
     sat = ca.logic_or(ca.fabs(tau_exp[0] - u[0]) > 1e-9 * (1 + ca.fabs(u[0])),
                       ca.fabs(tau_exp[1] - u[1]) > 1e-9 * (1 + ca.fabs(u[1])))
     return ca.vertcat(V, duty, i_end, tau_m, sat)
@@ -136,6 +158,7 @@ class _Period:
     m_p: ca.SX
     m_c: ca.SX
     drive: ca.SX
+    wheels: ca.SX | None  # the plant's radii (``SimConfig.wheels``), else None
 
     @property
     def inputs(self) -> list[ca.SX]:
@@ -150,7 +173,8 @@ def _symbols(controller: Controller, cfg: SimConfig, shape: LoopShape) -> _Perio
     parts = z_parts(controller, cfg, shape)
     npar = len(layout.parameters())
     ng, nm = len(controller.gain_names), (n_motor() if cfg.voltage else 0)
-    g_all = ca.SX.sym("gains", ng + (2 * nm + len(drive_names()) if cfg.voltage else 0))
+    nd = 2 * nm + len(drive_names()) if cfg.voltage else 0  # the motor drive's entries
+    g_all = ca.SX.sym("gains", ng + nd + cfg.n_wheels)
     n_sens = n_consts = 0
     if shape.measured:
         n_sens = sens_columns()["enc_valid"].stop
@@ -164,7 +188,8 @@ def _symbols(controller: Controller, cfg: SimConfig, shape: LoopShape) -> _Perio
     return _Period(z, ca.SX.sym("ref", len(layout.reference())), ca.SX.sym("p_plant", npar),
                    ca.SX.sym("p_ctrl", npar), g_all, ca.SX.sym("sens", n_sens),
                    ca.SX.sym("consts", n_consts), part, g_all[:ng], g_all[ng:ng + nm],
-                   g_all[ng + nm:ng + 2 * nm], g_all[ng + 2 * nm:])
+                   g_all[ng + nm:ng + 2 * nm], g_all[ng + 2 * nm:ng + nd],
+                   g_all[ng + nd:] if cfg.wheels else None)
 
 
 def drive_names() -> list[str]:
@@ -175,23 +200,26 @@ def _n_mount() -> int:
     return artifacts.function("sensors").size1_in(3)
 
 
-def held_input(cfg: SimConfig, pp: ca.SX, s: ca.SX, q: ca.SX) -> ca.SX:
+def held_input(cfg: SimConfig, pp: ca.SX, s: ca.SX, q: ca.SX, wheels: ca.SX | None = None
+               ) -> ca.SX:
     """What the plant holds over one RK4 step from state s under queue entry q: the torque
     (with the wheel friction at s), or the motor voltages (q's tail)."""
     nu = len(layout.inputs())
     if cfg.voltage:
         return q[nu:]
-    return q + friction_torque(s, pp, cfg.friction) if cfg.friction else q
+    return q + friction_torque(s, pp, cfg.friction, wheels) if cfg.friction else q
 
 
-def plant_rate(cfg: SimConfig, pp: ca.SX, m_p: ca.SX, s: ca.SX, held: ca.SX) -> ca.SX:
+def plant_rate(cfg: SimConfig, pp: ca.SX, m_p: ca.SX, s: ca.SX, held: ca.SX,
+               wheels: ca.SX | None = None) -> ca.SX:
     """d[x; cur]/dt under the held input: the generated ``dynamics`` (torque output),
-    ``dynamics_motors`` (inductive motors) or ``dynamics_motors_l0``."""
+    ``dynamics_motors`` (inductive motors) or ``dynamics_motors_l0``; with the plant's own
+    ``wheels`` their unequal-wheels twins (derive/model/wheels.py)."""
     if not cfg.voltage:
-        return artifacts.function("dynamics")(s, held, pp)
+        return _plant_fn("dynamics", wheels)(s, held, pp)
     if cfg.inductive:
-        return artifacts.function("dynamics_motors")(s, held, pp, m_p)
-    return artifacts.function("dynamics_motors_l0")(s, held, pp, m_p)[0]
+        return _plant_fn("dynamics_motors", wheels)(s, held, pp, m_p)
+    return _plant_fn("dynamics_motors_l0", wheels)(s, held, pp, m_p)[0]
 
 
 @dataclass
@@ -216,7 +244,8 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
     x, cur, phi = io.part["x"], io.part["cur"], io.part["phi"]
     q1 = io.queue(2)[1]
     s = ca.vertcat(x, cur)
-    xdot = plant_rate(cfg, io.pp, io.m_p, s, held_input(cfg, io.pp, s, q1))[:nx]
+    xdot = plant_rate(cfg, io.pp, io.m_p, s, held_input(cfg, io.pp, s, q1, io.wheels),
+                      io.wheels)[:nx]
     mount, cpr = io.consts[:_n_mount()], io.consts[_n_mount()]
     gyro, accel, wheel = artifacts.function("sensors")(x, xdot, io.pp, mount, phi)
     count = count_resolution(cpr)
@@ -251,8 +280,8 @@ def _output(io: _Period, cfg: SimConfig, shape: LoopShape, u: ca.SX, xhat: ca.SX
     (V, duty, tau_expected) with voltage output."""
     if not cfg.voltage:
         return ca.fmin(cfg.torque_limit, ca.fmax(-cfg.torque_limit, u)), ()
-    rates = artifacts.function("wheel_rates")
-    w = rates(xhat, io.pc) if shape.measured else rates(io.part["x"], io.pp)
+    w = (artifacts.function("wheel_rates")(xhat, io.pc) if shape.measured
+         else true_wheel_rates(io.part["x"], io.pp, io.wheels))
     V, duty, _, tau_exp = artifacts.function("output_stage")(u, w, io.pc, io.m_c, io.drive)
     return ca.vertcat(tau_exp, V), (V, duty, tau_exp)
 
@@ -264,13 +293,13 @@ def _integrate(io: _Period, cfg: SimConfig, shape: LoopShape, before: ca.SX, aft
     (u_{k-d}); without a delay stage both are this period's."""
     nx, nc = len(layout.state()), cfg.n_current
     r = shape.delay_steps % cfg.substeps
-    rates = artifacts.function("spin_rates")
+    rates = _plant_fn("spin_rates", io.wheels)
     zn = ca.vertcat(io.part["x"], io.part["cur"], *([io.part["phi"]] if shape.measured else []))
     for j in range(cfg.substeps):
-        held = held_input(cfg, io.pp, zn[:nx], before if j < r else after)
+        held = held_input(cfg, io.pp, zn[:nx], before if j < r else after, io.wheels)
 
         def rhs(zz: ca.SX, held: ca.SX = held) -> ca.SX:
-            dx = plant_rate(cfg, io.pp, io.m_p, zz[:nx + nc], held)
+            dx = plant_rate(cfg, io.pp, io.m_p, zz[:nx + nc], held, io.wheels)
             return ca.vertcat(dx, rates(zz[:nx], io.pp)) if shape.measured else dx
 
         zn = rk4(rhs, zn, cfg.h)
@@ -304,9 +333,9 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
     S, r = cfg.substeps, shape.delay_steps % cfg.substeps
     if cfg.voltage:
         u_applied = u  # the command (the motors' torques are in the motor series)
-        i_end = curn if cfg.inductive else artifacts.function("dynamics_motors_l0")(
+        i_end = curn if cfg.inductive else _plant_fn("dynamics_motors_l0", io.wheels)(
             xn, after[nu:], io.pp, io.m_p)[1]
-        mlog = motor_log(u, motor[0], motor[1], i_end, xn, io.pp, io.m_p, motor[2])
+        mlog = motor_log(u, motor[0], motor[1], i_end, xn, io.pp, io.m_p, motor[2], io.wheels)
     else:
         u_applied = (r * before + (S - r) * after) / S if smp else q
         mlog = ca.SX(0, 1)

@@ -261,7 +261,8 @@ def _markdown(specs: list[dict[str, Any]], objs: Mapping[tuple[str, str], dict[s
     out = [
         "Measured by `make bench` (`bench/embedded.py`): `sbtwr_controller.c` "
         f"cross-compiled with `{flags}` and run on `qemu-system-arm -M mps2-an386` "
-        "(`runtime/qemu.py`; newlib + libm, semihosting). Deterministic for a given toolchain:",
+        "(`runtime/target/qemu.py`; newlib + libm, semihosting). Deterministic for a given "
+        "toolchain:",
         "",
         *[f"* {t}" for t in tools],
         "",
@@ -308,6 +309,15 @@ def _markdown(specs: list[dict[str, Any]], objs: Mapping[tuple[str, str], dict[s
         "",
         ".data and .bss are 0: the library has no mutable static state (the caller owns each "
         "controller's state struct).",
+    ]
+    return "\n".join(out + _stack_lines(specs, objs, targets)) + "\n"
+
+
+def _stack_lines(specs: list[dict[str, Any]], objs: Mapping[tuple[str, str], dict[str, Any]],
+                 targets: Mapping[str, dict[str, Any]]) -> list[str]:
+    """The report's stack section: static bounds along each step's chain and the measured
+    high-water marks."""
+    out = [
         "",
         "### Stack (bytes)",
         "",
@@ -329,6 +339,5 @@ def _markdown(specs: list[dict[str, Any]], objs: Mapping[tuple[str, str], dict[s
                 out.append(f"| `{c['prefix']}` | {real} {opt} | {total} | {chain} | "
                            f"{measured} |")
     dyn = sorted({f for o in objs.values() for f in o["non_static"]})
-    out += ["", "Every frame is static (no VLA, no alloca)." if not dyn else
+    return [*out, "", "Every frame is static (no VLA, no alloca)." if not dyn else
             "Frames that are not static: " + ", ".join(dyn) + "."]
-    return "\n".join(out) + "\n"

@@ -10,13 +10,10 @@ import ast
 from collections import defaultdict
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {"runtime": "sbtwr", "derive": "sbtwr.derive"}
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 80
-PENDING = "on main until the loop's unification and the CLI's split land"
 
 #: Modules that may import the package's own modules inside functions, and why.
 LAZY_IMPORTS = {
@@ -157,12 +154,10 @@ def _sizes():
                     yield rel, node.name, node.end_lineno - node.lineno + 1
 
 
-@pytest.mark.xfail(strict=True, reason=PENDING)
 def test_no_module_over_600_lines():
     assert [(f, n) for f, name, n in _sizes() if name is None and n > MAX_MODULE_LINES] == []
 
 
-@pytest.mark.xfail(strict=True, reason=PENDING)
 def test_no_function_over_80_lines():
     assert [(f, name, n) for f, name, n in _sizes()
             if name is not None and n > MAX_FUNCTION_LINES] == []

@@ -137,7 +137,6 @@ def derive_rotors(rotors: Rotors, radii: tuple[sp.Expr, sp.Expr] | None = None) 
 
 def _derive(rotors: Rotors | None, with_bodies: bool,
             radii: tuple[sp.Expr, sp.Expr] | None = None) -> Mechanics:
-    t = me.dynamicsymbols._t
     q = me.dynamicsymbols("x y theta alpha phi_r phi_l")
     qx, qy, qth, qal, qpr, qpl = q
     nu_t = me.dynamicsymbols("omega_alpha v omega")
@@ -211,6 +210,19 @@ def _derive(rotors: Rotors | None, with_bodies: bool,
         frame=N,
     )
     lm.form_lagranges_equations()
+    return _reduce(lm, (N, A, B, WR, WL, P), q, nu_t, constraints, lateral_left, bodies,
+                   rotor_bodies, rotors)
+
+
+def _reduce(lm: me.LagrangesMethod, frames: tuple, q: list, nu_t: list,
+            constraints: list, lateral_left: sp.Expr, bodies: list, rotor_bodies: list,
+            rotors: Rotors | None) -> Mechanics:
+    """Lagrange's equations with multipliers reduced to the 3 speeds nu: the rolling
+    constraints solved for q_dot(nu), the null-space projection S^T eliminating the
+    multipliers (checked), and every expression in the plain state symbols."""
+    N, A, B, WR, WL, P = frames
+    t = me.dynamicsymbols._t
+    qx, qy, qth, qal, _, _ = q
     n = len(q)
     mass_q = lm.mass_matrix[:, :n]
     mass_lambda = lm.mass_matrix[:, n:]

@@ -11,31 +11,18 @@ CLI's ``--set``) changes fields before the check. See ``runtime/scenario/bundled
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..control import controllers
-from ..core import defaults, layout
-from ..core.artifacts import load_json
-from ..core.errors import InputError, describe, did_you_mean, key, one_line
+from ..core import layout
+from ..core.errors import InputError, describe, one_line
 from ..core.schema import (
-    Anything,
-    Array,
-    Choice,
-    Integer,
     Loc,
-    Map,
-    Number,
-    Raw,
-    Table,
-    TableList,
-    Text,
     path_kind,
 )
 from ..estimation import sensors as sensing
@@ -45,26 +32,29 @@ from ..robot import odometry as odometry_mod
 from ..robot import params
 from ..robot.params import ParameterError, ParameterSet
 from ..sim import faults
-from ..sim.loop import OUTPUTS, MotorDrive, SimConfig, settings_spec
+from ..sim.loop import MotorDrive, SimConfig
+from .documents import (
+    SCENARIO_DIR,
+    ScenarioError,
+    apply_changes,
+    available,
+    read_toml,
+    resolve,
+    with_base,
+)
 from .references import Reference, ReferenceSpecError, make_reference
+from .spec import DEFAULT_RATES, LOG_ALL_UP_TO, LOG_EVERY_LONG, rho_default, spec
 
-#: fbfn's learning rates: as printed (the lambda gains), or robot-invariant (rho, 1/s^2,
-#: turned into lambda on the controller's model by the generated ``fbfn_rates``, the initial
-#: weights in units of the networks' output scale; generated/learning_rates.json).
-RATES = ("printed", "invariant")
-#: the default (``core/defaults.toml`` controller.rates): what passes on every robot
-DEFAULT_RATES: str = defaults.get("controller.rates")
-
-SCENARIO_DIR = Path(__file__).resolve().parent / "bundled"
 #: The longest run a scenario may ask for, in control periods (the time series of one run are
 #: held in memory: about 200 bytes per period with the adaptive controller's diagnostics).
 MAX_STEPS = 5_000_000
 #: Where values given by ``load(changes=...)`` come from, in error messages.
 CHANGES = "changes"
 
-
-class ScenarioError(InputError):
-    """A scenario is invalid; names the file, the field and the value."""
+#: Loading and resolving scenarios, and the names kept from before the split into documents.py
+#: and spec.py (callers use them as ``scenarios.<name>``).
+__all__ = ["SCENARIO_DIR", "Event", "Scenario", "ScenarioError", "available", "load", "resolve",
+           "spec"]
 
 
 @dataclass(frozen=True)
@@ -73,115 +63,6 @@ class Event:
 
     t: float
     scale: tuple[tuple[str, float], ...]
-
-
-def _scale_spec() -> Map:
-    return Map(Number(gt=0.0), keys=params.names, what="parameter -> factor > 0",
-               help="multiplicative changes of parameters")
-
-
-def _rho_default() -> float:
-    return float(load_json("learning_rates.json")["proposal"]["rho"])
-
-
-def _coulomb_speed_default() -> float:
-    return float(next(r["default"] for r in motor_tables.layout()  # type: ignore[arg-type]
-                      if r["name"] == "coulomb_speed"))
-
-
-@cache
-def spec() -> Table:
-    """What a scenario document may hold: every section, field, unit and default."""
-    sim = settings_spec()
-    scale = _scale_spec()
-    return Table({
-        "name": Text(default=None, help="shown in tables and figures (default: the file name)"),
-        "description": Text(default="", help="one line"),
-        "base": Text(default=None, help="a scenario (bundled name or file) this one changes"),
-        "duration": Number("s", gt=0.0, help="simulated time"),
-        "reference": Raw(what="a table: shape = 'line', 'circle', 'figure8', 'waypoints' or "
-                              "'turn' and its fields (docs: the bundled scenarios' README)",
-                         help="the reference trajectory"),
-        "initial": Table({
-            "state": Array(Number(), length=lambda: len(layout.state()), default=None,
-                           help="the full initial state x0, in the model's order "
-                                "(x, y, theta, alpha, ...)"),
-            "offset": Table({
-                "along": Number("m", default=0.0, help="ahead of the reference start"),
-                "lateral": Number("m", default=0.0, help="to the left of it"),
-                "heading": Number("rad", default=0.0, help="turned counter-clockwise"),
-            }, default=None, help="at rest, displaced from the reference's initial pose"),
-        }, help="give state or offset (default: at rest on the reference start)"),
-        "plant": Table({
-            "parameters": Text(default="table1", nonempty=True,
-                               help="'table1' or a parameter TOML file"),
-            "scale": scale,
-            "wheels": Table({
-                "right": Number("m", gt=0.0, help="the right wheel's rolling radius"),
-                "left": Number("m", gt=0.0, help="the left wheel's rolling radius"),
-            }, default=None, help="unequal wheels: the plant's own radii (default: both the "
-                                  "parameters' R, after scale)"),
-            "half_track": Number("m", default=None, gt=0.0,
-                                 help="the plant's half-track b (default: the parameters', "
-                                      "after scale)"),
-            "friction": sim["friction"],
-            "events": TableList(Table({
-                "t": Number("s", ge=0.0, help="from this time on"),
-                "scale": scale,
-            }), help="timed changes of the plant"),
-        }, help="the robot simulated"),
-        "controller": Table({
-            "kind": Choice(controllers.kinds, default=controllers.DEFAULT,
-                           help="the generated controller"),
-            "parameters": Text(default="table1", nonempty=True,
-                               help="its (nominal) model: 'table1' or a parameter file"),
-            "scale": scale,
-            "gains": Map(Anything(), what="gain -> value",
-                         help="overrides of the generated defaults (the paper's)"),
-            "output": Choice(OUTPUTS, default="torque",
-                             help="'torque': applied as commanded (ideal actuators); 'voltage': "
-                                  "through the generated output stage to the motors (needs "
-                                  "[motors] in both parameter files)"),
-            "friction_compensation": Number("1", default=1.0, ge=0.0, le=1.0,
-                                            help="voltage output: fraction of the model's "
-                                                 "gearbox friction the output stage adds"),
-            "supply": Number("V", default=None, gt=0.0,
-                             help="voltage output: the supply the output stage measures "
-                                  "(default: the plant's [motors] voltage_max)"),
-            "rates": Choice(RATES, default=DEFAULT_RATES,
-                            help="fbfn: the printed lambda gains, or robot-invariant rates rho"),
-            "rho": Number("1/s^2", default=_rho_default(), gt=0.0,
-                          help="fbfn, rates = 'invariant': the six adaptation rates"),
-            "odometry": Table(dict(odometry_mod.spec().fields), default=None,
-                              help="the estimator's odometry (radius_right, radius_left, "
-                                   "half_track; default: the parameter file's [odometry], "
-                                   "else its R and b)"),
-        }, help="the controller and its model"),
-        "simulation": Table({**{k: sim[k] for k in ("dt", "substeps", "torque_limit",
-                                                    "fall_angle")},
-                             "coulomb_speed": Number("rad/s", default=_coulomb_speed_default(),
-                                                     gt=0.0,
-                                                     help="tanh smoothing speed of the motors' "
-                                                          "Coulomb friction"),
-                             "log_every": Integer(default=None, ge=1, help=(
-                                 "timeseries.npz keeps every N-th sample (default: 1 up to "
-                                 f"{LOG_ALL_UP_TO:g} s simulated, {LOG_EVERY_LONG} beyond)")),
-                             "backend": Choice(faults.BACKENDS, default="host",
-                                               help=faults.BACKEND_HELP)},
-                            help="the closed loop's settings"),
-        "sensors": sensing.sensors_spec(),
-        "estimator": sensing.estimator_spec(),
-        "faults": faults.spec(),
-        "targets": Map(Number(ge=0.0), keys=metrics.target_names,
-                       what="metric -> upper limit",
-                       help="upper limits on metrics; a run that misses one exits 1"),
-    })
-
-
-#: Runs up to this simulated time [s] keep every sample in timeseries.npz ...
-LOG_ALL_UP_TO = 100.0
-#: ... longer ones every this many (``[simulation] log_every`` overrides both).
-LOG_EVERY_LONG = 10
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,7 +87,7 @@ class Scenario:
     drive: MotorDrive | None = None
     #: fbfn's learning rates: "printed" or "invariant" (with ``rho``, 1/s^2)
     rates: str = DEFAULT_RATES
-    rho: float = field(default_factory=lambda: _rho_default())
+    rho: float = field(default_factory=lambda: rho_default())
     #: every section as checked by ``spec()`` (defaults filled in)
     settings: Mapping[str, Any] = field(default_factory=dict)
     #: the document it was loaded from (``base`` merged in) and where each field came from
@@ -287,149 +168,6 @@ class Scenario:
         "controller.gains.k1": 1.0}``, or nested tables), checked again like a file; errors
         name ``origin`` for the changed fields."""
         return _build(dict(self.document), dict(self.origins), self.source, changes, origin)
-
-
-def available() -> dict[str, str]:
-    """The bundled scenarios (``runtime/scenario/bundled/*.toml``): name -> one-line description.
-    Any name is a valid ``load`` source."""
-    out = {}
-    for path in sorted(SCENARIO_DIR.glob("*.toml")):
-        try:
-            out[path.stem] = str(tomllib.loads(path.read_text()).get("description", ""))
-        except tomllib.TOMLDecodeError:
-            out[path.stem] = "(invalid TOML)"
-    return out
-
-
-def resolve(name_or_file: str | Path, where: str | None = None,
-            field: str = "scenario") -> Path:
-    """A bundled scenario by name, or a path to a TOML file; ScenarioError (naming ``where``
-    and ``field``) otherwise."""
-    text = str(name_or_file)
-    path = Path(name_or_file)
-    kind = path_kind(path)
-    if kind == "dir":
-        raise ScenarioError(describe(where, field, text, "is a directory; give a scenario "
-                                     "TOML file or a bundled name"))
-    if kind == "file":
-        return path
-    bundled = SCENARIO_DIR / f"{text}.toml"
-    if path.suffix != ".toml" and "/" not in text and path_kind(bundled) == "file":
-        return bundled
-    names = list(available())
-    if path.suffix == ".toml" or "/" in text:
-        raise ScenarioError(describe(where, field, text, "no such file"))
-    raise ScenarioError(describe(where, field, text, (
-        f"no bundled scenario or file of that name; {did_you_mean(text, names)}"
-        f"bundled: {', '.join(names)}")))
-
-
-def _paths(data: Mapping[str, Any], prefix: str = "") -> list[str]:
-    """Every dotted path in a document (tables and values)."""
-    out = []
-    for k, v in data.items():
-        p = f"{prefix}.{key(k)}" if prefix else key(k)
-        out.append(p)
-        if isinstance(v, Mapping):
-            out += _paths(v, p)
-    return out
-
-
-#: Fields that replace each other: giving one (in a file over its base, or as a change) drops
-#: the other.
-ALTERNATIVES = {"initial.state": "initial.offset", "initial.offset": "initial.state"}
-#: Tables replaced, not merged, when this key of theirs changes (another shape of reference
-#: has other fields).
-REPLACED_ON = {"reference": "shape"}
-
-
-def _merge(base: Mapping[str, Any], over: Mapping[str, Any], prefix: str = ""
-           ) -> dict[str, Any]:
-    """``over`` on top of ``base``: tables merged recursively, everything else replaced."""
-    out = dict(base)
-    for k, v in over.items():
-        path = f"{prefix}{k}"
-        other = ALTERNATIVES.get(path)
-        if other and other.rsplit(".", 1)[0] == prefix.rstrip("."):
-            if other.rsplit(".", 1)[1] not in over:  # both in one document: refused later
-                out.pop(other.rsplit(".", 1)[1], None)
-        old = out.get(k)
-        tables = isinstance(v, Mapping) and isinstance(old, Mapping)
-        switch = REPLACED_ON.get(path)
-        if tables and switch and switch in v and v[switch] != old.get(switch):
-            tables = False
-        out[k] = _merge(old, v, f"{path}.") if tables else v
-    return out
-
-
-def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
-    except UnicodeDecodeError as err:
-        raise ScenarioError(f"{path}: not a text file ({err.reason})") from None
-    except OSError as err:
-        raise ScenarioError(f"{path}: cannot be read: {err.strerror}") from None
-
-
-def _with_base(data: dict[str, Any], where: str, base_dir: Path,
-               seen: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, str]]:
-    """The document with its ``base`` merged under it, and the origin of every path."""
-    origins = dict.fromkeys(_paths(data), where)
-    base = data.pop("base", None)
-    if base is None:
-        return data, origins
-    if not isinstance(base, str):
-        raise ScenarioError(describe(where, "base", base, "must be a scenario name or file"))
-    local = base_dir / base
-    base_path = resolve(local if local.suffix == ".toml" or path_kind(local) == "file"
-                        else base, where, "base")
-    if base_path.resolve() in seen:
-        raise ScenarioError(describe(where, "base", base, "makes a cycle"))
-    inherited, inherited_origins = _with_base(_read_toml(base_path), str(base_path),
-                                              base_path.parent, (*seen, base_path.resolve()))
-    for k in ("name", "description"):
-        inherited.pop(k, None)
-        inherited_origins.pop(k, None)
-    return _merge(inherited, data), {**inherited_origins, **origins}
-
-
-def _apply(doc: dict[str, Any], origins: dict[str, str], changes: Mapping[str, Any],
-           origin: str) -> None:
-    """Set ``changes`` in ``doc``, in place: dotted keys (``"simulation.dt"``); a table value
-    is merged into the table it changes, like a file over its base."""
-    if not isinstance(changes, Mapping):
-        raise ScenarioError(describe(origin, None, changes, "changes must be a mapping of "
-                                     "field -> value"))
-    for name, value in changes.items():
-        parts = str(name).split(".")
-        if not all(parts):
-            raise ScenarioError(describe(origin, str(name), value, "not a field name "
-                                         "(section.key)"))
-        tab = doc
-        for i, part in enumerate(parts[:-1]):
-            nxt = tab.get(part)
-            if nxt is None:
-                nxt = tab[part] = {}
-            elif not isinstance(nxt, Mapping):
-                raise ScenarioError(describe(origin, str(name), value, (
-                    f"{'.'.join(parts[: i + 1])} is not a table")))
-            else:
-                nxt = tab[part] = dict(nxt)
-            tab = nxt
-        old = tab.get(parts[-1])
-        merge = isinstance(value, Mapping) and isinstance(old, Mapping)
-        tab[parts[-1]] = _merge(old, value, f"{name}.") if merge else value
-        other = ALTERNATIVES.get(str(name))
-        if other:
-            tab.pop(other.rsplit(".", 1)[1], None)
-        if not merge:
-            for p in [p for p in origins if p == name or p.startswith(f"{name}.")]:
-                del origins[p]
-        origins[str(name)] = origin
-        if isinstance(value, Mapping):
-            origins.update(dict.fromkeys(_paths(value, str(name)), origin))
 
 
 def _check_steps(duration: float, dt: float, root: Loc, blame: str) -> None:
@@ -554,10 +292,36 @@ def _plant_geometry(plant: ParameterSet, pl: Mapping[str, Any], loc: Loc
     return plant, (float(w["right"]), float(w["left"]))
 
 
+def _initial_state(ini: Mapping[str, Any], raw: Any, loc: Loc, reference: Reference
+                   ) -> np.ndarray:
+    """x0 from ``[initial]``: the state as given, or at rest offset from the reference start."""
+    if ini["state"] is not None and ini["offset"] is not None:
+        raise loc.error(raw, "give state or offset, not both")
+    if ini["state"] is not None:
+        return np.array(ini["state"], dtype=float)
+    off = ini["offset"] or {"along": 0.0, "lateral": 0.0, "heading": 0.0}
+    return _offset_state(off, reference, loc.child("offset"))
+
+
+def _checked_gains(kind: str, given: Mapping[str, Any], loc: Loc) -> dict[str, float]:
+    """The gain overrides, each checked where it came from, then their relations."""
+    gains: dict[str, float] = {}
+    for k, v in given.items():  # one by one: each names where it came from
+        try:
+            gains.update(controllers.check_gains(kind, {k: v}, loc.child(k).source, loc.field))
+        except InputError as err:
+            raise ScenarioError(str(err)) from None
+    try:
+        controllers.check_relations(kind, gains, loc.source, loc.field)
+    except InputError as err:
+        raise ScenarioError(str(err)) from None
+    return gains
+
+
 def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
            changes: Mapping[str, Any] | None, origin: str) -> Scenario:
     if changes:
-        _apply(doc, origins, changes, origin)
+        apply_changes(doc, origins, changes, origin)
     root = Loc(source, "", ScenarioError, origins)
     s = spec().check(doc, root)
     pl, ct = s["plant"], s["controller"]
@@ -583,26 +347,8 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
     base_dir = Path(source).parent if path_kind(source) == "file" else Path.cwd()
     reference = _reference(s["reference"], root.child("reference"), base_dir, cparams)
 
-    ini, ini_loc = s["initial"], root.child("initial")
-    if ini["state"] is not None and ini["offset"] is not None:
-        raise ini_loc.error(doc.get("initial"), "give state or offset, not both")
-    if ini["state"] is not None:
-        x0 = np.array(ini["state"], dtype=float)
-    else:
-        off = ini["offset"] or {"along": 0.0, "lateral": 0.0, "heading": 0.0}
-        x0 = _offset_state(off, reference, ini_loc.child("offset"))
-
-    gains_loc, gains = ct_loc.child("gains"), {}
-    for k, v in ct["gains"].items():  # one by one: each names where it came from
-        try:
-            gains.update(controllers.check_gains(kind, {k: v}, gains_loc.child(k).source,
-                                                 gains_loc.field))
-        except InputError as err:
-            raise ScenarioError(str(err)) from None
-    try:
-        controllers.check_relations(kind, gains, gains_loc.source, gains_loc.field)
-    except InputError as err:
-        raise ScenarioError(str(err)) from None
+    x0 = _initial_state(s["initial"], doc.get("initial"), root.child("initial"), reference)
+    gains = _checked_gains(kind, ct["gains"], ct_loc.child("gains"))
 
     sm = s["simulation"]
     drive = _drive(ct, pl, plant, cparams, sm["coulomb_speed"], ct_loc, pl_loc)
@@ -683,10 +429,10 @@ def load(source: str | Path | Mapping[str, Any] | Scenario,
         return source.updated(changes or {}, origin)
     if isinstance(source, Mapping):
         label = "<scenario mapping>"
-        doc, origins = _with_base(dict(source), label, Path.cwd(), ())
+        doc, origins = with_base(dict(source), label, Path.cwd(), ())
     else:
         path = resolve(source)
         label = str(path)
-        doc, origins = _with_base(_read_toml(path), label, path.parent, (path.resolve(),))
+        doc, origins = with_base(read_toml(path), label, path.parent, (path.resolve(),))
     return _build(doc, origins, label, changes, origin)
 

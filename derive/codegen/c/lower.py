@@ -232,6 +232,57 @@ def c_identifier(name: str) -> str:
     return ident
 
 
+def _argument_names(program: Program, arg_names: Mapping[str, str]) -> dict[sp.Symbol, str]:
+    """Each argument symbol's C element (``x[3]``); ValueError for a symbol in two arguments."""
+    names: dict[sp.Symbol, str] = {}
+    for arg in program.args:
+        array = arg_names.get(arg.name, arg.name)
+        for k, sym in enumerate(arg.symbols):
+            if sym in names:
+                raise ValueError(f"{program.name}: symbol {sym} appears in two arguments")
+            names[sym] = f"{array}[{k}]"
+    return names
+
+
+def _output_slots(order: Sequence[sp.Symbol], outputs: Sequence[sp.Basic]
+                  ) -> dict[int, list[int]]:
+    """Position in ``order`` after which each output can be written (-1: before the first):
+    the position of the last local it uses."""
+    position = {sym: k for k, sym in enumerate(order)}
+    after: dict[int, list[int]] = {}
+    for j, e in enumerate(outputs):
+        deps = [position[d] for d in e.free_symbols if d in position]
+        after.setdefault(max(deps, default=-1), []).append(j)
+    return after
+
+
+def _local_names(order: Sequence[sp.Symbol], used: set[str]) -> dict[sp.Symbol, str]:
+    """A C identifier for each local (its symbol's name, numbered where it is taken)."""
+    names = {}
+    for sym in order:
+        base = c_identifier(sym.name)
+        ident, n = base, 1
+        while ident in used:
+            n += 1
+            ident = f"{base}_{n}"
+        used.add(ident)
+        names[sym] = ident
+    return names
+
+
+def _repeated_inputs(program: Program, exprs: Sequence[sp.Basic], inputs: set[sp.Symbol]
+                     ) -> list[sp.Symbol]:
+    """The input elements used more than once, in argument order. Each is read into a local
+    first: stores to the output arrays could alias the input arrays (both sbtwr_real pointers),
+    so the compiler would otherwise reload it after every store."""
+    uses: dict[sp.Symbol, int] = {}
+    for e in exprs:
+        for node in sp.preorder_traversal(e):
+            if isinstance(node, sp.Symbol) and node in inputs:
+                uses[node] = uses.get(node, 0) + 1
+    return [sym for arg in program.args for sym in arg.symbols if uses.get(sym, 0) > 1]
+
+
 def lower(program: Program, arg_names: Mapping[str, str],
           out_names: Mapping[str, str] | None = None,
           printer: type[SbtwrCPrinter] = SbtwrCPrinter,
@@ -245,15 +296,8 @@ def lower(program: Program, arg_names: Mapping[str, str],
     """
     out_names = dict(out_names or {})
     program, comp = c_nodes(program, positive)
-    names: dict[sp.Symbol, str] = {}
-    inputs: set[sp.Symbol] = set()
-    for arg in program.args:
-        array = arg_names.get(arg.name, arg.name)
-        for k, sym in enumerate(arg.symbols):
-            if sym in names:
-                raise ValueError(f"{program.name}: symbol {sym} appears in two arguments")
-            names[sym] = f"{array}[{k}]"
-            inputs.add(sym)
+    names = _argument_names(program, arg_names)
+    inputs = set(names)
 
     flat = eliminate(program)
     assigned = dict(flat.assigned)
@@ -265,24 +309,9 @@ def lower(program: Program, arg_names: Mapping[str, str],
 
     used = set(RESERVED) | set(arg_names.values()) | set(out_names.values()) | {
         o.name for o in program.outs} | {a.name for a in program.args}
-    for sym in order:
-        base = c_identifier(sym.name)
-        ident, n = base, 1
-        while ident in used:
-            n += 1
-            ident = f"{base}_{n}"
-        used.add(ident)
-        names[sym] = ident
-
-    # An input element used more than once is read into a local first: stores to the output
-    # arrays could alias the input arrays (both sbtwr_real pointers), so the compiler would
-    # otherwise reload it after every store.
-    uses: dict[sp.Symbol, int] = {}
-    for e in [*(assigned[sym] for sym in order), *reduced_out]:
-        for node in sp.preorder_traversal(e):
-            if isinstance(node, sp.Symbol) and node in inputs:
-                uses[node] = uses.get(node, 0) + 1
-    hoisted = [sym for arg in program.args for sym in arg.symbols if uses.get(sym, 0) > 1]
+    names.update(_local_names(order, used))
+    exprs = [*(assigned[sym] for sym in order), *reduced_out]
+    hoisted = _repeated_inputs(program, exprs, inputs)
     statements: list[Statement] = []
     element = {sym: names[sym] for sym in hoisted}
     for sym in hoisted:
@@ -305,11 +334,7 @@ def lower(program: Program, arg_names: Mapping[str, str],
     step_set, guard_set = set(step_syms), set(guards)
     # Each output is written as soon as everything it uses is defined, so its value does not
     # stay live (in a register or spilled) until the end of a long body.
-    position = {sym: k for k, sym in enumerate(order)}
-    after: dict[int, list[int]] = {}
-    for j, e in enumerate(reduced_out):
-        deps = [position[d] for d in e.free_symbols if d in position]
-        after.setdefault(max(deps, default=-1), []).append(j)
+    after = _output_slots(order, reduced_out)
 
     def emit_outputs(k: int) -> None:
         for j in after.get(k, []):
@@ -326,9 +351,7 @@ def lower(program: Program, arg_names: Mapping[str, str],
         statements.append(Statement(names[sym], code, ops, True, comment, sym in guard_set,
                                     checked(assigned[sym])))
         emit_outputs(k)
-    referenced: set[sp.Symbol] = set()
-    for e in [*(assigned[sym] for sym in order), *reduced_out]:
-        referenced |= e.free_symbols
+    referenced: set[sp.Symbol] = set().union(*(e.free_symbols for e in exprs))
     unused = tuple(a.name for a in program.args if not referenced & set(a.symbols))
     return CBody(
         statements=tuple(statements),

@@ -1,0 +1,167 @@
+"""Scenario documents before their check: TOML read with one error wording, ``base``
+inheritance (a scenario changes another) and changes (the CLI's ``--set``), each value
+remembering where it came from (``origins``) so that errors name the user's file, ``--set`` or
+the base."""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from ..core.errors import InputError, describe, did_you_mean, key
+from ..core.schema import (
+    path_kind,
+)
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "bundled"
+
+
+class ScenarioError(InputError):
+    """A scenario is invalid; names the file, the field and the value."""
+
+
+def available() -> dict[str, str]:
+    """The bundled scenarios (``runtime/scenario/bundled/*.toml``): name -> one-line description.
+    Any name is a valid ``load`` source."""
+    out = {}
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        try:
+            out[path.stem] = str(tomllib.loads(path.read_text()).get("description", ""))
+        except tomllib.TOMLDecodeError:
+            out[path.stem] = "(invalid TOML)"
+    return out
+
+
+def resolve(name_or_file: str | Path, where: str | None = None,
+            field: str = "scenario") -> Path:
+    """A bundled scenario by name, or a path to a TOML file; ScenarioError (naming ``where``
+    and ``field``) otherwise."""
+    text = str(name_or_file)
+    path = Path(name_or_file)
+    kind = path_kind(path)
+    if kind == "dir":
+        raise ScenarioError(describe(where, field, text, "is a directory; give a scenario "
+                                     "TOML file or a bundled name"))
+    if kind == "file":
+        return path
+    bundled = SCENARIO_DIR / f"{text}.toml"
+    if path.suffix != ".toml" and "/" not in text and path_kind(bundled) == "file":
+        return bundled
+    names = list(available())
+    if path.suffix == ".toml" or "/" in text:
+        raise ScenarioError(describe(where, field, text, "no such file"))
+    raise ScenarioError(describe(where, field, text, (
+        f"no bundled scenario or file of that name; {did_you_mean(text, names)}"
+        f"bundled: {', '.join(names)}")))
+
+
+def key_paths(data: Mapping[str, Any], prefix: str = "") -> list[str]:
+    """Every dotted path in a document (tables and values)."""
+    out = []
+    for k, v in data.items():
+        p = f"{prefix}.{key(k)}" if prefix else key(k)
+        out.append(p)
+        if isinstance(v, Mapping):
+            out += key_paths(v, p)
+    return out
+
+
+#: Fields that replace each other: giving one (in a file over its base, or as a change) drops
+#: the other.
+ALTERNATIVES = {"initial.state": "initial.offset", "initial.offset": "initial.state"}
+
+
+#: Tables replaced, not merged, when this key of theirs changes (another shape of reference
+#: has other fields).
+REPLACED_ON = {"reference": "shape"}
+
+
+def merge(base: Mapping[str, Any], over: Mapping[str, Any], prefix: str = ""
+           ) -> dict[str, Any]:
+    """``over`` on top of ``base``: tables merged recursively, everything else replaced."""
+    out = dict(base)
+    for k, v in over.items():
+        path = f"{prefix}{k}"
+        other = ALTERNATIVES.get(path)
+        if other and other.rsplit(".", 1)[0] == prefix.rstrip("."):
+            if other.rsplit(".", 1)[1] not in over:  # both in one document: refused later
+                out.pop(other.rsplit(".", 1)[1], None)
+        old = out.get(k)
+        tables = isinstance(v, Mapping) and isinstance(old, Mapping)
+        switch = REPLACED_ON.get(path)
+        if tables and switch and switch in v and v[switch] != old.get(switch):
+            tables = False
+        out[k] = merge(old, v, f"{path}.") if tables else v
+    return out
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+    except UnicodeDecodeError as err:
+        raise ScenarioError(f"{path}: not a text file ({err.reason})") from None
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot be read: {err.strerror}") from None
+
+
+def with_base(data: dict[str, Any], where: str, base_dir: Path,
+               seen: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, str]]:
+    """The document with its ``base`` merged under it, and the origin of every path."""
+    origins = dict.fromkeys(key_paths(data), where)
+    base = data.pop("base", None)
+    if base is None:
+        return data, origins
+    if not isinstance(base, str):
+        raise ScenarioError(describe(where, "base", base, "must be a scenario name or file"))
+    local = base_dir / base
+    base_path = resolve(local if local.suffix == ".toml" or path_kind(local) == "file"
+                        else base, where, "base")
+    if base_path.resolve() in seen:
+        raise ScenarioError(describe(where, "base", base, "makes a cycle"))
+    inherited, inherited_origins = with_base(read_toml(base_path), str(base_path),
+                                              base_path.parent, (*seen, base_path.resolve()))
+    for k in ("name", "description"):
+        inherited.pop(k, None)
+        inherited_origins.pop(k, None)
+    return merge(inherited, data), {**inherited_origins, **origins}
+
+
+def apply_changes(doc: dict[str, Any], origins: dict[str, str], changes: Mapping[str, Any],
+           origin: str) -> None:
+    """Set ``changes`` in ``doc``, in place: dotted keys (``"simulation.dt"``); a table value
+    is merged into the table it changes, like a file over its base."""
+    if not isinstance(changes, Mapping):
+        raise ScenarioError(describe(origin, None, changes, "changes must be a mapping of "
+                                     "field -> value"))
+    for name, value in changes.items():
+        parts = str(name).split(".")
+        if not all(parts):
+            raise ScenarioError(describe(origin, str(name), value, "not a field name "
+                                         "(section.key)"))
+        tab = doc
+        for i, part in enumerate(parts[:-1]):
+            nxt = tab.get(part)
+            if nxt is None:
+                nxt = tab[part] = {}
+            elif not isinstance(nxt, Mapping):
+                raise ScenarioError(describe(origin, str(name), value, (
+                    f"{'.'.join(parts[: i + 1])} is not a table")))
+            else:
+                nxt = tab[part] = dict(nxt)
+            tab = nxt
+        old = tab.get(parts[-1])
+        merge = isinstance(value, Mapping) and isinstance(old, Mapping)
+        tab[parts[-1]] = merge(old, value, f"{name}.") if merge else value
+        other = ALTERNATIVES.get(str(name))
+        if other:
+            tab.pop(other.rsplit(".", 1)[1], None)
+        if not merge:
+            for p in [p for p in origins if p == name or p.startswith(f"{name}.")]:
+                del origins[p]
+        origins[str(name)] = origin
+        if isinstance(value, Mapping):
+            origins.update(dict.fromkeys(key_paths(value, str(name)), origin))

@@ -26,7 +26,10 @@ def test_ekf_odometry_uses_the_half_track_and_radii_settings() -> None:
     args[6][:] = np.abs(args[6]) + 0.05
     args[6][9] = 0.2  # b
     args[7] = np.array([r["default"] for r in layout], dtype=float)
-    theta0 = args[0][2]
+    # a consistent state (the odometry is kept in re-based parts: ekf_init lays them out)
+    x0 = rng.normal(size=7) * 0.3
+    args[0] = np.asarray(artifacts.function("ekf_init")(x0, args[7])).ravel()
+    theta0 = x0[2]
     base = np.asarray(ekf(*args)[1]).ravel()
     cfg = args[7].copy()
     cfg[names.index("d_half_track")] = 0.2

@@ -11,7 +11,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..core import artifacts
+from ..core import artifacts, defaults
 from ..core.errors import InputError
 from ..core.schema import Integer, Loc, Number
 from ..estimation.sensors import DEFAULT_ESTIMATOR, ESTIMATOR_KINDS, SensorSpec
@@ -24,7 +24,7 @@ MOTOR_SERIES = (("V_r", "V"), ("V_l", "V"), ("duty_r", "1"), ("duty_l", "1"), ("
                 ("i_l", "A"), ("tau_motor_r", "N m"), ("tau_motor_l", "N m"),
                 ("saturated", "1"))
 #: By default the adaptive parameters are logged every this many control periods.
-THETA_EVERY = 10
+THETA_EVERY: int = defaults.get("simulation.theta_every")
 #: The range of the control period [s]: the controllers' discretised laws and the RK4 plant
 #: step are checked from 0.1 ms to 20 ms (below, a run needs millions of steps per minute;
 #: above, one RK4 step per period no longer resolves the tilt dynamics).
@@ -58,11 +58,11 @@ class SimConfig:
     """Fixed settings of a closed loop (changing them compiles a new loop). The defaults here
     are the defaults of every scenario's [simulation] table."""
 
-    dt: float = 1e-3  # control period [s]
-    substeps: int = 1  # RK4 plant steps per control period
-    torque_limit: float = 50.0  # actuator limit per wheel [N m]
-    fall_angle: float = 1.0  # |alpha| beyond which the robot has fallen [rad]
-    friction: float = 0.0  # viscous friction per wheel [N m s/rad] (not in the model)
+    dt: float = defaults.get("simulation.dt")  # control period [s]
+    substeps: int = defaults.get("simulation.substeps")  # RK4 steps per control period
+    torque_limit: float = defaults.get("simulation.torque_limit")  # per wheel [N m]
+    fall_angle: float = defaults.get("simulation.fall_angle")  # fallen beyond |alpha| [rad]
+    friction: float = defaults.get("simulation.friction")  # viscous, per wheel [N m s/rad]
     compiled: bool = True  # False: CasADi's virtual machine (no C compiler needed)
     output: str = "torque"  # "torque" (ideal actuators) or "voltage" (motors, MotorDrive)
     inductive: bool = False  # voltage output: the currents are states (plant inductance > 0)

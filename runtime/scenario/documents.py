@@ -154,8 +154,8 @@ def apply_changes(doc: dict[str, Any], origins: dict[str, str], changes: Mapping
                 nxt = tab[part] = dict(nxt)
             tab = nxt
         old = tab.get(parts[-1])
-        merge = isinstance(value, Mapping) and isinstance(old, Mapping)
-        tab[parts[-1]] = merge(old, value, f"{name}.") if merge else value
+        both_tables = isinstance(value, Mapping) and isinstance(old, Mapping)
+        tab[parts[-1]] = merge(old, value, f"{name}.") if both_tables else value
         other = ALTERNATIVES.get(str(name))
         if other:
             tab.pop(other.rsplit(".", 1)[1], None)

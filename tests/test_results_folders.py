@@ -236,6 +236,10 @@ def _snapshot(folder) -> dict[str, bytes]:
 MOMENTS = (0.8, 1.6, 2.6, 4.0, 6.0)
 
 
+# The compiled loop: without a C compiler the loop runs in CasADi's virtual machine, whose one
+# long call does not return to Python on SIGINT (measured: the process aborted inside it, not
+# within 2 s); a known limit, listed in docs/results.md.
+@pytest.mark.tools("cc")
 def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_path, capsys):
     """Ctrl-C (SIGINT) into a folder that holds complete results and a user's notes: exit 130
     within 2 s, the previous results intact (or, once the run has finished, the new ones);

@@ -176,9 +176,10 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
     extra_sections = control_checks(paper, kin) + adaptive_checks(paper, sliding)
 
     writer = Writer(out)
+    rates = rates_program(model, sliding)
 
     def codegen() -> None:
-        extra = [*motor_programs(motors, model), rates_program(model, sliding),
+        extra = [*motor_programs(motors, model), rates,
                  jacobians_program(model), kinematic_program(kin), *wheel_programs(wheels),
                  *track_programs()]
         emitted = [*model_programs(model), steady_program(model), *programs, *extra,
@@ -216,7 +217,8 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
                     "derive/model/actuators.py")
         writer.markdown("motors.md", motors_markdown(motors, motor_audit),
                         "derive/model/actuators.py")
-        writer.json("learning_rates.json", rates_payload(paper, sliding),
+        writer.json("learning_rates.json",
+                    rates_payload(paper, sliding, rates.signature),
                     "derive/control/fbfn.py")
         writer.markdown("README.md", GENERATED_README, "derive/pipeline.py")
         writer.manifest(hash_inputs(ROOT))

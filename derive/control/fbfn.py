@@ -442,8 +442,9 @@ below 1/T_s for the explicit Euler update.
 """
 
 
-def rates_payload(model, sl) -> dict[str, object]:
-    """The derivation and Table I's figures for generated/learning_rates.json."""
+def rates_payload(model, sl, signature: str) -> dict[str, object]:
+    """The derivation and Table I's figures for generated/learning_rates.json; ``signature``
+    that of the generated ``fbfn_rates`` (``rates_program``, built once by the pipeline)."""
     rs = derive_rate_scaling()
     terms = rest_terms(model, sl)
     scales = rate_scales(terms)
@@ -460,7 +461,7 @@ def rates_payload(model, sl) -> dict[str, object]:
                        "rho_omega": "lambda_omega * a**2"},
         "scales": {k: str(v) for k, v in scales.items()},
         "rho_names": list(RHO_NAMES),
-        "function": rates_program(model, sl).signature,
+        "function": signature,
         "lambda_names": list(LAMBDA_NAMES),
         "scale_names": list(SCALE_NAMES),
         "proposal": {

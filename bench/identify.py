@@ -3,14 +3,17 @@
 
 Round trip: logs that ``sbtwr simulate`` writes for the bundled hobby robot with its sensors
 and motors on the figure eight (the truth: hobby.toml with a viscous gearbox loss of
-``TRUE_VISCOUS``, so that the viscous estimate has something to find; the IMU 5 cm up, biased),
+``TRUE_VISCOUS``, so that the viscous estimate has something to find; the IMU 5 cm up, biased,
+misaligned about the axle by ``PITCH_OFFSET``),
 one sensor seed per run, identified under a prior 30-50 % off (a random sign and size per
 entry and seed) with the issue's free list. Targets (issue): cz and Iyy within 2 %,
 rotor_inertia within 5 %, viscous and coulomb within 20 %, the mount within 3 mm on each axis;
 the 95 % intervals of cz, Iyy, rotor_inertia, coulomb and the mount's height cover the truth
 in at least 90 % of the runs. Speed: the wall time of each identification (a 60 s log at
 1 kHz: target 60 s). It matters: the sliding-mode controller built from the identified, the
-true and the prior robot file, on the true plant, on hobby_figure8_sensors.
+true and the prior robot file, on the true plant, on hobby_figure8_sensors. Beside them: the
+identifiability verdicts over the seeds (how often each entry is in a weak or undetermined
+direction) and the Ljung-Box whiteness of the held-out innovations (seed 1).
 """
 
 from __future__ import annotations
@@ -30,8 +33,9 @@ TRUE_VISCOUS = 2e-3  # N m s/rad at the wheel
 MOUNT = (0.0, 0.0, 0.05)
 GYRO_BIAS = (0.01, -0.005, 0.008)
 ACCEL_BIAS = (0.05, -0.03, 0.02)
+PITCH_OFFSET = 0.02  # rad
 FREE = ["cz", "Iyy", "Ixx", "Izz", "Iwa", "Iwd", "rotor_inertia", "viscous", "coulomb",
-        "imu.mount", "imu.gyro_bias", "imu.accel_bias"]
+        "imu.mount", "imu.gyro_bias", "imu.accel_bias", "imu.pitch_offset"]
 OFF = ("cz", "Iyy", "Ixx", "Izz", "Iwa", "Iwd", "rotor_inertia", "coulomb")
 TARGETS = {"cz": 0.02, "Iyy": 0.02, "rotor_inertia": 0.05, "viscous": 0.2, "coulomb": 0.2}
 COVER = ("cz", "Iyy", "rotor_inertia", "coulomb", "imu.mount[2]")
@@ -72,7 +76,8 @@ def scenario_text(plant: Path, controller: str, seed: int, duration: float,
     return (f'base = "hobby_figure8_sensors"\nname = "identify_{seed}"\nduration = {duration}\n'
             f'[plant]\nparameters = "{plant}"\n[controller]\nparameters = "{controller}"\n'
             f"[sensors]\ndelay = 0.001\nseed = {seed}\nlog = {str(log).lower()}\n"
-            f"imu = {{ mount = {list(MOUNT)}, gyro_bias = {list(GYRO_BIAS)}, "
+            f"imu = {{ mount = {list(MOUNT)}, pitch_offset = {PITCH_OFFSET}, "
+            f"gyro_bias = {list(GYRO_BIAS)}, "
             f"accel_bias = {list(ACCEL_BIAS)} }}\nencoders = {{ counts_per_rev = 1920 }}\n")
 
 
@@ -94,10 +99,13 @@ def one(seed: int, duration: float, tmp: Path) -> dict[str, Any]:
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     for name, vec in (("mount", MOUNT), ("gyro_bias", GYRO_BIAS), ("accel_bias", ACCEL_BIAS)):
         true.update({f"imu.{name}[{i}]": vec[i] for i in range(3)})
-    rows = {r["name"]: r for r in ident.summary["statistics"]["parameters"]}
+    true["imu.pitch_offset"] = PITCH_OFFSET
+    st = ident.summary["statistics"]
+    rows = {r["name"]: r for r in st["parameters"]}
     return {"seed": seed, "wall_s": wall, "cpu_s": cpu, "rows": rows, "truth": true,
             "identified": tmp / f"out{seed}" / "robot.toml", "prior": prior, "plant": plant,
-            "verdict": ident.summary["statistics"]["verdict"]["summary"]}
+            "verdict": st["verdict"]["summary"], "directions": st["verdict"]["directions"],
+            "held_out": ident.summary["held_out"]["channels"]}
 
 
 def _write(path: Path, text: str) -> Path:
@@ -148,10 +156,37 @@ def section(seeds: int = 20, duration: float = 60.0) -> list[str]:
               f"{walls.max():.1f} s, CPU of this process median {np.median(cpus):.1f} s (target "
               "60 s for a 60 s log; the machine is shared).", "",
               f"Verdict of seed 1: {runs[0]['verdict']}", "",
+              f"Identifiability over the seeds: {verdicts(runs)}", "",
+              "Innovation whiteness on the held-out rows (Ljung-Box over 20 lags of an EKF's "
+              "normalised innovations, p-value; seed 1): "
+              + ", ".join(f"{c} {m['p_value']:.2g}" for c, m in runs[0]["held_out"].items()
+                          if "p_value" in m) + "; the median over the seeds of the IMU "
+              f"channels' p: {median_imu_p(runs):.2g}.", "",
               "It matters (SMC on the true plant, hobby_figure8_sensors, 40 s, final position "
               f"error): identified {effect['identified']:.4f} m, true {effect['true']:.4f} m, "
               f"prior {effect['prior']:.4f} m (target: identified within 1.5x of true)."]
     return lines
+
+
+def verdicts(runs: list[dict[str, Any]]) -> str:
+    """How many seeds put each entry in a weak or an undetermined direction."""
+    count: dict[str, dict[str, int]] = {}
+    for r in runs:
+        for d in r["directions"]:
+            for n in d["entries"]:
+                c = count.setdefault(n, {"weak": 0, "undetermined": 0})
+                c[d["status"]] += 1
+    if not count:
+        return "every free entry determined within +-10 % in every seed"
+    return "; ".join(f"{n} undetermined in {c['undetermined']}, weak in {c['weak']} of "
+                     f"{len(runs)}" for n, c in sorted(count.items()))
+
+
+def median_imu_p(runs: list[dict[str, Any]]) -> float:
+    """The median Ljung-Box p-value of the IMU channels' innovations over the seeds."""
+    ps = [m["p_value"] for r in runs for c, m in r["held_out"].items()
+          if c.startswith(("gyro", "accel")) and "p_value" in m]
+    return float(np.median(ps)) if ps else float("nan")
 
 
 def main(argv: list[str] | None = None) -> int:

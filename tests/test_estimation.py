@@ -117,7 +117,7 @@ def test_readings_are_the_sensor_models_plus_the_drawn_errors():
     for k in (1, 500, 1999):
         x = res.x[k]
         xdot = np.asarray(dyn(x, res.u[k - 1], p)).ravel()
-        gyro, accel, _ = sens(x, xdot, p, spec.imu.mount, np.zeros(2))
+        gyro, accel, _ = sens(x, xdot, p, spec.imu.mounting, np.zeros(2))
         np.testing.assert_allclose(res.readings[k, 0:3],
                                    np.asarray(gyro).ravel() + errs.gyro[k], atol=1e-12)
         np.testing.assert_allclose(res.readings[k, 3:6],

@@ -16,9 +16,11 @@ from sbtwr.identify import logs, prior
 from sbtwr.robot.motors import ROBOT_DIR
 
 HEADER = logs.COLUMNS
-#: The issue's free list.
+#: The issue's free list and the IMU's misalignment about the axle.
 FREE = ('["cz", "Iyy", "Ixx", "Izz", "Iwa", "Iwd", "rotor_inertia", "viscous", "coulomb", '
-        '"imu.mount", "imu.gyro_bias", "imu.accel_bias"]')
+        '"imu.mount", "imu.gyro_bias", "imu.accel_bias", "imu.pitch_offset"]')
+#: The logged IMU's misalignment about the axle [rad] (the prior says 0).
+PITCH_OFFSET = 0.03
 
 
 def run(capsys, *argv) -> tuple[int, str, str]:
@@ -52,9 +54,11 @@ segments = 2
 
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory) -> dict:
-    """One 8 s log of the hobby robot on the figure eight with its sensors and motors."""
+    """One 8 s log of the hobby robot on the figure eight with its sensors and motors, the
+    IMU misaligned about the axle by ``PITCH_OFFSET``."""
     d = tmp_path_factory.mktemp("ident")
-    sc = sbtwr.load_scenario("hobby_figure8_sensors", {"duration": 8.0})
+    sc = sbtwr.load_scenario("hobby_figure8_sensors", {
+        "duration": 8.0, "sensors.imu.pitch_offset": PITCH_OFFSET})
     res = sbtwr.run_scenario(sc)
     path = logs.write(d / "log.csv", logs.from_result(res))
     (d / "prior.toml").write_text(prior_text())
@@ -195,8 +199,10 @@ def test_round_trip_of_one_short_log(simulated, capsys):
     for name, tol in (("cz", 0.02), ("Iyy", 0.03), ("rotor_inertia", 0.05), ("coulomb", 0.2)):
         assert est[name]["estimate"] == pytest.approx(truth[name], rel=tol), name
     truth["imu.mount[2]"] = simulated["scenario"].sensors.imu.mount[2]
+    truth["imu.pitch_offset"] = PITCH_OFFSET
+    assert est["imu.pitch_offset"]["estimate"] == pytest.approx(PITCH_OFFSET, abs=3e-3)
     # coverage is a pooled rate (the bench: 20 seeds); one seed checks the sharpest entries
-    for name in ("cz", "rotor_inertia", "imu.mount[2]"):
+    for name in ("cz", "rotor_inertia", "imu.mount[2]", "imu.pitch_offset"):
         assert est[name]["low95"] <= truth[name] <= est[name]["high95"], name
     # 4 s of estimation rows leave the mount's height at +-4 mm (the bench's 60 s logs: 3 mm)
     assert est["imu.mount[2]"]["high95"] - est["imu.mount[2]"]["low95"] < 0.01
@@ -207,6 +213,16 @@ def test_round_trip_of_one_short_log(simulated, capsys):
     assert "Identifiability" in (out / "identify.md").read_text()
     assert set(summary["held_out"]["channels"]) >= {"gyro_y", "enc_r"}
     assert summary["held_out"]["channels"]["enc_r"]["nrmse"] < 0.05
+    # the innovations of the one-step predictor on the identified model: the IMU's are white
+    # (Ljung-Box, p > 0.05 on most channels), the encoders' quantisation is not
+    white = summary["held_out"]["channels"]
+    imu = [white[c]["p_value"] > 0.05 for c in ("gyro_x", "gyro_z", "accel_x", "accel_y",
+                                                  "accel_z")]
+    assert sum(imu) >= 4, white
+    assert white["enc_r"]["p_value"] < 0.05
+    assert "Ljung-Box" in summary["held_out"]["whiteness_test"]
+    text = (out / "robot.toml").read_text()
+    assert f"pitch_offset = {est['imu.pitch_offset']['estimate']!r}" in text
 
 
 def test_the_multisine_reference_follows_8_and_checks_its_keys():

@@ -19,6 +19,8 @@ from sbtwr.core import artifacts
 scipy_integrate = pytest.importorskip("scipy.integrate")
 
 MOUNT = np.array([0.03, -0.02, 0.10])
+#: the generated sensors' mount input: the position and an aligned IMU (pitch_offset 0)
+MOUNTING = np.r_[MOUNT, 0.0]
 H = 1e-4
 G = np.array([0.0, 0.0, 9.81])
 
@@ -64,11 +66,11 @@ def test_accelerometer_is_the_numerically_differentiated_specific_force(trajecto
     z = sol(t)
     expected = _rot(z[2], z[3]).T @ (acc_world + G)
     xdot = rhs(t, z)[:7]
-    _, accel, _ = artifacts.function("sensors")(z[:7], xdot, p_table1, MOUNT, z[7:])
+    _, accel, _ = artifacts.function("sensors")(z[:7], xdot, p_table1, MOUNTING, z[7:])
     accel = np.asarray(accel).ravel()
     assert np.max(np.abs(accel - expected)) < 1e-5 * (1 + np.max(np.abs(expected)))
     # the test is sharp: the model without its lever-arm terms (mount at the axle) is far off
-    _, at_axle, _ = artifacts.function("sensors")(z[:7], xdot, p_table1, np.zeros(3), z[7:])
+    _, at_axle, _ = artifacts.function("sensors")(z[:7], xdot, p_table1, np.zeros(4), z[7:])
     assert np.max(np.abs(np.asarray(at_axle).ravel() - expected)) > 1e-2
 
 
@@ -80,7 +82,7 @@ def test_gyro_is_the_body_rate_of_the_differentiated_rotation(trajectory, p_tabl
     drot = (_rot(*sol(t + H)[2:4]) - _rot(*sol(t - H)[2:4])) / (2 * H)
     skew = rot.T @ drot  # body-frame angular velocity, as a skew matrix
     expected = np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
-    gyro, _, _ = artifacts.function("sensors")(z[:7], rhs(t, z)[:7], p_table1, MOUNT, z[7:])
+    gyro, _, _ = artifacts.function("sensors")(z[:7], rhs(t, z)[:7], p_table1, MOUNTING, z[7:])
     assert np.max(np.abs(np.asarray(gyro).ravel() - expected)) < 1e-6
 
 
@@ -101,6 +103,27 @@ def test_encoders_roll_without_slipping(trajectory, p_table1):
                                                 * np.diff(ts))])
         assert np.max(np.abs(path - R * (zs[row] - zs[row][0]))) < 1e-5, side
     z = sol(0.3)
-    _, _, wheel = artifacts.function("sensors")(z[:7], rhs(0.3, z)[:7], p_table1, MOUNT,
+    _, _, wheel = artifacts.function("sensors")(z[:7], rhs(0.3, z)[:7], p_table1, MOUNTING,
                                                  z[7:])
     assert np.allclose(np.asarray(wheel).ravel(), z[7:] - z[3], atol=1e-15)
+
+
+@pytest.mark.parametrize("delta", [0.05, -0.2])
+def test_a_pitch_offset_turns_the_imu_axes_about_the_axle(trajectory, p_table1, delta):
+    """imu.pitch_offset: the gyro and the specific force in the IMU's axes, the body's turned
+    by delta about y (a vector's components r_I = R_y(delta)^T r_B); the encoders unchanged."""
+    sol, rhs = trajectory
+    z = sol(0.5)
+    xdot = rhs(0.5, z)[:7]
+    fn = artifacts.function("sensors")
+    body = [np.asarray(v).ravel() for v in fn(z[:7], xdot, p_table1, MOUNTING, z[7:])]
+    imu = [np.asarray(v).ravel() for v in fn(z[:7], xdot, p_table1, np.r_[MOUNT, delta],
+                                             z[7:])]
+    c, s = np.cos(delta), np.sin(delta)
+    turn = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+    np.testing.assert_allclose(imu[0], turn @ body[0], atol=1e-12)
+    np.testing.assert_allclose(imu[1], turn @ body[1], atol=1e-12)
+    np.testing.assert_array_equal(imu[2], body[2])
+    # the static specific force (g up the world) seen at a tilt alpha reads as a tilt
+    # alpha + delta in the IMU's axes
+    assert abs(imu[1][0] - body[1][0]) > 1e-3

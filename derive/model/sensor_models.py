@@ -11,7 +11,12 @@
   derivation checks that it is the time derivative of phi - alpha.
 
 The mount is given in the body frame from the axle midpoint, m = [m_x, m_y, m_z] (x forward, y
-left, z up the body), in metres. The accelerations of the speeds, nu_dot = x_dot[4:7], are an
+left, z up the body), in metres, with the IMU's misalignment about the axle, ``pitch_offset``
+(rad): the IMU's axes I are the body's turned by pitch_offset about B.y (``B.orientnew``), and
+the generated ``sensors`` give the gyro and the specific force in I axes (``I.dcm(B)`` times
+the body-axis readings; at pitch_offset = 0 they are the body-axis ones). The estimators'
+measurement models use the body-axis readings of ``SensorModel`` (an aligned IMU).
+The accelerations of the speeds, nu_dot = x_dot[4:7], are an
 argument (the simulator and the estimator get them from ``dynamics``), so the accelerometer
 model is exact for any plant, including one with friction or a changed payload.
 
@@ -22,7 +27,7 @@ speeds of ``derive.model.mechanics``) with the same RK4 as x.
 
 Generated functions (``sensor_programs``):
 
-    sensors(x[7], xdot[7], p[13], mount[3], phi[2]) -> (gyro[3], accel[3], wheel[2])
+    sensors(x[7], xdot[7], p[13], mount[4], phi[2]) -> (gyro[3], accel[3], wheel[2])
     spin_rates(x[7], p[13]) -> (phidot[2])
 """
 
@@ -42,14 +47,17 @@ SOURCE = "derive/model/sensor_models.py (sensor_model, sensor_programs)"
 
 m_x, m_y, m_z = s.IMU_MOUNT
 MOUNT_SYMBOLS: tuple[sp.Symbol, ...] = s.IMU_MOUNT
+#: The IMU's misalignment about the axle (rad): its axes are the body's turned about B.y.
+PITCH_OFFSET = sp.Symbol("pitch_offset", real=True)
 XDOT_SYMBOLS: tuple[sp.Symbol, ...] = (
     *sp.symbols("xdot ydot thetadot alphadot", real=True),
     s.omega_alpha_dot, s.v_dot, s.omega_dot)
 
 XDOT = Arg("xdot", XDOT_SYMBOLS,
            "state derivative from dynamics (only its last three entries, nu_dot, are used)")
-MOUNT = Arg("mount", MOUNT_SYMBOLS,
-            "IMU position in the body frame from the axle midpoint [m_x, m_y, m_z] (m)")
+MOUNT = Arg("mount", (*MOUNT_SYMBOLS, PITCH_OFFSET),
+            "IMU mounting: position in the body frame from the axle midpoint [m_x, m_y, m_z] "
+            "(m), misalignment about the axle pitch_offset (rad)")
 PHI = Arg("phi", (s.phi_r, s.phi_l),
           "absolute wheel angles [phi_r, phi_l] (rad), integrated from spin_rates")
 
@@ -67,6 +75,7 @@ class SensorModel:
     wheel: sp.Matrix  # 2x1 (rad), wheel angle relative to the body
     spin_rates: sp.Matrix  # 2x1 (rad/s), absolute wheel spin rates d(phi)/dt
     wheel_rates_relative: sp.Matrix  # 2x1 (rad/s), d(wheel)/dt
+    imu_axes: sp.Matrix  # 3x3, body-axis components to the IMU's (turned by PITCH_OFFSET)
 
 
 def _tidy(e: sp.Expr) -> sp.Expr:
@@ -104,7 +113,8 @@ def sensor_model(mech: Mechanics) -> SensorModel:
     rel = plain(sp.Matrix(rel_rates))
     if (rel - sp.Matrix(mech.wheel_rates_relative)).applyfunc(sp.simplify) != sp.zeros(2, 1):
         raise RuntimeError("relative wheel rates disagree with derive.mechanics")
-    return SensorModel(plain(gyro), plain(accel), wheel, rates.applyfunc(_tidy), rel)
+    imu_axes = B.orientnew("I", "Axis", (PITCH_OFFSET, B.y)).dcm(B)
+    return SensorModel(plain(gyro), plain(accel), wheel, rates.applyfunc(_tidy), rel, imu_axes)
 
 
 def _for_code(m: sp.Matrix) -> sp.Matrix:
@@ -116,12 +126,12 @@ def sensor_programs(model: SensorModel) -> list[Program]:
     """``sensors`` and ``spin_rates`` as Programs (module docstring)."""
     return [
         Program("sensors", (X, XDOT, P, MOUNT, PHI),
-                (Out("gyro", _for_code(model.gyro),
-                     "body angular velocity in body axes [" + ", ".join(GYRO_NAMES) +
+                (Out("gyro", _for_code(model.imu_axes * model.gyro),
+                     "body angular velocity in the IMU's axes [" + ", ".join(GYRO_NAMES) +
                      "] (rad/s)"),
-                 Out("accel", _for_code(model.accel),
-                     "specific force at the mount in body axes [" + ", ".join(ACCEL_NAMES) +
-                     "] (m/s^2)"),
+                 Out("accel", _for_code(model.imu_axes * model.accel),
+                     "specific force at the mount in the IMU's axes [" +
+                     ", ".join(ACCEL_NAMES) + "] (m/s^2)"),
                  Out("wheel", model.wheel,
                      "wheel angles relative to the body [" + ", ".join(WHEEL_NAMES) +
                      "] (rad)")),

@@ -19,6 +19,9 @@ Units and meaning (SI):
   applied; a multiple of the plant step dt / substeps (0 allowed).
 * ``imu.mount`` [m]: the IMU's position in the body frame from the axle midpoint (x forward,
   y left, z up the body).
+* ``imu.pitch_offset`` [rad] (optional, 0 by default): the IMU's misalignment about the axle;
+  its axes are the body's turned by it about y (the generated ``sensors``, derived in
+  derive/model/sensor_models.py); the estimators assume an aligned IMU.
 * ``imu.gyro_noise`` [rad/s/sqrt(Hz)], ``imu.accel_noise`` [m/s^2/sqrt(Hz)]: white-noise
   densities; a sample taken every dt has the standard deviation density / sqrt(dt).
 * ``imu.gyro_bias`` [rad/s], ``imu.accel_bias`` [m/s^2]: initial biases, a scalar (every
@@ -67,6 +70,13 @@ class ImuSpec:
     gyro_bias_walk: float = 0.0
     accel_bias_walk: float = 0.0
     dropout: float = 0.0
+    pitch_offset: float = 0.0
+
+    @property
+    def mounting(self) -> tuple[float, float, float, float]:
+        """The generated ``sensors``' ``mount`` input: [m_x, m_y, m_z] [m], pitch_offset
+        [rad]."""
+        return (*self.mount, self.pitch_offset)
 
 
 @dataclass(frozen=True)
@@ -212,6 +222,9 @@ def sensors_spec() -> Table:
             "mount": Array(Number("m"), length=3, default=list(di.mount),
                            help="the IMU's position in the body frame from the axle midpoint "
                                 "(x forward, y left, z up the body)"),
+            "pitch_offset": Number("rad", default=di.pitch_offset, ge=-0.5, le=0.5,
+                                   help="the IMU's misalignment about the axle (its axes "
+                                        "turned about the body's y)"),
             "gyro_noise": Number("rad/s/sqrt(Hz)", default=di.gyro_noise, ge=0.0,
                                  help="gyro " + density),
             "gyro_bias": Axes("rad/s", default=di.gyro_bias, help="gyro bias in body axes"),
@@ -256,7 +269,8 @@ def build(section: Mapping[str, Any] | None) -> SensorSpec | None:
         imu=ImuSpec(mount=tuple(imu["mount"]), gyro_noise=imu["gyro_noise"],
                     gyro_bias=imu["gyro_bias"], accel_noise=imu["accel_noise"],
                     accel_bias=imu["accel_bias"], gyro_bias_walk=imu["gyro_bias_walk"],
-                    accel_bias_walk=imu["accel_bias_walk"], dropout=imu["dropout"]),
+                    accel_bias_walk=imu["accel_bias_walk"], dropout=imu["dropout"],
+                    pitch_offset=imu["pitch_offset"]),
         encoders=EncoderSpec(counts_per_rev=enc["counts_per_rev"], dropout=enc["dropout"]),
         log=bool(section.get("log", False)))
 

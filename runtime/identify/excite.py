@@ -82,7 +82,8 @@ def scenario_text(pr: prior_mod.Prior, reference: dict[str, Any], duration: floa
     s = pr.sensors
     lines += ["", "[reference]", *(f"{k} = {_toml_value(v)}" for k, v in reference.items()),
               "", "[sensors]", f"delay = {s.delay!r}", f"seed = {s.seed}", "log = true",
-              f"imu = {{ mount = {list(s.imu.mount)!r}, gyro_bias = {list(s.imu.gyro_bias)!r},"
+              f"imu = {{ mount = {list(s.imu.mount)!r}, pitch_offset = {s.imu.pitch_offset!r}, "
+              f"gyro_bias = {list(s.imu.gyro_bias)!r},"
               f" accel_bias = {list(s.imu.accel_bias)!r}, gyro_noise = {s.imu.gyro_noise!r}, "
               f"accel_noise = {s.imu.accel_noise!r} }}",
               f"encoders = {{ counts_per_rev = {s.encoders.counts_per_rev} }}"]

@@ -4,8 +4,9 @@ models, and the vector q of every quantity a fit may free, composed as CasADi fu
 No equation is written here: the rates are the generated ``dynamics_motors_l0`` (inductance
 neglected) or ``dynamics_motors`` (currents as states) with the voltages as input, or
 ``dynamics`` for a torque-driven robot; the relative wheel angles integrate the generated
-``wheel_rates``; the readings are the generated ``sensors`` (gyro, specific force at the mount,
-wheel angles relative to the body), plus constant biases and a misalignment about the axle.
+``wheel_rates``; the readings are the generated ``sensors`` (gyro, specific force at the mount
+in the IMU's axes, misaligned about the axle by ``imu.pitch_offset``; wheel angles relative to
+the body), plus constant biases.
 
 The fit's state is s = [alpha, omega_alpha, v, omega, (i_r, i_l), w_r, w_l]: the model is
 invariant under the position (x, y) and the heading theta, and no sensor sees them, so they
@@ -122,16 +123,10 @@ class Model:
         _, xdot, _ = self.rates(s, u_before, q)
         i_alpha = layout.state().index("alpha")
         wheel_rel = s[self.n_s - 2:]
-        gyro, accel, wheel = artifacts.function("sensors")(x, xdot, p, mount,
+        gyro, accel, wheel = artifacts.function("sensors")(x, xdot, p, ca.vertcat(mount, delta),
                                                            wheel_rel + x[i_alpha])
-        # The IMU's axes turned by delta about the body's y axis: r_imu = R_y(delta)^T r_body.
-        c, sn = ca.cos(delta), ca.sin(delta)
-
-        def turn(r: ca.SX) -> ca.SX:
-            return ca.vertcat(c * r[0] - sn * r[2], r[1], sn * r[0] + c * r[2])
-
         cur = self.rates(s, u_row, q)[2]
-        return ca.vertcat(turn(gyro) + gb, turn(accel) + ab, wheel, cur)
+        return ca.vertcat(gyro + gb, accel + ab, wheel, cur)
 
     def step(self, s: ca.SX, u: ca.SX, q: ca.SX) -> ca.SX:
         """s one row later under u held: ``substeps`` classical RK4 steps."""

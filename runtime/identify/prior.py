@@ -75,7 +75,7 @@ class Prior:
         m = (self.robot.motors.vector() if self.robot.motors is not None
              else np.zeros(len(motor_names())))
         return q_vector(self.robot.vector(), m, np.asarray(imu.mount),
-                        np.asarray(imu.gyro_bias), np.asarray(imu.accel_bias), 0.0)
+                        np.asarray(imu.gyro_bias), np.asarray(imu.accel_bias), imu.pitch_offset)
 
     def free_index(self) -> tuple[int, ...]:
         names = q_names()

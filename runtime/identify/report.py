@@ -157,12 +157,10 @@ def robot_toml(prior: Prior, q: np.ndarray, source: str) -> str:
     gb = [vals[f"imu.gyro_bias[{i}]"] for i in range(3)]
     ab = [vals[f"imu.accel_bias[{i}]"] for i in range(3)]
     lines += ["", "[sensors]", f"delay = {prior.sensors.delay!r}",
-              f"imu = {{ mount = {mount!r}, gyro_bias = {gb!r}, accel_bias = {ab!r}, "
+              f"imu = {{ mount = {mount!r}, pitch_offset = {vals['imu.pitch_offset']!r}, "
+              f"gyro_bias = {gb!r}, accel_bias = {ab!r}, "
               f"gyro_noise = {imu.gyro_noise!r}, accel_noise = {imu.accel_noise!r} }}",
               f"encoders = {{ counts_per_rev = {enc.counts_per_rev} }}"]
-    if vals["imu.pitch_offset"] != 0.0:
-        lines.append(f"# imu.pitch_offset = {vals['imu.pitch_offset']!r} rad (misalignment "
-                     "about the axle; [sensors] has no key for it)")
     return "\n".join(lines) + "\n"
 
 
@@ -193,12 +191,17 @@ def markdown(summary: Mapping[str, Any]) -> str:
     ho = summary["held_out"]
     out += ["", f"## Held-out fit ({summary['held_out_rows']})", "",
             f"{ho.get('windows', 0)} windows; NRMSE of the {ho.get('horizon_s', 0.2):g} s-ahead "
-            "prediction, residual whiteness (fraction of lags 1-20 within the 95 % band):", "",
-            "| channel | NRMSE | noise floor | max abs autocorrelation | lags within band |",
-            "|---|---|---|---|---|"]
+            "prediction; innovation whiteness: "
+            f"{ho.get('whiteness_test', 'not computed')}:", "",
+            "| channel | NRMSE | noise floor | Ljung-Box Q | p | white | max abs "
+            "autocorrelation | lags within band |", "|---|---|---|---|---|---|---|---|"]
     for ch, m in ho.get("channels", {}).items():
+        p = m.get("p_value", float("nan"))
         out.append(f"| {ch} | {m['nrmse']:.3g} | {m['noise_floor']:.3g} | "
-                   f"{m['max_abs_autocorrelation']:.3g} | {m['lags_within_band']:.2f} |")
+                   f"{m.get('ljung_box_q', float('nan')):.3g} | {p:.2g} | "
+                   f"{'yes' if p > 0.05 else 'no'} | "
+                   f"{m.get('max_abs_autocorrelation', float('nan')):.3g} | "
+                   f"{m.get('lags_within_band', float('nan')):.2f} |")
     if summary["warnings"]:
         out += ["", "## Warnings", "", *(f"* {w}" for w in summary["warnings"])]
     out += ["", "Correlation matrix: identify.json `statistics.correlation` (order of the "

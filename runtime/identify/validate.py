@@ -5,8 +5,9 @@ On each of ``windows`` windows of the held-out rows, the state is fitted on the 
 ``horizon`` seconds (multiple shooting with the parameters held at the estimate: a smoother of
 the past) and the model predicts the next ``horizon`` seconds from it under the logged drive:
 the 0.2 s-ahead prediction. Per channel, NRMSE = RMS(prediction error) / RMS(measured minus
-its window mean). Whiteness: the normalised autocorrelation of the past fits' residuals at lags
-1..``LAGS``; white residuals keep it within +-1.96 / sqrt(N) at 95 % of the lags.
+its window mean). Whiteness: of the innovations of a one-step predictor (an EKF on the
+identified model over the held-out rows, ``innovations``), by the Ljung-Box test per channel,
+not of the output-error residuals (which the fit itself shapes).
 """
 
 from __future__ import annotations
@@ -17,10 +18,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from . import fit
+from . import fit, innovations
 from .model import CHANNELS
-
-LAGS = 20
 
 
 def _windows(n: int, rows: int, count: int) -> list[int]:
@@ -31,22 +30,10 @@ def _windows(n: int, rows: int, count: int) -> list[int]:
     return sorted({int(a) for a in np.linspace(1, last, count)})
 
 
-def whiteness(res: np.ndarray) -> dict[str, float]:
-    """Max |autocorrelation| at lags 1..LAGS and the fraction of lags within the 95 % band."""
-    r = res[np.isfinite(res)]
-    if r.size <= LAGS + 1 or r.std() == 0:
-        return {"max_abs_autocorrelation": float("nan"), "lags_within_band": float("nan")}
-    r = (r - r.mean()) / r.std()
-    rho = np.array([np.mean(r[k:] * r[:-k]) for k in range(1, LAGS + 1)])
-    band = 1.96 / np.sqrt(r.size)
-    return {"max_abs_autocorrelation": float(np.max(np.abs(rho))),
-            "lags_within_band": float(np.mean(np.abs(rho) <= band))}
-
-
 def held_out(pb: fit.Problem, q: np.ndarray, horizon: float = 0.2, windows: int = 8
              ) -> dict[str, Any]:
     """The held-out fit of ``q`` on the rows of ``pb`` (module docstring): per channel the
-    NRMSE of the ``horizon``-ahead prediction and the residual whiteness, and the series of
+    NRMSE of the ``horizon``-ahead prediction and the innovations' whiteness, and the series of
     the first window for the figures."""
     dt = pb.model.dt
     M = pb.interval_rows
@@ -54,7 +41,7 @@ def held_out(pb: fit.Problem, q: np.ndarray, horizon: float = 0.2, windows: int 
     fixed = replace(pb, q0=np.asarray(q, dtype=float), free=(), scale=np.zeros(0),
                     lower=np.zeros(0), upper=np.zeros(0))
     ahead = fit.interval_function(pb.model, rows)
-    errs, devs, resid, first = [], [], [], None
+    errs, devs, first = [], [], None
     for a in _windows(pb.Y.shape[0], rows, windows):
         past = fit.solve(fixed, [fit.Segment(a, a + rows)], covariance=False, max_iter=100)
         s_now = _state_after(fixed, past, a, rows)
@@ -64,13 +51,13 @@ def held_out(pb: fit.Problem, q: np.ndarray, horizon: float = 0.2, windows: int 
         Ym = pb.Y[a + rows:a + 2 * rows]
         errs.append(Ym - Yp)
         devs.append(Ym - np.nanmean(Ym, axis=0))
-        resid.append(past.residuals / pb.sigma)
         if first is None:
             first = {"t_rows": [a, a + 2 * rows], "measured": pb.Y[a:a + 2 * rows],
                      "fitted": pb.Y[a:a + rows] - past.residuals, "predicted": Yp}
     if not errs:
         return {"windows": 0, "channels": {}}
-    E, D, Rz = np.vstack(errs), np.vstack(devs), np.vstack(resid)
+    E, D = np.vstack(errs), np.vstack(devs)
+    white = innovations.whiteness(pb, q)
     channels = {}
     for j, name in enumerate(CHANNELS):
         if not np.isfinite(pb.sigma[j]) or not np.isfinite(pb.Y[:, j]).any():
@@ -80,8 +67,11 @@ def held_out(pb: fit.Problem, q: np.ndarray, horizon: float = 0.2, windows: int 
         # the NRMSE a perfect model reaches: the channel's sample noise over its spread
         channels[name] = {"nrmse": float(np.sqrt(np.mean(e ** 2))) / spread,
                           "noise_floor": float(pb.sigma[j]) / spread,
-                          **whiteness(Rz[:, j])}
+                          **white.get(name, {})}
     return {"windows": len(errs), "horizon_s": rows * dt, "channels": channels,
+            "whiteness_test": (f"Ljung-Box over lags 1-{innovations.LAGS} of the normalised "
+                               "innovations of an EKF on the identified model (white: p > "
+                               "0.05)"),
             "example": first}
 
 

@@ -118,5 +118,5 @@ class LoopBackend:
         sens = errs.rows()
         if sens.shape[0] != args.n:
             raise SimulationError(f"errors must have {args.n} rows; got {sens.shape[0]}")
-        consts = np.concatenate([spec.imu.mount, [spec.encoders.counts_per_rev], cfg_vec])
+        consts = np.concatenate([spec.imu.mounting, [spec.encoders.counts_per_rev], cfg_vec])
         return MeasuredInputs(np.ascontiguousarray(xh0), est0, sens, consts)

@@ -141,7 +141,7 @@ class FirmwareLoop:
         pl = self.plant
         pl.zp[:] = 0.0
         pl.zp[:args.x0.size] = args.x0
-        pl.consts[:] = [*spec.imu.mount, spec.encoders.counts_per_rev]
+        pl.consts[:] = [*spec.imu.mounting, spec.encoders.counts_per_rev]
         pl.p[:] = args.pp if args.pp.ndim == 1 else args.pp[0]
         pl.err[:] = 0.0
         if drive is not None:

@@ -163,9 +163,11 @@ static void sim_sense(sbtwr_real gyro[3], sbtwr_real accel[3], sbtwr_real wheel[
 {
     sbtwr_real xdot[SBTWR_N_X];
     sbtwr_real current[2];
-    const sbtwr_real mount[3] = { sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_x],
-                                  sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_y],
-                                  sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_z] };
+    /* [m_x, m_y, m_z, pitch_offset]: an IMU aligned with the body */
+    const sbtwr_real mount[SBTWR_SENSORS_N_MOUNT] = {
+        sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_x],
+        sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_y],
+        sbtwr_ekf_default_config[SBTWR_EKF_CONFIG_m_z], SBTWR_R(0.0) };
     sbtwr_motors_dynamics_motors_l0(sim_x, sim_V, params, motor, xdot, current);
     sbtwr_sensors(sim_x, xdot, params, mount, sim_phi, gyro, accel, wheel);
 }

@@ -50,6 +50,13 @@ def parse_value(text: str) -> Any:
                          "[list] or {table})") from None
 
 
+#: Options of a variant that take one of a few values: option -> (field, the values).
+_CHOICES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "model": ("model", tuple(MODELS)),
+    "rates": ("rates", tuple(RATE_CHOICES)),
+}
+
+
 @dataclass(frozen=True)
 class Variant:
     """A controller configuration: the one controller name with options."""
@@ -102,21 +109,17 @@ class Variant:
                 value = parse_value(raw)
             except InputError as err:
                 raise InputError(describe(where, field, text, str(err))) from None
-            if key == "model":
-                if value not in MODELS:
+            if key in _CHOICES:
+                attr, choices = _CHOICES[key]
+                if value not in choices:
                     raise InputError(describe(where, field, text,
-                                              f"model must be {one_of(MODELS)}"))
-                kw["model"] = value
+                                              f"{key} must be {one_of(choices)}"))
+                kw[attr] = value
             elif key == "rules":
                 if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                     raise InputError(describe(where, field, text,
                                               "rules must be a positive integer"))
                 kw["rules"] = value
-            elif key == "rates":
-                if value not in RATE_CHOICES:
-                    raise InputError(describe(where, field, text,
-                                              f"rates must be {one_of(RATE_CHOICES)}"))
-                kw["rates"] = value
             elif key == "gains":
                 if value != "paper":
                     raise InputError(describe(where, field, text, "gains must be 'paper'"))

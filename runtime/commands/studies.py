@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+from collections.abc import Callable
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -113,20 +114,35 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return EXIT["ok"] if ok else EXIT["missed"]
 
 
-def cmd_compare(args: argparse.Namespace) -> int:
-    from ..results import export as outdir
-    from ..results import tables as report
+def _scenario_names(arg: str | None) -> list[str] | None:
+    """The ``--scenarios`` list (comma-separated), each name checked; None: the study's own."""
     from ..scenario import scenarios
+
+    if not arg:
+        return None
+    names = [n.strip() for n in arg.split(",") if n.strip()]
+    for n in names:
+        scenarios.resolve(n, None, "--scenarios")
+    return names
+
+
+def _study_command(args: argparse.Namespace, command: str, spec: Any,
+                   run: Callable[..., list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Load ``--study`` against ``spec`` and run it into the results folder ``--out``."""
+    from ..results import export as outdir
     from ..studies import study
 
-    st = study.load(args.study, study.compare_spec())
-    names = None
-    if args.scenarios:
-        names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
-        for n in names:
-            scenarios.resolve(n, None, "--scenarios")
-    with outdir.results_dir(args.out, command="compare", force=args.force) as out:
-        rows = study.run_compare(st, out, names)
+    st = study.load(args.study, spec)
+    names = _scenario_names(args.scenarios)
+    with outdir.results_dir(args.out, command=command, force=args.force) as out:
+        return run(st, out, names)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from ..results import tables as report
+    from ..studies import study
+
+    rows = _study_command(args, "compare", study.compare_spec(), study.run_compare)
     if args.json:
         print_json(rows)
     else:
@@ -138,19 +154,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_adaptive(args: argparse.Namespace) -> int:
-    from ..results import export as outdir
     from ..results import tables as report
-    from ..scenario import scenarios
     from ..studies import study
 
-    st = study.load(args.study, study.adaptive_spec())
-    names = None
-    if args.scenarios:
-        names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
-        for n in names:
-            scenarios.resolve(n, None, "--scenarios")
-    with outdir.results_dir(args.out, command="adaptive", force=args.force) as out:
-        rows = study.run_adaptive(st, out, names)
+    rows = _study_command(args, "adaptive", study.adaptive_spec(), study.run_adaptive)
     if args.json:
         print_json(rows)
     else:

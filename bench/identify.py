@@ -19,6 +19,8 @@ direction) and the Ljung-Box whiteness of the held-out innovations (seed 1).
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -108,6 +110,14 @@ def one(seed: int, duration: float, tmp: Path) -> dict[str, Any]:
             "held_out": ident.summary["held_out"]["channels"]}
 
 
+def _one_logged(seed: int, duration: float, tmp: Path) -> dict[str, Any]:
+    """``one``, its estimates printed to stderr as it ends (a long bench shows progress)."""
+    r = one(seed, duration, tmp)
+    print(f"seed {seed}: wall {r['wall_s']:.1f} s, CPU {r['cpu_s']:.1f} s; " + ", ".join(
+        f"{n} {v['estimate']:.5g}" for n, v in r["rows"].items()), file=sys.stderr, flush=True)
+    return r
+
+
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
@@ -125,10 +135,15 @@ def matters(run: dict[str, Any], tmp: Path, duration: float) -> dict[str, float]
     return out
 
 
-def section(seeds: int = 20, duration: float = 60.0) -> list[str]:
+def section(seeds: int = 20, duration: float = 60.0, jobs: int = 1) -> list[str]:
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        runs = [one(s, duration, tmp) for s in range(1, seeds + 1)]
+        work = [(s, duration, tmp) for s in range(1, seeds + 1)]
+        if jobs > 1:  # seeds in parallel processes (the wall times then share the cores)
+            with multiprocessing.get_context("spawn").Pool(jobs) as pool:
+                runs = pool.starmap(_one_logged, work)
+        else:
+            runs = [_one_logged(*w) for w in work]
         effect = matters(runs[0], tmp, 40.0)
     names = list(runs[0]["rows"])
     lines = [f"## Identification (`sbtwr identify`): round trip, {seeds} seeds, {duration:g} s "
@@ -193,8 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.identify", description=__doc__)
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--jobs", type=int, default=1, help="seeds run in parallel processes")
     args = ap.parse_args(argv)
-    print("\n".join(section(args.seeds, args.duration)))
+    print("\n".join(section(args.seeds, args.duration, args.jobs)))
     return 0
 
 

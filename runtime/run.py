@@ -241,6 +241,18 @@ def sensing_for(sc: Scenario) -> Sensing | None:
                    tuple(sorted(odo.overrides(p.names, p.vector()).items())))
 
 
+def _dither(sc: Scenario, n: int, backend: str) -> np.ndarray | None:
+    """The torque dither of the scenario's reference ([reference] dither, the multisine's) at
+    the n control instants, or None; the host backend only (its loop has the stage)."""
+    if not getattr(sc.reference, "has_dither", False):
+        return None
+    if backend != "host":
+        raise InputError(f"{sc.source}: reference.dither: the torque dither runs on the host "
+                         f"backend only (the firmware loops have no dither stage); backend = "
+                         f"{backend!r}")
+    return sc.reference.dither(np.arange(n) * sc.sim.dt)
+
+
 def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
           theta_every: int, backend: str, xhat0: np.ndarray | None,
           errors: SensorErrors | None) -> tuple[Any, Any]:
@@ -256,10 +268,11 @@ def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
         drawn = errors or draw_errors(sensing.spec, len(ref) - 1, sc.sim.dt)
         errors = SensorErrors(faults.host_errors(sc.faults, drawn.table, sc.sim.dt))
     measured = {} if sensing is None else {"xhat0": xhat0, "errors": errors}
+    dither = _dither(sc, len(ref) - 1, backend)
     if backend == "host":
-        return ClosedLoop(ctl, sc.sim, sensing).run(
+        return ClosedLoop(ctl, sc.sim, sensing, dither is not None).run(
             sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every=theta_every,
-            drive=sc.drive, wheels=sc.wheels, **measured), None
+            drive=sc.drive, wheels=sc.wheels, dither=dither, **measured), None
     if sc.wheels is not None:
         raise InputError(f"{sc.source}: plant.wheels: unequal wheels run on the host backend "
                          f"only (the firmware loops' C plant has equal wheels); backend = "

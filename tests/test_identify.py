@@ -241,7 +241,14 @@ def test_the_multisine_reference_follows_8_and_checks_its_keys():
         references.make_reference({**spec, "frequencies": [0.2, -1.0, 1.0]})
 
 
-def test_excite_writes_a_scenario_that_runs_and_expects_intervals(simulated, capsys):
+def test_excite_writes_a_scenario_that_runs_and_expects_intervals(simulated, capsys,
+                                                                   monkeypatch):
+    from sbtwr.identify import excite
+
+    # a small family (the bench's experiments use the whole one): one band, the faster speed
+    # multisine, both yaw amplitudes, with and without the torque dither
+    monkeypatch.setattr(excite, "BANDS", ((0.2, 2.0),))
+    monkeypatch.setattr(excite, "SPEEDS", (0.3,))
     out = simulated["dir"] / "excite"
     code, text, err = run(capsys, "excite", "--robot", simulated["prior"], "--out", out,
                           "--duration", "12", "--json")
@@ -253,3 +260,45 @@ def test_excite_writes_a_scenario_that_runs_and_expects_intervals(simulated, cap
     assert not res.fell
     half = {r["name"]: r["expected_half_width95"] for r in design["expected"]}
     assert half["cz"] < 0.1 * 0.095 and half["rotor_inertia"] < 0.1 * 5.4e-6
+    # the design stays within the tilt, voltage and current limits on the prior model, and
+    # the margins are those of the written experiment run on it
+    marg = design["margins"]
+    assert marg["tilt"] >= 0.0 and marg["current"] >= 0.0 and marg["saturated"] <= 0.05
+    assert excite.margins(prior.load(simulated["prior"]), res) == pytest.approx(marg)
+    # the torque dither adds information on the wheels' inertia: the D-optimal design has it
+    assert sc.reference.has_dither and "dither" in design["reference"]
+
+
+def test_the_torque_dither_is_added_to_the_controllers_output():
+    """The dither stage (host loop): with the same state and estimate, the first period's
+    torque differs by the dither exactly; a loop without the stage refuses a dither, and the
+    dither has the stated RMS and band."""
+    from sbtwr.control import controllers
+    from sbtwr.scenario import scenarios
+    from sbtwr.sim.loop import ClosedLoop, SimConfig, SimulationError
+
+    sc = scenarios.load("line").with_changes(duration=0.05)
+    ctl, p, ref = controllers.load("smc"), sc.plant.vector(), sc.reference_samples()
+    d = np.tile([[0.013, -0.021]], (len(ref) - 1, 1))
+    args = (sc.x0, ref, p, p, ctl.gains())
+    plain = ClosedLoop(ctl, SimConfig()).run(*args)
+    dithered = ClosedLoop(ctl, SimConfig(), dither=True).run(*args, dither=d)
+    np.testing.assert_allclose(dithered.u[0] - plain.u[0], d[0], atol=1e-12)
+    assert np.max(np.abs(dithered.x[-1] - plain.x[-1])) > 1e-6
+    with pytest.raises(SimulationError, match="dither"):
+        ClosedLoop(ctl, SimConfig()).run(*args, dither=d)
+    with pytest.raises(SimulationError, match="dither"):
+        ClosedLoop(ctl, SimConfig(), dither=True).run(*args)
+    from sbtwr.scenario import references
+
+    spec = {"shape": "multisine", "frequencies": [0.2], "speed_amplitudes": [0.1],
+            "ramp": 0.0, "dither": {"amplitude": 0.02, "band": [5.0, 40.0]}}
+    t = np.arange(20000) * 1e-3
+    w = references.make_reference(spec).dither(t)
+    assert np.sqrt(np.mean(w ** 2, axis=0)) == pytest.approx([0.02, 0.02], rel=0.02)
+    power = np.abs(np.fft.rfft(w[:, 0])) ** 2
+    f = np.fft.rfftfreq(t.size, 1e-3)
+    assert power[(f >= 4.9) & (f <= 40.1)].sum() > 0.999 * power.sum()
+    for bad in ({"amplitude": -1.0}, {"amplitude": 0.1, "band": [40.0, 5.0]}, {"amp": 1}):
+        with pytest.raises(references.ReferenceSpecError, match="dither"):
+            references.make_reference({**spec, "dither": bad})

@@ -72,6 +72,7 @@ def cmd_excite(args: argparse.Namespace) -> int:
     print(f"expected 95 % intervals of the experiment {design['scenario']} "
           "(the prior model, its sensors' noise):")
     print(excite.table(design["expected"]))
+    print(excite.margin_text(design["margins"], design["shrink"]))
     return 0
 
 

@@ -10,6 +10,7 @@ speed_amplitudes = [0.2, 0.1, 0.05]   # [m/s], one per frequency
 yaw_amplitudes = [0.8, 0.0, 0.4]      # [rad/s], one per frequency
 phases = [0.0, 1.3, 2.1]         # [rad], optional: Schroeder's phases by default
 ramp = 2.0                       # [s] the envelope rises from rest (quintic smoothstep)
+dither = { amplitude = 0.02, band = [5.0, 40.0] }   # optional torque dither [N m], [Hz]
 ```
 
 v_r(t) = e(t) (speed + sum_i a_i sin(2 pi f_i t + phi_i)) and omega_r(t) = e(t) sum_i b_i
@@ -17,6 +18,14 @@ sin(2 pi f_i t + phi_i + pi/2) with the envelope e the quintic smoothstep over `
 derivatives analytic; the pose integrates (8) (theta_r' = omega_r, x_r' = v_r cos theta_r,
 y_r' = v_r sin theta_r) by the trapezoidal rule on a 0.5 ms grid from t = 0, interpolated.
 Schroeder's phases phi_i = -pi i (i - 1) / n keep the crest factor low (Schroeder 1970).
+
+The optional torque ``dither`` is added to the controller's output torques (before the motors'
+output stage; ``sbtwr.sim.step``, host backend), so that the wheels accelerate relative to the
+body above the controller's bandwidth (the rotor inertia's and the friction's information):
+per wheel, d(t) = e(t) sum_j c sin(2 pi g_j t + psi_j) over ``DITHER_COMPONENTS`` frequencies
+g_j spaced geometrically over ``band``, c = amplitude sqrt(2 / n) so that the dither's RMS is
+``amplitude``, psi_j Schroeder's phases on the right wheel and those plus pi / 2 on the left
+(the sum and the difference of the wheels, pitch and yaw, both excited).
 """
 
 from __future__ import annotations
@@ -30,8 +39,10 @@ import numpy as np
 from .trajectory import Reference, ReferenceSpecError
 
 KEYS = {"shape", "ramp", "allow_infeasible", "speed", "frequencies", "speed_amplitudes",
-        "yaw_amplitudes", "phases"}
+        "yaw_amplitudes", "phases", "dither"}
 GRID = 5e-4  # s, the pose's integration step
+#: Sines of the torque dither.
+DITHER_COMPONENTS = 8
 
 
 def schroeder(n: int) -> np.ndarray:
@@ -63,6 +74,24 @@ class MultisineReference(Reference):
     yaw_amplitudes: tuple[float, ...] = ()
     phases: tuple[float, ...] = ()
     ramp: float = 2.0
+    dither_amplitude: float = 0.0  # N m, RMS per wheel
+    dither_band: tuple[float, float] = (0.0, 0.0)  # Hz
+
+    @property
+    def has_dither(self) -> bool:
+        return self.dither_amplitude > 0.0
+
+    def dither(self, t: np.ndarray) -> np.ndarray:
+        """(n, 2) the torque dither [N m] on [right, left] at t (module docstring)."""
+        n = DITHER_COMPONENTS
+        g = np.geomspace(self.dither_band[0], self.dither_band[1], n)[:, None]
+        psi = schroeder(n)[:, None]
+        c = self.dither_amplitude * np.sqrt(2.0 / n)
+        e = _envelope(np.asarray(t, dtype=float), self.ramp)[0]
+        arg = 2 * np.pi * g * np.asarray(t, dtype=float)[None, :] + psi
+        right = c * np.sin(arg).sum(0)
+        left = c * np.sin(arg + np.pi / 2).sum(0)
+        return np.stack([e * right, e * left], axis=1)
 
     def rates(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
         """(v_r, omega_r, v_r', omega_r') at t."""
@@ -111,9 +140,29 @@ def make(spec: Mapping[str, Any], frozen: tuple, ramp: float, allow: bool) -> Mu
     amps_w = _numbers({**spec, "yaw_amplitudes": spec.get("yaw_amplitudes", zeros)},
                       "yaw_amplitudes", n)
     phases = (_numbers(spec, "phases", n) if "phases" in spec else tuple(schroeder(n)))
+    amp, band = _dither(spec.get("dither"))
     speed = spec.get("speed", 0.0)
     if isinstance(speed, bool) or not isinstance(speed, int | float) or not np.isfinite(speed):
         raise ReferenceSpecError(f"reference: speed = {speed!r}: must be a finite number [m/s]")
     return MultisineReference("multisine", frozen, speed=float(speed), frequencies=freqs,
                               speed_amplitudes=amps_v, yaw_amplitudes=amps_w, phases=phases,
-                              ramp=ramp, allow_infeasible=allow)
+                              ramp=ramp, allow_infeasible=allow, dither_amplitude=amp,
+                              dither_band=band)
+
+
+def _dither(val: object) -> tuple[float, tuple[float, float]]:
+    """(amplitude [N m], band [Hz]) of a checked ``dither`` table (absent: no dither)."""
+    if val is None:
+        return 0.0, (0.0, 0.0)
+    ok = isinstance(val, Mapping) and set(val) <= {"amplitude", "band"} and "amplitude" in val
+    amp = val.get("amplitude") if isinstance(val, Mapping) else None
+    band = val.get("band", [5.0, 40.0]) if isinstance(val, Mapping) else None
+    ok = (ok and isinstance(amp, int | float) and not isinstance(amp, bool)
+          and np.isfinite(amp) and amp >= 0 and isinstance(band, list) and len(band) == 2
+          and all(isinstance(b, int | float) and not isinstance(b, bool) for b in band)
+          and 0 < band[0] < band[1] < np.inf)
+    if not ok:
+        raise ReferenceSpecError(f"reference: dither = {val!r}: must be {{ amplitude = RMS "
+                                 "torque per wheel >= 0 [N m], band = [low, high] with 0 < "
+                                 "low < high [Hz] }")
+    return float(amp), (float(band[0]), float(band[1]))

@@ -60,7 +60,8 @@ SHAPES: dict[str, str] = {
             "heading [rad]; stops at the end",
     "multisine": "speed and yaw rate as sums of sines (runtime/scenario/multisine.py): speed "
                  "[m/s] (mean), frequencies [Hz], speed_amplitudes [m/s], yaw_amplitudes "
-                 "[rad/s], phases [rad] (Schroeder's by default), ramp [s]",
+                 "[rad/s], phases [rad] (Schroeder's by default), ramp [s], dither = { "
+                 "amplitude [N m], band [Hz] } (a torque dither)",
     "square": "UMBmark square: side [m], direction 'cw' or 'ccw', speed [m/s] on the legs, "
               "rate [rad/s] of the turns in place at the corners, start [x, y], heading [rad]; "
               "stops at the start",
@@ -73,7 +74,7 @@ _KEYS: dict[str, set[str]] = {
     "waypoints": _COMMON | {"points", "file", "speed", "v_max", "a_max", "a_lat", "closed"},
     "turn": _COMMON | {"angle", "rate", "heading", "start"},
     "multisine": _COMMON | {"speed", "frequencies", "speed_amplitudes", "yaw_amplitudes",
-                            "phases"},
+                            "phases", "dither"},
     "square": _COMMON | {"side", "direction", "speed", "rate", "heading", "start"},
 }
 

@@ -25,6 +25,7 @@ class RunArgs:
     gains: np.ndarray
     theta0: np.ndarray  # (n_theta,), empty if not adaptive
     theta_every: int
+    dither: np.ndarray | None = None  # (n, n_input) torque dither [N m], host backend only
 
     @property
     def n(self) -> int:

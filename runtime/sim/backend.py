@@ -6,7 +6,7 @@ backend (the compiled loop ``sbtwr.sim.loop.ClosedLoop``, the SIL loop
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -65,6 +65,7 @@ class LoopBackend:
         errors: SensorErrors | None = None,
         drive: MotorDrive | None = None,
         wheels: Sequence[float] | None = None,
+        dither: np.ndarray | None = None,
     ) -> SimResult:
         """Simulate len(ref) - 1 control periods.
 
@@ -77,7 +78,9 @@ class LoopBackend:
         estimator's initial estimate (default x0), errors the sensor errors of the run
         (default: drawn from the spec's seed). drive: the motors (required with ``output =
         "voltage"`` and only then; the currents start at 0). wheels: the plant's wheel radii
-        [R_right, R_left] (m), required with ``SimConfig.wheels`` and only then. Sizes are those of
+        [R_right, R_left] (m), required with ``SimConfig.wheels`` and only then. dither (n,
+        n_input): a torque added to the controller's output each period [N m], on a backend
+        built with the dither stage only (``ClosedLoop(..., dither=True)``). Sizes are those of
         ``generated/parameters.json``, ``controllers.json`` and ``motors.json``. Raises
         SimulationError on bad input.
         """
@@ -86,12 +89,30 @@ class LoopBackend:
         if self.cfg.voltage != (drive is not None):
             raise SimulationError("a MotorDrive is required with output = 'voltage' and "
                                   "only then")
+        args = self._dithered(args, dither)
         meas = self._measured_inputs(args, xhat0, errors)
         LOG, SLOW, done = self._execute(args, meas, drive, wheel_tail(self.cfg, wheels))
         est = self.estimator
         return assemble_result(self.cfg, args, LOG[:done], SLOW, self.layout, self.diag_names,
                                est0=None if meas is None else meas.est0,
                                est_names=() if est is None else est.est_names)
+
+    #: The backend has the torque dither stage (only the compiled loop can have it).
+    takes_dither: bool = False
+
+    def _dithered(self, args: RunArgs, dither: np.ndarray | None) -> RunArgs:
+        if dither is None and not self.takes_dither:
+            return args
+        if dither is None or not self.takes_dither:
+            raise SimulationError(f"{self.name} on {type(self).__name__}: a torque dither "
+                                  "needs a compiled loop built with its stage "
+                                  "(ClosedLoop(..., dither=True)) and only that loop")
+        d = np.ascontiguousarray(np.asarray(dither, dtype=float))
+        nu = len(layout.inputs())
+        if d.shape != (args.n, nu) or not np.all(np.isfinite(d)):
+            raise SimulationError(f"dither must be finite with shape ({args.n}, {nu}); got "
+                                  f"{d.shape}")
+        return replace(args, dither=d)
 
     def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None,
                  wheels: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:

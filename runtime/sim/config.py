@@ -173,10 +173,11 @@ class LoopShape:
     """What a compiled loop is built for besides its controller and SimConfig: ``estimator``
     None for the unmeasured loop (no sensor, estimator or delay stage: the controller sees the
     true state at once), else the estimator kind of a measured loop, and the delay in plant
-    steps (dt / substeps)."""
+    steps (dt / substeps); ``dither`` the torque dither stage (``sbtwr.sim.step``)."""
 
     estimator: str | None = None
     delay_steps: int = 0
+    dither: bool = False
 
     @property
     def measured(self) -> bool:

@@ -211,17 +211,19 @@ class ClosedLoop(LoopBackend):
     delay, estimator) when given a ``Sensing``. ``run`` is ``LoopBackend.run``."""
 
     def __init__(self, controller: Controller, cfg: SimConfig | None = None,
-                 sensing: Sensing | None = None) -> None:
+                 sensing: Sensing | None = None, dither: bool = False) -> None:
         self.controller = controller
         self.name, self.n_theta = controller.name, controller.n_theta
         self.gain_names, self.diag_names = controller.gain_names, controller.diag_names
         self.cfg = cfg or SimConfig()
         self.cfg.validate()
         self.sensing = sensing
-        self.shape = LoopShape()
+        self.shape = LoopShape(dither=dither)
+        self.takes_dither = dither
         self.estimator = None
         if sensing is not None:
-            self.shape = LoopShape(sensing.estimator, delay_steps(sensing.spec, self.cfg))
+            self.shape = LoopShape(sensing.estimator, delay_steps(sensing.spec, self.cfg),
+                                   dither)
             if sensing.estimator != "ideal":
                 self.estimator = estimators.load(sensing.estimator)
         self.layout = Layout(len(controller.diag_names), controller.n_theta,
@@ -250,5 +252,7 @@ class ClosedLoop(LoopBackend):
                                counts_last=encoder_start(args.x0, self.sensing.spec),
                                est=meas.est0, theta=args.theta0)
             sens, consts = meas.sens, meas.consts
+        if args.dither is not None:
+            sens = np.ascontiguousarray(np.hstack([sens, args.dither]))
         return self.runner(z0, np.ascontiguousarray(args.ref[:-1]), args.pp, args.pc, g, sens,
                            consts, args.theta_every)

@@ -185,6 +185,7 @@ def _symbols(controller: Controller, cfg: SimConfig, shape: LoopShape) -> _Perio
     for name, n in parts:
         part[name] = z[k0:k0 + n]
         k0 += n
+    n_sens += len(layout.inputs()) if shape.dither else 0  # the dither after the errors
     return _Period(z, ca.SX.sym("ref", len(layout.reference())), ca.SX.sym("p_plant", npar),
                    ca.SX.sym("p_ctrl", npar), g_all, ca.SX.sym("sens", n_sens),
                    ca.SX.sym("consts", n_consts), part, g_all[:ng], g_all[ng:ng + nm],
@@ -313,7 +314,9 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
     (z (``z_parts``), ref[n_ref], p_plant[n_params], p_ctrl[n_params], gains, sens, consts) ->
     (z_next, log, slow), log and slow as ``sbtwr.sim.result.Layout``. gains: the
     controller's, then with voltage output ``MotorDrive.vector()``; sens (measured loop only):
-    the run's errors of one period (``SensorErrors.rows()``); consts (measured only): [mount,
+    the run's errors of one period (``SensorErrors.rows()``), then with ``shape.dither`` the
+    period's torque dither (n_input) [N m], added to the controller's output (so logged in u
+    and, with voltage output, in the voltages); consts (measured only): [mount,
     counts_per_rev, estimator config].
     """
     shape = shape or LoopShape()
@@ -323,6 +326,8 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
     smp = _sample(io, cfg, shape) if shape.measured else None
     est_next, xhat = _estimate(io, cfg, shape, smp) if smp else (io.part["est"], x)
     u, theta_next, diag = controller.step_sx(xhat, io.ref, io.pc, io.gains, io.part["theta"])
+    if shape.dither:  # the torque dither stage: added to the controller's output torques
+        u = u + io.sens[io.sens.shape[0] - len(layout.inputs()):]
     q, motor = _output(io, cfg, shape, u, xhat)
     # the delay queue u_{k-d-2}, ..., u_k: the plant gets u_{k-d-1} (``before``) until the delay
     # has passed within this period, then u_{k-d} (``after``)

@@ -261,7 +261,7 @@ def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
         raise InputError(f"{sc.source}: plant.wheels: unequal wheels run on the host backend "
                          f"only (the firmware loops' C plant has equal wheels); backend = "
                          f"{backend!r}")
-    run = FirmwareLoop(ctl.name, sc.sim, sensing, backend, sc.faults).run(
+    run = FirmwareLoop(ctl.name, sc.sim, sensing, backend, sc.faults).run_firmware(
         sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every, drive=sc.drive,
         **measured)
     return run.sim, run

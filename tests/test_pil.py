@@ -175,7 +175,7 @@ def test_block_counting_equals_instruction_counting() -> None:
     for per_insn in (False, True):
         loop = pil_loop.FirmwareLoop("smc", sc.sim, sensing_for(sc), "pil", sc.faults,
                                      per_insn=per_insn)
-        runs.append(loop.run(sc.x0, sc.reference_samples(), sc.plant_schedule(),
+        runs.append(loop.run_firmware(sc.x0, sc.reference_samples(), sc.plant_schedule(),
                              sc.controller_params.vector(), gains_for(sc), drive=sc.drive))
     fast, exact = (r.profile for r in runs)
     assert fast is not None and exact is not None and fast.periods.size == 290

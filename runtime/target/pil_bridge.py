@@ -45,22 +45,34 @@ class HostFirmware:
         if tuple(sizes) != want:
             raise RuntimeError(f"pil_app.h's blocks are {tuple(sizes)} bytes, "
                                f"pil_protocol's {want}")
-        self._out = np.zeros(1, blocks.output)
-        self._pout = self._out.ctypes.data
+        # outputs of the periods sent and not yet received (the loop may send one ahead)
+        self._outs = [np.zeros(1, blocks.output) for _ in range(2)]
+        self._sent = self._taken = 0
 
     def start(self, init: np.ndarray) -> int:
         """Init; returns the status."""
         buf = np.ascontiguousarray(init)
         return int(self.lib.pil_app_init(ctypes.c_void_p(buf.ctypes.data)))
 
-    def period(self, sample: np.ndarray) -> np.ndarray:
-        """One period: the sample block (1,) in, the output block (1,) out (reused: copy it
-        to keep it)."""
-        self.lib.pil_host_period(sample.ctypes.data, self._pout)
-        return self._out
+    def send(self, sample: np.ndarray) -> None:
+        """One period on the sample block (1,) (run at once; its output waits for
+        ``receive``). At most two periods in flight."""
+        if self._sent - self._taken >= len(self._outs):
+            raise RuntimeError("HostFirmware: more than two periods sent ahead")
+        out = self._outs[self._sent % len(self._outs)]
+        self.lib.pil_host_period(sample.ctypes.data, out.ctypes.data)
+        self._sent += 1
+
+    def receive(self) -> np.ndarray:
+        """The output block (1,) of the oldest period sent and not received (reused: copy
+        it to keep it)."""
+        out = self._outs[self._taken % len(self._outs)]
+        self._taken += 1
+        return out
 
     def stop(self) -> dict[str, int] | None:
-        """End of the run (nothing to report on the host)."""
+        """End of the run (nothing to report on the host; outputs not received dropped)."""
+        self._sent = self._taken = 0
         return None
 
 
@@ -70,6 +82,7 @@ class QemuFirmware:
     def __init__(self, blocks: Blocks, fw: pil_build.Firmware, timeout: float = 30.0,
                  per_insn: bool = False) -> None:
         self.blocks, self.fw, self.timeout = blocks, fw, timeout
+        self._pending = 0
         self.dir = Path(tempfile.mkdtemp(prefix="sbtwr-pil-"))
         self.marks_file = self.dir / "marks.txt"
         for name in ("pil.in", "pil.out"):
@@ -116,14 +129,23 @@ class QemuFirmware:
         rep = np.frombuffer(self._read(self.blocks.report.itemsize), self.blocks.report)[0]
         return int(rep["init_status"])
 
-    def period(self, sample: np.ndarray) -> np.ndarray:
-        """One period: the sample block (1,) in, the output block (1,) out."""
+    def send(self, sample: np.ndarray) -> None:
+        """The sample block (1,) of the next period (the FIFO holds it until the firmware
+        reads it: the loop may send one period ahead)."""
         self._write(sample.tobytes())
+        self._pending += 1
+
+    def receive(self) -> np.ndarray:
+        """The output block (1,) of the oldest period sent and not received."""
+        self._pending -= 1
         return np.frombuffer(self._read(self.blocks.output.itemsize), self.blocks.output)
 
     def stop(self) -> dict[str, int]:
-        """Stop the firmware; its final report (stack high-water mark, periods, missed
-        ticks) and the marker log's path in ``self.marks_file``."""
+        """Stop the firmware (the outputs of periods sent ahead and not received are read
+        and dropped); its final report (stack high-water mark, periods, missed ticks) and
+        the marker log's path in ``self.marks_file``."""
+        while self._pending > 0:
+            self.receive()
         stop = np.zeros(1, self.blocks.sample)
         stop["flags"] = STOP
         self._write(stop.tobytes())

@@ -25,9 +25,10 @@ from ..control import controllers
 from ..core import layout
 from ..core.errors import ToolMissingError
 from ..estimation import estimators
-from ..estimation.sensors import SensorErrors, draw_errors
+from ..estimation.sensors import SensorErrors
 from ..host_c import controllers as cctl
-from ..sim.args import check_run_args
+from ..sim.args import RunArgs
+from ..sim.backend import LoopBackend, MeasuredInputs
 from ..sim.config import (
     THETA_EVERY,
     MotorDrive,
@@ -35,10 +36,9 @@ from ..sim.config import (
     SimConfig,
     SimulationError,
     delay_steps,
-    vector,
 )
 from ..sim.faults import Fault, Injector
-from ..sim.result import Layout, SimResult, assemble_result
+from ..sim.result import Layout, SimResult
 from . import pil_bridge, pil_build, pil_plant, pil_profile, qemu
 from . import pil_protocol as proto
 
@@ -60,8 +60,10 @@ class FirmwareRun:
     report: dict[str, int] = field(default_factory=dict)
 
 
-class FirmwareLoop:
-    """The firmware loop for one controller, one SimConfig and one Sensing."""
+class FirmwareLoop(LoopBackend):
+    """The firmware loop for one controller, one SimConfig and one Sensing: ``run`` (a
+    ``LoopBackend``: the SimResult), ``run_firmware`` (the SimResult and the firmware's
+    events, statuses and profile)."""
 
     def __init__(self, controller: str, cfg: SimConfig, sensing: Sensing | None,
                  backend: str = "pil", faults: tuple[Fault, ...] = (), *,
@@ -93,16 +95,24 @@ class FirmwareLoop:
         self.plant = plant
         self.blocks = proto.blocks(controller, sensing.estimator)
         self.estimator = estimators.load(sensing.estimator)
+        ctl = controllers.load(controller)
+        self.gain_names, self.diag_names, self.n_theta = (ctl.gain_names, ctl.diag_names,
+                                                           ctl.n_theta)
+        self.layout = Layout(len(ctl.diag_names), ctl.n_theta, True, self.estimator.n_est,
+                             motors=self.voltage)
+        self._last: dict[str, Any] = {}
 
     def _firmware(self) -> pil_bridge.HostFirmware | pil_bridge.QemuFirmware:
+        assert self.sensing is not None
         if self.backend == "sil":
             return pil_bridge.HostFirmware(self.blocks, self.name, self.sensing.estimator,
                                            self.voltage)
         fw = pil_build.firmware(self.name, self.sensing.estimator, self.voltage)
         return pil_bridge.QemuFirmware(self.blocks, fw, per_insn=self.per_insn)
 
-    def _init_block(self, args: Any, xh0: np.ndarray, cfg_vec: np.ndarray,
+    def _init_block(self, args: RunArgs, xh0: np.ndarray, cfg_vec: np.ndarray,
                     drive: MotorDrive | None, counts0: np.ndarray) -> np.ndarray:
+        assert self.sensing is not None
         S = self.cfg.substeps
         blk = np.zeros(1, self.blocks.init)
         b = blk[0]
@@ -118,27 +128,28 @@ class FirmwareLoop:
         b["counts0"] = counts0
         return blk
 
-    def run(self, x0: np.ndarray, ref: np.ndarray, p_plant: np.ndarray, p_ctrl: np.ndarray,
-            gains: np.ndarray, theta0: np.ndarray | None = None,
-            theta_every: int = THETA_EVERY, *, xhat0: np.ndarray | None = None,
-            errors: SensorErrors | None = None, drive: MotorDrive | None = None
-            ) -> FirmwareRun:
-        """Simulate len(ref) - 1 periods (the arguments of ``sbtwr.sim.loop.ClosedLoop.run``).
-        Raises SimulationError if the firmware refuses its init block."""
-        if self.voltage != (drive is not None):
-            raise SimulationError("a MotorDrive is required with output = 'voltage' and "
-                                  "only then")
-        ctl = controllers.load(self.name)
-        args = check_run_args(self.name, ctl.gain_names, ctl.n_theta, x0, ref, p_plant,
-                              p_ctrl, gains, theta0, theta_every, self.cfg.dt)
-        spec = self.sensing.spec
-        xh0 = args.x0 if xhat0 is None else vector("xhat0", xhat0, len(layout.state()))
-        cfg_vec = self.estimator.config(spec, self.cfg.dt, dict(self.sensing.overrides))
-        errs = errors if errors is not None else draw_errors(spec, args.n, self.cfg.dt)
-        sens = errs.rows()
-        if sens.shape[0] != args.n:
-            raise SimulationError(f"errors must have {args.n} rows; got {sens.shape[0]}")
-        pl = self.plant
+    def run_firmware(self, x0: np.ndarray, ref: np.ndarray, p_plant: np.ndarray,
+                     p_ctrl: np.ndarray, gains: np.ndarray, theta0: np.ndarray | None = None,
+                     theta_every: int = THETA_EVERY, *, xhat0: np.ndarray | None = None,
+                     errors: SensorErrors | None = None, drive: MotorDrive | None = None
+                     ) -> FirmwareRun:
+        """``run`` (the arguments of ``LoopBackend.run``; equal wheels only) with the
+        firmware's events, statuses, profile and report. Raises SimulationError if the
+        firmware refuses its init block."""
+        sim = self.run(x0, ref, p_plant, p_ctrl, gains, theta0, theta_every, xhat0=xhat0,
+                       errors=errors, drive=drive)
+        last = self._last
+        return FirmwareRun(self.backend, sim, last["events"], last["statuses"],
+                           last["wall_s"], last["profile"], last["report"])
+
+    def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None,
+                 wheels: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """The firmware over the run (``LoopBackend._execute``); the firmware's records of
+        the run are kept for ``run_firmware``."""
+        assert meas is not None and self.sensing is not None
+        if wheels.size and np.ptp(wheels) != 0.0:
+            raise SimulationError("the firmware loops' C plant has equal wheels")
+        pl, spec = self.plant, self.sensing.spec
         pl.zp[:] = 0.0
         pl.zp[:args.x0.size] = args.x0
         pl.consts[:] = [*spec.imu.mount, spec.encoders.counts_per_rev]
@@ -150,11 +161,12 @@ class FirmwareLoop:
         fw = self._firmware()
         t0 = time.monotonic()
         try:
-            status = fw.start(self._init_block(args, xh0, cfg_vec, drive, pl.counts))
+            status = fw.start(self._init_block(args, meas.xhat0, self.estimator_config(),
+                                               drive, pl.counts))
             if status != 0:
                 raise SimulationError(f"the firmware refused its init block: status {status}")
-            logs = _Logs(self, args, ctl.diag_names)
-            done = self._periods(fw, args, sens, logs)
+            logs = _Logs(self, args, self.diag_names)
+            done = self._periods(fw, args, meas.sens, logs)
             report = fw.stop()
         except BaseException:
             if isinstance(fw, pil_bridge.QemuFirmware):
@@ -165,64 +177,101 @@ class FirmwareLoop:
         if isinstance(fw, pil_bridge.QemuFirmware):
             profile = pil_profile.read(fw.marks_file, logs.events[:done], fw.fw)
             fw.cleanup()
-        est0 = self.estimator.init(xh0, cfg_vec)
         LOG, SLOW = logs.rows(done)
-        sim = assemble_result(self.cfg, args, LOG, SLOW, logs.lay, ctl.diag_names, est0=est0,
-                              est_names=self.estimator.est_names)
-        return FirmwareRun(self.backend, sim, logs.events[:done], logs.status[:done], wall,
-                           profile, report or {})
+        self._last = {"events": logs.events[:done], "statuses": logs.status[:done],
+                      "wall_s": wall, "profile": profile, "report": report or {}}
+        return LOG, SLOW, done
 
-    def _periods(self, fw: Any, args: Any, sens: np.ndarray, logs: _Logs) -> int:
-        """Run the periods; returns how many were taken. Flat 4-byte views of the blocks
-        keep numpy's per-field overhead out of the loop (it would cost more than the plant)."""
+    def _periods(self, fw: Any, args: RunArgs, sens: np.ndarray, logs: _Logs) -> int:
+        """Run the periods; returns how many were taken. With a sensor delay of at least one
+        period (every bundled scenario's) period k's actuation first acts in period k + 1,
+        so the sample of k + 1 goes out before the output of k comes back: the firmware and
+        the host's plant overlap (the queue's newest slot, which nothing of period k reads,
+        is written when the output arrives; bit for bit the lockstep run)."""
         pl, n = self.plant, args.n
-        n_ga = int(pl.err.size)  # gyro and accel errors, then the two valid flags
-        inj = Injector(self.faults, self.cfg.dt)
-        hit = np.zeros(n, bool)
-        for a, b in inj.windows:
-            hit[a:b] = True
-        pc = args.pc if args.pc.ndim == 2 else np.broadcast_to(args.pc, (n, args.pc.size))
-        flags = np.where(sens[:, n_ga] > 0.5, proto.IMU, 0) | np.where(
-            sens[:, n_ga + 1] > 0.5, proto.ENCODERS, 0)
-        flags[1:] |= np.where(np.any(pc[1:] != pc[:-1], axis=1), proto.NEW_PARAMS, 0)
-        ref32, pc32 = args.ref[:n].astype("<f4"), pc.astype("<f4")
-        sb = np.zeros(1, self.blocks.sample)
-        sf, si, su = sb.view("<f4"), sb.view("<i4"), sb.view("<u4")
-        w, wo = proto.words(self.blocks.sample), proto.words(self.blocks.output)
-        nu = len(layout.inputs())
+        samples = _Samples(self, args, sens, logs)
+        wo = proto.words(self.blocks.output)
+        nu, nq = len(layout.inputs()), pl.plant.n_q
         i_alpha, fall = layout.state().index("alpha"), self.cfg.fall_angle
-        prev_act = np.zeros(pl.plant.n_q)
+        ahead = self.delay // self.cfg.substeps >= 1
+        ev, act, tau_e = wo["events"].start, wo["act"], wo["tau_expected"]
+        prev_act = np.zeros(nq)
+        pl.act[:] = 0.0
+        fw.send(samples.build(0))
         for k in range(n):
-            pl.err[:] = sens[k, :n_ga]
-            if args.pp.ndim == 2:
-                pl.p[:] = args.pp[k]
-            pl.sense()
-            sf[w["gyro"]], sf[w["accel"]], si[w["counts"]] = pl.gyro, pl.accel, pl.counts
-            su[0], sf[w["factor"]] = flags[k], 0.0
-            if hit[k]:
-                g, a, c = sf[w["gyro"]], sf[w["accel"]], pl.counts.copy()
-                g64, a64 = pl.gyro.copy(), pl.accel.copy()
-                imu_new, reset, factor = inj.apply(k, g64, a64, c)
-                g[:], a[:], si[w["counts"]] = g64, a64, c
-                su[0] = (flags[k] & ~(0 if imu_new else proto.IMU)) | (
-                    proto.RESET if reset else 0) | (proto.OVERRUN if factor else 0)
-                sf[w["factor"]] = factor or 0.0
-            sf[w["ref"]], sf[w["params"]] = ref32[k], pc32[k]
-            out = fw.period(sb)
+            if ahead:
+                pl.advance()
+                if k + 1 < n:
+                    pl.zp[:] = pl.zn  # the sensors do not read the newest slot
+                    fw.send(samples.build(k + 1))
+            out = fw.receive()
             of = out.view("<f4")
-            if not out.view("<u4")[wo["events"].start] & proto.EV_OVERRUN:
+            if not out.view("<u4")[ev] & proto.EV_OVERRUN:  # late: the actuators keep theirs
+                prev_act[:nu] = of[tau_e] if self.voltage else of[act]
                 if self.voltage:
-                    prev_act[:nu], prev_act[nu:] = of[wo["tau_expected"]], of[wo["act"]]
-                else:
-                    prev_act[:] = of[wo["act"]]
-            pl.act[:] = prev_act
-            pl.advance()
-            logs.keep(k, sb, out)
+                    prev_act[nu:] = of[act]
+            if ahead:
+                pl.zn[pl.zn.size - nq:] = prev_act
+            else:
+                pl.act[:] = prev_act
+                pl.advance()
+            logs.keep(k, out)
             total = float(pl.zn.sum()) + float(of[wo["u"]].sum()) + float(of[wo["xhat"]].sum())
             if not (math.isfinite(total) and abs(pl.zn[i_alpha]) < fall):
                 return k + 1
             pl.zp[:] = pl.zn
+            if not ahead and k + 1 < n:
+                fw.send(samples.build(k + 1))
         return n
+
+
+class _Samples:
+    """The sample blocks of one run (in ``_Logs.samples``): period k's from the plant's
+    sensors at t_k (``pil_plant``), the run's sensor errors, the faults, the reference and
+    the controller's parameters. Flat 4-byte views of the blocks keep numpy's per-field
+    overhead out of the loop (it would cost more than the plant)."""
+
+    def __init__(self, loop: FirmwareLoop, args: RunArgs, sens: np.ndarray, logs: _Logs
+                 ) -> None:
+        self.pl, self.args, self.sens, self.logs = loop.plant, args, sens, logs
+        n = args.n
+        self.n_ga = int(self.pl.err.size)  # gyro and accel errors, then the two valid flags
+        self.inj = Injector(loop.faults, loop.cfg.dt)
+        self.hit = np.zeros(n, bool)
+        for a, b in self.inj.windows:
+            self.hit[a:b] = True
+        pc = args.pc if args.pc.ndim == 2 else np.broadcast_to(args.pc, (n, args.pc.size))
+        n_ga = self.n_ga
+        flags = np.where(sens[:, n_ga] > 0.5, proto.IMU, 0) | np.where(
+            sens[:, n_ga + 1] > 0.5, proto.ENCODERS, 0)
+        flags[1:] |= np.where(np.any(pc[1:] != pc[:-1], axis=1), proto.NEW_PARAMS, 0)
+        self.flags = flags.astype(np.uint32)
+        self.ref32, self.pc32 = args.ref[:n].astype("<f4"), pc.astype("<f4")
+        words = logs.samples.dtype.itemsize // 4
+        self.sf = logs.samples.view("<f4").reshape(n, words)
+        self.si = logs.samples.view("<i4").reshape(n, words)
+        self.su = logs.samples.view("<u4").reshape(n, words)
+        self.w = proto.words(loop.blocks.sample)
+
+    def build(self, k: int) -> np.ndarray:
+        """Period k's sample block (1,), kept in the log. The plant's state must be z_k."""
+        pl, w = self.pl, self.w
+        pl.err[:] = self.sens[k, :self.n_ga]
+        if self.args.pp.ndim == 2:
+            pl.p[:] = self.args.pp[k]
+        pl.sense()
+        sf, si, su = self.sf[k], self.si[k], self.su[k]
+        sf[w["gyro"]], sf[w["accel"]], si[w["counts"]] = pl.gyro, pl.accel, pl.counts
+        su[0], sf[w["factor"]] = self.flags[k], 0.0
+        if self.hit[k]:
+            g64, a64, c = pl.gyro.copy(), pl.accel.copy(), pl.counts.copy()
+            imu_new, reset, factor = self.inj.apply(k, g64, a64, c)
+            sf[w["gyro"]], sf[w["accel"]], si[w["counts"]] = g64, a64, c
+            su[0] = (self.flags[k] & ~np.uint32(0 if imu_new else proto.IMU)) | (
+                proto.RESET if reset else 0) | (proto.OVERRUN if factor else 0)
+            sf[w["factor"]] = factor or 0.0
+        sf[w["ref"]], sf[w["params"]] = self.ref32[k], self.pc32[k]
+        return self.logs.samples[k:k + 1]
 
 
 class _Logs:
@@ -230,7 +279,7 @@ class _Logs:
     each period), turned into the rows of every loop (``Layout``: measured, the motor series
     with voltage output) by ``rows``."""
 
-    def __init__(self, loop: FirmwareLoop, args: Any, diag_names: tuple[str, ...]) -> None:
+    def __init__(self, loop: FirmwareLoop, args: RunArgs, diag_names: tuple[str, ...]) -> None:
         self.loop, self.args = loop, args
         self.n_diag, self.n_theta = len(diag_names), args.theta0.size
         self.lay = Layout(self.n_diag, self.n_theta, True, loop.estimator.n_est,
@@ -241,10 +290,10 @@ class _Logs:
         self.zn = np.zeros((n, pl.plant.n_z))
         self.plant_out = np.zeros((n, pl.u_applied.size + pl.i_end.size + pl.tau_motor.size))
 
-    def keep(self, k: int, sample: np.ndarray, out: np.ndarray) -> None:
-        """Record period k."""
+    def keep(self, k: int, out: np.ndarray) -> None:
+        """Record period k (its sample is already in ``samples``)."""
         pl = self.loop.plant
-        self.samples[k], self.outs[k], self.zn[k] = sample[0], out[0], pl.zn
+        self.outs[k], self.zn[k] = out[0], pl.zn
         nu, ni = pl.u_applied.size, pl.i_end.size
         po = self.plant_out[k]
         po[:nu], po[nu:nu + ni], po[nu + ni:] = pl.u_applied, pl.i_end, pl.tau_motor

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from sbtwr.cli import main
+from sbtwr.core import layout
 from sbtwr.core.errors import InputError, ToolMissingError
 from sbtwr.core.schema import Loc
 from sbtwr.run import gains_for, run_scenario, sensing_for
@@ -123,6 +124,37 @@ def test_pil_equals_sil_bit_for_bit_with_faults() -> None:
     assert np.array_equal(pil.firmware.events, sil.firmware.events)
     over = np.flatnonzero(pil.firmware.events & proto.EV_OVERRUN)
     assert over.tolist() == [600, 601, 602]  # detected by the firmware from SysTick
+
+
+def _firmware_run(sc: scenarios.Scenario, backend: str, ahead: bool) -> pil_loop.FirmwareRun:
+    loop = pil_loop.FirmwareLoop("smc", sc.sim, sensing_for(sc), backend, sc.faults)
+    assert loop.ahead  # the 1 ms sensor delay: period k's output first acts in period k + 1
+    loop.ahead = ahead
+    return loop.run_firmware(sc.x0, sc.reference_samples(), sc.plant_schedule(),
+                             sc.controller_params.vector(), gains_for(sc), drive=sc.drive)
+
+
+@pytest.mark.parametrize("backend", [
+    pytest.param("sil", marks=pytest.mark.tools("cc")),
+    pytest.param("pil", marks=pytest.mark.tools("cc", "make", *CORTEX_M4F))])
+def test_sending_ahead_equals_lockstep(backend: str) -> None:
+    # an overrun (the actuators keep the last outputs), then a reset long enough for the
+    # robot, started tilted, to fall: the run stops with one period in flight
+    rows = [{"kind": "overrun", "t": 0.01, "duration": 0.003, "factor": 1.5},
+            {"kind": "reset", "t": 0.02, "duration": 0.5}]
+    x0 = [0.0] * len(layout.state())
+    x0[layout.state().index("alpha")] = 0.1
+    sc = scenarios.load(scenarios.resolve(HOBBY, None, "x"),
+                        {"duration": 0.6, "faults": rows, "initial.state": x0})
+    ahead, lockstep = _firmware_run(sc, backend, True), _firmware_run(sc, backend, False)
+    assert ahead.sim.status == lockstep.sim.status == "fell"
+    for name in ("x", "u", "xhat", "diag", "motor"):
+        assert np.array_equal(getattr(ahead.sim, name), getattr(lockstep.sim, name)), name
+    assert np.array_equal(ahead.events, lockstep.events)
+    if backend == "pil":
+        assert ahead.profile is not None and lockstep.profile is not None
+        assert np.array_equal(ahead.profile.counts["period"], lockstep.profile.counts["period"])
+        assert ahead.report["periods"] == lockstep.report["periods"] + 1  # the one in flight
 
 
 @pytest.mark.tools("cc", "make", *CORTEX_M4F)

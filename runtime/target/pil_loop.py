@@ -83,6 +83,9 @@ class FirmwareLoop(LoopBackend):
         self.faults, self.per_insn = faults, per_insn  # per_insn: the plugin's exact mode
         self.voltage = cfg.output == "voltage"
         self.delay = delay_steps(sensing.spec, cfg)
+        #: send period k + 1's sample before period k's output returns (``_periods``);
+        #: possible when the actuation of period k first acts in period k + 1
+        self.ahead = self.delay // cfg.substeps >= 1
         need = ["make", qemu.GCC, qemu.QEMU] if backend == "pil" else []
         absent = [t for t in need if shutil.which(t) is None]
         if absent:
@@ -193,7 +196,7 @@ class FirmwareLoop(LoopBackend):
         wo = proto.words(self.blocks.output)
         nu, nq = len(layout.inputs()), pl.plant.n_q
         i_alpha, fall = layout.state().index("alpha"), self.cfg.fall_angle
-        ahead = self.delay // self.cfg.substeps >= 1
+        ahead = self.ahead
         ev, act, tau_e = wo["events"].start, wo["act"], wo["tau_expected"]
         prev_act = np.zeros(nq)
         pl.act[:] = 0.0

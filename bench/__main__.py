@@ -34,6 +34,7 @@ from . import (
     identify,
     motor_loop_speed,
     pil,
+    pil_rate,
     plain_c,
     rules,
     scaling,
@@ -338,7 +339,7 @@ def sections(quick: bool) -> dict[str, Any]:
             "step-cost": step_cost_section, "montecarlo": throughput.section,
             "derivation": derivation_section, "scaling": scaling_section,
             "embedded": embedded_section, "float-adaptation": float_adaptation.section,
-            "identify": identify.section, "pil": pil.section,
+            "identify": identify.section, "pil": pil.section, "pil-rate": pil_rate.section,
             "calibration": calibration.section}
 
 

@@ -52,8 +52,10 @@ def _define(name: str, value: Any) -> str:
     return f"#define {name} {value}"
 
 
-def _controller_lines(spec: dict[str, Any], est: dict[str, Any] | None) -> list[str]:
-    """The controller's (and estimator's) functions and sizes."""
+def controller_lines(spec: dict[str, Any], est: dict[str, Any] | None) -> list[str]:
+    """The ``SIL_*`` macros naming a controller's (and estimator's) C functions and sizes,
+    for a C file that calls them by these names (``csrc/sil_loop.c``, the PIL firmware's
+    ``pil_config.h``); spec and est as in ``sbtwr_c.json``, est None for the ideal one."""
     p = spec["prefix"]
     lines = [_define(f"SIL_{k.upper()}", spec[k]) for k in ("init", "set_params", "step")]
     lines += [_define("SIL_STATE", spec["state_type"]),
@@ -116,7 +118,7 @@ def _config_header(spec: dict[str, Any], est: dict[str, Any] | None,
         # consts = [mount, counts_per_rev, estimator config] (ClosedLoop._inputs)
         _define("SIL_C_MOUNT", 0), _define("SIL_C_CPR", n_mount),
         _define("SIL_C_EST", n_mount + 1),
-        *_controller_lines(spec, est), *_layout_lines(lay, cfg), "#endif"]
+        *controller_lines(spec, est), *_layout_lines(lay, cfg), "#endif"]
     return "\n".join(lines) + "\n"
 
 

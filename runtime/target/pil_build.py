@@ -52,7 +52,7 @@ def config_header(controller: str, estimator: str, voltage: bool) -> str:
              " * runs (sbtwr.host_c.sil's SIL_* names), the sensors' sizes, the output. */",
              "#ifndef PIL_CONFIG_H", "#define PIL_CONFIG_H",
              *(f"#define SIL_N_{n.upper()} {sizes[n]}" for n in ("gyro", "accel", "wheel")),
-             *sil._controller_lines(api["controllers"][controller], api["estimators"][estimator]),
+             *sil.controller_lines(api["controllers"][controller], api["estimators"][estimator]),
              f"#define PIL_VOLTAGE {int(voltage)}", f"#define PIL_N_M {len(motors.layout())}",
              "#endif"]
     return "\n".join(lines) + "\n"

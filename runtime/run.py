@@ -242,8 +242,9 @@ def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
           theta_every: int, backend: str, xhat0: np.ndarray | None,
           errors: SensorErrors | None) -> tuple[Any, Any]:
     """(SimResult, the firmware's run or None) of the scenario on ``backend``; inputs =
-    (ref, p_ctrl, gains, theta0). The host backend takes the sensor faults as changes of the
-    sensor errors, the firmware backends (sil, pil) every fault."""
+    (ref, p_ctrl, gains, theta0). Every backend takes every fault: the host backend as the
+    fault columns of its errors (``faults.host_errors``), the firmware backends (sil, pil)
+    as changed samples and flags (``faults.Injector``)."""
     ref, pc, g, theta0 = inputs
     sensing = sensing_for(sc)
     if sc.faults and sensing is None:
@@ -254,7 +255,7 @@ def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
         errors = SensorErrors(faults.host_errors(sc.faults, drawn.table, sc.sim.dt))
     measured = {} if sensing is None else {"xhat0": xhat0, "errors": errors}
     if backend == "host":
-        return ClosedLoop(ctl, sc.sim, sensing).run(
+        return ClosedLoop(ctl, sc.sim, sensing, faults=bool(sc.faults)).run(
             sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every=theta_every,
             drive=sc.drive, wheels=sc.wheels, **measured), None
     if sc.wheels is not None:

@@ -4,6 +4,7 @@ Cortex-M4F) and the [[faults]] of a scenario (runtime/sim/faults.py, runtime/tar
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,12 +15,13 @@ from sbtwr.core.errors import InputError, ToolMissingError
 from sbtwr.core.schema import Loc
 from sbtwr.run import gains_for, run_scenario, sensing_for
 from sbtwr.scenario import scenarios
-from sbtwr.sim import faults
+from sbtwr.sim import faults, step
 from sbtwr.target import pil_loop
 from sbtwr.target import pil_protocol as proto
 from tools import CORTEX_M4F
 
 HOBBY = "hobby_figure8_sensors"
+REINIT = 8  # SBTWR_REINIT (generated/c/sbtwr_common.h)
 
 
 def _scenario(duration: float = 1.0, fault_rows: list | None = None, name: str = HOBBY
@@ -76,13 +78,72 @@ def test_injector_changes_only_the_window() -> None:
     assert [s[4] for s in seen] == [True] * 5 + [False, True]
 
 
-def test_host_backend_takes_sensor_faults_and_refuses_firmware_ones() -> None:
-    sc = _scenario(0.3, [{"kind": "imu_missing", "t": 0.1, "duration": 0.1}])
-    res = run_scenario(sc)
-    readings = res.sim.readings
-    assert readings is not None and not res.fell
-    with pytest.raises(InputError, match="backend 'host'"):
-        run_scenario(_scenario(0.3, [{"kind": "reset", "t": 0.1, "duration": 0.05}]))
+#: one fault of each kind at 0.3 s (the short runs of the agreement tests)
+ONE_OF_EACH = {
+    "imu_spike": {"kind": "imu_spike", "t": 0.3, "duration": 0.005, "gyro": [0.0, 30.0, 0.0]},
+    "imu_stuck": {"kind": "imu_stuck", "t": 0.3, "duration": 0.05},
+    "imu_missing": {"kind": "imu_missing", "t": 0.3, "duration": 0.1},
+    "encoder_stuck": {"kind": "encoder_stuck", "t": 0.3, "duration": 0.1, "wheel": "right"},
+    "reset": {"kind": "reset", "t": 0.3, "duration": 0.02},
+    "overrun": {"kind": "overrun", "t": 0.3, "duration": 0.01, "factor": 1.5},
+}
+
+
+def test_host_errors_columns() -> None:
+    rows = [dict(ONE_OF_EACH[k], t=0.002, duration=0.003) for k in ("imu_stuck", "reset")]
+    fs = faults.build([{"gyro": [0, 0, 0], "accel": [0, 0, 0], "wheel": None, "factor": None,
+                        **r} for r in rows], Loc("x", "faults"))
+    out = faults.host_errors(fs, np.ones((8, 8)), 1e-3)
+    cols = step.sens_columns(True)
+    assert out.shape == (8, list(cols.values())[-1].stop)
+    assert out[:, cols["imu_hold"]].ravel().tolist() == [0, 0, 0, 1, 1, 0, 0, 0]  # after t
+    assert out[:, cols["reset"]].ravel().tolist() == [0, 0, 1, 1, 1, 0, 0, 0]
+    assert out[:, cols["boot"]].ravel().tolist() == [0, 0, 0, 0, 0, 1, 0, 0]
+
+
+@pytest.mark.parametrize("kind", list(ONE_OF_EACH))
+def test_host_backend_acts_out_every_fault(kind: str) -> None:
+    res = run_scenario(_scenario(0.5, [ONE_OF_EACH[kind]]))
+    sim, plain = res.sim, run_scenario(_scenario(0.5)).sim
+    assert sim.status == "completed" and sim.readings is not None and sim.motor is not None
+    assert np.array_equal(sim.x[:301], plain.x[:301])  # nothing before the fault
+    window = slice(301, 350)
+    if kind == "imu_stuck":  # the sample of the fault's first period, repeated
+        assert np.all(sim.readings[window, :6] == sim.readings[300, :6])
+    elif kind == "encoder_stuck":
+        assert np.all(sim.readings[window, 6] == sim.readings[300, 6])
+    elif kind == "reset":  # held in reset: no command, no estimate, 0 V
+        assert np.all(sim.u[300:320] == 0.0) and np.all(sim.xhat[300:320] == 0.0)
+        assert np.all(sim.motor[300:320, :4] == 0.0) and np.any(sim.xhat[320] != 0.0)
+    elif kind == "overrun":  # the estimator is told the previous period's torque
+        assert not np.array_equal(sim.x[-1], plain.x[-1])
+    assert not np.array_equal(sim.xhat[300:], plain.xhat[300:])
+
+
+def test_host_fault_loop_compiled_equals_casadi_vm() -> None:
+    sc = _scenario(0.4, [dict(ONE_OF_EACH["reset"], t=0.1), dict(ONE_OF_EACH["imu_stuck"],
+                                                                  t=0.2)])
+    vm = replace(sc, sim=replace(sc.sim, compiled=False))
+    a, b = run_scenario(sc).sim, run_scenario(vm).sim
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.xhat, b.xhat, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.tools("cc")
+@pytest.mark.parametrize("kind", list(ONE_OF_EACH))
+def test_host_and_sil_agree_on_every_fault(kind: str) -> None:
+    # the double CasADi loop against the float firmware on the host: the same samples, the
+    # same handling of the fault (to float rounding)
+    sc = _scenario(0.8, [ONE_OF_EACH[kind]])
+    host, sil = run_scenario(sc, backend="host").sim, run_scenario(sc, backend="sil").sim
+    assert host.status == sil.status == "completed"
+    assert host.readings is not None and sil.readings is not None
+    assert np.abs(host.x - sil.x).max() < 1e-4
+    assert np.abs(host.xhat - sil.xhat).max() < 1e-4
+    assert np.abs(host.readings[:, :6] - sil.readings[:, :6]).max() < 1e-3
+    assert np.abs(host.readings[:, 6:] - sil.readings[:, 6:]).max() <= 1.0  # counts
+    assert host.motor is not None and sil.motor is not None
+    assert np.abs(host.motor[:, :4] - sil.motor[:, :4]).max() < 1e-3  # V and duty
 
 
 # -- the firmware's C on the host (sil) ----------------------------------------------------
@@ -218,15 +279,18 @@ def test_block_counting_equals_instruction_counting() -> None:
 
 @pytest.mark.tools("cc")
 def test_sil_an_estimator_error_keeps_the_last_good_estimate() -> None:
-    # the glitch of the issue: one finite garbage accelerometer sample
-    sc = _scenario(0.4, [{"kind": "imu_spike", "t": 0.2, "duration": 0.001,
-                          "accel": [1e30, 0.0, 0.0]}])
+    # a sample beyond float's range reaches the firmware as inf: SBTWR_ERR_INPUT (the finite
+    # garbage of the issue, 1e30, the hardened estimator rejects with SBTWR_OK)
+    sc = _scenario(0.4, [{"kind": "imu_spike", "t": 0.2, "duration": 0.002,
+                          "accel": [1e39, 0.0, 0.0]}])
     res = run_scenario(sc, backend="sil")
     fw, sim = res.firmware, res.sim
-    assert sim.readings is not None and sim.readings[200, 3] > 1e29  # the firmware got it
-    bad = np.flatnonzero(fw.statuses[:, 0] != 0)
-    assert np.all(fw.events[bad] & proto.EV_EST_ERROR)
-    assert not np.any(fw.events[fw.statuses[:, 0] == 0] & proto.EV_EST_ERROR)
+    assert sim.readings is not None and sim.readings[200, 3] == np.inf  # the firmware got it
+    reinit = fw.statuses[:, 0] == REINIT  # not an error: the restarted estimate is used
+    bad = np.flatnonzero((fw.statuses[:, 0] != 0) & ~reinit)
+    assert bad.size and np.all(fw.events[bad] & proto.EV_EST_ERROR)
+    assert not np.any(fw.events[~np.isin(np.arange(fw.events.size), bad)] & proto.EV_EST_ERROR)
+    assert np.array_equal((fw.events & proto.EV_EST_REINIT) != 0, reinit)
     for k in bad[bad > 0]:
         assert np.array_equal(sim.xhat[k], sim.xhat[k - 1])  # held, not garbage
     safe = np.flatnonzero(fw.events & proto.EV_SAFE)

@@ -1,7 +1,8 @@
 """What every closed-loop backend shares (``LoopBackend``): the checks of a run's arguments,
 the measured loop's inputs (initial estimate, sensor errors, constants) and the result. A
 backend (the compiled loop ``sbtwr.sim.loop.ClosedLoop``, the SIL loop
-``sbtwr.host_c.sil.SilLoop``, later a processor-in-the-loop bridge) gives ``_execute``."""
+``sbtwr.host_c.sil.SilLoop``, the firmware loop ``sbtwr.target.pil_loop.FirmwareLoop``) gives
+``_execute``."""
 
 from __future__ import annotations
 

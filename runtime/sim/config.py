@@ -172,11 +172,13 @@ class Sensing:
 class LoopShape:
     """What a compiled loop is built for besides its controller and SimConfig: ``estimator``
     None for the unmeasured loop (no sensor, estimator or delay stage: the controller sees the
-    true state at once), else the estimator kind of a measured loop, and the delay in plant
-    steps (dt / substeps)."""
+    true state at once), else the estimator kind of a measured loop, the delay in plant
+    steps (dt / substeps) and whether the step acts out a scenario's [[faults]]."""
 
     estimator: str | None = None
     delay_steps: int = 0
+    #: the step takes the fault columns (``sbtwr.sim.step.sens_columns``; measured loop only)
+    faults: bool = False
 
     @property
     def measured(self) -> bool:

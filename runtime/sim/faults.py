@@ -9,12 +9,15 @@ when t <= k dt < t + duration. The kinds and their values:
 * ``encoder_stuck``: the ``wheel``'s ("right" or "left") count stays at its value when the
   fault began.
 * ``reset``: a watchdog holds the firmware in reset (outputs zero); it boots when the fault
-  ends and starts from the sensors (firmware backends: ``sil``, ``pil``).
-* ``overrun``: each period's work takes ``factor`` (> 1) times the period (firmware backends).
+  ends and starts from the sensors.
+* ``overrun``: each period's work takes ``factor`` (> 1) times the period: its output misses
+  its slot, the actuators keep the last one.
 
-The sensor faults change the samples on the host, before the firmware (or the estimator) sees
-them, so every backend sees the same samples; what the firmware does in each fault is
-specified in docs/firmware.md.
+Every backend acts out every kind the same way (docs/firmware.md): the firmware backends
+(``sil``, ``pil``) with the samples changed on the host by the ``Injector`` and the firmware's
+own handling of the reset and overrun flags; the ``host`` backend (the compiled loop, or
+CasADi's VM) with the fault columns of its per-period input (``host_errors``) and the step's
+fault stage (``sbtwr.sim.step``, ``LoopShape.faults``).
 """
 
 from __future__ import annotations
@@ -25,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from ..core.errors import InputError
 from ..core.schema import Array, Choice, Loc, Number, Table, TableList
+from .step import sens_columns
 
 #: [simulation] backend: the compiled CasADi loop, or the firmware (pil_app.c) on the host or
 #: on the emulated Cortex-M4F (sbtwr.target.pil_loop)
@@ -34,8 +37,6 @@ BACKENDS = ("host", "sil", "pil")
 BACKEND_HELP = ("'host': the compiled loop; 'sil': the firmware's C on the host; 'pil': the "
                 "firmware on the emulated Cortex-M4F (QEMU; docs/firmware.md)")
 KINDS = ("imu_spike", "imu_stuck", "imu_missing", "encoder_stuck", "reset", "overrun")
-#: kinds only a firmware backend ("sil", "pil") can act out
-FIRMWARE_KINDS = ("reset", "overrun")
 WHEELS = ("right", "left")  # the order of u and of the encoders
 
 
@@ -107,48 +108,58 @@ class Injector:
     def apply(self, k: int, gyro: np.ndarray, accel: np.ndarray, counts: np.ndarray
               ) -> tuple[bool, bool, float | None]:
         """Change period k's samples in place; returns (imu sample new, reset, overrun
-        factor or None)."""
+        factor or None). A hold wins over a spike in the same period (the step's order)."""
         imu_new, reset, factor = True, False, None
+        hit = []
         for j, (f, (a, b)) in enumerate(zip(self.faults, self.windows, strict=True)):
             if not a <= k < b:
                 self._held.pop(j, None)
                 continue
+            hit.append((j, f))
             if f.kind == "imu_spike":
                 gyro += f.gyro
                 accel += f.accel
-            elif f.kind == "imu_stuck":
-                held = self._held.setdefault(j, (gyro.copy(), accel.copy()))
-                gyro[:], accel[:] = held
             elif f.kind == "imu_missing":
                 imu_new = False
+            elif f.kind == "reset":
+                reset = True
+            elif f.kind == "overrun":
+                factor = max(factor or 0.0, f.factor or 0.0)
+        for j, f in hit:
+            if f.kind == "imu_stuck":
+                held = self._held.setdefault(j, (gyro.copy(), accel.copy()))
+                gyro[:], accel[:] = held
             elif f.kind == "encoder_stuck":
                 w = WHEELS.index(f.wheel or "right")
                 counts[w] = self._held.setdefault(j, (counts[w].copy(),))[0]
-            elif f.kind == "reset":
-                reset = True
-            else:
-                factor = max(factor or 0.0, f.factor or 0.0)
         return imu_new, reset, factor
-
-
-#: kinds the compiled host loop takes (as changes of the run's sensor errors)
-HOST_KINDS = ("imu_spike", "imu_missing")
 
 
 def host_errors(faults: Sequence[Fault], table: np.ndarray, dt: float) -> np.ndarray:
     """The host backend's faults: the sensor-error table (``SensorErrors.table``: gyro(3),
-    accel(3), imu_valid, enc_valid per period) with the spikes added and the missing IMU
-    samples cleared. InputError for a kind only the firmware backends act out."""
-    out = np.array(table, dtype=float)
+    accel(3), imu_valid, enc_valid per period) with the spikes added, the missing IMU samples
+    cleared and the fault columns appended (``sbtwr.sim.step.sens_columns(faults=True)``:
+    imu_hold and enc_hold from the period after the fault's first, as the ``Injector`` holds
+    the first period's sample; overrun and reset over the window; boot in the first period
+    after a reset). The step with ``LoopShape.faults`` acts them out as the firmware does."""
+    cols = sens_columns(True)
+    n = table.shape[0]
+    out = np.zeros((n, list(cols.values())[-1].stop))
+    out[:, :table.shape[1]] = table
     for f in faults:
-        if f.kind not in HOST_KINDS:
-            raise InputError(f"[[faults]] kind = {f.kind!r}: backend 'host' takes "
-                             f"{', '.join(HOST_KINDS)}; run it with [simulation] backend = "
-                             "'sil' or 'pil' (or `sbtwr pil`)")
         a, b = f.periods(dt)
+        a, b = min(a, n), min(b, n)
         if f.kind == "imu_spike":
-            out[a:b, 0:3] += f.gyro
-            out[a:b, 3:6] += f.accel
+            out[a:b, cols["gyro"]] += f.gyro
+            out[a:b, cols["accel"]] += f.accel
+        elif f.kind == "imu_missing":
+            out[a:b, cols["imu_valid"]] = 0.0
+        elif f.kind == "imu_stuck":
+            out[a + 1:b, cols["imu_hold"]] = 1.0
+        elif f.kind == "encoder_stuck":
+            out[a + 1:b, cols["enc_hold"].start + WHEELS.index(f.wheel or "right")] = 1.0
         else:
-            out[a:b, 6] = 0.0
+            out[a:b, cols[f.kind]] = 1.0
+    reset = out[:, cols["reset"].start] > 0.5
+    out[1:, cols["boot"].start] = reset[:-1] & ~reset[1:]
     return out

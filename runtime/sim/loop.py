@@ -74,7 +74,7 @@ from .config import (
     settings_spec,
 )
 from .result import Layout, SimResult, assemble_result, reading_sizes
-from .step import build_step, z_parts
+from .step import build_step, sens_columns, z_parts
 
 __all__ = [
     "DT_RANGE", "MOTOR_SERIES", "OUTPUTS", "STATUS_COMPLETED", "STATUS_FELL",
@@ -208,10 +208,12 @@ def encoder_start(x0: np.ndarray, spec: SensorSpec) -> np.ndarray:
 
 class ClosedLoop(LoopBackend):
     """A compiled closed loop for one controller and one ``SimConfig``; measured (sensors,
-    delay, estimator) when given a ``Sensing``. ``run`` is ``LoopBackend.run``."""
+    delay, estimator) when given a ``Sensing``, and then with ``faults`` acting out the fault
+    columns of its errors (``sbtwr.sim.faults.host_errors``). ``run`` is
+    ``LoopBackend.run``."""
 
     def __init__(self, controller: Controller, cfg: SimConfig | None = None,
-                 sensing: Sensing | None = None) -> None:
+                 sensing: Sensing | None = None, *, faults: bool = False) -> None:
         self.controller = controller
         self.name, self.n_theta = controller.name, controller.n_theta
         self.gain_names, self.diag_names = controller.gain_names, controller.diag_names
@@ -221,7 +223,8 @@ class ClosedLoop(LoopBackend):
         self.shape = LoopShape()
         self.estimator = None
         if sensing is not None:
-            self.shape = LoopShape(sensing.estimator, delay_steps(sensing.spec, self.cfg))
+            self.shape = LoopShape(sensing.estimator, delay_steps(sensing.spec, self.cfg),
+                                   faults)
             if sensing.estimator != "ideal":
                 self.estimator = estimators.load(sensing.estimator)
         self.layout = Layout(len(controller.diag_names), controller.n_theta,
@@ -246,9 +249,17 @@ class ClosedLoop(LoopBackend):
             sens, consts = np.zeros((args.n, 0)), np.zeros(0)
         else:
             assert self.sensing is not None
+            extra = {}
+            if shape.faults:  # no boot yet: the whole torque history counts
+                extra = {"boot_age": np.array([shape.delay_steps // cfg.substeps + 2.0]),
+                         "theta0": args.theta0}
             z0 = initial_state(ctl, cfg, shape, x=args.x0,
                                counts_last=encoder_start(args.x0, self.sensing.spec),
-                               est=meas.est0, theta=args.theta0)
+                               est=meas.est0, theta=args.theta0, **extra)
             sens, consts = meas.sens, meas.consts
+            width = list(sens_columns(shape.faults).values())[-1].stop
+            if sens.shape[1] != width:
+                raise SimulationError(f"errors must have {width} columns (faults: "
+                                      f"{shape.faults}); got {sens.shape[1]}")
         return self.runner(z0, np.ascontiguousarray(args.ref[:-1]), args.pp, args.pc, g, sens,
                            consts, args.theta_every)

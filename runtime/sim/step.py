@@ -10,7 +10,7 @@ state z (``z_parts``); the encoder count is ``sbtwr.estimation.sensors.count_res
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 
@@ -22,13 +22,19 @@ from .config import LoopShape, SimConfig, n_motor
 from .result import CODE_FELL, CODE_NONFINITE, reading_sizes
 
 
-def sens_columns() -> dict[str, slice]:
+def sens_columns(faults: bool = False) -> dict[str, slice]:
     """The columns of a measured loop's per-period input row (``SensorErrors.rows()``): the
     gyro and accel errors (sizes of the generated ``sensors``), then the imu and encoder valid
-    flags (1.0 where the sample arrives)."""
-    n_g, n_a, _ = reading_sizes()
+    flags (1.0 where the sample arrives); with ``faults`` (``LoopShape.faults``) then the fault
+    flags of the period (``sbtwr.sim.faults.host_errors``): imu_hold (the IMU repeats its last
+    sample), enc_hold (per wheel: the count stays), overrun (the output misses its slot),
+    reset (held in reset), boot (the first period after a reset)."""
+    n_g, n_a, n_w = reading_sizes()
     out, k = {}, 0
-    for name, size in (("gyro", n_g), ("accel", n_a), ("imu_valid", 1), ("enc_valid", 1)):
+    sizes = [("gyro", n_g), ("accel", n_a), ("imu_valid", 1), ("enc_valid", 1)]
+    if faults:
+        sizes += [("imu_hold", 1), ("enc_hold", n_w), ("overrun", 1), ("reset", 1), ("boot", 1)]
+    for name, size in sizes:
         out[name] = slice(k, k + size)
         k += size
     return out
@@ -127,7 +133,9 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
     [x; alive; cur (the motor currents, inductive motors only); <measured: phi (absolute wheel
     angles), counts_last (the encoder counts last delivered), u0 .. u{d+1} (the queue entries
     of the last d + 2 periods: the torque [and the motor voltages], d = delay // substeps)>;
-    est (the estimator's state); theta (the adaptive parameters)].
+    est (the estimator's state); theta (the adaptive parameters); <measured with faults:
+    imu_last (the IMU sample last delivered), boot_age (periods since the last boot, at most
+    d + 2), theta0 (what a boot restarts theta from)>].
     """
     nx, nu = len(layout.state()), len(layout.inputs())
     parts = [("x", nx), ("alive", 1), ("cur", cfg.n_current)]
@@ -139,7 +147,11 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
         parts += [("phi", n_w), ("counts_last", n_w), *((f"u{i}", nq) for i in range(d + 2))]
         if shape.estimator != "ideal":
             n_est = estimators.load(shape.estimator).n_est
-    return [*parts, ("est", n_est), ("theta", controller.n_theta)]
+    parts += [("est", n_est), ("theta", controller.n_theta)]
+    if shape.measured and shape.faults:
+        n_g, n_a, _ = reading_sizes()
+        parts += [("imu_last", n_g + n_a), ("boot_age", 1), ("theta0", controller.n_theta)]
+    return parts
 
 
 @dataclass
@@ -177,7 +189,7 @@ def _symbols(controller: Controller, cfg: SimConfig, shape: LoopShape) -> _Perio
     g_all = ca.SX.sym("gains", ng + nd + cfg.n_wheels)
     n_sens = n_consts = 0
     if shape.measured:
-        n_sens = sens_columns()["enc_valid"].stop
+        n_sens = list(sens_columns(shape.faults).values())[-1].stop
         est = None if shape.estimator == "ideal" else estimators.load(shape.estimator)
         n_consts = _n_mount() + 1 + (0 if est is None else len(est.config_names))
     z = ca.SX.sym("z", sum(n for _, n in parts))
@@ -240,7 +252,7 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
     effect just before t_k (u_{k-d-1} = queue[1]), the run's errors added, the encoders
     truncated to counts."""
     nx = len(layout.state())
-    cols = sens_columns()
+    cols = sens_columns(shape.faults)
     x, cur, phi = io.part["x"], io.part["cur"], io.part["phi"]
     q1 = io.queue(2)[1]
     s = ca.vertcat(x, cur)
@@ -252,9 +264,37 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
     counts = ca.floor(wheel / count)  # truncation to counts
     valid = io.sens[cols["imu_valid"].start:cols["enc_valid"].stop]
     counts_last = io.part["counts_last"]
-    return _Samples(gyro + io.sens[cols["gyro"]], accel + io.sens[cols["accel"]], counts, valid,
-                    ca.if_else(valid[1] > 0.5, counts, counts_last),
+    gyro, accel = gyro + io.sens[cols["gyro"]], accel + io.sens[cols["accel"]]
+    if shape.faults:  # a stuck IMU repeats its last sample, a stuck encoder its count
+        held, n_g = io.part["imu_last"], gyro.numel()
+        hold = io.sens[cols["imu_hold"]]
+        gyro = ca.if_else(hold > 0.5, held[:n_g], gyro)
+        accel = ca.if_else(hold > 0.5, held[n_g:], accel)
+        enc_hold = io.sens[cols["enc_hold"]]
+        counts = ca.vertcat(*(ca.if_else(enc_hold[i] > 0.5, counts_last[i], counts[i])
+                              for i in range(counts.numel())))
+        # a boot starts the encoder increments from the counts it reads
+        counts_last = ca.if_else(io.sens[cols["boot"]] > 0.5, counts, counts_last)
+    return _Samples(gyro, accel, counts, valid, ca.if_else(valid[1] > 0.5, counts, counts_last),
                     (counts - counts_last) * count)
+
+
+def _booted(io: _Period, shape: LoopShape, smp: _Samples) -> _Period:
+    """The period's parts after a boot (the first period after a watchdog reset, as the
+    firmware: docs/firmware.md): the estimator restarted at the accelerometer's tilt
+    atan2(-a_x, a_z) (at rest a = g [-sin alpha, 0, cos alpha], derive.model's sensors) with
+    every other state zero, theta at theta0, the torque history emptied (boot_age 0)."""
+    boot = io.sens[sens_columns(True)["boot"]] > 0.5
+    part = dict(io.part)
+    if shape.estimator != "ideal":
+        x0 = [ca.SX(0)] * len(layout.state())
+        x0[layout.state().index("alpha")] = ca.atan2(-smp.accel[0], smp.accel[2])
+        est0 = estimators.load(shape.estimator).init_function(ca.vertcat(*x0),
+                                                              io.consts[_n_mount() + 1:])
+        part["est"] = ca.if_else(boot, est0, part["est"])
+    part["theta"] = ca.if_else(boot, part["theta0"], part["theta"])
+    part["boot_age"] = ca.if_else(boot, 0, part["boot_age"])
+    return replace(io, part=part)
 
 
 def _estimate(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
@@ -266,7 +306,11 @@ def _estimate(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
     q = io.queue(2)
     if shape.estimator == "ideal":
         return io.part["est"], io.part["x"]
-    u_last = (r * q[0][:nu] + (S - r) * q[1][:nu]) / S  # mean torque, last period
+    q0, q1 = q[0][:nu], q[1][:nu]
+    if shape.faults:  # after a boot the firmware's torque history holds only what followed
+        L, age = shape.delay_steps // S + 2, io.part["boot_age"]
+        q0, q1 = ca.if_else(age >= L, q0, 0), ca.if_else(age >= L - 1, q1, 0)
+    u_last = (r * q0 + (S - r) * q1) / S  # mean torque, last period
     est_cfg = io.consts[_n_mount() + 1:]
     return estimators.load(shape.estimator).function(
         io.part["est"], u_last, smp.gyro, smp.accel, smp.dphi, smp.valid, io.pc, est_cfg)
@@ -306,6 +350,43 @@ def _integrate(io: _Period, cfg: SimConfig, shape: LoopShape, before: ca.SX, aft
     return zn
 
 
+class _FaultedPeriod:
+    """What a period's fault flags change after the controller (as the firmware,
+    docs/firmware.md): in reset nothing runs (zero actuation, command, estimate and logs; the
+    estimator's and the controller's states kept for the boot to replace); in an overrun the
+    output misses its slot (the queue repeats its newest entry: the actuators keep the last
+    output and the estimator is told so)."""
+
+    def __init__(self, io: _Period, io_in: _Period, shape: LoopShape, d: int, smp: _Samples,
+                 q: ca.SX, motor: tuple[ca.SX, ...]) -> None:
+        cols = sens_columns(True)
+        self.io, self.io_in, self.smp, self.L = io, io_in, smp, d + 2
+        self.reset = io.sens[cols["reset"]] > 0.5
+        late = io.sens[cols["overrun"]] > 0.5
+        newest = io.part[f"u{d + 1}"]
+        nu = len(layout.inputs())
+        self.q = ca.if_else(self.reset, 0, ca.if_else(late, newest, q))
+        self.motor = motor
+        if motor:  # (V, duty, tau_expected): the expected torque is the held one when late
+            V, duty, tau_e = motor
+            self.motor = (ca.if_else(self.reset, 0, V), ca.if_else(self.reset, 0, duty),
+                          ca.if_else(self.reset, 0, ca.if_else(late, newest[:nu], tau_e)))
+        self.counts_next = ca.if_else(self.reset, io.part["counts_last"], smp.counts_next)
+
+    def held(self, u: ca.SX, diag: ca.SX, est_next: ca.SX, theta_next: ca.SX
+             ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        """(u, diag, est_next, theta_next) with the reset's: zero outputs, states kept."""
+        rs, part = self.reset, self.io.part
+        return (ca.if_else(rs, 0, u), ca.if_else(rs, 0, diag) if diag.numel() else diag,
+                ca.if_else(rs, part["est"], est_next) if est_next.numel() else est_next,
+                ca.if_else(rs, part["theta"], theta_next) if theta_next.numel() else theta_next)
+
+    def z_tail(self) -> list[ca.SX]:
+        """z's fault parts after the period: imu_last, boot_age, theta0."""
+        age = ca.fmin(self.io_in.part["boot_age"] + 1, self.L)
+        return [ca.vertcat(self.smp.gyro, self.smp.accel), age, self.io.part["theta0"]]
+
+
 def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None = None
                ) -> ca.Function:
     """One control period as an SX Function ``loop_step``.
@@ -321,12 +402,20 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
     nx, nu, nc = len(layout.state()), len(layout.inputs()), cfg.n_current
     x, alive = io.part["x"], io.part["alive"]
     smp = _sample(io, cfg, shape) if shape.measured else None
-    est_next, xhat = _estimate(io, cfg, shape, smp) if smp else (io.part["est"], x)
-    u, theta_next, diag = controller.step_sx(xhat, io.ref, io.pc, io.gains, io.part["theta"])
+    faulted = smp is not None and shape.faults
+    io_in = _booted(io, shape, smp) if faulted else io
+    est_next, xhat = _estimate(io_in, cfg, shape, smp) if smp else (io.part["est"], x)
+    u, theta_next, diag = controller.step_sx(xhat, io.ref, io.pc, io.gains,
+                                             io_in.part["theta"])
     q, motor = _output(io, cfg, shape, u, xhat)
+    d = shape.delay_steps // cfg.substeps
+    fs = _FaultedPeriod(io, io_in, shape, d, smp, q, motor) if faulted else None
+    if fs is not None:
+        q, motor = fs.q, fs.motor
+        u, diag, est_next, theta_next = fs.held(u, diag, est_next, theta_next)
     # the delay queue u_{k-d-2}, ..., u_k: the plant gets u_{k-d-1} (``before``) until the delay
     # has passed within this period, then u_{k-d} (``after``)
-    ext = [*io.queue(shape.delay_steps // cfg.substeps + 2), q] if smp else [q, q, q]
+    ext = [*io.queue(d + 2), q] if smp else [q, q, q]
     before, after = ext[1], ext[2]
     zn = _integrate(io, cfg, shape, before, after)
     xn, curn, phin = zn[:nx], zn[nx:nx + nc], zn[nx + nc:]
@@ -342,13 +431,17 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
     ok, code, _ = status(alive, [zn, u, *([xhat] if smp else [])], xn[layout.state()
                                                                       .index("alpha")],
                          cfg.fall_angle)
-    sensing = [phin, smp.counts_next, *ext[1:]] if smp else []
-    moved = ca.vertcat(xn, 1, curn, *sensing, est_next, theta_next)
+    counts_next = fs.counts_next if fs is not None else smp.counts_next if smp else None
+    sensing = [phin, counts_next, *ext[1:]] if smp else []
+    moved = ca.vertcat(xn, 1, curn, *sensing, est_next, theta_next,
+                       *([] if fs is None else fs.z_tail()))
     z_next = ca.if_else(ok, moved, ca.vertcat(x, 0, io.z[nx + 1:]))
-    readings = [xhat, smp.gyro, smp.accel, smp.counts] if smp else []
+    xhat_log = xhat if fs is None else ca.if_else(fs.reset, 0, xhat)
+    readings = [xhat_log, smp.gyro, smp.accel, smp.counts] if smp else []
     log = ca.vertcat(ca.if_else(ok, xn, x), ca.if_else(ok, 1, 0), u_applied, diag, *readings,
                      mlog, code)
-    # one elimination over the whole period: the inlined functions share subexpressions (the
-    # sampled xdot and the first RK4 stage, the estimator's and the controller's trigonometry)
-    outs = ca.cse([z_next, log, ca.vertcat(est_next, theta_next)])
+    slow = ca.vertcat(est_next, theta_next)
+    if fs is not None:  # the firmware held in reset writes zeros
+        slow = ca.if_else(fs.reset, 0, slow)
+    outs = ca.cse([z_next, log, slow])
     return ca.Function("loop_step", io.inputs, outs)

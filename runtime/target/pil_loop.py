@@ -269,7 +269,8 @@ class _Samples:
         if self.hit[k]:
             g64, a64, c = pl.gyro.copy(), pl.accel.copy(), pl.counts.copy()
             imu_new, reset, factor = self.inj.apply(k, g64, a64, c)
-            sf[w["gyro"]], sf[w["accel"]], si[w["counts"]] = g64, a64, c
+            with np.errstate(over="ignore"):  # beyond float's range: inf, as on the chip
+                sf[w["gyro"]], sf[w["accel"]], si[w["counts"]] = g64, a64, c
             su[0] = (self.flags[k] & ~np.uint32(0 if imu_new else proto.IMU)) | (
                 proto.RESET if reset else 0) | (proto.OVERRUN if factor else 0)
             sf[w["factor"]] = factor or 0.0

@@ -19,9 +19,10 @@ MAGIC = 0x5042544C
 #: pil_sample.flags
 IMU, ENCODERS, NEW_PARAMS, RESET, OVERRUN, STOP = 1, 2, 4, 8, 16, 32
 #: pil_output.events
-EV_IN_RESET, EV_BOOTED, EV_OVERRUN, EV_EST_ERROR, EV_SAFE = 1, 2, 4, 8, 16
+EV_IN_RESET, EV_BOOTED, EV_OVERRUN, EV_EST_ERROR, EV_SAFE, EV_EST_REINIT = 1, 2, 4, 8, 16, 32
 EVENT_NAMES = {EV_IN_RESET: "in_reset", EV_BOOTED: "booted", EV_OVERRUN: "overrun",
-               EV_EST_ERROR: "estimator_error", EV_SAFE: "safe_output"}
+               EV_EST_ERROR: "estimator_error", EV_SAFE: "safe_output",
+               EV_EST_REINIT: "estimator_reinit"}
 
 F4, I4, U4 = "<f4", "<i4", "<u4"
 

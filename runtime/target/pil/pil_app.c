@@ -65,10 +65,13 @@ static void stage_estimator(const pil_sample *in, pil_output *out)
         dphi[i] = (float)(in->counts[i] - app.counts_last[i]) * app.cfg.count;
     out->status_est = (int32_t)SIL_EST_STEP(&app.est, u_last, in->gyro, in->accel, dphi,
                                             valid, xo);
-    if (out->status_est == 0)
+    /* SBTWR_REINIT is not an error: the estimator restarted itself and its outputs hold */
+    if (out->status_est == (int32_t)SBTWR_OK || out->status_est == (int32_t)SBTWR_REINIT)
         memcpy(app.xhat, xo, sizeof app.xhat);
     else
         out->events |= PIL_EV_EST_ERROR;
+    if (out->status_est == (int32_t)SBTWR_REINIT)
+        out->events |= PIL_EV_EST_REINIT;
     if (in->flags & PIL_ENCODERS)
         memcpy(app.counts_last, in->counts, sizeof app.counts_last);
 }

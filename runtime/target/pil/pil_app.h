@@ -37,6 +37,7 @@
 #define PIL_EV_OVERRUN 4u  /* the tick of the next period came before the work ended: outputs late */
 #define PIL_EV_EST_ERROR 8u /* the estimator returned an error: the controller ran on the last good estimate */
 #define PIL_EV_SAFE 16u    /* the controller or the output stage returned an error: outputs zero */
+#define PIL_EV_EST_REINIT 32u /* the estimator re-initialised itself (SBTWR_REINIT): its estimate used */
 
 typedef struct {
     uint32_t magic;

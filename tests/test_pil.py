@@ -20,6 +20,8 @@ from sbtwr.target import pil_loop
 from sbtwr.target import pil_protocol as proto
 from tools import CORTEX_M4F
 
+from bench import pil_rate
+
 HOBBY = "hobby_figure8_sensors"
 REINIT = 8  # SBTWR_REINIT (generated/c/sbtwr_common.h)
 
@@ -295,3 +297,11 @@ def test_sil_an_estimator_error_keeps_the_last_good_estimate() -> None:
         assert np.array_equal(sim.xhat[k], sim.xhat[k - 1])  # held, not garbage
     safe = np.flatnonzero(fw.events & proto.EV_SAFE)
     assert sim.motor is not None and np.all(sim.motor[safe, :4] == 0.0)  # V and duty zero
+
+
+@pytest.mark.tools("cc", "make", *CORTEX_M4F)
+def test_rate_bench_small() -> None:
+    row = pil_rate.rate("smc", 0.05)
+    assert row["periods"] == 50 and row["status"] == "completed"
+    assert row["rate"] == pytest.approx(50 / row["wall_s"]) and row["load0"] >= 0.0
+    assert pil_rate.cpu_reference(1000) > 0.0

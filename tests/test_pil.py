@@ -189,6 +189,16 @@ def test_pil_equals_sil_bit_for_bit_with_faults() -> None:
     assert over.tolist() == [600, 601, 602]  # detected by the firmware from SysTick
 
 
+@pytest.mark.tools("cc", "make", *CORTEX_M4F)
+def test_pil_equals_sil_bit_for_bit_with_torque_output() -> None:
+    sc = _scenario(0.5, [ONE_OF_EACH["reset"], ONE_OF_EACH["imu_stuck"]], name="circle_sensors")
+    assert sc.sim.output == "torque"
+    sil, pil = run_scenario(sc, backend="sil"), run_scenario(sc, backend="pil")
+    for name in ("x", "u", "xhat", "diag"):
+        assert np.array_equal(getattr(pil.sim, name), getattr(sil.sim, name)), name
+    assert np.array_equal(pil.firmware.events, sil.firmware.events)
+
+
 def _firmware_run(sc: scenarios.Scenario, backend: str, ahead: bool) -> pil_loop.FirmwareRun:
     loop = pil_loop.FirmwareLoop("smc", sc.sim, sensing_for(sc), backend, sc.faults)
     assert loop.ahead  # the 1 ms sensor delay: period k's output first acts in period k + 1

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import time
 from typing import Any
 
@@ -53,13 +54,20 @@ def rate(controller: str, duration: float) -> dict[str, Any]:
                                 {"duration": 0.01}), Variant(controller=controller),
                  backend="pil")  # the firmware and the plant built (cached) first
     load0 = os.getloadavg()[0]
+    cpu0 = [resource.getrusage(w) for w in (resource.RUSAGE_CHILDREN, resource.RUSAGE_SELF)]
     t0 = time.perf_counter()
     res = run_scenario(sc, Variant(controller=controller), backend="pil")
     total = time.perf_counter() - t0
+    cpu1 = [resource.getrusage(w) for w in (resource.RUSAGE_CHILDREN, resource.RUSAGE_SELF)]
     data = pil_report.summary(res)
+    # CPU seconds (user + system) per period: QEMU (the child) and this process (the host's
+    # plant and sensors, the exchange, the result): figures the machine's load moves little
+    qemu_s, host_s = ((b.ru_utime + b.ru_stime - a.ru_utime - a.ru_stime) / data["periods"]
+                      for a, b in zip(cpu0, cpu1, strict=True))
     return {"controller": controller, "periods": data["periods"], "wall_s": data["wall_s"],
             "rate": data["periods_per_s"], "total_s": total, "load0": load0,
-            "load1": os.getloadavg()[0], "status": res.sim.status}
+            "load1": os.getloadavg()[0], "status": res.sim.status,
+            "qemu_cpu_us": 1e6 * qemu_s, "host_cpu_us": 1e6 * host_s}
 
 
 def section(duration: float = DURATION) -> list[str]:
@@ -75,12 +83,16 @@ def section(duration: float = DURATION) -> list[str]:
              "start included, the cached build not); whole call = `run_scenario` (metrics, "
              "profile). The machine is shared: the load average (1 min) before and after each "
              "run, and two fixed reference programs before and after the runs.", "",
+             "CPU per period: user + system time of QEMU and of the host process (plant, "
+             "sensors, exchange, the result's assembly) over the whole call, per period.", "",
              "| controller | periods | wall [s] | periods/s | target | whole call [s] | "
-             "load before / after | status |", "|---|---:|---:|---:|---|---:|---:|---|"]
+             "CPU per period, QEMU / host [us] | load before / after | status |",
+             "|---|---:|---:|---:|---|---:|---:|---:|---|"]
     for r in rows:
         lines.append(f"| {r['controller']} | {r['periods']:,} | {r['wall_s']:.1f} | "
                      f"{r['rate']:,.0f} | {'met' if r['rate'] >= TARGET else 'missed'} | "
-                     f"{r['total_s']:.1f} | {r['load0']:.1f} / {r['load1']:.1f} | "
+                     f"{r['total_s']:.1f} | {r['qemu_cpu_us']:.0f} / {r['host_cpu_us']:.0f} | "
+                     f"{r['load0']:.1f} / {r['load1']:.1f} | "
                      f"{r['status']} |")
     lines += ["", "| reference program | before | after |", "|---|---:|---:|",
               f"| semihosting echo, round trips/s | {before['echo']:,.0f} | "

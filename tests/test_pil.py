@@ -314,4 +314,5 @@ def test_rate_bench_small() -> None:
     row = pil_rate.rate("smc", 0.05)
     assert row["periods"] == 50 and row["status"] == "completed"
     assert row["rate"] == pytest.approx(50 / row["wall_s"]) and row["load0"] >= 0.0
+    assert row["qemu_cpu_us"] > 0.0 and row["host_cpu_us"] > 0.0
     assert pil_rate.cpu_reference(1000) > 0.0

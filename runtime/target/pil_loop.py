@@ -13,6 +13,8 @@ stops at the first period that falls or whose state, torque or estimate is not f
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import math
 import shutil
 import time
@@ -190,53 +192,123 @@ class FirmwareLoop(LoopBackend):
         period (every bundled scenario's) period k's actuation first acts in period k + 1,
         so the sample of k + 1 goes out before the output of k comes back: the firmware and
         the host's plant overlap (the queue's newest slot, which nothing of period k reads,
-        is written when the output arrives; bit for bit the lockstep run)."""
-        pl, n = self.plant, args.n
+        is written when the output arrives; bit for bit the lockstep run). The host's work
+        between the exchanges runs in C (``pil/pil_plant_glue.c``, ``_HostRun``)."""
+        n, ahead = args.n, self.ahead
         samples = _Samples(self, args, sens, logs)
-        wo = proto.words(self.blocks.output)
-        nu, nq = len(layout.inputs()), pl.plant.n_q
-        i_alpha, fall = layout.state().index("alpha"), self.cfg.fall_angle
-        ahead = self.ahead
-        ev, act, tau_e = wo["events"].start, wo["act"], wo["tau_expected"]
-        prev_act = np.zeros(nq)
-        pl.act[:] = 0.0
-        fw.send(samples.build(0))
+        run = _HostRun(self, args, sens, samples, logs)
+        isz, base = logs.outs.dtype.itemsize, logs.outs.ctypes.data
+
+        def send(k: int) -> None:
+            run.sample(k)
+            if samples.hit[k]:
+                samples.fault(k)
+            fw.send(logs.samples[k:k + 1])
+
+        self.plant.act[:] = 0.0
+        send(0)
         for k in range(n):
             if ahead:
-                pl.advance()
+                run.advance()
                 if k + 1 < n:
-                    pl.zp[:] = pl.zn  # the sensors do not read the newest slot
-                    fw.send(samples.build(k + 1))
-            out = fw.receive()
-            of = out.view("<f4")
-            if not out.view("<u4")[ev] & proto.EV_OVERRUN:  # late: the actuators keep theirs
-                prev_act[:nu] = of[tau_e] if self.voltage else of[act]
-                if self.voltage:
-                    prev_act[nu:] = of[act]
-            if ahead:
-                pl.zn[pl.zn.size - nq:] = prev_act
-            else:
-                pl.act[:] = prev_act
-                pl.advance()
-            logs.keep(k, out)
-            total = float(pl.zn.sum()) + float(of[wo["u"]].sum()) + float(of[wo["xhat"]].sum())
-            if not (math.isfinite(total) and abs(pl.zn[i_alpha]) < fall):
+                    run.step_state()  # the sensors do not read the newest slot
+                    send(k + 1)
+            logs.outs[k] = fw.receive()[0]
+            if run.output(k, base + k * isz, ahead):
                 return k + 1
-            pl.zp[:] = pl.zn
             if not ahead and k + 1 < n:
-                fw.send(samples.build(k + 1))
+                send(k + 1)
         return n
 
 
+class _HostRun(ctypes.Structure):
+    """``pil_run`` of ``pil/pil_plant_glue.c``: one run's arrays and sizes for the C side of
+    the host's period (the sample block from the sensors, the plant's period, the actuation
+    from the output block, the log, the stop rule: a non-finite state, command or estimate,
+    or a fall). Field order as the C struct."""
+
+    _INTS = ("n", "nz", "nq", "nu", "n_ga", "n_sens", "pp_stride", "npar", "nref", "words",
+             "voltage", "i_alpha", "n_po", "w_flags", "w_factor", "w_gyro", "w_accel",
+             "w_counts", "w_ref", "w_params", "n_g", "n_a", "n_w", "o_events", "o_act",
+             "o_tau_e", "o_u", "o_xhat", "n_x")
+    _PLANT = ("zp", "zn", "act", "p", "m", "err", "consts", "gyro", "accel", "counts",
+              "u_applied", "i_end", "tau_motor", "prev_act")
+    _fields_ = [*((f, ctypes.c_int) for f in _INTS), ("ev_overrun", ctypes.c_uint32),
+                ("fall", ctypes.c_double),
+                *((f, ctypes.c_void_p) for f in ("sens", "pp", "ref32", "pc32", "flags",
+                                                  "samples", "zn_log", "po_log", *_PLANT))]
+
+    def __init__(self, loop: FirmwareLoop, args: RunArgs, sens: np.ndarray,
+                 samples: _Samples, logs: _Logs) -> None:
+        super().__init__()
+        pl, ws, wo = loop.plant, samples.w, proto.words(loop.blocks.output)
+        self._keep = [np.ascontiguousarray(sens, dtype=float),
+                      np.ascontiguousarray(args.pp, dtype=float), np.zeros(pl.plant.n_q)]
+        sens_c, pp_c, prev = self._keep
+        sizes = {"n": args.n, "nz": pl.plant.n_z, "nq": pl.plant.n_q,
+                 "nu": len(layout.inputs()), "n_ga": samples.n_ga, "n_sens": sens_c.shape[1],
+                 "pp_stride": pp_c.shape[1] if pp_c.ndim == 2 else 0, "npar": pl.p.size,
+                 "nref": samples.ref32.shape[1], "words": samples.sf.shape[1],
+                 "voltage": int(loop.voltage), "i_alpha": layout.state().index("alpha"),
+                 "n_po": logs.plant_out.shape[1], "n_g": pl.gyro.size, "n_a": pl.accel.size,
+                 "n_w": pl.counts.size, "n_x": len(layout.state())}
+        sizes |= {f"w_{k}": ws[k].start for k in ("flags", "factor", "gyro", "accel",
+                                                   "counts", "ref", "params")}
+        sizes |= {"o_events": wo["events"].start, "o_act": wo["act"].start,
+                  "o_tau_e": wo["tau_expected"].start, "o_u": wo["u"].start,
+                  "o_xhat": wo["xhat"].start}
+        for k, v in sizes.items():
+            setattr(self, k, int(v))
+        self.ev_overrun, self.fall = proto.EV_OVERRUN, loop.cfg.fall_angle
+        arrays = {"sens": sens_c, "pp": pp_c, "ref32": samples.ref32, "pc32": samples.pc32,
+                  "flags": samples.flags, "samples": logs.samples, "zn_log": logs.zn,
+                  "po_log": logs.plant_out, "prev_act": prev,
+                  **{f: getattr(pl, f) for f in self._PLANT if f != "prev_act"}}
+        for k, a in arrays.items():
+            assert a.flags.c_contiguous
+            setattr(self, k, a.ctypes.data)
+        lib, me = pl.lib, ctypes.addressof(self)
+        for fn, types in ((lib.pil_run_sample, [ctypes.c_void_p, ctypes.c_int]),
+                          (lib.pil_run_advance, [ctypes.c_void_p]),
+                          (lib.pil_run_step_state, [ctypes.c_void_p]),
+                          (lib.pil_run_output, [ctypes.c_void_p, ctypes.c_int,
+                                                ctypes.c_void_p, ctypes.c_int])):
+            fn.argtypes, fn.restype = types, ctypes.c_int
+        self._fns = (functools.partial(lib.pil_run_sample, me),
+                     functools.partial(lib.pil_run_advance, me),
+                     functools.partial(lib.pil_run_step_state, me),
+                     functools.partial(lib.pil_run_output, me))
+
+    def sample(self, k: int) -> None:
+        """Period k's sample block from the plant at z_k."""
+        if self._fns[0](k) != 0:
+            raise RuntimeError("pil_plant_sense: work arrays too small")
+
+    def advance(self) -> None:
+        """The plant over one period under the actuation in ``act``."""
+        if self._fns[1]() != 0:
+            raise RuntimeError("pil_plant_advance: work arrays too small")
+
+    def step_state(self) -> None:
+        """zp = zn."""
+        self._fns[2]()
+
+    def output(self, k: int, out: int, ahead: bool) -> bool:
+        """Period k's output block (its address) taken; True when the run stops here."""
+        got = self._fns[3](k, out, int(ahead))
+        if got < 0:
+            raise RuntimeError("pil_plant_advance: work arrays too small")
+        return got == 1
+
+
 class _Samples:
-    """The sample blocks of one run (in ``_Logs.samples``): period k's from the plant's
-    sensors at t_k (``pil_plant``), the run's sensor errors, the faults, the reference and
-    the controller's parameters. Flat 4-byte views of the blocks keep numpy's per-field
-    overhead out of the loop (it would cost more than the plant)."""
+    """The sample blocks of one run (in ``_Logs.samples``; ``_HostRun.sample`` writes them
+    from the plant's sensors at t_k, the run's sensor errors, the reference and the
+    controller's parameters) and the faults applied to them (``fault``)."""
 
     def __init__(self, loop: FirmwareLoop, args: RunArgs, sens: np.ndarray, logs: _Logs
                  ) -> None:
-        self.pl, self.args, self.sens, self.logs = loop.plant, args, sens, logs
+        self.pl = loop.plant
         n = args.n
         self.n_ga = int(self.pl.err.size)  # gyro and accel errors, then the two valid flags
         self.inj = Injector(loop.faults, loop.cfg.dt)
@@ -248,34 +320,27 @@ class _Samples:
         flags = np.where(sens[:, n_ga] > 0.5, proto.IMU, 0) | np.where(
             sens[:, n_ga + 1] > 0.5, proto.ENCODERS, 0)
         flags[1:] |= np.where(np.any(pc[1:] != pc[:-1], axis=1), proto.NEW_PARAMS, 0)
-        self.flags = flags.astype(np.uint32)
-        self.ref32, self.pc32 = args.ref[:n].astype("<f4"), pc.astype("<f4")
+        self.flags = np.ascontiguousarray(flags, dtype=np.uint32)
+        self.ref32 = np.ascontiguousarray(args.ref[:n], dtype="<f4")
+        self.pc32 = np.ascontiguousarray(pc, dtype="<f4")
         words = logs.samples.dtype.itemsize // 4
         self.sf = logs.samples.view("<f4").reshape(n, words)
         self.si = logs.samples.view("<i4").reshape(n, words)
         self.su = logs.samples.view("<u4").reshape(n, words)
         self.w = proto.words(loop.blocks.sample)
 
-    def build(self, k: int) -> np.ndarray:
-        """Period k's sample block (1,), kept in the log. The plant's state must be z_k."""
+    def fault(self, k: int) -> None:
+        """Apply period k's faults to its sample block (the plant's readings of period k
+        still in its buffers)."""
         pl, w = self.pl, self.w
-        pl.err[:] = self.sens[k, :self.n_ga]
-        if self.args.pp.ndim == 2:
-            pl.p[:] = self.args.pp[k]
-        pl.sense()
         sf, si, su = self.sf[k], self.si[k], self.su[k]
-        sf[w["gyro"]], sf[w["accel"]], si[w["counts"]] = pl.gyro, pl.accel, pl.counts
-        su[0], sf[w["factor"]] = self.flags[k], 0.0
-        if self.hit[k]:
-            g64, a64, c = pl.gyro.copy(), pl.accel.copy(), pl.counts.copy()
-            imu_new, reset, factor = self.inj.apply(k, g64, a64, c)
-            with np.errstate(over="ignore"):  # beyond float's range: inf, as on the chip
-                sf[w["gyro"]], sf[w["accel"]], si[w["counts"]] = g64, a64, c
-            su[0] = (self.flags[k] & ~np.uint32(0 if imu_new else proto.IMU)) | (
-                proto.RESET if reset else 0) | (proto.OVERRUN if factor else 0)
-            sf[w["factor"]] = factor or 0.0
-        sf[w["ref"]], sf[w["params"]] = self.ref32[k], self.pc32[k]
-        return self.logs.samples[k:k + 1]
+        g64, a64, c = pl.gyro.copy(), pl.accel.copy(), pl.counts.copy()
+        imu_new, reset, factor = self.inj.apply(k, g64, a64, c)
+        with np.errstate(over="ignore"):  # beyond float's range: inf, as on the chip
+            sf[w["gyro"]], sf[w["accel"]], si[w["counts"]] = g64, a64, c
+        su[0] = (self.flags[k] & ~np.uint32(0 if imu_new else proto.IMU)) | (
+            proto.RESET if reset else 0) | (proto.OVERRUN if factor else 0)
+        sf[w["factor"]] = factor or 0.0
 
 
 class _Logs:
@@ -293,14 +358,6 @@ class _Logs:
         self.outs = np.zeros(n, loop.blocks.output)
         self.zn = np.zeros((n, pl.plant.n_z))
         self.plant_out = np.zeros((n, pl.u_applied.size + pl.i_end.size + pl.tau_motor.size))
-
-    def keep(self, k: int, out: np.ndarray) -> None:
-        """Record period k (its sample is already in ``samples``)."""
-        pl = self.loop.plant
-        self.outs[k], self.zn[k] = out[0], pl.zn
-        nu, ni = pl.u_applied.size, pl.i_end.size
-        po = self.plant_out[k]
-        po[:nu], po[nu:nu + ni], po[nu + ni:] = pl.u_applied, pl.i_end, pl.tau_motor
 
     @property
     def events(self) -> np.ndarray:

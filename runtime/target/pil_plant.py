@@ -107,7 +107,7 @@ class CompiledPlant:
 
     def __init__(self, plant: Plant, so: Path) -> None:
         self.plant = plant
-        lib = ctypes.CDLL(str(so))
+        lib = self.lib = ctypes.CDLL(str(so))
         dp = ctypes.POINTER(ctypes.c_double)
         for fn in (lib.pil_plant_sense, lib.pil_plant_advance):
             fn.argtypes = [dp] * 8

@@ -100,9 +100,12 @@ def section(duration: float | None = None, fault_duration: float = 5.0) -> list[
     lines = ["## PIL: the firmware on the emulated Cortex-M4F in the closed loop", "",
              "`sbtwr pil`: the firmware (estimator, controller, output stage; float, -O2, the "
              "make fragment) on qemu-system-arm -M mps2-an386 -icount, 1 kHz SysTick, the host "
-             "playing plant, motors and sensors in lockstep over semihosting FIFOs. "
+             "playing plant, motors and sensors over semihosting FIFOs (one period ahead: "
+             "the 1 ms sensor delay allows it; bit for bit the lockstep run). "
              "Instructions per stage: mean / worst over the run (exact); utilisation at 168 MHz "
-             "at one cycle per instruction (a lower bound).", "",
+             "at one cycle per instruction (a lower bound). The periods/s depend on the "
+             "machine's load: the PIL-rate section gives them with the load average and "
+             "reference programs.", "",
              "| controller | periods | periods/s | estimator | controller | output | period | "
              "worst at 168 MHz | <= 33,600 | stack [B] | flash / RAM [B] | status |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---|",

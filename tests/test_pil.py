@@ -4,21 +4,26 @@ Cortex-M4F) and the [[faults]] of a scenario (runtime/sim/faults.py, runtime/tar
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 from sbtwr.cli import main
+from sbtwr.core import layout
 from sbtwr.core.errors import InputError, ToolMissingError
 from sbtwr.core.schema import Loc
 from sbtwr.run import gains_for, run_scenario, sensing_for
 from sbtwr.scenario import scenarios
-from sbtwr.sim import faults
+from sbtwr.sim import faults, step
 from sbtwr.target import pil_loop
 from sbtwr.target import pil_protocol as proto
 from tools import CORTEX_M4F
 
+from bench import pil_rate
+
 HOBBY = "hobby_figure8_sensors"
+REINIT = 8  # SBTWR_REINIT (generated/c/sbtwr_common.h)
 
 
 def _scenario(duration: float = 1.0, fault_rows: list | None = None, name: str = HOBBY
@@ -75,13 +80,72 @@ def test_injector_changes_only_the_window() -> None:
     assert [s[4] for s in seen] == [True] * 5 + [False, True]
 
 
-def test_host_backend_takes_sensor_faults_and_refuses_firmware_ones() -> None:
-    sc = _scenario(0.3, [{"kind": "imu_missing", "t": 0.1, "duration": 0.1}])
-    res = run_scenario(sc)
-    readings = res.sim.readings
-    assert readings is not None and not res.fell
-    with pytest.raises(InputError, match="backend 'host'"):
-        run_scenario(_scenario(0.3, [{"kind": "reset", "t": 0.1, "duration": 0.05}]))
+#: one fault of each kind at 0.3 s (the short runs of the agreement tests)
+ONE_OF_EACH = {
+    "imu_spike": {"kind": "imu_spike", "t": 0.3, "duration": 0.005, "gyro": [0.0, 30.0, 0.0]},
+    "imu_stuck": {"kind": "imu_stuck", "t": 0.3, "duration": 0.05},
+    "imu_missing": {"kind": "imu_missing", "t": 0.3, "duration": 0.1},
+    "encoder_stuck": {"kind": "encoder_stuck", "t": 0.3, "duration": 0.1, "wheel": "right"},
+    "reset": {"kind": "reset", "t": 0.3, "duration": 0.02},
+    "overrun": {"kind": "overrun", "t": 0.3, "duration": 0.01, "factor": 1.5},
+}
+
+
+def test_host_errors_columns() -> None:
+    rows = [dict(ONE_OF_EACH[k], t=0.002, duration=0.003) for k in ("imu_stuck", "reset")]
+    fs = faults.build([{"gyro": [0, 0, 0], "accel": [0, 0, 0], "wheel": None, "factor": None,
+                        **r} for r in rows], Loc("x", "faults"))
+    out = faults.host_errors(fs, np.ones((8, 8)), 1e-3)
+    cols = step.sens_columns(True)
+    assert out.shape == (8, list(cols.values())[-1].stop)
+    assert out[:, cols["imu_hold"]].ravel().tolist() == [0, 0, 0, 1, 1, 0, 0, 0]  # after t
+    assert out[:, cols["reset"]].ravel().tolist() == [0, 0, 1, 1, 1, 0, 0, 0]
+    assert out[:, cols["boot"]].ravel().tolist() == [0, 0, 0, 0, 0, 1, 0, 0]
+
+
+@pytest.mark.parametrize("kind", list(ONE_OF_EACH))
+def test_host_backend_acts_out_every_fault(kind: str) -> None:
+    res = run_scenario(_scenario(0.5, [ONE_OF_EACH[kind]]))
+    sim, plain = res.sim, run_scenario(_scenario(0.5)).sim
+    assert sim.status == "completed" and sim.readings is not None and sim.motor is not None
+    assert np.array_equal(sim.x[:301], plain.x[:301])  # nothing before the fault
+    window = slice(301, 350)
+    if kind == "imu_stuck":  # the sample of the fault's first period, repeated
+        assert np.all(sim.readings[window, :6] == sim.readings[300, :6])
+    elif kind == "encoder_stuck":
+        assert np.all(sim.readings[window, 6] == sim.readings[300, 6])
+    elif kind == "reset":  # held in reset: no command, no estimate, 0 V
+        assert np.all(sim.u[300:320] == 0.0) and np.all(sim.xhat[300:320] == 0.0)
+        assert np.all(sim.motor[300:320, :4] == 0.0) and np.any(sim.xhat[320] != 0.0)
+    elif kind == "overrun":  # the estimator is told the previous period's torque
+        assert not np.array_equal(sim.x[-1], plain.x[-1])
+    assert not np.array_equal(sim.xhat[300:], plain.xhat[300:])
+
+
+def test_host_fault_loop_compiled_equals_casadi_vm() -> None:
+    sc = _scenario(0.4, [dict(ONE_OF_EACH["reset"], t=0.1), dict(ONE_OF_EACH["imu_stuck"],
+                                                                  t=0.2)])
+    vm = replace(sc, sim=replace(sc.sim, compiled=False))
+    a, b = run_scenario(sc).sim, run_scenario(vm).sim
+    np.testing.assert_allclose(a.x, b.x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.xhat, b.xhat, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.tools("cc")
+@pytest.mark.parametrize("kind", list(ONE_OF_EACH))
+def test_host_and_sil_agree_on_every_fault(kind: str) -> None:
+    # the double CasADi loop against the float firmware on the host: the same samples, the
+    # same handling of the fault (to float rounding)
+    sc = _scenario(0.8, [ONE_OF_EACH[kind]])
+    host, sil = run_scenario(sc, backend="host").sim, run_scenario(sc, backend="sil").sim
+    assert host.status == sil.status == "completed"
+    assert host.readings is not None and sil.readings is not None
+    assert np.abs(host.x - sil.x).max() < 1e-4
+    assert np.abs(host.xhat - sil.xhat).max() < 1e-4
+    assert np.abs(host.readings[:, :6] - sil.readings[:, :6]).max() < 1e-3
+    assert np.abs(host.readings[:, 6:] - sil.readings[:, 6:]).max() <= 1.0  # counts
+    assert host.motor is not None and sil.motor is not None
+    assert np.abs(host.motor[:, :4] - sil.motor[:, :4]).max() < 1e-3  # V and duty
 
 
 # -- the firmware's C on the host (sil) ----------------------------------------------------
@@ -123,6 +187,47 @@ def test_pil_equals_sil_bit_for_bit_with_faults() -> None:
     assert np.array_equal(pil.firmware.events, sil.firmware.events)
     over = np.flatnonzero(pil.firmware.events & proto.EV_OVERRUN)
     assert over.tolist() == [600, 601, 602]  # detected by the firmware from SysTick
+
+
+@pytest.mark.tools("cc", "make", *CORTEX_M4F)
+def test_pil_equals_sil_bit_for_bit_with_torque_output() -> None:
+    sc = _scenario(0.5, [ONE_OF_EACH["reset"], ONE_OF_EACH["imu_stuck"]], name="circle_sensors")
+    assert sc.sim.output == "torque"
+    sil, pil = run_scenario(sc, backend="sil"), run_scenario(sc, backend="pil")
+    for name in ("x", "u", "xhat", "diag"):
+        assert np.array_equal(getattr(pil.sim, name), getattr(sil.sim, name)), name
+    assert np.array_equal(pil.firmware.events, sil.firmware.events)
+
+
+def _firmware_run(sc: scenarios.Scenario, backend: str, ahead: bool) -> pil_loop.FirmwareRun:
+    loop = pil_loop.FirmwareLoop("smc", sc.sim, sensing_for(sc), backend, sc.faults)
+    assert loop.ahead  # the 1 ms sensor delay: period k's output first acts in period k + 1
+    loop.ahead = ahead
+    return loop.run_firmware(sc.x0, sc.reference_samples(), sc.plant_schedule(),
+                             sc.controller_params.vector(), gains_for(sc), drive=sc.drive)
+
+
+@pytest.mark.parametrize("backend", [
+    pytest.param("sil", marks=pytest.mark.tools("cc")),
+    pytest.param("pil", marks=pytest.mark.tools("cc", "make", *CORTEX_M4F))])
+def test_sending_ahead_equals_lockstep(backend: str) -> None:
+    # an overrun (the actuators keep the last outputs), then a reset long enough for the
+    # robot, started tilted, to fall: the run stops with one period in flight
+    rows = [{"kind": "overrun", "t": 0.01, "duration": 0.003, "factor": 1.5},
+            {"kind": "reset", "t": 0.02, "duration": 0.5}]
+    x0 = [0.0] * len(layout.state())
+    x0[layout.state().index("alpha")] = 0.1
+    sc = scenarios.load(scenarios.resolve(HOBBY, None, "x"),
+                        {"duration": 0.6, "faults": rows, "initial.state": x0})
+    ahead, lockstep = _firmware_run(sc, backend, True), _firmware_run(sc, backend, False)
+    assert ahead.sim.status == lockstep.sim.status == "fell"
+    for name in ("x", "u", "xhat", "diag", "motor"):
+        assert np.array_equal(getattr(ahead.sim, name), getattr(lockstep.sim, name)), name
+    assert np.array_equal(ahead.events, lockstep.events)
+    if backend == "pil":
+        assert ahead.profile is not None and lockstep.profile is not None
+        assert np.array_equal(ahead.profile.counts["period"], lockstep.profile.counts["period"])
+        assert ahead.report["periods"] == lockstep.report["periods"] + 1  # the one in flight
 
 
 @pytest.mark.tools("cc", "make", *CORTEX_M4F)
@@ -175,7 +280,7 @@ def test_block_counting_equals_instruction_counting() -> None:
     for per_insn in (False, True):
         loop = pil_loop.FirmwareLoop("smc", sc.sim, sensing_for(sc), "pil", sc.faults,
                                      per_insn=per_insn)
-        runs.append(loop.run(sc.x0, sc.reference_samples(), sc.plant_schedule(),
+        runs.append(loop.run_firmware(sc.x0, sc.reference_samples(), sc.plant_schedule(),
                              sc.controller_params.vector(), gains_for(sc), drive=sc.drive))
     fast, exact = (r.profile for r in runs)
     assert fast is not None and exact is not None and fast.periods.size == 290
@@ -186,16 +291,28 @@ def test_block_counting_equals_instruction_counting() -> None:
 
 @pytest.mark.tools("cc")
 def test_sil_an_estimator_error_keeps_the_last_good_estimate() -> None:
-    # the glitch of the issue: one finite garbage accelerometer sample
-    sc = _scenario(0.4, [{"kind": "imu_spike", "t": 0.2, "duration": 0.001,
-                          "accel": [1e30, 0.0, 0.0]}])
+    # a sample beyond float's range reaches the firmware as inf: SBTWR_ERR_INPUT (the finite
+    # garbage of the issue, 1e30, the hardened estimator rejects with SBTWR_OK)
+    sc = _scenario(0.4, [{"kind": "imu_spike", "t": 0.2, "duration": 0.002,
+                          "accel": [1e39, 0.0, 0.0]}])
     res = run_scenario(sc, backend="sil")
     fw, sim = res.firmware, res.sim
-    assert sim.readings is not None and sim.readings[200, 3] > 1e29  # the firmware got it
-    bad = np.flatnonzero(fw.statuses[:, 0] != 0)
-    assert np.all(fw.events[bad] & proto.EV_EST_ERROR)
-    assert not np.any(fw.events[fw.statuses[:, 0] == 0] & proto.EV_EST_ERROR)
+    assert sim.readings is not None and sim.readings[200, 3] == np.inf  # the firmware got it
+    reinit = fw.statuses[:, 0] == REINIT  # not an error: the restarted estimate is used
+    bad = np.flatnonzero((fw.statuses[:, 0] != 0) & ~reinit)
+    assert bad.size and np.all(fw.events[bad] & proto.EV_EST_ERROR)
+    assert not np.any(fw.events[~np.isin(np.arange(fw.events.size), bad)] & proto.EV_EST_ERROR)
+    assert np.array_equal((fw.events & proto.EV_EST_REINIT) != 0, reinit)
     for k in bad[bad > 0]:
         assert np.array_equal(sim.xhat[k], sim.xhat[k - 1])  # held, not garbage
     safe = np.flatnonzero(fw.events & proto.EV_SAFE)
     assert sim.motor is not None and np.all(sim.motor[safe, :4] == 0.0)  # V and duty zero
+
+
+@pytest.mark.tools("cc", "make", *CORTEX_M4F)
+def test_rate_bench_small() -> None:
+    row = pil_rate.rate("smc", 0.05)
+    assert row["periods"] == 50 and row["status"] == "completed"
+    assert row["rate"] == pytest.approx(50 / row["wall_s"]) and row["load0"] >= 0.0
+    assert row["qemu_cpu_us"] > 0.0 and row["host_cpu_us"] > 0.0
+    assert pil_rate.cpu_reference(1000) > 0.0

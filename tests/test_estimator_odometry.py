@@ -38,7 +38,7 @@ def drive(v: float = V, turns: int = TURNS, distance: float = DISTANCE, dt: floa
     x = np.array([0.0, 0.0, 0.0, 0.0, 0.0, v, omega])
     xdot = np.zeros(7)
     gyro, accel, _ = (np.asarray(a, dtype=float).ravel() for a in artifacts.function(
-        "sensors")(x, xdot, p, np.array([0.0, 0.0, 0.10]), np.zeros(2)))
+        "sensors")(x, xdot, p, np.array([0.0, 0.0, 0.10, 0.0]), np.zeros(2)))  # aligned IMU
     count = 2 * math.pi / 2048
     rates = np.asarray(artifacts.function("spin_rates")(x, p), dtype=float).ravel()
     assert rates == pytest.approx([(v + b * omega) / R, (v - b * omega) / R])

@@ -123,13 +123,15 @@ def _for_code(m: sp.Matrix) -> sp.Matrix:
 
 
 def sensor_programs(model: SensorModel) -> list[Program]:
-    """``sensors`` and ``spin_rates`` as Programs (module docstring)."""
+    """``sensors`` and ``spin_rates`` as Programs (module docstring). The IMU's turn multiplies
+    the body-axis readings unexpanded (cos(d) r_x - sin(d) r_z, ...): at pitch_offset = 0 the
+    readings are bit for bit the body-axis ones."""
     return [
         Program("sensors", (X, XDOT, P, MOUNT, PHI),
-                (Out("gyro", _for_code(model.imu_axes * model.gyro),
+                (Out("gyro", model.imu_axes * _for_code(model.gyro),
                      "body angular velocity in the IMU's axes [" + ", ".join(GYRO_NAMES) +
                      "] (rad/s)"),
-                 Out("accel", _for_code(model.imu_axes * model.accel),
+                 Out("accel", model.imu_axes * _for_code(model.accel),
                      "specific force at the mount in the IMU's axes [" +
                      ", ".join(ACCEL_NAMES) + "] (m/s^2)"),
                  Out("wheel", model.wheel,

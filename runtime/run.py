@@ -230,12 +230,13 @@ def sensing_for(sc: Scenario) -> Sensing | None:
     if sc.sensors is None:
         return None
     odo = sc.controller_params.odometry
+    track = bool((sc.settings.get("estimator") or {}).get("track", False))
     if odo is None or sc.estimator == "ideal":
-        return Sensing(sc.sensors, sc.estimator)
+        return Sensing(sc.sensors, sc.estimator, track=track)
     # the controller's robot file has [odometry]: the estimator's odometry uses it
     p = sc.controller_params
     return Sensing(sc.sensors, sc.estimator,
-                   tuple(sorted(odo.overrides(p.names, p.vector()).items())))
+                   tuple(sorted(odo.overrides(p.names, p.vector()).items())), track=track)
 
 
 def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],

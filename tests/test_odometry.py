@@ -54,8 +54,8 @@ def test_umbmark_fit_recovers_ratio_and_half_track_from_noisy_ends() -> None:
     odo = Odometry(0.04, 0.04, 0.1)
     truth = (0.04 * 1.0025, 0.04 * 0.9975, 0.101)
     rng = np.random.default_rng(0)
-    runs = [(d, end_pose(4.0, d, (0.04, 0.04, 0.1), truth)[:2] + rng.normal(0, 0.002, 2))
-            for d in (-1.0, 1.0) for _ in range(umbmark.RUNS)]
+    runs = [(d, end_pose(4.0, d, (0.04, 0.04, 0.1), truth)[:2] + rng.normal(0, 0.002, 2),
+             np.zeros(2)) for d in (-1.0, 1.0) for _ in range(umbmark.RUNS)]
     fit = umbmark.fit_runs(4.0, runs, odo)
     assert fit["ratio"] == pytest.approx(truth[0] / truth[1], rel=5e-4)
     assert fit["odometry"].half_track == pytest.approx(truth[2], rel=1e-3)
@@ -113,3 +113,39 @@ def test_distance_takes_the_arc_of_a_curved_straight_run() -> None:
     assert distance.arc_length(chord, lateral) == pytest.approx(arc, rel=1e-12)
     assert distance.arc_length(chord, 0.0) == chord
 
+
+
+def test_borenstein_feng_formulas_recover_small_errors_to_first_order() -> None:
+    from sbtwr.calibration import borenstein
+
+    odo = Odometry(0.04, 0.04, 0.1)
+    truth = (0.04 * 1.00025, 0.04 * 0.99975, 0.1001)  # ratio 0.05 % and b 0.1 % off
+    runs = [(d, end_pose(4.0, d, (0.04, 0.04, 0.1), truth)[:2], np.zeros(2))
+            for d in (-1.0, 1.0)]
+    bf = borenstein.fit_runs(4.0, runs, odo)
+    # uncorrected 0.05 % and 0.1 % off; what is left is second order: 1 % of the ratio's
+    # error, and 3 % of b's (the legs' curvature beta = 0.01 rad couples into the turns' alpha)
+    assert bf["ratio"] == pytest.approx(truth[0] / truth[1], rel=5e-6)
+    assert bf["odometry"].half_track == pytest.approx(truth[2], rel=5e-5)
+    assert bf["E_b"] > 1 and bf["E_d"] > 1
+    big = (0.04 * 1.0025, 0.04 * 0.9975, 0.101)  # 10 times larger: first order shows
+    runs = [(d, end_pose(4.0, d, (0.04, 0.04, 0.1), big)[:2], np.zeros(2))
+            for d in (-1.0, 1.0)]
+    assert abs(borenstein.fit_runs(4.0, runs, odo)["odometry"].half_track / 0.101 - 1) > 1e-3
+    lsq = umbmark.fit_runs(4.0, [(d, e, o) for d, e, o in runs for _ in range(2)], odo)
+    assert lsq["odometry"].half_track == pytest.approx(0.101, rel=1e-9)
+
+
+def test_the_odometry_offset_at_the_end_turns_with_the_true_heading() -> None:
+    from sbtwr.calibration.square import stop
+
+    used, truth = (0.04, 0.04, 0.1), (0.04 * 1.0025, 0.04 * 0.9975, 0.101)
+    for d in (-1.0, 1.0):
+        x, y, th = end_pose(4.0, d, used, truth)
+        # the odometry drives on 3 cm past the square's end along its own heading (+x): the
+        # robot moves along its true heading th
+        want = np.array([x, y]) + 0.03 * np.array([np.cos(th), np.sin(th)])
+        np.testing.assert_allclose(stop(4.0, d, used, truth, np.array([0.03, 0.0])), want,
+                                   atol=1e-4)  # the curvature over 3 cm: 0.1 mm
+        assert np.hypot(*(stop(4.0, d, used, truth, np.array([0.0, 0.03]))
+                          - np.array([x, y + 0.03]))) > 5e-3

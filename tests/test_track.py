@@ -52,3 +52,38 @@ def test_gyro_sees_b_of_a_simulated_hobby_robot() -> None:
                          sc.sensors.encoders.counts_per_rev, p)
     assert est.b[-1] == pytest.approx(0.101, rel=4e-3)
     assert est.ratio[-1] == pytest.approx(1.0025 / 0.9975, rel=2e-3)
+
+
+@pytest.mark.tools("cc")  # the compiled loop (CasADi's VM takes minutes for this run)
+def test_track_stage_online_feeds_the_odometry() -> None:
+    """[estimator] track = true: the filter runs inside the loop and the EKF's odometry uses
+    its half-track and ratio as the run goes; on wheels 0.5 % apart and b 1 % off the robot
+    then tracks (without it the odometry's heading drifts: decimetres off)."""
+    R, b = 0.04, 0.101
+    ch = {"duration": 30.0, "plant.half_track": b,
+          "plant.wheels": {"right": R * 1.0025, "left": R * 0.9975}}
+    off = run_scenario(load_scenario("hobby_figure8_sensors", ch))
+    on = run_scenario(load_scenario("hobby_figure8_sensors", {**ch, "estimator.track": True}))
+    assert off.sim.track is None and on.sim.status == "completed"
+    states = artifacts.load_json("track.json")["states"]
+    tk = on.sim.track
+    assert tk.shape[0] == on.sim.theta_t.size
+    assert tk[0, states.index("b")] == pytest.approx(0.1)  # starts at the odometry's b
+    assert tk[-1, states.index("b")] == pytest.approx(b, rel=2e-3)
+    e = tk[-1, states.index("e")]
+    assert (1 + e) / (1 - e) == pytest.approx(1.0025 / 0.9975, rel=5e-4)
+    assert on.metrics["rms_position_error_m"] < off.metrics["rms_position_error_m"] / 3
+
+
+def test_track_stage_needs_an_estimator_and_the_compiled_loop() -> None:
+    from sbtwr.core.errors import InputError
+    from sbtwr.host_c.sil import SilLoop
+    from sbtwr.sim.config import Sensing, SimulationError
+
+    with pytest.raises(InputError, match=r"estimator\.track"):
+        load_scenario("circle", {"estimator.track": True})
+    sc = load_scenario("circle_sensors")
+    with pytest.raises(SimulationError, match="track"):
+        Sensing(sc.sensors, "ideal", track=True)
+    with pytest.raises(SimulationError, match="SIL loop has no track stage"):
+        SilLoop("smc", sensing=Sensing(sc.sensors, "ekf", track=True))

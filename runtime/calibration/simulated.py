@@ -22,7 +22,7 @@ from ..robot import params
 from ..robot.odometry import Odometry
 from ..run import run_scenario
 from ..scenario import scenarios
-from . import distance, umbmark
+from . import borenstein, distance, umbmark
 from .files import write_text
 
 TAPE = 0.002  # m, one standard deviation per tape reading
@@ -107,21 +107,33 @@ def fuse(umb: Odometry, fit: Mapping[str, float], gyro: list[TrackEstimate]) -> 
 
 def calibrated(robot: str, changes: Mapping[str, Any], seed: int, *, length: float = 2.0,
                side: float = 2.0, runs: int = umbmark.RUNS, tape: float = TAPE,
-               gyro: bool = True) -> dict[str, Odometry]:
+               gyro: bool = True, rounds: int = 1, details: dict[str, Any] | None = None
+               ) -> dict[str, Odometry]:
     """A builder's calibration of ``robot`` whose real robot is the scenario ``changes``
-    (``plant.wheels``, ...): the straight run, then UMBmark on its result; the [odometry]
-    found: "umbmark" (distance and UMBmark), "fused" (with the gyro's, if ``gyro``)."""
+    (``plant.wheels``, ...): the straight run, then UMBmark on its result, ``rounds`` times
+    (each round's squares driven on the previous round's robot file); the [odometry] found:
+    "umbmark" (distance and UMBmark's least-squares fit, the last round), "bf" (Borenstein and
+    Feng's formulas on the first round's runs), "fused" (the last round's with the gyro's over
+    its squares, if ``gyro``). ``details``, if given, receives per round the runs, the
+    odometry they were driven on, both fits and the gyro's estimates (``rounds``: a list)."""
     rng = np.random.default_rng(seed)
+    done: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        scaled = calibrate_distance(robot, changes, rng, Path(tmp, "distance"), length, tape)
-        work = Path(tmp, "umbmark")
-        final, estimates = calibrate_umbmark(str(scaled), changes, rng, work, side, runs,
-                                             tape)
-        odo = params.load(final).odometry
-        assert odo is not None
-        out = {"umbmark": odo}
-        if gyro:
+        current = calibrate_distance(robot, changes, rng, Path(tmp, "distance"), length, tape)
+        for r in range(rounds):
+            work = Path(tmp, f"umbmark{r}")
+            final, estimates = calibrate_umbmark(str(current), changes, rng, work, side, runs,
+                                                 tape)
             side_, runs_ = umbmark.read_runs(work / "measured.toml")
-            fit = umbmark.fit_runs(side_, runs_, umbmark.odometry_of(params.load(scaled)))
-            out["fused"] = fuse(odo, fit, estimates)
+            before = umbmark.odometry_of(params.load(current))
+            done.append({"runs": runs_, "before": before, "gyro": estimates,
+                         "fit": umbmark.fit_runs(side_, runs_, before),
+                         "bf": borenstein.fit_runs(side_, runs_, before)})
+            current = final
+    odo = done[-1]["fit"]["odometry"]
+    out = {"umbmark": odo, "bf": done[0]["bf"]["odometry"]}
+    if gyro:
+        out["fused"] = fuse(odo, done[-1]["fit"], done[-1]["gyro"])
+    if details is not None:
+        details.update(side=side, rounds=done)
     return out

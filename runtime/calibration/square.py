@@ -17,6 +17,9 @@ import numpy as np
 
 from ..scenario.square import CORNERS
 
+#: One UMBmark run: (direction +1 ccw / -1 cw, end [x, y], the odometry's end [x, y]) [m].
+Run = tuple[float, np.ndarray, np.ndarray]
+
 
 def _arc(pose: np.ndarray, ds: float, dth: float) -> np.ndarray:
     chord = ds * np.sinc(dth / (2 * np.pi))  # np.sinc(x) = sin(pi x) / (pi x)
@@ -39,3 +42,17 @@ def end_pose(side: float, direction: float, odometry: tuple[float, float, float]
         phi_l = -phi_r * r_r / r_l
         pose = _arc(pose, (R_r * phi_r + R_l * phi_l) / 2, (R_r * phi_r - R_l * phi_l) / (2 * b))
     return pose
+
+
+def stop(side: float, direction: float, used: tuple[float, float, float],
+         truth: tuple[float, float, float], odo_end: np.ndarray) -> np.ndarray:
+    """Where the robot stops [x, y] (m) when its odometry stops at ``odo_end`` [x, y] (m), off
+    the square's end: the odometry's offset is a move in its own frame, and where the odometry
+    is at the square's end the robot is at ``end_pose``'s (P, theta), so it stops at P +
+    Rot(theta - d 2 pi) odo_end (first order in the offset; not P + odo_end: the true heading
+    differs from the odometry's by the wheels' errors, 0.46 rad on a 4 m square with wheels
+    0.5 % apart)."""
+    x, y, th = end_pose(side, direction, used, truth)
+    d = th - direction * 2 * np.pi
+    c, s = np.cos(d), np.sin(d)
+    return np.array([x + c * odo_end[0] - s * odo_end[1], y + s * odo_end[0] + c * odo_end[1]])

@@ -7,7 +7,7 @@ counter-clockwise, turns in place at the corners, driven on the robot's odometry
 start pose's frame: x forward, y left), refused until every ``end`` is filled. Optionally
 ``odometry_end = [x, y]``: where the robot's own odometry says it stopped (if the firmware
 reports it; default [0, 0], the start): the controller stops near, not at, its reference, and
-the fit then compares the ends relative to it.
+the fit then models the offset (below).
 
 ``fit`` reads the filled form and fits the radius ratio and the half-track by least squares on
 the closed-form path (``calibration.square``): the mean radius stays the odometry's (neither the
@@ -15,6 +15,13 @@ square nor the gyro sees the scale: ``sbtwr calibrate distance``). Unknowns: e =
 (R_r + R_l) and b; every run gives two equations (its end's x and y). The report gives the
 estimates with their standard errors (from the residuals' scatter and the Jacobian) and the end
 error the calibrated odometry is expected to leave (the covariance through the model).
+
+The odometry's offset o = odometry_end from the square's end (0, 0) is a move in the odometry's
+frame; where the odometry is at the square's end the robot really is at the closed form's
+pose (P, theta), so the robot stops at P + Rot(theta - d 2 pi) o (first order in o, d = +-1 the
+direction). Not the sum P + o: with wheels 0.5 % apart on a 4 m square the true heading is
+0.46 rad off the odometry's at the end, and the controller's 2.6 cm offset then misplaces the
+end by about 1 cm (measured: bench/calibration.py), the b fit by 0.1 %.
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ from ..robot.odometry import Odometry
 from ..scenario import scenarios
 from ..scenario.square import DIRECTIONS
 from . import files
-from .square import end_pose
+from .square import Run, end_pose, stop
 
 RUNS = 5  # UMBmark: five runs each way
 SPEED, RATE, RAMP = 0.3, 1.5, 1.0  # m/s on the legs, rad/s in the turns, s
@@ -65,7 +72,8 @@ def scenario_doc(robot: str, pset: Any, doc: dict[str, Any], name: str,
     if motors:  # the reflected rotor inertia's electrical damping (as the hobby scenarios)
         out["simulation"] = {"substeps": 4}
     out["sensors"] = dict(doc.get("sensors", {"seed": 1}))
-    out["estimator"] = {"kind": "ekf"}
+    # the gyro's track estimate off: the runs measure the encoders' odometry
+    out["estimator"] = {"kind": "ekf", "track": False}
     return out
 
 
@@ -104,8 +112,8 @@ def _pair(v: object) -> bool:
         isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x) for x in v)
 
 
-def read_runs(path: Path) -> tuple[float, list[tuple[float, np.ndarray]]]:
-    """(side [m], [(direction +1/-1, end [x, y])]) of a filled form."""
+def read_runs(path: Path) -> tuple[float, list[Run]]:
+    """(side [m], the runs) of a filled form."""
     data = files.read_form(path)
     side = data.get("side")
     if not isinstance(side, int | float) or isinstance(side, bool) or not side > 0:
@@ -128,15 +136,13 @@ def read_runs(path: Path) -> tuple[float, list[tuple[float, np.ndarray]]]:
         if not _pair(odo_end):
             raise files.CalibrationError(f"{path}: run[{i}].odometry_end = {odo_end!r}: must "
                                          "be [x, y] (m), the odometry's end (or left out)")
-        # the end relative to where the odometry stopped (small offsets add)
-        out.append((DIRECTIONS[d], np.array(end, dtype=float) - np.array(odo_end, float)))
-    if {d for d, _ in out} != set(DIRECTIONS.values()):
+        out.append((DIRECTIONS[d], np.array(end, dtype=float), np.array(odo_end, float)))
+    if {r[0] for r in out} != set(DIRECTIONS.values()):
         raise files.CalibrationError(f"{path}: run: needs runs in both directions (cw, ccw)")
     return float(side), out
 
 
-def fit_runs(side: float, runs: list[tuple[float, np.ndarray]], odo: Odometry
-             ) -> dict[str, Any]:
+def fit_runs(side: float, runs: list[Run], odo: Odometry) -> dict[str, Any]:
     """The least-squares fit (module docstring): the calibrated Odometry, the standard errors
     of e and b, the residuals' RMS and the expected end error [m]."""
     r0 = (odo.radius_right + odo.radius_left) / 2
@@ -146,8 +152,7 @@ def fit_runs(side: float, runs: list[tuple[float, np.ndarray]], odo: Odometry
         return r0 * (1 + q[0]), r0 * (1 - q[0]), q[1]
 
     def residual(q: np.ndarray) -> np.ndarray:
-        return np.concatenate([end_pose(side, d, used, truth(q))[:2] - end
-                               for d, end in runs])
+        return np.concatenate([stop(side, d, used, truth(q), o) - end for d, end, o in runs])
 
     e0 = (odo.radius_right - odo.radius_left) / (2 * r0)
     sol = least_squares(residual, [e0, odo.half_track], x_scale=[1e-3, odo.half_track * 1e-3],

@@ -243,6 +243,9 @@ def estimator_spec() -> Table:
         "kind": Choice(ESTIMATOR_KINDS, default=None,
                        help=f"the estimator the controller is closed on ({DEFAULT_ESTIMATOR} "
                             "with [sensors]; ideal: the true state, with the delay)"),
+        "track": Boolean(default=False, help="the gyro's track estimate online: the "
+                         "half-track and the radius ratio the estimator's odometry uses "
+                         "(sbtwr.sim.track_stage; off for UMBmark's runs)"),
     }, default=None, help="the state estimator")
 
 
@@ -264,14 +267,18 @@ def build(section: Mapping[str, Any] | None) -> SensorSpec | None:
 def estimator_kind(section: Mapping[str, Any] | None, sensors: SensorSpec | None,
                    loc: Loc) -> str:
     """The estimator of a scenario: the section's kind, or the default one with [sensors] and
-    "ideal" without; an estimator without [sensors] is an error at ``loc``
-    (``estimator.kind``)."""
+    "ideal" without; an estimator without [sensors] is an error at ``loc`` (``estimator``:
+    its ``kind``), as is the track estimate (``track``) without an estimator."""
     kind = None if section is None else section["kind"]
     if kind is None:
-        return DEFAULT_ESTIMATOR if sensors is not None else "ideal"
-    if sensors is None and kind != "ideal":
-        raise loc.error(kind, "an estimator needs a [sensors] section (without it only "
-                              "'ideal')")
+        kind = DEFAULT_ESTIMATOR if sensors is not None else "ideal"
+    elif sensors is None and kind != "ideal":
+        raise loc.child("kind").error(kind, "an estimator needs a [sensors] section (without "
+                                            "it only 'ideal')")
+    if section is not None and section.get("track") and kind == "ideal":
+        raise loc.child("track").error(True, "the gyro's track estimate feeds an estimator's "
+                                             "odometry: needs [sensors] and estimator.kind "
+                                             "'ekf' or 'cf'")
     return str(kind)
 
 

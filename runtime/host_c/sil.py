@@ -182,6 +182,9 @@ class SilLoop(LoopBackend):
         if self.cfg.wheels:  # the C plant (csrc/sil_plant.c) has the model's equal wheels
             raise SimulationError("SimConfig.wheels: the C SIL plant has equal wheels; run "
                                   "unequal wheels in the compiled loop (sbtwr.sim)")
+        if sensing is not None and sensing.track:  # no generated C unit of the track filter
+            raise SimulationError("track = true: the C SIL loop has no track stage; run the "
+                                  "gyro's track estimate online in the compiled loop (sbtwr.sim)")
         self.real = real
         clib.real_flags(real)
         d = clib.c_dir(directory)

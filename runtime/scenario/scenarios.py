@@ -363,8 +363,7 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
                  "dt" if dt_given and not changed_duration else "duration")
     sensors = sensing.build(s["sensors"])
     sensing.check_delay(sensors, sim.dt, sim.substeps, root.child("sensors").child("delay"))
-    estimator = sensing.estimator_kind(s["estimator"], sensors,
-                                       root.child("estimator").child("kind"))
+    estimator = sensing.estimator_kind(s["estimator"], sensors, root.child("estimator"))
     if sensors is None:
         for k in s["targets"]:
             if k in metrics.MEASURED_METRICS:

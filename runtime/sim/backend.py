@@ -13,6 +13,7 @@ import numpy as np
 from ..core import layout
 from ..estimation.estimators import Estimator
 from ..estimation.sensors import SensorErrors, draw_errors
+from . import track_stage
 from .args import RunArgs, check_run_args
 from .config import (
     THETA_EVERY,
@@ -30,12 +31,14 @@ from .result import Layout, SimResult, assemble_result
 class MeasuredInputs:
     """A measured run's inputs: the estimator's initial estimate xhat0 (n_state,) and state
     est0 (n_est,), the sensor errors per period ``sens`` (n, n_sens, ``SensorErrors.rows()``)
-    and the run's constants ``consts`` = [mount, counts_per_rev, estimator config]."""
+    and the run's constants ``consts`` = [mount, counts_per_rev, estimator config, <track
+    stage: its constants>]; with the track stage its part of z at the start, ``track0``."""
 
     xhat0: np.ndarray
     est0: np.ndarray
     sens: np.ndarray
     consts: np.ndarray
+    track0: np.ndarray | None = None
 
 
 class LoopBackend:
@@ -91,7 +94,8 @@ class LoopBackend:
         est = self.estimator
         return assemble_result(self.cfg, args, LOG[:done], SLOW, self.layout, self.diag_names,
                                est0=None if meas is None else meas.est0,
-                               est_names=() if est is None else est.est_names)
+                               est_names=() if est is None else est.est_names,
+                               track0=None if meas is None else meas.track0)
 
     def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None,
                  wheels: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
@@ -119,4 +123,13 @@ class LoopBackend:
         if sens.shape[0] != args.n:
             raise SimulationError(f"errors must have {args.n} rows; got {sens.shape[0]}")
         consts = np.concatenate([spec.imu.mount, [spec.encoders.counts_per_rev], cfg_vec])
-        return MeasuredInputs(np.ascontiguousarray(xh0), est0, sens, consts)
+        if not self.sensing.track:
+            return MeasuredInputs(np.ascontiguousarray(xh0), est0, sens, consts)
+        assert self.estimator is not None  # Sensing refuses the track stage with "ideal"
+        odo = {k: float(cfg_vec[self.estimator.config_names.index(k)])
+               for k in track_stage.ODOMETRY}
+        pc0 = np.atleast_2d(args.pc)[0]
+        track0 = track_stage.initial(pc0, odo, float(xh0[layout.state().index("alpha")]))
+        consts = np.concatenate([consts, track_stage.constants(self.cfg.dt,
+                                                               spec.encoders.counts_per_rev)])
+        return MeasuredInputs(np.ascontiguousarray(xh0), est0, sens, consts, track0)

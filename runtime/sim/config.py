@@ -161,11 +161,16 @@ class Sensing:
     spec: SensorSpec
     estimator: str = DEFAULT_ESTIMATOR
     overrides: tuple[tuple[str, float], ...] = ()
+    #: the gyro's track estimate online feeds the estimator's odometry (``sim.track_stage``)
+    track: bool = False
 
     def __post_init__(self) -> None:
         if self.estimator not in ESTIMATOR_KINDS:
             raise SimulationError(f"estimator = {self.estimator!r}: one of "
                                   f"{', '.join(ESTIMATOR_KINDS)}")
+        if self.track and self.estimator == "ideal":
+            raise SimulationError("track = true: the track estimate feeds an estimator's "
+                                  "odometry; estimator 'ideal' has none")
 
 
 @dataclass(frozen=True)
@@ -177,6 +182,7 @@ class LoopShape:
 
     estimator: str | None = None
     delay_steps: int = 0
+    track: bool = False  # the track stage (``sbtwr.sim.track_stage``) before the estimator
 
     @property
     def measured(self) -> bool:

@@ -54,6 +54,7 @@ from ..control.controllers import Controller
 from ..core import cbuild, layout
 from ..estimation import estimators
 from ..estimation.sensors import SensorSpec, count_resolution
+from . import track_stage
 from .args import RunArgs, check_run_args
 from .backend import LoopBackend, MeasuredInputs
 from .config import (
@@ -221,13 +222,15 @@ class ClosedLoop(LoopBackend):
         self.shape = LoopShape()
         self.estimator = None
         if sensing is not None:
-            self.shape = LoopShape(sensing.estimator, delay_steps(sensing.spec, self.cfg))
+            self.shape = LoopShape(sensing.estimator, delay_steps(sensing.spec, self.cfg),
+                                   sensing.track)
             if sensing.estimator != "ideal":
                 self.estimator = estimators.load(sensing.estimator)
         self.layout = Layout(len(controller.diag_names), controller.n_theta,
                              sensing is not None,
                              0 if self.estimator is None else self.estimator.n_est,
-                             motors=self.cfg.voltage)
+                             motors=self.cfg.voltage,
+                             n_track=track_stage.n_z() if self.shape.track else 0)
         self.runner = compiled_runner(controller, self.cfg, self.shape)
 
     @property
@@ -248,7 +251,8 @@ class ClosedLoop(LoopBackend):
             assert self.sensing is not None
             z0 = initial_state(ctl, cfg, shape, x=args.x0,
                                counts_last=encoder_start(args.x0, self.sensing.spec),
-                               est=meas.est0, theta=args.theta0)
+                               est=meas.est0, theta=args.theta0,
+                               **({} if meas.track0 is None else {"track": meas.track0}))
             sens, consts = meas.sens, meas.consts
         return self.runner(z0, np.ascontiguousarray(args.ref[:-1]), args.pp, args.pc, g, sens,
                            consts, args.theta_every)

@@ -37,6 +37,9 @@ class SimResult:
     #: the period, currents and motor torques at its end, 1 where the output stage could not
     #: give the commanded torque); None for torque output
     motor: np.ndarray | None = None
+    #: the track stage (``sbtwr.sim.track_stage``): (m, n) its part of z at theta_t (the
+    #: filter's est: b, e, b_z, P's upper triangle; then its sums); None without
+    track: np.ndarray | None = None
 
     @property
     def fell(self) -> bool:
@@ -71,7 +74,8 @@ class Layout:
     with voltage output), the controller's diagnostics and, in a measured loop, the
     estimate the controller used and the sensor readings it came from ([gyro, accel] with their
     errors, the encoder counts: the generated ``sensors``' outputs). Every ``slow_every`` steps:
-    [est(n_est), theta(n_theta)]. Sizes are the generated layouts'.
+    [est(n_est), theta(n_theta), <track stage: track(n_track)>]. Sizes are the generated
+    layouts'.
     """
 
     n_diag: int
@@ -79,6 +83,7 @@ class Layout:
     measured: bool = False
     n_est: int = 0
     motors: bool = False  # voltage output: the motor series (MOTOR_SERIES) before the code
+    n_track: int = 0  # the track stage's part of z (``sbtwr.sim.track_stage``), slow rows
 
     @property
     def n_x(self) -> int:
@@ -94,7 +99,7 @@ class Layout:
 
     @property
     def n_slow(self) -> int:
-        return self.n_est + self.n_theta
+        return self.n_est + self.n_theta + self.n_track
 
     def columns(self) -> dict[str, slice]:
         """Name -> columns of a log row."""
@@ -115,8 +120,8 @@ class Layout:
 
 def assemble_result(cfg: SimConfig, args: RunArgs, LOG: np.ndarray, SLOW: np.ndarray,
                     lay: Layout, diag_names: tuple[str, ...], *,
-                    est0: np.ndarray | None = None, est_names: tuple[str, ...] = ()
-                    ) -> SimResult:
+                    est0: np.ndarray | None = None, est_names: tuple[str, ...] = (),
+                    track0: np.ndarray | None = None) -> SimResult:
     """A SimResult from a loop's logs (``Layout``): LOG (done, n_log), SLOW (done //
     theta_every, n_slow); stops at the first bad code."""
     cols = lay.columns()
@@ -133,7 +138,11 @@ def assemble_result(cfg: SimConfig, args: RunArgs, LOG: np.ndarray, SLOW: np.nda
     rows = m // args.theta_every
     ne = lay.n_est
     slow = SLOW[:rows]
-    theta = (np.vstack([args.theta0, slow[:, ne:]]) if args.theta0.size else None)
+    nt = ne + args.theta0.size
+    theta = (np.vstack([args.theta0, slow[:, ne:nt]]) if args.theta0.size else None)
+    track = None
+    if lay.n_track and track0 is not None:
+        track = np.vstack([track0, slow[:, nt:nt + lay.n_track]])
     est = None
     if ne and est0 is not None:
         est = np.vstack([est0, slow[:, :ne]])
@@ -157,4 +166,5 @@ def assemble_result(cfg: SimConfig, args: RunArgs, LOG: np.ndarray, SLOW: np.nda
         est=est,
         est_names=est_names,
         motor=LOG[:m, cols["motor"]] if lay.motors else None,
+        track=track,
     )

@@ -10,7 +10,7 @@ state z (``z_parts``); the encoder count is ``sbtwr.estimation.sensors.count_res
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 
@@ -18,6 +18,7 @@ from ..control.controllers import Controller
 from ..core import artifacts, layout
 from ..estimation import estimators
 from ..estimation.sensors import count_resolution
+from . import track_stage
 from .config import LoopShape, SimConfig, n_motor
 from .result import CODE_FELL, CODE_NONFINITE, reading_sizes
 
@@ -127,7 +128,8 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
     [x; alive; cur (the motor currents, inductive motors only); <measured: phi (absolute wheel
     angles), counts_last (the encoder counts last delivered), u0 .. u{d+1} (the queue entries
     of the last d + 2 periods: the torque [and the motor voltages], d = delay // substeps)>;
-    est (the estimator's state); theta (the adaptive parameters)].
+    est (the estimator's state); <track stage: track (``track_stage``)>; theta (the adaptive
+    parameters)].
     """
     nx, nu = len(layout.state()), len(layout.inputs())
     parts = [("x", nx), ("alive", 1), ("cur", cfg.n_current)]
@@ -139,7 +141,8 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
         parts += [("phi", n_w), ("counts_last", n_w), *((f"u{i}", nq) for i in range(d + 2))]
         if shape.estimator != "ideal":
             n_est = estimators.load(shape.estimator).n_est
-    return [*parts, ("est", n_est), ("theta", controller.n_theta)]
+    track = [("track", track_stage.n_z())] if shape.track else []
+    return [*parts, ("est", n_est), *track, ("theta", controller.n_theta)]
 
 
 @dataclass
@@ -180,6 +183,7 @@ def _symbols(controller: Controller, cfg: SimConfig, shape: LoopShape) -> _Perio
         n_sens = sens_columns()["enc_valid"].stop
         est = None if shape.estimator == "ideal" else estimators.load(shape.estimator)
         n_consts = _n_mount() + 1 + (0 if est is None else len(est.config_names))
+        n_consts += track_stage.n_consts() if shape.track else 0
     z = ca.SX.sym("z", sum(n for _, n in parts))
     part, k0 = {}, 0
     for name, n in parts:
@@ -267,9 +271,27 @@ def _estimate(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
     if shape.estimator == "ideal":
         return io.part["est"], io.part["x"]
     u_last = (r * q[0][:nu] + (S - r) * q[1][:nu]) / S  # mean torque, last period
-    est_cfg = io.consts[_n_mount() + 1:]
+    est_cfg = io.consts[_n_mount() + 1:_n_mount() + 1 + len(
+        estimators.load(shape.estimator).config_names)]
     return estimators.load(shape.estimator).function(
         io.part["est"], u_last, smp.gyro, smp.accel, smp.dphi, smp.valid, io.pc, est_cfg)
+
+
+def _track(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
+           ) -> tuple[ca.SX, ca.SX]:
+    """(z's track part after the period, the consts with the estimator's odometry from the
+    track stage) (``sbtwr.sim.track_stage``)."""
+    assert shape.estimator is not None
+    est = estimators.load(shape.estimator)
+    k0 = _n_mount() + 1
+    k1 = k0 + len(est.config_names)
+    est_cfg = io.consts[k0:k1]
+    alpha = io.part["est"][est.index("alpha")]  # the estimate at the period's start
+    gyro_z = smp.gyro[2]  # the gyro's body z (the sensors' layout: x, y, z)
+    part, est_cfg = track_stage.stage(io.part["track"], io.consts[k1:], est_cfg,
+                                      est.config_names, io.pc, gyro_z, smp.dphi, smp.valid,
+                                      alpha, cfg.dt)
+    return part, ca.vertcat(io.consts[:k0], est_cfg, io.consts[k1:])
 
 
 def _output(io: _Period, cfg: SimConfig, shape: LoopShape, u: ca.SX, xhat: ca.SX
@@ -321,7 +343,12 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
     nx, nu, nc = len(layout.state()), len(layout.inputs()), cfg.n_current
     x, alive = io.part["x"], io.part["alive"]
     smp = _sample(io, cfg, shape) if shape.measured else None
-    est_next, xhat = _estimate(io, cfg, shape, smp) if smp else (io.part["est"], x)
+    track_next: list[ca.SX] = []
+    io_est = io
+    if shape.track and smp:  # the estimator runs on the track stage's odometry
+        part_next, consts = _track(io, cfg, shape, smp)
+        track_next, io_est = [part_next], replace(io, consts=consts)
+    est_next, xhat = _estimate(io_est, cfg, shape, smp) if smp else (io.part["est"], x)
     u, theta_next, diag = controller.step_sx(xhat, io.ref, io.pc, io.gains, io.part["theta"])
     q, motor = _output(io, cfg, shape, u, xhat)
     # the delay queue u_{k-d-2}, ..., u_k: the plant gets u_{k-d-1} (``before``) until the delay
@@ -343,12 +370,12 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
                                                                       .index("alpha")],
                          cfg.fall_angle)
     sensing = [phin, smp.counts_next, *ext[1:]] if smp else []
-    moved = ca.vertcat(xn, 1, curn, *sensing, est_next, theta_next)
+    moved = ca.vertcat(xn, 1, curn, *sensing, est_next, *track_next, theta_next)
     z_next = ca.if_else(ok, moved, ca.vertcat(x, 0, io.z[nx + 1:]))
     readings = [xhat, smp.gyro, smp.accel, smp.counts] if smp else []
     log = ca.vertcat(ca.if_else(ok, xn, x), ca.if_else(ok, 1, 0), u_applied, diag, *readings,
                      mlog, code)
     # one elimination over the whole period: the inlined functions share subexpressions (the
     # sampled xdot and the first RK4 stage, the estimator's and the controller's trigonometry)
-    outs = ca.cse([z_next, log, ca.vertcat(est_next, theta_next)])
+    outs = ca.cse([z_next, log, ca.vertcat(est_next, theta_next, *track_next)])
     return ca.Function("loop_step", io.inputs, outs)

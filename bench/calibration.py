@@ -30,14 +30,14 @@ TRUTH = {"right": R * 1.0025, "left": R * 0.9975}  # 0.5 % unequal
 B_TRUE = B * 1.01
 
 
-def one_seed(seed: int, tape: float = simulated.TAPE, side: float = 4.0, rounds: int = 2
-             ) -> dict[str, float]:
+def one_seed(seed: int, tape: float = simulated.TAPE, side: float = 4.0, rounds: int = 2,
+             length: float = 5.0) -> dict[str, float]:
     """One builder's calibration (straight run, UMBmark ``rounds`` times): each estimate's
     relative errors ("umbmark1": the first round's least-squares fit), the first round's
     residual scatter [m] and standard errors."""
     info: dict[str, Any] = {}
     found = simulated.calibrated("hobby", {"plant.wheels": TRUTH, "plant.half_track": B_TRUE},
-                                 seed, side=side, length=5.0, tape=tape, rounds=rounds,
+                                 seed, side=side, length=length, tape=tape, rounds=rounds,
                                  details=info)
     first = info["rounds"][0]["fit"]
     found["umbmark1"] = first["odometry"]

@@ -85,6 +85,7 @@ def test_calibrate_umbmark_forms_refuse_empty_then_write_robot(tmp_path, capsys)
     assert odo is not None
     assert odo.radius_right / odo.radius_left == pytest.approx(1.003 / 0.997, rel=1e-6)
     assert "ratio R_right / R_left" in (out / "umbmark.md").read_text()
+    assert "Borenstein and Feng's formulas" in (out / "umbmark.md").read_text()
 
 
 def test_calibrate_distance_scales_the_radii(tmp_path, capsys) -> None:

@@ -36,7 +36,7 @@ from scipy.optimize import least_squares
 from ..robot.odometry import Odometry
 from ..scenario import scenarios
 from ..scenario.square import DIRECTIONS
-from . import files
+from . import borenstein, files
 from .square import Run, end_pose, stop
 
 RUNS = 5  # UMBmark: five runs each way
@@ -180,8 +180,8 @@ def fit_runs(side: float, runs: list[Run], odo: Odometry) -> dict[str, Any]:
 
 
 def report(robot: Path, measured: Path, side: float, fit: dict[str, Any],
-           before: Odometry) -> str:
-    cal = fit["odometry"]
+           before: Odometry, bf: dict[str, Any]) -> str:
+    cal, b_f = fit["odometry"], bf["odometry"]
     return "\n".join([
         "# UMBmark calibration", "",
         f"Robot file: `{robot}`; measurements: `{measured}` ({fit['runs']} runs, square of "
@@ -198,7 +198,10 @@ def report(robot: Path, measured: Path, side: float, fit: dict[str, Any],
         f"{fit['sigma_b']:.2e} |", "",
         f"Residuals of the measured ends: RMS {fit['rms'] * 1e3:.2f} mm. Expected end error of "
         f"the square with the calibrated odometry (the fit's uncertainty through the model): "
-        f"{fit['expected_end_error'] * 1e3:.2f} mm.", ""])
+        f"{fit['expected_end_error'] * 1e3:.2f} mm.", "",
+        f"Borenstein and Feng's formulas on the same runs (first order in the errors, for "
+        f"comparison; not used): E_d = {bf['E_d']:.6f}, E_b = {bf['E_b']:.6f}, the ratio "
+        f"{bf['ratio']:.6f}, half_track {b_f.half_track:.6g} m.", ""])
 
 
 def calibrate(robot: str, measured: Path, out: Path) -> list[Path]:
@@ -214,5 +217,6 @@ def calibrate(robot: str, measured: Path, out: Path) -> list[Path]:
         f"ratio {fit['ratio']:.6f} +- {2 * fit['sigma_e']:.1e},\nhalf_track +- "
         f"{fit['sigma_b']:.1e} m (umbmark.md).")
     files.write_text(out / "robot.toml", text)
-    files.write_text(out / "umbmark.md", report(path, measured, side, fit, before))
+    files.write_text(out / "umbmark.md", report(path, measured, side, fit, before,
+                                                borenstein.fit_runs(side, runs, before)))
     return [out / "robot.toml", out / "umbmark.md"]

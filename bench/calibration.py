@@ -73,10 +73,11 @@ def cramer_rao(side: float = 4.0, runs: int = umbmark.RUNS, tape: float = simula
     return float(2 * np.sqrt(cov[0, 0])), float(np.sqrt(cov[1, 1]) / B_TRUE)
 
 
-def umbmark_accuracy(seeds: int, workers: int = 2, rounds: int = 2) -> list[dict[str, float]]:
+def umbmark_accuracy(seeds: int, workers: int = 2, rounds: int = 2, length: float = 5.0
+                     ) -> list[dict[str, float]]:
     with ProcessPoolExecutor(max_workers=workers) as pool:
         return list(pool.map(one_seed, range(seeds), [simulated.TAPE] * seeds, [4.0] * seeds,
-                             [rounds] * seeds))
+                             [rounds] * seeds, [length] * seeds))
 
 
 def gyro_convergence(duration: float = 60.0, online: bool = False) -> dict[str, Any]:
@@ -106,18 +107,21 @@ def gyro_convergence(duration: float = 60.0, online: bool = False) -> dict[str, 
             "final": res.metrics["final_position_error_m"]}
 
 
-ESTIMATES = (("bf", "Borenstein and Feng's formulas, 1 round"),
-             ("umbmark1", "least squares, 1 round (the command's)"),
-             ("umbmark", "least squares, 2nd round (squares on round 1's result)"),
-             ("fused", "2nd round fused with the gyro's over its squares"))
+def estimates(rounds: int) -> list[tuple[str, str]]:
+    """(key of ``one_seed``, label) of the estimates of a calibration in ``rounds`` rounds."""
+    out = [("bf", "Borenstein and Feng's formulas, 1 round"),
+           ("umbmark1", "least squares, 1 round (the command's)")]
+    if rounds > 1:
+        out.append(("umbmark", "least squares, 2nd round (squares on round 1's result)"))
+    return [*out, ("fused", f"round {rounds}'s fused with the gyro's over its squares")]
 
 
-def accuracy_lines(acc: list[dict[str, float]]) -> list[str]:
+def accuracy_lines(acc: list[dict[str, float]], rounds: int = 2) -> list[str]:
     """The accuracy table: per estimate the ratio's and b's errors (max abs, and b's mean and
     spread), b / R's (what UMBmark measures: the turns are wheel arcs) and the mean radius'."""
     lines = ["| estimate | ratio, max abs | b, max abs | b, mean +- sd | b / R, max abs | "
              "b / R, mean +- sd | mean radius, max abs |", "|---|---|---|---|---|---|---|"]
-    for k, what in ESTIMATES:
+    for k, what in estimates(rounds):
         ratio, b, m = (np.array([r[f"{k}_{q}"] for r in acc]) for q in ("ratio", "b", "mean"))
         q = (1 + b) / (1 + m) - 1
         lines.append(f"| {what} | {np.max(np.abs(ratio)):.4%} | {np.max(np.abs(b)):.4%} | "
@@ -171,7 +175,9 @@ def section(seeds: int = 20, mc: int = 500, mc_uncal: int = 40) -> list[str]:
              f"closed loop on the hobby robot (motors, sensors, EKF), wheels 0.5 % unequal and "
              f"b 1 % off, {seeds} seeds, relative errors (`python -m bench.calibration`; "
              "targets: ratio within 0.05 %, b within 0.1 %):", "", *accuracy_lines(acc),
-             *floor_lines(acc), *gyro_lines(), ""]
+             *floor_lines(acc), "", "The same with a 10 m straight run (one UMBmark round):",
+             "", *accuracy_lines(umbmark_accuracy(seeds, rounds=1, length=10.0), rounds=1),
+             *gyro_lines(), ""]
     if mc:
         lines += [*mc_lines("robot_calibrated", mc), *mc_lines("robot_wheels", mc_uncal)]
     lines.append(f"Section time: {time.perf_counter() - t0:.0f} s.")

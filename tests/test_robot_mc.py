@@ -165,3 +165,19 @@ def test_calibrated_draws_beat_uncalibrated_and_replay(tmp_path):
     assert proc.returncode in (0, 1), proc.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m.get("data", m)["final_position_error_m"] == results[0]["final_position_error_m"]
+
+
+def test_a_draw_that_falls_in_its_calibration_fails_without_stopping_the_study(monkeypatch):
+    from sbtwr.calibration import simulated
+
+    def fell(*args, **kwargs):
+        raise simulated.CalibrationRunError("cw.toml: the calibration run did not complete")
+
+    monkeypatch.setattr(simulated, "calibrated", fell)
+    settings = {"length": 2.0, "side": 2.0, "runs": 1, "tape": 0.002, "gyro": "off"}
+    assert robot_mc.calibrate_draw("hobby", {}, 0, settings) == {}
+    r = robot_mc.run_task(robot_mc.Task("hobby_circle_sensors", "smc", 3,
+                                        (("controller.odometry", {}),), 0.05))
+    assert (r["success"], r["mode"]) == (False, "fell")
+    summ = robot_mc.summary([r])[0]
+    assert (summ["successes"], summ["fell"]) == (0, 1)

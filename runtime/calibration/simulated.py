@@ -28,13 +28,19 @@ from .files import write_text
 TAPE = 0.002  # m, one standard deviation per tape reading
 
 
+class CalibrationRunError(RuntimeError):
+    """A calibration run that did not complete (the robot fell)."""
+
+
 def _drive(path: Path, changes: Mapping[str, Any], seed: int) -> tuple[Any, Any]:
     """(the scenario, its result) of a written run on the plant of ``changes`` (scenario
-    changes, dotted), with the sensors' errors of ``seed``."""
+    changes, dotted), with the sensors' errors of ``seed``; CalibrationRunError if it did not
+    complete."""
     sc = scenarios.load(path, {**changes, "sensors.seed": seed}, origin="calibration")
     res = run_scenario(sc)
     if res.sim.status != "completed":
-        raise RuntimeError(f"{path}: the calibration run did not complete: {res.sim.message}")
+        raise CalibrationRunError(f"{path}: the calibration run did not complete: "
+                                  f"{res.sim.message}")
     return sc, res
 
 

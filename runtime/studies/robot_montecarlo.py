@@ -194,10 +194,15 @@ def _real_robot(sc: scenarios.Scenario, changes: Mapping[str, Any]) -> dict[str,
 
 def calibrate_draw(robot: str, real: Mapping[str, Any], seed: int,
                    settings: Mapping[str, Any]) -> dict[str, float]:
-    """The [odometry] a builder finds on the draw's robot (``calibration.simulated``)."""
-    found = simulated.calibrated(robot, real, seed, length=float(settings["length"]),
-                                 side=float(settings["side"]), runs=int(settings["runs"]),
-                                 tape=float(settings["tape"]), gyro=settings["gyro"] == "on")
+    """The [odometry] a builder finds on the draw's robot (``calibration.simulated``); empty
+    if the robot fell in a calibration run (the draw then fails: ``run_task``)."""
+    try:
+        found = simulated.calibrated(robot, real, seed, length=float(settings["length"]),
+                                     side=float(settings["side"]), runs=int(settings["runs"]),
+                                     tape=float(settings["tape"]),
+                                     gyro=settings["gyro"] == "on")
+    except simulated.CalibrationRunError:
+        return {}
     return (found["fused"] if "fused" in found else found["umbmark"]).as_dict()
 
 
@@ -247,6 +252,11 @@ class Task:
 def run_task(task: Task) -> dict[str, Any]:
     """Run one task; its metrics, success flag, failure mode and draw."""
     changes = dict(task.changes)
+    if changes.get("controller.odometry") == {}:  # the robot fell in its calibration
+        return {"scenario": task.scenario, "variant": task.variant, "index": task.index,
+                "success": False, "mode": "fell", "changes": changes, "status": "fell",
+                "message": "fell in a calibration run; ", "final_position_error_m": math.inf,
+                "max_abs_alpha_rad": math.inf}
     sc = scenarios.load(task.scenario, changes, origin="draw")
     res = run_scenario(sc, task.variant)
     m = res.metrics
@@ -314,12 +324,13 @@ def summary(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
         modes = {m: sum(r["mode"] == m for r in rs) for m in ("fell", "non-finite",
                                                               "off track")}
         fin = np.array([r["final_position_error_m"] for r in rs])
+        fin = fin[np.isfinite(fin)]  # not a draw that fell in its calibration (inf)
         out.append({"scenario": sc, "controller": v, "runs": len(rs), "successes": int(k),
                     "success_rate": k / len(rs), "ci_low": lo, "ci_high": hi,
                     "fell": modes["fell"], "nonfinite": modes["non-finite"],
                     "off_track": modes["off track"],
-                    "final_median_m": float(np.median(fin)),
-                    "final_p99_m": float(np.percentile(fin, 99))})
+                    "final_median_m": float(np.median(fin)) if fin.size else math.inf,
+                    "final_p99_m": float(np.percentile(fin, 99)) if fin.size else math.inf})
     return out
 
 

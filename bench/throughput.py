@@ -3,7 +3,8 @@
 
 Measured in CPU time (this process's, and the workers' after their pool has closed), so that
 a machine shared with other work gives the cost of the runs, not the time spent waiting for a
-core; the wall time of the same studies is reported beside it.
+core; the loop alone and the batch are interleaved, so that the load hits both alike; the
+wall time of the same studies is reported beside it.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from sbtwr.sim.loop import ClosedLoop
 from sbtwr.studies import montecarlo
 from sbtwr.studies import robot_montecarlo as robot_mc
 
+from . import timing
+
 DURATION = 40.0  # [s] of every run
 ROBOT_STUDY = "robot"  # runtime/studies/designs/robot.toml
 
@@ -39,10 +42,10 @@ def _cpu(fn: Callable[[], object]) -> tuple[float, float]:
     return total() - c0, time.perf_counter() - t0
 
 
-def loop_alone(scenario: str, variant: str, repeats: int = 5) -> float:
-    """CPU seconds of one run's closed loop alone (``ClosedLoop.run`` on the scenario's nominal
-    plant, its reference sampled and its sensor errors drawn beforehand): median of
-    ``repeats`` after a warm-up."""
+def loop_alone(scenario: str, variant: str) -> Callable[[], tuple[float]]:
+    """One run's closed loop alone (``ClosedLoop.run`` on the scenario's nominal plant, its
+    reference sampled and its sensor errors drawn beforehand), as a callable returning its CPU
+    seconds (for ``timing.interleave``)."""
     sc = scenarios.load(scenario, {"duration": DURATION})
     name, _ = resolve(sc, variant)
     ctl = controllers.load(name)
@@ -57,11 +60,10 @@ def loop_alone(scenario: str, variant: str, repeats: int = 5) -> float:
         kw["errors"] = draw_errors(sc.sensors, ref.shape[0] - 1, sc.sim.dt)
     pc = sc.controller_params.vector()
 
-    def once() -> None:
-        loop.run(sc.x0, ref, p, pc, g, theta0, **kw)
+    def once() -> tuple[float]:
+        return (_cpu(lambda: loop.run(sc.x0, ref, p, pc, g, theta0, **kw))[0],)
 
-    once()
-    return statistics.median(_cpu(once)[0] for _ in range(repeats))
+    return once
 
 
 def _mc_tasks(variant: str, n: int) -> list[montecarlo.Task]:
@@ -76,8 +78,11 @@ def _robot_tasks(n: int) -> list[robot_mc.Task]:
     return [t for t in todo if t.scenario == todo[0].scenario and t.variant == todo[0].variant]
 
 
-def run(n: int = 20, n_robot: int = 8) -> list[dict[str, Any]]:
-    """Per study: the loop alone, one batch in this process, the study on every core."""
+def run(n: int = 20, n_robot: int = 8, alternations: int = 7) -> list[dict[str, Any]]:
+    """Per study: the loop alone and one batch in this process, interleaved (``timing.
+    interleave``: loop, batch, batch, loop, ...; the share of the loop's rate is the median of
+    each pair's loop CPU over the batch's CPU per run, so a load that comes and goes hits both
+    sides of a pair alike), then the study on every core."""
     rows = []
     montecarlo.run(n=2, seed=99, duration=2.0, workers=1, variants=("smc", "fbfn"))  # warm
     cases: list[tuple[str, str, str, Callable[[int], list[Any]], Callable[[list[Any]], Any]]] = [
@@ -93,16 +98,26 @@ def run(n: int = 20, n_robot: int = 8) -> list[dict[str, Any]]:
     workers = os.cpu_count() or 1
     for label, scenario, variant, make, batch in cases:
         k = n_robot if label.startswith("whole") else n
-        loop_s = loop_alone(scenario, variant)
         tasks = make(k)
-        batch(tasks[:1])  # this process's compiled loop and caches
-        cpu1, wall1 = _cpu(lambda tasks=tasks, batch=batch: batch(tasks))
+        load0 = os.getloadavg()[0]
+
+        def per_run(tasks: list[Any] = tasks, batch: Callable[[list[Any]], Any] = batch
+                    ) -> tuple[float, float]:
+            cpu, wall = _cpu(lambda: batch(tasks))
+            return cpu / len(tasks), wall
+
+        # warm-up pair: this process's compiled loop and caches
+        paired = timing.interleave(loop_alone(scenario, variant), per_run, alternations)[0]
+        wall1 = per_run()[1]
         cpu2, wall2 = _cpu(lambda tasks=tasks, batch=batch: _study(batch, tasks, workers))
-        rows.append({"case": label, "runs": k, "loop_s": loop_s,
-                     "loop_rate": 1.0 / loop_s, "cpu_per_run_s": cpu1 / k,
-                     "rate_per_core": k / cpu1, "wall_1": wall1, "workers": workers,
-                     "wall_all": wall2, "cpu_all_per_run_s": cpu2 / k,
-                     "share": (k / cpu1) * loop_s})
+        loop_s, cpu1 = statistics.median(paired.a), statistics.median(paired.b)
+        lo, hi = paired.ratio_range
+        rows.append({"case": label, "runs": k, "loop_s": loop_s, "loop_rate": 1.0 / loop_s,
+                     "cpu_per_run_s": cpu1, "rate_per_core": 1.0 / cpu1, "wall_1": wall1,
+                     "workers": workers, "wall_all": wall2, "cpu_all_per_run_s": cpu2 / k,
+                     "share": paired.ratio, "share_range": (lo, hi),
+                     "alternations": alternations,
+                     "load": (load0, os.getloadavg()[0])})
     return rows
 
 
@@ -117,25 +132,32 @@ def section() -> list[str]:
     lines = ["## 3. Monte Carlo throughput (40 s runs, +-30 % plants; the whole robot's draws)",
              "", (__doc__ or "").split("\n\n")[0].replace("\n", " "), "",
              "| study | runs | loop alone [ms CPU] | rate the loop allows [runs/s] | batch, 1 "
-             "process [ms CPU/run] | runs per CPU-second | share of the loop's rate | wall, 1 "
-             "process [s] | wall, all cores [s] | CPU/run on all cores [ms] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "process [ms CPU/run] | runs per CPU-second | share of the loop's rate (10th-90th "
+             "percentile of the pairs) | wall, 1 process [s] | wall, all cores [s] | CPU/run on "
+             "all cores [ms] | load average |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        lo, hi = r["share_range"]
         lines.append(f"| {r['case']} | {r['runs']} | {r['loop_s'] * 1e3:.1f} | "
                      f"{r['loop_rate']:.1f} | {r['cpu_per_run_s'] * 1e3:.1f} | "
-                     f"{r['rate_per_core']:.1f} | {r['share']:.0%} | {r['wall_1']:.2f} | "
-                     f"{r['wall_all']:.2f} ({r['workers']} workers) | "
-                     f"{r['cpu_all_per_run_s'] * 1e3:.1f} |")
+                     f"{r['rate_per_core']:.1f} | {r['share']:.0%} ({lo:.0%}-{hi:.0%}) | "
+                     f"{r['wall_1']:.2f} | {r['wall_all']:.2f} ({r['workers']} workers) | "
+                     f"{r['cpu_all_per_run_s'] * 1e3:.1f} | "
+                     f"{r['load'][0]:.1f}-{r['load'][1]:.1f} |")
     smc, others = rows[0], rows[1:]
     lines += ["", f"* 40 s SMC runs at least 40 a CPU-second (ideal state): "
               f"{_met(smc['rate_per_core'] >= 40)} ({smc['rate_per_core']:.1f})"]
     lines += [f"* {r['case']}: at least 80 % of the rate its loop allows: "
               f"{_met(r['share'] >= 0.8)} ({r['share']:.0%})" for r in others]
-    lines += ["", "Per run beyond the loop: the feasibility check of the drawn plant (the steady "
-              "tilt and torques at every changed reference row, compiled C), the scenario's "
-              "changes, the metrics and the result. Commands: `bench.throughput.run()` "
-              "(`montecarlo.run_tasks`, `robot_montecarlo.run_tasks` in this process; "
-              "`studies.batch.map_batches` on all cores)."]
+    lines += ["", f"The loop alone and the batch alternate ({rows[0]['alternations']} pairs "
+              "after a warm-up pair, `bench.timing.interleave`); the medians of each side and "
+              "of the pairs' ratios are given. Per run beyond the loop: the draw's scenario "
+              "(its document changed and checked again, the files read once a batch), the "
+              "feasibility check of the drawn plant (the steady tilt and torques at every "
+              "changed reference row, compiled C), the sensor errors' draw, the metrics and "
+              "the result. Commands: `bench.throughput.run()` (`montecarlo.run_tasks`, "
+              "`robot_montecarlo.run_tasks` in this process; `studies.batch.map_batches` on "
+              "all cores)."]
     return lines
 
 

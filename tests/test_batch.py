@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sbtwr.robot import params
+from sbtwr.robot import files, params
 from sbtwr.run import run_scenario
 from sbtwr.scenario import feasibility, scenarios
 from sbtwr.studies import batch, montecarlo
+from sbtwr.studies import robot_montecarlo as robot_mc
 
 
 def test_batches_keep_order_and_cover_every_task():
@@ -34,6 +35,47 @@ def test_a_batch_gives_the_metrics_of_the_per_run_path():
         assert r["index"] == task.index and r["variant"] == res.variant
         assert {k: r[k] for k in res.metrics} == res.metrics  # bit for bit, every metric
     assert got[0]["rms_position_error_m"] != got[1]["rms_position_error_m"]  # the draws differ
+
+
+@pytest.mark.tools("cc")  # the measured loop, compiled (CasADi's VM: minutes)
+def test_a_whole_robot_batch_gives_the_metrics_of_the_per_run_path():
+    """``robot_montecarlo.run_tasks`` (the batch's ``Shared``: files read and the reference
+    sampled once, read-only) against each draw loaded and run from scratch."""
+    study = robot_mc.load("robot", n=2, duration=1.5)
+    tasks = [t for t in robot_mc.tasks(study) if t.scenario == study.scenarios[0]]
+    got = robot_mc.run_tasks(tasks)
+    for task, r in zip(tasks, got, strict=True):
+        sc = scenarios.load(task.scenario, dict(task.changes), origin="draw")
+        m = run_scenario(sc, task.variant).metrics
+        assert {k: r[k] for k in r if k in m} == {k: m[k] for k in r if k in m}  # bit for bit
+        assert r["final_position_error_m"] == m["final_position_error_m"]
+    assert got[0]["final_position_error_m"] != got[1]["final_position_error_m"]
+
+
+def test_shared_keeps_one_reference_per_reference():
+    shared = batch.Shared()
+    a = shared.scenario("circle", {"duration": 2.0, "plant.scale": {"Mb": 1.2}}, "draw")
+    b = shared.scenario("circle", {"duration": 2.0, "plant.scale": {"Mb": 0.8}}, "draw")
+    c = shared.scenario("circle", {"duration": 3.0}, "draw")
+    assert a.plant.vector().tolist() != b.plant.vector().tolist()
+    assert a.plant.vector().tolist() == scenarios.load(
+        "circle", {"duration": 2.0, "plant.scale": {"Mb": 1.2}}).plant.vector().tolist()
+    ra = shared.reference(a)
+    assert shared.reference(b) is ra and not ra.flags.writeable
+    np.testing.assert_array_equal(ra, a.reference_samples())
+    assert shared.reference(c).shape[0] == 3001 != ra.shape[0]
+
+
+def test_a_robot_file_rewritten_is_read_again(tmp_path):
+    """The parsed robot files are kept by their text: a rewrite of the same size (within the
+    file clock's resolution) is seen, and a caller's change never reaches the next reader."""
+    f = tmp_path / "r.toml"
+    f.write_text("[a]\nx = 1\n")
+    _, doc = files.read(f)
+    doc["a"]["x"] = 5
+    assert files.read(f)[1] == {"a": {"x": 1}}
+    f.write_text("[a]\nx = 2\n")
+    assert files.read(f)[1] == {"a": {"x": 2}}
 
 
 def test_map_batches_in_this_process_and_in_workers_agree():
@@ -85,3 +127,22 @@ def test_a_read_only_reference_keeps_its_rows_and_a_writable_one_does_not():
     assert feasibility._last[0] is ref  # a writable array is never kept (it could change)
     for got, want in zip(feasibility.requirements(ref, p), expected, strict=True):
         np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("robot", ["hobby_circle_sensors", "circle"])
+def test_the_newton_steps_of_the_steady_tilt_have_converged(robot):
+    """``feasibility._NEWTON`` steps give what twice as many give, on every row that has a
+    solution, over accelerations whose tilt reaches the solver's clamp (and the same rows have
+    none): fewer steps (a cheaper check per drawn plant) change no answer."""
+    p = scenarios.load(robot).plant.vector()
+    n = 2000
+    rows = [np.linspace(-12.0, 12.0, n), np.tile([0.0, 1.0, 2.0, 0.5], n // 4),
+            np.tile([0.0, 0.5, 1.0, 2.0, -1.5], n // 5), np.tile([0.0, 3.0], n // 2)]
+    few = [np.asarray(o) for o in feasibility._solver(n)(*rows, p)]
+    many = [np.asarray(o) for o in feasibility._solver(n, 2 * feasibility._NEWTON)(*rows, p)]
+    solved = np.abs(many[1].ravel()) <= 1e-6 * (1 + np.abs(rows[0]))
+    assert 0.5 * n < solved.sum() < n and np.abs(many[0].ravel()[solved]).max() > 1.4
+    assert np.array_equal(solved, np.abs(few[1].ravel()) <= 1e-6 * (1 + np.abs(rows[0])))
+    np.testing.assert_allclose(few[0].ravel()[solved], many[0].ravel()[solved], rtol=0,
+                               atol=1e-14)
+    np.testing.assert_allclose(few[2][:, solved], many[2][:, solved], rtol=1e-13, atol=1e-12)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import re
 from collections.abc import Iterable
 from typing import Any
 
@@ -83,11 +84,14 @@ MISSING: Any = _Missing()
 MAX_VALUE_CHARS = 60
 
 
+_BARE = re.compile(r"[A-Za-z0-9_-]+")
+
+
 def key(name: Any) -> str:
     """A key as written in a dotted field: bare if it is a plain name, else quoted (as TOML
     quotes it), so a message stays on one line whatever the key holds."""
     text = str(name)
-    if text and all(c.isascii() and (c.isalnum() or c in "_-") for c in text):
+    if _BARE.fullmatch(text):  # ASCII letters, digits, _ and - (a scenario check asks often)
         return text
     return json.dumps(text)
 

@@ -153,12 +153,16 @@ def draw_errors(spec: SensorSpec, n: int, dt: float) -> SensorErrors:
 
     def channel(out: np.ndarray, noise: float, bias: tuple[float, float, float],
                 walk: float) -> None:
-        out[:] = rng.standard_normal((n, 3))
-        out *= noise / math.sqrt(dt)
-        out += np.asarray(bias)
+        # the arithmetic on a contiguous array, copied into the table's columns once (the
+        # same numbers; in the strided columns it took a third longer)
+        z = rng.standard_normal((n, 3))
+        z *= noise / math.sqrt(dt)
+        z += np.asarray(bias)
         if walk > 0.0 and n > 1:
-            steps = rng.standard_normal((n - 1, 3)) * (walk * math.sqrt(dt))
-            out[1:] += np.cumsum(steps, axis=0)
+            steps = rng.standard_normal((n - 1, 3))
+            steps *= walk * math.sqrt(dt)
+            z[1:] += np.cumsum(steps, axis=0)
+        out[:] = z
 
     def valid(out: np.ndarray, dropout: float) -> None:
         out[:] = 1.0 if dropout <= 0.0 else (rng.random(n) >= dropout)

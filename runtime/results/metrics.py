@@ -69,9 +69,11 @@ def position_error(res: SimResult) -> np.ndarray:
                     res.x[:, _col(s, "y")] - res.ref[:, _col(r, "y_r")])
 
 
-def heading_error(res: SimResult) -> np.ndarray:
-    """theta_r - theta wrapped to (-pi, pi] [rad], shape (n+1,)."""
-    d = res.ref[:, _col(layout.reference(), "theta_r")] - res.x[:, _col(layout.state(), "theta")]
+def heading_error(res: SimResult, rows: slice = slice(None)) -> np.ndarray:
+    """theta_r - theta wrapped to (-pi, pi] [rad] at the samples ``rows`` (default all: shape
+    (n+1,))."""
+    d = (res.ref[rows, _col(layout.reference(), "theta_r")]
+         - res.x[rows, _col(layout.state(), "theta")])
     return np.arctan2(np.sin(d), np.cos(d))
 
 
@@ -136,7 +138,7 @@ def metrics(res: SimResult, dt: float) -> dict[str, Any]:
         "rms_position_error_m": float(np.sqrt(np.mean(e**2))),
         "rms_position_error_last10s_m": float(np.sqrt(np.mean(tail**2))),
         "final_position_error_m": float(e[-1]),
-        "final_heading_error_rad": float(abs(heading_error(res)[-1])),
+        "final_heading_error_rad": float(abs(heading_error(res, slice(-1, None))[0])),
         "max_abs_alpha_rad": float(np.max(np.abs(res.x[:, _col(layout.state(), "alpha")]))),
         "max_abs_torque_nm": float(np.max(np.abs(u))),
         "control_effort_n2m2s": float(np.sum(u**2) * dt),

@@ -42,8 +42,35 @@ def read(source: str | Path, kind: type[InputError] = InputError) -> tuple[Path,
         raise kind(f"parameter file {show(str(path))} {what}: give a TOML file, 'table1' or a "
                    f"bundled robot ({', '.join(bundled())})")
     try:
-        return path, tomllib.loads(path.read_text())
+        return path, _copy(_parsed(path))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise kind(f"{path}: not valid TOML: {err}") from None
     except OSError as err:
         raise kind(f"{path}: cannot be read: {err.strerror}") from None
+
+
+#: Parsed robot files by their text: a study loads the same robot for every draw (twice: plant
+#: and controller), and parsing its TOML was most of a scenario load. Keyed by the text read
+#: (not the modification time, which can miss a rewrite within the clock's resolution).
+_PARSED: dict[str, dict[str, Any]] = {}
+_PARSED_MAX = 32
+
+
+def _parsed(path: Path) -> dict[str, Any]:
+    """The TOML of ``path``, parsed once while its text stays the same (callers get a copy)."""
+    text = path.read_text()
+    if text not in _PARSED:
+        if len(_PARSED) >= _PARSED_MAX:
+            _PARSED.clear()
+        _PARSED[text] = tomllib.loads(text)
+    return _PARSED[text]
+
+
+def _copy(value: Any) -> Any:
+    """A copy of a parsed TOML value: its tables and arrays new, its scalars (immutable)
+    shared; a fifth of ``copy.deepcopy``'s cost."""
+    if isinstance(value, dict):
+        return {k: _copy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_copy(v) for v in value]
+    return value

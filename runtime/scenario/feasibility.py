@@ -32,7 +32,11 @@ from ..core.errors import InputError
 TILT_LIMIT = 0.2
 #: Fraction of TILT_LIMIT the default acceleration of waypoint paths may tilt the robot.
 TILT_MARGIN = 0.5
-_NEWTON = 12
+#: Newton steps of the steady tilt (``_solver``). From alpha = v_r_dot / slope, 5 steps reach
+#: the 12-step value to 1.4e-15 rad on every row that has a solution, up to the +-1.5 rad clamp
+#: (tests/test_batch.py); 6 keep a step in hand at half the cost of 12 (the check runs once a
+#: drawn plant in a Monte Carlo: 12 steps were ~7 ms of a 40 s run's ~30 ms around its loop).
+_NEWTON = 6
 #: Rows per call of the compiled solver (the last call padded with zero rows).
 _CHUNK = 1024
 
@@ -52,9 +56,10 @@ def default_accel(p: np.ndarray) -> float:
 
 
 @cache
-def _solver(n: int) -> ca.Function:
+def _solver(n: int, newton: int = _NEWTON) -> ca.Function:
     """(v_dot[n], v[n], omega[n], omega_dot[n], p[n_params]) -> (alpha[n], residual[n], tau[2, n]):
-    alpha from a(alpha, omega) = v_dot by Newton's method, then the steady torques."""
+    alpha from a(alpha, omega) = v_dot by ``newton`` steps of Newton's method, then the steady
+    torques."""
     steady = artifacts.function("steady")
     a_r, v, om, omd = (ca.SX.sym(k) for k in ("a_r", "v", "om", "omd"))
     p = ca.SX.sym("p", len(layout.parameters()))
@@ -63,7 +68,7 @@ def _solver(n: int) -> ca.Function:
     acc_fn = ca.Function("acc", [al, v, om, omd, p], [acc, ca.jacobian(acc, al)])
     slope = acc_fn(0, 0, 0, 0, p)[1]
     alpha = a_r / slope
-    for _ in range(_NEWTON):
+    for _ in range(newton):
         f, df = acc_fn(alpha, v, om, omd, p)
         alpha = ca.fmin(1.5, ca.fmax(-1.5, alpha - (f - a_r) / df))
     f, _ = acc_fn(alpha, v, om, omd, p)

@@ -9,18 +9,24 @@ come back in task order whatever the number of workers or the order batches fini
 study's numbers do not depend on how it was spread.
 
 ``map_batches`` runs a batch function over batches locally (processes; 1 worker: this
-process) or on a Dask cluster (``dask.distributed``): the same call either way.
+process) or on a Dask cluster (``dask.distributed``): the same call either way. ``Shared`` is
+what the runs of one batch share: each scenario's document read once, each reference sampled
+once.
 """
 
 from __future__ import annotations
 
 import itertools
+import json
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, TypeVar
 
+import numpy as np
+
 from ..core import progress
+from ..scenario import scenarios
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -38,6 +44,41 @@ def batches(tasks: Sequence[T], workers: int,
     count = max(1, min(n, workers * per_worker))
     edges = [round(k * n / count) for k in range(count + 1)]
     return [list(tasks[a:b]) for a, b in itertools.pairwise(edges) if b > a]
+
+
+class Shared:
+    """What the runs of one batch share, kept for the batch's life (one ``run_tasks`` call).
+
+    ``scenario`` loads a scenario's files once and gives each run its document with the
+    run's changes (``Scenario.updated``: the same check, the same ``Scenario`` as
+    ``scenarios.load(name, changes)``, without parsing the TOML files again); ``reference``
+    samples a reference once for every run whose reference is the same (a drawn plant or a
+    sensor seed does not change it) and returns it read-only, so the feasibility check keeps
+    its solved rows for the next draw (``scenario.feasibility._rows``).
+    """
+
+    def __init__(self) -> None:
+        self._bases: dict[str, scenarios.Scenario] = {}
+        self._refs: dict[tuple[Any, ...], np.ndarray] = {}
+
+    def scenario(self, name: str, changes: Mapping[str, Any], origin: str
+                 ) -> scenarios.Scenario:
+        """``scenarios.load(name, changes, origin=origin)``, the files read once a batch."""
+        if name not in self._bases:
+            self._bases[name] = scenarios.load(name)
+        return self._bases[name].updated(changes, origin)
+
+    def reference(self, sc: scenarios.Scenario) -> np.ndarray:
+        """``sc.reference_samples()`` (steps + 1, n_ref), read-only, sampled once for every
+        scenario of the batch with the same reference: the same table, file, times and
+        controller model (a waypoint path's default acceleration follows from the model)."""
+        key = (sc.source, json.dumps(sc.settings["reference"], sort_keys=True, default=repr),
+               sc.controller_params.vector().tobytes(), sc.duration, sc.sim.dt)
+        if key not in self._refs:
+            ref = np.array(sc.reference_samples())  # owns its data: feasibility may keep it
+            ref.flags.writeable = False
+            self._refs[key] = ref
+        return self._refs[key]
 
 
 def map_batches(run_batch: Callable[[list[T]], list[R]], tasks: Sequence[T], desc: str, *,

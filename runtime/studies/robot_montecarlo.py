@@ -48,7 +48,7 @@ from ..robot.params import ParameterError
 from ..run import run_scenario
 from ..scenario import scenarios
 from . import study as study_files
-from .batch import map_batches
+from .batch import Shared, map_batches
 from .montecarlo import EXCLUDED
 
 #: z of the two-sided 95 % interval.
@@ -244,11 +244,13 @@ class Task:
     success_error: float
 
 
-def run_task(task: Task) -> dict[str, Any]:
-    """Run one task; its metrics, success flag, failure mode and draw."""
+def run_task(task: Task, shared: Shared | None = None) -> dict[str, Any]:
+    """Run one task; its metrics, success flag, failure mode and draw. ``shared``: what the
+    batch's runs share (``studies.batch.Shared``; default: this run's own)."""
     changes = dict(task.changes)
-    sc = scenarios.load(task.scenario, changes, origin="draw")
-    res = run_scenario(sc, task.variant)
+    shared = shared or Shared()
+    sc = shared.scenario(task.scenario, changes, origin="draw")
+    res = run_scenario(sc, task.variant, reference=shared.reference(sc))
     m = res.metrics
     ok = (not m["fell"]) and m["final_position_error_m"] < task.success_error
     mode = ("ok" if ok else m["status"] if m["status"] != "completed" else "off track")
@@ -287,8 +289,10 @@ def run(study: Study, *, workers: int | None = None, scheduler: str | None = Non
 
 
 def run_tasks(batch: list[Task]) -> list[dict[str, Any]]:
-    """``run_task`` over a batch (``studies.batch``: one worker call, one compiled loop)."""
-    return [run_task(t) for t in batch]
+    """``run_task`` over a batch (``studies.batch``: one worker call, one compiled loop, each
+    scenario's files read and its reference sampled once)."""
+    shared = Shared()
+    return [run_task(t, shared) for t in batch]
 
 
 def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:

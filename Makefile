@@ -3,9 +3,9 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-$(shell sha256sum pyproject.toml | cut -c1-12)
-# pytest-xdist workers: one a core, at most 4 (each needs ~1 GB).
+# pytest-xdist workers: one a core, at most 4 (each needs ~1 GB); the slowest 10 tests listed.
 JOBS   ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
-PYTEST := $(PY) -m pytest -n $(JOBS) --dist loadgroup
+PYTEST := $(PY) -m pytest -n $(JOBS) --dist loadgroup --durations=10
 
 .PHONY: help venv derive derive-if-stale demo test test-quick lint bench clean
 

@@ -126,7 +126,7 @@ def test_plot_kinds_return_figures():
 
 def test_no_backend_is_forced(tmp_path):
     """The CLI writes figures without pyplot (it never picks a backend); sbtwr.plot draws with
-    whatever backend the user chose."""
+    whatever backend the user chose (the path figure: a quarter of the summary's cost)."""
     code = f"""
 import sys, matplotlib
 from sbtwr import cli
@@ -135,7 +135,7 @@ assert cli.main(["simulate", "--scenario", "line", "--duration", "0.2", "--out",
 assert "matplotlib.pyplot" not in sys.modules, "the CLI imported pyplot"
 matplotlib.use("svg")
 import sbtwr
-fig = sbtwr.plot(sbtwr.run_scenario(sbtwr.load_scenario("line", {{"duration": 0.2}})))
+fig = sbtwr.plot(sbtwr.run_scenario(sbtwr.load_scenario("line", {{"duration": 0.2}})), "xy")
 assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
 """
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -44,7 +44,10 @@ QUICK_LEFT_OUT = {
     "test_inputs_property.py": "property tests (hypothesis, 2,000+ examples)",
     "test_figure_layout.py": "draws every kind of figure and measures its text and legends "
                              "(a third of the quick run's CPU before it was left out)",
+    "test_c_reentry.py": "compiles the C library three times with an interrupt hooked in "
+                         "(gcc -O2, not cached: 13 s of CPU)",
 }
+_FIGURES = "draws the summary figure (matplotlib: seconds of CPU a figure)"
 #: Single tests ``--quick`` leaves out besides (their function name), and why.
 QUICK_LEFT_OUT_TESTS = {
     "test_casadi_vm_within_1e_12": "CasADi's virtual machine on whole scenarios (the compiled "
@@ -54,6 +57,12 @@ QUICK_LEFT_OUT_TESTS = {
     "test_the_api_example_runs_verbatim": "runs the README's API example whole",
     "test_the_readme_example_runs_verbatim": "runs the README's Python example whole (an FBFN "
                                              "run and its figures)",
+    # the CLI writing whole results folders with their figures (a summary figure is ~3 s of
+    # CPU, most of these tests' time); the CLI's other tests write with --no-plots and run
+    "test_simulate_writes_results_via_the_checkout_alias": _FIGURES,
+    "test_a_results_directory_is_written_fresh": _FIGURES,
+    "test_plot_kinds_return_figures": _FIGURES,
+    "test_no_backend_is_forced": _FIGURES,
 }
 
 

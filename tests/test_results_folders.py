@@ -236,10 +236,8 @@ def _snapshot(folder) -> dict[str, bytes]:
 MOMENTS = (0.8, 1.6, 2.6, 4.0, 6.0)
 
 
-# The compiled loop: without a C compiler the loop runs in CasADi's virtual machine, whose one
-# long call does not return to Python on SIGINT (measured: the process aborted inside it, not
-# within 2 s); a known limit, listed in docs/results.md.
-@pytest.mark.tools("cc")
+# Also without a C compiler (CI's Python-only pass): the loop in CasADi's VM checks for Ctrl-C
+# after every step (runtime/sim/loop.py, interruptible).
 def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_path, capsys):
     """Ctrl-C (SIGINT) into a folder that holds complete results and a user's notes: exit 130
     within 2 s, the previous results intact (or, once the run has finished, the new ones);
@@ -279,7 +277,9 @@ def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_p
         # 130 with one line, or death by SIGINT (-2, which a shell reports as 130 too: while
         # the command starts, before it writes anything, cli.main lets SIGINT end it at once)
         if proc.returncode in (130, -signal.SIGINT):
-            assert b"Traceback" not in stderr and stderr.count(b"\n") <= 1, stderr
+            said = [line for line in stderr.splitlines()  # the VM's warning aside
+                    if not line.startswith(b"sbtwr: warning: no C compiler")]
+            assert b"Traceback" not in stderr and len(said) <= 1, stderr
             assert proc.returncode == -signal.SIGINT or b"sbtwr: interrupted" in stderr
             if _snapshot(out) == before:
                 outcomes.append("previous")

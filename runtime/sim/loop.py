@@ -39,10 +39,15 @@ being finite, the step is flagged and the run stops there.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
+import signal
 import sys
 import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -87,6 +92,50 @@ __all__ = [
 _DRIVER = Path(__file__).resolve().parent / "csrc" / "loop.c"
 
 
+#: A compiled run is driven in chunks of about this much wall time [s], so that Ctrl-C is seen
+#: between them (issue #19: within 0.5 s); the loop's state z is carried from one chunk to the
+#: next by ``csrc/loop.c``, so the chunks change no result (``tests/test_sim_chunks.py``).
+CHUNK_SECONDS = 0.05
+#: The first chunk's length [periods], before the loop's speed is known.
+FIRST_CHUNK = 512
+
+
+@contextlib.contextmanager
+def interruptible() -> Iterator[Callable[[], None]]:
+    """A check that raises ``KeyboardInterrupt`` if SIGINT came since the block began.
+
+    Inside, SIGINT only sets a flag: a compiled or CasADi call in progress is not broken into
+    (CasADi's VM swallowed the KeyboardInterrupt raised inside its calls: measured, Ctrl-C
+    ignored for a whole run), and the check runs between chunks. The flag is installed only in
+    the main thread over Python's default handler; a caller with its own SIGINT handling (or a
+    worker thread) keeps it, and the check then does nothing.
+    """
+    got: list[int] = []
+
+    def check() -> None:
+        if got:
+            raise KeyboardInterrupt
+
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield lambda: None
+        return
+    old = signal.signal(signal.SIGINT, lambda sig, frame: got.append(sig))
+    try:
+        yield check
+    finally:
+        signal.signal(signal.SIGINT, old)
+    check()
+
+
+def _next_chunk(size: int, elapsed: float, slow_every: int) -> int:
+    """The next chunk's length [periods]: about ``CHUNK_SECONDS`` at the speed of the last
+    chunk (``size`` periods in ``elapsed`` s), a multiple of ``slow_every`` (the slow log's rows
+    stay in step), at most 8 times the last."""
+    want = size * 8 if elapsed <= 0 else min(size * 8, int(size * CHUNK_SECONDS / elapsed))
+    return max(slow_every, want // slow_every * slow_every)
+
+
 @dataclass(frozen=True)
 class Runner:
     """One period's step run over a whole run: the compiled ``loop_run`` (ctypes) or, without
@@ -97,38 +146,73 @@ class Runner:
     loop_run: Any = None  # ctypes function, or None: CasADi's VM
 
     def __call__(self, z0: np.ndarray, ref: np.ndarray, pp: np.ndarray, pc: np.ndarray,
-                 g: np.ndarray, sens: np.ndarray, consts: np.ndarray, slow_every: int
-                 ) -> tuple[np.ndarray, np.ndarray, int]:
+                 g: np.ndarray, sens: np.ndarray, consts: np.ndarray, slow_every: int,
+                 chunk: int | None = None) -> tuple[np.ndarray, np.ndarray, int]:
         """(LOG (n, n_log), SLOW (n // slow_every, n_slow), steps taken). ref (n, n_ref); pp,
-        pc (n_params,) or (n, n_params); sens (n, n_sens), n_sens 0 without sensors."""
+        pc (n_params,) or (n, n_params); sens (n, n_sens), n_sens 0 without sensors. The run
+        goes in chunks with Ctrl-C checked between them (``interruptible``): ``chunk`` periods
+        each (rounded up to a multiple of ``slow_every``), or by default as many as take
+        about ``CHUNK_SECONDS``; the results are the same whatever the chunks."""
         n = ref.shape[0]
         nlog, nslow = self.step.size1_out(1), self.step.size1_out(2)
         LOG = np.empty((n, nlog))  # the loop writes every row up to the steps it took
         SLOW = np.empty((n // slow_every if nslow else 0, nslow))
-        if self.loop_run is not None:
-            ptr = ctypes.POINTER(ctypes.c_double)
+        fixed = None if chunk is None else -(-max(1, chunk) // slow_every) * slow_every
+        with interruptible() as check:
+            if self.loop_run is None:
+                return LOG, SLOW, self._vm(z0, ref, pp, pc, g, sens, consts, slow_every,
+                                           LOG, SLOW, check)
+            z = np.array(z0, dtype=float)  # the C loop writes the state back into it
+            size, start = fixed or -(-FIRST_CHUNK // slow_every) * slow_every, 0
+            while start < n:
+                m = min(size, n - start)
+                t0 = time.perf_counter()
+                got = self._compiled(z, start, m, ref, pp, pc, g, sens, consts, slow_every,
+                                     LOG, SLOW)
+                start += got
+                check()
+                if got < m:  # stopped: fell or not finite
+                    break
+                size = fixed or _next_chunk(m, time.perf_counter() - t0, slow_every)
+        return LOG, SLOW, start
 
-            def c(a: np.ndarray) -> Any:
-                return a.ctypes.data_as(ptr) if a.size else None
+    def _compiled(self, z: np.ndarray, start: int, m: int, ref: np.ndarray, pp: np.ndarray,
+                  pc: np.ndarray, g: np.ndarray, sens: np.ndarray, consts: np.ndarray,
+                  slow_every: int, LOG: np.ndarray, SLOW: np.ndarray) -> int:
+        """Periods start .. start + m - 1 in one call of ``loop_run`` from the state ``z``
+        (updated in place); the steps taken. ``start`` is a multiple of ``slow_every``."""
+        ptr = ctypes.POINTER(ctypes.c_double)
+        rows = [a[start:] if a.ndim == 2 else a for a in (ref, pp, pc, sens)]
+        log, slow = LOG[start:], SLOW[start // slow_every:]
 
-            done = self.loop_run(c(z0), c(ref), c(pp), pp.shape[-1] if pp.ndim == 2 else 0,
-                                 c(pc), pc.shape[-1] if pc.ndim == 2 else 0, c(g), c(sens),
-                                 sens.shape[1], c(consts), n, slow_every, c(LOG),
-                                 c(SLOW) if SLOW.size else None)
-            if done < 0:
-                raise RuntimeError("closed loop could not allocate its work arrays")
-            return LOG, SLOW, int(done)
+        def c(a: np.ndarray) -> Any:
+            return a.ctypes.data_as(ptr) if a.size else None
+
+        r, p_, c_, s_ = rows
+        done = self.loop_run(c(z), c(r), c(p_), pp.shape[-1] if pp.ndim == 2 else 0,
+                             c(c_), pc.shape[-1] if pc.ndim == 2 else 0, c(g), c(s_),
+                             sens.shape[1], c(consts), m, slow_every, c(log), c(slow))
+        if done < 0:
+            raise RuntimeError("closed loop could not allocate its work arrays")
+        return int(done)
+
+    def _vm(self, z0: np.ndarray, ref: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+            g: np.ndarray, sens: np.ndarray, consts: np.ndarray, slow_every: int,
+            LOG: np.ndarray, SLOW: np.ndarray, check: Callable[[], None]) -> int:
+        """The run in CasADi's VM, one step a call, Ctrl-C checked after each; steps taken."""
+        nslow = SLOW.shape[1]
         z = z0
-        for k in range(n):
+        for k in range(ref.shape[0]):
             zn, log, slow = self.step(z, ref[k], pp[k] if pp.ndim == 2 else pp,
                                       pc[k] if pc.ndim == 2 else pc, g, sens[k], consts)
             z = np.asarray(zn).ravel()
             LOG[k] = np.asarray(log).ravel()
             if nslow and (k + 1) % slow_every == 0:
                 SLOW[(k + 1) // slow_every - 1] = np.asarray(slow).ravel()
+            check()
             if LOG[k, -1] < 0.5:
-                return LOG, SLOW, k + 1
-        return LOG, SLOW, n
+                return k + 1
+        return ref.shape[0]
 
 
 def driver_sources() -> dict[str, str]:

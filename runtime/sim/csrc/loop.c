@@ -9,7 +9,9 @@
  * `slow_every` steps, the slow log (estimator state, adapted parameters) to a row of SLOW. It
  * stops after the first step whose code is not 1. Work arrays are allocated once per run.
  * loop_config.h (written by runtime/sim/loop.py from the generated layouts) gives the sizes;
- * a step without sensors has ns = nc = 0 and takes sens = consts = NULL.
+ * a step without sensors has ns = nc = 0 and takes sens = consts = NULL. z holds the state at
+ * the start and, on return, the state after the last step taken, so a long run can be driven in
+ * chunks (runtime/sim/loop.py, Runner: Ctrl-C is seen between them) with the same results.
  */
 #include <stdlib.h>
 #include <string.h>
@@ -24,7 +26,7 @@
  * be sized or allocated. *_stride: 0 for an input constant over the run, its length for one row
  * per step. SLOW receives floor(steps / slow_every) rows (after steps slow_every,
  * 2 slow_every, ...). */
-int loop_run(const double *z0, const double *ref, const double *pp, int pp_stride,
+int loop_run(double *z, const double *ref, const double *pp, int pp_stride,
              const double *pc, int pc_stride, const double *gains, const double *sens,
              int sens_stride, const double *consts, int n, int slow_every, double *LOG,
              double *SLOW) {
@@ -53,7 +55,7 @@ int loop_run(const double *z0, const double *ref, const double *pp, int pp_strid
     zcur = zbuf;
     znext = zbuf + nz;
     slow = zbuf + 2 * nz;
-    memcpy(zcur, z0, (size_t)nz * sizeof(double));
+    memcpy(zcur, z, (size_t)nz * sizeof(double));
     for (k = 0; k < n; ++k) {
         double *log = LOG + (size_t)k * (size_t)nlog;
         arg[0] = zcur;
@@ -77,6 +79,7 @@ int loop_run(const double *z0, const double *ref, const double *pp, int pp_strid
         if (log[nlog - 1] < 0.5)
             break;
     }
+    memcpy(z, zcur, (size_t)nz * sizeof(double));
     free(iw);
     free(w);
     free(zbuf);

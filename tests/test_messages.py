@@ -30,26 +30,41 @@ def _errors(capsys, *argv) -> list[str]:
 
 
 def test_a_bad_value_names_where_it_came_from(here, capsys):
-    assert _errors(capsys, "child.toml") == ["base.toml: reference: radius = -1 must be "
-                                             "positive"]  # inherited: the base's file
+    assert _errors(capsys, "child.toml") == ["base.toml:4: reference: radius = -1 must be "
+                                             "positive"]  # inherited: the base's file, line
     assert _errors(capsys, "child.toml", "--set", "reference.radius=-2") == [
         "--set: reference: radius = -2 must be positive"]
 
 
 def test_every_table_suggests_the_key_meant(here, capsys):
     (msg,) = _errors(capsys, "typo.toml")
-    assert msg.startswith("typo.toml: reference: unknown key(s) sped for shape 'circle'; "
+    assert msg.startswith("typo.toml:3: reference: unknown key(s) sped for shape 'circle'; "
                           "did you mean 'speed'?"), msg
 
 
 def test_all_errors_of_a_file_at_once(here, capsys):
     got = _errors(capsys, "many.toml")
     assert len(got) == 4, got
-    assert got[0].startswith("many.toml: duratoin = 3: unknown key; did you mean 'duration'?")
-    assert any(m.startswith("many.toml: simulaton = ") and "did you mean 'simulation'?" in m
+    assert got[0].startswith("many.toml:2: duratoin = 3: unknown key; did you mean "
+                             "'duration'?")
+    assert any(m.startswith("many.toml:4: simulaton = ") and "did you mean 'simulation'?" in m
                for m in got)
-    assert "many.toml: duration = -1: must be a number > 0 [s]" in got
-    assert "many.toml: controller.kind = 'pd': must be 'smc', 'fbfn' or 'lqr'" in got
+    assert "many.toml:3: duration = -1: must be a number > 0 [s]" in got
+    assert "many.toml:7: controller.kind = 'pd': must be 'smc', 'fbfn' or 'lqr'" in got
+
+
+def test_the_line_of_a_value_in_an_inline_table_or_an_array_of_tables(here, capsys):
+    (here / "inline.toml").write_text(
+        'base = "circle_sensors"\n[sensors]\nimu = { mount = [0.0, 0.0,\n  0.1], '
+        "gyro_noise = -1 }\n")
+    assert _errors(capsys, "inline.toml") == [
+        "inline.toml:4: sensors.imu.gyro_noise = -1: must be a number >= 0 [rad/s/sqrt(Hz)]"]
+    (here / "faults.toml").write_text(
+        'base = "circle_sensors"\n\n[[faults]]\nkind = "imu_missing"\nt = 0.1\n'
+        'duration = 0.1\n[[faults]]\nkind = "imu_missing"\n# the second\nt = -2\n'
+        "duration = 0.1\n")
+    (msg,) = _errors(capsys, "faults.toml")
+    assert msg.startswith("faults.toml:10: faults[1].t = -2: "), msg
 
 
 def test_paths_inside_the_package_are_shown_as_bundled_names():

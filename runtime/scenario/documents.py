@@ -1,7 +1,7 @@
 """Scenario documents before their check: TOML read with one error wording, ``base``
 inheritance (a scenario changes another) and changes (the CLI's ``--set``), each value
-remembering where it came from (``origins``) so that errors name the user's file, ``--set`` or
-the base."""
+remembering where it came from (``origins``) so that errors name the user's file and line
+(``file.toml:12``, ``sbtwr.core.toml_lines``), ``--set`` or the base."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from ..core.errors import InputError, describe, did_you_mean, key
 from ..core.schema import (
     path_kind,
 )
+from ..core.toml_lines import key_lines, located
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "bundled"
 
@@ -98,8 +99,15 @@ def merge(base: Mapping[str, Any], over: Mapping[str, Any], prefix: str = ""
 
 
 def read_toml(path: Path) -> dict[str, Any]:
+    """The TOML document of ``path`` (ScenarioError in one line if it cannot be read)."""
+    return read_document(path)[0]
+
+
+def read_document(path: Path) -> tuple[dict[str, Any], dict[str, int]]:
+    """The TOML document of ``path`` and the line of each of its keys (``key_lines``)."""
     try:
-        return tomllib.loads(path.read_text())
+        text = path.read_text()
+        return tomllib.loads(text), key_lines(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: not valid TOML: {err}") from None
     except UnicodeDecodeError as err:
@@ -109,21 +117,25 @@ def read_toml(path: Path) -> dict[str, Any]:
 
 
 def with_base(data: dict[str, Any], where: str, base_dir: Path,
-               seen: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, str]]:
-    """The document with its ``base`` merged under it, and the origin of every path."""
-    origins = dict.fromkeys(key_paths(data), where)
+               seen: tuple[Path, ...], lines: Mapping[str, int] | None = None
+               ) -> tuple[dict[str, Any], dict[str, str]]:
+    """The document with its ``base`` merged under it, and the origin of every path:
+    ``where``, or ``where:line`` given the lines of the document's keys (``read_document``)."""
+    origins = located(where, key_paths(data), lines or {})
     base = data.pop("base", None)
     if base is None:
         return data, origins
     if not isinstance(base, str):
-        raise ScenarioError(describe(where, "base", base, "must be a scenario name or file"))
+        raise ScenarioError(describe(origins["base"], "base", base,
+                                     "must be a scenario name or file"))
     local = base_dir / base
     base_path = resolve(local if local.suffix == ".toml" or path_kind(local) == "file"
-                        else base, where, "base")
+                        else base, origins["base"], "base")
     if base_path.resolve() in seen:
-        raise ScenarioError(describe(where, "base", base, "makes a cycle"))
-    inherited, inherited_origins = with_base(read_toml(base_path), str(base_path),
-                                              base_path.parent, (*seen, base_path.resolve()))
+        raise ScenarioError(describe(origins["base"], "base", base, "makes a cycle"))
+    base_doc, base_lines = read_document(base_path)
+    inherited, inherited_origins = with_base(base_doc, str(base_path), base_path.parent,
+                                              (*seen, base_path.resolve()), base_lines)
     for k in ("name", "description"):
         inherited.pop(k, None)
         inherited_origins.pop(k, None)
@@ -159,7 +171,7 @@ def apply_changes(doc: dict[str, Any], origins: dict[str, str], changes: Mapping
         other = ALTERNATIVES.get(str(name))
         if other:
             tab.pop(other.rsplit(".", 1)[1], None)
-        if not merge:
+        if not both_tables:  # replaced: the old value's fields are gone
             for p in [p for p in origins if p == name or p.startswith(f"{name}.")]:
                 del origins[p]
         origins[str(name)] = origin

@@ -38,7 +38,7 @@ from .documents import (
     ScenarioError,
     apply_changes,
     available,
-    read_toml,
+    read_document,
     resolve,
     with_base,
 )
@@ -255,7 +255,8 @@ def _reference(raw: Mapping[str, Any], loc: Loc, base_dir: Path,
         text = one_line(str(err))
         # the origin of the key the message names ("reference: radius = -2 ..."): the user's
         # file, --set, or the base it was inherited from; else the table's
-        named = text.removeprefix("reference: ").split(" ", 1)[0]
+        words = text.removeprefix("reference: ").split(" ")
+        named = words[2].rstrip(",") if words[:2] == ["unknown", "key(s)"] else words[0]
         where = loc.child(named).source if named in raw else loc.source
         raise ScenarioError(f"{where}: {text}") from None
     except (TypeError, ValueError, ArithmeticError) as err:
@@ -433,6 +434,7 @@ def load(source: str | Path | Mapping[str, Any] | Scenario,
     else:
         path = resolve(source)
         label = str(path)
-        doc, origins = with_base(read_toml(path), label, path.parent, (path.resolve(),))
+        doc, lines = read_document(path)
+        doc, origins = with_base(doc, label, path.parent, (path.resolve(),), lines)
     return _build(doc, origins, label, changes, origin)
 

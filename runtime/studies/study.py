@@ -24,6 +24,7 @@ import numpy as np
 from ..core import defaults, progress
 from ..core.errors import InputError, describe, did_you_mean
 from ..core.schema import Array, Integer, Loc, Number, Table, TableList, Text, path_kind
+from ..core.toml_lines import key_lines, located
 from ..results import plots
 from ..results import tables as report
 from ..results.metrics import position_error
@@ -146,12 +147,13 @@ def load(name_or_file: str | Path, spec: Table, field: str = "--study") -> dict[
     path = resolve(name_or_file, None, field)
     where = str(path)
     try:
-        raw = tomllib.loads(path.read_text())
+        text = path.read_text()
+        raw = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise StudyError(f"{where}: not valid TOML: {err}") from None
     except OSError as err:
         raise StudyError(f"{where}: cannot be read: {err.strerror}") from None
-    root = Loc(where, "", StudyError)
+    root = Loc(where, "", StudyError, located(where, [], key_lines(text)))  # file:line
     data = spec.check(raw, root)
     try:
         _resolve_names(data, raw, root)

@@ -19,7 +19,7 @@ try:  # Ctrl-C while the command starts: the one line and status 130, no traceba
     from .commands.options import Opt, Parser, checked, scenario_help
     from .commands.output import shown_paths
     from .commands.table import commands
-    from .core.errors import EXIT, MAX_ERRORS, Error, one_line
+    from .core.errors import EXIT, MAX_ERRORS, Error, library_warnings, one_line
 except KeyboardInterrupt:
     print("sbtwr: interrupted", file=sys.stderr)
     raise SystemExit(130) from None
@@ -108,7 +108,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         check_options(args)
         if getattr(args, "figure_format", None) is not None:
             style.set_output(style.parse_formats(args.figure_format), args.dpi)
-        return int(args.fn(args))
+        with library_warnings(show=debug):  # none on stderr (--debug: one line each)
+            return int(args.fn(args))
     except Error as err:
         if debug or err.exit_code == EXIT["internal"]:
             traceback.print_exc()

@@ -77,6 +77,86 @@ def test_each_figure_kind_keeps_text_inside_and_covers_no_data(runs, kind, run):
     assert check_layout(fig) == []
 
 
+@pytest.fixture(scope="module")
+def study_runs(tmp_path_factory):
+    """Short runs for the studies' figures: scenario files (a base, 2-3 s) with a plant
+    event, a fall (the 'fell' marker) and targets."""
+    d = tmp_path_factory.mktemp("studies")
+    (d / "short_line.toml").write_text('base = "line"\nname = "short_line"\nduration = 2.0\n'
+                                       '[targets]\nfinal_position_error_m = 0.02\n')
+    (d / "short_payload.toml").write_text(
+        'base = "circle_payload"\nname = "short_payload"\nduration = 3.0\n'
+        "[[plant.events]]\nt = 1.0\nscale = { Mb = 1.3 }\n")
+    (d / "short_sensors.toml").write_text('base = "circle_sensors"\nname = "short_sensors"\n'
+                                          "duration = 2.0\n")
+    return {name: str(d / f"{name}.toml") for name in
+            ("short_line", "short_payload", "short_sensors")}
+
+
+def _captured(monkeypatch, module):
+    """The figures ``module`` saves (its ``save`` kept from writing)."""
+    figs = []
+    monkeypatch.setattr(module, "save", lambda fig, path: figs.append(fig) or [path])
+    return figs
+
+
+def test_compare_figure(study_runs):
+    from sbtwr.studies import study
+
+    rows = study.compare(list(study_runs.values()), ["smc", "fbfn", "lqr"])
+    fig = study.compare_plot(rows, "3 scenarios, each with smc, fbfn, lqr",
+                             plots.file_figure(study.COMPARE_FIGSIZE))
+    assert check_layout(fig) == []
+
+
+def test_adaptive_study_error_figure(study_runs):
+    from sbtwr.scenario import scenarios
+    from sbtwr.studies import study
+
+    sc = scenarios.load(study_runs["short_payload"])
+    fig = study.error_plot(sc, ["smc", "fbfn", "lqr"], {}, f"{sc.name}: {sc.description}",
+                           plots.file_figure(study.ERROR_FIGSIZE))
+    assert check_layout(fig) == []
+
+
+def test_monte_carlo_figure(study_runs):
+    from sbtwr.studies import montecarlo
+
+    s = montecarlo.Settings(n=4, scenario=study_runs["short_line"], variants=("smc", "fbfn"),
+                            duration=2.0)
+    results = montecarlo.run(s, workers=1)
+    fig = montecarlo.plot(results, f"{s.n} plants within ±{s.spread:.0%}: {s.scenario}",
+                          plots.file_figure(montecarlo.FIGSIZE), s.success_error)
+    assert check_layout(fig) == []
+
+
+def test_estimation_study_figure(tmp_path, monkeypatch):
+    from sbtwr.studies import estimation
+
+    figs = _captured(monkeypatch, estimation)
+    estimation.convergence(tmp_path)
+    assert len(figs) == 1 and check_layout(figs[0]) == []
+
+
+def test_identify_figure(tmp_path, monkeypatch):
+    from sbtwr.identify import figures
+    from sbtwr.identify.model import CHANNELS
+
+    rng = np.random.default_rng(0)
+    n, n_f = 400, 200
+    t = np.arange(n) * 0.01
+    meas = np.sin(t[:, None] * (1 + np.arange(len(CHANNELS)))) + 0.05 * rng.standard_normal(
+        (n, len(CHANNELS)))
+    meas[:, 0] = rng.uniform(-1, 1, n)  # points everywhere: no room for a legend inside
+    meas[:, -2:] = np.nan  # no currents logged: no panel
+    model = meas + 0.03
+    figs = _captured(monkeypatch, figures)
+    figures.held_out_figure(tmp_path / "held_out.png", {
+        "measured": meas, "fitted": model[:n_f], "predicted": model[n_f:],
+        "t_rows": [1000, 1000 + n]}, 0.01)
+    assert len(figs) == 1 and check_layout(figs[0]) == []
+
+
 def test_the_overlap_check_finds_a_legend_over_the_data():
     fig = plots.file_figure((4, 3))
     a = fig.subplots()
@@ -192,7 +272,19 @@ def test_results_page_shows_every_image_unclipped(tmp_path, runs):
     found = proc.stdout.split('data-checked="', 1)[1].split('"', 1)[0]
     count, _, bad = found.partition(";")
     assert int(count) >= 6 and bad == "", found
-    shot = tmp_path / "page.png"
-    proc = subprocess.run([*common, f"--screenshot={shot}", (out / "index.html").as_uri()],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0 and shot.is_file(), proc.stderr
+    from PIL import Image
+
+    for width in (1100, 640):  # a wide window and a narrow one: the images scale down
+        shot = tmp_path / f"page{width}.png"
+        proc = subprocess.run([*common, f"--window-size={width},1600", f"--screenshot={shot}",
+                               (out / "index.html").as_uri()],
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0 and shot.is_file(), proc.stderr
+        with Image.open(shot) as im:
+            pixels = np.asarray(im.convert("L"), dtype=int)
+        assert pixels.shape[1] == width
+        # the page's right margin is blank: no image (nor its frame) cut by the window's edge
+        edge = pixels[:, -4:]
+        assert (edge >= 250).all(), f"{width} px: drawn pixels at the right edge, rows " \
+            f"{np.flatnonzero((edge < 250).any(axis=1))[:5]}"
+        assert (pixels < 200).any(axis=0).sum() > width / 2  # the page did draw its figures

@@ -9,9 +9,12 @@ with the error's ``exit_code`` (``EXIT``); Python callers catch ``sbtwr.Error`` 
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import json
-from collections.abc import Iterable
+import sys
+import warnings
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 #: The exit status of every ``sbtwr`` command (the README's table).
@@ -132,3 +135,26 @@ def one_of(choices: Iterable[str]) -> str:
     """``"'a', 'b' or 'c'"``."""
     items = [repr(c) for c in choices]
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
+
+
+@contextlib.contextmanager
+def library_warnings(show: bool = False) -> Iterator[list[str]]:
+    """Python warnings raised inside kept off stderr: matplotlib's, numpy's (its floating-point
+    warnings in sbtwr's own arithmetic too), scipy's, casadi's, dask's. Each is recorded once per
+    place as one line (``<category>: <message> (<file>:<line>)``) in the list yielded, and
+    printed as ``sbtwr: debug: <line>`` when ``show`` (``--debug``). What a user must see is
+    never a Python warning in sbtwr: it is a printed ``sbtwr: warning: ...`` line or an error.
+    Worker processes forked inside inherit the filter."""
+    seen: list[str] = []
+
+    def record(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+               file: Any = None, line: str | None = None) -> None:
+        text = f"{category.__name__}: {one_line(str(message))} ({filename}:{lineno})"
+        seen.append(text)
+        if show:
+            print(f"sbtwr: debug: {text}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")  # once per place, whatever a library's filters say
+        warnings.showwarning = record
+        yield seen

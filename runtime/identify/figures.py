@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ..results.plots import file_figure, save
+from ..results.plots import file_figure, finish_figure, save
 from .model import CHANNELS
 
 UNITS = {"gyro": "rad/s", "accel": "m/s^2", "enc": "rad", "current": "A"}
@@ -29,8 +29,9 @@ def held_out_figure(path: Path, example: Mapping[str, Any], dt: float) -> Path:
         a.plot(t[:n_f], fitted[:, j], lw=1.2, label="fitted (past)")
         a.plot(t[n_f:], pred[:, j], lw=1.2, label="predicted 0.2 s ahead")
         a.set_ylabel(f"{CHANNELS[j]}\n[{UNITS[CHANNELS[j].split('_')[0]]}]", fontsize=8)
-        if k == 0:
-            a.legend(fontsize=7, loc="upper right")
+        if k:  # one legend, on the top panel, placed over no data (results.style)
+            for line in a.get_lines():
+                line.set_label("_nolegend_")
     fig.axes[-1].set_xlabel("t [s] (held-out rows)")
-    fig.suptitle("held-out fit: measured, fitted on the past 0.2 s, predicted")
+    finish_figure(fig, "held-out fit: measured, fitted on the past 0.2 s, predicted")
     return save(fig, path)

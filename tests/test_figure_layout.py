@@ -43,6 +43,7 @@ def check_layout(fig) -> list[str]:
              if a.get_visible()]
     boxes += [(t.get_text()[:40], t.get_window_extent(renderer)) for t in
               [*fig.texts, fig._suptitle] if t is not None and t.get_text().strip()]
+    boxes += [("figure legend", leg.get_window_extent(renderer)) for leg in fig.legends]
     for what, box in boxes:
         if box is None:
             continue
@@ -52,6 +53,8 @@ def check_layout(fig) -> list[str]:
     for a in fig.axes:
         if not a.get_visible():
             continue
+        if a.bbox.width < 0.15 * canvas.width / max(1, len(fig.axes)):
+            problems.append(f"axes {a.get_title()[:30]!r} squeezed to {a.bbox.width:.0f} px")
         pts = style.vertices(a)
         covers = []
         if a.get_legend() is not None:
@@ -122,8 +125,8 @@ def test_adaptive_study_error_figure(study_runs):
 def test_monte_carlo_figure(study_runs):
     from sbtwr.studies import montecarlo
 
-    s = montecarlo.Settings(n=4, scenario=study_runs["short_line"], variants=("smc", "fbfn"),
-                            duration=2.0)
+    s = montecarlo.Settings(n=4, scenario=study_runs["short_line"], duration=2.0,
+                            variants=("smc", "fbfn", "fbfn:nominal_weight=1", "lqr"))  # demo's
     results = montecarlo.run(s, workers=1)
     fig = montecarlo.plot(results, f"{s.n} plants within ±{s.spread:.0%}: {s.scenario}",
                           plots.file_figure(montecarlo.FIGSIZE), s.success_error)

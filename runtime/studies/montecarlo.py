@@ -272,6 +272,16 @@ def plot(results: list[dict[str, Any]], title: str, fig: Any = None,
         a.set(xlabel=col.title, ylabel="fraction of the plants", ylim=(0, 1.02),
               title=col.header)
         a.grid(alpha=0.3, which="both")
+    # one legend for the three panels (the same variants), below them: three legends with
+    # long variant names did not fit inside and, moved beside each panel, squeezed the panels
+    # to nothing (the demo's 4 variants)
+    handles = {lab: h for a in ax for h, lab in zip(*a.get_legend_handles_labels(),
+                                                    strict=True)}
+    for a in ax:
+        for line in a.get_lines():
+            line.set_label("_nolegend_")
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+               ncol=min(len(handles), 3), fontsize=8, frameon=False)
     plots.finish_figure(fig, title)
     return fig
 

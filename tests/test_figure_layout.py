@@ -53,7 +53,8 @@ def check_layout(fig) -> list[str]:
     for a in fig.axes:
         if not a.get_visible():
             continue
-        if a.bbox.width < 0.15 * canvas.width / max(1, len(fig.axes)):
+        colorbar = getattr(a, "_colorbar", None) is not None  # thin on purpose
+        if not colorbar and a.bbox.width < 0.15 * canvas.width / max(1, len(fig.axes)):
             problems.append(f"axes {a.get_title()[:30]!r} squeezed to {a.bbox.width:.0f} px")
         pts = style.vertices(a)
         covers = []

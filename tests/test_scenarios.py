@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -82,7 +83,8 @@ def test_bad_scenarios_are_named(tmp_path, body, needle):
     with pytest.raises(scenarios.ScenarioError) as err:
         scenarios.load(f)
     msg = str(err.value)
-    assert needle in msg and msg.startswith(f"{f}: ") and "\n" not in msg
+    # the file, and the line where the file gives the field (core/toml_lines)
+    assert needle in msg and re.match(re.escape(str(f)) + r"(:\d+)?: ", msg) and "\n" not in msg
 
 
 def test_unknown_scenario_lists_the_bundled_ones(tmp_path):
@@ -107,7 +109,7 @@ def test_base_and_changes_name_where_a_value_came_from(tmp_path):
     child.write_text('base = "base.toml"\nduration = 1.0\n')
     with pytest.raises(scenarios.ScenarioError) as err:
         scenarios.load(child)
-    assert str(err.value).startswith(f"{base}: simulation.dt = 0.0007: must divide")
+    assert str(err.value).startswith(f"{base}:6: simulation.dt = 0.0007: must divide")
     with pytest.raises(scenarios.ScenarioError) as err:  # a changed duration is blamed
         scenarios.load(base, {"duration": 1.0}, origin="--duration")
     assert str(err.value).startswith("--duration: duration = 1.0: must be a whole number of "
@@ -145,5 +147,5 @@ def test_a_parameter_file_error_names_both_files(tmp_path):
     f.write_text('base = "circle"\n[plant]\nparameters = "p.toml"\n')
     with pytest.raises(scenarios.ScenarioError) as err:
         scenarios.load(f)
-    assert str(err.value) == (f"{f}: plant.parameters = 'p.toml': {p}: Mb = -70: must be a "
+    assert str(err.value) == (f"{f}:3: plant.parameters = 'p.toml': {p}: Mb = -70: must be a "
                               "number > 0 [kg]")

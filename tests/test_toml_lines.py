@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from sbtwr.core.errors import key as quote
-from sbtwr.core.toml_lines import key_lines, located
+from sbtwr.core.toml_lines import file_of, key_lines, located
 
 DOC = '''# a comment = 1
 base = "circle"   # x = 2
@@ -91,6 +91,8 @@ def test_tables_inside_an_array_of_tables():
 def test_located_names_the_file_and_the_line():
     assert located("a.toml", ["x", "y"], {"x": 3, "z[0]": 5}) == {
         "x": "a.toml:3", "y": "a.toml", "z[0]": "a.toml:5"}
+    assert [file_of(w) for w in ("a.toml:3", "a.toml", "--set", "c:/x.toml:12", ":3")] == [
+        "a.toml", "a.toml", "--set", "c:/x.toml", ":3"]
 
 
 @given(st.text(max_size=200))

@@ -191,3 +191,10 @@ def located(where: str, paths: list[str], lines: Mapping[str, int]) -> dict[str,
     out = {p: f"{where}:{lines[p]}" if p in lines else where for p in paths}
     out.update({p: f"{where}:{n}" for p, n in lines.items() if p not in out})
     return out
+
+
+def file_of(where: str) -> str:
+    """The file of an origin ``located`` made (``"a.toml:3"`` -> ``"a.toml"``); any other
+    origin (``--set``, a file without a line) as it is."""
+    head, sep, tail = where.rpartition(":")
+    return head if sep and tail.isdigit() and head else where

@@ -25,6 +25,7 @@ from ..core.schema import (
     Loc,
     path_kind,
 )
+from ..core.toml_lines import file_of
 from ..estimation import sensors as sensing
 from ..results import metrics
 from ..robot import motors as motor_tables
@@ -191,8 +192,9 @@ def _param_set(loc: Loc, spec_: str) -> ParameterSet:
     if spec_ == "table1":
         return params.table_i()
     path = Path(spec_)
-    if not path.is_absolute() and loc.source and path_kind(loc.source) == "file":
-        path = Path(loc.source).parent / path
+    where = file_of(loc.source) if loc.source else None  # the file, without its line
+    if not path.is_absolute() and where and path_kind(where) == "file":
+        path = Path(where).parent / path
     if path_kind(path) is None and path_kind(motor_tables.ROBOT_DIR / f"{spec_}.toml") == "file":
         path = Path(spec_)  # a bundled robot's name (runtime/robot/robots/)
     try:

@@ -93,7 +93,7 @@ _DRIVER = Path(__file__).resolve().parent / "csrc" / "loop.c"
 
 
 #: A compiled run is driven in chunks of about this much wall time [s], so that Ctrl-C is seen
-#: between them (issue #19: within 0.5 s); the loop's state z is carried from one chunk to the
+#: between them (within 0.5 s); the loop's state z is carried from one chunk to the
 #: next by ``csrc/loop.c``, so the chunks change no result (``tests/test_sim_chunks.py``).
 CHUNK_SECONDS = 0.05
 #: The first chunk's length [periods], before the loop's speed is known.

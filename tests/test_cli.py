@@ -75,36 +75,36 @@ ERRORS = [
                        "did you mean 'circle'? bundled: circle, ..."),
     ((*SIM, "a_folder"), "--scenario = 'a_folder': is a directory; give a scenario TOML file "
                          "or a bundled name"),
-    ((*SIM, "p_neg.toml"), "p_neg.toml: plant.parameters = 'neg.toml': neg.toml: Mb = -70: "
+    ((*SIM, "p_neg.toml"), "p_neg.toml:3: plant.parameters = 'neg.toml': neg.toml: Mb = -70: "
                            "must be a number > 0 [kg]"),
-    ((*SIM, "p_abc.toml"), "p_abc.toml: plant.parameters = 'abc.toml': abc.toml: "
+    ((*SIM, "p_abc.toml"), "p_abc.toml:3: plant.parameters = 'abc.toml': abc.toml: "
                            "Ixx = 'abc': must be a number > 0 [kg m^2]"),
-    ((*SIM, "p_extra.toml"), "p_extra.toml: plant.parameters = 'extra.toml': extra.toml: "
+    ((*SIM, "p_extra.toml"), "p_extra.toml:3: plant.parameters = 'extra.toml': extra.toml: "
                              "Mbb = 3.0: unknown parameter; did you mean 'Mb'? parameters: "
                              "Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, "
                              "gear_ratio"),
-    ((*SIM, "typo.toml"), "typo.toml: simulaton = {'dt': 0.001}: unknown key; did you mean "
+    ((*SIM, "typo.toml"), "typo.toml:2: simulaton = {'dt': 0.001}: unknown key; did you mean "
                           "'simulation'? known keys of the top level: ..."),
-    ((*SIM, "typo_key.toml"), "typo_key.toml: simulation.dtt = 0.001: unknown key; did you "
+    ((*SIM, "typo_key.toml"), "typo_key.toml:3: simulation.dtt = 0.001: unknown key; did you "
                               "mean 'dt'? known keys of [simulation]: dt, substeps, "
                               "torque_limit, fall_angle, coulomb_speed, log_every, backend"),
     ((*SIM, "noref.toml"), "noref.toml: reference is missing: required (must be a table: "
                            "shape = 'line', 'circle', 'figure8', 'waypoints' or 'turn' and "
                            "its fields ..."),
-    ((*SIM, "negdur.toml"), "negdur.toml: duration = -5: must be a number > 0 [s]"),
-    ((*SIM, "pid.toml"), "pid.toml: controller.kind = 'pid': must be 'smc', 'fbfn' or 'lqr'"),
-    ((*SIM, "gain.toml"), "gain.toml: controller.gains.k11 = 3: not a gain of smc; did you "
+    ((*SIM, "negdur.toml"), "negdur.toml:2: duration = -5: must be a number > 0 [s]"),
+    ((*SIM, "pid.toml"), "pid.toml:3: controller.kind = 'pid': must be 'smc', 'fbfn' or 'lqr'"),
+    ((*SIM, "gain.toml"), "gain.toml:3: controller.gains.k11 = 3: not a gain of smc; did you "
                           "mean 'k1'? gains: k1, k2, k3, k_alpha, r1, r2, ..."),
     ((*SIM, "syntax.toml"), "syntax.toml: not valid TOML: Invalid value (at line 2, column 12)"),
-    ((*SIM, "wrongtype.toml"), "wrongtype.toml: duration = 'long': must be a number > 0 [s]"),
-    ((*SIM, "nan.toml"), "nan.toml: duration = nan: not finite: must be a number > 0 [s]"),
-    ((*SIM, "dt_big.toml"), "dt_big.toml: simulation.dt = 0.5: must be a number from 0.0001 "
+    ((*SIM, "wrongtype.toml"), "wrongtype.toml:2: duration = 'long': must be a number > 0 [s]"),
+    ((*SIM, "nan.toml"), "nan.toml:2: duration = nan: not finite: must be a number > 0 [s]"),
+    ((*SIM, "dt_big.toml"), "dt_big.toml:3: simulation.dt = 0.5: must be a number from 0.0001 "
                             "to 0.02 [s] (0.1 to 20 ms, dividing the duration)"),
-    ((*SIM, "dt_small.toml"), "dt_small.toml: simulation.dt = 1e-05: must be a number from "
+    ((*SIM, "dt_small.toml"), "dt_small.toml:3: simulation.dt = 1e-05: must be a number from "
                               "0.0001 to 0.02 [s] ..."),
-    ((*SIM, "dt_div.toml"), "dt_div.toml: simulation.dt = 0.0015: must divide duration = 40 s "
+    ((*SIM, "dt_div.toml"), "dt_div.toml:3: simulation.dt = 0.0015: must divide duration = 40 s "
                             "into whole control periods (it gives 26666.7)"),
-    ((*SIM, "fbfn_dt.toml"), "fbfn_dt.toml: controller.gains.dt = 0.002: fbfn's update period "
+    ((*SIM, "fbfn_dt.toml"), "fbfn_dt.toml:4: controller.gains.dt = 0.002: fbfn's update period "
                              "is the simulation's control period: set simulation.dt instead"),
     (("simulate", "--scenario", "circle", "--out", "a_file"),
      "--out = 'a_file': is a file, not a directory"),
@@ -168,7 +168,7 @@ def test_user_errors_are_one_line_with_status_2(files, capsys, argv, message):
 def test_debug_shows_the_traceback(files, capsys):
     code, _, err = run(capsys, *SIM, "negdur.toml", "--debug")
     assert code == 2 and "Traceback" in err and err.rstrip().endswith(
-        "sbtwr: error: negdur.toml: duration = -5: must be a number > 0 [s]")
+        "sbtwr: error: negdur.toml:2: duration = -5: must be a number > 0 [s]")
 
 
 def _scenario(path: Path, body: str) -> Path:

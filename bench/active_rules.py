@@ -1,48 +1,34 @@
-"""How many FBFN rules a bounded truncation could skip: the active set of each network.
+"""The FBFN step on its active rules: how many rules the truncation skips, and what it costs.
 
-The step evaluates and adapts every rule (36): Phi_i = exp(-omega_i d2_i), d2_i = |z - c_i|^2
-in scaled inputs. Skipping the rules with omega_i d2_i > T neglects, per step (derived in
-``docs/fbfn-active-rules.md``),
-
-* in the network's output f_hat: at most exp(-T) sum_i |W_i| (N m);
-* in each skipped parameter's update, relative to the largest update that parameter can get at
-  that step (Phi_i = 1 for W_i; omega d2 = 1/2 for c_ij; omega d2 = 1 for omega_i):
-  exp(-T) for W_i, sqrt(2 T) exp(1/2 - T) for c_ij, T exp(1 - T) for omega_i (T >= 1).
-
-``threshold`` is the least T that keeps all four below their bounds. ``active`` counts the rules
-with omega_i d2_i <= T at given scaled inputs; its size, not the bound, sets the cost of a
-truncated step, since a skipped rule still costs its distance, its test and the copy of its
-13 (or 15) parameters into the other half of theta.
+The generated C can skip the rules with omega_i d2_i > T (``-DSBTWR_ACTIVE_RULES``;
+``derive/control/truncation.py`` derives T and the bound on what a skipped rule neglects,
+``docs/fbfn-active-rules.md``). ``run`` counts the rules left at given scaled inputs; ``costs``
+measures the step's instructions on the emulated Cortex-M4F (float, -O2, diag_out NULL), full
+and truncated, over the operating envelope's states and near the upright rest, with theta0's
+widths and with every width at a limit of its box (width_min, width_max).
 """
 
 from __future__ import annotations
 
-import math
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from sbtwr.control import controllers
+from sbtwr.derive.control import truncation
 
-#: The stated bounds: every neglected update at most this fraction of its largest one ...
-RELATIVE = 1e-3
-#: ... and the neglected part of each network's output at most this (N m).
-ABSOLUTE = 1e-6
+from . import embedded
+
+#: The build of the truncated step.
+ACTIVE = {"SBTWR_ACTIVE_RULES": None}
+WIDTHS = ("theta0", "width_min", "width_max")
 
 
-def threshold(relative: float = RELATIVE, absolute: float = ABSOLUTE,
-              weights_l1: float = 1.0) -> float:
-    """The least T >= 1 with exp(-T) <= relative, sqrt(2T) exp(1/2 - T) <= relative,
-    T exp(1 - T) <= relative and exp(-T) weights_l1 <= absolute (each bound decreases in T for
-    T >= 1; bisection)."""
-    def ok(t: float) -> bool:
-        return (math.exp(-t) <= relative and math.sqrt(2 * t) * math.exp(0.5 - t) <= relative
-                and t * math.exp(1 - t) <= relative and math.exp(-t) * weights_l1 <= absolute)
-
-    lo, hi = 1.0, 200.0
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
-    return hi
+def threshold() -> float:
+    """T of the generated C at the default gains (``truncation.payload``)."""
+    return float(truncation.payload(len(networks()["p"]["W"]))["T_default_gains"])
 
 
 def networks() -> dict[str, dict[str, np.ndarray]]:
@@ -63,21 +49,24 @@ def active(z: np.ndarray, c: np.ndarray, omega: np.ndarray, t: float) -> np.ndar
     return (omega[None, :] * d2 <= t).sum(1)
 
 
-def run(n: int = 10_000, seed: int = 1) -> list[dict[str, Any]]:
-    """Active-set sizes at the stated bounds: at the upright rest (z = 0), over n inputs
-    uniform in the centres' cloud [-1, 1]^d, with theta0's widths and with every width at its
-    box limits (the generated defaults width_min, width_max)."""
+def _gains() -> dict[str, float]:
     ctl = controllers.load("fbfn")
-    g = dict(zip(ctl.gain_names, ctl.gains(), strict=True))
+    return dict(zip(ctl.gain_names, ctl.gains(), strict=True))
+
+
+def run(n: int = 10_000, seed: int = 1) -> list[dict[str, Any]]:
+    """Active-set sizes at the generated threshold: at the upright rest (z = 0) and over n
+    inputs uniform in the centres' cloud [-1, 1]^d, with theta0's widths and with every width
+    at its box limits (the generated defaults width_min, width_max)."""
+    g = _gains()
     rng = np.random.default_rng(seed)
+    t = threshold()
     rows = []
     for net, nw in networks().items():
-        t = threshold(weights_l1=float(np.abs(nw["W"]).sum()))
         d = nw["c"].shape[1]
         z = rng.uniform(-1.0, 1.0, (n, d))
-        for label, omega in (("theta0", nw["omega"]),
-                             ("width_min", np.full_like(nw["omega"], g["width_min"])),
-                             ("width_max", np.full_like(nw["omega"], g["width_max"]))):
+        for label in WIDTHS:
+            omega = nw["omega"] if label == "theta0" else np.full_like(nw["omega"], g[label])
             counts = active(z, nw["c"], omega, t)
             rest = int(active(np.zeros((1, d)), nw["c"], omega, t)[0])
             rows.append({"network": net, "widths": label, "T": t, "rules": omega.size,
@@ -86,31 +75,81 @@ def run(n: int = 10_000, seed: int = 1) -> list[dict[str, Any]]:
     return rows
 
 
+def rest_states(n: int, seed: int = 7) -> np.ndarray:
+    """(n, 14) states near the upright rest: every x and reference entry within 0.02 of 0."""
+    return np.random.default_rng(seed).uniform(-0.02, 0.02, (n, 14))
+
+
+def theta_with(widths: str) -> np.ndarray | None:
+    """theta0 (None) or theta0 with every width at the gain ``widths`` (a box limit)."""
+    if widths == "theta0":
+        return None
+    ctl = controllers.load("fbfn")
+    th = controllers.initial_theta(ctl).copy()
+    for net in ("p", "y"):
+        th[ctl.theta_index(f"omega_{net}")] = _gains()[widths]
+    return th
+
+
+def costs(n: int = embedded.N_STATES) -> list[dict[str, Any]]:
+    """M4 float instructions per step (diag_out NULL) of the full and the truncated build:
+    {states, widths, build, typical, worst, best, p99, ok, n} over ``embedded.random_states(n)``
+    ("envelope") and ``rest_states(n // 10)`` ("rest")."""
+    from sbtwr.host_c import controllers as cctl
+
+    d = cctl.c_dir()
+    spec = {"prefix": "sbtwr_fbfn", "upper": "SBTWR_FBFN", "has_diag": True, "pass_diag": False}
+    sets = {"envelope": embedded.random_states(n), "rest": rest_states(max(n // 10, 10))}
+    with tempfile.TemporaryDirectory(prefix="sbtwr-rules-") as td:
+        work = Path(td)
+        for name in ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c"):
+            (work / name).write_text((d / name).read_text())
+        cases = [(s, w, b) for s in sets for w in WIDTHS for b in ("full", "active")]
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            jobs = [pool.submit(embedded.measure_distribution, work, spec, "float", sets[s],
+                                ACTIVE if b == "active" else None, theta_with(w))
+                    for s, w, b in cases]
+            return [{"states": s, "widths": w, "build": b, **j.result()}
+                    for (s, w, b), j in zip(cases, jobs, strict=True)]
+
+
 def section(full_typical: int | None = None) -> list[str]:
-    """BENCHMARKS.md lines; ``full_typical``: the full step's M4 count (section 2)."""
+    """BENCHMARKS.md lines; ``full_typical``: the default step's M4 count (section 2)."""
     rows = run()
-    lines = ["### FBFN: the active set a bounded truncation leaves", "",
-             "Rules with omega_i d2_i > T skipped (`bench/active_rules.py`; the bounds and their "
-             "proof in `docs/fbfn-active-rules.md`): T is the least threshold that keeps the "
-             "neglected part of the output and of every update within the stated bounds; the "
-             "table counts the rules left at inputs z (scaled, as the step sees them).", "",
-             f"Stated bounds: every neglected update at most {RELATIVE:g} of its largest, each "
-             f"network's neglected output at most {ABSOLUTE:g} N m (with theta0's weights).", "",
-             "| network | widths | T | rules | active at rest (z = 0) | active, median over "
-             "z in [-1, 1]^d | worst | best |", "|---|---|---|---|---|---|---|---|"]
+    cost = costs()
+    lines = ["### FBFN: the step on its active rules", "",
+             "Rules with omega_i d2_i > T skipped (`-DSBTWR_ACTIVE_RULES`; T, the bound on "
+             "what a skipped rule neglects and its proof in `derive/control/truncation.py`, "
+             "`docs/fbfn-active-rules.md`; `bench/active_rules.py`).",
+             f"T = {threshold():.2f} at the default gains: each network's neglected output "
+             f"at most {truncation.ABSOLUTE:g} N m, every neglected update at most "
+             f"{truncation.RELATIVE:g} of its largest (far less at this T).", "",
+             "Rules left at scaled inputs z:", "",
+             "| network | widths | rules | active at rest (z = 0) | median over z in "
+             "[-1, 1]^d | worst | best |", "|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['network']} | {r['widths']} | {r['T']:.2f} | {r['rules']} | "
-                     f"{r['at_rest']} | {r['median']:g} | {r['worst']} | {r['best']} |")
-    rest = [r for r in rows if r["widths"] in ("theta0", "width_min")]
-    full = all(r["at_rest"] == r["rules"] for r in rest)
-    lines += ["", "* FBFN at most 4,000 M4 instructions per step, typical and worst: **not met**"
-              + (f" (the full step: {full_typical:,})" if full_typical else "") + ". "
-              + ("At the upright rest, where the closed loop runs, every rule of both networks "
-                 "is active with theta0's widths and with the widths at width_min, so the "
-                 "worst case of a truncated step is the full evaluation plus the tests: the "
-                 "rules overlap by design (neighbours at exp(-1), "
-                 "derive.control.fbfn.initial_theta), and a truncation that skipped rules there "
-                 "would neglect memberships of 0.05 and more, far outside any useful bound. The "
-                 "generated C keeps the full evaluation." if full else
-                 "Some rules are inactive at rest: see the table.")]
+        lines.append(f"| {r['network']} | {r['widths']} | {r['rules']} | {r['at_rest']} | "
+                     f"{r['median']:g} | {r['worst']} | {r['best']} |")
+    lines += ["", "Cortex-M4F, float, -O2, diag_out NULL, instructions per step (envelope: "
+              f"{embedded.N_STATES:,} states of `bench.embedded.random_states`; rest: "
+              f"{max(embedded.N_STATES // 10, 10):,} states within 0.02 of the upright rest; "
+              "theta set after init, then adapted from step to step):", "",
+              "| states | widths | build | typical | p99 | worst | best | steps OK |",
+              "|---|---|---|---|---|---|---|---|"]
+    for c in cost:
+        lines.append(f"| {c['states']} | {c['widths']} | {c['build']} | {c['typical']:,} | "
+                     f"{c['p99']:,} | {c['worst']:,} | {c['best']:,} | {c['ok']:,} / "
+                     f"{c['n']:,} |")
+    worst = {b: max(c["worst"] for c in cost if c["build"] == b) for b in ("full", "active")}
+    typical = {b: max(c["typical"] for c in cost if c["build"] == b) for b in ("full", "active")}
+    ok = any(typical[b] <= 4000 and worst[b] <= 4000 for b in worst)
+    lines += ["", "* FBFN at most 4,000 M4 instructions per step, typical and worst over the "
+              f"cases above: {'**met**' if ok else '**not met**'} (worst typical: full "
+              f"{typical['full']:,}, active {typical['active']:,}; worst: full "
+              f"{worst['full']:,}, active {worst['active']:,}"
+              + (f"; the default step in the table above: {full_typical:,}" if full_typical
+                 else "") + "). With the widths at width_min, or theta0's near the upright "
+              "rest, every rule is active, so the worst case of the truncated step is the full "
+              "step plus a test per rule; the default build is the full evaluation (cheaper "
+              "there, where the robot balances)."]
     return lines

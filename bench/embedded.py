@@ -203,17 +203,25 @@ def random_states(n: int = N_STATES, seed: int = 20261215) -> np.ndarray:
     return np.hstack([x, ref])
 
 
-def _measure_distribution(work: Path, spec: dict[str, Any], real: str, states: np.ndarray
-                          ) -> dict[str, Any]:
+def measure_distribution(work: Path, spec: dict[str, Any], real: str, states: np.ndarray,
+                          defines: Mapping[str, str | None] | None = None,
+                          theta: np.ndarray | None = None) -> dict[str, Any]:
+    """One controller's counts over ``states``; ``defines`` added to the precision's,
+    ``theta`` (the controller's) set after init instead of theta0."""
     env = c_render.environment()
-    tag = f"{spec['prefix']}-{real}-{'diag' if spec['pass_diag'] else 'nodiag'}"
+
+    def lit(v: float) -> str:
+        return signed_literal(float(np.float32(v)) if real == "float" else float(v))
+
+    tag = "-".join([spec["prefix"], real, "diag" if spec["pass_diag"] else "nodiag",
+                    *sorted(defines or {}), "theta" if theta is not None else "theta0"])
     src = work / f"states-{tag}.c"
     src.write_text(c_render.render(env, "target/bench_states.c.j2", c=spec, states=[
-        [signed_literal(float(np.float32(v)) if real == "float" else float(v)) for v in row]
-        for row in states]))
+        [lit(v) for v in row] for row in states],
+        theta=None if theta is None else [lit(v) for v in theta]))
     elf = qemu.build_elf([src, work / "sbtwr_controller.c"],
                          work / f"states-{tag}.elf", include_dirs=[work],
-                         defines=_defines(real), opt="-O2")
+                         defines={**_defines(real), **(defines or {})}, opt="-O2")
     counts = np.array(qemu.instruction_intervals(elf, "bench_begin", "bench_end",
                                                  timeout=1800))
     run = qemu.run_elf(elf, timeout=600)
@@ -238,7 +246,7 @@ def cost_distribution(files: Mapping[str, str], manifest: Mapping[str, Any], *,
         for name in ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c"):
             (work / name).write_text(files[name])
         with ThreadPoolExecutor(max_workers=2) as pool:
-            jobs = {(r, s["prefix"]): pool.submit(_measure_distribution, work, s, r, states)
+            jobs = {(r, s["prefix"]): pool.submit(measure_distribution, work, s, r, states)
                     for r in reals for s in specs}
             out: dict[str, dict[str, dict[str, Any]]] = {r: {} for r in reals}
             for (r, prefix), job in jobs.items():

@@ -17,7 +17,7 @@ from .audit.report import equations_markdown, model_check_markdown
 from .codegen import casadi_backend
 from .codegen.c import backend as c_backend
 from .codegen.program import Program
-from .control import gain_rules
+from .control import gain_rules, truncation
 from .control.adaptive import FBFN_DIAG_NAMES, Adaptive, fbfn_program
 from .control.fbfn import rates_payload, rates_program
 from .control.kinematic import derive_kinematic
@@ -148,6 +148,7 @@ def controllers_payload(smc: Program, adaptive: list[Adaptive]) -> dict[str, Any
             "theta_layout": "W_p[n], c_p[n][4], omega_p[n], W_y[n], c_y[n][5], omega_y[n]",
             "theta_names": list(a.theta_names),
             "theta0": [float(v) for v in a.theta0],
+            "truncation": truncation.payload(net_p.n_rules),
         }
     return out
 

@@ -71,7 +71,10 @@ class Program:
     (controller_program)``) for the generated files' headers; ``title`` is a one-line name for
     documentation (``doc`` if empty); ``initial`` gives the initial values of arguments a
     backend keeps in a state (an adaptive controller's ``theta``): argument name -> values;
-    ``relations`` the conditions on arguments (gains) a backend validates besides their signs.
+    ``relations`` the conditions on arguments (gains) a backend validates besides their signs;
+    ``truncation`` the steps a backend may skip: (membership Phi, exponent s, threshold T) with
+    Phi = exp(-s) counted as 0 when s > T (the FBFN's rules, ``derive.control.truncation``;
+    the C does, CasADi keeps the full evaluation as the reference).
     """
 
     name: str
@@ -83,6 +86,7 @@ class Program:
     title: str = ""
     initial: tuple[tuple[str, tuple[float, ...]], ...] = ()
     relations: tuple[Relation, ...] = ()
+    truncation: tuple[tuple[sp.Symbol, sp.Symbol, sp.Expr], ...] = ()
 
     def arg(self, name: str) -> Arg | None:
         """The argument called ``name``, or None."""

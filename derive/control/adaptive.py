@@ -28,7 +28,7 @@ from ..codegen.program import Arg, Out, Program
 from ..functions import P, X
 from ..model import symbols as s
 from ..model.forms import T3, Model
-from . import gain_rules
+from . import gain_rules, truncation
 from .fbfn import Network, initial_theta, network_steps, paper_networks
 from .kinematic import Kinematic, V_kin, reg_inv
 from .laws import (
@@ -116,6 +116,8 @@ def fbfn_program(model: Model, kin: Kinematic, sl: Sliding, n_rules: int = s.N_R
         title="fuzzy basis function network adaptive controller (Section IV)",
         initial=(("theta", tuple(float(v) for v in theta0)),),
         relations=gain_rules.for_symbols(GAINS_FBFN.symbols),
+        truncation=tuple((phi, s_i, truncation.threshold(n_rules))
+                         for net in (np_steps, ny_steps) for phi, s_i in net.memberships),
     )
     return Adaptive(program, (net_p, net_y), theta0,
                     (*net_p.theta_names(), *net_y.theta_names()))

@@ -123,6 +123,9 @@ class NetworkSteps:
     steps: tuple[tuple[sp.Symbol, sp.Expr], ...]
     output: sp.Symbol  # f_hat
     theta_next: tuple[sp.Expr, ...]  # in the layout of Network.theta_symbols
+    #: Per rule (Phi_i, s_i = omega_i d2_i): the membership and its exponent, which a target
+    #: may truncate (``truncation``).
+    memberships: tuple[tuple[sp.Symbol, sp.Symbol], ...] = ()
 
 
 def _clip(z: sp.Expr, lo: sp.Expr, hi: sp.Expr) -> sp.Expr:
@@ -153,15 +156,18 @@ def network_steps(net: Network, delta: sp.Expr, surface: sp.Symbol,
     B_gen = sp.simplify(B_gen / phi_gen)
     if sp.expand(B_gen + dist2) != 0:
         raise RuntimeError(f"dPhi/domega / Phi is not minus the squared distance: {B_gen}")
-    phis = []
+    phis, memberships = [], []
     theta_W, theta_C, theta_w = [], [], []
     for i in range(net.n_rules):
         rule = {**dict(zip(c_gen, net.C[i], strict=True)), w_gen: net.w[i]}
         phi_sym = sp.Symbol(f"Phi_{net.name}{i}", real=True)
         d2_sym = sp.Symbol(f"d2_{net.name}{i}", real=True)
+        s_sym = sp.Symbol(f"s_{net.name}{i}", real=True)
         steps.append((d2_sym, dist2.xreplace(rule)))
-        steps.append((phi_sym, sp.exp(-net.w[i] * d2_sym)))
+        steps.append((s_sym, net.w[i] * d2_sym))  # the exponent a truncation tests
+        steps.append((phi_sym, sp.exp(-s_sym)))
         phis.append(phi_sym)
+        memberships.append((phi_sym, s_sym))
         A_i = tuple(a.xreplace(rule) * phi_sym for a in A_gen)
         B_i = -d2_sym * phi_sym
         # Each rule's updates are steps right after its basis value, so code generators can
@@ -179,7 +185,7 @@ def network_steps(net: Network, delta: sp.Expr, surface: sp.Symbol,
         theta_w.append(new_w)
     out = sp.Symbol(f"fhat_{net.name}_net", real=True)
     steps.append((out, sp.Add(*(W * ph for W, ph in zip(net.W, phis, strict=True)))))
-    return NetworkSteps(tuple(steps), out, (*theta_W, *theta_C, *theta_w))
+    return NetworkSteps(tuple(steps), out, (*theta_W, *theta_C, *theta_w), tuple(memberships))
 
 
 def halton(n: int, d: int) -> np.ndarray:

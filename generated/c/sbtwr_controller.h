@@ -159,7 +159,7 @@ sbtwr_status sbtwr_smc_step(const sbtwr_smc_state *state, const sbtwr_real x[SBT
 #define SBTWR_FBFN_N_GAINS 35u
 #define SBTWR_FBFN_N_DIAG 17u
 #define SBTWR_FBFN_N_THETA 325u /* adapted parameters held in the state */
-#define SBTWR_FBFN_N_PRE 27u /* values of params and gains alone, in the state */
+#define SBTWR_FBFN_N_PRE 28u /* values of params and gains alone, in the state */
 /* gains: index, unit, "> 0" if init requires it positive. */
 #define SBTWR_FBFN_GAIN_k1 0u /* k1 [1/s], > 0 */
 #define SBTWR_FBFN_GAIN_k2 1u /* k2 [1/s], > 0 */

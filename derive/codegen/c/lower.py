@@ -42,8 +42,8 @@ from ..cse import FMax, FMin, eliminate, numbered, opaque_minmax, ordered_symbol
 from ..program import Arg, Clip, Out, Program
 from .printer import SbtwrCPrinter
 
-__all__ = ["CBody", "FMax", "FMin", "Statement", "c_identifier", "lower", "opaque_minmax",
-           "without_output"]
+__all__ = ["CBody", "FMax", "FMin", "RuleMembership", "Statement", "c_identifier", "lower",
+           "opaque_minmax", "without_output"]
 
 C_KEYWORDS = frozenset("""
     auto break case char const continue default do double else enum extern float for goto if
@@ -89,6 +89,14 @@ class AccumulatePos(sp.Function):
     positive floats order like their bit patterns, so the range test needs no key transform."""
 
     nargs = (6,)
+
+
+class RuleMembership(sp.Function):
+    """RuleMembership(phi, s, T): the value phi of a rule the C may skip when s > T
+    (``Program.truncation``; C only: ``derive.codegen.c.rules`` builds the blocks). Prints as
+    phi; the statement carries the test."""
+
+    nargs = (3,)
 
 
 class AccumulateFree(sp.Function):
@@ -200,6 +208,15 @@ class Statement:
     comment: str = ""
     guard: bool = False  # a value whose finiteness the evaluation must check
     checked: bool = False  # a helper that reports a non-finite result itself (no check needed)
+    #: A rule's membership (``RuleMembership``): the C of its exponent s and threshold T.
+    test: tuple[str, str] = ()
+    #: Structure of a truncated body (``derive.codegen.c.rules``): "" a statement; "declare"
+    #: a local set inside a rule's block (declared 0 before it); "assign" its assignment;
+    #: "if" a rule's block opens (test: s, T); "else" it closes, ``copies`` the (output,
+    #: input) elements a skipped rule keeps.
+    kind: str = ""
+    depth: int = 0
+    copies: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -346,10 +363,14 @@ def lower(program: Program, arg_names: Mapping[str, str],
     emit_outputs(-1)
     for k, sym in enumerate(order):
         load_inputs(assigned[sym])
-        code, ops = printer_.expression(assigned[sym])
+        node, test = assigned[sym], ()
+        if isinstance(node, RuleMembership):
+            test = (printer_.expression(node.args[1])[0], printer_.expression(node.args[2])[0])
+            node = node.args[0]
+        code, ops = printer_.expression(node)
         comment = sym.name if sym in step_set and names[sym] != sym.name else ""
         statements.append(Statement(names[sym], code, ops, True, comment, sym in guard_set,
-                                    checked(assigned[sym])))
+                                    checked(assigned[sym]), test))
         emit_outputs(k)
     referenced: set[sp.Symbol] = set().union(*(e.free_symbols for e in exprs))
     unused = tuple(a.name for a in program.args if not referenced & set(a.symbols))

@@ -29,6 +29,7 @@ from ...model import symbols as s
 from ...output import header_line
 from ..program import Program
 from . import prepare as prep
+from . import rules as c_rules
 from .config import CConfig, CUnit
 from .lower import CBody, c_identifier, lower, without_output
 from .printer import MATH_MACROS, c_literal
@@ -252,6 +253,11 @@ class ControllerSpec:
         return out
 
     @property
+    def truncated(self) -> bool:
+        """The step skips the rules a truncation allows (``derive.codegen.c.rules``)."""
+        return any(st.kind == "if" for st in self.body.statements)
+
+    @property
     def lean_outs(self) -> tuple[tuple[str, int], ...]:
         """The outputs of the evaluation without diagnostics (``lean``)."""
         return tuple(o for o in self.outs if o[0] != "diag")
@@ -309,6 +315,7 @@ def controller_spec(program: Program, config: CConfig, table: Mapping[sp.Symbol,
         d = outs["diag"]
         diag_names = _listed_names(d.doc, d.exprs.rows * d.exprs.cols, "diag")
     positive = frozenset(sym for sym, info in table.items() if info.positive)
+    program = c_rules.mark(program)
     cut = prep.split(program)
     prepared = None
     if cut is not None:
@@ -320,7 +327,9 @@ def controller_spec(program: Program, config: CConfig, table: Mapping[sp.Symbol,
     magic = int(hashlib.sha256(prefix.encode()).hexdigest()[:8], 16) | 1
     lean = None
     if "diag" in outs and 0 < body.ops <= config.lean_max_ops:
-        lean = without_output(body, "diag", [a.name for a in program.args])
+        # cut from the straight-line body (the blocks' structure is no statement's text)
+        lean = c_rules.blocks(without_output(body, "diag", [a.name for a in program.args]))
+    body = c_rules.blocks(body)
     return ControllerSpec(
         name=program.name,
         prefix=prefix,

@@ -113,10 +113,55 @@ def costs(n: int = embedded.N_STATES) -> list[dict[str, Any]]:
                     for (s, w, b), j in zip(cases, jobs, strict=True)]
 
 
+def closed_loop(names: list[str] | None = None, reals: tuple[str, ...] = ("double", "float"),
+                seconds: float | None = None) -> list[dict[str, Any]]:
+    """The FBFN truncation in closed loop: each bundled scenario (or ``names``) run with the
+    fbfn controller in the SIL loop (the generated C controller, estimator and plant), full
+    and truncated, with the same sensor errors; the largest distance between the two runs'
+    positions (m) over the run (``seconds``: cut to that length). Scenarios with unequal wheels
+    or faults, which the SIL loop does not run, are reported as skipped."""
+    from sbtwr.estimation.sensors import draw_errors
+    from sbtwr.host_c.sil import SilLoop
+    from sbtwr.run import gains_for, sensing_for
+    from sbtwr.scenario import scenarios
+    from sbtwr.scenario.documents import available
+
+    ctl = controllers.load("fbfn")
+    rows = []
+    for name in names or sorted(available()):
+        sc = scenarios.load(name)
+        if sc.wheels is not None or sc.faults:
+            rows.append({"scenario": name, "skipped": "unequal wheels or faults"})
+            continue
+        ref = sc.reference_samples()
+        if seconds is not None:
+            ref = ref[: round(seconds / sc.sim.dt) + 1]
+        n = ref.shape[0] - 1
+        pp = sc.plant_schedule()
+        pp = pp[:n] if pp.ndim == 2 else pp
+        sensing = sensing_for(sc)
+        errs = None if sensing is None else draw_errors(sensing.spec, n, sc.sim.dt)
+        extra = {} if sensing is None else {"errors": errs}
+        args = (sc.x0, ref, pp, sc.controller_params.vector(), gains_for(sc, "fbfn"),
+                controllers.initial_theta(ctl))
+        row: dict[str, Any] = {"scenario": name, "steps": n}
+        for real in reals:
+            runs = [SilLoop("fbfn", sc.sim, real=real, sensing=sensing, flags=f).run(
+                        *args, drive=sc.drive, **extra)
+                    for f in ((), tuple(f"-D{k}" for k in ACTIVE))]
+            a, b = (r.x[:, :2] for r in runs)
+            m = min(len(a), len(b))
+            row[real] = float(np.max(np.hypot(*(a[:m] - b[:m]).T)))
+            row[f"{real}_fell"] = bool(runs[0].fell or runs[1].fell)
+        rows.append(row)
+    return rows
+
+
 def section(full_typical: int | None = None) -> list[str]:
     """BENCHMARKS.md lines; ``full_typical``: the default step's M4 count (section 2)."""
     rows = run()
     cost = costs()
+    loops = closed_loop()
     lines = ["### FBFN: the step on its active rules", "",
              "Rules with omega_i d2_i > T skipped (`-DSBTWR_ACTIVE_RULES`; T, the bound on "
              "what a skipped rule neglects and its proof in `derive/control/truncation.py`, "
@@ -152,4 +197,20 @@ def section(full_typical: int | None = None) -> list[str]:
               "rest, every rule is active, so the worst case of the truncated step is the full "
               "step plus a test per rule; the default build is the full evaluation (cheaper "
               "there, where the robot balances)."]
+    ran = [r for r in loops if "skipped" not in r]
+    lines += ["", "Closed loop, every bundled scenario with fbfn in the SIL loop (the generated "
+              "C controller and plant, sensors and estimator where the scenario has them, the "
+              "same sensor errors), the truncated build against the full one: the largest "
+              "distance between the two runs' positions (m).", "",
+              "| scenario | steps | double | float |", "|---|---|---|---|"]
+    for r in loops:
+        if "skipped" in r:
+            lines.append(f"| {r['scenario']} | skipped: {r['skipped']} | | |")
+        else:
+            lines.append(f"| {r['scenario']} | {r['steps']:,} | {r['double']:.2e} | "
+                         f"{r['float']:.2e} |")
+    worst = max(max(r["double"], r["float"]) for r in ran)
+    lines += ["", f"* closed-loop difference against the full evaluation under 1 mm on every "
+              f"bundled scenario the SIL loop runs, double and float: "
+              f"{'**met**' if worst < 1e-3 else '**not met**'} (largest {worst:.2e} m)"]
     return lines

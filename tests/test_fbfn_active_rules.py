@@ -116,7 +116,7 @@ def test_truncated_step_within_the_stated_bound_of_the_full_one(builds):
     rng = np.random.default_rng(11)
     th0 = controllers.initial_theta(ctl)
     n = 100
-    x, ref, _, g = c_support.random_inputs(rng, n, table_i().vector(), ctl.gains())
+    x, ref, _, _ = c_support.random_inputs(rng, n, table_i().vector(), ctl.gains())
     thetas = c_support.random_theta(rng, th0, n)
     moved = 0
     for k in range(n):

@@ -155,10 +155,10 @@ def sources(name: str, directory: Path | None = None, estimator: str | None = No
 
 @functools.cache
 def _library(name: str, real: str, directory: str, stamp: float, estimator: str | None,
-             cfg: SimConfig) -> Any:
+             cfg: SimConfig, flags: tuple[str, ...] = ()) -> Any:
     srcs = sources(name, Path(directory), estimator, cfg=cfg)
     lib = ctypes.CDLL(str(cbuild.build_shared(srcs, "sil_loop",
-                                              extra_flags=clib.real_flags(real))))
+                                              extra_flags=(*clib.real_flags(real), *flags))))
     dp, ci, cd = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_double
     fn = lib.sil_run
     fn.argtypes = [dp, dp, dp, dp, dp, ci, dp, ci, dp, dp, dp, dp, ci, ci, cd, ci, ci, cd, cd,
@@ -170,12 +170,13 @@ def _library(name: str, real: str, directory: str, stamp: float, estimator: str 
 class SilLoop(LoopBackend):
     """The C controller on the C plant, for one controller, one ``SimConfig``, one precision;
     measured (C sensors, C estimator, delay) when given a ``Sensing``; with the C output stage
-    and the plant with motors when ``cfg.output = "voltage"``. ``run`` is ``LoopBackend.run``
-    (the arguments of ``ClosedLoop.run``)."""
+    and the plant with motors when ``cfg.output = "voltage"``; ``flags``: extra compiler flags
+    of the generated C (``-DSBTWR_ACTIVE_RULES``: the FBFN on its active rules). ``run`` is
+    ``LoopBackend.run`` (the arguments of ``ClosedLoop.run``)."""
 
     def __init__(self, controller: Any = "smc", cfg: SimConfig | None = None, *,
                  real: str = "double", directory: Path | None = None,
-                 sensing: Sensing | None = None) -> None:
+                 sensing: Sensing | None = None, flags: tuple[str, ...] = ()) -> None:
         self.name = controller if isinstance(controller, str) else controller.name
         self.cfg = cfg or SimConfig()
         self.cfg.validate()
@@ -206,7 +207,8 @@ class SilLoop(LoopBackend):
                  if (d / f).is_file()]
         stamp = max((d / f).stat().st_mtime for f in files)
         self._run = _library(self.name, real, str(d.resolve()), stamp, kind,
-                             SimConfig(output=self.cfg.output, inductive=self.cfg.inductive))
+                             SimConfig(output=self.cfg.output, inductive=self.cfg.inductive),
+                             tuple(flags))
         self.layout = Layout(len(self.diag_names), self.n_theta, sensing is not None,
                              0 if self.estimator is None else self.estimator.n_est,
                              motors=self.cfg.voltage)

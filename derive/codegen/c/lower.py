@@ -300,6 +300,15 @@ def _repeated_inputs(program: Program, exprs: Sequence[sp.Basic], inputs: set[sp
     return [sym for arg in program.args for sym in arg.symbols if uses.get(sym, 0) > 1]
 
 
+def _printed(node: sp.Expr, printer: SbtwrCPrinter) -> tuple[str, int, tuple[str, ...]]:
+    """(C code, operations, test) of a local's expression: a ``RuleMembership`` prints as its
+    value, its test as the C of (s, T)."""
+    if isinstance(node, RuleMembership):
+        test = (printer.expression(node.args[1])[0], printer.expression(node.args[2])[0])
+        return (*printer.expression(node.args[0]), test)
+    return (*printer.expression(node), ())
+
+
 def lower(program: Program, arg_names: Mapping[str, str],
           out_names: Mapping[str, str] | None = None,
           printer: type[SbtwrCPrinter] = SbtwrCPrinter,
@@ -363,11 +372,7 @@ def lower(program: Program, arg_names: Mapping[str, str],
     emit_outputs(-1)
     for k, sym in enumerate(order):
         load_inputs(assigned[sym])
-        node, test = assigned[sym], ()
-        if isinstance(node, RuleMembership):
-            test = (printer_.expression(node.args[1])[0], printer_.expression(node.args[2])[0])
-            node = node.args[0]
-        code, ops = printer_.expression(node)
+        code, ops, test = _printed(assigned[sym], printer_)
         comment = sym.name if sym in step_set and names[sym] != sym.name else ""
         statements.append(Statement(names[sym], code, ops, True, comment, sym in guard_set,
                                     checked(assigned[sym]), test))

@@ -60,6 +60,15 @@ def test_every_rule_has_a_block_that_keeps_exactly_its_parameters():
     assert sorted(seen) == list(range(len(names)))
 
 
+@pytest.mark.parametrize("cc", c_support.COMPILERS)
+@pytest.mark.parametrize("real", c_support.REALS)
+def test_truncated_build_is_clean_with_strict_warnings(tmp_path, cc, real):
+    d = cctl.c_dir()
+    proc = c_support.compile_c(cc, real, [d / "sbtwr_controller.c"], tmp_path / "a.o",
+                               include=d, extra=ACTIVE)
+    assert proc.returncode == 0 and not proc.stderr, proc.stderr
+
+
 @pytest.fixture(scope="module")
 def builds():
     return {"full": cctl.library("double"),

@@ -25,6 +25,7 @@ from ..core.schema import (
     Loc,
     path_kind,
 )
+from ..core.toml_lines import file_of
 from ..estimation import sensors as sensing
 from ..results import metrics
 from ..robot import motors as motor_tables
@@ -38,7 +39,7 @@ from .documents import (
     ScenarioError,
     apply_changes,
     available,
-    read_toml,
+    read_document,
     resolve,
     with_base,
 )
@@ -191,8 +192,9 @@ def _param_set(loc: Loc, spec_: str) -> ParameterSet:
     if spec_ == "table1":
         return params.table_i()
     path = Path(spec_)
-    if not path.is_absolute() and loc.source and path_kind(loc.source) == "file":
-        path = Path(loc.source).parent / path
+    where = file_of(loc.source) if loc.source else None  # the file, without its line
+    if not path.is_absolute() and where and path_kind(where) == "file":
+        path = Path(where).parent / path
     if path_kind(path) is None and path_kind(motor_tables.ROBOT_DIR / f"{spec_}.toml") == "file":
         path = Path(spec_)  # a bundled robot's name (runtime/robot/robots/)
     try:
@@ -255,7 +257,8 @@ def _reference(raw: Mapping[str, Any], loc: Loc, base_dir: Path,
         text = one_line(str(err))
         # the origin of the key the message names ("reference: radius = -2 ..."): the user's
         # file, --set, or the base it was inherited from; else the table's
-        named = text.removeprefix("reference: ").split(" ", 1)[0]
+        words = text.removeprefix("reference: ").split(" ")
+        named = words[2].rstrip(",") if words[:2] == ["unknown", "key(s)"] else words[0]
         where = loc.child(named).source if named in raw else loc.source
         raise ScenarioError(f"{where}: {text}") from None
     except (TypeError, ValueError, ArithmeticError) as err:
@@ -433,6 +436,7 @@ def load(source: str | Path | Mapping[str, Any] | Scenario,
     else:
         path = resolve(source)
         label = str(path)
-        doc, origins = with_base(read_toml(path), label, path.parent, (path.resolve(),))
+        doc, lines = read_document(path)
+        doc, origins = with_base(doc, label, path.parent, (path.resolve(),), lines)
     return _build(doc, origins, label, changes, origin)
 

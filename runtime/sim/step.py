@@ -18,6 +18,7 @@ from ..control.controllers import Controller
 from ..core import artifacts, layout
 from ..estimation import estimators
 from ..estimation.sensors import count_resolution
+from . import track_stage
 from .config import LoopShape, SimConfig, n_motor
 from .result import CODE_FELL, CODE_NONFINITE, reading_sizes
 
@@ -133,9 +134,10 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
     [x; alive; cur (the motor currents, inductive motors only); <measured: phi (absolute wheel
     angles), counts_last (the encoder counts last delivered), u0 .. u{d+1} (the queue entries
     of the last d + 2 periods: the torque [and the motor voltages], d = delay // substeps)>;
-    est (the estimator's state); theta (the adaptive parameters); <measured with faults:
-    imu_last (the IMU sample last delivered), boot_age (periods since the last boot, at most
-    d + 2), theta0 (what a boot restarts theta from)>].
+    est (the estimator's state); theta (the adaptive parameters); <track stage: track
+    (``track_stage``)>; <measured with faults: imu_last (the IMU sample last delivered),
+    boot_age (periods since the last boot, at most d + 2), theta0 (what a boot restarts theta
+    from)>].
     """
     nx, nu = len(layout.state()), len(layout.inputs())
     parts = [("x", nx), ("alive", 1), ("cur", cfg.n_current)]
@@ -148,6 +150,7 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
         if shape.estimator != "ideal":
             n_est = estimators.load(shape.estimator).n_est
     parts += [("est", n_est), ("theta", controller.n_theta)]
+    parts += [("track", track_stage.n_z())] if shape.track else []
     if shape.measured and shape.faults:
         n_g, n_a, _ = reading_sizes()
         parts += [("imu_last", n_g + n_a), ("boot_age", 1), ("theta0", controller.n_theta)]
@@ -192,6 +195,7 @@ def _symbols(controller: Controller, cfg: SimConfig, shape: LoopShape) -> _Perio
         n_sens = list(sens_columns(shape.faults).values())[-1].stop
         est = None if shape.estimator == "ideal" else estimators.load(shape.estimator)
         n_consts = _n_mount() + 1 + (0 if est is None else len(est.config_names))
+        n_consts += track_stage.n_consts() if shape.track else 0
     z = ca.SX.sym("z", sum(n for _, n in parts))
     part, k0 = {}, 0
     for name, n in parts:
@@ -280,6 +284,14 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
                     (counts - counts_last) * count)
 
 
+def _est_config(io: _Period, shape: LoopShape) -> ca.SX:
+    """The estimator's settings in consts (after the mount and the counts per revolution;
+    the track stage's constants follow them)."""
+    assert shape.estimator is not None and shape.estimator != "ideal"
+    k0 = _n_mount() + 1
+    return io.consts[k0:k0 + len(estimators.load(shape.estimator).config_names)]
+
+
 def _booted(io: _Period, shape: LoopShape, smp: _Samples) -> _Period:
     """The period's parts after a boot (the first period after a watchdog reset, as the
     firmware: docs/firmware.md): the estimator restarted at the accelerometer's tilt
@@ -291,7 +303,7 @@ def _booted(io: _Period, shape: LoopShape, smp: _Samples) -> _Period:
         x0 = [ca.SX(0)] * len(layout.state())
         x0[layout.state().index("alpha")] = ca.atan2(-smp.accel[0], smp.accel[2])
         est0 = estimators.load(shape.estimator).init_function(ca.vertcat(*x0),
-                                                              io.consts[_n_mount() + 1:])
+                                                              _est_config(io, shape))
         part["est"] = ca.if_else(boot, est0, part["est"])
     part["theta"] = ca.if_else(boot, part["theta0"], part["theta"])
     part["boot_age"] = ca.if_else(boot, 0, part["boot_age"])
@@ -312,9 +324,26 @@ def _estimate(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
         L, age = shape.delay_steps // S + 2, io.part["boot_age"]
         q0, q1 = ca.if_else(age >= L, q0, 0), ca.if_else(age >= L - 1, q1, 0)
     u_last = (r * q0 + (S - r) * q1) / S  # mean torque, last period
-    est_cfg = io.consts[_n_mount() + 1:]
+    est_cfg = _est_config(io, shape)
     return estimators.load(shape.estimator).function(
         io.part["est"], u_last, smp.gyro, smp.accel, smp.dphi, smp.valid, io.pc, est_cfg)
+
+
+def _track(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
+           ) -> tuple[ca.SX, ca.SX]:
+    """(z's track part after the period, the consts with the estimator's odometry from the
+    track stage) (``sbtwr.sim.track_stage``)."""
+    assert shape.estimator is not None
+    est = estimators.load(shape.estimator)
+    k0 = _n_mount() + 1
+    k1 = k0 + len(est.config_names)
+    est_cfg = io.consts[k0:k1]
+    alpha = io.part["est"][est.index("alpha")]  # the estimate at the period's start
+    gyro_z = smp.gyro[2]  # the gyro's body z (the sensors' layout: x, y, z)
+    part, est_cfg = track_stage.stage(io.part["track"], io.consts[k1:], est_cfg,
+                                      est.config_names, io.pc, gyro_z, smp.dphi, smp.valid,
+                                      alpha, cfg.dt)
+    return part, ca.vertcat(io.consts[:k0], est_cfg, io.consts[k1:])
 
 
 def _output(io: _Period, cfg: SimConfig, shape: LoopShape, u: ca.SX, xhat: ca.SX
@@ -407,6 +436,10 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
     smp = _sample(io, cfg, shape) if shape.measured else None
     faulted = smp is not None and shape.faults
     io_in = _booted(io, shape, smp) if faulted else io
+    track_next: list[ca.SX] = []
+    if shape.track and smp:  # the estimator runs on the track stage's odometry
+        part_next, consts = _track(io_in, cfg, shape, smp)
+        track_next, io_in = [part_next], replace(io_in, consts=consts)
     est_next, xhat = _estimate(io_in, cfg, shape, smp) if smp else (io.part["est"], x)
     u, theta_next, diag = controller.step_sx(xhat, io.ref, io.pc, io.gains,
                                              io_in.part["theta"])
@@ -438,14 +471,14 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
                          cfg.fall_angle)
     counts_next = fs.counts_next if fs is not None else smp.counts_next if smp else None
     sensing = [phin, counts_next, *ext[1:]] if smp else []
-    moved = ca.vertcat(xn, 1, curn, *sensing, est_next, theta_next,
+    moved = ca.vertcat(xn, 1, curn, *sensing, est_next, theta_next, *track_next,
                        *([] if fs is None else fs.z_tail()))
     z_next = ca.if_else(ok, moved, ca.vertcat(x, 0, io.z[nx + 1:]))
     xhat_log = xhat if fs is None else ca.if_else(fs.reset, 0, xhat)
     readings = [xhat_log, smp.gyro, smp.accel, smp.counts] if smp else []
     log = ca.vertcat(ca.if_else(ok, xn, x), ca.if_else(ok, 1, 0), u_applied, diag, *readings,
                      mlog, code)
-    slow = ca.vertcat(est_next, theta_next)
+    slow = ca.vertcat(est_next, theta_next, *track_next)
     if fs is not None:  # the firmware held in reset writes zeros
         slow = ca.if_else(fs.reset, 0, slow)
     outs = ca.cse([z_next, log, slow])

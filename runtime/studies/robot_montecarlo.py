@@ -48,7 +48,7 @@ from ..robot.params import ParameterError
 from ..run import run_scenario
 from ..scenario import scenarios
 from . import study as study_files
-from .batch import map_batches
+from .batch import Shared, map_batches
 from .montecarlo import EXCLUDED
 
 #: z of the two-sided 95 % interval.
@@ -194,10 +194,15 @@ def _real_robot(sc: scenarios.Scenario, changes: Mapping[str, Any]) -> dict[str,
 
 def calibrate_draw(robot: str, real: Mapping[str, Any], seed: int,
                    settings: Mapping[str, Any]) -> dict[str, float]:
-    """The [odometry] a builder finds on the draw's robot (``calibration.simulated``)."""
-    found = simulated.calibrated(robot, real, seed, length=float(settings["length"]),
-                                 side=float(settings["side"]), runs=int(settings["runs"]),
-                                 tape=float(settings["tape"]), gyro=settings["gyro"] == "on")
+    """The [odometry] a builder finds on the draw's robot (``calibration.simulated``); empty
+    if the robot fell in a calibration run (the draw then fails: ``run_task``)."""
+    try:
+        found = simulated.calibrated(robot, real, seed, length=float(settings["length"]),
+                                     side=float(settings["side"]), runs=int(settings["runs"]),
+                                     tape=float(settings["tape"]),
+                                     gyro=settings["gyro"] == "on")
+    except simulated.CalibrationRunError:
+        return {}
     return (found["fused"] if "fused" in found else found["umbmark"]).as_dict()
 
 
@@ -244,11 +249,18 @@ class Task:
     success_error: float
 
 
-def run_task(task: Task) -> dict[str, Any]:
-    """Run one task; its metrics, success flag, failure mode and draw."""
+def run_task(task: Task, shared: Shared | None = None) -> dict[str, Any]:
+    """Run one task; its metrics, success flag, failure mode and draw. ``shared``: what the
+    batch's runs share (``studies.batch.Shared``; default: this run's own)."""
     changes = dict(task.changes)
-    sc = scenarios.load(task.scenario, changes, origin="draw")
-    res = run_scenario(sc, task.variant)
+    if changes.get("controller.odometry") == {}:  # the robot fell in its calibration
+        return {"scenario": task.scenario, "variant": task.variant, "index": task.index,
+                "success": False, "mode": "fell", "changes": changes, "status": "fell",
+                "message": "fell in a calibration run; ", "final_position_error_m": math.inf,
+                "max_abs_alpha_rad": math.inf}
+    shared = shared or Shared()
+    sc = shared.scenario(task.scenario, changes, origin="draw")
+    res = run_scenario(sc, task.variant, reference=shared.reference(sc))
     m = res.metrics
     ok = (not m["fell"]) and m["final_position_error_m"] < task.success_error
     mode = ("ok" if ok else m["status"] if m["status"] != "completed" else "off track")
@@ -287,8 +299,10 @@ def run(study: Study, *, workers: int | None = None, scheduler: str | None = Non
 
 
 def run_tasks(batch: list[Task]) -> list[dict[str, Any]]:
-    """``run_task`` over a batch (``studies.batch``: one worker call, one compiled loop)."""
-    return [run_task(t) for t in batch]
+    """``run_task`` over a batch (``studies.batch``: one worker call, one compiled loop, each
+    scenario's files read and its reference sampled once)."""
+    shared = Shared()
+    return [run_task(t, shared) for t in batch]
 
 
 def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -314,12 +328,13 @@ def summary(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
         modes = {m: sum(r["mode"] == m for r in rs) for m in ("fell", "non-finite",
                                                               "off track")}
         fin = np.array([r["final_position_error_m"] for r in rs])
+        fin = fin[np.isfinite(fin)]  # not a draw that fell in its calibration (inf)
         out.append({"scenario": sc, "controller": v, "runs": len(rs), "successes": int(k),
                     "success_rate": k / len(rs), "ci_low": lo, "ci_high": hi,
                     "fell": modes["fell"], "nonfinite": modes["non-finite"],
                     "off_track": modes["off track"],
-                    "final_median_m": float(np.median(fin)),
-                    "final_p99_m": float(np.percentile(fin, 99))})
+                    "final_median_m": float(np.median(fin)) if fin.size else math.inf,
+                    "final_p99_m": float(np.percentile(fin, 99)) if fin.size else math.inf})
     return out
 
 

@@ -16,9 +16,11 @@ from sbtwr.identify import logs, prior
 from sbtwr.robot.motors import ROBOT_DIR
 
 HEADER = logs.COLUMNS
-#: The issue's free list.
+#: The issue's free list and the IMU's misalignment about the axle.
 FREE = ('["cz", "Iyy", "Ixx", "Izz", "Iwa", "Iwd", "rotor_inertia", "viscous", "coulomb", '
-        '"imu.mount", "imu.gyro_bias", "imu.accel_bias"]')
+        '"imu.mount", "imu.gyro_bias", "imu.accel_bias", "imu.pitch_offset"]')
+#: The logged IMU's misalignment about the axle [rad] (the prior says 0).
+PITCH_OFFSET = 0.03
 
 
 def run(capsys, *argv) -> tuple[int, str, str]:
@@ -52,9 +54,11 @@ segments = 2
 
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory) -> dict:
-    """One 8 s log of the hobby robot on the figure eight with its sensors and motors."""
+    """One 8 s log of the hobby robot on the figure eight with its sensors and motors, the
+    IMU misaligned about the axle by ``PITCH_OFFSET``."""
     d = tmp_path_factory.mktemp("ident")
-    sc = sbtwr.load_scenario("hobby_figure8_sensors", {"duration": 8.0})
+    sc = sbtwr.load_scenario("hobby_figure8_sensors", {
+        "duration": 8.0, "sensors.imu.pitch_offset": PITCH_OFFSET})
     res = sbtwr.run_scenario(sc)
     path = logs.write(d / "log.csv", logs.from_result(res))
     (d / "prior.toml").write_text(prior_text())
@@ -195,8 +199,10 @@ def test_round_trip_of_one_short_log(simulated, capsys):
     for name, tol in (("cz", 0.02), ("Iyy", 0.03), ("rotor_inertia", 0.05), ("coulomb", 0.2)):
         assert est[name]["estimate"] == pytest.approx(truth[name], rel=tol), name
     truth["imu.mount[2]"] = simulated["scenario"].sensors.imu.mount[2]
+    truth["imu.pitch_offset"] = PITCH_OFFSET
+    assert est["imu.pitch_offset"]["estimate"] == pytest.approx(PITCH_OFFSET, abs=3e-3)
     # coverage is a pooled rate (the bench: 20 seeds); one seed checks the sharpest entries
-    for name in ("cz", "rotor_inertia", "imu.mount[2]"):
+    for name in ("cz", "rotor_inertia", "imu.mount[2]", "imu.pitch_offset"):
         assert est[name]["low95"] <= truth[name] <= est[name]["high95"], name
     # 4 s of estimation rows leave the mount's height at +-4 mm (the bench's 60 s logs: 3 mm)
     assert est["imu.mount[2]"]["high95"] - est["imu.mount[2]"]["low95"] < 0.01
@@ -207,6 +213,16 @@ def test_round_trip_of_one_short_log(simulated, capsys):
     assert "Identifiability" in (out / "identify.md").read_text()
     assert set(summary["held_out"]["channels"]) >= {"gyro_y", "enc_r"}
     assert summary["held_out"]["channels"]["enc_r"]["nrmse"] < 0.05
+    # the innovations of the one-step predictor on the identified model: the IMU's are white
+    # (Ljung-Box, p > 0.05 on most channels), the encoders' quantisation is not
+    white = summary["held_out"]["channels"]
+    imu = [white[c]["p_value"] > 0.05 for c in ("gyro_x", "gyro_z", "accel_x", "accel_y",
+                                                  "accel_z")]
+    assert sum(imu) >= 4, white
+    assert white["enc_r"]["p_value"] < 0.05
+    assert "Ljung-Box" in summary["held_out"]["whiteness_test"]
+    text = (out / "robot.toml").read_text()
+    assert f"pitch_offset = {est['imu.pitch_offset']['estimate']!r}" in text
 
 
 def test_the_multisine_reference_follows_8_and_checks_its_keys():
@@ -225,7 +241,14 @@ def test_the_multisine_reference_follows_8_and_checks_its_keys():
         references.make_reference({**spec, "frequencies": [0.2, -1.0, 1.0]})
 
 
-def test_excite_writes_a_scenario_that_runs_and_expects_intervals(simulated, capsys):
+def test_excite_writes_a_scenario_that_runs_and_expects_intervals(simulated, capsys,
+                                                                   monkeypatch):
+    from sbtwr.identify import excite
+
+    # a small family (the bench's experiments use the whole one): one band, the faster speed
+    # multisine, both yaw amplitudes, with and without the torque dither
+    monkeypatch.setattr(excite, "BANDS", ((0.2, 2.0),))
+    monkeypatch.setattr(excite, "SPEEDS", (0.3,))
     out = simulated["dir"] / "excite"
     code, text, err = run(capsys, "excite", "--robot", simulated["prior"], "--out", out,
                           "--duration", "12", "--json")
@@ -237,3 +260,45 @@ def test_excite_writes_a_scenario_that_runs_and_expects_intervals(simulated, cap
     assert not res.fell
     half = {r["name"]: r["expected_half_width95"] for r in design["expected"]}
     assert half["cz"] < 0.1 * 0.095 and half["rotor_inertia"] < 0.1 * 5.4e-6
+    # the design stays within the tilt, voltage and current limits on the prior model, and
+    # the margins are those of the written experiment run on it
+    marg = design["margins"]
+    assert marg["tilt"] >= 0.0 and marg["current"] >= 0.0 and marg["saturated"] <= 0.05
+    assert excite.margins(prior.load(simulated["prior"]), res) == pytest.approx(marg)
+    # the torque dither adds information on the wheels' inertia: the D-optimal design has it
+    assert sc.reference.has_dither and "dither" in design["reference"]
+
+
+def test_the_torque_dither_is_added_to_the_controllers_output():
+    """The dither stage (host loop): with the same state and estimate, the first period's
+    torque differs by the dither exactly; a loop without the stage refuses a dither, and the
+    dither has the stated RMS and band."""
+    from sbtwr.control import controllers
+    from sbtwr.scenario import scenarios
+    from sbtwr.sim.loop import ClosedLoop, SimConfig, SimulationError
+
+    sc = scenarios.load("line").with_changes(duration=0.05)
+    ctl, p, ref = controllers.load("smc"), sc.plant.vector(), sc.reference_samples()
+    d = np.tile([[0.013, -0.021]], (len(ref) - 1, 1))
+    args = (sc.x0, ref, p, p, ctl.gains())
+    plain = ClosedLoop(ctl, SimConfig()).run(*args)
+    dithered = ClosedLoop(ctl, SimConfig(), dither=True).run(*args, dither=d)
+    np.testing.assert_allclose(dithered.u[0] - plain.u[0], d[0], atol=1e-12)
+    assert np.max(np.abs(dithered.x[-1] - plain.x[-1])) > 1e-6
+    with pytest.raises(SimulationError, match="dither"):
+        ClosedLoop(ctl, SimConfig()).run(*args, dither=d)
+    with pytest.raises(SimulationError, match="dither"):
+        ClosedLoop(ctl, SimConfig(), dither=True).run(*args)
+    from sbtwr.scenario import references
+
+    spec = {"shape": "multisine", "frequencies": [0.2], "speed_amplitudes": [0.1],
+            "ramp": 0.0, "dither": {"amplitude": 0.02, "band": [5.0, 40.0]}}
+    t = np.arange(20000) * 1e-3
+    w = references.make_reference(spec).dither(t)
+    assert np.sqrt(np.mean(w ** 2, axis=0)) == pytest.approx([0.02, 0.02], rel=0.02)
+    power = np.abs(np.fft.rfft(w[:, 0])) ** 2
+    f = np.fft.rfftfreq(t.size, 1e-3)
+    assert power[(f >= 4.9) & (f <= 40.1)].sum() > 0.999 * power.sum()
+    for bad in ({"amplitude": -1.0}, {"amplitude": 0.1, "band": [40.0, 5.0]}, {"amp": 1}):
+        with pytest.raises(references.ReferenceSpecError, match="dither"):
+            references.make_reference({**spec, "dither": bad})

@@ -178,13 +178,16 @@ class LoopShape:
     """What a compiled loop is built for besides its controller and SimConfig: ``estimator``
     None for the unmeasured loop (no sensor, estimator or delay stage: the controller sees the
     true state at once), else the estimator kind of a measured loop, the delay in plant
-    steps (dt / substeps) and whether the step acts out a scenario's [[faults]]."""
+    steps (dt / substeps), whether the step acts out a scenario's [[faults]], and ``dither``
+    the torque dither stage (``sbtwr.sim.step``)."""
 
     estimator: str | None = None
     delay_steps: int = 0
     #: the step takes the fault columns (``sbtwr.sim.step.sens_columns``; measured loop only)
     faults: bool = False
     track: bool = False  # the track stage (``sbtwr.sim.track_stage``) before the estimator
+    #: the step adds the torque dither (the last columns of sens) to the controller's output
+    dither: bool = False
 
     @property
     def measured(self) -> bool:

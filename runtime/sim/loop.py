@@ -298,18 +298,20 @@ class ClosedLoop(LoopBackend):
     ``LoopBackend.run``."""
 
     def __init__(self, controller: Controller, cfg: SimConfig | None = None,
-                 sensing: Sensing | None = None, *, faults: bool = False) -> None:
+                 sensing: Sensing | None = None, *, faults: bool = False,
+                 dither: bool = False) -> None:
         self.controller = controller
         self.name, self.n_theta = controller.name, controller.n_theta
         self.gain_names, self.diag_names = controller.gain_names, controller.diag_names
         self.cfg = cfg or SimConfig()
         self.cfg.validate()
         self.sensing = sensing
-        self.shape = LoopShape()
+        self.shape = LoopShape(dither=dither)
+        self.takes_dither = dither
         self.estimator = None
         if sensing is not None:
             self.shape = LoopShape(sensing.estimator, delay_steps(sensing.spec, self.cfg),
-                                   faults, track=sensing.track)
+                                   faults, track=sensing.track, dither=dither)
             if sensing.estimator != "ideal":
                 self.estimator = estimators.load(sensing.estimator)
         self.layout = Layout(len(controller.diag_names), controller.n_theta,
@@ -347,5 +349,7 @@ class ClosedLoop(LoopBackend):
             if sens.shape[1] != width:
                 raise SimulationError(f"errors must have {width} columns (faults: "
                                       f"{shape.faults}); got {sens.shape[1]}")
+        if args.dither is not None:
+            sens = np.ascontiguousarray(np.hstack([sens, args.dither]))
         return self.runner(z0, np.ascontiguousarray(args.ref[:-1]), args.pp, args.pc, g, sens,
                            consts, args.theta_every)

@@ -24,6 +24,7 @@ from .control.kinematic import derive_kinematic
 from .control.laws import DIAG_NAMES, controller_program
 from .control.sliding import derive_sliding
 from .estimation.filters import estimators
+from .estimation.measurements import readings_program
 from .estimation.track import track_payload, track_programs
 from .functions import model_programs
 from .model import symbols as s
@@ -183,7 +184,7 @@ def run(out: Path, stage: Callable[[str, Callable[[], Any]], Any]) -> str:
                  jacobians_program(model), kinematic_program(kin), *wheel_programs(wheels),
                  *track_programs()]
         emitted = [*model_programs(model), steady_program(model), *programs, *extra,
-                   *sensor_programs(sensors),
+                   *sensor_programs(sensors), readings_program(sensors),
                    *(p for e in ests for p in (e.step, e.init, e.reset) if p is not None)]
         for prog in emitted:
             writer.binary(casadi_backend.save(prog, out / "casadi"))

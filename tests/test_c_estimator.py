@@ -86,13 +86,14 @@ def _compare(name: str, real: str, libs, seed: int):
     R, C = [], []
     for k in range(N):
         e, u, g, a, d, valid, p, cfg = random_inputs(rng, est)
-        e_next, xhat = est.step(e, u, g, a, d, valid, p, cfg)
+        e_next, xhat = est.step(e, u, *est.idle_motors(), est.pack(gyro=g, accel=a, dphi=d),
+                                valid, p, cfg)
         R.append(np.concatenate([e_next, xhat]))
         st = c.new_state()
         assert c.init(st, p, cfg, e[:7]) == 0
         _set_est(st, e)
         mask = c.valid_mask(valid[0] > 0.5, valid[1] > 0.5)
-        status, x_out = c.step(st, u, g, a, d, mask)
+        status, x_out = c.step(st, u, c.pack(gyro=g, accel=a, dphi=d), mask)
         assert status == 0, (k, status)
         C.append(np.concatenate([st.est, x_out]))
     return _fold(est, np.array(R)), _fold(est, np.array(C))
@@ -166,8 +167,8 @@ def test_non_finite_delivered_sample_is_refused_and_leaves_the_estimate(libs, re
                 args = {"u": u.copy(), "gyro": g.copy(), "accel": a.copy(), "dphi": d.copy()}
                 args[which][i] = bad
                 before = st.raw()
-                status, x_out = c.step(st, args["u"], args["gyro"], args["accel"],
-                                       args["dphi"], both, x_init=777.0)
+                z = c.pack(gyro=args["gyro"], accel=args["accel"], dphi=args["dphi"])
+                status, x_out = c.step(st, args["u"], z, both, x_init=777.0)
                 assert status == lib.status["SBTWR_ERR_INPUT"], (which, i, bad)
                 assert np.all(x_out == 777.0) and st.raw() == before
 
@@ -175,8 +176,8 @@ def test_non_finite_delivered_sample_is_refused_and_leaves_the_estimate(libs, re
 @pytest.mark.parametrize("real", c_support.REALS)
 @pytest.mark.parametrize("name", ESTIMATORS)
 def test_missing_sample_is_not_read_and_gives_the_prediction(libs, real, name):
-    """A group flagged missing may hold NaN or be NULL; the step equals CasADi's with that
-    group's valid flag 0 (prediction only for it)."""
+    """A group flagged missing may hold NaN (z may be NULL if none is delivered); the step
+    equals CasADi's with that group's valid flag 0 (prediction only for it)."""
     _, c, st, (u, g, a, d) = _ready(libs, real, name)
     est = estimators.load(name)
     cfg, p = c.default_config, table_i().vector()
@@ -185,14 +186,15 @@ def test_missing_sample_is_not_read_and_gives_the_prediction(libs, real, name):
         st2 = c.new_state()
         st2.struct = type(st.struct).from_buffer_copy(st.raw())
         e0 = st2.est
-        status, x_out = c.step(st2, u, g if imu else nan3, a if imu else None,
-                               d if enc else nan2, c.valid_mask(imu, enc))
+        z = c.pack(gyro=g if imu else nan3, accel=a if imu else nan3, dphi=d if enc else nan2)
+        status, x_out = c.step(st2, u, z, c.valid_mask(imu, enc))
         assert status == 0
-        e_ref, x_ref = est.step(e0, u, g, a, d, np.array([float(imu), float(enc)]), p, cfg)
+        e_ref, x_ref = est.step(e0, u, *est.idle_motors(), est.pack(gyro=g, accel=a, dphi=d),
+                                np.array([float(imu), float(enc)]), p, cfg)
         tol = 1e-12 if real == "double" else 1e-4
         np.testing.assert_allclose(x_out, x_ref, rtol=tol, atol=tol)
         np.testing.assert_allclose(st2.est, e_ref, rtol=tol, atol=tol * 1e-3)
-    status, _ = c.step(st, u, None, None, None, 0)
+    status, _ = c.step(st, u, None, 0)
     assert status == 0  # nothing delivered: prediction only, no pointer read
 
 
@@ -200,14 +202,15 @@ def test_missing_sample_is_not_read_and_gives_the_prediction(libs, real, name):
 def test_bad_flags_nulls_and_state_are_refused(libs, name):
     lib, c, st, (u, g, a, d) = _ready(libs, "double", name)
     before = st.raw()
-    assert c.step(st, u, g, a, d, 4)[0] == lib.status["SBTWR_ERR_INPUT"]
-    assert c.step(st, u, None, a, d, c.valid_mask(True, True))[0] == lib.status["SBTWR_ERR_NULL"]
-    assert c.step(st, u, g, a, None, c.valid_mask(False, True))[0] == lib.status[
-        "SBTWR_ERR_NULL"]
-    assert c.step(st, None, g, a, d, 3)[0] == lib.status["SBTWR_ERR_NULL"]
+    z = c.pack(gyro=g, accel=a, dphi=d)
+    unknown = 1 << max(c.bits.values()).bit_length()  # a bit no group has
+    assert c.step(st, u, z, unknown)[0] == lib.status["SBTWR_ERR_INPUT"]
+    assert c.step(st, u, None, c.valid_mask(True, True))[0] == lib.status["SBTWR_ERR_NULL"]
+    assert c.step(st, u, None, c.valid_mask(False, True))[0] == lib.status["SBTWR_ERR_NULL"]
+    assert c.step(st, None, z, 3)[0] == lib.status["SBTWR_ERR_NULL"]
     assert st.raw() == before
     fresh = c.new_state()
-    assert c.step(fresh, u, g, a, d, 3)[0] == lib.status["SBTWR_ERR_STATE"]
+    assert c.step(fresh, u, z, 3)[0] == lib.status["SBTWR_ERR_STATE"]
     assert c.estimate(fresh) is None and c.estimate(st) is not None
 
 
@@ -219,7 +222,7 @@ def test_init_validates_params_config_and_x0(libs, name):
     bad_p = p.copy()
     bad_p[7] = -70.0
     assert c.init(st, bad_p, cfg, x0) == lib.status["SBTWR_ERR_PARAM"]
-    assert c.step(st, np.zeros(2), None, None, None, 0)[0] == lib.status["SBTWR_ERR_STATE"]
+    assert c.step(st, np.zeros(2), None, 0)[0] == lib.status["SBTWR_ERR_STATE"]
     for i, positive in enumerate(est.config_positive):
         bad = cfg.copy()
         bad[i] = -1.0 if positive else np.nan
@@ -245,7 +248,7 @@ def test_overflow_gives_numeric_error_and_leaves_the_estimate(libs, real, name, 
     else:
         d = np.array([huge, huge])
     before = st.current()
-    status, x_out = c.step(st, u, g, a, d, 3, x_init=5.0)
+    status, x_out = c.step(st, u, c.pack(gyro=g, accel=a, dphi=d), 3, x_init=5.0)
     assert status == lib.status["SBTWR_ERR_NUMERIC"]
     assert np.all(x_out == 5.0) and st.current() == before
 
@@ -278,8 +281,9 @@ def test_ekf_covariance_stays_positive_definite_over_a_long_noisy_run(libs, real
         u_prev = res.u[k - 1] if k else np.zeros(2)
         counts = res.readings[k, 6:8]
         imu, enc = errs.imu_valid[k] > 0.5, errs.enc_valid[k] > 0.5
-        status, _ = c.step(st, u_prev, res.readings[k, 0:3], res.readings[k, 3:6],
-                           (counts - last) * count, c.valid_mask(imu, enc))
+        z = c.pack(gyro=res.readings[k, 0:3], accel=res.readings[k, 3:6],
+                   dphi=(counts - last) * count)
+        status, _ = c.step(st, u_prev, z, c.valid_mask(imu, enc))
         assert status == 0, k
         if enc:
             last = counts

@@ -145,12 +145,12 @@ int main(void)
     static const sbtwr_real m[SBTWR_N_MOTOR] = {0.3f, 0.15f, 0.15f, 0.0f, 48.0f, 20.0f, 0.0f,
                                                 0.5f, 0.05f};
     static const sbtwr_real drive[2] = {48.0f, 1.0f}, ref[SBTWR_N_REF] = {0.0f};
-    static const sbtwr_real gyro[3] = {0.0f}, accel[3] = {0.0f, 0.0f, 9.81f}, dphi[2] = {0.0f};
+    sbtwr_real z[SBTWR_N_Z] = {0.0f};
     sbtwr_real x[SBTWR_N_X] = {0.0f}, u[SBTWR_N_U], w[2], V[2], duty[2], i[2], tau[2] = {0.0f};
     sbtwr_status st = sbtwr_smc_init(sbtwr_table1_params, sbtwr_smc_default_gains, &ctl);
     st |= sbtwr_ekf_init(sbtwr_table1_params, sbtwr_ekf_default_config, x, &est);
-    st |= sbtwr_ekf_step(&est, tau, gyro, accel, dphi, SBTWR_SAMPLE_IMU | SBTWR_SAMPLE_ENCODERS,
-                         x);
+    z[SBTWR_Z_ACCEL + 2u] = 9.81f;
+    st |= sbtwr_ekf_step(&est, tau, V, m, z, SBTWR_SAMPLE_IMU | SBTWR_SAMPLE_ENCODERS, x);
     st |= sbtwr_smc_step(&ctl, x, ref, u, (sbtwr_real *)0);
     sbtwr_motors_wheel_rates(x, sbtwr_table1_params, w);
     st |= sbtwr_output_stage(u, w, sbtwr_table1_params, m, drive, V, duty, i, tau);

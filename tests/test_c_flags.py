@@ -17,7 +17,9 @@ from pathlib import Path
 
 import c_support
 import pytest
+from sbtwr.estimation import estimators, measurement
 from sbtwr.host_c import controllers as cctl
+from sbtwr.robot import motors
 from sbtwr.target import qemu
 
 HARNESS = Path(__file__).resolve().parent / "csrc" / "contract_harness.c"
@@ -75,8 +77,23 @@ def _est_config(spec: dict) -> str:
         f"#define E_STEP {spec['step']}", f"#define E_ESTIMATE {spec['estimate']}",
         f"#define E_DEFAULT_CONFIG {spec['default_config']}", f"#define E_N_EST {spec['n_est']}",
         f"#define E_N_COV {len(diag)}", f"#define E_COV_DIAG {', '.join(map(str, diag))}",
-        f"#define E_BIT_IMU {spec['sample_bits']['IMU']}u",
-        f"#define E_BIT_ENC {spec['sample_bits']['ENCODERS']}u"]) + "\n"
+        # every group's bit, the group of each entry of z (the registry's layout), a motor
+        # (the bundled hobby robot's) for the groups that read V and m
+        f"#define E_ALL {sum(spec['sample_bits'].values())}u",
+        "#define E_Z_GROUP " + ", ".join(_z_groups(spec)),
+        "#define E_MOTOR " + ", ".join(repr(float(v)) for v in
+                                       motors.load("hobby").vector())]) + "\n"
+
+
+def _z_groups(spec: dict) -> list[str]:
+    """The bit of the group of each entry of z, in z's order."""
+    est = estimators.load("ekf")
+    out = []
+    for e in measurement.z_entries():
+        bit = spec["sample_bits"][e.group.upper()]
+        out += [f"{bit}u"] * e.size
+    assert len(out) == est.function.size1_in(4)
+    return out
 
 
 @pytest.mark.parametrize("real", c_support.REALS)

@@ -36,12 +36,13 @@ def _estimator(spec: dict) -> str:
     return "\n".join([
         f"#define R_STATE {spec['state_type']}",
         f"static const sbtwr_real r_x0[7] = {x0}, r_u[2] = {{0.5, -0.3}};",
-        "static const sbtwr_real r_gyro[3] = {0.01, 0.2, 0.05}, "
-        "r_accel[3] = {0.3, 0.0, 9.8}, r_dphi[2] = {0.003, 0.002};",
+        # z by the registry's layout (SBTWR_Z_*): gyro, accel, dphi
+        "static const sbtwr_real r_z[SBTWR_N_Z] = {0.01, 0.2, 0.05, 0.3, 0.0, 9.8, 0.003, "
+        "0.002};",
         "static sbtwr_real r_xhat[7];",
         f"#define R_INIT(s) {spec['init']}(sbtwr_table1_params, {spec['default_config']}, "
         "r_x0, (s))",
-        f"#define R_STEP(s) {spec['step']}((s), r_u, r_gyro, r_accel, r_dphi, "
+        f"#define R_STEP(s) {spec['step']}((s), r_u, NULL, NULL, r_z, "
         "SBTWR_SAMPLE_IMU | SBTWR_SAMPLE_ENCODERS, r_xhat)",
         f"#define R_VALUE(s) {spec['estimate']}(s)", f"#define R_N_VALUE {spec['n_est']}u"])
 

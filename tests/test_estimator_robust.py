@@ -16,7 +16,7 @@ import c_support
 import numpy as np
 import pytest
 from sbtwr.control import controllers
-from sbtwr.estimation import estimators
+from sbtwr.estimation import estimators, measurement
 from sbtwr.estimation.sensors import SensorErrors, draw_errors
 from sbtwr.host_c import estimators as cest
 from sbtwr.host_c.sil import SilLoop
@@ -94,11 +94,16 @@ def test_without_a_glitch_nothing_is_rejected_or_reset(loop):
 # -- the re-initialisation, on the estimator alone --------------------------------------------
 
 def _samples(alpha: float, k: int, count: float) -> tuple[np.ndarray, ...]:
-    """A robot standing still at tilt ``alpha``: gyro, accel (g along the body's tilt), the
-    encoder increments (none), the torque; k is unused (the samples are constant)."""
+    """A robot standing still at tilt ``alpha``: the torque and z (gyro 0, accel g along the
+    body's tilt, no encoder increment); k is unused (the samples are constant)."""
     g = 9.81
-    return (np.zeros(2), np.array([0.0, 0.0, 0.0]),
-            np.array([-g * np.sin(alpha), 0.0, g * np.cos(alpha)]), np.zeros(2))
+    accel = np.array([-g * np.sin(alpha), 0.0, g * np.cos(alpha)])
+    return np.zeros(2), estimators.load("ekf").pack(accel=accel)
+
+
+def _step(est: estimators.Estimator, e, u, z, p, cfg):
+    """The CasADi step without motors, every group delivered."""
+    return est.step(e, u, *est.idle_motors(), z, np.ones(est.function.size1_in(5)), p, cfg)
 
 
 def _indefinite(est: estimators.Estimator, e: np.ndarray) -> np.ndarray:
@@ -114,8 +119,8 @@ def _converged(est: estimators.Estimator, cfg: np.ndarray, alpha: float) -> np.n
     p = table_i().vector()
     e = est.init(np.array([0, 0, 0, alpha, 0, 0, 0.0]), cfg)
     for k in range(500):
-        u, g, a, d = _samples(alpha, k, 0.0)
-        e, _ = est.step(e, u, g, a, d, np.ones(2), p, cfg)
+        u, z = _samples(alpha, k, 0.0)
+        e, _ = _step(est, e, u, z, p, cfg)
     return e
 
 
@@ -126,7 +131,7 @@ def test_casadi_ekf_reinitialises_on_an_indefinite_covariance():
     e = _converged(est, cfg, 0.05)
     cov = est.covariance(_indefinite(est, e))
     assert np.all(np.diag(cov) > 0) and np.linalg.eigvalsh(cov).min() < 0  # what it tests
-    e_next, xhat = est.step(_indefinite(est, e), *_samples(0.05, 0, 0.0), np.ones(2), p, cfg)
+    e_next, xhat = _step(est, _indefinite(est, e), *_samples(0.05, 0, 0.0), p, cfg)
     assert e_next[est.index("n_resets")] == e[est.index("n_resets")] + 1
     assert np.linalg.eigvalsh(est.covariance(e_next)).min() > 0
     assert abs(xhat[3] - 0.05) < 0.05
@@ -140,10 +145,10 @@ def test_casadi_ekf_reinitialises_after_reject_limit_steps_in_a_row():
     p = table_i().vector()
     limit = int(cfg[est.config_names.index("reject_limit")])
     e = _converged(est, cfg, 0.0)
-    u, g, a, d = _samples(0.0, 0, 0.0)
-    a = a + np.array([30.0, 0.0, 0.0])
+    u, z = _samples(0.0, 0, 0.0)
+    z[measurement.entry("accel").slice.start] += 30.0  # accel_x reads 3 g forward
     for k in range(1, limit + 1):
-        e, _ = est.step(e, u, g, a, d, np.ones(2), p, cfg)
+        e, _ = _step(est, e, u, z, p, cfg)
         assert e[est.index("n_resets")] == (1 if k == limit else 0), k
     assert e[est.index("reject_run")] == 0
 
@@ -202,7 +207,7 @@ def test_c_ekf_reinitialises_when_its_step_overflows(libs, real):
     on ekf_reset (the state it commits is the re-initialised one), never a lock-up."""
     lib, c, st = _c_converged(libs, real, -0.03)
     huge = 3e38 if real == "float" else 1e307
-    _, g, a, d = _samples(-0.03, 0, 0.0)
-    status, x = c.step(st, np.array([huge, huge]), g, a, d, c.valid_mask(True, True))
+    _, z = _samples(-0.03, 0, 0.0)
+    status, x = c.step(st, np.array([huge, huge]), z, c.valid_mask(True, True))
     assert np.all(np.isfinite(x)) and abs(x[3] + 0.03) < 0.05
     _recovers(lib, c, st, -0.03, status)

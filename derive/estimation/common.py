@@ -10,18 +10,25 @@ from dataclasses import dataclass
 import sympy as sp
 
 from ..codegen.program import Arg, Program
+from ..functions import P, U
 from ..model import symbols as s
+from ..model.actuators import VIN, M
+from .measurements import VALID, Z, groups_layout, z_layout
 
 SOURCE = "derive/estimation"
 
-GYRO = Arg("gyro", sp.symbols("gyro_x gyro_y gyro_z", real=True),
-           "gyro sample in body axes [gyro_x, gyro_y, gyro_z] (rad/s)")
-ACCEL = Arg("accel", sp.symbols("accel_x accel_y accel_z", real=True),
-            "accelerometer sample in body axes [accel_x, accel_y, accel_z] (m/s^2)")
-DPHI = Arg("dphi", sp.symbols("dphi_r dphi_l", real=True),
-           "encoder angle increments since the last delivered sample [dphi_r, dphi_l] (rad)")
-VALID = Arg("valid", sp.symbols("valid_imu valid_enc", real=True),
-            "sample delivered [imu, encoders] (1.0) or missing (0.0)")
+#: The actuator inputs of a step: the torques, the motor voltages and the motor parameters
+#: (without motors only the torques mean something: no measurement then reads the others).
+ACTUATORS = (U, VIN, M)
+
+
+# A step's arguments: est, the actuator inputs, the measurement vector and its validity (the
+#: registry, ``derive.estimation.measurements``), the model parameters, the settings.
+def step_args(est: Arg, config: Arg) -> tuple[Arg, ...]:
+    """The arguments of an estimator step, in order."""
+    return (est, *ACTUATORS, Z, VALID, P, config)
+
+
 X0 = Arg("x0", sp.symbols("x0_x x0_y x0_theta x0_alpha x0_omega_alpha x0_v x0_omega",
                           real=True),
          "initial estimate of x [x, y, theta, alpha, omega_alpha, v, omega]")
@@ -60,7 +67,8 @@ class Estimator:
                            "offset": self.covariance_offset,
                            "packing": "each block's upper triangle row by row, blocks in order; "
                                       "no covariance between blocks"},
-            "valid": ["imu", "encoders"],
+            "z": z_layout(),
+            "valid": groups_layout(),
         }
         if self.reset is not None:
             out["reset"] = self.reset.signature

@@ -25,24 +25,21 @@ from dataclasses import dataclass
 import sympy as sp
 
 from ..codegen.program import Arg, Out, Program
-from ..functions import P, U, compact_model
+from ..functions import compact_model
 from ..model import symbols as s
 from ..model.forms import Model
 from ..model.sensor_models import SensorModel
 from . import odometry
 from .common import (
-    ACCEL,
-    DPHI,
-    GYRO,
     SOURCE,
-    VALID,
     X0,
     Estimator,
     forward_derivatives,
     settings,
+    step_args,
     total_derivative,
 )
-from .measurements import GATE_SETTINGS, MEASUREMENTS, Context
+from .measurements import GATE_SETTINGS, MEASUREMENTS, SAMPLES, Context, valid_of, z_of
 from .robust import LIMIT, Steps, flag, gated_update, in_range, ldl_pivots
 
 EKF_FILTER = ("alpha", "omega_alpha", "v", "e_m", "b_y", "d_tau", "b_ax", "omega", "e_d", "b_z")
@@ -87,19 +84,43 @@ class _Layout:
 
 @dataclass
 class _Samples:
-    """The step's samples after the range checks: the checked values and the 0/1 flags."""
+    """The step's samples after the range checks: each z entry's checked values (name ->
+    components) and the 0/1 flag of each range check (its full-scale setting -> flag)."""
 
-    gyro: list[sp.Expr]
-    accel: list[sp.Expr]
-    gyro_ok: sp.Expr
-    accel_ok: sp.Expr
+    z: dict[str, list[sp.Expr]]
+    ok: dict[str, sp.Expr]
 
     @staticmethod
     def check(st: Steps, cfg: dict[str, sp.Symbol]) -> _Samples:
-        valid_imu = VALID.symbols[0]
-        g_ok, g = in_range(st, "gyro", GYRO.symbols, cfg["gyro_range"], valid_imu)
-        a_ok, a = in_range(st, "accel", ACCEL.symbols, cfg["accel_range"], valid_imu)
-        return _Samples(g, a, g_ok, a_ok)
+        z: dict[str, list[sp.Expr]] = {}
+        ok: dict[str, sp.Expr] = {}
+        for x in SAMPLES:
+            if x.full_scale is None:
+                z[x.name] = list(x.symbols)
+                continue
+            ok[x.full_scale], z[x.name] = in_range(st, x.name, x.symbols, cfg[x.full_scale],
+                                                   valid_of(x.group))
+        return _Samples(z, ok)
+
+    def delivered(self, full_scale: str | None, group: str) -> sp.Expr:
+        """1 if the group is delivered and (with a range) its sample in range, else 0."""
+        return valid_of(group) if full_scale is None else self.ok[full_scale]
+
+    @property
+    def gyro(self) -> list[sp.Expr]:
+        return self.z["gyro"]
+
+    @property
+    def accel(self) -> list[sp.Expr]:
+        return self.z["accel"]
+
+    @property
+    def gyro_ok(self) -> sp.Expr:
+        return self.ok["gyro_range"]
+
+    @property
+    def accel_ok(self) -> sp.Expr:
+        return self.ok["accel_range"]
 
 
 def _half(e: sp.Expr) -> sp.Basic:
@@ -108,8 +129,8 @@ def _half(e: sp.Expr) -> sp.Basic:
 
 def _shift(n: int) -> list[sp.Expr]:
     """What the encoder increments subtract from the residuals (nothing if they are missing)."""
-    dphi_r, dphi_l = DPHI.symbols
-    valid_enc = VALID.symbols[1]
+    dphi_r, dphi_l = z_of("dphi")
+    valid_enc = valid_of("encoders")
     shift = [sp.Integer(0)] * n
     shift[EKF_FILTER.index("e_m")] = sp.Piecewise(((dphi_r + dphi_l) / 2, _half(valid_enc)),
                                                   (0, True))
@@ -172,10 +193,8 @@ def _update(st: Steps, sensors: SensorModel, cfg: dict[str, sp.Symbol], smp: _Sa
     n = len(EKF_FILTER)
     block = {i: b for b, members in enumerate(EKF_BLOCKS) for i in members}
     at_pred = dict(zip(FILT, s_pred, strict=True))
-    ctx = Context(sensors, cfg, tuple(smp.gyro), tuple(smp.accel),
+    ctx = Context(sensors, cfg, {k: tuple(v) for k, v in smp.z.items()},
                   dict(zip(EKF_FILTER, FILT, strict=True)))
-    delivered = {"gyro_range": smp.gyro_ok, "accel_range": smp.accel_ok,
-                 None: VALID.symbols[1]}
     s_cur, P_cur = list(s_pred), dict(P_pred)
     rejected, accepted = [], []
     for m in MEASUREMENTS:
@@ -189,15 +208,16 @@ def _update(st: Steps, sensors: SensorModel, cfg: dict[str, sp.Symbol], smp: _Sa
                                                    for i in range(3)))
             row.append(st.add(f"H_{m.name}_{k}", sp.expand(d).xreplace(at_pred)))
         h_lin = st.add(f"h_{m.name}", h.xreplace(at_pred))
+        got = smp.delivered(m.full_scale, m.group)
         s_cur, P_cur, ok = gated_update(st, m.name, s_cur, s_pred, P_cur, row, z, h_lin, r,
-                                        delivered[m.full_scale], cfg[f"gate_{m.name}"])
+                                        got, cfg[f"gate_{m.name}"])
         # delivered (in range, for a group with a range) but not accepted: gated
-        rejected.append(delivered[m.full_scale] - ok)
+        rejected.append(got - ok)
         accepted.append(ok)
     # a sample out of range is a rejection of each of its updates as well
     for m in MEASUREMENTS:
         if m.full_scale is not None:
-            rejected.append(VALID.symbols[0] - delivered[m.full_scale])
+            rejected.append(valid_of(m.group) - smp.delivered(m.full_scale, m.group))
     return (s_cur, P_cur, st.add("n_rejected_step", sp.Add(*rejected)),
             st.add("n_accepted_step", sp.Add(*accepted)))
 
@@ -205,8 +225,8 @@ def _update(st: Steps, sensors: SensorModel, cfg: dict[str, sp.Symbol], smp: _Sa
 def _reset(st: Steps, cfg: dict[str, sp.Symbol], smp: _Samples) -> list[sp.Expr]:
     """The filter's states (EKF_FILTER's order) re-initialised from the samples (module
     docstring)."""
-    dphi_r, dphi_l = DPHI.symbols
-    g_ok, a_ok, enc = _half(smp.gyro_ok), _half(smp.accel_ok), _half(VALID.symbols[1])
+    dphi_r, dphi_l = z_of("dphi")
+    g_ok, a_ok, enc = _half(smp.gyro_ok), _half(smp.accel_ok), _half(valid_of("encoders"))
     tilt = sp.atan2(-(smp.accel[0] - _b_ax), smp.accel[2])
     alpha = st.add("reset_alpha", sp.Piecewise((tilt, a_ok), (s.alpha, True)))
     rate = st.add("reset_omega_alpha",
@@ -255,7 +275,7 @@ def _bx(st: Steps, cfg: dict[str, sp.Symbol], smp: _Samples, alpha: sp.Expr,
 def _program(name: str, lay: _Layout, cfg_arg: Arg, st: Steps, est_next: list[sp.Expr],
              doc: str, title: str) -> Program:
     return Program(
-        name, (lay.est, U, GYRO, ACCEL, DPHI, VALID, P, cfg_arg),
+        name, step_args(lay.est, cfg_arg),
         (Out("est_next", sp.Matrix(est_next), "the EKF state after the step"),
          Out("xhat", sp.Matrix(est_next[:7]),
              "estimate [x, y, theta, alpha, omega_alpha, v, omega]")),

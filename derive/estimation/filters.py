@@ -65,13 +65,13 @@ from __future__ import annotations
 import sympy as sp
 
 from ..codegen.program import Arg, Out, Program
-from ..functions import P, U
 from ..model import symbols as s
 from ..model.forms import Model
 from ..model.sensor_models import SensorModel
 from . import odometry
-from .common import ACCEL, DPHI, GYRO, SOURCE, VALID, X0, Estimator, select, settings
+from .common import SOURCE, X0, Estimator, select, settings, step_args
 from .ekf import ekf
+from .measurements import valid_of, z_of
 from .robust import Steps, in_range
 
 __all__ = ["Estimator", "cf", "ekf", "estimators"]
@@ -99,16 +99,16 @@ def cf(model: Model, sensors: SensorModel) -> Estimator:
                  *odometry.NAMES)
     EST = Arg("est", est_syms, "CF state: " + ", ".join(est_names))
     CONFIG = Arg("config", tuple(cfg.values()), "CF settings (estimators.json 'config')")
-    dphi_r, dphi_l = DPHI.symbols
-    valid_enc = VALID.symbols[1]
+    dphi_r, dphi_l = z_of("dphi")
+    valid_enc = valid_of("encoders")
     R, b = s.R, s.b
     q = cfg["enc_resolution"]
     w = cfg["wheel_bandwidth"]
     st = Steps()
     # an IMU sample with a component beyond its full-scale range is treated as missing
-    g_ok, (gx, gy, gz) = in_range(st, "gyro", GYRO.symbols, cfg["gyro_range"], VALID.symbols[0])
-    a_ok, (ax, _, az) = in_range(st, "accel", ACCEL.symbols, cfg["accel_range"],
-                                 VALID.symbols[0])
+    g_ok, (gx, gy, gz) = in_range(st, "gyro", z_of("gyro"), cfg["gyro_range"], valid_of("imu"))
+    a_ok, (ax, _, az) = in_range(st, "accel", z_of("accel"), cfg["accel_range"],
+                                 valid_of("imu"))
     valid_imu = st.add("imu_ok", g_ok * a_ok)
     # encoder trackers
     rel = sensors.wheel_rates_relative
@@ -159,7 +159,7 @@ def _cf_programs(est: Arg, config: Arg, st: Steps, est_next: list[sp.Expr], q: s
                  ) -> tuple[Program, Program]:
     """The CF's step and init Programs (``cf``)."""
     step = Program(
-        "cf", (est, U, GYRO, ACCEL, DPHI, VALID, P, config),
+        "cf", step_args(est, config),
         (Out("est_next", sp.Matrix(est_next), "the CF state after the step"),
          Out("xhat", sp.Matrix(est_next[:7]),
              "estimate [x, y, theta, alpha, omega_alpha, v, omega]")),

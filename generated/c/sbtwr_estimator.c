@@ -20,12 +20,55 @@
 #endif
 
 #define SBTWR_SAMPLE_ALL (SBTWR_SAMPLE_IMU | SBTWR_SAMPLE_ENCODERS)
+/* The groups whose measurements read the motor inputs V and m. */
+#define SBTWR_SAMPLE_MOTORS (0u)
+
+/* One entry range of z that belongs to a sample group (the registry,
+ * derive/estimation/measurements.py). */
+typedef struct {
+    uint32_t bit;
+    uint8_t first;
+    uint8_t size;
+} sbtwr_z_range;
+
+static const sbtwr_z_range sbtwr_z_ranges[] = {
+    {SBTWR_SAMPLE_IMU, 0u, 3u},
+    {SBTWR_SAMPLE_IMU, 3u, 3u},
+    {SBTWR_SAMPLE_ENCODERS, 6u, 2u},
+};
+#define SBTWR_N_Z_RANGES (sizeof sbtwr_z_ranges / sizeof sbtwr_z_ranges[0])
 
 /* dst[0..n-1] = src[0..n-1] if src is delivered, else 0 (a missing sample is not read). */
 static void sbtwr_take(sbtwr_real dst[], const sbtwr_real src[], size_t n, _Bool delivered)
 {
     for (size_t i = 0u; i < n; i++) {
         dst[i] = delivered ? src[i] : SBTWR_R(0.0);
+    }
+}
+
+/* True if every entry of z of a delivered group is finite (z may be NULL if none is). */
+static _Bool sbtwr_z_finite(const sbtwr_real z[], uint32_t valid)
+{
+    _Bool ok = (1 == 1);
+    for (size_t k = 0u; k < SBTWR_N_Z_RANGES; k++) {
+        if ((valid & sbtwr_z_ranges[k].bit) != 0u) {
+            ok = ok && sbtwr_all_finite(&z[sbtwr_z_ranges[k].first], sbtwr_z_ranges[k].size);
+        }
+    }
+    return ok;
+}
+
+/* dst = z's entries of the delivered groups, zeros elsewhere (a missing group is not read). */
+static void sbtwr_take_z(sbtwr_real dst[SBTWR_N_Z], const sbtwr_real z[], uint32_t valid)
+{
+    for (size_t i = 0u; i < SBTWR_N_Z; i++) {
+        dst[i] = SBTWR_R(0.0);
+    }
+    for (size_t k = 0u; k < SBTWR_N_Z_RANGES; k++) {
+        if ((valid & sbtwr_z_ranges[k].bit) != 0u) {
+            sbtwr_take(&dst[sbtwr_z_ranges[k].first], &z[sbtwr_z_ranges[k].first],
+                       sbtwr_z_ranges[k].size, (1 == 1));
+        }
     }
 }
 
@@ -74,41 +117,43 @@ const sbtwr_real sbtwr_ekf_default_config[SBTWR_EKF_N_CONFIG] = {
  * and every guarded value (an operand whose NaN or infinity fmin, fmax, atan2 or a comparison
  * would hide: 35 here) is finite. */
 static _Bool sbtwr_ekf_eval(const sbtwr_real est[60], const sbtwr_real u[2],
-    const sbtwr_real gyro[3], const sbtwr_real accel[3], const sbtwr_real dphi[2],
-    const sbtwr_real valid[2], const sbtwr_real p[SBTWR_N_PARAMS],
+    const sbtwr_real V[SBTWR_N_V], const sbtwr_real m[SBTWR_N_M], const sbtwr_real z[SBTWR_N_Z],
+    const sbtwr_real valid[SBTWR_N_GROUPS], const sbtwr_real p[SBTWR_N_PARAMS],
     const sbtwr_real config[33], sbtwr_real est_next[60],
     sbtwr_real xhat[SBTWR_N_X])
 {
     sbtwr_bits bad = 0u; /* SBTWR_BITS_SIGN set once a checked value is not finite */
-    const sbtwr_real gyro_0 = gyro[0];
-    const sbtwr_real guard0 = SBTWR_FABS(gyro_0);
+    (void)V; /* no output depends on it */
+    (void)m; /* no output depends on it */
+    const sbtwr_real z_0 = z[0];
+    const sbtwr_real guard0 = SBTWR_FABS(z_0);
     bad |= sbtwr_nonfinite(guard0);
-    const sbtwr_real gyro_1 = gyro[1];
-    const sbtwr_real guard1 = SBTWR_FABS(gyro_1);
+    const sbtwr_real z_1 = z[1];
+    const sbtwr_real guard1 = SBTWR_FABS(z_1);
     bad |= sbtwr_nonfinite(guard1);
-    const sbtwr_real gyro_2 = gyro[2];
-    const sbtwr_real guard2 = SBTWR_FABS(gyro_2);
+    const sbtwr_real z_2 = z[2];
+    const sbtwr_real guard2 = SBTWR_FABS(z_2);
     bad |= sbtwr_nonfinite(guard2);
     const sbtwr_real valid_0 = valid[0];
     const sbtwr_real config_22 = config[22];
     const sbtwr_real gyro_ok = ((config_22 >= guard0) && (config_22 >= guard1) && (config_22 >= guard2) && (valid_0 > SBTWR_R(0.5))) ? SBTWR_R(1.0) : SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(gyro_ok);
-    const sbtwr_real gyro_checked_0 = (gyro_ok > SBTWR_R(0.5)) ? gyro_0 : SBTWR_R(0.0);
-    const sbtwr_real gyro_checked_1 = (gyro_ok > SBTWR_R(0.5)) ? gyro_1 : SBTWR_R(0.0);
-    const sbtwr_real gyro_checked_2 = (gyro_ok > SBTWR_R(0.5)) ? gyro_2 : SBTWR_R(0.0);
-    const sbtwr_real accel_0 = accel[0];
-    const sbtwr_real guard3 = SBTWR_FABS(accel_0);
+    const sbtwr_real gyro_checked_0 = (gyro_ok > SBTWR_R(0.5)) ? z_0 : SBTWR_R(0.0);
+    const sbtwr_real gyro_checked_1 = (gyro_ok > SBTWR_R(0.5)) ? z_1 : SBTWR_R(0.0);
+    const sbtwr_real gyro_checked_2 = (gyro_ok > SBTWR_R(0.5)) ? z_2 : SBTWR_R(0.0);
+    const sbtwr_real z_3 = z[3];
+    const sbtwr_real guard3 = SBTWR_FABS(z_3);
     bad |= sbtwr_nonfinite(guard3);
-    const sbtwr_real guard4 = SBTWR_FABS(accel[1]);
+    const sbtwr_real guard4 = SBTWR_FABS(z[4]);
     bad |= sbtwr_nonfinite(guard4);
-    const sbtwr_real accel_2 = accel[2];
-    const sbtwr_real guard5 = SBTWR_FABS(accel_2);
+    const sbtwr_real z_5 = z[5];
+    const sbtwr_real guard5 = SBTWR_FABS(z_5);
     bad |= sbtwr_nonfinite(guard5);
     const sbtwr_real config_23 = config[23];
     const sbtwr_real accel_ok = ((config_23 >= guard3) && (config_23 >= guard4) && (config_23 >= guard5) && (valid_0 > SBTWR_R(0.5))) ? SBTWR_R(1.0) : SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(accel_ok);
-    const sbtwr_real accel_checked_0 = (accel_ok > SBTWR_R(0.5)) ? accel_0 : SBTWR_R(0.0);
-    const sbtwr_real accel_checked_2 = (accel_ok > SBTWR_R(0.5)) ? accel_2 : SBTWR_R(0.0);
+    const sbtwr_real accel_checked_0 = (accel_ok > SBTWR_R(0.5)) ? z_3 : SBTWR_R(0.0);
+    const sbtwr_real accel_checked_2 = (accel_ok > SBTWR_R(0.5)) ? z_5 : SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(accel_checked_2);
     const sbtwr_real p_11 = p[11];
     const sbtwr_real cse3 = SBTWR_R(2.0) * p_11;
@@ -230,16 +275,16 @@ static _Bool sbtwr_ekf_eval(const sbtwr_real est[60], const sbtwr_real u[2],
     const sbtwr_real pred_alpha = est_3 + (config_0 * est_4);
     const sbtwr_real pred_omega_alpha = est_4 + (config_0 * omegadot_alpha);
     const sbtwr_real pred_v = est_5 + (config_0 * vdot);
-    const sbtwr_real dphi_1 = dphi[1];
-    const sbtwr_real cse68 = SBTWR_R(0.5) * dphi_1;
-    const sbtwr_real dphi_0 = dphi[0];
+    const sbtwr_real z_7 = z[7];
+    const sbtwr_real cse68 = SBTWR_R(0.5) * z_7;
+    const sbtwr_real z_6 = z[6];
     const sbtwr_real valid_1 = valid[1];
-    const sbtwr_real cse70 = (valid_1 > SBTWR_R(0.5)) ? (cse68 + (SBTWR_R(0.5) * dphi_0)) : SBTWR_R(0.0);
+    const sbtwr_real cse70 = (valid_1 > SBTWR_R(0.5)) ? (cse68 + (SBTWR_R(0.5) * z_6)) : SBTWR_R(0.0);
     const sbtwr_real est_7 = est[7];
     const sbtwr_real cse71 = est_7 - cse70;
     const sbtwr_real pred_e_m = cse71 + (config_0 * ((cse10 * est_5) - est_4));
     const sbtwr_real pred_omega = est_6 + (config_0 * omegadot);
-    const sbtwr_real cse72 = (valid_1 > SBTWR_R(0.5)) ? ((SBTWR_R(0.5) * dphi_0) - cse68) : SBTWR_R(0.0);
+    const sbtwr_real cse72 = (valid_1 > SBTWR_R(0.5)) ? ((SBTWR_R(0.5) * z_6) - cse68) : SBTWR_R(0.0);
     const sbtwr_real est_8 = est[8];
     const sbtwr_real pred_e_d = est_8 - cse72 + (config_0 * cse54 * est_6);
     const sbtwr_real est_26 = est[26];
@@ -760,7 +805,7 @@ static _Bool sbtwr_ekf_eval(const sbtwr_real est[60], const sbtwr_real u[2],
     bad |= sbtwr_nonfinite(guard16);
     const sbtwr_real reset_alpha = (accel_ok > SBTWR_R(0.5)) ? SBTWR_ATAN2(guard16, accel_checked_2) : est_3;
     const sbtwr_real reset_omega_alpha = (gyro_ok > SBTWR_R(0.5)) ? (gyro_checked_1 - est_9) : est_4;
-    const sbtwr_real reset_v = (valid_1 > SBTWR_R(0.5)) ? (p_3 * (reset_omega_alpha + (SBTWR_R(0.5) * cse81 * (dphi_1 + dphi_0)))) : est_5;
+    const sbtwr_real reset_v = (valid_1 > SBTWR_R(0.5)) ? (p_3 * (reset_omega_alpha + (SBTWR_R(0.5) * cse81 * (z_7 + z_6)))) : est_5;
     const sbtwr_real reset_e_m = cse98;
     const sbtwr_real reset_omega = (gyro_ok > SBTWR_R(0.5)) ? ((gyro_checked_2 - est_10) / SBTWR_COS(reset_alpha)) : est_6;
     const sbtwr_real fin_alpha = (healthy > SBTWR_R(0.5)) ? s_enc_m_0 : reset_alpha;
@@ -1023,13 +1068,16 @@ static _Bool sbtwr_ekf_eval_init(const sbtwr_real x0[SBTWR_N_X],
 /* The generated re-initialisation (111 operations; derive/estimation/ekf.py):
  * what the step falls back on when its own evaluation fails. Same contract as the step. */
 static _Bool sbtwr_ekf_eval_reset(const sbtwr_real est[60],
-    const sbtwr_real u[2], const sbtwr_real gyro[3], const sbtwr_real accel[3],
-    const sbtwr_real dphi[2], const sbtwr_real valid[2], const sbtwr_real p[SBTWR_N_PARAMS],
+    const sbtwr_real u[2], const sbtwr_real V[SBTWR_N_V], const sbtwr_real m[SBTWR_N_M],
+    const sbtwr_real z[SBTWR_N_Z], const sbtwr_real valid[SBTWR_N_GROUPS],
+    const sbtwr_real p[SBTWR_N_PARAMS],
     const sbtwr_real config[33], sbtwr_real est_next[60],
     sbtwr_real xhat[SBTWR_N_X])
 {
     sbtwr_bits bad = 0u; /* SBTWR_BITS_SIGN set once a checked value is not finite */
     (void)u; /* no output depends on it */
+    (void)V; /* no output depends on it */
+    (void)m; /* no output depends on it */
     est_next[8] = SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(est_next[8]);
     const sbtwr_real est_9 = est[9];
@@ -1105,35 +1153,35 @@ static _Bool sbtwr_ekf_eval_reset(const sbtwr_real est[60],
     bad |= sbtwr_nonfinite(est_next[56]);
     est_next[58] = SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(est_next[58]);
-    const sbtwr_real gyro_0 = gyro[0];
-    const sbtwr_real guard0 = SBTWR_FABS(gyro_0);
+    const sbtwr_real z_0 = z[0];
+    const sbtwr_real guard0 = SBTWR_FABS(z_0);
     bad |= sbtwr_nonfinite(guard0);
-    const sbtwr_real gyro_1 = gyro[1];
-    const sbtwr_real guard1 = SBTWR_FABS(gyro_1);
+    const sbtwr_real z_1 = z[1];
+    const sbtwr_real guard1 = SBTWR_FABS(z_1);
     bad |= sbtwr_nonfinite(guard1);
-    const sbtwr_real gyro_2 = gyro[2];
-    const sbtwr_real guard2 = SBTWR_FABS(gyro_2);
+    const sbtwr_real z_2 = z[2];
+    const sbtwr_real guard2 = SBTWR_FABS(z_2);
     bad |= sbtwr_nonfinite(guard2);
     const sbtwr_real valid_0 = valid[0];
     const sbtwr_real config_22 = config[22];
     const sbtwr_real gyro_ok = ((config_22 >= guard0) && (config_22 >= guard1) && (config_22 >= guard2) && (valid_0 > SBTWR_R(0.5))) ? SBTWR_R(1.0) : SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(gyro_ok);
-    const sbtwr_real gyro_checked_0 = (gyro_ok > SBTWR_R(0.5)) ? gyro_0 : SBTWR_R(0.0);
-    const sbtwr_real gyro_checked_1 = (gyro_ok > SBTWR_R(0.5)) ? gyro_1 : SBTWR_R(0.0);
-    const sbtwr_real gyro_checked_2 = (gyro_ok > SBTWR_R(0.5)) ? gyro_2 : SBTWR_R(0.0);
-    const sbtwr_real accel_0 = accel[0];
-    const sbtwr_real guard3 = SBTWR_FABS(accel_0);
+    const sbtwr_real gyro_checked_0 = (gyro_ok > SBTWR_R(0.5)) ? z_0 : SBTWR_R(0.0);
+    const sbtwr_real gyro_checked_1 = (gyro_ok > SBTWR_R(0.5)) ? z_1 : SBTWR_R(0.0);
+    const sbtwr_real gyro_checked_2 = (gyro_ok > SBTWR_R(0.5)) ? z_2 : SBTWR_R(0.0);
+    const sbtwr_real z_3 = z[3];
+    const sbtwr_real guard3 = SBTWR_FABS(z_3);
     bad |= sbtwr_nonfinite(guard3);
-    const sbtwr_real guard4 = SBTWR_FABS(accel[1]);
+    const sbtwr_real guard4 = SBTWR_FABS(z[4]);
     bad |= sbtwr_nonfinite(guard4);
-    const sbtwr_real accel_2 = accel[2];
-    const sbtwr_real guard5 = SBTWR_FABS(accel_2);
+    const sbtwr_real z_5 = z[5];
+    const sbtwr_real guard5 = SBTWR_FABS(z_5);
     bad |= sbtwr_nonfinite(guard5);
     const sbtwr_real config_23 = config[23];
     const sbtwr_real accel_ok = ((config_23 >= guard3) && (config_23 >= guard4) && (config_23 >= guard5) && (valid_0 > SBTWR_R(0.5))) ? SBTWR_R(1.0) : SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(accel_ok);
-    const sbtwr_real accel_checked_0 = (accel_ok > SBTWR_R(0.5)) ? accel_0 : SBTWR_R(0.0);
-    const sbtwr_real accel_checked_2 = (accel_ok > SBTWR_R(0.5)) ? accel_2 : SBTWR_R(0.0);
+    const sbtwr_real accel_checked_0 = (accel_ok > SBTWR_R(0.5)) ? z_3 : SBTWR_R(0.0);
+    const sbtwr_real accel_checked_2 = (accel_ok > SBTWR_R(0.5)) ? z_5 : SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(accel_checked_2);
     const sbtwr_real guard6 = est_12 - accel_checked_0;
     bad |= sbtwr_nonfinite(guard6);
@@ -1150,10 +1198,10 @@ static _Bool sbtwr_ekf_eval_reset(const sbtwr_real est[60],
     bad |= sbtwr_nonfinite(xhat[4]);
     const sbtwr_real p_3 = p[3];
     const sbtwr_real config_0 = config[0];
-    const sbtwr_real dphi_1 = dphi[1];
-    const sbtwr_real dphi_0 = dphi[0];
+    const sbtwr_real z_7 = z[7];
+    const sbtwr_real z_6 = z[6];
     const sbtwr_real valid_1 = valid[1];
-    const sbtwr_real reset_v = (valid_1 > SBTWR_R(0.5)) ? (p_3 * (reset_omega_alpha + ((SBTWR_R(0.5) * (dphi_1 + dphi_0)) / config_0))) : est[5];
+    const sbtwr_real reset_v = (valid_1 > SBTWR_R(0.5)) ? (p_3 * (reset_omega_alpha + ((SBTWR_R(0.5) * (z_7 + z_6)) / config_0))) : est[5];
     est_next[5] = reset_v;
     bad |= sbtwr_nonfinite(est_next[5]);
     xhat[5] = reset_v;
@@ -1172,9 +1220,9 @@ static _Bool sbtwr_ekf_eval_reset(const sbtwr_real est[60],
     est_next[13] = bx_next;
     bad |= sbtwr_nonfinite(est_next[13]);
     const sbtwr_real cse4 = SBTWR_R(1.0) / ((SBTWR_R(2.0) * config[27]) + (SBTWR_R(2.0) * p[9]));
-    const sbtwr_real cse5 = SBTWR_R(0.5) * dphi_1;
-    const sbtwr_real cse7 = reset_alpha + reset_e_m - est_3 - est[7] + ((valid_1 > SBTWR_R(0.5)) ? (cse5 + (SBTWR_R(0.5) * dphi_0)) : SBTWR_R(0.0));
-    const sbtwr_real cse6 = (valid_1 > SBTWR_R(0.5)) ? ((SBTWR_R(0.5) * dphi_0) - cse5) : SBTWR_R(0.0);
+    const sbtwr_real cse5 = SBTWR_R(0.5) * z_7;
+    const sbtwr_real cse7 = reset_alpha + reset_e_m - est_3 - est[7] + ((valid_1 > SBTWR_R(0.5)) ? (cse5 + (SBTWR_R(0.5) * z_6)) : SBTWR_R(0.0));
+    const sbtwr_real cse6 = (valid_1 > SBTWR_R(0.5)) ? ((SBTWR_R(0.5) * z_6) - cse5) : SBTWR_R(0.0);
     const sbtwr_real est_8 = est[8];
     const sbtwr_real cse8 = config[26] * (cse7 + est_8 - cse6);
     const sbtwr_real cse9 = cse6 + cse7 - est_8;
@@ -1324,25 +1372,25 @@ sbtwr_status sbtwr_ekf_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
 }
 
 sbtwr_status sbtwr_ekf_step(sbtwr_ekf_state *state, const sbtwr_real u[SBTWR_N_U],
-    const sbtwr_real gyro[3], const sbtwr_real accel[3], const sbtwr_real dphi[2],
+    const sbtwr_real V[SBTWR_N_V], const sbtwr_real m[SBTWR_N_M], const sbtwr_real z[SBTWR_N_Z],
     uint32_t valid, sbtwr_real x_out[SBTWR_N_X])
 {
     sbtwr_status status;
-    const _Bool imu = ((valid & SBTWR_SAMPLE_IMU) != 0u);
-    const _Bool enc = ((valid & SBTWR_SAMPLE_ENCODERS) != 0u);
-    sbtwr_real g[3];
-    sbtwr_real a[3];
-    sbtwr_real d[2];
-    sbtwr_real flags[2];
+    const _Bool motors = ((valid & SBTWR_SAMPLE_MOTORS) != 0u);
+    sbtwr_real zz[SBTWR_N_Z];
+    sbtwr_real vv[SBTWR_N_V];
+    sbtwr_real mm[SBTWR_N_M];
+    sbtwr_real flags[SBTWR_N_GROUPS];
     sbtwr_real xhat[SBTWR_N_X];
     if ((state == NULL) || (u == NULL) || (x_out == NULL) ||
-        (imu && ((gyro == NULL) || (accel == NULL))) || (enc && (dphi == NULL))) {
+        (((valid & SBTWR_SAMPLE_ALL) != 0u) && (z == NULL)) ||
+        (motors && ((V == NULL) || (m == NULL)))) {
         status = SBTWR_ERR_NULL;
     } else if ((state->magic != SBTWR_EKF_MAGIC) || (state->active > 1u)) {
         status = SBTWR_ERR_STATE;
     } else if (((valid & ~SBTWR_SAMPLE_ALL) != 0u) || !sbtwr_all_finite(u, SBTWR_N_U) ||
-               (imu && (!sbtwr_all_finite(gyro, 3u) || !sbtwr_all_finite(accel, 3u))) ||
-               (enc && !sbtwr_all_finite(dphi, 2u))) {
+               (motors && (!sbtwr_all_finite(V, SBTWR_N_V) || !sbtwr_all_finite(m, SBTWR_N_M))) ||
+               !sbtwr_z_finite(z, valid)) {
         status = SBTWR_ERR_INPUT;
     } else if (!sbtwr_enter(&state->busy)) {
         status = SBTWR_ERR_BUSY; /* a step on this state is running (re-entry) */
@@ -1350,18 +1398,18 @@ sbtwr_status sbtwr_ekf_step(sbtwr_ekf_state *state, const sbtwr_real u[SBTWR_N_U
         const sbtwr_real *cur = state->est[state->active];
         sbtwr_real *next = state->est[1u - state->active];
         _Bool ok;
-        sbtwr_take(g, gyro, 3u, imu);
-        sbtwr_take(a, accel, 3u, imu);
-        sbtwr_take(d, dphi, 2u, enc);
-        flags[0] = imu ? SBTWR_R(1.0) : SBTWR_R(0.0);
-        flags[1] = enc ? SBTWR_R(1.0) : SBTWR_R(0.0);
-        ok = sbtwr_ekf_eval(cur, u, g, a, d, flags, state->params, state->config, next,
+        sbtwr_take_z(zz, z, valid);
+        sbtwr_take(vv, V, SBTWR_N_V, motors);
+        sbtwr_take(mm, m, SBTWR_N_M, motors);
+        flags[0] = ((valid & SBTWR_SAMPLE_IMU) != 0u) ? SBTWR_R(1.0) : SBTWR_R(0.0);
+        flags[1] = ((valid & SBTWR_SAMPLE_ENCODERS) != 0u) ? SBTWR_R(1.0) : SBTWR_R(0.0);
+        ok = sbtwr_ekf_eval(cur, u, vv, mm, zz, flags, state->params, state->config, next,
                 xhat) && sbtwr_ekf_variances_positive(next);
         status = SBTWR_OK;
         if (!ok) {
             /* the step failed inside (a NaN, an overflow): re-initialise from the samples */
-            ok = sbtwr_ekf_eval_reset(cur, u, g, a, d, flags, state->params, state->config,
-                    next, xhat) && sbtwr_ekf_variances_positive(next);
+            ok = sbtwr_ekf_eval_reset(cur, u, vv, mm, zz, flags, state->params,
+                    state->config, next, xhat) && sbtwr_ekf_variances_positive(next);
             status = SBTWR_REINIT;
         } else if (next[25u] > cur[25u]) { /* n_resets grew */
             status = SBTWR_REINIT; /* its own health test re-initialised the filter */
@@ -1416,46 +1464,48 @@ const sbtwr_real sbtwr_cf_default_config[SBTWR_CF_N_CONFIG] = {
  * and every guarded value (an operand whose NaN or infinity fmin, fmax, atan2 or a comparison
  * would hide: 11 here) is finite. */
 static _Bool sbtwr_cf_eval(const sbtwr_real est[22], const sbtwr_real u[2],
-    const sbtwr_real gyro[3], const sbtwr_real accel[3], const sbtwr_real dphi[2],
-    const sbtwr_real valid[2], const sbtwr_real p[SBTWR_N_PARAMS],
+    const sbtwr_real V[SBTWR_N_V], const sbtwr_real m[SBTWR_N_M], const sbtwr_real z[SBTWR_N_Z],
+    const sbtwr_real valid[SBTWR_N_GROUPS], const sbtwr_real p[SBTWR_N_PARAMS],
     const sbtwr_real config[16], sbtwr_real est_next[22],
     sbtwr_real xhat[SBTWR_N_X])
 {
     sbtwr_bits bad = 0u; /* SBTWR_BITS_SIGN set once a checked value is not finite */
     (void)u; /* no output depends on it */
-    const sbtwr_real gyro_0 = gyro[0];
-    const sbtwr_real guard0 = SBTWR_FABS(gyro_0);
+    (void)V; /* no output depends on it */
+    (void)m; /* no output depends on it */
+    const sbtwr_real z_0 = z[0];
+    const sbtwr_real guard0 = SBTWR_FABS(z_0);
     bad |= sbtwr_nonfinite(guard0);
-    const sbtwr_real gyro_1 = gyro[1];
-    const sbtwr_real guard1 = SBTWR_FABS(gyro_1);
+    const sbtwr_real z_1 = z[1];
+    const sbtwr_real guard1 = SBTWR_FABS(z_1);
     bad |= sbtwr_nonfinite(guard1);
-    const sbtwr_real gyro_2 = gyro[2];
-    const sbtwr_real guard2 = SBTWR_FABS(gyro_2);
+    const sbtwr_real z_2 = z[2];
+    const sbtwr_real guard2 = SBTWR_FABS(z_2);
     bad |= sbtwr_nonfinite(guard2);
     const sbtwr_real valid_0 = valid[0];
     const sbtwr_real config_11 = config[11];
     const sbtwr_real gyro_ok = ((config_11 >= guard0) && (config_11 >= guard1) && (config_11 >= guard2) && (valid_0 > SBTWR_R(0.5))) ? SBTWR_R(1.0) : SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(gyro_ok);
-    const sbtwr_real gyro_checked_0 = (gyro_ok > SBTWR_R(0.5)) ? gyro_0 : SBTWR_R(0.0);
-    const sbtwr_real gyro_checked_1 = (gyro_ok > SBTWR_R(0.5)) ? gyro_1 : SBTWR_R(0.0);
-    const sbtwr_real gyro_checked_2 = (gyro_ok > SBTWR_R(0.5)) ? gyro_2 : SBTWR_R(0.0);
-    const sbtwr_real accel_0 = accel[0];
-    const sbtwr_real guard3 = SBTWR_FABS(accel_0);
+    const sbtwr_real gyro_checked_0 = (gyro_ok > SBTWR_R(0.5)) ? z_0 : SBTWR_R(0.0);
+    const sbtwr_real gyro_checked_1 = (gyro_ok > SBTWR_R(0.5)) ? z_1 : SBTWR_R(0.0);
+    const sbtwr_real gyro_checked_2 = (gyro_ok > SBTWR_R(0.5)) ? z_2 : SBTWR_R(0.0);
+    const sbtwr_real z_3 = z[3];
+    const sbtwr_real guard3 = SBTWR_FABS(z_3);
     bad |= sbtwr_nonfinite(guard3);
-    const sbtwr_real guard4 = SBTWR_FABS(accel[1]);
+    const sbtwr_real guard4 = SBTWR_FABS(z[4]);
     bad |= sbtwr_nonfinite(guard4);
-    const sbtwr_real accel_2 = accel[2];
-    const sbtwr_real guard5 = SBTWR_FABS(accel_2);
+    const sbtwr_real z_5 = z[5];
+    const sbtwr_real guard5 = SBTWR_FABS(z_5);
     bad |= sbtwr_nonfinite(guard5);
     const sbtwr_real config_12 = config[12];
     const sbtwr_real accel_ok = ((config_12 >= guard3) && (config_12 >= guard4) && (config_12 >= guard5) && (valid_0 > SBTWR_R(0.5))) ? SBTWR_R(1.0) : SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(accel_ok);
-    const sbtwr_real accel_checked_0 = (accel_ok > SBTWR_R(0.5)) ? accel_0 : SBTWR_R(0.0);
-    const sbtwr_real accel_checked_2 = (accel_ok > SBTWR_R(0.5)) ? accel_2 : SBTWR_R(0.0);
+    const sbtwr_real accel_checked_0 = (accel_ok > SBTWR_R(0.5)) ? z_3 : SBTWR_R(0.0);
+    const sbtwr_real accel_checked_2 = (accel_ok > SBTWR_R(0.5)) ? z_5 : SBTWR_R(0.0);
     bad |= sbtwr_nonfinite(accel_checked_2);
     const sbtwr_real imu_ok = accel_ok * gyro_ok;
     bad |= sbtwr_nonfinite(imu_ok);
-    const sbtwr_real cse3 = SBTWR_R(0.5) * dphi[0];
+    const sbtwr_real cse3 = SBTWR_R(0.5) * z[6];
     const sbtwr_real cse4 = -cse3;
     const sbtwr_real p_3 = p[3];
     const sbtwr_real cse6 = SBTWR_R(1.0) / p_3;
@@ -1464,7 +1514,7 @@ static _Bool sbtwr_cf_eval(const sbtwr_real est[22], const sbtwr_real u[2],
     const sbtwr_real est_4 = est[4];
     const sbtwr_real est_5 = est[5];
     const sbtwr_real cse7 = est_10 + (config_0 * ((cse6 * est_5) - est_4));
-    const sbtwr_real cse5 = SBTWR_R(0.5) * dphi[1];
+    const sbtwr_real cse5 = SBTWR_R(0.5) * z[7];
     const sbtwr_real em_pred = cse4 + cse7 - cse5;
     const sbtwr_real est_11 = est[11];
     const sbtwr_real est_12 = est[12];
@@ -1711,25 +1761,25 @@ sbtwr_status sbtwr_cf_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
 }
 
 sbtwr_status sbtwr_cf_step(sbtwr_cf_state *state, const sbtwr_real u[SBTWR_N_U],
-    const sbtwr_real gyro[3], const sbtwr_real accel[3], const sbtwr_real dphi[2],
+    const sbtwr_real V[SBTWR_N_V], const sbtwr_real m[SBTWR_N_M], const sbtwr_real z[SBTWR_N_Z],
     uint32_t valid, sbtwr_real x_out[SBTWR_N_X])
 {
     sbtwr_status status;
-    const _Bool imu = ((valid & SBTWR_SAMPLE_IMU) != 0u);
-    const _Bool enc = ((valid & SBTWR_SAMPLE_ENCODERS) != 0u);
-    sbtwr_real g[3];
-    sbtwr_real a[3];
-    sbtwr_real d[2];
-    sbtwr_real flags[2];
+    const _Bool motors = ((valid & SBTWR_SAMPLE_MOTORS) != 0u);
+    sbtwr_real zz[SBTWR_N_Z];
+    sbtwr_real vv[SBTWR_N_V];
+    sbtwr_real mm[SBTWR_N_M];
+    sbtwr_real flags[SBTWR_N_GROUPS];
     sbtwr_real xhat[SBTWR_N_X];
     if ((state == NULL) || (u == NULL) || (x_out == NULL) ||
-        (imu && ((gyro == NULL) || (accel == NULL))) || (enc && (dphi == NULL))) {
+        (((valid & SBTWR_SAMPLE_ALL) != 0u) && (z == NULL)) ||
+        (motors && ((V == NULL) || (m == NULL)))) {
         status = SBTWR_ERR_NULL;
     } else if ((state->magic != SBTWR_CF_MAGIC) || (state->active > 1u)) {
         status = SBTWR_ERR_STATE;
     } else if (((valid & ~SBTWR_SAMPLE_ALL) != 0u) || !sbtwr_all_finite(u, SBTWR_N_U) ||
-               (imu && (!sbtwr_all_finite(gyro, 3u) || !sbtwr_all_finite(accel, 3u))) ||
-               (enc && !sbtwr_all_finite(dphi, 2u))) {
+               (motors && (!sbtwr_all_finite(V, SBTWR_N_V) || !sbtwr_all_finite(m, SBTWR_N_M))) ||
+               !sbtwr_z_finite(z, valid)) {
         status = SBTWR_ERR_INPUT;
     } else if (!sbtwr_enter(&state->busy)) {
         status = SBTWR_ERR_BUSY; /* a step on this state is running (re-entry) */
@@ -1737,12 +1787,12 @@ sbtwr_status sbtwr_cf_step(sbtwr_cf_state *state, const sbtwr_real u[SBTWR_N_U],
         const sbtwr_real *cur = state->est[state->active];
         sbtwr_real *next = state->est[1u - state->active];
         _Bool ok;
-        sbtwr_take(g, gyro, 3u, imu);
-        sbtwr_take(a, accel, 3u, imu);
-        sbtwr_take(d, dphi, 2u, enc);
-        flags[0] = imu ? SBTWR_R(1.0) : SBTWR_R(0.0);
-        flags[1] = enc ? SBTWR_R(1.0) : SBTWR_R(0.0);
-        ok = sbtwr_cf_eval(cur, u, g, a, d, flags, state->params, state->config, next,
+        sbtwr_take_z(zz, z, valid);
+        sbtwr_take(vv, V, SBTWR_N_V, motors);
+        sbtwr_take(mm, m, SBTWR_N_M, motors);
+        flags[0] = ((valid & SBTWR_SAMPLE_IMU) != 0u) ? SBTWR_R(1.0) : SBTWR_R(0.0);
+        flags[1] = ((valid & SBTWR_SAMPLE_ENCODERS) != 0u) ? SBTWR_R(1.0) : SBTWR_R(0.0);
+        ok = sbtwr_cf_eval(cur, u, vv, mm, zz, flags, state->params, state->config, next,
                 xhat);
         status = SBTWR_OK;
         if (!ok) {

@@ -16,13 +16,16 @@
  * test bit patterns, and -ffast-math and -ffinite-math-only are refused by an #error.
  *
  * Use: <estimator>_init(params, config, x0, &state) once with the initial estimate x0, then
- * every sampling period <estimator>_step(&state, u, gyro, accel, dphi, valid, x_out): u the
- * wheel torques applied over the last period (what was commanded, after its delay), gyro and
- * accel the IMU sample in body axes (rad/s, m/s^2), dphi the increments of the two encoders'
- * angles (rad, relative to the body) since the last delivered encoder sample, computed from
- * integer counter differences so that no angle grows without bound, valid the SBTWR_SAMPLE_*
- * bits of the samples that arrived (a missing group is not read and may be NULL: the step then
- * only predicts it). x_out receives the estimate of x for the controller.
+ * every sampling period <estimator>_step(&state, u, V, m, z, valid, x_out): u the wheel
+ * torques applied over the last period (what was commanded, after its delay); V the motor
+ * voltages in effect at the sampling instant and m the motor parameters (SBTWR_N_M, the layout
+ * of generated/motors.json), read only by the groups in SBTWR_SAMPLE_MOTORS and otherwise
+ * allowed to be NULL; z the measurement vector (SBTWR_N_Z values at the SBTWR_Z_* indices:
+ * the IMU sample in body axes (rad/s, m/s^2), the increments of the two encoders' angles (rad,
+ * relative to the body) since the last delivered encoder sample, computed from integer
+ * counter differences so that no angle grows without bound); valid the SBTWR_SAMPLE_* bits of
+ * the sample groups that arrived (a missing group's entries of z are not read; z may be NULL
+ * if no group arrived: the step then only predicts). x_out receives the estimate of x.
  * Every function returns an sbtwr_status; on any status other than SBTWR_OK and SBTWR_REINIT
  * a step leaves the state (the current estimate) and x_out untouched.
  *
@@ -91,9 +94,26 @@ extern "C" {
 #define sbtwr_cf_step SBTWR_ABI(sbtwr_cf_step)
 #define sbtwr_cf_estimate SBTWR_ABI(sbtwr_cf_estimate)
 
-/* Bits of a step's `valid` argument: which samples arrived this period. */
-#define SBTWR_SAMPLE_IMU 1u /* gyro and accel hold a new sample */
-#define SBTWR_SAMPLE_ENCODERS 2u /* dphi holds the encoder increments since the last delivered one */
+/* Bits of a step's `valid` argument: which sample groups arrived this period (the measurement
+ * registry, derive/estimation/measurements.py; generated/estimators.json "valid"). */
+#define SBTWR_SAMPLE_IMU 1u /* the IMU's gyro and accel samples */
+#define SBTWR_SAMPLE_ENCODERS 2u /* the encoder increments since the last delivered ones */
+#define SBTWR_N_GROUPS 2u
+
+/* The measurement vector z of a step (generated/estimators.json "z"): index of each entry's
+ * first component, and its size. */
+#define SBTWR_N_Z 8u
+#define SBTWR_Z_GYRO 0u /* [rad/s] gyro sample in body axes (derive.model.sensor_models) */
+#define SBTWR_Z_GYRO_SIZE 3u
+#define SBTWR_Z_ACCEL 3u /* [m/s^2] specific force at the IMU's mount in body axes (derive.mo... */
+#define SBTWR_Z_ACCEL_SIZE 3u
+#define SBTWR_Z_DPHI 6u /* [rad] encoder angle increments since the last delivered sample ... */
+#define SBTWR_Z_DPHI_SIZE 2u
+
+/* The actuator inputs beside the torques: the motor voltages and the motor parameters (read
+ * only when a group of SBTWR_SAMPLE_MOTORS' is delivered; may be NULL otherwise). */
+#define SBTWR_N_V 2u
+#define SBTWR_N_M 9u
 
 /* ==== sbtwr_ekf: extended Kalman filter (derived model, IMU, encoders) ==== */
 /* From derive/estimation/ekf.py: extended Kalman filter on the derived model, sensors and odometry. */
@@ -205,7 +225,7 @@ sbtwr_status sbtwr_ekf_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
  * A step called while another step on the same state runs (an interrupt inside the control
  * loop's step) returns SBTWR_ERR_BUSY and changes nothing. */
 sbtwr_status sbtwr_ekf_step(sbtwr_ekf_state *state, const sbtwr_real u[SBTWR_N_U],
-    const sbtwr_real gyro[3], const sbtwr_real accel[3], const sbtwr_real dphi[2],
+    const sbtwr_real V[SBTWR_N_V], const sbtwr_real m[SBTWR_N_M], const sbtwr_real z[SBTWR_N_Z],
     uint32_t valid, sbtwr_real x_out[SBTWR_N_X]);
 
 /* The current estimator state (SBTWR_EKF_N_EST values: the estimate of x first, then
@@ -294,7 +314,7 @@ sbtwr_status sbtwr_cf_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
  * A step called while another step on the same state runs (an interrupt inside the control
  * loop's step) returns SBTWR_ERR_BUSY and changes nothing. */
 sbtwr_status sbtwr_cf_step(sbtwr_cf_state *state, const sbtwr_real u[SBTWR_N_U],
-    const sbtwr_real gyro[3], const sbtwr_real accel[3], const sbtwr_real dphi[2],
+    const sbtwr_real V[SBTWR_N_V], const sbtwr_real m[SBTWR_N_M], const sbtwr_real z[SBTWR_N_Z],
     uint32_t valid, sbtwr_real x_out[SBTWR_N_X]);
 
 /* The current estimator state (SBTWR_CF_N_EST values: the estimate of x first, then

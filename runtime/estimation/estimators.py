@@ -1,7 +1,10 @@
 """The generated state estimators (``derive/estimation/filters.py``) behind one interface.
 
-An estimator maps (est, u, gyro, accel, dphi, valid, p, config) -> (est_next, xhat), est its
-whole state (``est_names``), xhat the estimate of x the controllers take; ``<name>_init`` gives
+An estimator maps (est, u, V, m, z, valid, p, config) -> (est_next, xhat), est its whole state
+(``est_names``), u the torques applied over the last period, V the motor voltages and m the
+motor parameters (read only by a measurement of the motors), z the measurement vector and valid
+its sample groups (``sbtwr.estimation.measurement``: the generated layout), xhat the estimate of
+x the controllers take; ``<name>_init`` gives
 est from an initial estimate x0 and the config. Layouts (est, config with defaults and units,
 the covariance's packing) are read from ``generated/estimators.json``.
 """
@@ -16,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from ..core import artifacts
+from . import measurement
 from .sensors import SensorSpec
 
 
@@ -62,12 +66,24 @@ class Estimator:
         """est at the initial estimate x0 (7,)."""
         return np.asarray(self.init_function(x0, config), dtype=float).ravel()
 
-    def step(self, est: np.ndarray, u: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
-             dphi: np.ndarray, valid: np.ndarray, p: np.ndarray, config: np.ndarray
+    def step(self, est: np.ndarray, u: np.ndarray, V: np.ndarray, m: np.ndarray,
+             z: np.ndarray, valid: np.ndarray, p: np.ndarray, config: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
-        """One numeric evaluation: (est_next, xhat)."""
-        est_n, xhat = self.function(est, u, gyro, accel, dphi, valid, p, config)
+        """One numeric evaluation: (est_next, xhat); shapes as the module docstring."""
+        est_n, xhat = self.function(est, u, V, m, z, valid, p, config)
         return (np.asarray(est_n, dtype=float).ravel(), np.asarray(xhat, dtype=float).ravel())
+
+    def pack(self, **entries: np.ndarray) -> np.ndarray:
+        """z from its entries by name (``gyro=..., dphi=...``; the generated layout); entries
+        not given are 0."""
+        z = np.zeros(self.function.size1_in(4))
+        for name, v in entries.items():
+            z[measurement.entry(name).slice] = np.asarray(v, dtype=float).ravel()
+        return z
+
+    def idle_motors(self) -> tuple[np.ndarray, np.ndarray]:
+        """(V, m) for a step without motors: zeros (no measurement then reads them)."""
+        return np.zeros(self.function.size1_in(2)), np.zeros(self.function.size1_in(3))
 
     @property
     def covariance_states(self) -> tuple[str, ...]:

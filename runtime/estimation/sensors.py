@@ -50,6 +50,7 @@ import numpy as np
 
 from ..core.errors import MISSING, InputError
 from ..core.schema import REQUIRED, Array, Boolean, Choice, Loc, Number, Spec, Table
+from . import measurement
 
 #: Estimator kinds of ``[estimator] kind``: the generated estimators and "ideal".
 ESTIMATOR_KINDS = ("ekf", "cf", "ideal")
@@ -113,32 +114,59 @@ class SensorSpec:
 class SensorErrors:
     """The random part of one run's sensor readings, one row per control period k.
 
-    ``table`` (n, 8) holds [gyro(3), accel(3), imu_valid, enc_valid] per period: gyro and accel
-    bias + white noise added to the ideal readings, the valid flags 1.0 where the sample
-    arrives, 0.0 where it is missing; the properties are views of it.
+    ``table`` (n, ``measurement.n_errors()``) holds, in the layout of
+    ``sbtwr.estimation.measurement.error_columns`` (the generated z), the additive error of
+    every non-counter entry of z (bias + white noise: gyro(3), accel(3), ...) and then one
+    valid flag per sample group (1.0 where the group's sample arrives, 0.0 where it is
+    missing); the properties are views of it.
     """
 
     table: np.ndarray
 
+    def column(self, name: str) -> np.ndarray:
+        """The columns of an entry of z (``gyro``) or of a group's flag (``valid_imu``)."""
+        cols = measurement.error_columns()[name]
+        return self.table[:, cols] if cols.stop - cols.start > 1 else self.table[:, cols.start]
+
     @property
     def gyro(self) -> np.ndarray:
-        return self.table[:, 0:3]
+        return self.column("gyro")
 
     @property
     def accel(self) -> np.ndarray:
-        return self.table[:, 3:6]
+        return self.column("accel")
 
     @property
     def imu_valid(self) -> np.ndarray:
-        return self.table[:, 6]
+        return self.column("valid_imu")
 
     @property
     def enc_valid(self) -> np.ndarray:
-        return self.table[:, 7]
+        return self.column("valid_encoders")
 
     def rows(self) -> np.ndarray:
-        """(n, 8) C-contiguous [gyro(3), accel(3), imu_valid, enc_valid] per period."""
+        """(n, n_errors) C-contiguous, the table's layout."""
         return np.ascontiguousarray(self.table)
+
+
+def _channels(spec: SensorSpec, dt: float) -> dict[str, tuple[float, Any, float]]:
+    """Per non-counter entry of z: (standard deviation per sample, initial bias, bias walk
+    density) from the spec; an entry absent here has no error (a sensor the spec lacks)."""
+    imu = spec.imu
+    return {"gyro": (imu.gyro_noise / math.sqrt(dt), imu.gyro_bias, imu.gyro_bias_walk),
+            "accel": (imu.accel_noise / math.sqrt(dt), imu.accel_bias, imu.accel_bias_walk)}
+
+
+def _dropouts(spec: SensorSpec) -> dict[str, float | None]:
+    """Per sample group: its dropout probability, or None if the spec has no such sensor
+    (its flag is then 0: never delivered)."""
+    return {"imu": spec.imu.dropout, "encoders": spec.encoders.dropout}
+
+
+#: The order of the random draws: these first (the order of the first sensors, so that a
+#: sensor added to the registry leaves the draws of every existing scenario as they were),
+#: then every other column in the table's order.
+_FIRST_DRAWS = ("gyro", "accel", "valid_imu", "valid_encoders")
 
 
 def draw_errors(spec: SensorSpec, n: int, dt: float) -> SensorErrors:
@@ -148,25 +176,27 @@ def draw_errors(spec: SensorSpec, n: int, dt: float) -> SensorErrors:
     of density w moves the bias by N(0, w^2 dt) per sample, starting from the given bias.
     """
     rng = np.random.default_rng(spec.seed)
-    imu = spec.imu
-    table = np.empty((n, 8))
-
-    def channel(out: np.ndarray, noise: float, bias: tuple[float, float, float],
-                walk: float) -> None:
-        out[:] = rng.standard_normal((n, 3))
-        out *= noise / math.sqrt(dt)
+    cols = measurement.error_columns()
+    table = np.zeros((n, measurement.n_errors()))
+    channels, dropouts = _channels(spec, dt), _dropouts(spec)
+    order = [*(k for k in _FIRST_DRAWS if k in cols), *(k for k in cols if k not in
+                                                         _FIRST_DRAWS)]
+    for key in order:
+        out = table[:, cols[key]]
+        if key.startswith("valid_"):
+            dropout = dropouts.get(key.removeprefix("valid_"))
+            if dropout is not None:
+                out[:] = 1.0 if dropout <= 0.0 else (rng.random(n) >= dropout)[:, None]
+            continue
+        if key not in channels:
+            continue
+        sd, bias, walk = channels[key]
+        out[:] = rng.standard_normal(out.shape)
+        out *= sd
         out += np.asarray(bias)
         if walk > 0.0 and n > 1:
-            steps = rng.standard_normal((n - 1, 3)) * (walk * math.sqrt(dt))
+            steps = rng.standard_normal((n - 1, out.shape[1])) * (walk * math.sqrt(dt))
             out[1:] += np.cumsum(steps, axis=0)
-
-    def valid(out: np.ndarray, dropout: float) -> None:
-        out[:] = 1.0 if dropout <= 0.0 else (rng.random(n) >= dropout)
-
-    channel(table[:, 0:3], imu.gyro_noise, imu.gyro_bias, imu.gyro_bias_walk)
-    channel(table[:, 3:6], imu.accel_noise, imu.accel_bias, imu.accel_bias_walk)
-    valid(table[:, 6], imu.dropout)
-    valid(table[:, 7], spec.encoders.dropout)
     return SensorErrors(table)
 
 

@@ -314,8 +314,9 @@ class CEstimator(_Bound):
         self.n_est: int = spec["n_est"]
         self.n_config: int = spec["n_config"]
         self.bits: dict[str, int] = dict(spec["sample_bits"])
-        sizes = dict(lib.api["sensors"]["sensors"]["outs"])
-        self.n_gyro, self.n_accel, self.n_wheel = sizes["gyro"], sizes["accel"], sizes["wheel"]
+        self.n_z: int = int(spec["n_z"])
+        self.z: dict[str, dict[str, int]] = dict(spec["z"])
+        self.n_v, self.n_m = int(spec["n_v"]), int(spec["n_m"])
         real = lib.ctype
         self.struct_type = self._struct([
             ("params", real * lib.api["n_params"]), ("config", real * self.n_config),
@@ -344,20 +345,29 @@ class CEstimator(_Bound):
         return int(self._set_params(self._array(params, self.lib.api["n_params"], "params"),
                                     ctypes.byref(state.struct)))
 
-    def valid_mask(self, imu: bool, encoders: bool) -> int:
-        return (self.bits["IMU"] if imu else 0) | (self.bits["ENCODERS"] if encoders else 0)
+    def valid_mask(self, imu: bool = False, encoders: bool = False, **groups: bool) -> int:
+        """The bit mask of the delivered sample groups, by group name."""
+        on = {"IMU": imu, "ENCODERS": encoders} | {k.upper(): v for k, v in groups.items()}
+        return sum(bit for name, bit in self.bits.items() if on.get(name, False))
 
-    def step(self, state: EstState, u: Any, gyro: Any, accel: Any, dphi: Any, valid: int,
-             x_init: float = 0.0) -> tuple[int, np.ndarray]:
+    def pack(self, **entries: Any) -> np.ndarray:
+        """z from its entries by name (``gyro=..., dphi=...``); entries not given are 0."""
+        z = np.zeros(self.n_z)
+        for name, v in entries.items():
+            r = self.z[name]
+            z[r["index"]:r["index"] + r["size"]] = np.asarray(v, dtype=float).ravel()
+        return z
+
+    def step(self, state: EstState, u: Any, z: Any, valid: int, x_init: float = 0.0, *,
+             V: Any = None, m: Any = None) -> tuple[int, np.ndarray]:
         """``<prefix>_step``: (status, x_out[n_x]); x_out is pre-filled with ``x_init`` (so a
-        test sees that an error left it untouched). gyro/accel/dphi may be None (NULL)."""
+        test sees that an error left it untouched). z (``pack``), V and m may be None
+        (NULL)."""
         api = self.lib.api
         x_out = (self.lib.ctype * api["n_x"])(*([x_init] * api["n_x"]))
         status = self._step(ctypes.byref(state.struct), self._array(u, api["n_u"], "u"),
-                            self._array(gyro, self.n_gyro, "gyro"),
-                            self._array(accel, self.n_accel, "accel"),
-                            self._array(dphi, self.n_wheel, "dphi"), ctypes.c_uint32(valid),
-                            x_out)
+                            self._array(V, self.n_v, "V"), self._array(m, self.n_m, "m"),
+                            self._array(z, self.n_z, "z"), ctypes.c_uint32(valid), x_out)
         return int(status), np.array(x_out[:], dtype=float)
 
     def estimate(self, state: EstState) -> np.ndarray | None:

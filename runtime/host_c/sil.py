@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..core import artifacts, cbuild, layout
-from ..estimation import estimators
+from ..estimation import estimators, measurement
 from ..robot import motors
 from ..sim.args import RunArgs
 from ..sim.backend import LoopBackend, MeasuredInputs
@@ -41,7 +41,7 @@ from ..sim.config import (
     SimulationError,
     delay_steps,
 )
-from ..sim.result import Layout, SimResult
+from ..sim.result import Layout, SimResult, reading_columns
 from ..sim.step import drive_names, n_voltage, sens_columns
 from . import library as clib
 
@@ -68,7 +68,8 @@ def _controller_lines(spec: dict[str, Any], est: dict[str, Any] | None) -> list[
             *(_define(f"SIL_EST_{k.upper()}", est[k]) for k in ("init", "set_params", "step",
                                                                  "estimate")),
             _define("SIL_EST_STATE", est["state_type"]), _define("SIL_EST_N", est["n_est"]),
-            _define("SIL_EST_N_CONFIG", est["n_config"])]
+            _define("SIL_EST_N_CONFIG", est["n_config"]),
+            _define("SIL_EST_N_V", "SBTWR_N_V"), _define("SIL_EST_N_M", "SBTWR_N_M")]
 
 
 def _layout_lines(lay: Layout, cfg: SimConfig) -> list[str]:
@@ -79,17 +80,14 @@ def _layout_lines(lay: Layout, cfg: SimConfig) -> list[str]:
              _define("SIL_N_CUR", cfg.n_current), _define("SIL_N_LOG", lay.n_log),
              _define("SIL_N_SLOW", lay.n_slow),
              *(_define(f"SIL_COL_{k.upper()}", cols[k].start if k in cols else -1)
-               for k in ("u", "diag", "xhat", "gyro", "accel", "counts", "motor"))]
+               for k in ("u", "diag", "xhat", "motor")),
+             _define("SIL_COL_READINGS", cols[reading_columns()[0][0]].start
+                     if lay.measured else -1)]
     nv = n_voltage() if cfg.voltage else 0
     lines += [_define("SIL_N_V", nv), _define("SIL_NQ", len(layout.inputs()) + nv),
               _define("SIL_N_W", artifacts.function("wheel_rates").size1_out(0)),
               _define("SIL_N_I", artifacts.function("dynamics_motors_l0").size1_out(1))]
-    sens = sens_columns()
-    lines += [_define("SIL_N_SENS", sens["enc_valid"].stop),
-              _define("SIL_SENS_GYRO", sens["gyro"].start),
-              _define("SIL_SENS_ACCEL", sens["accel"].start),
-              _define("SIL_SENS_IMU", sens["imu_valid"].start),
-              _define("SIL_SENS_ENC", sens["enc_valid"].start)]
+    lines += _z_lines()
     names = [n for n, _ in MOTOR_SERIES]
     lines += [_define(f"SIL_MOTOR_{k.upper()}", names.index(first))
               for k, first in (("v", "V_r"), ("duty", "duty_r"), ("i", "i_r"),
@@ -100,6 +98,27 @@ def _layout_lines(lay: Layout, cfg: SimConfig) -> list[str]:
                   ("KT", "torque_constant"), ("CV", "viscous"), ("CC", "coulomb"),
                   ("WS", "coulomb_speed")))]
     return lines
+
+
+def _z_lines() -> list[str]:
+    """The measurement vector z, its groups and the run's error row, from the generated layout
+    (``sbtwr.estimation.measurement``): the tables csrc/sil_loop.c iterates over."""
+    cols = sens_columns()
+    gidx = {g.name: g.index for g in measurement.groups()}
+    rows, k = [], 0
+    for e in measurement.z_entries():
+        err = -1 if e.counter else cols[e.name].start
+        rows.append(f"{{{e.slice.start}, {e.size}, {int(e.counter)}, {err}, {gidx[e.group]}, "
+                    f"{k if e.counter else -1}}}")
+        k += e.size if e.counter else 0
+    groups = measurement.groups()
+    return [_define("SIL_N_Z", measurement.n_z()), _define("SIL_N_COUNTS", k),
+            _define("SIL_N_SENS", measurement.n_errors()),
+            _define("SIL_N_GROUPS", len(groups)),
+            _define("SIL_Z_TABLE", "{" + ", ".join(rows) + "}"),
+            _define("SIL_GROUP_COLS", "{" + ", ".join(
+                str(cols[f"valid_{g.name}"].start) for g in groups) + "}"),
+            _define("SIL_GROUP_BITS", "{" + ", ".join(f"{g.bit}u" for g in groups) + "}")]
 
 
 def _config_header(spec: dict[str, Any], est: dict[str, Any] | None,

@@ -31,7 +31,8 @@ import numpy as np
 
 from ..core import layout
 from ..core.errors import InputError, describe, did_you_mean, one_line
-from ..sim.loop import MOTOR_SERIES, SimResult, reading_sizes
+from ..sim.loop import MOTOR_SERIES, SimResult
+from ..sim.result import reading_names
 from . import export
 from . import plots as figs
 
@@ -90,8 +91,7 @@ SERIES: tuple[Series, ...] = (
 
 
 def _reading_units(res: Result) -> tuple[str, ...]:
-    return tuple("rad/s" if n.startswith("gyro") else "m/s^2" if n.startswith("accel")
-                 else "counts" for n in res.reading_names)
+    return tuple(u for _, u in reading_names())
 
 
 @dataclass(frozen=True)
@@ -319,13 +319,10 @@ class Result:
 
     @property
     def reading_names(self) -> tuple[str, ...]:
-        """The columns of ``sim.readings`` (a measured run): the generated sensors' outputs,
-        the gyro and accelerometer with their errors, the encoders' counts."""
-
-        g, a, w = reading_sizes()
-        wheels = [n.removeprefix("tau_") for n in self.input_names][:w]
-        return (*(f"gyro_{c}" for c in "xyz"[:g]), *(f"accel_{c}" for c in "xyz"[:a]),
-                *(f"counts_{s}" for s in wheels))
+        """The columns of ``sim.readings`` (a measured run): the entries of the generated
+        measurement vector z as the estimator got them (errors included), the encoders as
+        counts (``sbtwr.sim.result.reading_names``)."""
+        return tuple(n for n, _ in reading_names())
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """Column names and the (n+1, k) table: t, then every series sampled at t_k (states,

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core import artifacts, layout
+from ..estimation import measurement
 from .args import RunArgs
 from .config import MOTOR_SERIES, STATUS_COMPLETED, STATUS_FELL, STATUS_NONFINITE, SimConfig
 
@@ -61,6 +62,25 @@ def reading_sizes() -> tuple[int, int, int]:
     return fn.size1_out(0), fn.size1_out(1), fn.size1_out(2)
 
 
+def reading_columns() -> list[tuple[str, int]]:
+    """The readings a measured loop logs, (name, size) in z's order (the generated layout,
+    ``sbtwr.estimation.measurement``): each entry of z as the estimator got it, a counter as
+    its counts (the column ``counts``: the registry has one counter entry, the encoders)."""
+    return [("counts" if e.counter else e.name, e.size) for e in measurement.z_entries()]
+
+
+def reading_names() -> tuple[tuple[str, str], ...]:
+    """(name, unit) of each column of ``SimResult.readings``: z's entry names (``gyro_x``),
+    a counter's as ``counts_<wheel>`` (``dphi_r`` -> ``counts_r``) in counts."""
+    out: list[tuple[str, str]] = []
+    for e in measurement.z_entries():
+        if e.counter:
+            out += [("counts_" + n.rsplit("_", 1)[-1], "counts") for n in e.entries]
+        else:
+            out += [(n, e.unit) for n in e.entries]
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class Layout:
     """The rows a loop logs (the compiled and the SIL loop log the same).
@@ -103,8 +123,7 @@ class Layout:
         k = 0
         parts = [("x", nx), ("alive", 1), ("u", nu), ("diag", nd)]
         if self.measured:
-            g, a, w = reading_sizes()
-            parts += [("xhat", nx), ("gyro", g), ("accel", a), ("counts", w)]
+            parts += [("xhat", nx), *reading_columns()]
         if self.motors:
             parts.append(("motor", len(MOTOR_SERIES)))
         for name, size in [*parts, ("code", 1)]:
@@ -139,8 +158,9 @@ def assemble_result(cfg: SimConfig, args: RunArgs, LOG: np.ndarray, SLOW: np.nda
         est = np.vstack([est0, slow[:, :ne]])
     readings = None
     if lay.measured:
-        # gyro, accel, counts are adjacent columns: a view, no copy
-        readings = LOG[:m, cols["gyro"].start:cols["counts"].stop]
+        # the readings are adjacent columns after xhat: a view, no copy
+        first, last = reading_columns()[0][0], reading_columns()[-1][0]
+        readings = LOG[:m, cols[first].start:cols[last].stop]
     return SimResult(
         t=np.arange(m + 1) * cfg.dt,
         x=np.vstack([args.x0, LOG[:m, cols["x"]]]),

@@ -16,22 +16,17 @@ import casadi as ca
 
 from ..control.controllers import Controller
 from ..core import artifacts, layout
-from ..estimation import estimators
+from ..estimation import estimators, measurement
 from ..estimation.sensors import count_resolution
 from .config import LoopShape, SimConfig, n_motor
-from .result import CODE_FELL, CODE_NONFINITE, reading_sizes
+from .result import CODE_FELL, CODE_NONFINITE
 
 
 def sens_columns() -> dict[str, slice]:
     """The columns of a measured loop's per-period input row (``SensorErrors.rows()``): the
-    gyro and accel errors (sizes of the generated ``sensors``), then the imu and encoder valid
-    flags (1.0 where the sample arrives)."""
-    n_g, n_a, _ = reading_sizes()
-    out, k = {}, 0
-    for name, size in (("gyro", n_g), ("accel", n_a), ("imu_valid", 1), ("enc_valid", 1)):
-        out[name] = slice(k, k + size)
-        k += size
-    return out
+    additive errors of z's non-counter entries, then each sample group's valid flag
+    (``sbtwr.estimation.measurement.error_columns``, from the generated layout)."""
+    return measurement.error_columns()
 
 
 def rk4(f: Callable[[ca.SX], ca.SX], s: ca.SX, h: float) -> ca.SX:
@@ -133,10 +128,11 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
     parts = [("x", nx), ("alive", 1), ("cur", cfg.n_current)]
     n_est = 0
     if shape.measured:
-        n_w = reading_sizes()[2]
+        n_w = artifacts.function("spin_rates").size1_out(0)
         nq = nu + (n_voltage() if cfg.voltage else 0)
         d = shape.delay_steps // cfg.substeps
-        parts += [("phi", n_w), ("counts_last", n_w), *((f"u{i}", nq) for i in range(d + 2))]
+        parts += [("phi", n_w), ("counts_last", measurement.n_counts()),
+                  *((f"u{i}", nq) for i in range(d + 2))]
         if shape.estimator != "ideal":
             n_est = estimators.load(shape.estimator).n_est
     return [*parts, ("est", n_est), ("theta", controller.n_theta)]
@@ -177,7 +173,7 @@ def _symbols(controller: Controller, cfg: SimConfig, shape: LoopShape) -> _Perio
     g_all = ca.SX.sym("gains", ng + nd + cfg.n_wheels)
     n_sens = n_consts = 0
     if shape.measured:
-        n_sens = sens_columns()["enc_valid"].stop
+        n_sens = measurement.n_errors()
         est = None if shape.estimator == "ideal" else estimators.load(shape.estimator)
         n_consts = _n_mount() + 1 + (0 if est is None else len(est.config_names))
     z = ca.SX.sym("z", sum(n for _, n in parts))
@@ -227,18 +223,19 @@ class _Samples:
     """What the sensors deliver at t_k (after their errors): the stage a fault injector or a
     sensor-log writer plugs into, between the sensors and the estimator."""
 
-    gyro: ca.SX
-    accel: ca.SX
-    counts: ca.SX
-    valid: ca.SX
-    counts_next: ca.SX
-    dphi: ca.SX
+    z: ca.SX  # the measurement vector (the generated layout, ``sbtwr.estimation.measurement``)
+    readings: ca.SX  # what the log keeps: z with each counter's counts for its increments
+    valid: ca.SX  # one flag per sample group
+    counts: ca.SX  # every counter's counts, in z's order
+    counts_next: ca.SX  # the counts last delivered after this period
 
 
 def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
-    """The sensors at t_k: the accelerometer with the state derivative under the torque in
-    effect just before t_k (u_{k-d-1} = queue[1]), the run's errors added, the encoders
-    truncated to counts."""
+    """The sensors at t_k, generically over the registry's z: the generated ``readings``
+    (the accelerometer with the state derivative under the entry in effect just before t_k,
+    u_{k-d-1} = queue[1]; the motor currents at t_k), the run's errors added to every
+    non-counter entry, the counters truncated to counts and their increments since the last
+    delivered counts times one count."""
     nx = len(layout.state())
     cols = sens_columns()
     x, cur, phi = io.part["x"], io.part["cur"], io.part["phi"]
@@ -247,29 +244,57 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
     xdot = plant_rate(cfg, io.pp, io.m_p, s, held_input(cfg, io.pp, s, q1, io.wheels),
                       io.wheels)[:nx]
     mount, cpr = io.consts[:_n_mount()], io.consts[_n_mount()]
-    gyro, accel, wheel = artifacts.function("sensors")(x, xdot, io.pp, mount, phi)
+    reading = artifacts.function("readings")(x, xdot, io.pp, mount, phi,
+                                             _currents(io, cfg, x, q1))
     count = count_resolution(cpr)
-    counts = ca.floor(wheel / count)  # truncation to counts
-    valid = io.sens[cols["imu_valid"].start:cols["enc_valid"].stop]
+    valid = ca.vertcat(*(io.sens[cols[f"valid_{g.name}"]] for g in measurement.groups()))
+    gidx = {g.name: g.index for g in measurement.groups()}
+    z, logged, counts, counts_next, k = [], [], [], [], 0
     counts_last = io.part["counts_last"]
-    return _Samples(gyro + io.sens[cols["gyro"]], accel + io.sens[cols["accel"]], counts, valid,
-                    ca.if_else(valid[1] > 0.5, counts, counts_last),
-                    (counts - counts_last) * count)
+    for e in measurement.z_entries():
+        r = reading[e.slice]
+        if not e.counter:
+            z.append(r + io.sens[cols[e.name]])
+            logged.append(z[-1])
+            continue
+        c = ca.floor(r / count)  # truncation to counts
+        last = counts_last[k:k + e.size]
+        z.append((c - last) * count)
+        logged.append(c)
+        counts.append(c)
+        counts_next.append(ca.if_else(valid[gidx[e.group]] > 0.5, c, last))
+        k += e.size
+    return _Samples(ca.vertcat(*z), ca.vertcat(*logged), valid, ca.vertcat(*counts),
+                    ca.vertcat(*counts_next))
+
+
+def _currents(io: _Period, cfg: SimConfig, x: ca.SX, q: ca.SX) -> ca.SX:
+    """The plant's motor currents at the sampling instant under queue entry q: the states
+    (inductive motors), the algebraic ones of ``dynamics_motors_l0``, zeros without motors."""
+    if not cfg.voltage:
+        return ca.SX.zeros(n_voltage())
+    if cfg.inductive:
+        return io.part["cur"]
+    return _plant_fn("dynamics_motors_l0", io.wheels)(x, q[len(layout.inputs()):], io.pp,
+                                                      io.m_p)[1]
 
 
 def _estimate(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
               ) -> tuple[ca.SX, ca.SX]:
-    """(est_next, xhat): the estimator fuses the samples with the mean torque of the last
-    period; "ideal" gives the true state."""
+    """(est_next, xhat): the estimator fuses z with the mean torque of the last period (and
+    with motors the voltages in effect at t_k and the controller's motor model); "ideal"
+    gives the true state."""
     nu, S = len(layout.inputs()), cfg.substeps
     r = shape.delay_steps % S
     q = io.queue(2)
     if shape.estimator == "ideal":
         return io.part["est"], io.part["x"]
     u_last = (r * q[0][:nu] + (S - r) * q[1][:nu]) / S  # mean torque, last period
+    V = q[1][nu:] if cfg.voltage else ca.SX.zeros(n_voltage())
+    m = io.m_c if cfg.voltage else ca.SX.zeros(n_motor())
     est_cfg = io.consts[_n_mount() + 1:]
     return estimators.load(shape.estimator).function(
-        io.part["est"], u_last, smp.gyro, smp.accel, smp.dphi, smp.valid, io.pc, est_cfg)
+        io.part["est"], u_last, V, m, smp.z, smp.valid, io.pc, est_cfg)
 
 
 def _output(io: _Period, cfg: SimConfig, shape: LoopShape, u: ca.SX, xhat: ca.SX
@@ -345,7 +370,7 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
     sensing = [phin, smp.counts_next, *ext[1:]] if smp else []
     moved = ca.vertcat(xn, 1, curn, *sensing, est_next, theta_next)
     z_next = ca.if_else(ok, moved, ca.vertcat(x, 0, io.z[nx + 1:]))
-    readings = [xhat, smp.gyro, smp.accel, smp.counts] if smp else []
+    readings = [xhat, smp.readings] if smp else []
     log = ca.vertcat(ca.if_else(ok, xn, x), ca.if_else(ok, 1, 0), u_applied, diag, *readings,
                      mlog, code)
     # one elimination over the whole period: the inlined functions share subexpressions (the

@@ -5,7 +5,7 @@
  * E_N_COV and E_COV_DIAG (the covariance diagonal's indices into the estimate; E_N_COV may be
  * 0), E_BIT_IMU, E_BIT_ENC.
  *
- * Every input entry (u, gyro, accel, dphi) in turn gets NaN, +inf, -inf: the step must refuse
+ * Every input entry (u and each entry of z) in turn gets NaN, +inf, -inf: the step must refuse
  * with SBTWR_ERR_INPUT and leave the state and x_out untouched; the same entry in a group that
  * is flagged missing must not be read (SBTWR_OK, finite). Then finite extremes (1e20, -1e20,
  * 3e38, -3e38, 1e10, a denormal in float; their double counterparts): the step may succeed or
@@ -53,7 +53,11 @@ static sbtwr_real from_bits(int which)
     return v;
 }
 
-#define N_IN 10 /* u[2], gyro[3], accel[3], dphi[2] */
+#define N_IN (2 + (int)SBTWR_N_Z) /* u[2], z[SBTWR_N_Z] (the registry's layout) */
+
+static const uint32_t z_group[SBTWR_N_Z] = {E_Z_GROUP}; /* the group of each entry of z */
+static const sbtwr_real V[SBTWR_N_V] = {(sbtwr_real)1.5f, (sbtwr_real)-0.5f};
+static const sbtwr_real motor[SBTWR_N_M] = {E_MOTOR};
 
 static int failures = 0, cases = 0, oks = 0, numerics = 0, reinits = 0;
 
@@ -63,7 +67,7 @@ static void plain(sbtwr_real in[N_IN])
     for (int i = 0; i < N_IN; i++) {
         in[i] = (sbtwr_real)0;
     }
-    in[7] = (sbtwr_real)9.81f;
+    in[2 + SBTWR_Z_ACCEL + 2u] = (sbtwr_real)9.81f; /* accel_z: g, upright */
 }
 
 /* One step on in[] with the groups of `valid`; must_refuse: SBTWR_ERR_INPUT expected. */
@@ -77,7 +81,7 @@ static void check(const sbtwr_real in[N_IN], uint32_t valid, int must_refuse,
         x_out[i] = x_before[i] = (sbtwr_real)(0.125f * (float)i - 7.0f);
     }
     memcpy(&before, &state, sizeof before);
-    const sbtwr_status s = E_STEP(&state, &in[0], &in[2], &in[5], &in[8], valid, x_out);
+    const sbtwr_status s = E_STEP(&state, &in[0], V, motor, &in[2], valid, x_out);
     const sbtwr_real *est = E_ESTIMATE(&state);
     cases++;
     /* SBTWR_REINIT: the estimator re-initialised itself; its outputs are written and must
@@ -133,7 +137,7 @@ int main(void)
     const sbtwr_real extremes[6] = {1e20f, -1e20f, 3e38f, -3e38f, 1e10f, 1e-40f};
 #endif
     static const char *names[3] = {"NaN", "+inf", "-inf"};
-    const uint32_t all = E_BIT_IMU | E_BIT_ENC;
+    const uint32_t all = E_ALL;
     sbtwr_real in[N_IN];
     if (!reset()) {
         printf("init failed\n");
@@ -147,7 +151,7 @@ int main(void)
     }
     for (int i = 0; i < N_IN; i++) {
         /* the group entry i belongs to: u is always read */
-        const uint32_t group = (i < 2) ? 0u : (i < 8) ? E_BIT_IMU : E_BIT_ENC;
+        const uint32_t group = (i < 2) ? 0u : z_group[i - 2];
         for (int w = 0; w < 3; w++) {
             plain(in);
             in[i] = from_bits(w);
@@ -178,7 +182,7 @@ int main(void)
             check(in, all, 0, "every entry a finite extreme", -1);
         }
     }
-    check(in, all + 4u, 1, "an unknown bit in valid", -1);
+    check(in, (all + 1u) | all, 1, "an unknown bit in valid", -1);
     if (!reset()) {
         return 1;
     }

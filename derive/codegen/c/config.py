@@ -60,7 +60,7 @@ DEFAULT_UNITS: tuple[CUnit, ...] = (
           summary="the derived plant model of the self-balancing two-wheeled robot, form (2) "
                   "x_dot = f(x) + g(x) u",
           use="for software-in-the-loop", c_prefix="sbtwr_model_", firmware=False),
-    CUnit("sbtwr_sensors", "functions", ("sensors", "spin_rates"), "sensors",
+    CUnit("sbtwr_sensors", "functions", ("sensors", "spin_rates", "readings"), "sensors",
           summary="the derived sensor models of the self-balancing two-wheeled robot: gyro, "
                   "accelerometer at the IMU's mount, wheel encoders",
           use="for simulation and for checking an estimator", c_prefix="sbtwr_",

@@ -2,8 +2,12 @@
 
 An estimator unit lists step Programs with the signature
 
-    <name>(est[E], u[2], gyro[3], accel[3], dphi[2], valid[2], p[13], config[C])
+    <name>(est[E], u[2], V[2], m[M], z[Z], valid[G], p[13], config[C])
         -> (est_next[E], xhat[7])
+
+z the measurement vector and valid its sample groups, both laid out by the registry
+``derive.estimation.measurements`` (C macros ``SBTWR_Z_*``, ``SBTWR_SAMPLE_*``; the C step takes
+the groups as a bit mask and reads only the delivered groups' entries of z),
 
 each with its ``<name>_init(x0[7], config[C]) -> (est[E])`` among the Programs, and optionally
 ``<name>_reset`` with the step's signature: the estimator's re-initialisation, which the C step
@@ -25,6 +29,8 @@ from typing import Any
 
 import sympy as sp
 
+from ...estimation.measurements import GROUPS, z_layout
+from ...model.actuators import VIN, M
 from ..program import Program
 from .config import CConfig, CUnit
 from .lower import CBody, lower
@@ -40,13 +46,49 @@ from .render import (
     render,
 )
 
-STEP_ARGS = ("est", "u", "gyro", "accel", "dphi", "valid", "p", "config")
+STEP_ARGS = ("est", "u", "V", "m", "z", "valid", "p", "config")
 STEP_OUTS = ("est_next", "xhat")
 INIT_ARGS = ("x0", "config")
 INIT_OUTS = ("est",)
-#: Bits of the step's ``valid`` argument (C macros ``SBTWR_SAMPLE_*``).
-SAMPLE_BITS = (("IMU", 1, "gyro and accel hold a new sample"),
-               ("ENCODERS", 2, "dphi holds the encoder increments since the last delivered one"))
+#: Bits of the step's ``valid`` argument (C macros ``SBTWR_SAMPLE_*``), from the registry.
+SAMPLE_BITS = tuple((g.name.upper(), g.bit, g.doc) for g in GROUPS)
+
+
+@dataclass(frozen=True)
+class ZEntry:
+    """An entry of z as the templates see it: ``SBTWR_Z_<MACRO>`` its first index."""
+
+    macro: str
+    index: int
+    size: int
+    unit: str
+    doc: str
+
+
+@dataclass(frozen=True)
+class GroupSpec:
+    """A sample group as the templates see it: its bit, its entries of z, whether it reads
+    the motor inputs V and m."""
+
+    name: str
+    bit: int
+    doc: str
+    ranges: tuple[tuple[int, int], ...]  # (first index, size) of each of its z entries
+    motors: bool
+
+
+def z_entries() -> tuple[ZEntry, ...]:
+    """The registry's layout of z."""
+    return tuple(ZEntry(str(r["name"]).upper(), int(r["index"]), int(r["size"]), str(r["unit"]),
+                        str(r["doc"])) for r in z_layout())
+
+
+def group_specs() -> tuple[GroupSpec, ...]:
+    """The registry's sample groups with their entries of z."""
+    rows = z_layout()
+    return tuple(GroupSpec(g.name.upper(), g.bit, g.doc,
+                           tuple((int(r["index"]), int(r["size"])) for r in rows
+                                 if r["group"] == g.name), g.motors) for g in GROUPS)
 
 
 @dataclass(frozen=True)
@@ -155,7 +197,9 @@ def render_estimators(specs: Sequence[EstimatorSpec], config: CConfig, unit: CUn
     sources = ", ".join(dict.fromkeys(e.source for e in specs))
     ctx = {**common_context(config), "unit": unit, "estimators": specs,
            "sources": sources + "; rendered by derive/codegen/c/backend.py",
-           "sample_bits": SAMPLE_BITS}
+           "sample_bits": SAMPLE_BITS, "z_entries": z_entries(), "groups": group_specs(),
+           "n_z": sum(e.size for e in z_entries()), "n_v": len(VIN.symbols),
+           "n_m": len(M.symbols)}
     return {f"{unit.stem}{ext}": render(env, f"estimator{ext}.j2", **ctx)
             for ext in (".h", ".c")}
 
@@ -177,6 +221,11 @@ def manifest(e: EstimatorSpec) -> dict[str, Any]:
         "covariance": {"offset": e.cov_offset, "states": list(e.cov_states),
                        "diagonal": list(e.cov_diagonal)},
         "sample_bits": {name: bit for name, bit, _ in SAMPLE_BITS},
+        "z": {e.macro.lower(): {"index": e.index, "size": e.size} for e in z_entries()},
+        "n_z": sum(e.size for e in z_entries()),
+        "n_v": len(VIN.symbols),
+        "n_m": len(M.symbols),
+        "motor_groups": [g.name for g in group_specs() if g.motors],
         "magic": int(e.magic.rstrip("u"), 16),
         "ops": e.ops,
         "init_ops": e.init_body.ops,

@@ -244,9 +244,10 @@ int main(void)
     sbtwr_real gyro[3];
     sbtwr_real accel[3];
     sbtwr_real dphi[2];
+    sbtwr_real z[SBTWR_N_Z] = { SBTWR_R(0.0) };
     sbtwr_real w[2];
     sbtwr_real drive[2];
-    sbtwr_real V[2];
+    sbtwr_real V[2] = { SBTWR_R(0.0), SBTWR_R(0.0) };
     sbtwr_real duty[2];
     sbtwr_real current[2];
     int32_t counts[2];
@@ -289,7 +290,17 @@ int main(void)
         }
         /* 1. The estimate. u: the wheel torque the motors gave over the last period, as the
          * output stage expected it (tau_expected of the previous period). */
-        status = sbtwr_ekf_step(&estimator, tau_expected, gyro, accel, dphi,
+        /* The measurement vector z: each reading at its SBTWR_Z_* index (the layout of
+         * generated/estimators.json "z"); V (the voltages in effect now) and the motor vector
+         * are read only by a motor group (SBTWR_SAMPLE_MOTORS). */
+        for (uint32_t i = 0u; i < 3u; i++) {
+            z[SBTWR_Z_GYRO + i] = gyro[i];
+            z[SBTWR_Z_ACCEL + i] = accel[i];
+        }
+        for (uint32_t i = 0u; i < 2u; i++) {
+            z[SBTWR_Z_DPHI + i] = dphi[i];
+        }
+        status = sbtwr_ekf_step(&estimator, tau_expected, V, motor, z,
                                 ((imu != 0u) ? SBTWR_SAMPLE_IMU : 0u) | SBTWR_SAMPLE_ENCODERS, x);
         /* 2. The wheel torques. On an error a step writes zero torque (and keeps its state:
          * the estimator's current estimate stays in x). */

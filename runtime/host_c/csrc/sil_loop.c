@@ -58,7 +58,8 @@ typedef struct {
     SIL_EST_STATE es;
 #endif
     sbtwr_real pc[SBTWR_N_PARAMS];
-    double counts_last[SIL_N_WHEEL];
+    double counts_last[SIL_N_COUNTS > 0 ? SIL_N_COUNTS : 1];
+    double m_ctrl[SIL_N_M]; /* the controller's motor model (the drive vector's second part) */
 } sil_side;
 
 static int setup(sil_side *c, const double *x0, const double *pc, const double *gains,
@@ -68,7 +69,7 @@ static int setup(sil_side *c, const double *x0, const double *pc, const double *
     int status, i;
     memset(c, 0, sizeof *c);
 #if SIL_MEASURED
-    for (i = 0; i < SIL_N_WHEEL; ++i) /* phi = 0: the counts of -alpha */
+    for (i = 0; i < SIL_N_COUNTS; ++i) /* phi = 0: the counts of -alpha */
         c->counts_last[i] = floor(-x0[SBTWR_X_alpha] / count_size(consts));
 #else
     (void)x0;
@@ -113,9 +114,25 @@ static int set_params(sil_side *c, const double *pc)
 }
 
 #if SIL_MEASURED
-/* The samples at t_k and the estimate: log gets xhat, gyro, accel, counts; returns the
- * estimator's status (0 for the ideal one). q1: the entry in effect just before t_k, q0 the
- * one before it (their torques' mean over the last period goes to the estimator). */
+/* An entry of the measurement vector z (sil_config.h's SIL_Z_TABLE, from the generated layout):
+ * its first index and size in z, whether it is a counter, its first column in the run's error
+ * row (-1 for a counter), its group's index, its first index among the counts. */
+typedef struct {
+    int first, size, counter, err, group, count;
+} sil_z_entry;
+
+static const sil_z_entry sil_z[] = SIL_Z_TABLE;
+static const int sil_group_col[SIL_N_GROUPS] = SIL_GROUP_COLS; /* valid flag's error column */
+static const unsigned sil_group_bit[SIL_N_GROUPS] = SIL_GROUP_BITS;
+#define SIL_N_ENTRIES ((int)(sizeof sil_z / sizeof sil_z[0]))
+
+/* The samples at t_k and the estimate, generically over z: the ideal readings (sil_sense),
+ * the run's errors added to the non-counter entries, the counters truncated to counts and
+ * their increments since the last delivered counts; log gets xhat and the readings (z with
+ * counts for a counter's increments). Returns the estimator's status (0 for the ideal one).
+ * q1: the entry in effect just before t_k, q0 the one before it (their torques' mean over the
+ * last period goes to the estimator, with q1's voltages and the controller's motor model
+ * drive + SIL_N_M). */
 static int sample_and_estimate(sil_side *c, const double s[SIL_N_S], const double q0[SIL_NQ],
                                const double q1[SIL_NQ], int split, int substeps,
                                const double *p, const double *m, double friction,
@@ -123,36 +140,44 @@ static int sample_and_estimate(sil_side *c, const double s[SIL_N_S], const doubl
                                double *log)
 {
     const double count = count_size(consts);
-    double *gyro = log + SIL_COL_GYRO, *accel = log + SIL_COL_ACCEL;
-    double *counts = log + SIL_COL_COUNTS, wheel[SIL_N_WHEEL];
-    const int enc = err[SIL_SENS_ENC] > 0.5;
-    int i, status = 0;
-    sil_sense(s, q1, p, m, friction, consts + SIL_C_MOUNT, gyro, accel, wheel);
-    for (i = 0; i < SIL_N_GYRO; ++i)
-        gyro[i] += err[SIL_SENS_GYRO + i];
-    for (i = 0; i < SIL_N_ACCEL; ++i)
-        accel[i] += err[SIL_SENS_ACCEL + i];
-    for (i = 0; i < SIL_N_WHEEL; ++i)
-        counts[i] = floor(wheel[i] / count);
+    double reading[SIL_N_Z], z[SIL_N_Z], counts[SIL_N_COUNTS > 0 ? SIL_N_COUNTS : 1];
+    double *logged = log + SIL_COL_READINGS;
+    unsigned mask = 0u;
+    int i, k, status = 0;
+    sil_sense(s, q1, p, m, friction, consts + SIL_C_MOUNT, reading);
+    for (k = 0; k < SIL_N_GROUPS; ++k)
+        mask |= err[sil_group_col[k]] > 0.5 ? sil_group_bit[k] : 0u;
+    for (k = 0; k < SIL_N_ENTRIES; ++k) {
+        const sil_z_entry *e = &sil_z[k];
+        for (i = 0; i < e->size; ++i) {
+            const int j = e->first + i;
+            if (e->counter) {
+                const double cnt = floor(reading[j] / count);
+                counts[e->count + i] = cnt;
+                z[j] = (cnt - c->counts_last[e->count + i]) * count;
+                logged[j] = cnt;
+            } else {
+                z[j] = logged[j] = reading[j] + err[e->err + i];
+            }
+        }
+    }
 #if SIL_HAS_EST
     {
-        const int imu = err[SIL_SENS_IMU] > 0.5;
-        sbtwr_real ul[SBTWR_N_U], gr[SIL_N_GYRO], ar[SIL_N_ACCEL], dpr[SIL_N_WHEEL];
+        sbtwr_real ul[SBTWR_N_U], vr[SIL_EST_N_V], mr[SIL_EST_N_M], zr[SIL_N_Z];
         sbtwr_real xo[SBTWR_N_X];
-        double u_last[SBTWR_N_U], dp[SIL_N_WHEEL];
+        double u_last[SBTWR_N_U];
         for (i = 0; i < (int)SBTWR_N_U; ++i)
             u_last[i] = ((double)split * q0[i] + (double)(substeps - split) * q1[i]) /
                         (double)substeps;
-        for (i = 0; i < SIL_N_WHEEL; ++i)
-            dp[i] = (counts[i] - c->counts_last[i]) * count;
         to_real(ul, u_last, SBTWR_N_U);
-        to_real(gr, gyro, SIL_N_GYRO);
-        to_real(ar, accel, SIL_N_ACCEL);
-        to_real(dpr, dp, SIL_N_WHEEL);
-        status = (int)SIL_EST_STEP(&c->es, ul, gr, ar, dpr,
-                                   (imu ? SBTWR_SAMPLE_IMU : 0u) |
-                                       (enc ? SBTWR_SAMPLE_ENCODERS : 0u),
-                                   xo);
+        to_real(zr, z, SIL_N_Z);
+        memset(vr, 0, sizeof vr);
+        memset(mr, 0, sizeof mr);
+#if SIL_MOTORS
+        to_real(vr, q1 + SBTWR_N_U, SIL_EST_N_V);
+        to_real(mr, c->m_ctrl, SIL_EST_N_M);
+#endif
+        status = (int)SIL_EST_STEP(&c->es, ul, vr, mr, zr, mask, xo);
         if (status == (int)SBTWR_REINIT) /* the estimator re-initialised itself: valid */
             status = 0;
         for (i = 0; i < (int)SBTWR_N_X; ++i)
@@ -164,8 +189,10 @@ static int sample_and_estimate(sil_side *c, const double s[SIL_N_S], const doubl
     (void)substeps;
     memcpy(xh, s, sizeof(double) * SBTWR_N_X);
 #endif
-    if (enc)
-        memcpy(c->counts_last, counts, sizeof c->counts_last);
+    for (k = 0; k < SIL_N_ENTRIES; ++k) /* a delivered counter's counts become the last */
+        if (sil_z[k].counter && (mask & sil_group_bit[sil_z[k].group]) != 0u)
+            for (i = 0; i < sil_z[k].size; ++i)
+                c->counts_last[sil_z[k].count + i] = counts[sil_z[k].count + i];
     memcpy(log + SIL_COL_XHAT, xh, sizeof(double) * SBTWR_N_X);
     return status;
 }
@@ -306,6 +333,9 @@ int sil_run(const double *x0, const double *xhat0, const double *theta0, const d
     status = setup(&c, x0, pc, gains, theta0, xhat0, consts);
     if (status != 0)
         return -(100 + status);
+#if SIL_MOTORS
+    memcpy(c.m_ctrl, drive + SIL_N_M, sizeof c.m_ctrl);
+#endif
     memset(s, 0, sizeof s);
     memcpy(s, x0, sizeof(double) * SBTWR_N_X);
     memset(queue, 0, sizeof queue);

@@ -19,7 +19,8 @@ typedef char sil_sizes_match[(SIL_N_WHEEL == SBTWR_SPIN_RATES_N_PHIDOT &&
                               SIL_N_WHEEL == SBTWR_SENSORS_N_WHEEL &&
                               SIL_N_GYRO == SBTWR_SENSORS_N_GYRO &&
                               SIL_N_ACCEL == SBTWR_SENSORS_N_ACCEL &&
-                              SIL_N_MOUNT == SBTWR_SENSORS_N_MOUNT) ? 1 : -1];
+                              SIL_N_MOUNT == SBTWR_SENSORS_N_MOUNT &&
+                              SIL_N_Z == SBTWR_READINGS_N_READING) ? 1 : -1];
 
 /* The input the plant holds over one RK4 step from s under queue entry q: the torque plus the
  * viscous wheel friction -c w at s (runtime/sim/step.py's friction_torque), or q's voltages. */
@@ -94,12 +95,17 @@ void sil_plant_advance(double s[SIL_N_S], const double q_before[SIL_NQ],
 #if SIL_MEASURED
 void sil_sense(const double s[SIL_N_S], const double q[SIL_NQ], const double p[SBTWR_N_PARAMS],
                const double *m, double friction, const double mount[SIL_N_MOUNT],
-               double gyro[SIL_N_GYRO], double accel[SIL_N_ACCEL], double wheel[SIL_N_WHEEL])
+               double reading[SIL_N_Z])
 {
-    double held[SIL_NQ], sdot[SIL_N_S];
+    double held[SIL_NQ], sdot[SIL_N_S], cur[SIL_N_I];
     held_input(s, q, p, friction, held);
     rate(s, held, p, m, sdot);
-    sbtwr_sensors(s, sdot, p, mount, s + SBTWR_N_X + SIL_N_CUR, gyro, accel, wheel);
+#if SIL_MOTORS
+    sil_currents(s, q + SBTWR_N_U, p, m, cur);
+#else
+    memset(cur, 0, sizeof cur);
+#endif
+    sbtwr_readings(s, sdot, p, mount, s + SBTWR_N_X + SIL_N_CUR, cur, reading);
 }
 #endif
 

@@ -24,12 +24,12 @@ void sil_plant_advance(double s[SIL_N_S], const double q_before[SIL_NQ],
                        const double *m, double dt, int substeps, double friction);
 
 #if SIL_MEASURED
-/* The ideal sensor readings at s under queue entry q in effect (the generated sbtwr_sensors,
- * double, with the state derivative under q): gyro, accel at the mount, the wheel angles
- * relative to the body. */
+/* The ideal readings of the measurement vector z at s under queue entry q in effect (the
+ * generated sbtwr_readings of the measurement registry, double, with the state derivative and
+ * the motor currents under q): z's order, a counter's entry the angle it counts. */
 void sil_sense(const double s[SIL_N_S], const double q[SIL_NQ], const double p[SBTWR_N_PARAMS],
                const double *m, double friction, const double mount[SIL_N_MOUNT],
-               double gyro[SIL_N_GYRO], double accel[SIL_N_ACCEL], double wheel[SIL_N_WHEEL]);
+               double reading[SIL_N_Z]);
 #endif
 
 #if SIL_MOTORS

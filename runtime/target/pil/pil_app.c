@@ -56,15 +56,20 @@ int32_t pil_app_init(const pil_init_block *init)
 static void stage_estimator(const pil_sample *in, pil_output *out)
 {
     const float S = (float)app.cfg.substeps, r = (float)app.cfg.delay_r;
-    float u_last[SBTWR_N_U], dphi[SIL_N_WHEEL], xo[SBTWR_N_X];
+    float u_last[SBTWR_N_U], z[SBTWR_N_Z], xo[SBTWR_N_X];
     uint32_t valid = in->flags & (PIL_IMU | PIL_ENCODERS);
     int i;
     for (i = 0; i < (int)SBTWR_N_U; ++i)
         u_last[i] = (r * app.hist[0][i] + (S - r) * app.hist[1][i]) / S;
+    /* the sample block's readings into the measurement vector z (its layout: SBTWR_Z_*, the
+     * registry's; the block carries the IMU and the encoders, so no motor group is set and
+     * the motor inputs V, m are not read) */
+    memset(z, 0, sizeof z);
+    memcpy(z + SBTWR_Z_GYRO, in->gyro, sizeof in->gyro);
+    memcpy(z + SBTWR_Z_ACCEL, in->accel, sizeof in->accel);
     for (i = 0; i < SIL_N_WHEEL; ++i)
-        dphi[i] = (float)(in->counts[i] - app.counts_last[i]) * app.cfg.count;
-    out->status_est = (int32_t)SIL_EST_STEP(&app.est, u_last, in->gyro, in->accel, dphi,
-                                            valid, xo);
+        z[SBTWR_Z_DPHI + i] = (float)(in->counts[i] - app.counts_last[i]) * app.cfg.count;
+    out->status_est = (int32_t)SIL_EST_STEP(&app.est, u_last, NULL, NULL, z, valid, xo);
     if (out->status_est == 0)
         memcpy(app.xhat, xo, sizeof app.xhat);
     else

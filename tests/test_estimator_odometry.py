@@ -64,7 +64,7 @@ def run(lib: cest.CEstimatorLibrary, p: np.ndarray, rows: np.ndarray, x0: np.nda
     mask = c.valid_mask(True, True)
     x = np.zeros(7)
     for r in rows:
-        status, x = c.step(st, r[0:2], r[2:5], r[5:8], r[8:10], mask)
+        status, x = c.step(st, r[0:2], c.pack(gyro=r[2:5], accel=r[5:8], dphi=r[8:10]), mask)
         assert status == 0
     return x
 

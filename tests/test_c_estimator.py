@@ -11,8 +11,9 @@ from __future__ import annotations
 import c_support
 import numpy as np
 import pytest
-from sbtwr.estimation import estimators
+from sbtwr.estimation import estimators, measurement
 from sbtwr.host_c import estimators as cest
+from sbtwr.robot import motors
 from sbtwr.robot.params import table_i
 
 pytestmark = pytest.mark.tools("cc")  # the generated C, compiled on the host
@@ -66,10 +67,19 @@ def random_inputs(rng: np.random.Generator, est: estimators.Estimator):
     gyro = rng.uniform(-1, 1, 3)
     accel = np.array([rng.uniform(-3, 3), rng.uniform(-1, 1), rng.uniform(8, 11)])
     dphi = rng.uniform(-0.02, 0.02, 2)
-    valid = np.array([float(rng.random() < 0.8), float(rng.random() < 0.8)])
+    # every entry of z (the registry's: the motor currents too) and every group's flag
+    z = est.pack(gyro=gyro, accel=accel, dphi=dphi, current=rng.uniform(-3, 3, 2))
+    valid = (rng.random(len(measurement.groups())) < 0.8).astype(float)
     p = table_i().vector()  # the body perturbed; the rotor entries (p's last two) Table I's
     p[:-2] *= rng.uniform(0.7, 1.3, p.size - 2)
-    return e, u, gyro, accel, dphi, valid, p, cfg
+    V = rng.uniform(-12, 12, 2)  # the voltages and a motor (the hobby robot's, perturbed)
+    m = motors.load("hobby").vector() * rng.uniform(0.7, 1.3, est.function.size1_in(3))
+    return e, u, V, m, z, valid, p, cfg
+
+
+def _mask(c, valid: np.ndarray) -> int:
+    """The C step's bit mask of a CasADi valid vector (the groups in the layout's order)."""
+    return sum(c.bits[g.name.upper()] for g in measurement.groups() if valid[g.index] > 0.5)
 
 
 def _set_est(state: cest.EstState, e: np.ndarray) -> None:
@@ -85,15 +95,13 @@ def _compare(name: str, real: str, libs, seed: int):
     rng = np.random.default_rng(seed)
     R, C = [], []
     for k in range(N):
-        e, u, g, a, d, valid, p, cfg = random_inputs(rng, est)
-        e_next, xhat = est.step(e, u, *est.idle_motors(), est.pack(gyro=g, accel=a, dphi=d),
-                                valid, p, cfg)
+        e, u, V, m, z, valid, p, cfg = random_inputs(rng, est)
+        e_next, xhat = est.step(e, u, V, m, z, valid, p, cfg)
         R.append(np.concatenate([e_next, xhat]))
         st = c.new_state()
         assert c.init(st, p, cfg, e[:7]) == 0
         _set_est(st, e)
-        mask = c.valid_mask(valid[0] > 0.5, valid[1] > 0.5)
-        status, x_out = c.step(st, u, c.pack(gyro=g, accel=a, dphi=d), mask)
+        status, x_out = c.step(st, u, z, _mask(c, valid), V=V, m=m)
         assert status == 0, (k, status)
         C.append(np.concatenate([st.est, x_out]))
     return _fold(est, np.array(R)), _fold(est, np.array(C))
@@ -189,8 +197,10 @@ def test_missing_sample_is_not_read_and_gives_the_prediction(libs, real, name):
         z = c.pack(gyro=g if imu else nan3, accel=a if imu else nan3, dphi=d if enc else nan2)
         status, x_out = c.step(st2, u, z, c.valid_mask(imu, enc))
         assert status == 0
+        flags = np.zeros(len(measurement.groups()))
+        flags[:2] = [float(imu), float(enc)]
         e_ref, x_ref = est.step(e0, u, *est.idle_motors(), est.pack(gyro=g, accel=a, dphi=d),
-                                np.array([float(imu), float(enc)]), p, cfg)
+                                flags, p, cfg)
         tol = 1e-12 if real == "double" else 1e-4
         np.testing.assert_allclose(x_out, x_ref, rtol=tol, atol=tol)
         np.testing.assert_allclose(st2.est, e_ref, rtol=tol, atol=tol * 1e-3)

@@ -102,8 +102,9 @@ def _samples(alpha: float, k: int, count: float) -> tuple[np.ndarray, ...]:
 
 
 def _step(est: estimators.Estimator, e, u, z, p, cfg):
-    """The CasADi step without motors, every group delivered."""
-    return est.step(e, u, *est.idle_motors(), z, np.ones(est.function.size1_in(5)), p, cfg)
+    """The CasADi step without motors, every group delivered that does not read them."""
+    valid = np.array([0.0 if g.motors else 1.0 for g in measurement.groups()])
+    return est.step(e, u, *est.idle_motors(), z, valid, p, cfg)
 
 
 def _indefinite(est: estimators.Estimator, e: np.ndarray) -> np.ndarray:

@@ -22,7 +22,9 @@ def test_ekf_odometry_uses_the_half_track_and_radii_settings() -> None:
     names = [r["name"] for r in layout]
     rng = np.random.default_rng(3)
     args = [rng.normal(size=ekf.size1_in(i)) * 0.3 for i in range(8)]
-    args[5] = np.ones(2)
+    # every sample group delivered but the motor currents (no motor here: m is random)
+    args[5] = np.array([0.0 if g["motors"] else 1.0 for g in
+                        artifacts.load_json("estimators.json")["ekf"]["valid"]])
     args[6][:] = np.abs(args[6]) + 0.05
     args[6][9] = 0.2  # b
     args[7] = np.array([r["default"] for r in layout], dtype=float)

@@ -39,7 +39,7 @@ import sympy as sp
 from ..codegen.program import Arg, Out, Program
 from ..functions import P, X
 from ..model import symbols as s
-from ..model.actuators import CURRENTS
+from ..model.actuators import CURRENTS, VOLTAGES, R_a, algebraic_current
 from ..model.sensor_models import MOUNT, PHI, XDOT, SensorModel
 
 
@@ -88,6 +88,7 @@ class Sample:
 GROUPS: tuple[Group, ...] = (
     Group("imu", 1, "valid_imu", "the IMU's gyro and accel samples"),
     Group("encoders", 2, "valid_enc", "the encoder increments since the last delivered ones"),
+    Group("current", 4, "valid_current", "the two motor currents", motors=True),
 )
 
 #: The entries of z, in order.
@@ -102,6 +103,9 @@ SAMPLES: tuple[Sample, ...] = (
            lambda pl: tuple(pl.sensors.wheel),
            "encoder angle increments since the last delivered sample (the counted angle is "
            "the wheel's relative to the body)"),
+    Sample("current", "current", ("current_r", "current_l"), "A", None, False,
+           lambda pl: tuple(pl.currents),
+           "the motors' currents (the plant's: states, or algebraic with L = 0)"),
 )
 
 
@@ -182,6 +186,16 @@ class Context:
     z: Mapping[str, tuple[sp.Expr, ...]]
     filt: Mapping[str, sp.Symbol]
 
+    def currents(self) -> tuple[sp.Expr, sp.Expr]:
+        """The model's motor currents at the filter's state: ``algebraic_current`` of the
+        applied voltages V and the wheel rates relative to the body (the derived encoders'
+        rates, v +- b omega over R less omega_alpha), with the motor vector m. Its resistance
+        is 1 where the current group is missing, so a step without motors (m = 0) stays
+        finite (the update then has zero gain)."""
+        safe = {R_a: sp.Piecewise((R_a, valid_of("current") > sp.Rational(1, 2)), (1, True))}
+        rel = self.sensors.wheel_rates_relative
+        return tuple(algebraic_current(V, w, safe) for V, w in zip(VOLTAGES, rel, strict=True))
+
 
 @dataclass(frozen=True)
 class Measurement:
@@ -240,6 +254,21 @@ def _enc_d(c: Context) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
     return sp.Integer(0), c.filt["e_d"], q**2 / 24
 
 
+def _cur_m(c: Context) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
+    # the mean of the two currents (informs v and omega_alpha); each sample's variance
+    # noise^2, the mean's noise^2 / 2
+    i_r, i_l = c.currents()
+    z_r, z_l = c.z["current"]
+    return (z_r + z_l) / 2, (i_r + i_l) / 2, c.cfg["current_noise"] ** 2 / 2
+
+
+def _cur_d(c: Context) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
+    # half their difference (informs omega)
+    i_r, i_l = c.currents()
+    z_r, z_l = c.z["current"]
+    return (z_r - z_l) / 2, (i_r - i_l) / 2, c.cfg["current_noise"] ** 2 / 2
+
+
 #: The EKF's measurements, in the order of its sequential updates.
 MEASUREMENTS: tuple[Measurement, ...] = (
     Measurement("gyro_y", "imu", "pitch", ("gyro_noise",), "gyro_range", 25.0, _gyro_y),
@@ -248,6 +277,8 @@ MEASUREMENTS: tuple[Measurement, ...] = (
     Measurement("gyro_z", "imu", "yaw", ("gyro_noise",), "gyro_range", 25.0, _gyro_z),
     Measurement("enc_m", "encoders", "pitch", ("enc_resolution",), None, 25.0, _enc_m),
     Measurement("enc_d", "encoders", "yaw", ("enc_resolution",), None, 25.0, _enc_d),
+    Measurement("current_m", "current", "pitch", ("current_noise",), None, 25.0, _cur_m),
+    Measurement("current_d", "current", "yaw", ("current_noise",), None, 25.0, _cur_d),
 )
 
 #: The gates' settings (config entries of the EKF, after ``derive.model.symbols.EKF_SETTINGS``).

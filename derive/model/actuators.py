@@ -303,8 +303,8 @@ def motor_dynamics_programs(kinematics: sp.Matrix, rates: tuple[sp.Expr, sp.Expr
                   doc="robot with DC motors and gearboxes, currents as states (inductance > 0)",
                   **program)
     # L = 0: the currents are algebraic.
-    static = [(ia, (va - k_e * N_g * w) / R_a) for ia, va, w in zip(_ia, _Va, WHEEL_RATES,
-                                                                     strict=True)]
+    static = [(ia, algebraic_current(va, w)) for ia, va, w in zip(_ia, _Va, WHEEL_RATES,
+                                                                   strict=True)]
     mech_steps0, nud0 = mechanics(_ia)
     dyn0 = Program(f"dynamics_motors_l0{suffix}", (X, VIN, P, M, *extra),
                    (Out("xdot", sp.Matrix.vstack(kinematics, nud0),
@@ -314,6 +314,16 @@ def motor_dynamics_programs(kinematics: sp.Matrix, rates: tuple[sp.Expr, sp.Expr
                    doc="robot with DC motors and gearboxes, inductance neglected (first order)",
                    **program)
     return dyn, dyn0
+
+
+def algebraic_current(V: sp.Expr, w: sp.Expr, m: dict[sp.Symbol, sp.Expr] | None = None
+                      ) -> sp.Expr:
+    """The motor current with the inductance neglected, i = (V - k_e N w) / R_a (derived:
+    L di/dt = V - R_a i - k_e N w at L = 0), at the applied voltage V and the
+    wheel's rate relative to the body w; ``m`` replaces motor symbols (the estimator's guarded
+    ones)."""
+    i = (V - k_e * N_g * w) / R_a
+    return i if m is None else i.xreplace(m)
 
 
 def wheel_torque_steps(currents: tuple[sp.Expr, sp.Expr]

@@ -360,6 +360,9 @@ EKF_SETTINGS: tuple[Gain, ...] = (
              "steps in a row with a rejected sample after which the EKF re-initialises "
              "itself (derive/estimation/robust.py)"),
     *ODOMETRY_SETTINGS,
+    _setting("current_noise", 0.01, "A", DIMLESS,
+             "standard deviation per sample of each motor current measurement ([sensors] "
+             "current.noise)"),
 )
 
 # The complementary filter (derive/estimation/filters.py): fixed time constants and bandwidths.

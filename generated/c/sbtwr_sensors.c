@@ -61,14 +61,15 @@ void sbtwr_spin_rates(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real 
     phidot[1] = (cse0 * x_5) - cse1;
 }
 
-void sbtwr_readings(const sbtwr_real x[7], const sbtwr_real xdot[7], const sbtwr_real p[13], const sbtwr_real mount[3], const sbtwr_real phi[2], const sbtwr_real i[2], sbtwr_real reading[8])
+void sbtwr_readings(const sbtwr_real x[7], const sbtwr_real xdot[7], const sbtwr_real p[13], const sbtwr_real mount[3], const sbtwr_real phi[2], const sbtwr_real i[2], sbtwr_real reading[10])
 {
-    (void)i; /* no output depends on it */
     const sbtwr_real x_4 = x[4];
     reading[1] = x_4;
     const sbtwr_real x_3 = x[3];
     reading[6] = phi[0] - x_3;
     reading[7] = phi[1] - x_3;
+    reading[8] = i[0];
+    reading[9] = i[1];
     const sbtwr_real cse0 = SBTWR_SIN(x_3);
     const sbtwr_real x_6 = x[6];
     const sbtwr_real cse1 = cse0 * x_6;

@@ -70,7 +70,7 @@ void sbtwr_spin_rates(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real 
  *   mount[3]: IMU position in the body frame from the axle midpoint [m_x, m_y, m_z] (m)
  *   phi[2]: absolute wheel angles [phi_r, phi_l] (rad), integrated from spin_rates
  *   i[2]: the motors' currents [i_r, i_l] (A); 0 without motors
- *   -> reading[8] (8x1): ideal readings in the order of z [gyro_x, gyro_y, gyro_z, accel_x, accel_y, accel_z, dphi_r, dphi_l]; a counter's entry is the angle it counts (rad)
+ *   -> reading[10] (10x1): ideal readings in the order of z [gyro_x, gyro_y, gyro_z, accel_x, accel_y, accel_z, dphi_r, dphi_l, current_r, current_l]; a counter's entry is the angle it counts (rad)
  */
 #define SBTWR_READINGS_N_X 7u
 #define SBTWR_READINGS_N_XDOT 7u
@@ -78,8 +78,8 @@ void sbtwr_spin_rates(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real 
 #define SBTWR_READINGS_N_MOUNT 3u
 #define SBTWR_READINGS_N_PHI 2u
 #define SBTWR_READINGS_N_I 2u
-#define SBTWR_READINGS_N_READING 8u
-void sbtwr_readings(const sbtwr_real x[7], const sbtwr_real xdot[7], const sbtwr_real p[13], const sbtwr_real mount[3], const sbtwr_real phi[2], const sbtwr_real i[2], sbtwr_real reading[8]);
+#define SBTWR_READINGS_N_READING 10u
+void sbtwr_readings(const sbtwr_real x[7], const sbtwr_real xdot[7], const sbtwr_real p[13], const sbtwr_real mount[3], const sbtwr_real phi[2], const sbtwr_real i[2], sbtwr_real reading[10]);
 
 #ifdef __cplusplus
 }

@@ -53,6 +53,8 @@ class Estimator:
                         gyro_noise=max(imu.gyro_noise, floor),
                         accel_noise=max(imu.accel_noise, floor),
                         enc_resolution=spec.encoders.resolution)
+            if spec.current is not None and "current_noise" in vals:
+                vals["current_noise"] = max(spec.current.noise, floor)
         if dt is not None:
             vals["dt"] = dt
         for k, v in (overrides or {}).items():

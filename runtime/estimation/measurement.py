@@ -8,8 +8,8 @@ table read instead of naming a sensor.
   is the angle it counts);
 * a sample group (``GroupEntry``): its bit of the C step's mask and its index in the CasADi
   step's ``valid`` vector;
-* the per-period sensor-error table (``error_columns``): the additive error of every entry
-  that is not a counter, in z's order, then one valid flag per group.
+* the per-period sensor-error table (``error_columns``): per group, the additive error of
+  each of its entries that is not a counter, then the group's valid flag.
 """
 
 from __future__ import annotations
@@ -77,14 +77,16 @@ def entry(name: str) -> ZEntry:
 
 @cache
 def error_columns() -> dict[str, slice]:
-    """The columns of the sensor-error table (module docstring): each non-counter entry by its
-    name, then ``valid_<group>`` for each group."""
+    """The columns of the sensor-error table (module docstring), group after group in the
+    registry's order: the group's non-counter entries of z by name, then its flag
+    ``valid_<group>``. (A group added to the registry appends its columns, so the table of the
+    groups before it keeps its layout and its random draws.)"""
     out, k = {}, 0
-    for e in z_entries():
-        if not e.counter:
-            out[e.name] = slice(k, k + e.size)
-            k += e.size
     for g in groups():
+        for e in z_entries():
+            if e.group == g.name and not e.counter:
+                out[e.name] = slice(k, k + e.size)
+                k += e.size
         out[f"valid_{g.name}"] = slice(k, k + 1)
         k += 1
     return out

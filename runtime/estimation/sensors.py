@@ -8,6 +8,7 @@ seed = 1                     # of the noise, bias walks and dropouts (one run = 
 imu = { mount = [0.0, 0.0, 0.10], gyro_noise = 8.7e-5, gyro_bias = [0.01, -0.005, 0.008],
         accel_noise = 3.9e-3, accel_bias = [0.05, -0.03, 0.02] }
 encoders = { counts_per_rev = 2048 }
+current = { noise = 0.01 }   # optional: the motors' currents (voltage output only)
 log = false                  # true: sbtwr simulate writes sensor_log.csv (sbtwr.identify.logs)
 [estimator]                  # optional: with [sensors] and no [estimator], "ekf" runs
 kind = "ekf"                 # ekf | cf | ideal (the true state, sampled with the delay)
@@ -32,6 +33,9 @@ Units and meaning (SI):
   whole number of control periods).
 * ``encoders.counts_per_rev``: each encoder reads the wheel's angle relative to the body
   quantised by truncation to counts, floor(angle counts_per_rev / (2 pi)).
+* ``current.noise`` [A]: the standard deviation per sample of each motor's current
+  measurement (``current_r``, ``current_l``: the plant's currents plus white noise); absent: no
+  current sensor (the group's valid flag is off). Needs ``controller.output = "voltage"``.
 
 Defaults are those of an MPU-6050-class IMU (gyro 0.005 deg/s/sqrt(Hz), accelerometer
 400 ug/sqrt(Hz)) 10 cm up the body, and 2048-count encoders. The sections are ``schema``
@@ -90,6 +94,13 @@ def count_resolution(counts_per_rev: Any) -> Any:
 
 
 @dataclass(frozen=True)
+class CurrentSpec:
+    """The motors' current sensors (one per motor)."""
+
+    noise: float = 0.01  # standard deviation per sample [A]
+
+
+@dataclass(frozen=True)
 class SensorSpec:
     """A validated ``[sensors]`` section."""
 
@@ -98,6 +109,7 @@ class SensorSpec:
     imu: ImuSpec = field(default_factory=ImuSpec)
     encoders: EncoderSpec = field(default_factory=EncoderSpec)
     log: bool = False  # sbtwr simulate writes sensor_log.csv
+    current: CurrentSpec | None = None  # None: no current sensor
 
     def delay_steps(self, h: float) -> int:
         """The delay in plant steps of ``h`` seconds [s]; ValueError (the reason, to be prefixed
@@ -115,10 +127,10 @@ class SensorErrors:
     """The random part of one run's sensor readings, one row per control period k.
 
     ``table`` (n, ``measurement.n_errors()``) holds, in the layout of
-    ``sbtwr.estimation.measurement.error_columns`` (the generated z), the additive error of
-    every non-counter entry of z (bias + white noise: gyro(3), accel(3), ...) and then one
-    valid flag per sample group (1.0 where the group's sample arrives, 0.0 where it is
-    missing); the properties are views of it.
+    ``sbtwr.estimation.measurement.error_columns`` (the generated z), per sample group the
+    additive error of its non-counter entries (bias + white noise: gyro(3), accel(3)) and its
+    valid flag (1.0 where the group's sample arrives, 0.0 where it is missing): [gyro, accel,
+    valid_imu, valid_encoders, current, valid_current]; the properties are views of it.
     """
 
     table: np.ndarray
@@ -153,20 +165,18 @@ def _channels(spec: SensorSpec, dt: float) -> dict[str, tuple[float, Any, float]
     """Per non-counter entry of z: (standard deviation per sample, initial bias, bias walk
     density) from the spec; an entry absent here has no error (a sensor the spec lacks)."""
     imu = spec.imu
-    return {"gyro": (imu.gyro_noise / math.sqrt(dt), imu.gyro_bias, imu.gyro_bias_walk),
-            "accel": (imu.accel_noise / math.sqrt(dt), imu.accel_bias, imu.accel_bias_walk)}
+    out = {"gyro": (imu.gyro_noise / math.sqrt(dt), imu.gyro_bias, imu.gyro_bias_walk),
+           "accel": (imu.accel_noise / math.sqrt(dt), imu.accel_bias, imu.accel_bias_walk)}
+    if spec.current is not None:
+        out["current"] = (spec.current.noise, 0.0, 0.0)
+    return out
 
 
 def _dropouts(spec: SensorSpec) -> dict[str, float | None]:
     """Per sample group: its dropout probability, or None if the spec has no such sensor
     (its flag is then 0: never delivered)."""
-    return {"imu": spec.imu.dropout, "encoders": spec.encoders.dropout}
-
-
-#: The order of the random draws: these first (the order of the first sensors, so that a
-#: sensor added to the registry leaves the draws of every existing scenario as they were),
-#: then every other column in the table's order.
-_FIRST_DRAWS = ("gyro", "accel", "valid_imu", "valid_encoders")
+    return {"imu": spec.imu.dropout, "encoders": spec.encoders.dropout,
+            "current": None if spec.current is None else 0.0}
 
 
 def draw_errors(spec: SensorSpec, n: int, dt: float) -> SensorErrors:
@@ -179,9 +189,9 @@ def draw_errors(spec: SensorSpec, n: int, dt: float) -> SensorErrors:
     cols = measurement.error_columns()
     table = np.zeros((n, measurement.n_errors()))
     channels, dropouts = _channels(spec, dt), _dropouts(spec)
-    order = [*(k for k in _FIRST_DRAWS if k in cols), *(k for k in cols if k not in
-                                                         _FIRST_DRAWS)]
-    for key in order:
+    # drawn in the table's order: a group added to the registry draws after the others, so
+    # the draws of every existing scenario stay as they were
+    for key in cols:
         out = table[:, cols[key]]
         if key.startswith("valid_"):
             dropout = dropouts.get(key.removeprefix("valid_"))
@@ -261,6 +271,10 @@ def sensors_spec() -> Table:
                                           "the body is truncated to counts"),
             "dropout": Number(default=de.dropout, ge=0.0, lt=1.0, help=dropout),
         }, help="the two wheel encoders (on the motors)"),
+        "current": Table({
+            "noise": Number("A", default=CurrentSpec().noise, ge=0.0,
+                            help="standard deviation per sample of each motor current"),
+        }, default=None, help="the motors' current sensors (voltage output only); absent: none"),
         "log": Boolean(default=False, help="sbtwr simulate writes sensor_log.csv (the log "
                        "sbtwr identify reads) in the results folder"),
     }, default=None, help="sensor errors and delay; absent: the controller sees the true state")
@@ -288,7 +302,9 @@ def build(section: Mapping[str, Any] | None) -> SensorSpec | None:
                     accel_bias=imu["accel_bias"], gyro_bias_walk=imu["gyro_bias_walk"],
                     accel_bias_walk=imu["accel_bias_walk"], dropout=imu["dropout"]),
         encoders=EncoderSpec(counts_per_rev=enc["counts_per_rev"], dropout=enc["dropout"]),
-        log=bool(section.get("log", False)))
+        log=bool(section.get("log", False)),
+        current=None if section.get("current") is None else CurrentSpec(
+            noise=section["current"]["noise"]))
 
 
 def estimator_kind(section: Mapping[str, Any] | None, sensors: SensorSpec | None,
@@ -314,3 +330,19 @@ def check_delay(spec: SensorSpec | None, dt: float, substeps: int, loc: Loc) -> 
         spec.delay_steps(dt / substeps)
     except ValueError as err:
         raise loc.error(spec.delay, str(err)) from None
+
+
+def check_current(spec: SensorSpec | None, voltage: bool, loc: Loc) -> None:
+    """A current sensor needs motors (voltage output): error at ``loc``
+    (``sensors.current``)."""
+    if spec is not None and spec.current is not None and not voltage:
+        raise loc.error({"noise": spec.current.noise}, "a current sensor needs motors: "
+                        "controller.output = 'voltage' (or no [sensors] current)")
+
+
+def check_section(spec: SensorSpec | None, dt: float, substeps: int, voltage: bool,
+                  loc: Loc) -> None:
+    """The checks of a [sensors] section against the simulation (``check_delay``,
+    ``check_current``; ``loc`` is ``sensors``)."""
+    check_delay(spec, dt, substeps, loc.child("delay"))
+    check_current(spec, voltage, loc.child("current"))

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..core.errors import InputError, describe
 from ..estimation.sensors import draw_errors
+from ..sim.result import reading_names
 from .simlog import applied_drive, currents_at_rows
 
 IMU_COLUMNS = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
@@ -297,5 +298,9 @@ def from_result(res: Any) -> SensorLog:
     enc = np.where(err.enc_valid[:, None] > 0.5, rd[:, 6:8], np.nan)
     drive, kind = applied_drive(res, steps)
     current = currents_at_rows(res, drive) if kind == "voltage" else None
+    if spec.current is not None:  # a current sensor: its readings (noise included)
+        names = [nm for nm, _ in reading_names()]
+        cols = [names.index(c) for c in ("current_r", "current_l")]
+        current = np.where(err.column("valid_current")[:, None] > 0.5, rd[:, cols], np.nan)
     return SensorLog(t=res.t[:n].copy(), imu=imu, enc=enc, drive=drive, drive_kind=kind,
                      current=current, source=f"{res.name} (simulated)")

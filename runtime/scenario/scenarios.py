@@ -362,7 +362,7 @@ def _build(doc: dict[str, Any], origins: dict[str, str], source: str,
     _check_steps(s["duration"], sim.dt, root,
                  "dt" if dt_given and not changed_duration else "duration")
     sensors = sensing.build(s["sensors"])
-    sensing.check_delay(sensors, sim.dt, sim.substeps, root.child("sensors").child("delay"))
+    sensing.check_section(sensors, sim.dt, sim.substeps, sim.voltage, root.child("sensors"))
     estimator = sensing.estimator_kind(s["estimator"], sensors,
                                        root.child("estimator").child("kind"))
     if sensors is None:

@@ -91,6 +91,7 @@ def parameters_payload() -> dict[str, Any]:
         "parameters": [
             {"index": i, "name": p.name, "symbol": str(p.symbol), "unit": p.unit,
              "value": p.value, "positive": p.positive, "nonnegative": p.nonnegative,
+             "nonzero": p.nonzero,
              "description": p.description, "source": p.source}
             for i, p in enumerate(s.PARAMS)
         ],

@@ -87,11 +87,12 @@ def test_rotor_cross_term(motor_model):
 
 def test_torque_input_model_when_motor_terms_vanish(model, programs):
     """Symbolic: with J_m = 0 the mechanical rows of dynamics_motors are form (2) of the
-    torque-input model driven by u = N k_t i - tau_f (friction kept as an opaque symbol)."""
+    torque-input model driven by u = |N| k_t i - tau_f (friction kept as an opaque symbol;
+    |N|: the wheel-side convention, derive.model.actuators.N_e)."""
     prog = programs["dynamics_motors"]
     tf = tuple(sym for sym, _ in prog.steps if str(sym) in ("tauf_r", "tauf_l"))
     (xdot,) = inline_except(prog, set(tf))
-    u = sp.Matrix([act.N_g * act.k_t * act.i_r - tf[0], act.N_g * act.k_t * act.i_l - tf[1]])
+    u = sp.Matrix([act.N_e * act.k_t * act.i_r - tf[0], act.N_e * act.k_t * act.i_l - tf[1]])
     torque = model.f + model.g * u
     for k in range(7):
         assert is_zero_symbolic((xdot[k] - torque[k]).xreplace({act.J_m: 0})), k

@@ -115,7 +115,8 @@ def test_output_stage_refuses_bad_parameters_and_inputs(lib):
     st, out = _call(lib, "sbtwr_output_stage", (tau, w, p, m, drive), [2, 2, 2, 2])
     assert st == status["SBTWR_OK"] and np.all(np.isfinite(np.concatenate(out)))
     for arg, k, bad, want in ((2, 3, 0.0, "SBTWR_ERR_PARAM"),        # R = 0
-                              (2, 12, -1.0, "SBTWR_ERR_PARAM"),      # gear_ratio < 0
+                              (2, 12, 0.0, "SBTWR_ERR_PARAM"),       # gear_ratio = 0
+                              (2, 12, -0.0, "SBTWR_ERR_PARAM"),      # (any sign but 0)
                               (3, 0, 0.0, "SBTWR_ERR_PARAM"),        # resistance = 0
                               (3, 1, np.nan, "SBTWR_ERR_PARAM"),
                               (0, 1, np.inf, "SBTWR_ERR_INPUT"),

@@ -144,7 +144,7 @@ def test_defaults_and_layout():
 
 @pytest.mark.parametrize(("change", "needle"), [
     ({"resistance": -1.0}, "motors.resistance = -1.0: must be a number > 0 [ohm]"),
-    ({"gear_ratio": 0}, "motors.gear_ratio = 0: must be a number > 0"),
+    ({"gear_ratio": 0}, "motors.gear_ratio = 0: must be a number != 0"),
     ({"viscous": -0.1}, "motors.viscous = -0.1: must be a number >= 0 [N m s/rad]"),
     ({"inductance": True}, "motors.inductance = True: must be a number >= 0 [H]"),
     ({"current_max": "3 A"}, "motors.current_max = '3 A': must be a number > 0 [A]"),

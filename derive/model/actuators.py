@@ -125,6 +125,14 @@ MOTOR_PARAMS: tuple[MotorParam, ...] = (
 MOTOR_SYMBOLS: tuple[sp.Symbol, ...] = tuple(mp.symbol for mp in MOTOR_PARAMS)
 R_a, k_t, k_e, L_a, V_max, i_max, c_v, c_c, w_s = MOTOR_SYMBOLS
 J_m, N_g = s.J_m, s.N_g
+#: The gear factor of the electrical model, |N| (derived, issue #18 item 10): signs are defined
+#: at the wheel, so a gearbox that turns the rotor against the wheel (N < 0, an odd number of
+#: external meshes) has its motor wired the other way round: the rotor's torque is
+#: tau_m = sign(N) k_t i, the wheel's N tau_m = |N| k_t i, and the back-EMF of the rotor's rate
+#: relative to the body N w is k_e sign(N) N w = k_e |N| w. A positive voltage and current then
+#: drive forward whatever the gearbox; the mechanics keep the signed N (the rotor's absolute
+#: rate alpha_dot + N w, its kinetic energy and its coupling with the body's pitch rate).
+N_e = sp.Abs(N_g)
 
 #: The [motors] table of a parameter file (issue #11), in the issue's order: key -> the vector
 #: it fills ("m" the motor vector, "p" the parameter vector) and its [motors] default (None:
@@ -274,7 +282,7 @@ def power_terms(currents: tuple[sp.Expr, sp.Expr], voltages: tuple[sp.Expr, sp.E
         sp.Add(*(v * i for i, v, _, _ in pairs)),
         sp.Add(*(R_a * i**2 for i, _, _, _ in pairs)),
         sp.Add(*(tf * w for _, _, w, tf in pairs)),
-        sp.Add(*((k_e - k_t) * N_g * w * i for i, _, w, _ in pairs)),
+        sp.Add(*((k_e - k_t) * N_e * w * i for i, _, w, _ in pairs)),
     ])
 
 
@@ -293,7 +301,7 @@ def motor_dynamics_programs(kinematics: sp.Matrix, rates: tuple[sp.Expr, sp.Expr
     common = _common_steps(rates)
     # L > 0: the currents are states.
     mech_steps, nud = mechanics(CURRENTS)
-    di = sp.Matrix([(va - R_a * i - k_e * N_g * w) / L_a
+    di = sp.Matrix([(va - R_a * i - k_e * N_e * w) / L_a
                     for va, i, w in zip(_Va, CURRENTS, WHEEL_RATES, strict=True)])
     xdot = sp.Matrix.vstack(kinematics, nud, di)
     dyn = Program(f"dynamics_motors{suffix}", (XM, VIN, P, M, *extra),
@@ -318,18 +326,18 @@ def motor_dynamics_programs(kinematics: sp.Matrix, rates: tuple[sp.Expr, sp.Expr
 
 def algebraic_current(V: sp.Expr, w: sp.Expr, m: dict[sp.Symbol, sp.Expr] | None = None
                       ) -> sp.Expr:
-    """The motor current with the inductance neglected, i = (V - k_e N w) / R_a (derived:
-    L di/dt = V - R_a i - k_e N w at L = 0), at the applied voltage V and the
+    """The motor current with the inductance neglected, i = (V - k_e |N| w) / R_a (derived:
+    L di/dt = V - R_a i - k_e |N| w at L = 0, ``N_e``), at the applied voltage V and the
     wheel's rate relative to the body w; ``m`` replaces motor symbols (the estimator's guarded
     ones)."""
-    i = (V - k_e * N_g * w) / R_a
+    i = (V - k_e * N_e * w) / R_a
     return i if m is None else i.xreplace(m)
 
 
 def wheel_torque_steps(currents: tuple[sp.Expr, sp.Expr]
                        ) -> tuple[list[tuple[sp.Symbol, sp.Expr]], sp.Matrix]:
     """Steps of the wheel torques N k_t i - tau_f and their symbols [tau_w_r, tau_w_l]."""
-    steps = [(tw, N_g * k_t * i - tf) for tw, i, tf in zip(_tw, currents, _tf, strict=True)]
+    steps = [(tw, N_e * k_t * i - tf) for tw, i, tf in zip(_tw, currents, _tf, strict=True)]
     return steps, sp.Matrix(_tw)
 
 
@@ -399,13 +407,13 @@ def output_stage_program() -> Program:
     for tau, w, ir, ic, vc, ie in zip((tau_cr, tau_cl), (w_mr, w_ml), _i_req, _i_cmd, _V_cmd,
                                       _i_exp, strict=True):
         steps += [
-            (ir, (tau + fric_comp * friction(w)) / (N_g * k_t)),
+            (ir, (tau + fric_comp * friction(w)) / (N_e * k_t)),
             (ic, Clip(ir, -i_max, i_max)),
-            (vc, Clip(R_a * ic + k_e * N_g * w, -_V_lim, _V_lim)),
-            (ie, (vc - k_e * N_g * w) / R_a),
+            (vc, Clip(R_a * ic + k_e * N_e * w, -_V_lim, _V_lim)),
+            (ie, (vc - k_e * N_e * w) / R_a),
         ]
         outs_i.append(ie)
-        outs_tau.append(N_g * k_t * ie - friction(w))
+        outs_tau.append(N_e * k_t * ie - friction(w))
     duty = [sp.Piecewise((vc / supply, supply > 0), (0, True)) for vc in _V_cmd]
     return Program(
         "output_stage", (TAU_CMD, W_MEAS, P, M, DRIVE),
@@ -473,7 +481,7 @@ def audit_motors(mm: MotorModel, model: Model, model_f: sp.Matrix, model_g: sp.M
     points = _random_points(rng, n_points)
     (xdot,) = _inline(progs["dynamics_motors"])
     rel = mm.plain.wheel_rates_relative
-    u = sp.Matrix([N_g * k_t * i - friction(w) for i, w in zip(CURRENTS, rel, strict=True)])
+    u = sp.Matrix([N_e * k_t * i - friction(w) for i, w in zip(CURRENTS, rel, strict=True)])
     torque_model = model_f + model_g * u
     diff_torque = [(xdot[k] - torque_model[k]).xreplace({J_m: 0}) for k in range(7)]
     (E,) = _inline(progs["energy_motors"])
@@ -528,7 +536,8 @@ def _table_records() -> list[dict[str, object]]:
         else:
             pp = by_p[name]
             unit, desc = pp.unit, pp.description
-            constraint = "nonnegative" if pp.nonnegative else "positive"
+            constraint = ("nonnegative" if pp.nonnegative else "nonzero" if pp.nonzero
+                          else "positive")
             index = s.PARAMS.index(pp)
         out.append({"name": name, "vector": vector, "index": index, "unit": unit,
                     "constraint": constraint, "default": default, "description": desc})

@@ -45,9 +45,15 @@ class Param:
 
     @property
     def positive(self) -> bool:
-        """Must be > 0 (masses, lengths, inertias, g, the gear ratio); c_z may take any sign,
-        the rotor inertia may be 0 (``nonnegative``)."""
-        return self.name not in ("cz", "rotor_inertia")
+        """Must be > 0 (masses, lengths, inertias, g); c_z may take any sign, the rotor
+        inertia may be 0 (``nonnegative``), the gear ratio any sign but 0 (``nonzero``)."""
+        return self.name not in ("cz", "rotor_inertia", "gear_ratio")
+
+    @property
+    def nonzero(self) -> bool:
+        """Must be != 0: the gear ratio (negative: the rotor turns against the wheel, issue #18
+        item 10; derive.model.actuators' N_e)."""
+        return self.name == "gear_ratio"
 
     @property
     def nonnegative(self) -> bool:
@@ -57,7 +63,8 @@ class Param:
 
 def _p(name: str, latex: str, unit: str, value: float, dim: Dim, description: str,
        source: str = "Table I") -> Param:
-    assumptions = {"nonnegative": True} if name == "rotor_inertia" else {"positive": True}
+    assumptions = ({"nonnegative": True} if name == "rotor_inertia" else
+                   {"real": True, "nonzero": True} if name == "gear_ratio" else {"positive": True})
     return Param(name, sp.Symbol(latex, **assumptions), unit, value, dim, description, source)
 
 
@@ -81,7 +88,8 @@ PARAMS: tuple[Param, ...] = (
        "spin inertia of each motor's rotor, motor side (0: no rotors, the paper's model)",
        "ours: [motors] rotor_inertia; 0 = the paper"),
     _p("gear_ratio", "N", "1", 1.0, DIMLESS,
-       "rotor turns per wheel turn relative to the body (matters only with a rotor inertia)",
+       "rotor turns per wheel turn relative to the body, negative if the rotor turns against "
+       "the wheel (its sign matters only with a rotor inertia)",
        "ours: [motors] gear_ratio; 1 = direct drive"),
 )
 

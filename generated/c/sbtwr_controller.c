@@ -330,7 +330,7 @@ static _Bool sbtwr_smc_prepare(const sbtwr_real p[SBTWR_N_PARAMS],
     bad |= sbtwr_nonfinite(pre[5]);
     const sbtwr_real p_12 = p[12];
     const sbtwr_real cse2 = cse0 * (p_12 * p_12);
-    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_11 * p_12);
+    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_12 * p_11);
     pre[10] = m_11;
     bad |= sbtwr_nonfinite(pre[10]);
     const sbtwr_real cse3 = SBTWR_R(2.0) * p[8];
@@ -354,7 +354,7 @@ static _Bool sbtwr_smc_prepare(const sbtwr_real p[SBTWR_N_PARAMS],
     pre[8] = cse8 * p[10];
     bad |= sbtwr_nonfinite(pre[8]);
     const sbtwr_real cse9 = SBTWR_R(1.0) / p_3;
-    pre[4] = (SBTWR_R(2.0) * cse9 * p_11 * p_12) - (cse2 * cse9);
+    pre[4] = (SBTWR_R(2.0) * cse9 * p_12 * p_11) - (cse2 * cse9);
     bad |= sbtwr_nonfinite(pre[4]);
     pre[11] = cse9;
     bad |= sbtwr_nonfinite(pre[11]);
@@ -2219,7 +2219,7 @@ static _Bool sbtwr_fbfn_prepare(const sbtwr_real p[SBTWR_N_PARAMS],
     bad |= sbtwr_nonfinite(pre[5]);
     const sbtwr_real p_12 = p[12];
     const sbtwr_real cse2 = cse0 * (p_12 * p_12);
-    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_11 * p_12);
+    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_12 * p_11);
     pre[10] = m_11;
     bad |= sbtwr_nonfinite(pre[10]);
     const sbtwr_real cse3 = SBTWR_R(2.0) * p[8];
@@ -2243,7 +2243,7 @@ static _Bool sbtwr_fbfn_prepare(const sbtwr_real p[SBTWR_N_PARAMS],
     pre[8] = cse8 * p[10];
     bad |= sbtwr_nonfinite(pre[8]);
     const sbtwr_real cse9 = SBTWR_R(1.0) / p_3;
-    pre[4] = (SBTWR_R(2.0) * cse9 * p_11 * p_12) - (cse2 * cse9);
+    pre[4] = (SBTWR_R(2.0) * cse9 * p_12 * p_11) - (cse2 * cse9);
     bad |= sbtwr_nonfinite(pre[4]);
     pre[11] = cse9;
     bad |= sbtwr_nonfinite(pre[11]);

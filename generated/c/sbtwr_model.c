@@ -35,7 +35,7 @@ void sbtwr_model_dynamics(const sbtwr_real x[7], const sbtwr_real u[2], const sb
     const sbtwr_real cse1 = p_7 * (p_4 * p_4);
     const sbtwr_real p_12 = p[12];
     const sbtwr_real cse2 = cse0 * (p_12 * p_12);
-    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_11 * p_12);
+    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_12 * p_11);
     const sbtwr_real x_3 = x[3];
     const sbtwr_real cse3 = SBTWR_COS(x_3);
     const sbtwr_real cse4 = p_7 * p_4;
@@ -90,7 +90,7 @@ void sbtwr_model_f(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real f[7
     const sbtwr_real cse1 = p_7 * (p_4 * p_4);
     const sbtwr_real p_12 = p[12];
     const sbtwr_real cse2 = cse0 * (p_12 * p_12);
-    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_11 * p_12);
+    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_12 * p_11);
     const sbtwr_real x_3 = x[3];
     const sbtwr_real cse3 = SBTWR_COS(x_3);
     const sbtwr_real cse4 = p_7 * p_4;
@@ -138,7 +138,7 @@ void sbtwr_model_g(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real g[1
     const sbtwr_real cse1 = p_7 * (p_4 * p_4);
     const sbtwr_real p_12 = p[12];
     const sbtwr_real cse2 = cse0 * (p_12 * p_12);
-    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_11 * p_12);
+    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_12 * p_11);
     const sbtwr_real p_3 = p[3];
     const sbtwr_real cse3 = SBTWR_R(1.0) / p_3;
     const sbtwr_real x_3 = x[3];
@@ -212,7 +212,7 @@ void sbtwr_model_decoupled(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_
     const sbtwr_real cse1 = p_7 * (p_4 * p_4);
     const sbtwr_real p_12 = p[12];
     const sbtwr_real cse2 = cse0 * (p_12 * p_12);
-    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_11 * p_12);
+    const sbtwr_real m_11 = cse0 + cse1 + cse2 + p[1] - (SBTWR_R(4.0) * p_12 * p_11);
     const sbtwr_real x_3 = x[3];
     const sbtwr_real cse3 = SBTWR_COS(x_3);
     const sbtwr_real cse4 = p_7 * p_4;

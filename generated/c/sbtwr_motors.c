@@ -8,11 +8,11 @@
  * to derive.codegen.c_backend, the 'power_motors' Program given to derive.codegen.c_backend;
  * rendered by derive/codegen/c/backend.py. Do not edit.
  * Operations after CSE (+ - * / and function calls, per call):
- *   sbtwr_motors_dynamics_motors 154
- *   sbtwr_motors_dynamics_motors_l0 150
+ *   sbtwr_motors_dynamics_motors 155
+ *   sbtwr_motors_dynamics_motors_l0 151
  *   sbtwr_motors_wheel_rates 8
  *   sbtwr_motors_energy_motors 78
- *   sbtwr_motors_power_motors 39
+ *   sbtwr_motors_power_motors 40
  *
  * The arithmetic is printed by derive/codegen/c/printer.py after sympy.cse (c_lower.py).
  */
@@ -47,53 +47,54 @@ void sbtwr_motors_dynamics_motors(const sbtwr_real x[9], const sbtwr_real V[2], 
     const sbtwr_real tauf_r = (w_r * m_6) + (m_7 * SBTWR_TANH(cse2 * w_r));
     const sbtwr_real tauf_l = (w_l * m_6) + (m_7 * SBTWR_TANH(cse2 * w_l));
     const sbtwr_real p_12 = p[12];
-    const sbtwr_real cse3 = p_12 * m[1];
+    const sbtwr_real cse3 = SBTWR_FABS(p_12);
+    const sbtwr_real cse4 = cse3 * m[1];
     const sbtwr_real x_7 = x[7];
-    const sbtwr_real tauw_r = (cse3 * x_7) - tauf_r;
+    const sbtwr_real tauw_r = (cse4 * x_7) - tauf_r;
     const sbtwr_real x_8 = x[8];
-    const sbtwr_real tauw_l = (cse3 * x_8) - tauf_l;
+    const sbtwr_real tauw_l = (cse4 * x_8) - tauf_l;
     const sbtwr_real p_11 = p[11];
-    const sbtwr_real cse4 = SBTWR_R(2.0) * p_11;
+    const sbtwr_real cse5 = SBTWR_R(2.0) * p_11;
     const sbtwr_real p_7 = p[7];
     const sbtwr_real p_4 = p[4];
-    const sbtwr_real cse5 = p_7 * (p_4 * p_4);
-    const sbtwr_real cse6 = cse4 * (p_12 * p_12);
-    const sbtwr_real m_11 = cse4 + cse5 + cse6 + p[1] - (SBTWR_R(4.0) * p_11 * p_12);
+    const sbtwr_real cse6 = p_7 * (p_4 * p_4);
+    const sbtwr_real cse7 = cse5 * (p_12 * p_12);
+    const sbtwr_real m_11 = cse5 + cse6 + cse7 + p[1] - (SBTWR_R(4.0) * p_12 * p_11);
     const sbtwr_real x_3 = x[3];
-    const sbtwr_real cse7 = SBTWR_COS(x_3);
-    const sbtwr_real cse8 = p_7 * p_4;
-    const sbtwr_real m_12 = (cse7 * cse8) - (cse0 * cse6) + (cse0 * cse4 * p_12);
-    const sbtwr_real cse10 = SBTWR_R(1.0) / (p_3 * p_3);
-    const sbtwr_real cse11 = SBTWR_R(2.0) * cse10 * p[5];
-    const sbtwr_real cse12 = cse10 * cse6;
-    const sbtwr_real cse9 = SBTWR_R(2.0) * p[8];
-    const sbtwr_real m_22 = cse11 + cse12 + cse9 + p_7;
-    const sbtwr_real cse15 = p_9 * p_9;
-    const sbtwr_real cse13 = SBTWR_SIN(x_3);
-    const sbtwr_real cse14 = cse13 * cse13;
+    const sbtwr_real cse8 = SBTWR_COS(x_3);
+    const sbtwr_real cse9 = p_7 * p_4;
+    const sbtwr_real m_12 = (cse8 * cse9) - (cse0 * cse7) + (cse0 * cse5 * p_12);
+    const sbtwr_real cse10 = SBTWR_R(2.0) * p[8];
+    const sbtwr_real cse11 = SBTWR_R(1.0) / (p_3 * p_3);
+    const sbtwr_real cse12 = SBTWR_R(2.0) * cse11 * p[5];
+    const sbtwr_real cse13 = cse11 * cse7;
+    const sbtwr_real m_22 = cse10 + cse12 + cse13 + p_7;
+    const sbtwr_real cse16 = p_9 * p_9;
+    const sbtwr_real cse14 = SBTWR_SIN(x_3);
+    const sbtwr_real cse15 = cse14 * cse14;
     const sbtwr_real p_2 = p[2];
     const sbtwr_real p_0 = p[0];
-    const sbtwr_real m_33 = p_2 + (SBTWR_R(2.0) * p[6]) + (cse11 * cse15) + (cse12 * cse15) + (cse14 * cse5) + (cse14 * p_0) + (cse15 * cse9) - (cse14 * p_2);
+    const sbtwr_real m_33 = p_2 + (SBTWR_R(2.0) * p[6]) + (cse10 * cse16) + (cse12 * cse16) + (cse13 * cse16) + (cse15 * cse6) + (cse15 * p_0) - (cse15 * p_2);
     const sbtwr_real idet = SBTWR_R(1.0) / ((m_11 * m_22) - (m_12 * m_12));
-    const sbtwr_real cse16 = cse13 * (x_6 * x_6);
-    const sbtwr_real cse17 = cse16 * cse7;
-    const sbtwr_real cse18 = cse13 * cse8;
-    const sbtwr_real F_1 = (cse17 * cse5) + (cse17 * p_0) + (cse18 * p[10]) - (cse17 * p_2);
-    const sbtwr_real F_2 = (cse16 * cse8) + (cse18 * (x_4 * x_4));
-    const sbtwr_real cse19 = SBTWR_R(2.0) * cse13 * cse7 * x_6 * x_4;
-    const sbtwr_real F_3 = (-(cse19 * cse5)) - (cse19 * p_0) - (cse18 * x_6 * x_5) + (SBTWR_R(2.0) * cse13 * cse7 * x_6 * x_4 * p_2);
-    const sbtwr_real cse20 = idet * ((-m_22) - (cse0 * m_12));
-    xdot[4] = (cse20 * tauw_l) + (cse20 * tauw_r) + (idet * ((F_1 * m_22) - (F_2 * m_12)));
-    const sbtwr_real cse21 = idet * (m_12 + (cse0 * m_11));
-    xdot[5] = (cse21 * tauw_l) + (cse21 * tauw_r) + (idet * ((F_2 * m_11) - (F_1 * m_12)));
-    const sbtwr_real cse22 = SBTWR_R(1.0) / m_33;
-    const sbtwr_real cse23 = cse0 * cse22 * p_9;
-    xdot[6] = (F_3 * cse22) + (cse23 * tauw_r) - (cse23 * tauw_l);
-    const sbtwr_real cse24 = SBTWR_R(1.0) / m[3];
-    const sbtwr_real cse25 = p_12 * m[2];
+    const sbtwr_real cse17 = cse14 * (x_6 * x_6);
+    const sbtwr_real cse18 = cse17 * cse8;
+    const sbtwr_real cse19 = cse14 * cse9;
+    const sbtwr_real F_1 = (cse18 * cse6) + (cse18 * p_0) + (cse19 * p[10]) - (cse18 * p_2);
+    const sbtwr_real F_2 = (cse17 * cse9) + (cse19 * (x_4 * x_4));
+    const sbtwr_real cse20 = SBTWR_R(2.0) * cse14 * cse8 * x_6 * x_4;
+    const sbtwr_real F_3 = (-(cse20 * cse6)) - (cse20 * p_0) - (cse19 * x_6 * x_5) + (SBTWR_R(2.0) * cse14 * cse8 * x_6 * x_4 * p_2);
+    const sbtwr_real cse21 = idet * ((-m_22) - (cse0 * m_12));
+    xdot[4] = (cse21 * tauw_l) + (cse21 * tauw_r) + (idet * ((F_1 * m_22) - (F_2 * m_12)));
+    const sbtwr_real cse22 = idet * (m_12 + (cse0 * m_11));
+    xdot[5] = (cse22 * tauw_l) + (cse22 * tauw_r) + (idet * ((F_2 * m_11) - (F_1 * m_12)));
+    const sbtwr_real cse23 = SBTWR_R(1.0) / m_33;
+    const sbtwr_real cse24 = cse0 * cse23 * p_9;
+    xdot[6] = (F_3 * cse23) + (cse24 * tauw_r) - (cse24 * tauw_l);
+    const sbtwr_real cse25 = SBTWR_R(1.0) / m[3];
+    const sbtwr_real cse26 = cse3 * m[2];
     const sbtwr_real m_0 = m[0];
-    xdot[7] = cse24 * (Va_r - (cse25 * w_r) - (x_7 * m_0));
-    xdot[8] = cse24 * (Va_l - (cse25 * w_l) - (x_8 * m_0));
+    xdot[7] = cse25 * (Va_r - (cse26 * w_r) - (x_7 * m_0));
+    xdot[8] = cse25 * (Va_l - (cse26 * w_l) - (x_8 * m_0));
     (void)bad;
 }
 
@@ -124,51 +125,52 @@ void sbtwr_motors_dynamics_motors_l0(const sbtwr_real x[7], const sbtwr_real V[2
     const sbtwr_real tauf_l = (w_l * m_6) + (m_7 * SBTWR_TANH(cse2 * w_l));
     const sbtwr_real cse3 = SBTWR_R(1.0) / m[0];
     const sbtwr_real p_12 = p[12];
-    const sbtwr_real cse4 = p_12 * m[2];
-    const sbtwr_real ia_r = cse3 * (Va_r - (cse4 * w_r));
+    const sbtwr_real cse4 = SBTWR_FABS(p_12);
+    const sbtwr_real cse5 = cse4 * m[2];
+    const sbtwr_real ia_r = cse3 * (Va_r - (cse5 * w_r));
     i[0] = ia_r;
-    const sbtwr_real ia_l = cse3 * (Va_l - (cse4 * w_l));
+    const sbtwr_real ia_l = cse3 * (Va_l - (cse5 * w_l));
     i[1] = ia_l;
-    const sbtwr_real cse5 = p_12 * m[1];
-    const sbtwr_real tauw_r = (cse5 * ia_r) - tauf_r;
-    const sbtwr_real tauw_l = (cse5 * ia_l) - tauf_l;
+    const sbtwr_real cse6 = cse4 * m[1];
+    const sbtwr_real tauw_r = (cse6 * ia_r) - tauf_r;
+    const sbtwr_real tauw_l = (cse6 * ia_l) - tauf_l;
     const sbtwr_real p_11 = p[11];
-    const sbtwr_real cse6 = SBTWR_R(2.0) * p_11;
+    const sbtwr_real cse7 = SBTWR_R(2.0) * p_11;
     const sbtwr_real p_7 = p[7];
     const sbtwr_real p_4 = p[4];
-    const sbtwr_real cse7 = p_7 * (p_4 * p_4);
-    const sbtwr_real cse8 = cse6 * (p_12 * p_12);
-    const sbtwr_real m_11 = cse6 + cse7 + cse8 + p[1] - (SBTWR_R(4.0) * p_11 * p_12);
-    const sbtwr_real cse10 = p_7 * p_4;
+    const sbtwr_real cse8 = p_7 * (p_4 * p_4);
+    const sbtwr_real cse9 = cse7 * (p_12 * p_12);
+    const sbtwr_real m_11 = cse7 + cse8 + cse9 + p[1] - (SBTWR_R(4.0) * p_12 * p_11);
     const sbtwr_real x_3 = x[3];
-    const sbtwr_real cse9 = SBTWR_COS(x_3);
-    const sbtwr_real m_12 = (cse10 * cse9) - (cse0 * cse8) + (cse0 * cse6 * p_12);
-    const sbtwr_real cse11 = SBTWR_R(2.0) * p[8];
-    const sbtwr_real cse12 = SBTWR_R(1.0) / (p_3 * p_3);
-    const sbtwr_real cse13 = SBTWR_R(2.0) * cse12 * p[5];
-    const sbtwr_real cse14 = cse12 * cse8;
-    const sbtwr_real m_22 = cse11 + cse13 + cse14 + p_7;
-    const sbtwr_real cse17 = p_9 * p_9;
-    const sbtwr_real cse15 = SBTWR_SIN(x_3);
-    const sbtwr_real cse16 = cse15 * cse15;
+    const sbtwr_real cse10 = SBTWR_COS(x_3);
+    const sbtwr_real cse11 = p_7 * p_4;
+    const sbtwr_real m_12 = (cse10 * cse11) - (cse0 * cse9) + (cse0 * cse7 * p_12);
+    const sbtwr_real cse12 = SBTWR_R(2.0) * p[8];
+    const sbtwr_real cse13 = SBTWR_R(1.0) / (p_3 * p_3);
+    const sbtwr_real cse14 = SBTWR_R(2.0) * cse13 * p[5];
+    const sbtwr_real cse15 = cse13 * cse9;
+    const sbtwr_real m_22 = cse12 + cse14 + cse15 + p_7;
+    const sbtwr_real cse18 = p_9 * p_9;
+    const sbtwr_real cse16 = SBTWR_SIN(x_3);
+    const sbtwr_real cse17 = cse16 * cse16;
     const sbtwr_real p_2 = p[2];
     const sbtwr_real p_0 = p[0];
-    const sbtwr_real m_33 = p_2 + (SBTWR_R(2.0) * p[6]) + (cse11 * cse17) + (cse13 * cse17) + (cse14 * cse17) + (cse16 * cse7) + (cse16 * p_0) - (cse16 * p_2);
+    const sbtwr_real m_33 = p_2 + (SBTWR_R(2.0) * p[6]) + (cse12 * cse18) + (cse14 * cse18) + (cse15 * cse18) + (cse17 * cse8) + (cse17 * p_0) - (cse17 * p_2);
     const sbtwr_real idet = SBTWR_R(1.0) / ((m_11 * m_22) - (m_12 * m_12));
-    const sbtwr_real cse18 = cse15 * (x_6 * x_6);
-    const sbtwr_real cse19 = cse18 * cse9;
-    const sbtwr_real cse20 = cse10 * cse15;
-    const sbtwr_real F_1 = (cse19 * cse7) + (cse19 * p_0) + (cse20 * p[10]) - (cse19 * p_2);
-    const sbtwr_real F_2 = (cse10 * cse18) + (cse20 * (x_4 * x_4));
-    const sbtwr_real cse21 = SBTWR_R(2.0) * cse15 * cse9 * x_6 * x_4;
-    const sbtwr_real F_3 = (-(cse21 * cse7)) - (cse21 * p_0) - (cse20 * x_6 * x_5) + (SBTWR_R(2.0) * cse15 * cse9 * x_6 * x_4 * p_2);
-    const sbtwr_real cse22 = idet * ((-m_22) - (cse0 * m_12));
-    xdot[4] = (cse22 * tauw_l) + (cse22 * tauw_r) + (idet * ((F_1 * m_22) - (F_2 * m_12)));
-    const sbtwr_real cse23 = idet * (m_12 + (cse0 * m_11));
-    xdot[5] = (cse23 * tauw_l) + (cse23 * tauw_r) + (idet * ((F_2 * m_11) - (F_1 * m_12)));
-    const sbtwr_real cse24 = SBTWR_R(1.0) / m_33;
-    const sbtwr_real cse25 = cse0 * cse24 * p_9;
-    xdot[6] = (F_3 * cse24) + (cse25 * tauw_r) - (cse25 * tauw_l);
+    const sbtwr_real cse19 = cse16 * (x_6 * x_6);
+    const sbtwr_real cse20 = cse10 * cse19;
+    const sbtwr_real cse21 = cse11 * cse16;
+    const sbtwr_real F_1 = (cse20 * cse8) + (cse20 * p_0) + (cse21 * p[10]) - (cse20 * p_2);
+    const sbtwr_real F_2 = (cse11 * cse19) + (cse21 * (x_4 * x_4));
+    const sbtwr_real cse22 = SBTWR_R(2.0) * cse10 * cse16 * x_6 * x_4;
+    const sbtwr_real F_3 = (-(cse22 * cse8)) - (cse22 * p_0) - (cse21 * x_6 * x_5) + (SBTWR_R(2.0) * cse10 * cse16 * x_6 * x_4 * p_2);
+    const sbtwr_real cse23 = idet * ((-m_22) - (cse0 * m_12));
+    xdot[4] = (cse23 * tauw_l) + (cse23 * tauw_r) + (idet * ((F_1 * m_22) - (F_2 * m_12)));
+    const sbtwr_real cse24 = idet * (m_12 + (cse0 * m_11));
+    xdot[5] = (cse24 * tauw_l) + (cse24 * tauw_r) + (idet * ((F_2 * m_11) - (F_1 * m_12)));
+    const sbtwr_real cse25 = SBTWR_R(1.0) / m_33;
+    const sbtwr_real cse26 = cse0 * cse25 * p_9;
+    xdot[6] = (F_3 * cse25) + (cse26 * tauw_r) - (cse26 * tauw_l);
     (void)bad;
 }
 
@@ -241,7 +243,7 @@ void sbtwr_motors_power_motors(const sbtwr_real x[9], const sbtwr_real V[2], con
     const sbtwr_real tauf_r = (w_r * m_6) + (m_7 * SBTWR_TANH(cse2 * w_r));
     const sbtwr_real tauf_l = (w_l * m_6) + (m_7 * SBTWR_TANH(cse2 * w_l));
     power[2] = (tauf_l * w_l) + (tauf_r * w_r);
-    const sbtwr_real cse3 = p[12] * (m[2] - m[1]);
+    const sbtwr_real cse3 = (m[2] - m[1]) * SBTWR_FABS(p[12]);
     power[3] = (cse3 * x_8 * w_l) + (cse3 * x_7 * w_r);
     (void)bad;
 }

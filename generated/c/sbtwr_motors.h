@@ -9,11 +9,11 @@
  * to derive.codegen.c_backend, the 'power_motors' Program given to derive.codegen.c_backend;
  * rendered by derive/codegen/c/backend.py. Do not edit.
  * Operations after CSE (+ - * / and function calls, per call):
- *   sbtwr_motors_dynamics_motors 154
- *   sbtwr_motors_dynamics_motors_l0 150
+ *   sbtwr_motors_dynamics_motors 155
+ *   sbtwr_motors_dynamics_motors_l0 151
  *   sbtwr_motors_wheel_rates 8
  *   sbtwr_motors_energy_motors 78
- *   sbtwr_motors_power_motors 39
+ *   sbtwr_motors_power_motors 40
  *
  * Pure functions: no state, no validation (NaN in, NaN out), no heap. Matrix outputs are
  * flattened column-major. sbtwr_real is float unless SBTWR_DOUBLE is defined

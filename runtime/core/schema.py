@@ -94,6 +94,7 @@ class Number(Spec):
     integer: bool = False
     help: str = ""
     note: str = ""  # appended to what is allowed, e.g. "0.1 to 20 ms"
+    nonzero: bool = False  # 0 is refused (a gear ratio)
 
     def allowed(self) -> str:
         what = "an integer" if self.integer else "a number"
@@ -104,7 +105,7 @@ class Number(Spec):
         if self.ge is not None and self.le is not None:
             rng = f"from {_fmt(self.ge)} to {_fmt(self.le)}"
         else:
-            rng = " and ".join(p for p in (lo, hi) if p)
+            rng = " and ".join(p for p in (lo, hi, "!= 0" if self.nonzero else "") if p)
         unit = f" [{self.unit}]" if self.unit and self.unit != "1" else ""
         note = f" ({self.note})" if self.note else ""
         return f"must be {what}{' ' + rng if rng else ''}{unit}{note}"
@@ -123,7 +124,7 @@ class Number(Spec):
             raise loc.error(value, "not finite: " + self.allowed())
         if ((self.gt is not None and not f > self.gt) or (self.ge is not None and not f >= self.ge)
                 or (self.lt is not None and not f < self.lt)
-                or (self.le is not None and not f <= self.le)):
+                or (self.le is not None and not f <= self.le) or (self.nonzero and f == 0.0)):
             raise loc.error(value, self.allowed())
         return int(value) if self.integer else f
 

@@ -71,7 +71,8 @@ class MotorSet:
         friction [N m]."""
         v = self["voltage_max"] if voltage is None else voltage
         i = min(v / self["resistance"], self["current_max"])
-        return self["gear_ratio"] * self["torque_constant"] * i - self["coulomb"]
+        # the wheel-side gear factor |N| (derive.model.actuators' N_e: signs at the wheel)
+        return abs(self["gear_ratio"]) * self["torque_constant"] * i - self["coulomb"]
 
     def no_load_speed(self, voltage: float | None = None) -> float:
         """Relative wheel rate at which the motor's torque just balances the gearbox friction
@@ -79,6 +80,7 @@ class MotorSet:
         v = self["voltage_max"] if voltage is None else voltage
         n, kt, ke, r = (self[k] for k in ("gear_ratio", "torque_constant", "back_emf_constant",
                                           "resistance"))
+        n = abs(n)  # the wheel-side gear factor (stall_torque)
         # n kt (v - ke n w)/r = c_v w + c_c (tanh ~ 1 at speed)
         return (n * kt * v / r - self["coulomb"]) / (n * n * kt * ke / r + self["viscous"])
 
@@ -102,7 +104,9 @@ def keys() -> tuple[str, ...]:
 
 def _number(rec: Mapping[str, object]) -> Number:
     """The check of one [motors] value from its record's constraint and unit."""
-    bound = {"gt": 0.0} if rec["constraint"] == "positive" else {"ge": 0.0}
+    c = rec["constraint"]
+    bound: dict[str, object] = ({"gt": 0.0} if c == "positive" else {"nonzero": True}
+                             if c == "nonzero" else {"ge": 0.0})
     return Number(str(rec["unit"]), **bound)
 
 

@@ -122,6 +122,7 @@ def specs() -> dict[str, Number]:
     """Per parameter, its check: a finite number in its unit, > 0 where the layout says so."""
     return {str(p["name"]): Number(str(p["unit"]), gt=0.0 if p["positive"] else None,
                                    ge=0.0 if p.get("nonnegative") else None,
+                                   nonzero=bool(p.get("nonzero")),
                                    default=float(p["value"]) if str(p["name"]) in ROTOR  # type: ignore[arg-type]
                                    else REQUIRED, help=str(p["description"]))
             for p in layout_records()}

@@ -104,7 +104,8 @@ def motor_log(u: ca.SX, V: ca.SX, duty: ca.SX, i_end: ca.SX, xn: ca.SX, pp: ca.S
     stage, currents and motor torques at the period's end, saturated (the output stage's
     expected torque differs from the command)."""
     k_t = m_p[_motor_index("torque_constant")]
-    ratio = pp[layout.parameters().index("gear_ratio")]
+    # the wheel-side gear factor |N| (derived: derive.model.actuators.N_e; signs at the wheel)
+    ratio = ca.fabs(pp[layout.parameters().index("gear_ratio")])
     tau_m = ratio * k_t * i_end - motor_friction(true_wheel_rates(xn, pp, wheels), m_p)
     sat = ca.logic_or(ca.fabs(tau_exp[0] - u[0]) > 1e-9 * (1 + ca.fabs(u[0])),
                       ca.fabs(tau_exp[1] - u[1]) > 1e-9 * (1 + ca.fabs(u[1])))

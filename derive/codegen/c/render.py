@@ -110,6 +110,7 @@ class SymbolInfo:
     positive: bool = False
     default: float | None = None
     description: str = ""
+    nonzero: bool = False  # must be != 0 (the gear ratio)
 
 
 @dataclass(frozen=True)
@@ -123,18 +124,27 @@ class Entry:
     positive: bool
     default: str  # C literal ("" if none)
     description: str
+    nonzero: bool = False
 
     @property
     def positive_flag(self) -> str:
-        """``1u`` if init requires the entry > 0, else ``0u``."""
-        return "1u" if self.positive else "0u"
+        """``1u`` if init requires the entry > 0, ``2u`` if != 0, else ``0u``."""
+        return "1u" if self.positive else "2u" if self.nonzero else "0u"
+
+
+def _flag(info: SymbolInfo | None, sym: sp.Symbol) -> str:
+    """A parameter's check flag: ``1u`` > 0, ``2u`` != 0 (the gear ratio), ``0u`` finite."""
+    if info is None:
+        return "1u" if sym.is_positive else "0u"
+    return "1u" if info.positive else "2u" if info.nonzero else "0u"
 
 
 def symbol_table() -> dict[sp.Symbol, SymbolInfo]:
     """Parameters, gains (every tuple of ``Gain`` in ``derive.model.symbols``), state, reference."""
     table: dict[sp.Symbol, SymbolInfo] = {}
     for p in s.PARAMS:
-        table[p.symbol] = SymbolInfo(p.name, p.unit, p.positive, p.value, p.description)
+        table[p.symbol] = SymbolInfo(p.name, p.unit, p.positive, p.value, p.description,
+                                     p.nonzero)
     # the estimators' gates are settings of the measurement registry (derive.estimation)
     for value in [*vars(s).values(), measurements.GATE_SETTINGS]:
         if isinstance(value, tuple) and value and all(isinstance(g, s.Gain) for g in value):
@@ -174,7 +184,7 @@ def entries(symbols: Sequence[sp.Symbol], table: Mapping[sp.Symbol, SymbolInfo],
             info = SymbolInfo(str(sym))
         out.append(Entry(i, info.name, macro(info.name), info.unit, info.positive,
                          "" if info.default is None else signed_literal(info.default),
-                         info.description))
+                         info.description, info.nonzero))
     macros = [e.macro for e in out]
     dup = sorted({m for m in macros if macros.count(m) > 1})
     if dup:
@@ -394,8 +404,8 @@ def checked_function(program: Program, config: CConfig, unit: CUnit,
     args = []
     for a in program.args:
         err = "SBTWR_ERR_PARAM" if a.name in unit.params else "SBTWR_ERR_INPUT"
-        pos = tuple("1u" if (table[sym].positive if sym in table else bool(sym.is_positive))
-                    and a.name in unit.params else "0u" for sym in a.symbols)
+        pos = tuple(_flag(table.get(sym), sym) if a.name in unit.params else "0u"
+                    for sym in a.symbols)
         args.append((a.name, len(a.symbols), a.doc, err, pos))
     outs = tuple((o.name, o.exprs.rows * o.exprs.cols, o.doc,
                   f"{o.exprs.rows}x{o.exprs.cols}") for o in program.outs)

@@ -248,7 +248,8 @@ static void motor_end(const double s[SIL_N_S], const double q[SIL_NQ], const dou
                       const double *m, double *log)
 {
     double *mo = log + SIL_COL_MOTOR, cur[SIL_N_I], wn[SIL_N_W];
-    const double ratio = p[SBTWR_PARAM_gear_ratio];
+    /* the wheel-side gear factor |N| (derive/model/actuators.py, N_e: signs at the wheel) */
+    const double ratio = fabs(p[SBTWR_PARAM_gear_ratio]);
     int i;
     sil_currents(s, q + SBTWR_N_U, p, m, cur);
     sil_wheel_rates(s, p, wn);

@@ -111,7 +111,7 @@ typedef int32_t sbtwr_status;
 #define SBTWR_PARAM_b 9u /* b [m], > 0: half the distance between the wheels */
 #define SBTWR_PARAM_g 10u /* g [m/s^2], > 0: gravitational acceleration */
 #define SBTWR_PARAM_rotor_inertia 11u /* rotor_inertia [kg m^2]: spin inertia of each motor's rotor, motor side (0: no rotors, the paper's model) */
-#define SBTWR_PARAM_gear_ratio 12u /* gear_ratio [1], > 0: rotor turns per wheel turn relative to the body (matters only with a rotor inertia) */
+#define SBTWR_PARAM_gear_ratio 12u /* gear_ratio [1]: rotor turns per wheel turn relative to the body, negative if the rotor turns against the wheel (its sign matters only with a rotor inertia) */
 
 /* The motor vector m of the output stage and the motor models (generated/motors.json). */
 #define SBTWR_N_MOTOR 9u
@@ -636,7 +636,9 @@ static inline _Bool sbtwr_all_valid(const sbtwr_real v[], const uint8_t positive
     _Bool ok = (1 == 1);
     for (size_t i = n; i > 0u; i--) {
         const size_t k = i - 1u;
-        if (!sbtwr_all_finite(&v[k], 1u) || ((positive[k] != 0u) && !sbtwr_positive(v[k]))) {
+        /* positive[k]: 1u the entry must be > 0, 2u != 0 (a gear ratio), 0u any finite */
+        if (!sbtwr_all_finite(&v[k], 1u) || ((positive[k] == 1u) && !sbtwr_positive(v[k])) ||
+            ((positive[k] == 2u) && ((sbtwr_bits_of(v[k]) & ~SBTWR_BITS_SIGN) == 0u))) {
             ok = (1 == 0);
             *first = k;
         }
@@ -654,7 +656,7 @@ static inline void sbtwr_copy(sbtwr_real dst[], const sbtwr_real src[], size_t n
 static inline _Bool sbtwr_params_valid(const sbtwr_real params[])
 {
     static const uint8_t positive[SBTWR_N_PARAMS] = {
-        1u, 1u, 1u, 1u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 0u, 1u
+        1u, 1u, 1u, 1u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 0u, 2u
     };
     size_t first = 0u;
     return sbtwr_all_valid(params, positive, SBTWR_N_PARAMS, &first);

@@ -201,12 +201,16 @@ def draw_errors(spec: SensorSpec, n: int, dt: float) -> SensorErrors:
         if key not in channels:
             continue
         sd, bias, walk = channels[key]
-        out[:] = rng.standard_normal(out.shape)
-        out *= sd
-        out += np.asarray(bias)
+        # the arithmetic on a contiguous array, copied into the table's columns once (the
+        # same numbers; in the strided columns it took a third longer)
+        z = rng.standard_normal(out.shape)
+        z *= sd
+        z += np.asarray(bias)
         if walk > 0.0 and n > 1:
-            steps = rng.standard_normal((n - 1, out.shape[1])) * (walk * math.sqrt(dt))
-            out[1:] += np.cumsum(steps, axis=0)
+            steps = rng.standard_normal((n - 1, out.shape[1]))
+            steps *= walk * math.sqrt(dt)
+            z[1:] += np.cumsum(steps, axis=0)
+        out[:] = z
     return SensorErrors(table)
 
 

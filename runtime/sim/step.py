@@ -10,7 +10,7 @@ state z (``z_parts``); the encoder count is ``sbtwr.estimation.sensors.count_res
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 
@@ -22,11 +22,22 @@ from .config import LoopShape, SimConfig, n_motor
 from .result import CODE_FELL, CODE_NONFINITE
 
 
-def sens_columns() -> dict[str, slice]:
+def sens_columns(faults: bool = False) -> dict[str, slice]:
     """The columns of a measured loop's per-period input row (``SensorErrors.rows()``): the
-    additive errors of z's non-counter entries, then each sample group's valid flag
-    (``sbtwr.estimation.measurement.error_columns``, from the generated layout)."""
-    return measurement.error_columns()
+    additive errors of z's non-counter entries and each sample group's valid flag
+    (``sbtwr.estimation.measurement.error_columns``, from the generated layout); with
+    ``faults`` (``LoopShape.faults``) then the fault flags of the period
+    (``sbtwr.sim.faults.host_errors``): imu_hold (the IMU repeats its last sample), enc_hold
+    (per counter entry: the count stays), overrun (the output misses its slot), reset (held in
+    reset), boot (the first period after a reset)."""
+    out = dict(measurement.error_columns())
+    k = measurement.n_errors()
+    if faults:
+        for name, size in (("imu_hold", 1), ("enc_hold", measurement.n_counts()),
+                           ("overrun", 1), ("reset", 1), ("boot", 1)):
+            out[name] = slice(k, k + size)
+            k += size
+    return out
 
 
 def rk4(f: Callable[[ca.SX], ca.SX], s: ca.SX, h: float) -> ca.SX:
@@ -123,7 +134,9 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
     [x; alive; cur (the motor currents, inductive motors only); <measured: phi (absolute wheel
     angles), counts_last (the encoder counts last delivered), u0 .. u{d+1} (the queue entries
     of the last d + 2 periods: the torque [and the motor voltages], d = delay // substeps)>;
-    est (the estimator's state); theta (the adaptive parameters)].
+    est (the estimator's state); theta (the adaptive parameters); <measured with faults:
+    imu_last (the IMU sample last delivered), boot_age (periods since the last boot, at most
+    d + 2), theta0 (what a boot restarts theta from)>].
     """
     nx, nu = len(layout.state()), len(layout.inputs())
     parts = [("x", nx), ("alive", 1), ("cur", cfg.n_current)]
@@ -136,7 +149,11 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
                   *((f"u{i}", nq) for i in range(d + 2))]
         if shape.estimator != "ideal":
             n_est = estimators.load(shape.estimator).n_est
-    return [*parts, ("est", n_est), ("theta", controller.n_theta)]
+    parts += [("est", n_est), ("theta", controller.n_theta)]
+    if shape.measured and shape.faults:
+        n_imu = sum(e.size for e in _imu_entries())
+        parts += [("imu_last", n_imu), ("boot_age", 1), ("theta0", controller.n_theta)]
+    return parts
 
 
 @dataclass
@@ -174,7 +191,7 @@ def _symbols(controller: Controller, cfg: SimConfig, shape: LoopShape) -> _Perio
     g_all = ca.SX.sym("gains", ng + nd + cfg.n_wheels)
     n_sens = n_consts = 0
     if shape.measured:
-        n_sens = measurement.n_errors()
+        n_sens = list(sens_columns(shape.faults).values())[-1].stop
         est = None if shape.estimator == "ideal" else estimators.load(shape.estimator)
         n_consts = _n_mount() + 1 + (0 if est is None else len(est.config_names))
     z = ca.SX.sym("z", sum(n for _, n in parts))
@@ -230,15 +247,33 @@ class _Samples:
     counts: ca.SX  # every counter's counts, in z's order
     counts_next: ca.SX  # the counts last delivered after this period
 
+    def entry(self, name: str) -> ca.SX:
+        """One entry of z by name."""
+        return self.z[measurement.entry(name).slice]
+
+    @property
+    def imu(self) -> ca.SX:
+        """The IMU group's entries of z (what a stuck IMU repeats: z's ``imu_last``)."""
+        return ca.vertcat(*(self.z[e.slice] for e in _imu_entries()))
+
+    @property
+    def accel(self) -> ca.SX:
+        return self.entry("accel")
+
+
+def _imu_entries() -> list[measurement.ZEntry]:
+    """The non-counter entries of the IMU's group (the fault model's stuck IMU)."""
+    return [e for e in measurement.z_entries() if e.group == "imu" and not e.counter]
+
 
 def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
     """The sensors at t_k, generically over the registry's z: the generated ``readings``
     (the accelerometer with the state derivative under the entry in effect just before t_k,
     u_{k-d-1} = queue[1]; the motor currents at t_k), the run's errors added to every
     non-counter entry, the counters truncated to counts and their increments since the last
-    delivered counts times one count."""
+    delivered counts times one count; with faults the stuck IMU and encoders (``_faulted``)."""
     nx = len(layout.state())
-    cols = sens_columns()
+    cols = sens_columns(shape.faults)
     x, cur, phi = io.part["x"], io.part["cur"], io.part["phi"]
     q1 = io.queue(2)[1]
     s = ca.vertcat(x, cur)
@@ -250,23 +285,46 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
     count = count_resolution(cpr)
     valid = ca.vertcat(*(io.sens[cols[f"valid_{g.name}"]] for g in measurement.groups()))
     gidx = {g.name: g.index for g in measurement.groups()}
-    z, logged, counts, counts_next, k = [], [], [], [], 0
+    # per entry: the reading with its error, or a counter's counts (truncation)
+    raw = {e.name: ca.floor(reading[e.slice] / count) if e.counter
+           else reading[e.slice] + io.sens[cols[e.name]] for e in measurement.z_entries()}
     counts_last = io.part["counts_last"]
+    if shape.faults:
+        counts_last = _faulted(io, cols, raw, counts_last)
+    z, logged, counts, counts_next, k = [], [], [], [], 0
     for e in measurement.z_entries():
-        r = reading[e.slice]
+        v = raw[e.name]
+        logged.append(v)
         if not e.counter:
-            z.append(r + io.sens[cols[e.name]])
-            logged.append(z[-1])
+            z.append(v)
             continue
-        c = ca.floor(r / count)  # truncation to counts
         last = counts_last[k:k + e.size]
-        z.append((c - last) * count)
-        logged.append(c)
-        counts.append(c)
-        counts_next.append(ca.if_else(valid[gidx[e.group]] > 0.5, c, last))
+        z.append((v - last) * count)
+        counts.append(v)
+        counts_next.append(ca.if_else(valid[gidx[e.group]] > 0.5, v, last))
         k += e.size
     return _Samples(ca.vertcat(*z), ca.vertcat(*logged), valid, ca.vertcat(*counts),
                     ca.vertcat(*counts_next))
+
+
+def _faulted(io: _Period, cols: dict[str, slice], raw: dict[str, ca.SX], counts_last: ca.SX
+             ) -> ca.SX:
+    """The faults' changes of the samples (``raw`` in place): a stuck IMU repeats its last
+    sample, a stuck encoder its count; returns the counts the increments start from (a boot
+    starts them from the counts it reads)."""
+    held, k = io.part["imu_last"], 0
+    hold = io.sens[cols["imu_hold"]]
+    for e in _imu_entries():
+        raw[e.name] = ca.if_else(hold > 0.5, held[k:k + e.size], raw[e.name])
+        k += e.size
+    enc_hold, j = io.sens[cols["enc_hold"]], 0
+    for e in measurement.counters():
+        c = raw[e.name]
+        raw[e.name] = ca.vertcat(*(ca.if_else(enc_hold[j + i] > 0.5, counts_last[j + i], c[i])
+                                   for i in range(e.size)))
+        j += e.size
+    counts = ca.vertcat(*(raw[e.name] for e in measurement.counters()))
+    return ca.if_else(io.sens[cols["boot"]] > 0.5, counts, counts_last)
 
 
 def _currents(io: _Period, cfg: SimConfig, x: ca.SX, q: ca.SX) -> ca.SX:
@@ -280,6 +338,24 @@ def _currents(io: _Period, cfg: SimConfig, x: ca.SX, q: ca.SX) -> ca.SX:
                                                       io.m_p)[1]
 
 
+def _booted(io: _Period, shape: LoopShape, smp: _Samples) -> _Period:
+    """The period's parts after a boot (the first period after a watchdog reset, as the
+    firmware: docs/firmware.md): the estimator restarted at the accelerometer's tilt
+    atan2(-a_x, a_z) (at rest a = g [-sin alpha, 0, cos alpha], derive.model's sensors) with
+    every other state zero, theta at theta0, the torque history emptied (boot_age 0)."""
+    boot = io.sens[sens_columns(True)["boot"]] > 0.5
+    part = dict(io.part)
+    if shape.estimator != "ideal":
+        x0 = [ca.SX(0)] * len(layout.state())
+        x0[layout.state().index("alpha")] = ca.atan2(-smp.accel[0], smp.accel[2])
+        est0 = estimators.load(shape.estimator).init_function(ca.vertcat(*x0),
+                                                              io.consts[_n_mount() + 1:])
+        part["est"] = ca.if_else(boot, est0, part["est"])
+    part["theta"] = ca.if_else(boot, part["theta0"], part["theta"])
+    part["boot_age"] = ca.if_else(boot, 0, part["boot_age"])
+    return replace(io, part=part)
+
+
 def _estimate(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
               ) -> tuple[ca.SX, ca.SX]:
     """(est_next, xhat): the estimator fuses z with the mean torque of the last period (and
@@ -290,7 +366,11 @@ def _estimate(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
     q = io.queue(2)
     if shape.estimator == "ideal":
         return io.part["est"], io.part["x"]
-    u_last = (r * q[0][:nu] + (S - r) * q[1][:nu]) / S  # mean torque, last period
+    q0, q1 = q[0][:nu], q[1][:nu]
+    if shape.faults:  # after a boot the firmware's torque history holds only what followed
+        L, age = shape.delay_steps // S + 2, io.part["boot_age"]
+        q0, q1 = ca.if_else(age >= L, q0, 0), ca.if_else(age >= L - 1, q1, 0)
+    u_last = (r * q0 + (S - r) * q1) / S  # mean torque, last period
     V = q[1][nu:] if cfg.voltage else ca.SX.zeros(n_voltage())
     m = io.m_c if cfg.voltage else ca.SX.zeros(n_motor())
     est_cfg = io.consts[_n_mount() + 1:]
@@ -332,6 +412,43 @@ def _integrate(io: _Period, cfg: SimConfig, shape: LoopShape, before: ca.SX, aft
     return zn
 
 
+class _FaultedPeriod:
+    """What a period's fault flags change after the controller (as the firmware,
+    docs/firmware.md): in reset nothing runs (zero actuation, command, estimate and logs; the
+    estimator's and the controller's states kept for the boot to replace); in an overrun the
+    output misses its slot (the queue repeats its newest entry: the actuators keep the last
+    output and the estimator is told so)."""
+
+    def __init__(self, io: _Period, io_in: _Period, shape: LoopShape, d: int, smp: _Samples,
+                 q: ca.SX, motor: tuple[ca.SX, ...]) -> None:
+        cols = sens_columns(True)
+        self.io, self.io_in, self.smp, self.L = io, io_in, smp, d + 2
+        self.reset = io.sens[cols["reset"]] > 0.5
+        late = io.sens[cols["overrun"]] > 0.5
+        newest = io.part[f"u{d + 1}"]
+        nu = len(layout.inputs())
+        self.q = ca.if_else(self.reset, 0, ca.if_else(late, newest, q))
+        self.motor = motor
+        if motor:  # (V, duty, tau_expected): the expected torque is the held one when late
+            V, duty, tau_e = motor
+            self.motor = (ca.if_else(self.reset, 0, V), ca.if_else(self.reset, 0, duty),
+                          ca.if_else(self.reset, 0, ca.if_else(late, newest[:nu], tau_e)))
+        self.counts_next = ca.if_else(self.reset, io.part["counts_last"], smp.counts_next)
+
+    def held(self, u: ca.SX, diag: ca.SX, est_next: ca.SX, theta_next: ca.SX
+             ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        """(u, diag, est_next, theta_next) with the reset's: zero outputs, states kept."""
+        rs, part = self.reset, self.io.part
+        return (ca.if_else(rs, 0, u), ca.if_else(rs, 0, diag) if diag.numel() else diag,
+                ca.if_else(rs, part["est"], est_next) if est_next.numel() else est_next,
+                ca.if_else(rs, part["theta"], theta_next) if theta_next.numel() else theta_next)
+
+    def z_tail(self) -> list[ca.SX]:
+        """z's fault parts after the period: imu_last, boot_age, theta0."""
+        age = ca.fmin(self.io_in.part["boot_age"] + 1, self.L)
+        return [self.smp.imu, age, self.io.part["theta0"]]
+
+
 def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None = None
                ) -> ca.Function:
     """One control period as an SX Function ``loop_step``.
@@ -347,12 +464,20 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
     nx, nu, nc = len(layout.state()), len(layout.inputs()), cfg.n_current
     x, alive = io.part["x"], io.part["alive"]
     smp = _sample(io, cfg, shape) if shape.measured else None
-    est_next, xhat = _estimate(io, cfg, shape, smp) if smp else (io.part["est"], x)
-    u, theta_next, diag = controller.step_sx(xhat, io.ref, io.pc, io.gains, io.part["theta"])
+    faulted = smp is not None and shape.faults
+    io_in = _booted(io, shape, smp) if faulted else io
+    est_next, xhat = _estimate(io_in, cfg, shape, smp) if smp else (io.part["est"], x)
+    u, theta_next, diag = controller.step_sx(xhat, io.ref, io.pc, io.gains,
+                                             io_in.part["theta"])
     q, motor = _output(io, cfg, shape, u, xhat)
+    d = shape.delay_steps // cfg.substeps
+    fs = _FaultedPeriod(io, io_in, shape, d, smp, q, motor) if faulted else None
+    if fs is not None:
+        q, motor = fs.q, fs.motor
+        u, diag, est_next, theta_next = fs.held(u, diag, est_next, theta_next)
     # the delay queue u_{k-d-2}, ..., u_k: the plant gets u_{k-d-1} (``before``) until the delay
     # has passed within this period, then u_{k-d} (``after``)
-    ext = [*io.queue(shape.delay_steps // cfg.substeps + 2), q] if smp else [q, q, q]
+    ext = [*io.queue(d + 2), q] if smp else [q, q, q]
     before, after = ext[1], ext[2]
     zn = _integrate(io, cfg, shape, before, after)
     xn, curn, phin = zn[:nx], zn[nx:nx + nc], zn[nx + nc:]
@@ -368,13 +493,17 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
     ok, code, _ = status(alive, [zn, u, *([xhat] if smp else [])], xn[layout.state()
                                                                       .index("alpha")],
                          cfg.fall_angle)
-    sensing = [phin, smp.counts_next, *ext[1:]] if smp else []
-    moved = ca.vertcat(xn, 1, curn, *sensing, est_next, theta_next)
+    counts_next = fs.counts_next if fs is not None else smp.counts_next if smp else None
+    sensing = [phin, counts_next, *ext[1:]] if smp else []
+    moved = ca.vertcat(xn, 1, curn, *sensing, est_next, theta_next,
+                       *([] if fs is None else fs.z_tail()))
     z_next = ca.if_else(ok, moved, ca.vertcat(x, 0, io.z[nx + 1:]))
-    readings = [xhat, smp.readings] if smp else []
+    xhat_log = xhat if fs is None else ca.if_else(fs.reset, 0, xhat)
+    readings = [xhat_log, smp.readings] if smp else []
     log = ca.vertcat(ca.if_else(ok, xn, x), ca.if_else(ok, 1, 0), u_applied, diag, *readings,
                      mlog, code)
-    # one elimination over the whole period: the inlined functions share subexpressions (the
-    # sampled xdot and the first RK4 stage, the estimator's and the controller's trigonometry)
-    outs = ca.cse([z_next, log, ca.vertcat(est_next, theta_next)])
+    slow = ca.vertcat(est_next, theta_next)
+    if fs is not None:  # the firmware held in reset writes zeros
+        slow = ca.if_else(fs.reset, 0, slow)
+    outs = ca.cse([z_next, log, slow])
     return ca.Function("loop_step", io.inputs, outs)

@@ -143,7 +143,9 @@ def test_host_and_sil_agree_on_every_fault(kind: str) -> None:
     assert np.abs(host.x - sil.x).max() < 1e-4
     assert np.abs(host.xhat - sil.xhat).max() < 1e-4
     assert np.abs(host.readings[:, :6] - sil.readings[:, :6]).max() < 1e-3
-    assert np.abs(host.readings[:, 6:] - sil.readings[:, 6:]).max() <= 1.0  # counts
+    counts = slice(6, 8)  # the encoders' counts (sbtwr.sim.result.reading_names); the
+    # firmware's sample block carries no current sensor (its current columns are NaN)
+    assert np.abs(host.readings[:, counts] - sil.readings[:, counts]).max() <= 1.0
     assert host.motor is not None and sil.motor is not None
     assert np.abs(host.motor[:, :4] - sil.motor[:, :4]).max() < 1e-3  # V and duty
 

@@ -59,6 +59,7 @@ from ..control.controllers import Controller
 from ..core import cbuild, layout
 from ..estimation import estimators
 from ..estimation.sensors import SensorSpec, count_resolution
+from . import track_stage
 from .args import RunArgs, check_run_args
 from .backend import LoopBackend, MeasuredInputs
 from .config import (
@@ -308,13 +309,14 @@ class ClosedLoop(LoopBackend):
         self.estimator = None
         if sensing is not None:
             self.shape = LoopShape(sensing.estimator, delay_steps(sensing.spec, self.cfg),
-                                   faults)
+                                   faults, track=sensing.track)
             if sensing.estimator != "ideal":
                 self.estimator = estimators.load(sensing.estimator)
         self.layout = Layout(len(controller.diag_names), controller.n_theta,
                              sensing is not None,
                              0 if self.estimator is None else self.estimator.n_est,
-                             motors=self.cfg.voltage)
+                             motors=self.cfg.voltage,
+                             n_track=track_stage.n_z() if self.shape.track else 0)
         self.runner = compiled_runner(controller, self.cfg, self.shape)
 
     @property
@@ -333,10 +335,10 @@ class ClosedLoop(LoopBackend):
             sens, consts = np.zeros((args.n, 0)), np.zeros(0)
         else:
             assert self.sensing is not None
-            extra = {}
+            extra = {} if meas.track0 is None else {"track": meas.track0}
             if shape.faults:  # no boot yet: the whole torque history counts
-                extra = {"boot_age": np.array([shape.delay_steps // cfg.substeps + 2.0]),
-                         "theta0": args.theta0}
+                extra |= {"boot_age": np.array([shape.delay_steps // cfg.substeps + 2.0]),
+                          "theta0": args.theta0}
             z0 = initial_state(ctl, cfg, shape, x=args.x0,
                                counts_last=encoder_start(args.x0, self.sensing.spec),
                                est=meas.est0, theta=args.theta0, **extra)

@@ -8,6 +8,7 @@ seed = 1                     # of the noise, bias walks and dropouts (one run = 
 imu = { mount = [0.0, 0.0, 0.10], gyro_noise = 8.7e-5, gyro_bias = [0.01, -0.005, 0.008],
         accel_noise = 3.9e-3, accel_bias = [0.05, -0.03, 0.02] }
 encoders = { counts_per_rev = 2048 }
+current = { noise = 0.01 }   # optional: the motors' currents (voltage output only)
 log = false                  # true: sbtwr simulate writes sensor_log.csv (sbtwr.identify.logs)
 [estimator]                  # optional: with [sensors] and no [estimator], "ekf" runs
 kind = "ekf"                 # ekf | cf | ideal (the true state, sampled with the delay)
@@ -35,6 +36,9 @@ Units and meaning (SI):
   whole number of control periods).
 * ``encoders.counts_per_rev``: each encoder reads the wheel's angle relative to the body
   quantised by truncation to counts, floor(angle counts_per_rev / (2 pi)).
+* ``current.noise`` [A]: the standard deviation per sample of each motor's current
+  measurement (``current_r``, ``current_l``: the plant's currents plus white noise); absent: no
+  current sensor (the group's valid flag is off). Needs ``controller.output = "voltage"``.
 
 Defaults are those of an MPU-6050-class IMU (gyro 0.005 deg/s/sqrt(Hz), accelerometer
 400 ug/sqrt(Hz)) 10 cm up the body, and 2048-count encoders. The sections are ``schema``
@@ -53,6 +57,7 @@ import numpy as np
 
 from ..core.errors import MISSING, InputError
 from ..core.schema import REQUIRED, Array, Boolean, Choice, Loc, Number, Spec, Table
+from . import measurement
 
 #: Estimator kinds of ``[estimator] kind``: the generated estimators and "ideal".
 ESTIMATOR_KINDS = ("ekf", "cf", "ideal")
@@ -99,6 +104,13 @@ def count_resolution(counts_per_rev: Any) -> Any:
 
 
 @dataclass(frozen=True)
+class CurrentSpec:
+    """The motors' current sensors (one per motor)."""
+
+    noise: float = 0.01  # standard deviation per sample [A]
+
+
+@dataclass(frozen=True)
 class SensorSpec:
     """A validated ``[sensors]`` section."""
 
@@ -107,6 +119,7 @@ class SensorSpec:
     imu: ImuSpec = field(default_factory=ImuSpec)
     encoders: EncoderSpec = field(default_factory=EncoderSpec)
     log: bool = False  # sbtwr simulate writes sensor_log.csv
+    current: CurrentSpec | None = None  # None: no current sensor
 
     def delay_steps(self, h: float) -> int:
         """The delay in plant steps of ``h`` seconds [s]; ValueError (the reason, to be prefixed
@@ -123,32 +136,57 @@ class SensorSpec:
 class SensorErrors:
     """The random part of one run's sensor readings, one row per control period k.
 
-    ``table`` (n, 8) holds [gyro(3), accel(3), imu_valid, enc_valid] per period: gyro and accel
-    bias + white noise added to the ideal readings, the valid flags 1.0 where the sample
-    arrives, 0.0 where it is missing; the properties are views of it.
+    ``table`` (n, ``measurement.n_errors()``) holds, in the layout of
+    ``sbtwr.estimation.measurement.error_columns`` (the generated z), per sample group the
+    additive error of its non-counter entries (bias + white noise: gyro(3), accel(3)) and its
+    valid flag (1.0 where the group's sample arrives, 0.0 where it is missing): [gyro, accel,
+    valid_imu, valid_encoders, current, valid_current]; the properties are views of it.
     """
 
     table: np.ndarray
 
+    def column(self, name: str) -> np.ndarray:
+        """The columns of an entry of z (``gyro``) or of a group's flag (``valid_imu``)."""
+        cols = measurement.error_columns()[name]
+        return self.table[:, cols] if cols.stop - cols.start > 1 else self.table[:, cols.start]
+
     @property
     def gyro(self) -> np.ndarray:
-        return self.table[:, 0:3]
+        return self.column("gyro")
 
     @property
     def accel(self) -> np.ndarray:
-        return self.table[:, 3:6]
+        return self.column("accel")
 
     @property
     def imu_valid(self) -> np.ndarray:
-        return self.table[:, 6]
+        return self.column("valid_imu")
 
     @property
     def enc_valid(self) -> np.ndarray:
-        return self.table[:, 7]
+        return self.column("valid_encoders")
 
     def rows(self) -> np.ndarray:
-        """(n, 8) C-contiguous [gyro(3), accel(3), imu_valid, enc_valid] per period."""
+        """(n, n_errors) C-contiguous, the table's layout."""
         return np.ascontiguousarray(self.table)
+
+
+def _channels(spec: SensorSpec, dt: float) -> dict[str, tuple[float, Any, float]]:
+    """Per non-counter entry of z: (standard deviation per sample, initial bias, bias walk
+    density) from the spec; an entry absent here has no error (a sensor the spec lacks)."""
+    imu = spec.imu
+    out = {"gyro": (imu.gyro_noise / math.sqrt(dt), imu.gyro_bias, imu.gyro_bias_walk),
+           "accel": (imu.accel_noise / math.sqrt(dt), imu.accel_bias, imu.accel_bias_walk)}
+    if spec.current is not None:
+        out["current"] = (spec.current.noise, 0.0, 0.0)
+    return out
+
+
+def _dropouts(spec: SensorSpec) -> dict[str, float | None]:
+    """Per sample group: its dropout probability, or None if the spec has no such sensor
+    (its flag is then 0: never delivered)."""
+    return {"imu": spec.imu.dropout, "encoders": spec.encoders.dropout,
+            "current": None if spec.current is None else 0.0}
 
 
 def draw_errors(spec: SensorSpec, n: int, dt: float) -> SensorErrors:
@@ -158,29 +196,31 @@ def draw_errors(spec: SensorSpec, n: int, dt: float) -> SensorErrors:
     of density w moves the bias by N(0, w^2 dt) per sample, starting from the given bias.
     """
     rng = np.random.default_rng(spec.seed)
-    imu = spec.imu
-    table = np.empty((n, 8))
-
-    def channel(out: np.ndarray, noise: float, bias: tuple[float, float, float],
-                walk: float) -> None:
+    cols = measurement.error_columns()
+    table = np.zeros((n, measurement.n_errors()))
+    channels, dropouts = _channels(spec, dt), _dropouts(spec)
+    # drawn in the table's order: a group added to the registry draws after the others, so
+    # the draws of every existing scenario stay as they were
+    for key in cols:
+        out = table[:, cols[key]]
+        if key.startswith("valid_"):
+            dropout = dropouts.get(key.removeprefix("valid_"))
+            if dropout is not None:
+                out[:] = 1.0 if dropout <= 0.0 else (rng.random(n) >= dropout)[:, None]
+            continue
+        if key not in channels:
+            continue
+        sd, bias, walk = channels[key]
         # the arithmetic on a contiguous array, copied into the table's columns once (the
         # same numbers; in the strided columns it took a third longer)
-        z = rng.standard_normal((n, 3))
-        z *= noise / math.sqrt(dt)
+        z = rng.standard_normal(out.shape)
+        z *= sd
         z += np.asarray(bias)
         if walk > 0.0 and n > 1:
-            steps = rng.standard_normal((n - 1, 3))
+            steps = rng.standard_normal((n - 1, out.shape[1]))
             steps *= walk * math.sqrt(dt)
             z[1:] += np.cumsum(steps, axis=0)
         out[:] = z
-
-    def valid(out: np.ndarray, dropout: float) -> None:
-        out[:] = 1.0 if dropout <= 0.0 else (rng.random(n) >= dropout)
-
-    channel(table[:, 0:3], imu.gyro_noise, imu.gyro_bias, imu.gyro_bias_walk)
-    channel(table[:, 3:6], imu.accel_noise, imu.accel_bias, imu.accel_bias_walk)
-    valid(table[:, 6], imu.dropout)
-    valid(table[:, 7], spec.encoders.dropout)
     return SensorErrors(table)
 
 
@@ -248,6 +288,10 @@ def sensors_spec() -> Table:
                                           "the body is truncated to counts"),
             "dropout": Number(default=de.dropout, ge=0.0, lt=1.0, help=dropout),
         }, help="the two wheel encoders (on the motors)"),
+        "current": Table({
+            "noise": Number("A", default=CurrentSpec().noise, ge=0.0,
+                            help="standard deviation per sample of each motor current"),
+        }, default=None, help="the motors' current sensors (voltage output only); absent: none"),
         "log": Boolean(default=False, help="sbtwr simulate writes sensor_log.csv (the log "
                        "sbtwr identify reads) in the results folder"),
     }, default=None, help="sensor errors and delay; absent: the controller sees the true state")
@@ -279,7 +323,9 @@ def build(section: Mapping[str, Any] | None) -> SensorSpec | None:
                     accel_bias_walk=imu["accel_bias_walk"], dropout=imu["dropout"],
                     pitch_offset=imu["pitch_offset"]),
         encoders=EncoderSpec(counts_per_rev=enc["counts_per_rev"], dropout=enc["dropout"]),
-        log=bool(section.get("log", False)))
+        log=bool(section.get("log", False)),
+        current=None if section.get("current") is None else CurrentSpec(
+            noise=section["current"]["noise"]))
 
 
 def estimator_kind(section: Mapping[str, Any] | None, sensors: SensorSpec | None,
@@ -309,3 +355,19 @@ def check_delay(spec: SensorSpec | None, dt: float, substeps: int, loc: Loc) -> 
         spec.delay_steps(dt / substeps)
     except ValueError as err:
         raise loc.error(spec.delay, str(err)) from None
+
+
+def check_current(spec: SensorSpec | None, voltage: bool, loc: Loc) -> None:
+    """A current sensor needs motors (voltage output): error at ``loc``
+    (``sensors.current``)."""
+    if spec is not None and spec.current is not None and not voltage:
+        raise loc.error({"noise": spec.current.noise}, "a current sensor needs motors: "
+                        "controller.output = 'voltage' (or no [sensors] current)")
+
+
+def check_section(spec: SensorSpec | None, dt: float, substeps: int, voltage: bool,
+                  loc: Loc) -> None:
+    """The checks of a [sensors] section against the simulation (``check_delay``,
+    ``check_current``; ``loc`` is ``sensors``)."""
+    check_delay(spec, dt, substeps, loc.child("delay"))
+    check_current(spec, voltage, loc.child("current"))

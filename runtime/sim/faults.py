@@ -153,7 +153,7 @@ def host_errors(faults: Sequence[Fault], table: np.ndarray, dt: float) -> np.nda
             out[a:b, cols["gyro"]] += f.gyro
             out[a:b, cols["accel"]] += f.accel
         elif f.kind == "imu_missing":
-            out[a:b, cols["imu_valid"]] = 0.0
+            out[a:b, cols["valid_imu"]] = 0.0
         elif f.kind == "imu_stuck":
             out[a + 1:b, cols["imu_hold"]] = 1.0
         elif f.kind == "encoder_stuck":

@@ -16,28 +16,28 @@ import casadi as ca
 
 from ..control.controllers import Controller
 from ..core import artifacts, layout
-from ..estimation import estimators
+from ..estimation import estimators, measurement
 from ..estimation.sensors import count_resolution
 from . import track_stage
 from .config import LoopShape, SimConfig, n_motor
-from .result import CODE_FELL, CODE_NONFINITE, reading_sizes
+from .result import CODE_FELL, CODE_NONFINITE
 
 
 def sens_columns(faults: bool = False) -> dict[str, slice]:
     """The columns of a measured loop's per-period input row (``SensorErrors.rows()``): the
-    gyro and accel errors (sizes of the generated ``sensors``), then the imu and encoder valid
-    flags (1.0 where the sample arrives); with ``faults`` (``LoopShape.faults``) then the fault
-    flags of the period (``sbtwr.sim.faults.host_errors``): imu_hold (the IMU repeats its last
-    sample), enc_hold (per wheel: the count stays), overrun (the output misses its slot),
-    reset (held in reset), boot (the first period after a reset)."""
-    n_g, n_a, n_w = reading_sizes()
-    out, k = {}, 0
-    sizes = [("gyro", n_g), ("accel", n_a), ("imu_valid", 1), ("enc_valid", 1)]
+    additive errors of z's non-counter entries and each sample group's valid flag
+    (``sbtwr.estimation.measurement.error_columns``, from the generated layout); with
+    ``faults`` (``LoopShape.faults``) then the fault flags of the period
+    (``sbtwr.sim.faults.host_errors``): imu_hold (the IMU repeats its last sample), enc_hold
+    (per counter entry: the count stays), overrun (the output misses its slot), reset (held in
+    reset), boot (the first period after a reset)."""
+    out = dict(measurement.error_columns())
+    k = measurement.n_errors()
     if faults:
-        sizes += [("imu_hold", 1), ("enc_hold", n_w), ("overrun", 1), ("reset", 1), ("boot", 1)]
-    for name, size in sizes:
-        out[name] = slice(k, k + size)
-        k += size
+        for name, size in (("imu_hold", 1), ("enc_hold", measurement.n_counts()),
+                           ("overrun", 1), ("reset", 1), ("boot", 1)):
+            out[name] = slice(k, k + size)
+            k += size
     return out
 
 
@@ -116,7 +116,8 @@ def motor_log(u: ca.SX, V: ca.SX, duty: ca.SX, i_end: ca.SX, xn: ca.SX, pp: ca.S
     stage, currents and motor torques at the period's end, saturated (the output stage's
     expected torque differs from the command)."""
     k_t = m_p[_motor_index("torque_constant")]
-    ratio = pp[layout.parameters().index("gear_ratio")]
+    # the wheel-side gear factor |N| (derived: derive.model.actuators.N_e; signs at the wheel)
+    ratio = ca.fabs(pp[layout.parameters().index("gear_ratio")])
     tau_m = ratio * k_t * i_end - motor_friction(true_wheel_rates(xn, pp, wheels), m_p)
     sat = ca.logic_or(ca.fabs(tau_exp[0] - u[0]) > 1e-9 * (1 + ca.fabs(u[0])),
                       ca.fabs(tau_exp[1] - u[1]) > 1e-9 * (1 + ca.fabs(u[1])))
@@ -143,17 +144,18 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
     parts = [("x", nx), ("alive", 1), ("cur", cfg.n_current)]
     n_est = 0
     if shape.measured:
-        n_w = reading_sizes()[2]
+        n_w = artifacts.function("spin_rates").size1_out(0)
         nq = nu + (n_voltage() if cfg.voltage else 0)
         d = shape.delay_steps // cfg.substeps
-        parts += [("phi", n_w), ("counts_last", n_w), *((f"u{i}", nq) for i in range(d + 2))]
+        parts += [("phi", n_w), ("counts_last", measurement.n_counts()),
+                  *((f"u{i}", nq) for i in range(d + 2))]
         if shape.estimator != "ideal":
             n_est = estimators.load(shape.estimator).n_est
     parts += [("est", n_est), ("theta", controller.n_theta)]
     parts += [("track", track_stage.n_z())] if shape.track else []
     if shape.measured and shape.faults:
-        n_g, n_a, _ = reading_sizes()
-        parts += [("imu_last", n_g + n_a), ("boot_age", 1), ("theta0", controller.n_theta)]
+        n_imu = sum(e.size for e in _imu_entries())
+        parts += [("imu_last", n_imu), ("boot_age", 1), ("theta0", controller.n_theta)]
     return parts
 
 
@@ -244,18 +246,37 @@ class _Samples:
     """What the sensors deliver at t_k (after their errors): the stage a fault injector or a
     sensor-log writer plugs into, between the sensors and the estimator."""
 
-    gyro: ca.SX
-    accel: ca.SX
-    counts: ca.SX
-    valid: ca.SX
-    counts_next: ca.SX
-    dphi: ca.SX
+    z: ca.SX  # the measurement vector (the generated layout, ``sbtwr.estimation.measurement``)
+    readings: ca.SX  # what the log keeps: z with each counter's counts for its increments
+    valid: ca.SX  # one flag per sample group
+    counts: ca.SX  # every counter's counts, in z's order
+    counts_next: ca.SX  # the counts last delivered after this period
+
+    def entry(self, name: str) -> ca.SX:
+        """One entry of z by name."""
+        return self.z[measurement.entry(name).slice]
+
+    @property
+    def imu(self) -> ca.SX:
+        """The IMU group's entries of z (what a stuck IMU repeats: z's ``imu_last``)."""
+        return ca.vertcat(*(self.z[e.slice] for e in _imu_entries()))
+
+    @property
+    def accel(self) -> ca.SX:
+        return self.entry("accel")
+
+
+def _imu_entries() -> list[measurement.ZEntry]:
+    """The non-counter entries of the IMU's group (the fault model's stuck IMU)."""
+    return [e for e in measurement.z_entries() if e.group == "imu" and not e.counter]
 
 
 def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
-    """The sensors at t_k: the accelerometer with the state derivative under the torque in
-    effect just before t_k (u_{k-d-1} = queue[1]), the run's errors added, the encoders
-    truncated to counts."""
+    """The sensors at t_k, generically over the registry's z: the generated ``readings``
+    (the accelerometer with the state derivative under the entry in effect just before t_k,
+    u_{k-d-1} = queue[1]; the motor currents at t_k), the run's errors added to every
+    non-counter entry, the counters truncated to counts and their increments since the last
+    delivered counts times one count; with faults the stuck IMU and encoders (``_faulted``)."""
     nx = len(layout.state())
     cols = sens_columns(shape.faults)
     x, cur, phi = io.part["x"], io.part["cur"], io.part["phi"]
@@ -264,24 +285,62 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
     xdot = plant_rate(cfg, io.pp, io.m_p, s, held_input(cfg, io.pp, s, q1, io.wheels),
                       io.wheels)[:nx]
     mount, cpr = io.consts[:_n_mount()], io.consts[_n_mount()]
-    gyro, accel, wheel = artifacts.function("sensors")(x, xdot, io.pp, mount, phi)
+    reading = artifacts.function("readings")(x, xdot, io.pp, mount, phi,
+                                             _currents(io, cfg, x, q1))
     count = count_resolution(cpr)
-    counts = ca.floor(wheel / count)  # truncation to counts
-    valid = io.sens[cols["imu_valid"].start:cols["enc_valid"].stop]
+    valid = ca.vertcat(*(io.sens[cols[f"valid_{g.name}"]] for g in measurement.groups()))
+    gidx = {g.name: g.index for g in measurement.groups()}
+    # per entry: the reading with its error, or a counter's counts (truncation)
+    raw = {e.name: ca.floor(reading[e.slice] / count) if e.counter
+           else reading[e.slice] + io.sens[cols[e.name]] for e in measurement.z_entries()}
     counts_last = io.part["counts_last"]
-    gyro, accel = gyro + io.sens[cols["gyro"]], accel + io.sens[cols["accel"]]
-    if shape.faults:  # a stuck IMU repeats its last sample, a stuck encoder its count
-        held, n_g = io.part["imu_last"], gyro.numel()
-        hold = io.sens[cols["imu_hold"]]
-        gyro = ca.if_else(hold > 0.5, held[:n_g], gyro)
-        accel = ca.if_else(hold > 0.5, held[n_g:], accel)
-        enc_hold = io.sens[cols["enc_hold"]]
-        counts = ca.vertcat(*(ca.if_else(enc_hold[i] > 0.5, counts_last[i], counts[i])
-                              for i in range(counts.numel())))
-        # a boot starts the encoder increments from the counts it reads
-        counts_last = ca.if_else(io.sens[cols["boot"]] > 0.5, counts, counts_last)
-    return _Samples(gyro, accel, counts, valid, ca.if_else(valid[1] > 0.5, counts, counts_last),
-                    (counts - counts_last) * count)
+    if shape.faults:
+        counts_last = _faulted(io, cols, raw, counts_last)
+    z, logged, counts, counts_next, k = [], [], [], [], 0
+    for e in measurement.z_entries():
+        v = raw[e.name]
+        logged.append(v)
+        if not e.counter:
+            z.append(v)
+            continue
+        last = counts_last[k:k + e.size]
+        z.append((v - last) * count)
+        counts.append(v)
+        counts_next.append(ca.if_else(valid[gidx[e.group]] > 0.5, v, last))
+        k += e.size
+    return _Samples(ca.vertcat(*z), ca.vertcat(*logged), valid, ca.vertcat(*counts),
+                    ca.vertcat(*counts_next))
+
+
+def _faulted(io: _Period, cols: dict[str, slice], raw: dict[str, ca.SX], counts_last: ca.SX
+             ) -> ca.SX:
+    """The faults' changes of the samples (``raw`` in place): a stuck IMU repeats its last
+    sample, a stuck encoder its count; returns the counts the increments start from (a boot
+    starts them from the counts it reads)."""
+    held, k = io.part["imu_last"], 0
+    hold = io.sens[cols["imu_hold"]]
+    for e in _imu_entries():
+        raw[e.name] = ca.if_else(hold > 0.5, held[k:k + e.size], raw[e.name])
+        k += e.size
+    enc_hold, j = io.sens[cols["enc_hold"]], 0
+    for e in measurement.counters():
+        c = raw[e.name]
+        raw[e.name] = ca.vertcat(*(ca.if_else(enc_hold[j + i] > 0.5, counts_last[j + i], c[i])
+                                   for i in range(e.size)))
+        j += e.size
+    counts = ca.vertcat(*(raw[e.name] for e in measurement.counters()))
+    return ca.if_else(io.sens[cols["boot"]] > 0.5, counts, counts_last)
+
+
+def _currents(io: _Period, cfg: SimConfig, x: ca.SX, q: ca.SX) -> ca.SX:
+    """The plant's motor currents at the sampling instant under queue entry q: the states
+    (inductive motors), the algebraic ones of ``dynamics_motors_l0``, zeros without motors."""
+    if not cfg.voltage:
+        return ca.SX.zeros(n_voltage())
+    if cfg.inductive:
+        return io.part["cur"]
+    return _plant_fn("dynamics_motors_l0", io.wheels)(x, q[len(layout.inputs()):], io.pp,
+                                                      io.m_p)[1]
 
 
 def _est_config(io: _Period, shape: LoopShape) -> ca.SX:
@@ -312,8 +371,9 @@ def _booted(io: _Period, shape: LoopShape, smp: _Samples) -> _Period:
 
 def _estimate(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
               ) -> tuple[ca.SX, ca.SX]:
-    """(est_next, xhat): the estimator fuses the samples with the mean torque of the last
-    period; "ideal" gives the true state."""
+    """(est_next, xhat): the estimator fuses z with the mean torque of the last period (and
+    with motors the voltages in effect at t_k and the controller's motor model); "ideal"
+    gives the true state."""
     nu, S = len(layout.inputs()), cfg.substeps
     r = shape.delay_steps % S
     q = io.queue(2)
@@ -324,9 +384,11 @@ def _estimate(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
         L, age = shape.delay_steps // S + 2, io.part["boot_age"]
         q0, q1 = ca.if_else(age >= L, q0, 0), ca.if_else(age >= L - 1, q1, 0)
     u_last = (r * q0 + (S - r) * q1) / S  # mean torque, last period
+    V = q[1][nu:] if cfg.voltage else ca.SX.zeros(n_voltage())
+    m = io.m_c if cfg.voltage else ca.SX.zeros(n_motor())
     est_cfg = _est_config(io, shape)
     return estimators.load(shape.estimator).function(
-        io.part["est"], u_last, smp.gyro, smp.accel, smp.dphi, smp.valid, io.pc, est_cfg)
+        io.part["est"], u_last, V, m, smp.z, smp.valid, io.pc, est_cfg)
 
 
 def _track(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
@@ -339,9 +401,9 @@ def _track(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
     k1 = k0 + len(est.config_names)
     est_cfg = io.consts[k0:k1]
     alpha = io.part["est"][est.index("alpha")]  # the estimate at the period's start
-    gyro_z = smp.gyro[2]  # the gyro's body z (the sensors' layout: x, y, z)
+    gyro_z = smp.entry("gyro")[2]  # the gyro's body z (the sensors' layout: x, y, z)
     part, est_cfg = track_stage.stage(io.part["track"], io.consts[k1:], est_cfg,
-                                      est.config_names, io.pc, gyro_z, smp.dphi, smp.valid,
+                                      est.config_names, io.pc, gyro_z, smp.entry("dphi"), smp.valid,
                                       alpha, cfg.dt)
     return part, ca.vertcat(io.consts[:k0], est_cfg, io.consts[k1:])
 
@@ -414,7 +476,7 @@ class _FaultedPeriod:
     def z_tail(self) -> list[ca.SX]:
         """z's fault parts after the period: imu_last, boot_age, theta0."""
         age = ca.fmin(self.io_in.part["boot_age"] + 1, self.L)
-        return [ca.vertcat(self.smp.gyro, self.smp.accel), age, self.io.part["theta0"]]
+        return [self.smp.imu, age, self.io.part["theta0"]]
 
 
 def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None = None
@@ -475,7 +537,7 @@ def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None =
                        *([] if fs is None else fs.z_tail()))
     z_next = ca.if_else(ok, moved, ca.vertcat(x, 0, io.z[nx + 1:]))
     xhat_log = xhat if fs is None else ca.if_else(fs.reset, 0, xhat)
-    readings = [xhat_log, smp.gyro, smp.accel, smp.counts] if smp else []
+    readings = [xhat_log, smp.readings] if smp else []
     log = ca.vertcat(ca.if_else(ok, xn, x), ca.if_else(ok, 1, 0), u_applied, diag, *readings,
                      mlog, code)
     slow = ca.vertcat(est_next, theta_next, *track_next)

@@ -40,7 +40,7 @@ from ..sim.config import (
     delay_steps,
 )
 from ..sim.faults import Fault, Injector
-from ..sim.result import Layout, SimResult
+from ..sim.result import Layout, SimResult, reading_columns
 from . import pil_bridge, pil_build, pil_plant, pil_profile, qemu
 from . import pil_protocol as proto
 
@@ -384,6 +384,8 @@ class _Logs:
         LOG[:, c["alive"]] = ok[:, None]
         LOG[:, c["u"]] = u if self.loop.voltage else po[:, :nu]
         LOG[:, c["diag"]] = o["diag"][:, :self.n_diag]
+        for name, _ in reading_columns():  # what the sample block does not carry (the
+            LOG[:, c[name]] = np.nan          # motor currents) is not measured: NaN
         LOG[:, c["xhat"]], LOG[:, c["gyro"]] = xhat, smp["gyro"]
         LOG[:, c["accel"]], LOG[:, c["counts"]] = smp["accel"], smp["counts"]
         if self.loop.voltage:

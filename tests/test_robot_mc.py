@@ -181,3 +181,18 @@ def test_a_draw_that_falls_in_its_calibration_fails_without_stopping_the_study(m
     assert (r["success"], r["mode"]) == (False, "fell")
     summ = robot_mc.summary([r])[0]
     assert (summ["successes"], summ["fell"]) == (0, 1)
+
+
+def test_a_draw_whose_robot_cannot_follow_the_path_fails_without_stopping_the_study(
+        monkeypatch):
+    from sbtwr.scenario.feasibility import FeasibilityError
+
+    def infeasible(*args, **kwargs):
+        raise FeasibilityError("draw: reference: the path needs 2.1 N m, the motors give 1.2")
+
+    monkeypatch.setattr(robot_mc, "run_scenario", infeasible)
+    r = robot_mc.run_task(robot_mc.Task("hobby_circle_sensors", "smc", 4, (), 0.05))
+    assert (r["success"], r["mode"], r["index"]) == (False, "infeasible", 4)
+    assert "2.1 N m" in r["message"]
+    summ = robot_mc.summary([r])[0]
+    assert (summ["successes"], summ["infeasible"], summ["fell"]) == (0, 1, 0)

@@ -57,7 +57,7 @@ def tau_max(pr: prior_mod.Prior) -> float:
     """The motors' torque at the wheel at current_max less the Coulomb friction [N m] (the
     controller's limit in ``scenario_text``); 0 for a torque-driven robot."""
     m = pr.robot.motors
-    return 0.0 if m is None else (m["gear_ratio"] * m["torque_constant"] * m["current_max"]
+    return 0.0 if m is None else (abs(m["gear_ratio"]) * m["torque_constant"] * m["current_max"]
                                   - m["coulomb"])
 
 

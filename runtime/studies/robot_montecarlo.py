@@ -47,6 +47,7 @@ from ..robot import params
 from ..robot.params import ParameterError
 from ..run import run_scenario
 from ..scenario import scenarios
+from ..scenario.feasibility import FeasibilityError
 from . import study as study_files
 from .batch import Shared, map_batches
 from .montecarlo import EXCLUDED
@@ -249,24 +250,32 @@ class Task:
     success_error: float
 
 
+def _failed(task: Task, changes: dict[str, Any], mode: str, message: str) -> dict[str, Any]:
+    """The row of a draw that failed before its run could finish (``mode``: the reason)."""
+    return {"scenario": task.scenario, "variant": task.variant, "index": task.index,
+            "success": False, "mode": mode, "changes": changes, "status": mode,
+            "message": message, "final_position_error_m": math.inf,
+            "max_abs_alpha_rad": math.inf}
+
+
 def run_task(task: Task, shared: Shared | None = None) -> dict[str, Any]:
     """Run one task; its metrics, success flag, failure mode and draw. ``shared``: what the
     batch's runs share (``studies.batch.Shared``; default: this run's own)."""
     changes = dict(task.changes)
     if changes.get("controller.odometry") == {}:  # the robot fell in its calibration
-        return {"scenario": task.scenario, "variant": task.variant, "index": task.index,
-                "success": False, "mode": "fell", "changes": changes, "status": "fell",
-                "message": "fell in a calibration run; ", "final_position_error_m": math.inf,
-                "max_abs_alpha_rad": math.inf}
+        return _failed(task, changes, "fell", "fell in a calibration run; ")
     shared = shared or Shared()
     sc = shared.scenario(task.scenario, changes, origin="draw")
-    res = run_scenario(sc, task.variant, reference=shared.reference(sc))
+    try:
+        res = run_scenario(sc, task.variant, reference=shared.reference(sc))
+    except FeasibilityError as err:  # this draw's robot cannot follow the path: a failure
+        return _failed(task, changes, "infeasible", str(err))
     m = res.metrics
     ok = (not m["fell"]) and m["final_position_error_m"] < task.success_error
     mode = ("ok" if ok else m["status"] if m["status"] != "completed" else "off track")
     keep = ("status", "message", "duration_s", "final_position_error_m", "rms_position_error_m",
             "max_abs_alpha_rad", "peak_current_a", "peak_voltage_v", "saturated_fraction",
-            "rms_estimate_error_alpha_rad")
+            "estimation_rms_alpha_rad")
     return {"scenario": task.scenario, "variant": res.variant, "index": task.index,
             "success": bool(ok), "mode": mode, "changes": changes,
             **{k: m[k] for k in keep if k in m}}
@@ -326,13 +335,13 @@ def summary(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
         k = sum(r["success"] for r in rs)
         lo, hi = wilson(k, len(rs))
         modes = {m: sum(r["mode"] == m for r in rs) for m in ("fell", "non-finite",
-                                                              "off track")}
+                                                              "off track", "infeasible")}
         fin = np.array([r["final_position_error_m"] for r in rs])
         fin = fin[np.isfinite(fin)]  # not a draw that fell in its calibration (inf)
         out.append({"scenario": sc, "controller": v, "runs": len(rs), "successes": int(k),
                     "success_rate": k / len(rs), "ci_low": lo, "ci_high": hi,
                     "fell": modes["fell"], "nonfinite": modes["non-finite"],
-                    "off_track": modes["off track"],
+                    "off_track": modes["off track"], "infeasible": modes["infeasible"],
                     "final_median_m": float(np.median(fin)) if fin.size else math.inf,
                     "final_p99_m": float(np.percentile(fin, 99)) if fin.size else math.inf})
     return out

@@ -46,9 +46,10 @@ class Plant:
 
 def _motor_torque(xn: ca.SX, i_end: ca.SX, pp: ca.SX, m_p: ca.SX) -> ca.SX:
     """The motors' torque at the wheels at the period's end (the motor series' tau_motor,
-    sbtwr.sim.step.motor_log): N k_t i - gearbox friction."""
+    sbtwr.sim.step.motor_log): |N| k_t i - gearbox friction (the wheel-side gear factor,
+    derived: derive.model.actuators.N_e)."""
     k_t = m_p[[str(r["name"]) for r in motors.layout()].index("torque_constant")]
-    ratio = pp[layout.parameters().index("gear_ratio")]
+    ratio = ca.fabs(pp[layout.parameters().index("gear_ratio")])
     return ratio * k_t * i_end - motor_friction(artifacts.function("wheel_rates")(xn, pp), m_p)
 
 

@@ -10,33 +10,43 @@ from sbtwr.calibration.files import CalibrationError
 from sbtwr.calibration.square import end_pose
 from sbtwr.cli import main
 from sbtwr.core import artifacts
+from sbtwr.core import layout as layouts
 from sbtwr.robot import params
 from sbtwr.robot.odometry import Odometry
 
 
 def test_ekf_odometry_uses_the_half_track_and_radii_settings() -> None:
-    # doubling the half-track (d_half_track = b) halves the heading increment; a radius error
-    # on both wheels scales the path; the defaults (0) are p's
+    # the prediction models the encoders with [odometry]'s geometry, as the odometry does: in a
+    # step without samples the heading advances by omega dt whatever the half-track (with p's b
+    # in the prediction and b' in the odometry it advanced by omega dt b / b'); with the samples
+    # a radius error on both wheels scales the path; the defaults (0) are p's
     ekf = artifacts.function("ekf")
-    layout = artifacts.load_json("estimators.json")["ekf"]["config"]
+    est_json = artifacts.load_json("estimators.json")["ekf"]
+    layout = est_json["config"]
     names = [r["name"] for r in layout]
     rng = np.random.default_rng(3)
     args = [rng.normal(size=ekf.size1_in(i)) * 0.3 for i in range(8)]
     # every sample group delivered but the motor currents (no motor here: m is random)
-    args[5] = np.array([0.0 if g["motors"] else 1.0 for g in
-                        artifacts.load_json("estimators.json")["ekf"]["valid"]])
+    delivered = np.array([0.0 if g["motors"] else 1.0 for g in est_json["valid"]])
     args[6][:] = np.abs(args[6]) + 0.05
     args[6][9] = 0.2  # b
     args[7] = np.array([r["default"] for r in layout], dtype=float)
     # a consistent state (the odometry is kept in re-based parts: ekf_init lays them out)
     x0 = rng.normal(size=7) * 0.3
     args[0] = np.asarray(artifacts.function("ekf_init")(x0, args[7])).ravel()
-    theta0 = x0[2]
+    theta0, omega0 = x0[2], x0[layouts.state().names.index("omega")]
+    dt = args[7][names.index("dt")]
+
+    def heading_step(cfg: np.ndarray, valid: np.ndarray) -> float:
+        return float(np.asarray(ekf(*args[:5], valid, args[6], cfg)[1]).ravel()[2] - theta0)
+
+    wide = args[7].copy()
+    wide[names.index("d_half_track")] = 0.2  # b' = 2 b
+    none = np.zeros_like(delivered)
+    for cfg in (args[7], wide):
+        assert heading_step(cfg, none) == pytest.approx(omega0 * dt, rel=1e-12)
+    args[5] = delivered
     base = np.asarray(ekf(*args)[1]).ravel()
-    cfg = args[7].copy()
-    cfg[names.index("d_half_track")] = 0.2
-    half = np.asarray(ekf(*args[:7], cfg)[1]).ravel()
-    assert half[2] - theta0 == pytest.approx((base[2] - theta0) / 2, rel=1e-12)
     cfg = args[7].copy()
     cfg[names.index("d_radius_right")] = cfg[names.index("d_radius_left")] = 1e-3
     moved = np.asarray(ekf(*args[:7], cfg)[1]).ravel()

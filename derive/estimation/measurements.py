@@ -32,7 +32,7 @@ update linearised at the prediction. Adding a measurement is one entry here (its
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import sympy as sp
 
@@ -94,11 +94,12 @@ GROUPS: tuple[Group, ...] = (
 #: The entries of z, in order.
 SAMPLES: tuple[Sample, ...] = (
     Sample("gyro", "imu", ("gyro_x", "gyro_y", "gyro_z"), "rad/s", "gyro_range", False,
-           lambda pl: tuple(pl.sensors.gyro),
-           "gyro sample in body axes (derive.model.sensor_models)"),
+           lambda pl: tuple(pl.sensors.imu_axes * pl.sensors.gyro),
+           "gyro sample in the IMU's axes (the body's turned by the mount's pitch_offset; "
+           "derive.model.sensor_models)"),
     Sample("accel", "imu", ("accel_x", "accel_y", "accel_z"), "m/s^2", "accel_range", False,
-           lambda pl: tuple(pl.sensors.accel),
-           "specific force at the IMU's mount in body axes (derive.model.sensor_models)"),
+           lambda pl: tuple(pl.sensors.imu_axes * pl.sensors.accel),
+           "specific force at the IMU's mount in the IMU's axes (derive.model.sensor_models)"),
     Sample("dphi", "encoders", ("dphi_r", "dphi_l"), "rad", None, True,
            lambda pl: tuple(pl.sensors.wheel),
            "encoder angle increments since the last delivered sample (the counted angle is "
@@ -161,8 +162,15 @@ CURRENT = Arg("i", CURRENTS, "the motors' currents [i_r, i_l] (A); 0 without mot
 def readings_program(sensors: SensorModel) -> Program:
     """``readings(x, xdot, p, mount, phi, i) -> reading[n_z]``: every entry's ideal plant
     reading in z's order (module docstring); derived from the registry."""
-    pl = Plant(sensors, CURRENTS)
-    exprs = [sp.expand(sp.expand_trig(e)) for x in SAMPLES for e in x.reading(pl)]
+    def tidy(e: sp.Expr) -> sp.Expr:
+        return sp.expand(sp.expand_trig(e))
+
+    # the IMU's turn multiplies the expanded body-axis readings unexpanded (as ``sensors``
+    # does): at pitch_offset = 0 the readings are the body-axis ones, bit for bit
+    body = replace(sensors, gyro=sensors.gyro.applyfunc(tidy),
+                   accel=sensors.accel.applyfunc(tidy))
+    pl = Plant(body, CURRENTS)
+    exprs = [e if x.group == "imu" else tidy(e) for x in SAMPLES for e in x.reading(pl)]
     return Program(
         "readings", (X, XDOT, P, MOUNT, PHI, CURRENT),
         (Out("reading", sp.Matrix(exprs),

@@ -104,9 +104,9 @@ extern "C" {
 /* The measurement vector z of a step (generated/estimators.json "z"): index of each entry's
  * first component, and its size. */
 #define SBTWR_N_Z 10u
-#define SBTWR_Z_GYRO 0u /* [rad/s] gyro sample in body axes (derive.model.sensor_models) */
+#define SBTWR_Z_GYRO 0u /* [rad/s] gyro sample in the IMU's axes (the body's turned by the m... */
 #define SBTWR_Z_GYRO_SIZE 3u
-#define SBTWR_Z_ACCEL 3u /* [m/s^2] specific force at the IMU's mount in body axes (derive.mo... */
+#define SBTWR_Z_ACCEL 3u /* [m/s^2] specific force at the IMU's mount in the IMU's axes (deri... */
 #define SBTWR_Z_ACCEL_SIZE 3u
 #define SBTWR_Z_DPHI 6u /* [rad] encoder angle increments since the last delivered sample ... */
 #define SBTWR_Z_DPHI_SIZE 2u

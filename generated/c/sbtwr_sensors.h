@@ -9,7 +9,7 @@
  * Operations after CSE (+ - * / and function calls, per call):
  *   sbtwr_sensors 73
  *   sbtwr_spin_rates 7
- *   sbtwr_readings 57
+ *   sbtwr_readings 73
  *
  * Pure functions: no state, no validation (NaN in, NaN out), no heap. Matrix outputs are
  * flattened column-major. sbtwr_real is float unless SBTWR_DOUBLE is defined

@@ -94,10 +94,16 @@ def test_torque_input_model_when_motor_terms_vanish(model, programs):
     (xdot,) = inline_except(prog, set(tf))
     u = sp.Matrix([act.N_e * act.k_t * act.i_r - tf[0], act.N_e * act.k_t * act.i_l - tf[1]])
     torque = model.f + model.g * u
-    for k in range(7):
-        assert is_zero_symbolic((xdot[k] - torque[k]).xreplace({act.J_m: 0})), k
-    # and not trivially: with the rotors the tilt row differs
-    assert not is_zero_symbolic(xdot[4] - torque[4])
+    # each sign of the gear ratio in turn (N = +-n, n > 0: |N| = n), so that the check
+    # simplifies polynomials instead of |N| (195 s of SymPy with |N| left in)
+    n = sp.Symbol("n", positive=True)
+    for sign in (1, -1):
+        case = {act.N_g: sign * n}
+        for k in range(7):
+            assert is_zero_symbolic((xdot[k] - torque[k]).xreplace({act.J_m: 0})
+                                    .xreplace(case)), (sign, k)
+        # and not trivially: with the rotors the tilt row differs
+        assert not is_zero_symbolic((xdot[4] - torque[4]).xreplace(case)), sign
 
 
 def test_energy_balance_symbolic(programs):

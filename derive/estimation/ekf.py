@@ -154,13 +154,7 @@ def _predict(st: Steps, model: Model, sensors: SensorModel, cfg: dict[str, sp.Sy
     wrt = [s.alpha, s.omega_alpha, s.v, s.omega, _d_tau]  # what the model depends on
     dsteps, deriv = forward_derivatives(st.items, wrt, "f")
     st.items += dsteps
-    # the encoders' rates with the odometry's geometry ([odometry]: each wheel's radius and
-    # the half-track, as differences from p's R and b; 0: p's): with unequal wheels, p's one R
-    # and b would read a yaw rate the gyro does not see into the gyro's bias
-    odo = {g.name: g.symbol for g in s.ODOMETRY_SETTINGS}
-    b_odo = s.b + odo["d_half_track"]
-    rel = [w.subs({s.R: s.R + odo[f"d_radius_{side}"], s.b: b_odo}, simultaneous=True)
-           for w, side in zip(sensors.wheel_rates_relative, ("right", "left"), strict=True)]
+    rel = odometry.encoder_rates(sensors.wheel_rates_relative)
     rates = {s.alpha: s.omega_alpha, s.omega_alpha: acc[0], s.v: acc[1], s.omega: acc[2],
              _e_m: sp.expand((rel[0] + rel[1]) / 2), _e_d: sp.expand((rel[0] - rel[1]) / 2)}
     f_s = [rates.get(sym, sp.Integer(0)) for sym in FILT]

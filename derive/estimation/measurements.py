@@ -41,6 +41,7 @@ from ..functions import P, X
 from ..model import symbols as s
 from ..model.actuators import CURRENTS, VOLTAGES, R_a, algebraic_current
 from ..model.sensor_models import MOUNT, PHI, XDOT, SensorModel
+from .odometry import encoder_rates
 
 
 @dataclass(frozen=True)
@@ -201,7 +202,7 @@ class Context:
         is 1 where the current group is missing, so a step without motors (m = 0) stays
         finite (the update then has zero gain)."""
         safe = {R_a: sp.Piecewise((R_a, valid_of("current") > sp.Rational(1, 2)), (1, True))}
-        rel = self.sensors.wheel_rates_relative
+        rel = encoder_rates(self.sensors.wheel_rates_relative)
         return tuple(algebraic_current(V, w, safe) for V, w in zip(VOLTAGES, rel, strict=True))
 
 

@@ -62,6 +62,17 @@ def _add(st: Steps, tag: str, origin: sp.Expr, local: sp.Expr, comp: sp.Expr, d:
     return st.add(f"odo_{tag}_o", origin + k), t, c
 
 
+def encoder_rates(rates: sp.Matrix) -> list[sp.Expr]:
+    """The wheels' rates relative to the body ``rates`` (right, left; in p's R and b) with the
+    odometry's geometry: each wheel's radius and the half-track as [odometry]'s differences
+    from p's (0: p's). Every model of the filter that reads the wheels uses these, so that with
+    unequal wheels p's one R and b do not read a yaw rate the gyro does not see."""
+    odo = {g.name: g.symbol for g in s.ODOMETRY_SETTINGS}
+    b_odo = s.b + odo["d_half_track"]
+    return [w.subs({s.R: s.R + odo[f"d_radius_{side}"], s.b: b_odo}, simultaneous=True)
+            for w, side in zip(rates, ("right", "left"), strict=True)]
+
+
 def step(st: Steps, dw_r: sp.Expr, dw_l: sp.Expr, d_alpha: sp.Expr
          ) -> tuple[list[sp.Expr], list[sp.Expr]]:
     """(the absolute [x, y, theta], the parts ``NAMES``) after a step from the increments

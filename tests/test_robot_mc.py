@@ -141,7 +141,7 @@ def test_calibrated_draws_beat_uncalibrated_and_replay(tmp_path):
     UMBmark square each way, taped with 2 mm noise, the gyro fused), and ends far closer than
     without; a failed draw's file (plant.wheels, controller.odometry) replays bit for bit."""
     extra = ("spread_of = { R = 0.01, b = 0.01 }\nwheels = 0.01\n\n[calibration]\nruns = 1\n"
-             "side = 1.0\nlength = 2.0\n")
+             "rounds = 1\nside = 1.0\nlength = 2.0\n")
     st = _study(tmp_path, err=0.001, extra=extra, name="cal.toml")
     st = robot_mc.Study(**{**st.__dict__, "n": 1, "duration": 20.0})
     results = robot_mc.run(st, workers=1)
@@ -174,7 +174,8 @@ def test_a_draw_that_falls_in_its_calibration_fails_without_stopping_the_study(m
         raise simulated.CalibrationRunError("cw.toml: the calibration run did not complete")
 
     monkeypatch.setattr(simulated, "calibrated", fell)
-    settings = {"length": 2.0, "side": 2.0, "runs": 1, "tape": 0.002, "gyro": "off"}
+    settings = {"length": 2.0, "side": 2.0, "runs": 1, "rounds": 1, "tape": 0.002,
+                "gyro": "off"}
     assert robot_mc.calibrate_draw("hobby", {}, 0, settings) == {}
     r = robot_mc.run_task(robot_mc.Task("hobby_circle_sensors", "smc", 3,
                                         (("controller.odometry", {}),), 0.05))

@@ -117,7 +117,8 @@ def calibrated(robot: str, changes: Mapping[str, Any], seed: int, *, length: flo
                ) -> dict[str, Odometry]:
     """A builder's calibration of ``robot`` whose real robot is the scenario ``changes``
     (``plant.wheels``, ...): the straight run, then UMBmark on its result, ``rounds`` times
-    (each round's squares driven on the previous round's robot file); the [odometry] found:
+    (each round's straight run and squares driven on the previous round's robot file); the
+    [odometry] found:
     "umbmark" (distance and UMBmark's least-squares fit, the last round), "bf" (Borenstein and
     Feng's formulas on the first round's runs), "fused" (the last round's with the gyro's over
     its squares, if ``gyro``). ``details``, if given, receives per round the runs, the
@@ -125,17 +126,22 @@ def calibrated(robot: str, changes: Mapping[str, Any], seed: int, *, length: flo
     rng = np.random.default_rng(seed)
     done: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        current = calibrate_distance(robot, changes, rng, Path(tmp, "distance"), length, tape)
+        current = robot
         for r in range(rounds):
+            # each round's straight run on the last round's ratio: with wheels up to 2 % apart
+            # the first one curves by 0.45 rad over 5 m, and the chord's arc correction
+            # (distance.arc_length) leaves the scale up to 0.14 % off; on a ratio within 0.05 %
+            # the run is straight to 0.01 rad
+            current = str(calibrate_distance(current, changes, rng, Path(tmp, f"distance{r}"),
+                                             length, tape))
             work = Path(tmp, f"umbmark{r}")
-            final, estimates = calibrate_umbmark(str(current), changes, rng, work, side, runs,
-                                                 tape)
+            final, estimates = calibrate_umbmark(current, changes, rng, work, side, runs, tape)
             side_, runs_ = umbmark.read_runs(work / "measured.toml")
             before = umbmark.odometry_of(params.load(current))
             done.append({"runs": runs_, "before": before, "gyro": estimates,
                          "fit": umbmark.fit_runs(side_, runs_, before),
                          "bf": borenstein.fit_runs(side_, runs_, before)})
-            current = final
+            current = str(final)
     odo = done[-1]["fit"]["odometry"]
     out = {"umbmark": odo, "bf": done[0]["bf"]["odometry"]}
     if gyro:

@@ -88,6 +88,8 @@ def robot_spec() -> Table:
         }, help="what is drawn per run"),
         "calibration": Table({
             "runs": Integer(default=5, ge=1, help="UMBmark runs each way"),
+            "rounds": Integer(default=2, ge=1,
+                              help="UMBmark rounds, each driven on the last one's result"),
             "tape": Number("m", default=0.002, ge=0.0,
                            help="standard deviation of a tape reading per coordinate"),
             "side": Number("m", default=2.0, gt=0.0, help="UMBmark's square"),
@@ -201,7 +203,8 @@ def calibrate_draw(robot: str, real: Mapping[str, Any], seed: int,
         found = simulated.calibrated(robot, real, seed, length=float(settings["length"]),
                                      side=float(settings["side"]), runs=int(settings["runs"]),
                                      tape=float(settings["tape"]),
-                                     gyro=settings["gyro"] == "on")
+                                     gyro=settings["gyro"] == "on",
+                                     rounds=int(settings["rounds"]))
     except simulated.CalibrationRunError:
         return {}
     return (found["fused"] if "fused" in found else found["umbmark"]).as_dict()

@@ -276,6 +276,9 @@ def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
                           dither=dither is not None).run(
             sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every=theta_every,
             drive=sc.drive, wheels=sc.wheels, dither=dither, **measured), None
+    if sensing is not None and sensing.track:  # the firmware has no track stage (yet)
+        raise InputError(f"{sc.source}: estimator.track = true runs on the host backend only "
+                         f"(and in sbtwr.host_c.sil.SilLoop); backend = {backend!r}")
     if sc.wheels is not None:
         raise InputError(f"{sc.source}: plant.wheels: unequal wheels run on the host backend "
                          f"only (the firmware loops' C plant has equal wheels); backend = "

@@ -1,7 +1,8 @@
 """The C backend's parts: printer, lowering (CSE, order, guards), rendering, golden files.
 
 Golden files (``tests/golden/c/``) are the toy adaptive controller's rendered C
-(``tests/c_toy.py``): the test compares byte for byte; ``SBTWR_UPDATE_GOLDEN=1`` rewrites them.
+(``tests/c_toy.py``) and the track filter's checked unit: the test compares byte for byte;
+``SBTWR_UPDATE_GOLDEN=1`` rewrites them.
 The full generated/c is compared with a fresh ``make derive`` by ``test_generated.py``.
 """
 
@@ -145,6 +146,24 @@ def test_toy_adaptive_controller_matches_its_golden_file(name):
     assert text == golden.read_text(), f"{name} differs from tests/golden/c/{name}"
 
 
+@pytest.mark.parametrize("name", ["sbtwr_track.h", "sbtwr_track.c"])
+def test_track_unit_matches_its_golden_file(name):
+    """The checked unit of the gyro's track filter (issue #22), rendered from its Programs
+    (derive/estimation/track.py) alone, byte for byte."""
+    from sbtwr.derive.codegen.c import backend, config, render
+    from sbtwr.derive.estimation.track import track_programs
+
+    cfg = config.CConfig()
+    (unit,) = [u for u in cfg.units if u.stem == "sbtwr_track"]
+    fns = [render.checked_function(p, cfg, unit) for p in track_programs()]
+    text = backend.render_functions(fns, cfg, unit)[name]
+    golden = GOLDEN / name
+    if os.environ.get("SBTWR_UPDATE_GOLDEN") == "1":
+        golden.write_text(text)
+    assert golden.exists(), "no golden file: run with SBTWR_UPDATE_GOLDEN=1 once"
+    assert text == golden.read_text(), f"{name} differs from tests/golden/c/{name}"
+
+
 def test_rendering_does_not_depend_on_the_hash_seed():
     code = ("import sys; sys.path.insert(0, 'tests'); import c_toy, hashlib; "
             "print(hashlib.sha256(repr(sorted(c_toy.render_files().items())).encode())"
@@ -192,7 +211,7 @@ def test_generated_header_op_counts_match_the_manifest(cdir):
 
 #: Every file of the library: the units, and the header they share.
 ALL_C_FILES = (*C_FILES, "sbtwr_drive.h", "sbtwr_drive.c", "sbtwr_motors.h", "sbtwr_motors.c",
-               "sbtwr_common.h")
+               "sbtwr_track.h", "sbtwr_track.c", "sbtwr_common.h")
 
 
 def test_every_unit_shares_the_common_header(cdir):

@@ -15,7 +15,8 @@ from sbtwr.target import qemu
 
 TICKS = 2000
 #: What a firmware links (the make fragment's SBTWR_OBJS, the CMake target).
-FIRMWARE_UNITS = ("sbtwr_controller", "sbtwr_estimator", "sbtwr_drive", "sbtwr_motors")
+FIRMWARE_UNITS = ("sbtwr_controller", "sbtwr_estimator", "sbtwr_drive", "sbtwr_motors",
+                  "sbtwr_track")
 
 
 def _controllers(d: Path) -> list[str]:

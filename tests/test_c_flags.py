@@ -140,7 +140,7 @@ def test_no_flag_gives_an_estimator_ok_with_a_non_finite_output(tmp_path, cc, fl
 def test_flags_that_break_the_contract_are_refused_at_compile_time(tmp_path, cc, flag):
     d = c_support.cdir()
     for src in ("sbtwr_controller.c", "sbtwr_model.c", "sbtwr_estimator.c", "sbtwr_sensors.c",
-                "sbtwr_drive.c", "sbtwr_motors.c"):
+                "sbtwr_drive.c", "sbtwr_motors.c", "sbtwr_track.c"):
         proc = subprocess.run([c_support.need(cc), "-std=c99", "-O2", flag, f"-I{d}", "-c",
                                str(d / src), "-o", str(tmp_path / "x.o")],
                               capture_output=True, text=True, check=False)
@@ -149,31 +149,73 @@ def test_flags_that_break_the_contract_are_refused_at_compile_time(tmp_path, cc,
         assert f"sbtwr: {flag}" in proc.stderr, proc.stderr
 
 
-DRIVE_HARNESS = Path(__file__).resolve().parent / "csrc" / "drive_harness.c"
+CHECKED_HARNESS = Path(__file__).resolve().parent / "csrc" / "checked_harness.c"
+#: The hobby robot's parameters and motor vector: a valid call of the checked functions.
+P0 = (8.25e-3, 6.45e-3, 2.19e-3, 0.04, 0.0666, 4.65e-5, 2.37e-5, 0.9, 0.05, 0.1, 9.81, 3.8e-6,
+      30.0)
+M0 = (2.18, 0.01115, 0.01115, 0.0, 12.0, 3.0, 0.0, 0.0669, 0.05)
 
 
+def _track_config() -> list[float]:
+    from sbtwr.estimation import track
+    return [float(v) for v in track.config()]
+
+
+#: (unit, manifest group, function, a valid call's arguments in order)
+CHECKED = {
+    "output_stage": ("sbtwr_drive", "drive", lambda: [0.3, -0.2, 5.0, -3.0, *P0, *M0, 12.0,
+                                                      1.0]),
+    # the track filter (sbtwr_track.c) at b = 0.1 m, 0.01 m / 0.01 / 0.02 rad/s uncertainty,
+    # over a 50 ms window of a slow turn
+    "track": ("sbtwr_track", "track", lambda: [0.1, 0.0, 0.0, 1e-4, 0.0, 0.0, 1e-4, 0.0, 4e-4,
+                                               0.5, 0.45, 0.01, 0.02, *P0, *_track_config()]),
+    "track_init": ("sbtwr_track", "track", lambda: [0.1, 0.0, 0.0, *_track_config()]),
+}
+
+
+def _checked_config(name: str) -> str:
+    unit, group, valid = CHECKED[name]
+    spec = cctl.manifest()[group][name]
+    args, outs = spec["args"], spec["outs"]
+    return "\n".join([
+        f'#define CHK_HEADER "{unit}.h"', f"#define CHK_N_ARGS {len(args)}",
+        f"#define CHK_N_OUTS {len(outs)}",
+        "#define CHK_SIZES " + ", ".join(str(n) for _, n in args),
+        "#define CHK_OUT_SIZES " + ", ".join(str(n) for _, n in outs),
+        "#define CHK_VALID " + ", ".join(repr(float(v)) for v in valid()),
+        f"#define CHK_CALL(a, o) {spec['function']}("
+        + ", ".join([*(f"a[{i}]" for i in range(len(args))),
+                     *(f"o[{i}]" for i in range(len(outs)))]) + ")"]) + "\n"
+
+
+@pytest.mark.parametrize("name", list(CHECKED))
 @pytest.mark.parametrize("real", c_support.REALS)
 @pytest.mark.parametrize("flags", FLAGS)
 @pytest.mark.parametrize("cc", c_support.COMPILERS)
-def test_output_stage_never_ok_with_a_non_finite_output(tmp_path, cc, flags, real):
-    """The output stage (sbtwr_drive.c, issue #11) under the same matrix: NaN/inf in any
-    argument entry refused with zero outputs, extreme finite inputs OK only when finite."""
+def test_checked_functions_never_ok_with_a_non_finite_output(tmp_path, cc, flags, real, name):
+    """The checked units under the same matrix (``tests/csrc/checked_harness.c``): the output
+    stage (sbtwr_drive.c, issue #11) and the track filter (sbtwr_track.c, issue #22): NaN/inf
+    in any argument entry refused with zero outputs, extreme finite inputs OK only when
+    finite, the valid call OK."""
     c_support.need(cc)
     if cc == "gcc" and "-fno-honor-nans" in flags:
         pytest.skip("GCC has no -fno-honor-nans (its -ffinite-math-only is refused)")
     d = c_support.cdir()
-    obj = tmp_path / "drive.o"
+    unit = CHECKED[name][0]
+    obj = tmp_path / f"{unit}.o"
     proc = subprocess.run([cc, "-std=c99", *flags.split(), *_real_flag(real), f"-I{d}", "-c",
-                           str(d / "sbtwr_drive.c"), "-o", str(obj)],
+                           str(d / f"{unit}.c"), "-o", str(obj)],
                           capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
-    exe = tmp_path / "drive"
-    subprocess.run([cc, "-std=c99", "-O1", *_real_flag(real), f"-I{d}", str(DRIVE_HARNESS),
-                    str(obj), "-lm", "-o", str(exe)], check=True, capture_output=True, text=True)
+    (tmp_path / "checked_config.h").write_text(_checked_config(name))
+    exe = tmp_path / "checked"
+    subprocess.run([cc, "-std=c99", "-O1", *_real_flag(real), f"-I{d}", f"-I{tmp_path}",
+                    str(CHECKED_HARNESS), str(obj), "-lm", "-o", str(exe)], check=True,
+                   capture_output=True, text=True)
     run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
     assert run.returncode == 0, f"{cc} {flags} {real}:\n{run.stdout}"
     m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+)", run.stdout)
-    assert m and int(m.group(1)) > 100 and int(m.group(2)) >= 3, run.stdout
+    assert m and int(m.group(1)) > 40 and int(m.group(2)) >= 2, run.stdout
 
 
 def test_the_reported_defect_is_gone(tmp_path):

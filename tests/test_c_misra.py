@@ -24,8 +24,8 @@ from sbtwr.derive.codegen.c import misra as c_misra
 pytestmark = [pytest.mark.slow, pytest.mark.tools("cppcheck")]
 
 CONFIGS = {"float": "-DSBTWR_MISRA_FLOAT_CONFIG", "double": "-DSBTWR_DOUBLE"}
-SOURCES = ("sbtwr_controller.c", "sbtwr_model.c")
-HEADERS = ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_model.h")
+SOURCES = ("sbtwr_controller.c", "sbtwr_model.c", "sbtwr_track.c")
+HEADERS = ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_model.h", "sbtwr_track.h")
 
 
 def _cppcheck(d: Path, define: str) -> list[tuple[str, int, str]]:

@@ -75,9 +75,8 @@ def test_track_stage_online_feeds_the_odometry() -> None:
     assert on.metrics["rms_position_error_m"] < off.metrics["rms_position_error_m"] / 3
 
 
-def test_track_stage_needs_an_estimator_and_the_compiled_loop() -> None:
+def test_track_stage_needs_an_estimator_and_the_host() -> None:
     from sbtwr.core.errors import InputError
-    from sbtwr.host_c.sil import SilLoop
     from sbtwr.sim.config import Sensing, SimulationError
 
     with pytest.raises(InputError, match=r"estimator\.track"):
@@ -85,5 +84,51 @@ def test_track_stage_needs_an_estimator_and_the_compiled_loop() -> None:
     sc = load_scenario("circle_sensors")
     with pytest.raises(SimulationError, match="track"):
         Sensing(sc.sensors, "ideal", track=True)
-    with pytest.raises(SimulationError, match="SIL loop has no track stage"):
-        SilLoop("smc", sensing=Sensing(sc.sensors, "ekf", track=True))
+    # the firmware loops (backend sil, pil) have no track stage: refused, not ignored
+    with pytest.raises(InputError, match=r"estimator\.track.*backend = 'sil'"):
+        run_scenario(load_scenario("hobby_circle_sensors", {"estimator.track": True,
+                                                            "duration": 0.1}), backend="sil")
+
+
+@pytest.mark.tools("cc")  # the compiled loop and the C SIL loop
+@pytest.mark.parametrize(("real", "duration"), [("double", 6.0), ("float", 15.0)])
+def test_sil_track_stage_equals_the_compiled_loop(real, duration) -> None:
+    """[estimator] track = true in host_c's SIL loop: the generated C track filter
+    (sbtwr_track.c) as the stage csrc/sil_track.c, before the C EKF, equals the compiled
+    loop's CasADi stage; the plant's b 1 % over the odometry's (the C plant's wheels are
+    equal), with IMU and encoder dropouts so that some windows are missed (a window is 50
+    samples of each). Double, 6 s: the same encoder counts, the filter's state to round-off
+    (on longer runs the loops' round-off flips a count now and then, a step of 0.003 rad in a
+    window). Float, 15 s: b within half the filter's own standard deviation of the compiled
+    loop's, both within 0.3 % of the plant's."""
+    from sbtwr.control import controllers
+    from sbtwr.host_c.sil import SilLoop
+    from sbtwr.run import gains_for, sensing_for
+    from sbtwr.sim.loop import ClosedLoop
+
+    sc = load_scenario("hobby_figure8_sensors", {
+        "duration": duration, "estimator.track": True, "plant.scale": {"b": 1.01},
+        "sensors.imu.dropout": 0.001, "sensors.encoders.dropout": 0.001})
+    ctl = controllers.load("smc")
+    sensing = sensing_for(sc)
+    assert sensing is not None and sensing.track
+    args = (sc.x0, sc.reference_samples(), sc.plant_schedule(), sc.controller_params.vector(),
+            gains_for(sc, "smc"), None)
+    a = ClosedLoop(ctl, sc.sim, sensing).run(*args, drive=sc.drive)
+    b = SilLoop("smc", sc.sim, real=real, sensing=sensing).run(*args, drive=sc.drive)
+    assert a.status == b.status == "completed"
+    assert a.track is not None and b.track is not None and a.track.shape == b.track.shape
+    i_b = artifacts.load_json("track.json")["states"].index("b")
+    n_est = len(artifacts.load_json("track.json")["est"])
+    assert a.track[0, i_b] == pytest.approx(0.1)  # the odometry's b
+    if real == "double":
+        np.testing.assert_array_equal(a.readings[:, 6:8], b.readings[:, 6:8])  # the counts
+        assert np.max(np.abs(a.track[:, :n_est] - b.track[:, :n_est])) < 1e-12
+        assert np.max(np.abs(a.track[:, n_est:] - b.track[:, n_est:])) < 1e-9
+        assert np.max(np.abs(a.x - b.x)) < 1e-9
+        assert np.max(np.abs(a.xhat - b.xhat)) < 1e-9
+        assert a.track[-1, i_b] > 0.1005  # on its way to 0.101
+    else:  # 0.19 % its standard deviation here; measured 0.043 % apart, 0.12 % off
+        assert b.track[-1, i_b] == pytest.approx(a.track[-1, i_b], rel=1e-3)
+        assert a.track[-1, i_b] == pytest.approx(0.101, rel=3e-3)
+        assert b.track[-1, i_b] == pytest.approx(0.101, rel=3e-3)

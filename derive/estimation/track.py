@@ -58,7 +58,9 @@ class Setting:
 
     @property
     def symbol(self) -> sp.Symbol:
-        return sp.Symbol(f"trk_{self.name}", real=True)
+        # every setting is a window, a noise density or a standard deviation: > 0 (the C
+        # unit's track and track_init refuse config entries <= 0: SBTWR_ERR_PARAM)
+        return sp.Symbol(f"trk_{self.name}", positive=True)
 
 
 SETTINGS: tuple[Setting, ...] = (

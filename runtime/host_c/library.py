@@ -2,16 +2,16 @@
 
 ``library(real)`` compiles every unit the folder holds (``sbtwr_controller.c`` and, beside it,
 ``sbtwr_estimator.c``, ``sbtwr_model.c``, ``sbtwr_sensors.c``, ``sbtwr_motors.c``,
-``sbtwr_drive.c``) into one shared library, float or double (``-DSBTWR_DOUBLE``), cached by
-content hash (``sbtwr.core.cbuild``), and returns a ``CLibrary``:
+``sbtwr_drive.c``, ``sbtwr_track.c``) into one shared library, float or double
+(``-DSBTWR_DOUBLE``), cached by content hash (``sbtwr.core.cbuild``), and returns a ``CLibrary``:
 
 * ``.controller(name)`` binds one controller ("smc", "fbfn", ...) and ``.estimator(name)`` one
   estimator ("ekf", "cf") from the API manifest ``sbtwr_c.json``; their state structs are
   mirrored as ctypes Structures and checked against the compiler's ``sizeof``/``offsetof`` (a
   tiny shim compiled with the library), so a layout mismatch fails loudly;
-* ``.function(name)`` binds one flat function of the model, sensor, motor or drive units
-  ("dynamics", "sensors", "wheel_rates", "output_stage", ...) with the sizes the manifest
-  gives.
+* ``.function(name)`` binds one flat function of the model, sensor, motor, drive or track
+  units ("dynamics", "sensors", "wheel_rates", "output_stage", "track", ...) with the sizes
+  the manifest gives.
 
 Arrays cross the boundary as ``sbtwr_real`` (float32 or float64); inputs are rounded to that
 type on the way in, outputs returned as float64 numpy arrays.
@@ -40,6 +40,7 @@ UNITS = {
     "sensors": ("sbtwr_sensors.h", "sbtwr_sensors.c", ("sensors",)),
     "motors": ("sbtwr_motors.h", "sbtwr_motors.c", ("motors",)),
     "drive": ("sbtwr_drive.h", "sbtwr_drive.c", ("drive",)),
+    "track": ("sbtwr_track.h", "sbtwr_track.c", ("track",)),
 }
 #: The header every unit includes (sbtwr_real, the status codes, the layouts, the helpers).
 COMMON = "sbtwr_common.h"

@@ -11,8 +11,10 @@ models (double) read the true state, the run's sensor errors are added, the enco
 to counts, the generated C estimator (``sbtwr_estimator.c``, in the controller's precision)
 fuses the samples and the C controller acts on its estimate, with the delay; with ``output =
 "voltage"`` the generated C output stage (``sbtwr_drive.c``) turns the torques into motor
-voltages for the plant with motors (``sbtwr_motors.c``, double). The run stops at the first
-step that falls or whose state, torque or C status is not finite / OK.
+voltages for the plant with motors (``sbtwr_motors.c``, double); with ``Sensing.track`` the
+gyro's track filter (``sbtwr_track.c``, the stage ``csrc/sil_track.c`` as
+``sbtwr.sim.track_stage``) feeds the C estimator's odometry settings each period. The run stops
+at the first step that falls or whose state, torque or C status is not finite / OK.
 
 The library is compiled once per (controller, stages, precision, generated sources) and cached
 by content hash (``sbtwr.core.cbuild``).
@@ -30,6 +32,7 @@ import numpy as np
 from ..core import artifacts, cbuild, layout
 from ..estimation import estimators, measurement
 from ..robot import motors
+from ..sim import track_stage
 from ..sim.args import RunArgs
 from ..sim.backend import LoopBackend, MeasuredInputs
 from ..sim.config import (
@@ -123,8 +126,32 @@ def _z_lines() -> list[str]:
             _define("SIL_GROUP_BITS", "{" + ", ".join(f"{g.bit}u" for g in groups) + "}")]
 
 
+def _track_lines(estimator: str | None, track: bool) -> list[str]:
+    """The track stage's macros (``csrc/sil_track.c``): its sizes, the filter's states, where
+    its constants start in consts, the samples it reads, the estimator's odometry settings."""
+    if not track or estimator in (None, "ideal"):
+        return [_define("SIL_TRACK", 0)]
+    est = estimators.load(estimator)
+    trk = artifacts.load_json("track.json")
+    states = list(trk["states"])
+    z = {e.name: e.slice.start for e in measurement.z_entries()}
+    bits = {g.name: g.bit for g in measurement.groups()}
+    return [_define("SIL_TRACK", 1), _define("SIL_TRACK_N_EST", len(trk["est"])),
+            _define("SIL_TRACK_N_CONFIG", len(trk["config"])),
+            *(_define(f"SIL_TRACK_{k.upper()}", states.index(k)) for k in ("b", "e", "b_z")),
+            _define("SIL_TRACK_EST_ALPHA", est.index("alpha")),
+            # consts = [mount, counts_per_rev, estimator config, the track stage's constants]
+            _define("SIL_C_TRK", f"(SIL_C_EST + {len(est.config_names)})"),
+            _define("SIL_Z_GYRO_Z", z["gyro"] + 2), _define("SIL_Z_DPHI", z["dphi"]),
+            _define("SIL_BIT_IMU", f"{bits['imu']}u"),
+            _define("SIL_BIT_ENC", f"{bits['encoders']}u"),
+            *(_define(f"SIL_EST_{k.upper()}", est.config_names.index(k))
+              for k in track_stage.ODOMETRY)]
+
+
 def _config_header(spec: dict[str, Any], est: dict[str, Any] | None,
-                   sensors: dict[str, Any], lay: Layout, cfg: SimConfig) -> str:
+                   sensors: dict[str, Any], lay: Layout, cfg: SimConfig,
+                   estimator: str | None = None, track: bool = False) -> str:
     sizes = dict(sensors["args"]) | dict(sensors["outs"])
     n_mount = sizes["mount"]
     lines = [
@@ -137,24 +164,27 @@ def _config_header(spec: dict[str, Any], est: dict[str, Any] | None,
         # consts = [mount, counts_per_rev, estimator config] (ClosedLoop._inputs)
         _define("SIL_C_MOUNT", 0), _define("SIL_C_CPR", n_mount),
         _define("SIL_C_EST", n_mount + 1),
-        *controller_lines(spec, est), *_layout_lines(lay, cfg), "#endif"]
+        *controller_lines(spec, est), *_layout_lines(lay, cfg),
+        *_track_lines(estimator, track), "#endif"]
     return "\n".join(lines) + "\n"
 
 
 def sources(name: str, directory: Path | None = None, estimator: str | None = None, *,
-            cfg: SimConfig | None = None) -> dict[str, str]:
+            cfg: SimConfig | None = None, track: bool = False) -> dict[str, str]:
     """File name -> C text of the SIL loop ``sil_run`` for controller ``name``; measured with
     ``estimator`` ("ekf", "cf", or "ideal"), voltage output (the output stage, the plant with
-    motors) with ``cfg.output = "voltage"``; the benchmarks compile the same files into a plain
-    C program."""
+    motors) with ``cfg.output = "voltage"``, the gyro's track stage (``sbtwr_track.c``,
+    ``csrc/sil_track.c``) feeding the estimator's odometry with ``track``; the benchmarks
+    compile the same files into a plain C program."""
     cfg = cfg or SimConfig()
     d = clib.c_dir(directory)
     api = clib.manifest(d)
     spec = api["controllers"][name]
     est = None if estimator in (None, "ideal") else api["estimators"][estimator]
     n_est = 0 if est is None else int(est["n_est"])
+    track = track and est is not None
     lay = Layout(int(spec["n_diag"]), int(spec["n_theta"]), estimator is not None, n_est,
-                 motors=cfg.voltage)
+                 motors=cfg.voltage, n_track=track_stage.n_z() if track else 0)
     files = ["sbtwr_common.h", "sbtwr_controller.h", "sbtwr_controller.c", "sbtwr_model.h",
              "sbtwr_sensors.h"]
     inc = ["sbtwr_model.c", "sbtwr_sensors.c"]  # compiled in double by sil_plant.c
@@ -163,21 +193,26 @@ def sources(name: str, directory: Path | None = None, estimator: str | None = No
     if cfg.voltage:
         files += ["sbtwr_drive.h", "sbtwr_drive.c", "sbtwr_motors.h"]
         inc.append("sbtwr_motors.c")
+    if track:
+        files += ["sbtwr_track.h", "sbtwr_track.c"]
     out = {f: (d / f).read_text() for f in files}
     out.update({f"{f}.inc": (d / f).read_text() for f in inc})
     out.update({
-        "sil_config.h": _config_header(spec, est, api["sensors"]["sensors"], lay, cfg),
+        "sil_config.h": _config_header(spec, est, api["sensors"]["sensors"], lay, cfg,
+                                       estimator, track),
         "sil_plant.h": (CSRC / "sil_plant.h").read_text(),
         "sil_plant.c": (CSRC / "sil_plant.c").read_text(),
         "sil_loop.c": (CSRC / "sil_loop.c").read_text(),
     })
+    if track:
+        out.update({f: (CSRC / f).read_text() for f in ("sil_track.h", "sil_track.c")})
     return out
 
 
 @functools.cache
 def _library(name: str, real: str, directory: str, stamp: float, estimator: str | None,
-             cfg: SimConfig, flags: tuple[str, ...] = ()) -> Any:
-    srcs = sources(name, Path(directory), estimator, cfg=cfg)
+             cfg: SimConfig, flags: tuple[str, ...] = (), track: bool = False) -> Any:
+    srcs = sources(name, Path(directory), estimator, cfg=cfg, track=track)
     lib = ctypes.CDLL(str(cbuild.build_shared(srcs, "sil_loop",
                                               extra_flags=(*clib.real_flags(real), *flags))))
     dp, ci, cd = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_double
@@ -204,9 +239,6 @@ class SilLoop(LoopBackend):
         if self.cfg.wheels:  # the C plant (csrc/sil_plant.c) has the model's equal wheels
             raise SimulationError("SimConfig.wheels: the C SIL plant has equal wheels; run "
                                   "unequal wheels in the compiled loop (sbtwr.sim)")
-        if sensing is not None and sensing.track:  # no generated C unit of the track filter
-            raise SimulationError("track = true: the C SIL loop has no track stage; run the "
-                                  "gyro's track estimate online in the compiled loop (sbtwr.sim)")
         self.real = real
         clib.real_flags(real)
         d = clib.c_dir(directory)
@@ -226,16 +258,19 @@ class SilLoop(LoopBackend):
             if sensing.estimator != "ideal":
                 self.estimator = estimators.load(sensing.estimator)
         kind = None if sensing is None else sensing.estimator
+        #: the gyro's track stage before the estimator (Sensing refuses it with "ideal")
+        self.track = sensing is not None and sensing.track
         files = [f for f in ("sbtwr_controller.c", "sbtwr_model.c", "sbtwr_sensors.c",
-                             "sbtwr_estimator.c", "sbtwr_drive.c", "sbtwr_motors.c")
-                 if (d / f).is_file()]
+                             "sbtwr_estimator.c", "sbtwr_drive.c", "sbtwr_motors.c",
+                             "sbtwr_track.c") if (d / f).is_file()]
         stamp = max((d / f).stat().st_mtime for f in files)
         self._run = _library(self.name, real, str(d.resolve()), stamp, kind,
                              SimConfig(output=self.cfg.output, inductive=self.cfg.inductive),
-                             tuple(flags))
+                             tuple(flags), self.track)
         self.layout = Layout(len(self.diag_names), self.n_theta, sensing is not None,
                              0 if self.estimator is None else self.estimator.n_est,
-                             motors=self.cfg.voltage)
+                             motors=self.cfg.voltage,
+                             n_track=track_stage.n_z() if self.track else 0)
 
     def _refused(self, done: int) -> SimulationError:
         code = -done - 100

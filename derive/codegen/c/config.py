@@ -76,6 +76,12 @@ DEFAULT_UNITS: tuple[CUnit, ...] = (
                   "duties (inverse motor model with the current and voltage limits)",
           use="firmware: after the controller's step, before the PWM", c_prefix="sbtwr_",
           params=("p", "m")),
+    CUnit("sbtwr_track", "checked", ("track", "track_init"), "track",
+          summary="the track width from the gyro: the effective half-track and the right/left "
+                  "radius ratio, a small Kalman filter beside the estimator, one update per "
+                  "window of samples",
+          use="firmware: at each window's end, its b and ratio the estimator's odometry "
+              "settings", c_prefix="sbtwr_", params=("p", "config")),
 )
 
 

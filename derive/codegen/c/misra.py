@@ -70,7 +70,8 @@ def markdown() -> str:
         "# MISRA C:2012 compliance of the generated C",
         "",
         "Checked with `cppcheck --addon=misra` (Debian's cppcheck; the addon checks the "
-        "decidable rules it implements) on `sbtwr_controller.c` and `sbtwr_model.c`, in the "
+        "decidable rules it implements) on `sbtwr_controller.c`, `sbtwr_model.c` and "
+        "`sbtwr_track.c`, in the "
         "float and the double configuration, by `tests/test_c_misra.py`. Findings are fixed in "
         "the printer (`derive/codegen/c/printer.py`) or the templates (`templates/c/`) where "
         "reasonable; what remains is listed here as a deviation with its reason, as MISRA "

@@ -5,7 +5,7 @@
 # In your project:
 #     add_subdirectory(path/to/generated/c/example sbtwr)
 #     target_link_libraries(firmware PRIVATE sbtwr_controller)
-# The target sbtwr_controller holds the firmware's units (sbtwr_controller, sbtwr_estimator, sbtwr_motors, sbtwr_drive: the
+# The target sbtwr_controller holds the firmware's units (sbtwr_controller, sbtwr_estimator, sbtwr_motors, sbtwr_drive, sbtwr_track: the
 # controllers, the estimators, the output stage and the motor functions); its C99 setting
 # applies to its own files only. Options: SBTWR_DOUBLE (double instead of float),
 # SBTWR_BUILD_EXAMPLE (the 1 kHz example loop on a simulated board; ON only when this
@@ -28,6 +28,7 @@ add_library(sbtwr_controller STATIC
     ${SBTWR_DIR}/sbtwr_estimator.c
     ${SBTWR_DIR}/sbtwr_motors.c
     ${SBTWR_DIR}/sbtwr_drive.c
+    ${SBTWR_DIR}/sbtwr_track.c
 )
 target_include_directories(sbtwr_controller PUBLIC ${SBTWR_DIR})
 set_target_properties(sbtwr_controller PROPERTIES

@@ -25,7 +25,7 @@ SBTWR_BUILD ?= sbtwr-build/$(SBTWR_PRECISION)
 
 # The firmware's units, and the plant and sensor models (sbtwr_model.h, sbtwr_sensors.h: not for
 # firmware, for a simulated board such as example/main.c or a software-in-the-loop test).
-SBTWR_UNITS := sbtwr_controller sbtwr_estimator sbtwr_motors sbtwr_drive
+SBTWR_UNITS := sbtwr_controller sbtwr_estimator sbtwr_motors sbtwr_drive sbtwr_track
 SBTWR_SIM_UNITS := sbtwr_model sbtwr_sensors
 SBTWR_SRCS := $(SBTWR_UNITS:%=$(SBTWR_DIR)/%.c)
 SBTWR_OBJS := $(SBTWR_UNITS:%=$(SBTWR_BUILD)/%.o)

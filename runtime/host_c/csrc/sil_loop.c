@@ -30,6 +30,9 @@
 #include "sbtwr_drive.h"
 #endif
 #include "sil_plant.h"
+#if SIL_TRACK
+#include "sil_track.h" /* the gyro's track estimate feeds the estimator's odometry */
+#endif
 
 #define SIL_QMAX 64 /* queue entries kept for the delay: d + 2 <= SIL_QMAX */
 #define SIL_HAS_EST (SIL_MEASURED && !SIL_EST_IDEAL)
@@ -60,10 +63,13 @@ typedef struct {
     sbtwr_real pc[SBTWR_N_PARAMS];
     double counts_last[SIL_N_COUNTS > 0 ? SIL_N_COUNTS : 1];
     double m_ctrl[SIL_N_M]; /* the controller's motor model (the drive vector's second part) */
+#if SIL_TRACK
+    sil_track_state trk;
+#endif
 } sil_side;
 
 static int setup(sil_side *c, const double *x0, const double *pc, const double *gains,
-                 const double *theta0, const double *xhat0, const double *consts)
+                 const double *theta0, const double *xhat0, const double *consts, double dt)
 {
     sbtwr_real g[SIL_N_GAINS];
     int status, i;
@@ -94,7 +100,14 @@ static int setup(sil_side *c, const double *x0, const double *pc, const double *
         to_real(xr, xhat0, SBTWR_N_X);
         status = (int)SIL_EST_INIT(c->pc, cfg, xr, &c->es);
     }
+#if SIL_TRACK
+    if (status == 0)
+        status = sil_track_init(&c->trk, c->pc, c->es.config, consts + SIL_C_TRK,
+                                xhat0[SBTWR_X_alpha], dt);
+#endif
+    (void)dt;
 #else
+    (void)dt;
     (void)xhat0;
     (void)consts;
 #endif
@@ -177,9 +190,18 @@ static int sample_and_estimate(sil_side *c, const double s[SIL_N_S], const doubl
         to_real(vr, q1 + SBTWR_N_U, SIL_EST_N_V);
         to_real(mr, c->m_ctrl, SIL_EST_N_M);
 #endif
+#if SIL_TRACK /* before the estimator, on the estimate at the period's start */
+        const int track_status = sil_track_period(
+            &c->trk, c->pc, z[SIL_Z_GYRO_Z], z + SIL_Z_DPHI, (mask & SIL_BIT_IMU) != 0u,
+            (mask & SIL_BIT_ENC) != 0u, (double)SIL_EST_ESTIMATE(&c->es)[SIL_TRACK_EST_ALPHA],
+            c->es.config);
+#endif
         status = (int)SIL_EST_STEP(&c->es, ul, vr, mr, zr, mask, xo);
         if (status == (int)SBTWR_REINIT) /* the estimator re-initialised itself: valid */
             status = 0;
+#if SIL_TRACK
+        status = status != 0 ? status : track_status;
+#endif
         for (i = 0; i < (int)SBTWR_N_X; ++i)
             xh[i] = (double)xo[i];
     }
@@ -274,6 +296,9 @@ static void write_slow(sil_side *c, double *row)
     for (i = 0; i < SIL_N_THETA; ++i)
         row[SIL_EST_N + i] = (double)SIL_THETA(&c->st)[i];
 #endif
+#if SIL_TRACK
+    sil_track_log(&c->trk, row + SIL_EST_N + SIL_N_THETA);
+#endif
     (void)c;
     (void)row;
     (void)i;
@@ -331,7 +356,7 @@ int sil_run(const double *x0, const double *xhat0, const double *theta0, const d
 
     if (L > SIL_QMAX)
         return -(100 + (int)SBTWR_ERR_PARAM); /* the delay is longer than the queue */
-    status = setup(&c, x0, pc, gains, theta0, xhat0, consts);
+    status = setup(&c, x0, pc, gains, theta0, xhat0, consts, dt);
     if (status != 0)
         return -(100 + status);
 #if SIL_MOTORS

@@ -31,14 +31,14 @@ B_TRUE = B * 1.01
 
 
 def one_seed(seed: int, tape: float = simulated.TAPE, side: float = 4.0, rounds: int = 2,
-             length: float = 5.0) -> dict[str, float]:
-    """One builder's calibration (straight run, UMBmark ``rounds`` times): each estimate's
-    relative errors ("umbmark1": the first round's least-squares fit), the first round's
-    residual scatter [m] and standard errors."""
+             length: float = 5.0, straight_runs: int = 1) -> dict[str, float]:
+    """One builder's calibration (per round ``straight_runs`` straight runs, then UMBmark,
+    ``rounds`` times): each estimate's relative errors ("umbmark1": the first round's
+    least-squares fit), the first round's residual scatter [m] and standard errors."""
     info: dict[str, Any] = {}
     found = simulated.calibrated("hobby", {"plant.wheels": TRUTH, "plant.half_track": B_TRUE},
                                  seed, side=side, length=length, tape=tape, rounds=rounds,
-                                 details=info)
+                                 straight_runs=straight_runs, details=info)
     first = info["rounds"][0]["fit"]
     found["umbmark1"] = first["odometry"]
     ratio = TRUTH["right"] / TRUTH["left"]
@@ -73,11 +73,11 @@ def cramer_rao(side: float = 4.0, runs: int = umbmark.RUNS, tape: float = simula
     return float(2 * np.sqrt(cov[0, 0])), float(np.sqrt(cov[1, 1]) / B_TRUE)
 
 
-def umbmark_accuracy(seeds: int, workers: int = 2, rounds: int = 2, length: float = 5.0
-                     ) -> list[dict[str, float]]:
+def umbmark_accuracy(seeds: int, workers: int = 2, rounds: int = 2, length: float = 5.0,
+                     straight_runs: int = 1) -> list[dict[str, float]]:
     with ProcessPoolExecutor(max_workers=workers) as pool:
         return list(pool.map(one_seed, range(seeds), [simulated.TAPE] * seeds, [4.0] * seeds,
-                             [rounds] * seeds, [length] * seeds))
+                             [rounds] * seeds, [length] * seeds, [straight_runs] * seeds))
 
 
 def gyro_convergence(duration: float = 60.0, online: bool = False) -> dict[str, Any]:

@@ -245,6 +245,34 @@ def test_init_validates_params_config_and_x0(libs, name):
     assert c.set_params(st, bad_p) == lib.status["SBTWR_ERR_PARAM"]
 
 
+@pytest.mark.parametrize("name", ESTIMATORS)
+def test_set_config_validates_and_keeps_the_estimate(libs, name):
+    """set_config (the track filter's odometry between steps): validated as init's config
+    (SBTWR_ERR_GAIN, the state unchanged), the estimate kept, the new settings in effect: a
+    step with the odometry's half-track changed is that of a filter initialised with it."""
+    lib, c, st, (u, g, a, _) = _ready(libs, "double", name)
+    est = estimators.load(name)
+    cfg = c.default_config.copy()
+    before = st.current()
+    for i, positive in enumerate(est.config_positive):
+        bad = cfg.copy()
+        bad[i] = -1.0 if positive else np.nan
+        assert c.set_config(st, bad) == lib.status["SBTWR_ERR_GAIN"], est.config_names[i]
+        np.testing.assert_array_equal(st.current(), before)
+    moved = cfg.copy()
+    moved[est.config_names.index("d_half_track")] = 0.01
+    x_before = c.estimate(st)
+    assert c.set_config(st, moved) == 0
+    np.testing.assert_array_equal(c.estimate(st), x_before)
+    st2 = c.new_state()  # the same start as _ready's, initialised with the moved settings
+    assert c.init(st2, table_i().vector(), moved,
+                  np.array([0.0, -0.3, -0.2, 0.02, 0.1, 0.3, 0.05])) == 0
+    z = c.pack(gyro=g, accel=a, dphi=np.array([0.01, -0.01]))
+    mask = c.valid_mask(imu=True, encoders=True)
+    assert c.step(st, u, z, mask)[0] == c.step(st2, u, z, mask)[0] == 0
+    np.testing.assert_array_equal(st.current(), st2.current())
+
+
 @pytest.mark.parametrize("real", c_support.REALS)
 @pytest.mark.parametrize(("name", "which"), [("cf", "dphi")])
 def test_overflow_gives_numeric_error_and_leaves_the_estimate(libs, real, name, which):

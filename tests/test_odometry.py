@@ -111,6 +111,26 @@ def test_calibrate_distance_scales_the_radii(tmp_path, capsys) -> None:
     distance.calibrate("hobby", form, tmp_path / "cal")
     odo = params.load(tmp_path / "cal" / "robot.toml").odometry
     assert odo.radius_right == pytest.approx(0.04 * 1.01) and odo.half_track == 0.1
+    # several runs (the form asks for 3 by default): the mean of their scales
+    form.write_text(form.read_text().replace("distance = 2.02", "distance = [2.02, 2.0, 2.01]"
+                                             "\nlateral = [0.001, 0.0, -0.001]"))
+    distance.calibrate("hobby", form, tmp_path / "cal")
+    odo = params.load(tmp_path / "cal" / "robot.toml").odometry
+    arcs = [distance.arc_length(d, lat) for d, lat in ((2.02, 0.001), (2.0, 0.0), (2.01, -0.001))]
+    assert odo.radius_right == pytest.approx(0.04 * sum(arcs) / 6.0, rel=1e-12)
+
+
+@pytest.mark.parametrize(("line", "message"), [
+    ("distance = [2.0, 2.01]\nlateral = [0.0, 0.0, 0.0]", "lateral = \\[0.0, 0.0, 0.0\\]: fill in"),
+    ("distance = [2.0, -1.0]", "distance = \\[2.0, -1.0\\]: fill in"),
+    ("distance = [2.0, true]", "distance = \\[2.0, True\\]: fill in"),
+    ("distance = 2.0\nlateral = 2.5", "run 1's \\|lateral\\| must be < its distance"),
+])
+def test_distance_form_refuses_bad_entries_in_one_line(tmp_path, line, message) -> None:
+    form = tmp_path / "measured.toml"
+    form.write_text(f"length = 2.0\n{line}\n")
+    with pytest.raises(CalibrationError, match=message):
+        distance.calibrate("hobby", form, tmp_path / "cal")
 
 
 def test_bad_robot_is_one_line() -> None:

@@ -174,7 +174,8 @@ def test_a_draw_that_falls_in_its_calibration_fails_without_stopping_the_study(m
         raise simulated.CalibrationRunError("cw.toml: the calibration run did not complete")
 
     monkeypatch.setattr(simulated, "calibrated", fell)
-    settings = {"length": 2.0, "side": 2.0, "runs": 1, "rounds": 1, "tape": 0.002,
+    settings = {"length": 2.0, "side": 2.0, "runs": 1, "rounds": 1, "straight_runs": 1,
+                "tape": 0.002,
                 "gyro": "off"}
     assert robot_mc.calibrate_draw("hobby", {}, 0, settings) == {}
     r = robot_mc.run_task(robot_mc.Task("hobby_circle_sensors", "smc", 3,

@@ -1447,15 +1447,17 @@ static _Bool sbtwr_ekf_variances_positive(const sbtwr_real est[60])
     return ok;
 }
 
+/* 1u where the setting must be > 0 (init and set_config check it). */
+static const uint8_t sbtwr_ekf_config_positive[SBTWR_EKF_N_CONFIG] = {
+    1u, 0u, 0u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u,
+    1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u,
+    1u, 0u, 0u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u
+};
+
 sbtwr_status sbtwr_ekf_init(const sbtwr_real params[SBTWR_N_PARAMS],
     const sbtwr_real config[SBTWR_EKF_N_CONFIG], const sbtwr_real x0[SBTWR_N_X],
     sbtwr_ekf_state *state)
 {
-    static const uint8_t config_positive[SBTWR_EKF_N_CONFIG] = {
-        1u, 0u, 0u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u,
-        1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u,
-        1u, 0u, 0u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u
-    };
     sbtwr_status status;
     size_t first = 0u;
     if (state == NULL) {
@@ -1466,7 +1468,8 @@ sbtwr_status sbtwr_ekf_init(const sbtwr_real params[SBTWR_N_PARAMS],
             status = SBTWR_ERR_NULL;
         } else if (!sbtwr_params_valid(params)) {
             status = SBTWR_ERR_PARAM;
-        } else if (!sbtwr_all_valid(config, config_positive, SBTWR_EKF_N_CONFIG, &first)) {
+        } else if (!sbtwr_all_valid(config, sbtwr_ekf_config_positive,
+                                    SBTWR_EKF_N_CONFIG, &first)) {
             status = SBTWR_ERR_GAIN;
         } else if (!sbtwr_all_finite(x0, SBTWR_N_X)) {
             status = SBTWR_ERR_INPUT;
@@ -1497,6 +1500,25 @@ sbtwr_status sbtwr_ekf_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
         status = SBTWR_ERR_PARAM;
     } else {
         sbtwr_copy(state->params, params, SBTWR_N_PARAMS);
+        status = SBTWR_OK;
+    }
+    return status;
+}
+
+sbtwr_status sbtwr_ekf_set_config(const sbtwr_real config[SBTWR_EKF_N_CONFIG],
+    sbtwr_ekf_state *state)
+{
+    sbtwr_status status;
+    size_t first = 0u;
+    if ((state == NULL) || (config == NULL)) {
+        status = SBTWR_ERR_NULL;
+    } else if (state->magic != SBTWR_EKF_MAGIC) {
+        status = SBTWR_ERR_STATE;
+    } else if (!sbtwr_all_valid(config, sbtwr_ekf_config_positive,
+                                SBTWR_EKF_N_CONFIG, &first)) {
+        status = SBTWR_ERR_GAIN;
+    } else {
+        sbtwr_copy(state->config, config, SBTWR_EKF_N_CONFIG);
         status = SBTWR_OK;
     }
     return status;
@@ -1839,14 +1861,16 @@ static _Bool sbtwr_cf_eval_init(const sbtwr_real x0[SBTWR_N_X],
     return ((bad & SBTWR_BITS_SIGN) == 0u);
 }
 
+/* 1u where the setting must be > 0 (init and set_config check it). */
+static const uint8_t sbtwr_cf_config_positive[SBTWR_CF_N_CONFIG] = {
+    1u, 0u, 0u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u,
+    1u, 0u, 0u, 0u
+};
+
 sbtwr_status sbtwr_cf_init(const sbtwr_real params[SBTWR_N_PARAMS],
     const sbtwr_real config[SBTWR_CF_N_CONFIG], const sbtwr_real x0[SBTWR_N_X],
     sbtwr_cf_state *state)
 {
-    static const uint8_t config_positive[SBTWR_CF_N_CONFIG] = {
-        1u, 0u, 0u, 0u, 1u, 1u, 1u, 1u, 1u, 1u, 1u, 1u,
-        1u, 0u, 0u, 0u
-    };
     sbtwr_status status;
     size_t first = 0u;
     if (state == NULL) {
@@ -1857,7 +1881,8 @@ sbtwr_status sbtwr_cf_init(const sbtwr_real params[SBTWR_N_PARAMS],
             status = SBTWR_ERR_NULL;
         } else if (!sbtwr_params_valid(params)) {
             status = SBTWR_ERR_PARAM;
-        } else if (!sbtwr_all_valid(config, config_positive, SBTWR_CF_N_CONFIG, &first)) {
+        } else if (!sbtwr_all_valid(config, sbtwr_cf_config_positive,
+                                    SBTWR_CF_N_CONFIG, &first)) {
             status = SBTWR_ERR_GAIN;
         } else if (!sbtwr_all_finite(x0, SBTWR_N_X)) {
             status = SBTWR_ERR_INPUT;
@@ -1887,6 +1912,25 @@ sbtwr_status sbtwr_cf_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
         status = SBTWR_ERR_PARAM;
     } else {
         sbtwr_copy(state->params, params, SBTWR_N_PARAMS);
+        status = SBTWR_OK;
+    }
+    return status;
+}
+
+sbtwr_status sbtwr_cf_set_config(const sbtwr_real config[SBTWR_CF_N_CONFIG],
+    sbtwr_cf_state *state)
+{
+    sbtwr_status status;
+    size_t first = 0u;
+    if ((state == NULL) || (config == NULL)) {
+        status = SBTWR_ERR_NULL;
+    } else if (state->magic != SBTWR_CF_MAGIC) {
+        status = SBTWR_ERR_STATE;
+    } else if (!sbtwr_all_valid(config, sbtwr_cf_config_positive,
+                                SBTWR_CF_N_CONFIG, &first)) {
+        status = SBTWR_ERR_GAIN;
+    } else {
+        sbtwr_copy(state->config, config, SBTWR_CF_N_CONFIG);
         status = SBTWR_OK;
     }
     return status;

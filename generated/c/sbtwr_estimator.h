@@ -63,7 +63,7 @@
  * Concurrency: the library keeps no state of its own; everything is in the caller's state
  * struct, so different states may be used from different threads or interrupts at once.
  * One state must not be used by two contexts at once: an interrupt that steps a state must
- * not preempt init, set_params or a step of the same state (run them all in the same context,
+ * not preempt init, set_params, set_config or a step of the same state (run them all in the same context,
  * or mask that interrupt around the others). A reader in another context (a telemetry task)
  * takes a copy of what <estimator>_estimate() points at with the stepping interrupt masked:
  * a step flips the current half when it commits, so an unmasked copy may mix two periods.
@@ -86,11 +86,13 @@ extern "C" {
 #define sbtwr_ekf_default_config SBTWR_ABI(sbtwr_ekf_default_config)
 #define sbtwr_ekf_init SBTWR_ABI(sbtwr_ekf_init)
 #define sbtwr_ekf_set_params SBTWR_ABI(sbtwr_ekf_set_params)
+#define sbtwr_ekf_set_config SBTWR_ABI(sbtwr_ekf_set_config)
 #define sbtwr_ekf_step SBTWR_ABI(sbtwr_ekf_step)
 #define sbtwr_ekf_estimate SBTWR_ABI(sbtwr_ekf_estimate)
 #define sbtwr_cf_default_config SBTWR_ABI(sbtwr_cf_default_config)
 #define sbtwr_cf_init SBTWR_ABI(sbtwr_cf_init)
 #define sbtwr_cf_set_params SBTWR_ABI(sbtwr_cf_set_params)
+#define sbtwr_cf_set_config SBTWR_ABI(sbtwr_cf_set_config)
 #define sbtwr_cf_step SBTWR_ABI(sbtwr_cf_step)
 #define sbtwr_cf_estimate SBTWR_ABI(sbtwr_cf_estimate)
 
@@ -221,6 +223,13 @@ sbtwr_status sbtwr_ekf_init(const sbtwr_real params[SBTWR_N_PARAMS],
 sbtwr_status sbtwr_ekf_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
     sbtwr_ekf_state *state);
 
+/* Replace the settings of an initialised state, validated as in init (SBTWR_ERR_GAIN), e.g.
+ * the odometry's d_half_track and d_radius_* from the gyro's track filter (sbtwr_track.h)
+ * between steps; the estimate is kept (the initial-uncertainty settings act only at init and
+ * at a re-initialisation). On an error the state is unchanged. */
+sbtwr_status sbtwr_ekf_set_config(const sbtwr_real config[SBTWR_EKF_N_CONFIG],
+    sbtwr_ekf_state *state);
+
 /* One sampling period (see the top of this file). Inputs must be finite where they are read
  * (else SBTWR_ERR_INPUT, also for a bit of `valid` that is not SBTWR_SAMPLE_*). The new state
  * and x_out are checked for finiteness and every variance for > 0 before anything is committed.
@@ -310,6 +319,13 @@ sbtwr_status sbtwr_cf_init(const sbtwr_real params[SBTWR_N_PARAMS],
 /* Replace the model parameters of an initialised state, validated as in init; the estimate
  * is kept. On an error the state is unchanged. */
 sbtwr_status sbtwr_cf_set_params(const sbtwr_real params[SBTWR_N_PARAMS],
+    sbtwr_cf_state *state);
+
+/* Replace the settings of an initialised state, validated as in init (SBTWR_ERR_GAIN), e.g.
+ * the odometry's d_half_track and d_radius_* from the gyro's track filter (sbtwr_track.h)
+ * between steps; the estimate is kept (the initial-uncertainty settings act only at init and
+ * at a re-initialisation). On an error the state is unchanged. */
+sbtwr_status sbtwr_cf_set_config(const sbtwr_real config[SBTWR_CF_N_CONFIG],
     sbtwr_cf_state *state);
 
 /* One sampling period (see the top of this file). Inputs must be finite where they are read

@@ -50,16 +50,21 @@ def _ends(res: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def calibrate_distance(robot: str, changes: Mapping[str, Any], rng: np.random.Generator,
-                       work: Path, length: float = 2.0, tape: float = TAPE) -> Path:
-    """The straight run and its tape measure; the robot file with [odometry] scaled."""
-    distance.forms(robot, work, length)
-    x_end, odo_end = _ends(_drive(work / "straight.toml", changes,
-                                  int(rng.integers(1 << 30)))[1])
-    measured = float(np.hypot(*x_end)) + rng.normal(0.0, tape)
-    lateral = float(x_end[1]) + rng.normal(0.0, tape)
-    odo = distance.arc_length(float(np.hypot(*odo_end)), float(odo_end[1]))
-    write_text(work / "measured.toml", f"length = {length!r}\ndistance = {measured!r}\n"
-               f"lateral = {lateral!r}\nodometry_distance = {odo!r}\n")
+                       work: Path, length: float = 2.0, tape: float = TAPE, runs: int = 1
+                       ) -> Path:
+    """The straight run ``runs`` times and their tape measures; the robot file with
+    [odometry] scaled (by the runs' mean)."""
+    distance.forms(robot, work, length, runs)
+    cols: dict[str, list[float]] = {"distance": [], "lateral": [], "odometry_distance": []}
+    for _ in range(runs):
+        x_end, odo_end = _ends(_drive(work / "straight.toml", changes,
+                                      int(rng.integers(1 << 30)))[1])
+        cols["distance"].append(float(np.hypot(*x_end)) + rng.normal(0.0, tape))
+        cols["lateral"].append(float(x_end[1]) + rng.normal(0.0, tape))
+        cols["odometry_distance"].append(
+            distance.arc_length(float(np.hypot(*odo_end)), float(odo_end[1])))
+    write_text(work / "measured.toml", f"length = {length!r}\n" + "".join(
+        f"{k} = [{', '.join(repr(float(v)) for v in vs)}]\n" for k, vs in cols.items()))
     return distance.calibrate(robot, work / "measured.toml", work / "cal")[0]
 
 
@@ -113,12 +118,12 @@ def fuse(umb: Odometry, fit: Mapping[str, float], gyro: list[TrackEstimate]) -> 
 
 def calibrated(robot: str, changes: Mapping[str, Any], seed: int, *, length: float = 2.0,
                side: float = 2.0, runs: int = umbmark.RUNS, tape: float = TAPE,
-               gyro: bool = True, rounds: int = 1, details: dict[str, Any] | None = None
-               ) -> dict[str, Odometry]:
+               gyro: bool = True, rounds: int = 1, straight_runs: int = 1,
+               details: dict[str, Any] | None = None) -> dict[str, Odometry]:
     """A builder's calibration of ``robot`` whose real robot is the scenario ``changes``
     (``plant.wheels``, ...): the straight run, then UMBmark on its result, ``rounds`` times
-    (each round's straight run and squares driven on the previous round's robot file); the
-    [odometry] found:
+    (each round's straight run, ``straight_runs`` times, and squares driven on the previous
+    round's robot file); the [odometry] found:
     "umbmark" (distance and UMBmark's least-squares fit, the last round), "bf" (Borenstein and
     Feng's formulas on the first round's runs), "fused" (the last round's with the gyro's over
     its squares, if ``gyro``). ``details``, if given, receives per round the runs, the
@@ -133,7 +138,7 @@ def calibrated(robot: str, changes: Mapping[str, Any], seed: int, *, length: flo
             # (distance.arc_length) leaves the scale up to 0.14 % off; on a ratio within 0.05 %
             # the run is straight to 0.01 rad
             current = str(calibrate_distance(current, changes, rng, Path(tmp, f"distance{r}"),
-                                             length, tape))
+                                             length, tape, straight_runs))
             work = Path(tmp, f"umbmark{r}")
             final, estimates = calibrate_umbmark(current, changes, rng, work, side, runs, tape)
             side_, runs_ = umbmark.read_runs(work / "measured.toml")

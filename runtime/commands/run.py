@@ -108,7 +108,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     elif args.what == "umbmark":
         written = umbmark.forms(args.robot, args.out, args.side)
     else:
-        written = distance.forms(args.robot, args.out, args.length)
+        written = distance.forms(args.robot, args.out, args.length, args.runs)
     for path in written:
         say(f"wrote {path}")
     return EXIT["ok"]

@@ -175,5 +175,7 @@ def _sweep_commands() -> Table:
             opt("--side", help="umbmark: the square's side (m)", type=float, default=4.0),
             opt("--length", help="distance: the straight run's length (m)", type=float,
                 default=5.0),
+            opt("--runs", help="distance: the straight runs to tape (the mean scale is used)",
+                type=int, default=3),
             *common_opts()]),
     }

@@ -327,6 +327,7 @@ class CEstimator(_Bound):
         sp = ctypes.POINTER(self.struct_type)
         self._init = self._fn(spec["init"], [arr, arr, arr, sp])
         self._set_params = self._fn(spec["set_params"], [arr, sp])
+        self._set_config = self._fn(spec["set_config"], [arr, sp])
         self._step = self._fn(spec["step"], [sp, arr, arr, arr, arr, ctypes.c_uint32, arr])
         est = getattr(lib.cdll, lib.symbol(spec["estimate"]))
         est.argtypes, est.restype = [sp], arr
@@ -344,6 +345,10 @@ class CEstimator(_Bound):
 
     def set_params(self, state: EstState, params: Any) -> int:
         return int(self._set_params(self._array(params, self.lib.api["n_params"], "params"),
+                                    ctypes.byref(state.struct)))
+
+    def set_config(self, state: EstState, config: Any) -> int:
+        return int(self._set_config(self._array(config, self.n_config, "config"),
                                     ctypes.byref(state.struct)))
 
     def valid_mask(self, imu: bool = False, encoders: bool = False, **groups: bool) -> int:

@@ -70,7 +70,8 @@ def controller_lines(spec: dict[str, Any], est: dict[str, Any] | None) -> list[s
     if est is None:
         return [*lines, _define("SIL_EST_IDEAL", 1), _define("SIL_EST_N", 0)]
     return [*lines, _define("SIL_EST_IDEAL", 0),
-            *(_define(f"SIL_EST_{k.upper()}", est[k]) for k in ("init", "set_params", "step",
+            *(_define(f"SIL_EST_{k.upper()}", est[k]) for k in ("init", "set_params",
+                                                                 "set_config", "step",
                                                                  "estimate")),
             _define("SIL_EST_STATE", est["state_type"]), _define("SIL_EST_N", est["n_est"]),
             _define("SIL_EST_N_CONFIG", est["n_config"]),

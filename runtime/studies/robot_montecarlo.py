@@ -90,6 +90,9 @@ def robot_spec() -> Table:
             "runs": Integer(default=5, ge=1, help="UMBmark runs each way"),
             "rounds": Integer(default=2, ge=1,
                               help="UMBmark rounds, each driven on the last one's result"),
+            "straight_runs": Integer(default=3, ge=1,
+                                     help="straight runs per round, their scales averaged "
+                                          "(sbtwr calibrate distance --runs)"),
             "tape": Number("m", default=0.002, ge=0.0,
                            help="standard deviation of a tape reading per coordinate"),
             "side": Number("m", default=2.0, gt=0.0, help="UMBmark's square"),
@@ -204,7 +207,8 @@ def calibrate_draw(robot: str, real: Mapping[str, Any], seed: int,
                                      side=float(settings["side"]), runs=int(settings["runs"]),
                                      tape=float(settings["tape"]),
                                      gyro=settings["gyro"] == "on",
-                                     rounds=int(settings["rounds"]))
+                                     rounds=int(settings["rounds"]),
+                                     straight_runs=int(settings["straight_runs"]))
     except simulated.CalibrationRunError:
         return {}
     return (found["fused"] if "fused" in found else found["umbmark"]).as_dict()

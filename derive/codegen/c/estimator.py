@@ -124,7 +124,7 @@ class EstimatorSpec:
     @property
     def symbols(self) -> tuple[str, ...]:
         """Every external symbol of the estimator (the ABI guard renames them)."""
-        names = ("default_config", "init", "set_params", "step", "estimate")
+        names = ("default_config", "init", "set_params", "set_config", "step", "estimate")
         return tuple(f"{self.prefix}_{n}" for n in names)
 
 
@@ -211,6 +211,7 @@ def manifest(e: EstimatorSpec) -> dict[str, Any]:
         "state_type": f"{e.prefix}_state",
         "init": f"{e.prefix}_init",
         "set_params": f"{e.prefix}_set_params",
+        "set_config": f"{e.prefix}_set_config",
         "step": f"{e.prefix}_step",
         "estimate": f"{e.prefix}_estimate",
         "default_config": f"{e.prefix}_default_config",

@@ -65,6 +65,7 @@ typedef struct {
     double m_ctrl[SIL_N_M]; /* the controller's motor model (the drive vector's second part) */
 #if SIL_TRACK
     sil_track_state trk;
+    sbtwr_real est_cfg[SIL_EST_N_CONFIG]; /* the estimator's settings, odometry the track's */
 #endif
 } sil_side;
 
@@ -101,8 +102,9 @@ static int setup(sil_side *c, const double *x0, const double *pc, const double *
         status = (int)SIL_EST_INIT(c->pc, cfg, xr, &c->es);
     }
 #if SIL_TRACK
+    to_real(c->est_cfg, consts + SIL_C_EST, SIL_EST_N_CONFIG);
     if (status == 0)
-        status = sil_track_init(&c->trk, c->pc, c->es.config, consts + SIL_C_TRK,
+        status = sil_track_init(&c->trk, c->pc, c->est_cfg, consts + SIL_C_TRK,
                                 xhat0[SBTWR_X_alpha], dt);
 #endif
     (void)dt;
@@ -191,10 +193,12 @@ static int sample_and_estimate(sil_side *c, const double s[SIL_N_S], const doubl
         to_real(mr, c->m_ctrl, SIL_EST_N_M);
 #endif
 #if SIL_TRACK /* before the estimator, on the estimate at the period's start */
-        const int track_status = sil_track_period(
+        int track_status = sil_track_period(
             &c->trk, c->pc, z[SIL_Z_GYRO_Z], z + SIL_Z_DPHI, (mask & SIL_BIT_IMU) != 0u,
             (mask & SIL_BIT_ENC) != 0u, (double)SIL_EST_ESTIMATE(&c->es)[SIL_TRACK_EST_ALPHA],
-            c->es.config);
+            c->est_cfg);
+        if (track_status == 0)
+            track_status = (int)SIL_EST_SET_CONFIG(c->est_cfg, &c->es);
 #endif
         status = (int)SIL_EST_STEP(&c->es, ul, vr, mr, zr, mask, xo);
         if (status == (int)SBTWR_REINIT) /* the estimator re-initialised itself: valid */

@@ -16,6 +16,7 @@ from sbtwr.core.schema import Loc
 from sbtwr.run import gains_for, run_scenario, sensing_for
 from sbtwr.scenario import scenarios
 from sbtwr.sim import faults, step
+from sbtwr.sim.result import reading_names
 from sbtwr.target import pil_loop
 from sbtwr.target import pil_protocol as proto
 from tools import CORTEX_M4F
@@ -143,11 +144,34 @@ def test_host_and_sil_agree_on_every_fault(kind: str) -> None:
     assert np.abs(host.x - sil.x).max() < 1e-4
     assert np.abs(host.xhat - sil.xhat).max() < 1e-4
     assert np.abs(host.readings[:, :6] - sil.readings[:, :6]).max() < 1e-3
-    counts = slice(6, 8)  # the encoders' counts (sbtwr.sim.result.reading_names); the
-    # firmware's sample block carries no current sensor (its current columns are NaN)
+    counts = slice(6, 8)  # the encoders' counts (sbtwr.sim.result.reading_names)
     assert np.abs(host.readings[:, counts] - sil.readings[:, counts]).max() <= 1.0
     assert host.motor is not None and sil.motor is not None
     assert np.abs(host.motor[:, :4] - sil.motor[:, :4]).max() < 1e-3  # V and duty
+
+
+def _current_columns() -> list[int]:
+    names = [n for n, _ in reading_names()]
+    return [names.index("current_r"), names.index("current_l")]
+
+
+@pytest.mark.tools("cc")
+def test_host_and_sil_agree_with_a_current_sensor() -> None:
+    # the sample block carries the registry's whole z: the current group reaches the
+    # firmware's EKF (with the voltages it applied) as it reaches the host loop's
+    sc = scenarios.load(scenarios.resolve(HOBBY, None, "x"),
+                        {"duration": 0.8, "sensors.current": {"noise": 0.01}})
+    host, sil = run_scenario(sc, backend="host").sim, run_scenario(sc, backend="sil").sim
+    assert host.status == sil.status == "completed"
+    assert host.readings is not None and sil.readings is not None
+    cur = _current_columns()
+    assert np.all(np.isfinite(sil.readings[:, cur]))
+    assert np.abs(host.readings[:, cur] - sil.readings[:, cur]).max() < 1e-3
+    assert np.abs(host.x - sil.x).max() < 1e-4
+    assert np.abs(host.xhat - sil.xhat).max() < 1e-4
+    # and the firmware fuses it: its estimate differs from the run without the sensor
+    plain = run_scenario(_scenario(0.8), backend="sil").sim
+    assert np.abs(plain.xhat - sil.xhat).max() > 1e-6
 
 
 # -- the firmware's C on the host (sil) ----------------------------------------------------
@@ -199,6 +223,20 @@ def test_pil_equals_sil_bit_for_bit_with_torque_output() -> None:
     for name in ("x", "u", "xhat", "diag"):
         assert np.array_equal(getattr(pil.sim, name), getattr(sil.sim, name)), name
     assert np.array_equal(pil.firmware.events, sil.firmware.events)
+
+
+@pytest.mark.tools("cc", "make", *CORTEX_M4F)
+def test_pil_equals_sil_bit_for_bit_with_a_current_sensor() -> None:
+    rows = [{"kind": "reset", "t": 0.2, "duration": 0.01},
+            {"kind": "overrun", "t": 0.3, "duration": 0.003, "factor": 1.5}]
+    sc = scenarios.load(scenarios.resolve(HOBBY, None, "x"),
+                        {"duration": 0.5, "sensors.current": {"noise": 0.01}, "faults": rows})
+    sil, pil = run_scenario(sc, backend="sil"), run_scenario(sc, backend="pil")
+    for name in ("x", "u", "xhat", "motor", "readings"):
+        assert np.array_equal(getattr(pil.sim, name), getattr(sil.sim, name)), name
+    assert np.array_equal(pil.firmware.events, sil.firmware.events)
+    assert pil.sim.readings is not None
+    assert np.all(np.isfinite(pil.sim.readings[:, _current_columns()]))
 
 
 def _firmware_run(sc: scenarios.Scenario, backend: str, ahead: bool) -> pil_loop.FirmwareRun:

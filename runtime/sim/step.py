@@ -286,7 +286,8 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
                       io.wheels)[:nx]
     mount, cpr = io.consts[:_n_mount()], io.consts[_n_mount()]
     reading = artifacts.function("readings")(x, xdot, io.pp, mount, phi,
-                                             _currents(io, cfg, x, q1))
+                                             sample_currents(cfg, io.pp, io.m_p, s, q1,
+                                                             io.wheels))
     count = count_resolution(cpr)
     valid = ca.vertcat(*(io.sens[cols[f"valid_{g.name}"]] for g in measurement.groups()))
     gidx = {g.name: g.index for g in measurement.groups()}
@@ -332,15 +333,18 @@ def _faulted(io: _Period, cols: dict[str, slice], raw: dict[str, ca.SX], counts_
     return ca.if_else(io.sens[cols["boot"]] > 0.5, counts, counts_last)
 
 
-def _currents(io: _Period, cfg: SimConfig, x: ca.SX, q: ca.SX) -> ca.SX:
-    """The plant's motor currents at the sampling instant under queue entry q: the states
-    (inductive motors), the algebraic ones of ``dynamics_motors_l0``, zeros without motors."""
+def sample_currents(cfg: SimConfig, pp: ca.SX, m_p: ca.SX, s: ca.SX, q: ca.SX,
+                    wheels: ca.SX | None = None) -> ca.SX:
+    """The plant's motor currents [A] (2,) at the sampling instant, from s = [x; cur] under
+    queue entry q: the states (inductive motors), the algebraic ones of
+    ``dynamics_motors_l0`` (zero inductance), zeros without motors."""
     if not cfg.voltage:
         return ca.SX.zeros(n_voltage())
+    nx = len(layout.state())
     if cfg.inductive:
-        return io.part["cur"]
-    return _plant_fn("dynamics_motors_l0", io.wheels)(x, q[len(layout.inputs()):], io.pp,
-                                                      io.m_p)[1]
+        return s[nx:]
+    return _plant_fn("dynamics_motors_l0", wheels)(s[:nx], q[len(layout.inputs()):], pp,
+                                                   m_p)[1]
 
 
 def _est_config(io: _Period, shape: LoopShape) -> ca.SX:
@@ -379,12 +383,12 @@ def _estimate(io: _Period, cfg: SimConfig, shape: LoopShape, smp: _Samples
     q = io.queue(2)
     if shape.estimator == "ideal":
         return io.part["est"], io.part["x"]
-    q0, q1 = q[0][:nu], q[1][:nu]
-    if shape.faults:  # after a boot the firmware's torque history holds only what followed
+    q0, q1 = q
+    if shape.faults:  # after a boot the firmware's history holds only what followed
         L, age = shape.delay_steps // S + 2, io.part["boot_age"]
         q0, q1 = ca.if_else(age >= L, q0, 0), ca.if_else(age >= L - 1, q1, 0)
-    u_last = (r * q0 + (S - r) * q1) / S  # mean torque, last period
-    V = q[1][nu:] if cfg.voltage else ca.SX.zeros(n_voltage())
+    u_last = (r * q0[:nu] + (S - r) * q1[:nu]) / S  # mean torque, last period
+    V = q1[nu:] if cfg.voltage else ca.SX.zeros(n_voltage())
     m = io.m_c if cfg.voltage else ca.SX.zeros(n_motor())
     est_cfg = _est_config(io, shape)
     return estimators.load(shape.estimator).function(

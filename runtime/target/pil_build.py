@@ -9,8 +9,9 @@
   ``sil`` backend) with the same flags (``-std=c99 -O2 -ffp-contract=off``), plus
   ``pil/pil_host.c`` in place of the firmware main.
 
-``pil_config.h`` names the controller and estimator (``sbtwr.host_c.sil``'s ``SIL_*`` macros)
-and the output (``PIL_VOLTAGE``).
+``pil_config.h`` names the controller and estimator (``sbtwr.host_c.sil``'s ``SIL_*`` macros),
+the output (``PIL_VOLTAGE``) and the counters of the measurement vector (``PIL_N_COUNTS``,
+``PIL_COUNTER_Z``, ``PIL_COUNTER_BIT``: from the generated layout).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pathlib import Path
 
 from ..core import cbuild
 from ..core.cache import cache_dir, new_tmp_dir, publish, sha256
+from ..estimation import measurement
 from ..host_c import controllers as cctl
 from ..host_c import sil
 from ..robot import motors
@@ -46,16 +48,24 @@ class Firmware:
 def config_header(controller: str, estimator: str, voltage: bool) -> str:
     """``pil_config.h`` for controller and estimator names as in ``sbtwr_c.json``."""
     api = cctl.manifest()
-    sens = api["sensors"]["sensors"]
-    sizes = dict(sens["args"]) | dict(sens["outs"])
     lines = ["/* Written by sbtwr.target.pil_build: the controller and estimator the firmware",
-             " * runs (sbtwr.host_c.sil's SIL_* names), the sensors' sizes, the output. */",
-             "#ifndef PIL_CONFIG_H", "#define PIL_CONFIG_H",
-             *(f"#define SIL_N_{n.upper()} {sizes[n]}" for n in ("gyro", "accel", "wheel")),
+             " * runs (sbtwr.host_c.sil's SIL_* names), the counters of z, the output. */",
+             "#ifndef PIL_CONFIG_H", "#define PIL_CONFIG_H", *_counter_lines(),
              *sil.controller_lines(api["controllers"][controller], api["estimators"][estimator]),
              f"#define PIL_VOLTAGE {int(voltage)}", f"#define PIL_N_M {len(motors.layout())}",
              "#endif"]
     return "\n".join(lines) + "\n"
+
+
+def _counter_lines() -> list[str]:
+    """The counters' counts in the sample block: each one's index in z and its group's bit
+    (``sbtwr.estimation.measurement``, from ``generated/estimators.json``)."""
+    bits = {g.name: g.bit for g in measurement.groups()}
+    index = [i for e in measurement.counters() for i in range(e.slice.start, e.slice.stop)]
+    bit = [f"{bits[e.group]}u" for e in measurement.counters() for _ in range(e.size)]
+    return [f"#define PIL_N_COUNTS {len(index)}",
+            "#define PIL_COUNTER_Z {" + ", ".join(map(str, index)) + "}",
+            "#define PIL_COUNTER_BIT {" + ", ".join(bit) + "}"]
 
 
 def _inputs() -> list[tuple[str, bytes]]:

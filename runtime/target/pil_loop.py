@@ -26,7 +26,7 @@ import numpy as np
 from ..control import controllers
 from ..core import layout
 from ..core.errors import ToolMissingError
-from ..estimation import estimators
+from ..estimation import estimators, measurement
 from ..estimation.sensors import SensorErrors
 from ..host_c import controllers as cctl
 from ..sim.args import RunArgs
@@ -40,7 +40,7 @@ from ..sim.config import (
     delay_steps,
 )
 from ..sim.faults import Fault, Injector
-from ..sim.result import Layout, SimResult, reading_columns
+from ..sim.result import Layout, SimResult
 from . import pil_bridge, pil_build, pil_plant, pil_profile, qemu
 from . import pil_protocol as proto
 
@@ -227,16 +227,17 @@ class _HostRun(ctypes.Structure):
     from the output block, the log, the stop rule: a non-finite state, command or estimate,
     or a fall). Field order as the C struct."""
 
-    _INTS = ("n", "nz", "nq", "nu", "n_ga", "n_sens", "pp_stride", "npar", "nref", "words",
-             "voltage", "i_alpha", "n_po", "w_flags", "w_factor", "w_gyro", "w_accel",
-             "w_counts", "w_ref", "w_params", "n_g", "n_a", "n_w", "o_events", "o_act",
+    _INTS = ("n", "nz", "nq", "nu", "n_err", "n_sens", "pp_stride", "npar", "nref", "words",
+             "voltage", "i_alpha", "n_po", "w_flags", "w_valid", "w_factor", "w_z",
+             "w_counts", "w_ref", "w_params", "n_zm", "n_c", "o_events", "o_act",
              "o_tau_e", "o_u", "o_xhat", "n_x")
-    _PLANT = ("zp", "zn", "act", "p", "m", "err", "consts", "gyro", "accel", "counts",
+    _PLANT = ("zp", "zn", "act", "p", "m", "err", "consts", "z", "counts",
               "u_applied", "i_end", "tau_motor", "prev_act")
     _fields_ = [*((f, ctypes.c_int) for f in _INTS), ("ev_overrun", ctypes.c_uint32),
                 ("fall", ctypes.c_double),
                 *((f, ctypes.c_void_p) for f in ("sens", "pp", "ref32", "pc32", "flags",
-                                                  "samples", "zn_log", "po_log", *_PLANT))]
+                                                  "valid", "samples", "zn_log", "po_log",
+                                                  *_PLANT))]
 
     def __init__(self, loop: FirmwareLoop, args: RunArgs, sens: np.ndarray,
                  samples: _Samples, logs: _Logs) -> None:
@@ -246,14 +247,14 @@ class _HostRun(ctypes.Structure):
                       np.ascontiguousarray(args.pp, dtype=float), np.zeros(pl.plant.n_q)]
         sens_c, pp_c, prev = self._keep
         sizes = {"n": args.n, "nz": pl.plant.n_z, "nq": pl.plant.n_q,
-                 "nu": len(layout.inputs()), "n_ga": samples.n_ga, "n_sens": sens_c.shape[1],
+                 "nu": len(layout.inputs()), "n_err": pl.err.size, "n_sens": sens_c.shape[1],
                  "pp_stride": pp_c.shape[1] if pp_c.ndim == 2 else 0, "npar": pl.p.size,
                  "nref": samples.ref32.shape[1], "words": samples.sf.shape[1],
                  "voltage": int(loop.voltage), "i_alpha": layout.state().index("alpha"),
-                 "n_po": logs.plant_out.shape[1], "n_g": pl.gyro.size, "n_a": pl.accel.size,
-                 "n_w": pl.counts.size, "n_x": len(layout.state())}
-        sizes |= {f"w_{k}": ws[k].start for k in ("flags", "factor", "gyro", "accel",
-                                                   "counts", "ref", "params")}
+                 "n_po": logs.plant_out.shape[1], "n_zm": pl.z.size, "n_c": pl.counts.size,
+                 "n_x": len(layout.state())}
+        sizes |= {f"w_{k}": ws[k].start for k in ("flags", "valid", "factor", "z", "counts",
+                                                   "ref", "params")}
         sizes |= {"o_events": wo["events"].start, "o_act": wo["act"].start,
                   "o_tau_e": wo["tau_expected"].start, "o_u": wo["u"].start,
                   "o_xhat": wo["xhat"].start}
@@ -261,7 +262,8 @@ class _HostRun(ctypes.Structure):
             setattr(self, k, int(v))
         self.ev_overrun, self.fall = proto.EV_OVERRUN, loop.cfg.fall_angle
         arrays = {"sens": sens_c, "pp": pp_c, "ref32": samples.ref32, "pc32": samples.pc32,
-                  "flags": samples.flags, "samples": logs.samples, "zn_log": logs.zn,
+                  "flags": samples.flags, "valid": samples.valid, "samples": logs.samples,
+                  "zn_log": logs.zn,
                   "po_log": logs.plant_out, "prev_act": prev,
                   **{f: getattr(pl, f) for f in self._PLANT if f != "prev_act"}}
         for k, a in arrays.items():
@@ -310,17 +312,18 @@ class _Samples:
                  ) -> None:
         self.pl = loop.plant
         n = args.n
-        self.n_ga = int(self.pl.err.size)  # gyro and accel errors, then the two valid flags
         self.inj = Injector(loop.faults, loop.cfg.dt)
         self.hit = np.zeros(n, bool)
         for a, b in self.inj.windows:
             self.hit[a:b] = True
         pc = args.pc if args.pc.ndim == 2 else np.broadcast_to(args.pc, (n, args.pc.size))
-        n_ga = self.n_ga
-        flags = np.where(sens[:, n_ga] > 0.5, proto.IMU, 0) | np.where(
-            sens[:, n_ga + 1] > 0.5, proto.ENCODERS, 0)
-        flags[1:] |= np.where(np.any(pc[1:] != pc[:-1], axis=1), proto.NEW_PARAMS, 0)
+        flags = np.zeros(n, np.int64)
+        flags[1:] = np.where(np.any(pc[1:] != pc[:-1], axis=1), proto.NEW_PARAMS, 0)
         self.flags = np.ascontiguousarray(flags, dtype=np.uint32)
+        cols = measurement.error_columns()  # the groups delivered: their SBTWR_SAMPLE_* bits
+        valid = sum(np.where(sens[:, cols[f"valid_{g.name}"].start] > 0.5, g.bit, 0)
+                    for g in measurement.groups())
+        self.valid = np.ascontiguousarray(valid, dtype=np.uint32)
         self.ref32 = np.ascontiguousarray(args.ref[:n], dtype="<f4")
         self.pc32 = np.ascontiguousarray(pc, dtype="<f4")
         words = logs.samples.dtype.itemsize // 4
@@ -334,12 +337,15 @@ class _Samples:
         still in its buffers)."""
         pl, w = self.pl, self.w
         sf, si, su = self.sf[k], self.si[k], self.su[k]
-        g64, a64, c = pl.gyro.copy(), pl.accel.copy(), pl.counts.copy()
+        z, c = pl.z.copy(), pl.counts.copy()
+        g64, a64 = (z[measurement.entry(n).slice] for n in ("gyro", "accel"))
         imu_new, reset, factor = self.inj.apply(k, g64, a64, c)
         with np.errstate(over="ignore"):  # beyond float's range: inf, as on the chip
-            sf[w["gyro"]], sf[w["accel"]], si[w["counts"]] = g64, a64, c
-        su[0] = (self.flags[k] & ~np.uint32(0 if imu_new else proto.IMU)) | (
-            proto.RESET if reset else 0) | (proto.OVERRUN if factor else 0)
+            sf[w["z"]], si[w["counts"]] = z, c
+        imu = measurement.groups()[[g.name for g in measurement.groups()].index("imu")].bit
+        su[w["valid"].start] = self.valid[k] & ~np.uint32(0 if imu_new else imu)
+        su[w["flags"].start] = self.flags[k] | (proto.RESET if reset else 0) | (
+            proto.OVERRUN if factor else 0)
         sf[w["factor"]] = factor or 0.0
 
 
@@ -384,10 +390,14 @@ class _Logs:
         LOG[:, c["alive"]] = ok[:, None]
         LOG[:, c["u"]] = u if self.loop.voltage else po[:, :nu]
         LOG[:, c["diag"]] = o["diag"][:, :self.n_diag]
-        for name, _ in reading_columns():  # what the sample block does not carry (the
-            LOG[:, c[name]] = np.nan          # motor currents) is not measured: NaN
-        LOG[:, c["xhat"]], LOG[:, c["gyro"]] = xhat, smp["gyro"]
-        LOG[:, c["accel"]], LOG[:, c["counts"]] = smp["accel"], smp["counts"]
+        LOG[:, c["xhat"]] = xhat
+        j = 0
+        for e in measurement.z_entries():  # the readings: z's entries, a counter's counts
+            if e.counter:
+                LOG[:, c["counts"]] = smp["counts"][:, j:j + e.size]
+                j += e.size
+            else:
+                LOG[:, c[e.name]] = smp["z"][:, e.slice]
         if self.loop.voltage:
             tau_e = o["tau_expected"].astype(float)
             sat = np.any(np.abs(tau_e - u) > 1e-9 * (1 + np.abs(u)), axis=1)

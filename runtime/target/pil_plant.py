@@ -2,8 +2,10 @@
 models, in double, one control period at a time (the firmware is the other half).
 
 The semantics are those of the measured loop (``sbtwr.sim.step.build_step`` with sensors): at t_k
-the sensors read the true state under the actuation in effect just before t_k, the run's
-errors are added, the encoders truncate to counts; the firmware's actuation of period k
+the sensors read the true state under the actuation in effect just before t_k (the generated
+``readings``, every entry of the measurement vector z in the registry's layout,
+``sbtwr.estimation.measurement``), the run's errors are added, the counters (encoders)
+truncate to counts; the firmware's actuation of period k
 (clipped torques, or the output stage's voltages) reaches the plant ``delay`` later; RK4
 substeps integrate the state, the currents (inductive motors) and the absolute wheel angles.
 The two functions are generated as C by CasADi and compiled (CasADi's VM without a compiler).
@@ -25,17 +27,27 @@ import casadi as ca
 import numpy as np
 
 from ..core import artifacts, cbuild, layout
+from ..estimation import measurement
 from ..estimation.sensors import count_resolution
 from ..robot import motors
 from ..sim.config import SimConfig, n_motor
-from ..sim.result import reading_sizes
-from ..sim.step import held_input, motor_friction, n_voltage, plant_rate, rk4
+from ..sim.step import (
+    held_input,
+    motor_friction,
+    n_voltage,
+    plant_rate,
+    rk4,
+    sample_currents,
+)
 
 
 @dataclass(frozen=True)
 class Plant:
-    """``sense(zp, p, m, err, consts) -> (gyro, accel, counts)`` with consts = [mount,
-    counts_per_rev]; ``advance(zp, act, p, m) -> (zp_next, u_applied, i_end, tau_motor)``."""
+    """``sense(zp, p, m, err, consts) -> (z, counts)``: err the run's error row
+    (``measurement.error_columns``), consts = [mount, counts_per_rev]; z the measurement
+    vector with the errors (a counter's entries 0: the firmware forms its increments), counts
+    every counter's counts in z's order; ``advance(zp, act, p, m) -> (zp_next, u_applied,
+    i_end, tau_motor)``."""
 
     sense: ca.Function
     advance: ca.Function
@@ -53,13 +65,36 @@ def _motor_torque(xn: ca.SX, i_end: ca.SX, pp: ca.SX, m_p: ca.SX) -> ca.SX:
     return ratio * k_t * i_end - motor_friction(artifacts.function("wheel_rates")(xn, pp), m_p)
 
 
+def _sense(cfg: SimConfig, zp: ca.SX, pp: ca.SX, m_p: ca.SX, x: ca.SX, phi: ca.SX,
+           q: ca.SX) -> ca.Function:
+    """``pil_sense`` (``Plant``): the generated ``readings`` at t_k under queue entry q (the
+    one in effect just before t_k), generically over the registry's z."""
+    readings = artifacts.function("readings")
+    n_m, nx = readings.size1_in(3), len(layout.state())
+    cols = measurement.error_columns()
+    err, consts = ca.SX.sym("err", measurement.n_errors()), ca.SX.sym("consts", n_m + 1)
+    s = zp[:nx + cfg.n_current]
+    xdot = plant_rate(cfg, pp, m_p, s, held_input(cfg, pp, s, q))[:nx]
+    reading = readings(x, xdot, pp, consts[:n_m], phi, sample_currents(cfg, pp, m_p, s, q))
+    count = count_resolution(consts[n_m])
+    z, counts = [], []
+    for e in measurement.z_entries():
+        if e.counter:
+            counts.append(ca.floor(reading[e.slice] / count))
+            z.append(ca.SX.zeros(e.size))
+        else:
+            z.append(reading[e.slice] + err[cols[e.name]])
+    return ca.Function("pil_sense", [zp, pp, m_p, err, consts],
+                       [ca.vertcat(*z), ca.vertcat(*counts)])
+
+
 def build(cfg: SimConfig, delay_steps: int) -> Plant:
     """The plant's two functions for one SimConfig and delay (in plant steps); the rates,
     the held input and the RK4 step are the closed loop's (sbtwr.sim.step)."""
     nx, nu, npar = len(layout.state()), len(layout.inputs()), len(layout.parameters())
     nc = cfg.n_current
     nq = nu + (n_voltage() if cfg.voltage else 0)
-    n_g, n_a, n_w = reading_sizes()
+    n_w = artifacts.function("spin_rates").size1_out(0)
     S = cfg.substeps
     d, r = divmod(delay_steps, S)
     L = d + 2
@@ -69,15 +104,7 @@ def build(cfg: SimConfig, delay_steps: int) -> Plant:
     x, phi = zp[:nx], zp[nx + nc:nx + nc + n_w]
     queue = [zp[nx + nc + n_w + i * nq:nx + nc + n_w + (i + 1) * nq] for i in range(L)]
 
-    sensors = artifacts.function("sensors")
-    n_m = sensors.size1_in(3)
-    err, consts = ca.SX.sym("err", n_g + n_a), ca.SX.sym("consts", n_m + 1)
-    s = zp[:nx + nc]
-    xdot = plant_rate(cfg, pp, m_p, s, held_input(cfg, pp, s, queue[1]))[:nx]
-    gyro, accel, wheel = sensors(x, xdot, pp, consts[:n_m], phi)
-    counts = ca.floor(wheel / count_resolution(consts[n_m]))
-    sense = ca.Function("pil_sense", [zp, pp, m_p, err, consts],
-                        [gyro + err[:n_g], accel + err[n_g:], counts])
+    sense = _sense(cfg, zp, pp, m_p, x, phi, queue[1])
 
     ext = [*queue, act]
     spin = artifacts.function("spin_rates")
@@ -103,20 +130,21 @@ class CompiledPlant:
     """``Plant`` compiled, called through ``pil/pil_plant_glue.c`` (ctypes) on buffers it
     owns (their pointers are taken once: ctypes' conversions would cost more than the plant).
     Write the inputs into the buffers (``zp``, ``act``, ``p``, ``m``, ``err``, ``consts``),
-    call ``sense`` / ``advance``, read ``gyro``, ``accel``, ``counts`` / ``zn``,
+    call ``sense`` / ``advance``, read ``z``, ``counts`` / ``zn``,
     ``u_applied``, ``i_end``, ``tau_motor``."""
 
     def __init__(self, plant: Plant, so: Path) -> None:
         self.plant = plant
         lib = self.lib = ctypes.CDLL(str(so))
         dp = ctypes.POINTER(ctypes.c_double)
+        lib.pil_plant_sense.argtypes = [dp] * 7
+        lib.pil_plant_advance.argtypes = [dp] * 8
         for fn in (lib.pil_plant_sense, lib.pil_plant_advance):
-            fn.argtypes = [dp] * 8
             fn.restype = ctypes.c_int
         sizes = {"zp": plant.n_z, "act": plant.n_q, "p": len(layout.parameters()),
                  "m": n_motor(), "err": plant.sense.size1_in(3),
-                 "consts": plant.sense.size1_in(4), "gyro": plant.sense.size1_out(0),
-                 "accel": plant.sense.size1_out(1), "counts": plant.sense.size1_out(2),
+                 "consts": plant.sense.size1_in(4), "z": plant.sense.size1_out(0),
+                 "counts": plant.sense.size1_out(1),
                  "zn": plant.n_z, "u_applied": len(layout.inputs()), "i_end": 2,
                  "tau_motor": 2}
         for name, n in sizes.items():
@@ -126,12 +154,12 @@ class CompiledPlant:
             return [getattr(self, n).ctypes.data_as(dp) for n in names]
 
         self._sense = functools.partial(lib.pil_plant_sense, *ptrs(
-            "zp", "p", "m", "err", "consts", "gyro", "accel", "counts"))
+            "zp", "p", "m", "err", "consts", "z", "counts"))
         self._advance = functools.partial(lib.pil_plant_advance, *ptrs(
             "zp", "act", "p", "m", "zn", "u_applied", "i_end", "tau_motor"))
 
     def sense(self) -> None:
-        """gyro, accel, counts at zp."""
+        """z and counts at zp."""
         if self._sense() != 0:
             raise RuntimeError("pil_plant_sense: work arrays too small")
 

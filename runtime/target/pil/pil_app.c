@@ -14,9 +14,9 @@ static struct {
     SIL_STATE ctl;
     SIL_EST_STATE est;
     float params[SBTWR_N_PARAMS];
-    float hist[PIL_QMAX][SBTWR_N_U]; /* expected wheel torques u_{k-L} .. u_{k-1} */
+    float hist[PIL_QMAX][PIL_NQ]; /* the entries u_{k-L} .. u_{k-1} (PIL_NQ) */
     float xhat[SBTWR_N_X];
-    int32_t counts_last[SIL_N_WHEEL];
+    int32_t counts_last[PIL_N_COUNTS];
     int L;
     int in_reset;
     uint32_t seq;
@@ -24,7 +24,7 @@ static struct {
 
 /* (Re)start the controller and the estimator at the estimate xhat0, with the encoders at
  * counts (a boot: power-on, or after a watchdog reset). */
-static int32_t app_start(const float xhat0[SBTWR_N_X], const int32_t counts[SIL_N_WHEEL])
+static int32_t app_start(const float xhat0[SBTWR_N_X], const int32_t counts[PIL_N_COUNTS])
 {
     int32_t status = (int32_t)SIL_INIT(app.params, app.cfg.gains, &app.ctl);
 #if SIL_N_THETA > 0
@@ -51,25 +51,31 @@ int32_t pil_app_init(const pil_init_block *init)
     return app_start(init->xhat0, init->counts0);
 }
 
+static const int pil_counter_z[PIL_N_COUNTS] = PIL_COUNTER_Z;
+static const uint32_t pil_counter_bit[PIL_N_COUNTS] = PIL_COUNTER_BIT;
+
 /* The estimator stage: fuse the samples with the mean torque the wheels were expected to get
- * over the last period (the delay's split: r substeps of u_{k-d-2}, then u_{k-d-1}). */
+ * over the last period (the delay's split: r substeps of u_{k-d-2}, then u_{k-d-1}) and, with
+ * voltage output, the voltages in effect just before t_k (u_{k-d-1}'s) and the controller's
+ * motor model. */
 static void stage_estimator(const pil_sample *in, pil_output *out)
 {
     const float S = (float)app.cfg.substeps, r = (float)app.cfg.delay_r;
     float u_last[SBTWR_N_U], z[SBTWR_N_Z], xo[SBTWR_N_X];
-    uint32_t valid = in->flags & (PIL_IMU | PIL_ENCODERS);
     int i;
     for (i = 0; i < (int)SBTWR_N_U; ++i)
         u_last[i] = (r * app.hist[0][i] + (S - r) * app.hist[1][i]) / S;
-    /* the sample block's readings into the measurement vector z (its layout: SBTWR_Z_*, the
-     * registry's; the block carries the IMU and the encoders, so no motor group is set and
-     * the motor inputs V, m are not read) */
-    memset(z, 0, sizeof z);
-    memcpy(z + SBTWR_Z_GYRO, in->gyro, sizeof in->gyro);
-    memcpy(z + SBTWR_Z_ACCEL, in->accel, sizeof in->accel);
-    for (i = 0; i < SIL_N_WHEEL; ++i)
-        z[SBTWR_Z_DPHI + i] = (float)(in->counts[i] - app.counts_last[i]) * app.cfg.count;
-    out->status_est = (int32_t)SIL_EST_STEP(&app.est, u_last, NULL, NULL, z, valid, xo);
+    /* the block's z (the registry's layout, SBTWR_Z_*) with each counter's entry its counts'
+     * increment since the counts last delivered, times one count */
+    memcpy(z, in->z, sizeof z);
+    for (i = 0; i < PIL_N_COUNTS; ++i)
+        z[pil_counter_z[i]] = (float)(in->counts[i] - app.counts_last[i]) * app.cfg.count;
+#if PIL_VOLTAGE
+    out->status_est = (int32_t)SIL_EST_STEP(&app.est, u_last, app.hist[1] + SBTWR_N_U,
+                                            app.cfg.motors, z, in->valid, xo);
+#else /* no motors: no motor group is delivered, V and m are not read */
+    out->status_est = (int32_t)SIL_EST_STEP(&app.est, u_last, NULL, NULL, z, in->valid, xo);
+#endif
     /* SBTWR_REINIT is not an error: the estimator restarted itself and its outputs hold */
     if (out->status_est == (int32_t)SBTWR_OK || out->status_est == (int32_t)SBTWR_REINIT)
         memcpy(app.xhat, xo, sizeof app.xhat);
@@ -77,8 +83,9 @@ static void stage_estimator(const pil_sample *in, pil_output *out)
         out->events |= PIL_EV_EST_ERROR;
     if (out->status_est == (int32_t)SBTWR_REINIT)
         out->events |= PIL_EV_EST_REINIT;
-    if (in->flags & PIL_ENCODERS)
-        memcpy(app.counts_last, in->counts, sizeof app.counts_last);
+    for (i = 0; i < PIL_N_COUNTS; ++i) /* a delivered counter's counts become the last */
+        if (in->valid & pil_counter_bit[i])
+            app.counts_last[i] = in->counts[i];
 }
 
 /* The output stage: torque commands to what the actuators get (motor voltages from the
@@ -112,7 +119,7 @@ static void boot_from_samples(const pil_sample *in)
 {
     float x0[SBTWR_N_X];
     memset(x0, 0, sizeof x0);
-    x0[SBTWR_X_alpha] = SBTWR_ATAN2(-in->accel[0], in->accel[2]);
+    x0[SBTWR_X_alpha] = SBTWR_ATAN2(-in->z[SBTWR_Z_ACCEL], in->z[SBTWR_Z_ACCEL + 2u]);
     (void)app_start(x0, in->counts);
 }
 
@@ -128,6 +135,7 @@ static void write_logs(pil_output *out)
 
 uint32_t pil_app_period(const pil_sample *in, pil_output *out)
 {
+    float *newest;
     int i;
     memset(out, 0, sizeof *out);
     out->seq = ++app.seq;
@@ -160,12 +168,19 @@ uint32_t pil_app_period(const pil_sample *in, pil_output *out)
         /* the next tick came first: these outputs miss their slot, the actuators hold the
          * last ones, and the estimator is told so */
         out->events |= PIL_EV_OVERRUN;
-        for (i = 0; i < (int)SBTWR_N_U; ++i)
-            out->tau_expected[i] = app.hist[app.L - 1][i];
     }
     for (i = 0; i + 1 < app.L; ++i)
         memcpy(app.hist[i], app.hist[i + 1], sizeof app.hist[i]);
-    memcpy(app.hist[app.L - 1], out->tau_expected, sizeof app.hist[0]);
+    newest = app.hist[app.L - 1]; /* this period's entry (L >= 2: the last one before it) */
+    if (out->events & PIL_EV_OVERRUN) {
+        memcpy(newest, app.hist[app.L - 2], sizeof app.hist[0]);
+        memcpy(out->tau_expected, newest, sizeof out->tau_expected);
+    } else {
+        memcpy(newest, out->tau_expected, sizeof out->tau_expected);
+#if PIL_VOLTAGE
+        memcpy(newest + SBTWR_N_U, out->act, SBTWR_N_V * sizeof(float));
+#endif
+    }
     write_logs(out);
     pil_mark_end();
     return out->events;

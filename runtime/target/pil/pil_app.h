@@ -6,7 +6,9 @@
  *
  * pil_config.h (written by sbtwr.target.pil_build) names the controller and estimator (the
  * SIL_* macros of sbtwr.host_c.sil) and PIL_VOLTAGE (1: the output stage turns the torques
- * into motor voltages; 0: torque output). Every block is a struct of 4-byte fields only, so its
+ * into motor voltages; 0: torque output) and the counters of the measurement vector z
+ * (PIL_N_COUNTS, PIL_COUNTER_Z: each count's entry of z, PIL_COUNTER_BIT: its group's
+ * SBTWR_SAMPLE_* bit; from the generated layout). Every block is a struct of 4-byte fields only, so its
  * layout is the same on both targets (little-endian, no padding); the host mirrors it in
  * sbtwr.target.pil_protocol. */
 #ifndef PIL_APP_H
@@ -22,14 +24,15 @@
 #define PIL_N_DIAG (SIL_N_DIAG > 0 ? SIL_N_DIAG : 1)
 #define PIL_N_THETA (SIL_N_THETA > 0 ? SIL_N_THETA : 1)
 #define PIL_QMAX 16 /* delay history: d + 2 <= PIL_QMAX */
+/* an entry of the history: the torque the wheels were expected to get, with voltage output
+ * then the voltages applied (what the motor measurements' models read) */
+#define PIL_NQ (SBTWR_N_U + (PIL_VOLTAGE ? SBTWR_N_V : 0u))
 
-/* pil_sample.flags */
-#define PIL_IMU 1u      /* gyro and accel hold a new sample (SBTWR_SAMPLE_IMU) */
-#define PIL_ENCODERS 2u /* counts hold a new reading (SBTWR_SAMPLE_ENCODERS) */
-#define PIL_NEW_PARAMS 4u /* params changed: set_params on controller and estimator */
-#define PIL_RESET 8u    /* the watchdog holds the firmware in reset this period */
-#define PIL_OVERRUN 16u /* this period's work takes `factor` times the budget */
-#define PIL_STOP 32u    /* end of the run: reply with the final report */
+/* pil_sample.flags (the sample groups delivered are pil_sample.valid's SBTWR_SAMPLE_* bits) */
+#define PIL_NEW_PARAMS 1u /* params changed: set_params on controller and estimator */
+#define PIL_RESET 2u    /* the watchdog holds the firmware in reset this period */
+#define PIL_OVERRUN 4u  /* this period's work takes `factor` times the budget */
+#define PIL_STOP 8u     /* end of the run: reply with the final report */
 
 /* pil_output.events */
 #define PIL_EV_IN_RESET 1u /* held in reset: outputs zero, nothing ran */
@@ -52,15 +55,15 @@ typedef struct {
     float xhat0[SBTWR_N_X];
     float motors[PIL_N_M];
     float drive[2];
-    int32_t counts0[SIL_N_WHEEL]; /* the encoders at t_0 */
+    int32_t counts0[PIL_N_COUNTS]; /* the counters (encoders) at t_0 */
 } pil_init_block;
 
 typedef struct {
     uint32_t flags;
+    uint32_t valid; /* the SBTWR_SAMPLE_* bits of the sample groups delivered */
     float factor; /* PIL_OVERRUN: the period's work in budgets */
-    float gyro[SIL_N_GYRO];
-    float accel[SIL_N_ACCEL];
-    int32_t counts[SIL_N_WHEEL];
+    float z[SBTWR_N_Z]; /* the measurement vector (SBTWR_Z_*); a counter's entries unused */
+    int32_t counts[PIL_N_COUNTS]; /* every counter's counts, in z's order */
     float ref[SBTWR_N_REF];
     float params[SBTWR_N_PARAMS];
 } pil_sample;

@@ -23,10 +23,10 @@ static int fits(int (*work)(casadi_int *, casadi_int *, casadi_int *, casadi_int
 
 /* -> 0, or -1 if the work arrays are too small. */
 int pil_plant_sense(const double *zp, const double *p, const double *m, const double *err,
-                    const double *consts, double *gyro, double *accel, double *counts)
+                    const double *consts, double *z, double *counts)
 {
     const casadi_real *arg[8] = {zp, p, m, err, consts};
-    casadi_real *res[8] = {gyro, accel, counts};
+    casadi_real *res[8] = {z, counts};
     if (!fits(pil_sense_work))
         return -1;
     return pil_sense(arg, res, iw, w, 0);
@@ -47,18 +47,18 @@ int pil_plant_advance(const double *zp, const double *act, const double *p, cons
  * blocks are 4-byte words, sbtwr.target.pil_protocol). Every pointer is owned by the caller
  * for the whole run. */
 typedef struct {
-    int n, nz, nq, nu, n_ga, n_sens, pp_stride, npar, nref, words, voltage, i_alpha, n_po;
-    int w_flags, w_factor, w_gyro, w_accel, w_counts, w_ref, w_params, n_g, n_a, n_w;
+    int n, nz, nq, nu, n_err, n_sens, pp_stride, npar, nref, words, voltage, i_alpha, n_po;
+    int w_flags, w_valid, w_factor, w_z, w_counts, w_ref, w_params, n_zm, n_c;
     int o_events, o_act, o_tau_e, o_u, o_xhat, n_x;
     uint32_t ev_overrun;
     double fall;
     const double *sens, *pp;
     const float *ref32, *pc32;
-    const uint32_t *flags;
+    const uint32_t *flags, *valid; /* per period: the block's flags, the groups delivered */
     uint32_t *samples; /* n x words: the sample blocks sent */
     double *zn_log, *po_log; /* n x nz; n x n_po = u_applied, i_end, tau_motor */
-    double *zp, *zn, *act, *p, *m, *err, *consts, *gyro, *accel, *counts, *u_applied, *i_end,
-        *tau_motor, *prev_act;
+    double *zp, *zn, *act, *p, *m, *err, *consts, *z, *counts, *u_applied, *i_end, *tau_motor,
+        *prev_act;
 } pil_run;
 
 static void put_floats(uint32_t *dst, const double *src, int n)
@@ -70,22 +70,23 @@ static void put_floats(uint32_t *dst, const double *src, int n)
     }
 }
 
-/* Period k's sample block from the plant at z_k (zp): its errors, its params, the sensors. */
+/* Period k's sample block from the plant at z_k (zp): its errors, its params, the
+ * measurement vector and the counters' counts (the registry's layout, pil_protocol). */
 int pil_run_sample(pil_run *r, int k)
 {
     uint32_t *s = r->samples + (size_t)k * (size_t)r->words;
     const float zero = 0.0f;
     int i;
-    memcpy(r->err, r->sens + (size_t)k * (size_t)r->n_sens, (size_t)r->n_ga * sizeof(double));
+    memcpy(r->err, r->sens + (size_t)k * (size_t)r->n_sens, (size_t)r->n_err * sizeof(double));
     if (r->pp_stride)
         memcpy(r->p, r->pp + (size_t)k * (size_t)r->pp_stride, (size_t)r->npar * sizeof(double));
-    if (pil_plant_sense(r->zp, r->p, r->m, r->err, r->consts, r->gyro, r->accel, r->counts))
+    if (pil_plant_sense(r->zp, r->p, r->m, r->err, r->consts, r->z, r->counts))
         return -1;
     s[r->w_flags] = r->flags[k];
+    s[r->w_valid] = r->valid[k];
     memcpy(s + r->w_factor, &zero, sizeof zero);
-    put_floats(s + r->w_gyro, r->gyro, r->n_g);
-    put_floats(s + r->w_accel, r->accel, r->n_a);
-    for (i = 0; i < r->n_w; ++i) {
+    put_floats(s + r->w_z, r->z, r->n_zm);
+    for (i = 0; i < r->n_c; ++i) {
         int32_t c = (int32_t)r->counts[i];
         memcpy(s + r->w_counts + i, &c, sizeof c);
     }

@@ -13,6 +13,7 @@ from sbtwr.cli import main
 from sbtwr.core import layout
 from sbtwr.core.errors import InputError, ToolMissingError
 from sbtwr.core.schema import Loc
+from sbtwr.estimation import measurement
 from sbtwr.run import gains_for, run_scenario, sensing_for
 from sbtwr.scenario import scenarios
 from sbtwr.sim import faults, step
@@ -38,6 +39,9 @@ def _scenario(duration: float = 1.0, fault_rows: list | None = None, name: str =
 # -- faults: schema and injection (Python only) -------------------------------------------
 
 @pytest.mark.parametrize("row, field", [
+    ({"kind": "imu_stuck", "t": 0.1, "duration": 0.1, "wheel": "left"}, "faults[0].wheel"),
+    ({"kind": "current_missing", "t": 0.1, "duration": 0.1, "wheel": "left"},
+     "faults[0].wheel"),
     ({"kind": "encoder_stuck", "t": 0.1, "duration": 0.1}, "faults[0].wheel"),
     ({"kind": "overrun", "t": 0.1, "duration": 0.1}, "faults[0].factor"),
     ({"kind": "overrun", "t": 0.1, "duration": 0.1, "factor": 1.0}, "faults[0].factor"),
@@ -66,19 +70,42 @@ def test_injector_changes_only_the_window() -> None:
          "accel": [0, 0, 0], "wheel": "left", "factor": None},
         {"kind": "imu_missing", "t": 0.005, "duration": 0.001, "gyro": [0, 0, 0],
          "accel": [0, 0, 0], "wheel": None, "factor": None},
+        {"kind": "current_stuck", "t": 0.003, "duration": 0.002, "gyro": [0, 0, 0],
+         "accel": [0, 0, 0], "wheel": "right", "factor": None},
     ], Loc("x", "faults"))
     inj = faults.Injector(fs, 1e-3)
+    g, a, cur = (measurement.entry(n).slice for n in ("gyro", "accel", "current"))
+    imu_bit = next(x.bit for x in measurement.groups() if x.name == "imu")
     seen = []
     for k in range(7):
-        g, a, c = np.full(3, float(k)), np.full(3, 10.0 + k), np.array([k, 100.0 + k])
-        new, reset, factor = inj.apply(k, g, a, c)
-        seen.append((g[0], a[0], c[0], c[1], new))
+        z = np.zeros(measurement.n_z())
+        z[g], z[a], z[cur] = float(k), 10.0 + k, [20.0 + k, 30.0 + k]
+        c = np.array([k, 100.0 + k])
+        missing, reset, factor = inj.apply(k, z, c)
+        seen.append((z[g][0], z[a][0], c[0], c[1], missing, z[cur][0], z[cur][1]))
         assert not reset and factor is None
     assert [s[0] for s in seen] == [0, 1, 2, 2, 4, 5, 6]  # stuck at k = 2, 3
     assert [s[1] for s in seen] == [10, 11, 12, 12, 14, 15, 16]
     assert [s[3] for s in seen] == [100, 101, 101, 101, 104, 105, 106]  # left held k = 1..3
     assert [s[2] for s in seen] == list(range(7))  # right untouched
-    assert [s[4] for s in seen] == [True] * 5 + [False, True]
+    assert [s[4] for s in seen] == [0] * 5 + [imu_bit, 0]
+    assert [s[5] for s in seen] == [20, 21, 22, 23, 23, 25, 26]  # the right current, k = 3, 4
+    assert [s[6] for s in seen] == [30 + k for k in range(7)]  # the left current untouched
+
+
+def test_every_sample_group_has_its_stuck_and_missing_faults() -> None:
+    # from the registry's groups (generated/estimators.json), beside the kinds scenario
+    # files already use
+    kinds = faults.kinds()
+    for g in measurement.groups():
+        assert f"{g.name}_stuck" in kinds and f"{g.name}_missing" in kinds
+    assert {"imu_spike", "imu_stuck", "imu_missing", "encoder_stuck", "reset",
+            "overrun"} <= set(kinds)
+    stuck = faults.Fault("current_stuck", 0.0, 1.0)
+    assert stuck.components() == tuple(range(measurement.entry("current").slice.start,
+                                             measurement.entry("current").slice.stop))
+    assert faults.Fault("encoder_stuck", 0.0, 1.0, wheel="left").components() == (
+        measurement.entry("dphi").slice.start + 1,)
 
 
 #: one fault of each kind at 0.3 s (the short runs of the agreement tests)
@@ -99,7 +126,11 @@ def test_host_errors_columns() -> None:
     out = faults.host_errors(fs, np.ones((8, 8)), 1e-3)
     cols = step.sens_columns(True)
     assert out.shape == (8, list(cols.values())[-1].stop)
-    assert out[:, cols["imu_hold"]].ravel().tolist() == [0, 0, 0, 1, 1, 0, 0, 0]  # after t
+    hold = out[:, cols["hold"]]
+    for e in measurement.z_entries():  # the IMU's components held after t, no other
+        want = [0, 0, 0, 1, 1, 0, 0, 0] if e.group == "imu" else [0] * 8
+        for j in range(e.slice.start, e.slice.stop):
+            assert hold[:, j].tolist() == want, e.name
     assert out[:, cols["reset"]].ravel().tolist() == [0, 0, 1, 1, 1, 0, 0, 0]
     assert out[:, cols["boot"]].ravel().tolist() == [0, 0, 0, 0, 0, 1, 0, 0]
 
@@ -150,6 +181,40 @@ def test_host_and_sil_agree_on_every_fault(kind: str) -> None:
     assert np.abs(host.motor[:, :4] - sil.motor[:, :4]).max() < 1e-3  # V and duty
 
 
+#: the faults of groups the bundled fault tests above do not cover, in a run with the current
+#: sensor (a group's faults follow from the registry)
+GROUP_FAULTS = {
+    "current_stuck": {"kind": "current_stuck", "t": 0.3, "duration": 0.05},
+    "current_missing": {"kind": "current_missing", "t": 0.3, "duration": 0.1},
+    "encoders_missing": {"kind": "encoders_missing", "t": 0.3, "duration": 0.05},
+    "reset": {"kind": "reset", "t": 0.3, "duration": 0.002},
+}
+
+
+def _with_current(duration: float, rows: list | None = None) -> scenarios.Scenario:
+    changes: dict = {"duration": duration, "sensors.current": {"noise": 0.01}}
+    if rows:
+        changes["faults"] = rows
+    return scenarios.load(scenarios.resolve(HOBBY, None, "x"), changes)
+
+
+@pytest.mark.tools("cc")
+@pytest.mark.parametrize("kind", list(GROUP_FAULTS))
+def test_host_and_sil_agree_on_the_current_groups_faults(kind: str) -> None:
+    sc = _with_current(0.6, [GROUP_FAULTS[kind]])
+    host, sil = run_scenario(sc, backend="host").sim, run_scenario(sc, backend="sil").sim
+    plain = run_scenario(_with_current(0.6), backend="host").sim
+    assert host.status == sil.status == "completed"
+    assert host.readings is not None and sil.readings is not None
+    assert np.abs(host.x - sil.x).max() < 1e-4
+    assert np.abs(host.xhat - sil.xhat).max() < 1e-4
+    cur = _current_columns()
+    assert np.abs(host.readings[:, cur] - sil.readings[:, cur]).max() < 1e-3
+    assert not np.array_equal(host.xhat[300:], plain.xhat[300:])  # the fault acted
+    if kind == "current_stuck":  # the fault's first period's sample, repeated
+        assert np.all(host.readings[301:350, cur] == host.readings[300, cur])
+
+
 def _current_columns() -> list[int]:
     names = [n for n, _ in reading_names()]
     return [names.index("current_r"), names.index("current_l")]
@@ -159,8 +224,7 @@ def _current_columns() -> list[int]:
 def test_host_and_sil_agree_with_a_current_sensor() -> None:
     # the sample block carries the registry's whole z: the current group reaches the
     # firmware's EKF (with the voltages it applied) as it reaches the host loop's
-    sc = scenarios.load(scenarios.resolve(HOBBY, None, "x"),
-                        {"duration": 0.8, "sensors.current": {"noise": 0.01}})
+    sc = _with_current(0.8)
     host, sil = run_scenario(sc, backend="host").sim, run_scenario(sc, backend="sil").sim
     assert host.status == sil.status == "completed"
     assert host.readings is not None and sil.readings is not None
@@ -229,8 +293,7 @@ def test_pil_equals_sil_bit_for_bit_with_torque_output() -> None:
 def test_pil_equals_sil_bit_for_bit_with_a_current_sensor() -> None:
     rows = [{"kind": "reset", "t": 0.2, "duration": 0.01},
             {"kind": "overrun", "t": 0.3, "duration": 0.003, "factor": 1.5}]
-    sc = scenarios.load(scenarios.resolve(HOBBY, None, "x"),
-                        {"duration": 0.5, "sensors.current": {"noise": 0.01}, "faults": rows})
+    sc = _with_current(0.5, rows)
     sil, pil = run_scenario(sc, backend="sil"), run_scenario(sc, backend="pil")
     for name in ("x", "u", "xhat", "motor", "readings"):
         assert np.array_equal(getattr(pil.sim, name), getattr(sil.sim, name)), name

@@ -28,14 +28,14 @@ def sens_columns(faults: bool = False) -> dict[str, slice]:
     additive errors of z's non-counter entries and each sample group's valid flag
     (``sbtwr.estimation.measurement.error_columns``, from the generated layout); with
     ``faults`` (``LoopShape.faults``) then the fault flags of the period
-    (``sbtwr.sim.faults.host_errors``): imu_hold (the IMU repeats its last sample), enc_hold
-    (per counter entry: the count stays), overrun (the output misses its slot), reset (held in
-    reset), boot (the first period after a reset)."""
+    (``sbtwr.sim.faults.host_errors``): hold (per component of z: its sample repeats the last
+    one, a counter's its count stays; a stuck sample group), overrun (the output misses its
+    slot), reset (held in reset), boot (the first period after a reset)."""
     out = dict(measurement.error_columns())
     k = measurement.n_errors()
     if faults:
-        for name, size in (("imu_hold", 1), ("enc_hold", measurement.n_counts()),
-                           ("overrun", 1), ("reset", 1), ("boot", 1)):
+        for name, size in (("hold", measurement.n_z()), ("overrun", 1), ("reset", 1),
+                           ("boot", 1)):
             out[name] = slice(k, k + size)
             k += size
     return out
@@ -136,7 +136,8 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
     angles), counts_last (the encoder counts last delivered), u0 .. u{d+1} (the queue entries
     of the last d + 2 periods: the torque [and the motor voltages], d = delay // substeps)>;
     est (the estimator's state); theta (the adaptive parameters); <track stage: track
-    (``track_stage``)>; <measured with faults: imu_last (the IMU sample last delivered),
+    (``track_stage``)>; <measured with faults: z_last (z's non-counter samples of the last
+    period, what a stuck group repeats),
     boot_age (periods since the last boot, at most d + 2), theta0 (what a boot restarts theta
     from)>].
     """
@@ -154,8 +155,8 @@ def z_parts(controller: Controller, cfg: SimConfig, shape: LoopShape) -> list[tu
     parts += [("est", n_est), ("theta", controller.n_theta)]
     parts += [("track", track_stage.n_z())] if shape.track else []
     if shape.measured and shape.faults:
-        n_imu = sum(e.size for e in _imu_entries())
-        parts += [("imu_last", n_imu), ("boot_age", 1), ("theta0", controller.n_theta)]
+        n_held = sum(e.size for e in _sampled_entries())
+        parts += [("z_last", n_held), ("boot_age", 1), ("theta0", controller.n_theta)]
     return parts
 
 
@@ -257,18 +258,19 @@ class _Samples:
         return self.z[measurement.entry(name).slice]
 
     @property
-    def imu(self) -> ca.SX:
-        """The IMU group's entries of z (what a stuck IMU repeats: z's ``imu_last``)."""
-        return ca.vertcat(*(self.z[e.slice] for e in _imu_entries()))
+    def sampled(self) -> ca.SX:
+        """z's non-counter entries (what a stuck group repeats: z's ``z_last``)."""
+        return ca.vertcat(*(self.z[e.slice] for e in _sampled_entries()))
 
     @property
     def accel(self) -> ca.SX:
         return self.entry("accel")
 
 
-def _imu_entries() -> list[measurement.ZEntry]:
-    """The non-counter entries of the IMU's group (the fault model's stuck IMU)."""
-    return [e for e in measurement.z_entries() if e.group == "imu" and not e.counter]
+def _sampled_entries() -> list[measurement.ZEntry]:
+    """z's non-counter entries (the fault model holds their last samples; a counter holds
+    its last delivered counts)."""
+    return [e for e in measurement.z_entries() if not e.counter]
 
 
 def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
@@ -276,7 +278,7 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
     (the accelerometer with the state derivative under the entry in effect just before t_k,
     u_{k-d-1} = queue[1]; the motor currents at t_k), the run's errors added to every
     non-counter entry, the counters truncated to counts and their increments since the last
-    delivered counts times one count; with faults the stuck IMU and encoders (``_faulted``)."""
+    delivered counts times one count; with faults the stuck groups (``_faulted``)."""
     nx = len(layout.state())
     cols = sens_columns(shape.faults)
     x, cur, phi = io.part["x"], io.part["cur"], io.part["phi"]
@@ -315,20 +317,18 @@ def _sample(io: _Period, cfg: SimConfig, shape: LoopShape) -> _Samples:
 
 def _faulted(io: _Period, cols: dict[str, slice], raw: dict[str, ca.SX], counts_last: ca.SX
              ) -> ca.SX:
-    """The faults' changes of the samples (``raw`` in place): a stuck IMU repeats its last
-    sample, a stuck encoder its count; returns the counts the increments start from (a boot
-    starts them from the counts it reads)."""
-    held, k = io.part["imu_last"], 0
-    hold = io.sens[cols["imu_hold"]]
-    for e in _imu_entries():
-        raw[e.name] = ca.if_else(hold > 0.5, held[k:k + e.size], raw[e.name])
-        k += e.size
-    enc_hold, j = io.sens[cols["enc_hold"]], 0
-    for e in measurement.counters():
-        c = raw[e.name]
-        raw[e.name] = ca.vertcat(*(ca.if_else(enc_hold[j + i] > 0.5, counts_last[j + i], c[i])
-                                   for i in range(e.size)))
-        j += e.size
+    """The faults' changes of the samples (``raw`` in place), generically over z: a held
+    component of a sample repeats the last period's sample (``z_last``), of a counter its
+    last delivered count; returns the counts the increments start from (a boot starts them
+    from the counts it reads)."""
+    hold, last = io.sens[cols["hold"]], {"z": io.part["z_last"], "c": counts_last}
+    at = {"z": 0, "c": 0}
+    for e in measurement.z_entries():
+        src = "c" if e.counter else "z"
+        k, v = at[src], raw[e.name]
+        raw[e.name] = ca.vertcat(*(ca.if_else(hold[e.slice.start + i] > 0.5,
+                                              last[src][k + i], v[i]) for i in range(e.size)))
+        at[src] += e.size
     counts = ca.vertcat(*(raw[e.name] for e in measurement.counters()))
     return ca.if_else(io.sens[cols["boot"]] > 0.5, counts, counts_last)
 
@@ -478,9 +478,9 @@ class _FaultedPeriod:
                 ca.if_else(rs, part["theta"], theta_next) if theta_next.numel() else theta_next)
 
     def z_tail(self) -> list[ca.SX]:
-        """z's fault parts after the period: imu_last, boot_age, theta0."""
+        """z's fault parts after the period: z_last, boot_age, theta0."""
         age = ca.fmin(self.io_in.part["boot_age"] + 1, self.L)
-        return [self.smp.imu, age, self.io.part["theta0"]]
+        return [self.smp.sampled, age, self.io.part["theta0"]]
 
 
 def build_step(controller: Controller, cfg: SimConfig, shape: LoopShape | None = None

@@ -338,12 +338,10 @@ class _Samples:
         pl, w = self.pl, self.w
         sf, si, su = self.sf[k], self.si[k], self.su[k]
         z, c = pl.z.copy(), pl.counts.copy()
-        g64, a64 = (z[measurement.entry(n).slice] for n in ("gyro", "accel"))
-        imu_new, reset, factor = self.inj.apply(k, g64, a64, c)
+        missing, reset, factor = self.inj.apply(k, z, c)
         with np.errstate(over="ignore"):  # beyond float's range: inf, as on the chip
             sf[w["z"]], si[w["counts"]] = z, c
-        imu = measurement.groups()[[g.name for g in measurement.groups()].index("imu")].bit
-        su[w["valid"].start] = self.valid[k] & ~np.uint32(0 if imu_new else imu)
+        su[w["valid"].start] = self.valid[k] & ~np.uint32(missing)
         su[w["flags"].start] = self.flags[k] | (proto.RESET if reset else 0) | (
             proto.OVERRUN if factor else 0)
         sf[w["factor"]] = factor or 0.0

@@ -233,3 +233,51 @@ def test_generated_c_uses_only_the_allowed_headers_and_no_heap(cdir, name):
     code = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
     doubles = [ln.strip() for ln in code.splitlines() if re.search(r"\bdouble\b", ln)]
     assert doubles in ([], ["#define SBTWR_REAL_TYPE double"])  # the type only via the macro
+
+
+# -- one function calling another (derive.codegen.c.reuse) --------------------------------
+
+def test_reuse_replaces_only_the_shared_outputs():
+    from sbtwr.derive.codegen.c.reuse import reuse_outputs
+    a, b = sp.symbols("a b", real=True)
+    args = (Arg("v", (a, b)),)
+    callee = Program("inner", args, (Out("y", sp.Matrix([sp.sin(a) * b, a + b])),))
+    caller = Program("outer", args, (Out("r", sp.Matrix([a + b, sp.cos(b), sp.sin(a) * b])),))
+    lowered, extra = reuse_outputs(caller, callee)
+    (y,) = extra
+    assert y.name == "inner_y" and len(y.symbols) == 2
+    assert list(lowered.outs[0].exprs) == [y.symbols[1], sp.cos(b), y.symbols[0]]
+    with pytest.raises(ValueError, match="shares no output"):
+        reuse_outputs(Program("other", args, (Out("r", sp.Matrix([sp.cos(a)])),)), callee)
+    with pytest.raises(ValueError, match="argument 'v'"):
+        reuse_outputs(Program("other", (Arg("v", (b, a)),), caller.outs), callee)
+
+
+@pytest.mark.tools("cc")
+def test_readings_calls_sensors_and_gives_the_same_values():
+    # the generated sbtwr_readings prints none of sbtwr_sensors' arithmetic again (issue #18:
+    # the pair the duplicate finder showed) and reads, in double, what CasADi's readings does
+    import ctypes
+
+    import numpy as np
+    from sbtwr.core import artifacts, cbuild
+
+    src = (generated_dir() / "c" / "sbtwr_sensors.c").read_text()
+    body = src[src.index("void sbtwr_readings("):]
+    assert "sbtwr_sensors(x, xdot, p, mount, phi," in body and "SBTWR_SIN" not in body
+    c = generated_dir() / "c"
+    sources = {n: (c / n).read_text() for n in ("sbtwr_sensors.c", "sbtwr_sensors.h",
+                                                "sbtwr_common.h")}
+    lib = ctypes.CDLL(str(cbuild.build_shared(sources, "readings_check",
+                                              extra_flags=("-DSBTWR_DOUBLE",))))
+    fn = artifacts.function("readings")
+    rng = np.random.default_rng(7)
+    dp = ctypes.POINTER(ctypes.c_double)
+    for _ in range(20):
+        ins = [rng.uniform(-1.0, 1.0, fn.size1_in(j)) + (2.0 if j == 2 else 0.0)
+               for j in range(fn.n_in())]
+        out = np.zeros(fn.size1_out(0))
+        lib.sbtwr_readings_f64(*(np.ascontiguousarray(v).ctypes.data_as(dp) for v in ins),
+                           out.ctypes.data_as(dp))
+        want = np.asarray(fn(*ins)).ravel()
+        np.testing.assert_allclose(out, want, rtol=1e-12, atol=1e-12)

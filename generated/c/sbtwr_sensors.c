@@ -67,41 +67,19 @@ void sbtwr_spin_rates(const sbtwr_real x[7], const sbtwr_real p[13], sbtwr_real 
 
 void sbtwr_readings(const sbtwr_real x[7], const sbtwr_real xdot[7], const sbtwr_real p[13], const sbtwr_real mount[4], const sbtwr_real phi[2], const sbtwr_real i[2], sbtwr_real reading[10])
 {
-    const sbtwr_real x_4 = x[4];
-    reading[1] = x_4;
-    const sbtwr_real x_3 = x[3];
-    reading[6] = phi[0] - x_3;
-    reading[7] = phi[1] - x_3;
+    sbtwr_real sensors_gyro[3];
+    sbtwr_real sensors_accel[3];
+    sbtwr_real sensors_wheel[2];
+    /* the outputs it shares with sbtwr_sensors: one call instead of its arithmetic again */
+    sbtwr_sensors(x, xdot, p, mount, phi, sensors_gyro, sensors_accel, sensors_wheel);
+    reading[0] = sensors_gyro[0];
+    reading[1] = sensors_gyro[1];
+    reading[2] = sensors_gyro[2];
+    reading[3] = sensors_accel[0];
+    reading[4] = sensors_accel[1];
+    reading[5] = sensors_accel[2];
+    reading[6] = sensors_wheel[0];
+    reading[7] = sensors_wheel[1];
     reading[8] = i[0];
     reading[9] = i[1];
-    const sbtwr_real mount_3 = mount[3];
-    const sbtwr_real cse0 = SBTWR_SIN(mount_3);
-    const sbtwr_real cse1 = SBTWR_COS(x_3);
-    const sbtwr_real x_6 = x[6];
-    const sbtwr_real cse2 = cse1 * x_6;
-    const sbtwr_real cse3 = SBTWR_COS(mount_3);
-    const sbtwr_real cse4 = SBTWR_SIN(x_3);
-    const sbtwr_real cse5 = cse4 * x_6;
-    reading[0] = (-(cse0 * cse2)) - (cse3 * cse5);
-    reading[2] = (cse1 * cse3 * x_6) - (cse0 * cse5);
-    const sbtwr_real mount_1 = mount[1];
-    const sbtwr_real xdot_6 = xdot[6];
-    const sbtwr_real cse10 = mount_1 * xdot_6;
-    const sbtwr_real cse8 = x_6 * x_6;
-    const sbtwr_real mount_2 = mount[2];
-    const sbtwr_real cse11 = cse8 * mount_2;
-    const sbtwr_real cse12 = cse1 * cse4;
-    const sbtwr_real cse6 = x_4 * x_4;
-    const sbtwr_real cse7 = cse1 * cse1;
-    const sbtwr_real mount_0 = mount[0];
-    const sbtwr_real cse9 = cse8 * mount_0;
-    const sbtwr_real xdot_5 = xdot[5];
-    const sbtwr_real xdot_4 = xdot[4];
-    const sbtwr_real p_10 = p[10];
-    const sbtwr_real cse13 = (cse1 * xdot_5) + (mount_2 * xdot_4) - (cse1 * cse10) - (cse11 * cse12) - (cse4 * p_10) - (cse6 * mount_0) - (cse7 * cse9);
-    const sbtwr_real cse14 = (cse1 * p_10) - cse11 + (cse4 * xdot_5) - (cse10 * cse4) - (cse12 * cse9) - (cse6 * mount_2) - (mount_0 * xdot_4) + (cse7 * cse8 * mount_2);
-    reading[3] = (cse13 * cse3) - (cse0 * cse14);
-    reading[5] = (cse0 * cse13) + (cse14 * cse3);
-    const sbtwr_real cse15 = SBTWR_R(2.0) * x_4;
-    reading[4] = (x_6 * x[5]) - (cse8 * mount_1) + (cse1 * mount_0 * xdot_6) + (cse15 * cse2 * mount_2) + (cse4 * mount_2 * xdot_6) - (cse15 * cse5 * mount_0);
 }

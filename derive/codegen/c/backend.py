@@ -125,6 +125,21 @@ def _programs_of(unit: CUnit, by_name: Mapping[str, Program]) -> list[Program]:
     return [by_name[n] for n in unit.programs]
 
 
+def _functions(progs: Sequence[Program], config: CConfig, unit: CUnit
+               ) -> list[ModelFunction]:
+    """The functions of a "functions" unit in order; a caller of ``unit.calls`` after its
+    callee (ValueError otherwise)."""
+    calls, by_name = dict(unit.calls), {p.name: p for p in progs}
+    done: dict[str, ModelFunction] = {}
+    for p in progs:
+        callee = calls.get(p.name)
+        if callee is not None and callee not in done:
+            raise ValueError(f"{unit.stem}: {p.name} calls {callee}, which is not before it")
+        done[p.name] = c_render.model_function(
+            p, config, unit, None if callee is None else (by_name[callee], done[callee]))
+    return [done[p.name] for p in progs]
+
+
 def _render_units(programs: Sequence[Program], config: CConfig,
                   theta0: Mapping[str, Sequence[float]] | None,
                   symbol_info: Mapping[sp.Symbol, SymbolInfo] | None) -> Rendered:
@@ -141,7 +156,7 @@ def _render_units(programs: Sequence[Program], config: CConfig,
             out.checked[unit.key] = cfs
             out.files.update(render_functions(cfs, config, unit))
         elif unit.kind == "functions":
-            fns = [c_render.model_function(p, config, unit) for p in progs]
+            fns = _functions(progs, config, unit)
             out.functions[unit.key] = fns
             out.files.update(render_functions(fns, config, unit))
         else:

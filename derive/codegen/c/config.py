@@ -44,6 +44,10 @@ class CUnit:
     #: "checked" units: the arguments validated as parameters (SBTWR_ERR_PARAM: finite, > 0
     #: where the symbol is positive); the others must be finite (SBTWR_ERR_INPUT)
     params: tuple[str, ...] = ()
+    #: "functions" units: (caller, callee) pairs of its Programs; the caller's C calls the
+    #: callee for the outputs they share instead of repeating its arithmetic
+    #: (``derive.codegen.c.reuse``)
+    calls: tuple[tuple[str, str], ...] = ()
     #: Part of what a firmware links (the make fragment's SBTWR_OBJS, the CMake target); else
     #: a model for a simulated board (SBTWR_SIM_OBJS).
     firmware: bool = True
@@ -64,7 +68,7 @@ DEFAULT_UNITS: tuple[CUnit, ...] = (
           summary="the derived sensor models of the self-balancing two-wheeled robot: gyro, "
                   "accelerometer at the IMU's mount, wheel encoders",
           use="for simulation and for checking an estimator", c_prefix="sbtwr_",
-          firmware=False),
+          calls=(("readings", "sensors"),), firmware=False),
     CUnit("sbtwr_estimator", "estimator", ("ekf", "cf"), "estimators"),
     CUnit("sbtwr_motors", "functions", ("dynamics_motors", "dynamics_motors_l0", "wheel_rates",
                                         "energy_motors", "power_motors"), "motors",

@@ -16,7 +16,7 @@ from __future__ import annotations
 import hashlib
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import jinja2
@@ -33,6 +33,7 @@ from . import rules as c_rules
 from .config import CConfig, CUnit
 from .lower import CBody, c_identifier, lower, without_output
 from .printer import MATH_MACROS, c_literal
+from .reuse import FunctionCall, reuse_outputs
 
 CONTROLLER_ARGS = ("x", "ref", "p", "gains", "theta")
 CONTROLLER_OUTS = ("u", "diag", "theta_next")
@@ -376,17 +377,31 @@ class ModelFunction:
     args: tuple[tuple[str, int, str], ...]  # (name, length, doc)
     outs: tuple[tuple[str, int, str, str], ...]  # (name, length, doc, shape)
     body: CBody
+    call: FunctionCall | None = None  # another function of the unit it calls first
 
 
-def model_function(program: Program, config: CConfig, unit: CUnit) -> ModelFunction:
-    """A pure function of a "functions" unit (``<unit.c_prefix><name>``)."""
+def model_function(program: Program, config: CConfig, unit: CUnit,
+                   callee: tuple[Program, ModelFunction] | None = None) -> ModelFunction:
+    """A pure function of a "functions" unit (``<unit.c_prefix><name>``); with ``callee``
+    (its Program and its rendered function, ``CUnit.calls``) the outputs it shares with the
+    callee are copied from one call of it (``derive.codegen.c.reuse``)."""
     args = tuple((a.name, len(a.symbols), a.doc) for a in program.args)
     outs = tuple((o.name, o.exprs.rows * o.exprs.cols, o.doc,
                   f"{o.exprs.rows}x{o.exprs.cols}") for o in program.outs)
-    body = lower(program, {a.name: a.name for a in program.args},
+    lowered, call = program, None
+    if callee is not None:
+        lowered, locals_ = reuse_outputs(program, callee[0])
+        fn = callee[1]
+        call = FunctionCall(fn.c_name, tuple(a[0] for a in fn.args),
+                            tuple((a.name, len(a.symbols)) for a in locals_), fn.body.ops)
+    body = lower(lowered, {a.name: a.name for a in lowered.args},
                  {o.name: o.name for o in program.outs}, config.printer)
+    if call is not None:  # the arguments it passes on are used; its locals are no arguments
+        skip = {*call.args, *(n for n, _ in call.outs)}
+        body = replace(body, unused_args=tuple(n for n in body.unused_args if n not in skip),
+                       ops=body.ops + call.ops)
     return ModelFunction(program.name, f"{unit.c_prefix}{program.name}", program.doc,
-                         program_source(program), args, outs, body)
+                         program_source(program), args, outs, body, call)
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -229,8 +230,20 @@ def test_figure_formats_and_dpi_from_the_cli(tmp_path):
         style.parse_formats("png,tiff")
 
 
+def _frame_png(res, path, t: float) -> Path:
+    """One animation frame at time t [s] as a PNG, drawn as ``animate.render`` draws it (the
+    moving artists drawn with the rest; test-only, so not in the package)."""
+    fig = animate._figure(animate.DPI)
+    scene = animate._Scene(res, fig)
+    scene.update(int(np.clip(np.searchsorted(res.t, t), 0, res.t.size - 1)))
+    for artist in scene.moving:
+        artist.set_animated(False)
+    fig.savefig(path, dpi=animate.DPI)
+    return Path(path)
+
+
 def test_animation_frame_is_large_enough_and_in_radians(runs, tmp_path):
-    png = animate.frame_png(runs["adaptive"], tmp_path / "f.png", t=1.0)
+    png = _frame_png(runs["adaptive"], tmp_path / "f.png", t=1.0)
     from PIL import Image
 
     with Image.open(png) as im:

@@ -223,19 +223,6 @@ def render(res: Result, fps: float = FPS, dpi: int = DPI) -> Any:
         yield scene.draw()
 
 
-def frame_png(res: Result, path: str | Path, t: float | None = None, dpi: int = DPI) -> Path:
-    """One frame (at time ``t`` [s], default: a third of the run) as a PNG."""
-    fig = _figure(dpi)
-    scene = _Scene(res, fig)
-    t = res.t[-1] / 3 if t is None else t
-    scene.update(int(np.clip(np.searchsorted(res.t, t), 0, res.t.size - 1)))
-    for artist in scene.moving:
-        artist.set_animated(False)
-    path = Path(path)
-    fig.savefig(path, dpi=dpi)
-    return path
-
-
 def write(res: Result, path: str | Path, fps: float = FPS, fmt: str | None = None,
           dpi: int = DPI) -> Path:
     """Write the animation of ``res`` to ``path``.

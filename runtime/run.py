@@ -52,8 +52,8 @@ def parse_value(text: str) -> Any:
 
 #: Options of a variant that take one of a few values: option -> (field, the values).
 _CHOICES: dict[str, tuple[str, tuple[str, ...]]] = {
-    "model": ("model", tuple(MODELS)),
-    "rates": ("rates", tuple(RATE_CHOICES)),
+    "model": ("model", MODELS),
+    "rates": ("rates", RATE_CHOICES),
 }
 
 

@@ -423,3 +423,20 @@ def test_cache_keys_follow_content(tmp_path: Path) -> None:
     (inc / "value.h").write_text("#define VALUE 9\n")
     rc4, n4 = build("2")
     assert rc4 == 11 and n4 == n1 + 2                 # header change seen through preprocessing
+
+
+def test_one_tool_identity_for_the_host_and_the_cross_tools():
+    # the cross tools' cache keys and the host compiler's come from one function
+    # (sbtwr.core.cbuild.tool_identity): the resolved path, then the --version banner
+    import os
+    import shutil
+
+    from sbtwr.core import cbuild
+
+    for tool in (qemu.GCC, qemu.QEMU):
+        ident = qemu.tool_identity(tool)
+        assert ident == cbuild.tool_identity(tool)
+        path, banner = ident.split("\n")
+        assert path == os.path.realpath(shutil.which(tool)) and banner
+    with pytest.raises(qemu.ToolNotFoundError, match="not on PATH"):
+        qemu.tool_identity("sbtwr-no-such-tool")

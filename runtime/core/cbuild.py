@@ -38,9 +38,13 @@ def host_compiler() -> str:
 
 
 @functools.cache
-def _compiler_identity(cc: str) -> str:
-    out = subprocess.run([cc, "--version"], capture_output=True, text=True, check=False)
-    return f"{shutil.which(cc)}\n{out.stdout.splitlines()[0] if out.stdout else ''}"
+def tool_identity(exe: str) -> str:
+    """The resolved path of ``exe`` (a name on PATH or a path) and the first line of its
+    ``--version``: the part of a build cache's key that changes with the tool (the host
+    compiler here, the cross compiler and QEMU in ``sbtwr.target.qemu``)."""
+    path = shutil.which(exe) or exe
+    out = subprocess.run([path, "--version"], capture_output=True, text=True, check=False)
+    return f"{os.path.realpath(path)}\n{out.stdout.splitlines()[0] if out.stdout else ''}"
 
 
 def build_shared(
@@ -60,7 +64,7 @@ def build_shared(
     all_flags = [*flags, *extra_flags]
     # the library's name is part of the key: the same sources built under two names are two
     # entries (the entry holds <name>.so)
-    parts: list[str] = ["host-so-v1", name, _compiler_identity(cc), "\0".join(all_flags),
+    parts: list[str] = ["host-so-v1", name, tool_identity(cc), "\0".join(all_flags),
                         *libs]
     for fname in sorted(sources):
         parts += [fname, sources[fname]]

@@ -40,8 +40,6 @@ Only the standard library is used (plus the external tools).
 from __future__ import annotations
 
 import dataclasses
-import functools
-import os
 import re
 import shutil
 import subprocess
@@ -50,7 +48,9 @@ import time
 import types
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
+from ..core import cbuild
 from ..core.cache import cache_dir, new_tmp_dir, publish, sha256
 from ..core.errors import ToolMissingError
 
@@ -154,12 +154,10 @@ def require(tool: str) -> str:
     return exe
 
 
-@functools.cache
 def tool_identity(tool: str) -> str:
-    """Resolved path plus ``--version`` banner, so the cache key changes with the tool."""
-    exe = require(tool)
-    out = subprocess.run([exe, "--version"], capture_output=True, text=True, check=False)
-    return f"{os.path.realpath(exe)}\n{out.stdout.splitlines()[0] if out.stdout else ''}"
+    """``cbuild.tool_identity`` of a cross tool (``GCC``, ``QEMU``), ``ToolNotFoundError``
+    naming its package if it is missing."""
+    return cbuild.tool_identity(require(tool))
 
 
 def run_tool(
@@ -440,7 +438,8 @@ def _host_cc() -> str:
 def plugin_path() -> Path:
     """Build (once, cached by source hash) and return the instruction-count plugin."""
     cc = _host_cc()
-    key = sha256("plugin-v2", tool_identity(cc), tool_identity(QEMU), PLUGIN_C.read_text())
+    key = sha256("plugin-v2", cbuild.tool_identity(cc), tool_identity(QEMU),
+                 PLUGIN_C.read_text())
     entry = cache_dir() / "plugin" / key[:16]
     so = entry / "sbtwr_icount.so"
     if so.is_file():
@@ -558,19 +557,13 @@ def instruction_intervals(
     return intervals
 
 
-def count_instructions(
-    elf: Path,
-    begin_symbol: str,
-    end_symbol: str,
-    *,
-    timeout: float = 60.0,
-    method: str = "plugin",
-) -> int:
+def count_instructions(elf: Path, begin_symbol: str, end_symbol: str, **options: Any) -> int:
     """Guest instructions executed from the call of ``begin_symbol`` to the call of ``end_symbol``.
 
     Exact and deterministic (TCG executes the guest deterministically; no
     sampling).  If the pair is executed several times the counts are summed;
-    use :func:`instruction_intervals` for the individual counts.  Included /
+    use :func:`instruction_intervals` for the individual counts, whose keyword
+    ``options`` (``timeout``, ``method``, ``check_exit``) it takes.  Included /
     excluded instructions: see :func:`instruction_intervals`.
     """
-    return sum(instruction_intervals(elf, begin_symbol, end_symbol, timeout=timeout, method=method))
+    return sum(instruction_intervals(elf, begin_symbol, end_symbol, **options))

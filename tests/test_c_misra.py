@@ -24,23 +24,32 @@ from sbtwr.derive.codegen.c import misra as c_misra
 pytestmark = [pytest.mark.slow, pytest.mark.tools("cppcheck")]
 
 CONFIGS = {"float": "-DSBTWR_MISRA_FLOAT_CONFIG", "double": "-DSBTWR_DOUBLE"}
-SOURCES = ("sbtwr_controller.c", "sbtwr_model.c", "sbtwr_track.c")
-HEADERS = ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_model.h", "sbtwr_track.h")
+#: cppcheck runs, each (sources, headers): its rules 2.x judge use across one run's files, so the
+#: track filter (a unit a firmware may leave out) is a run of its own
+RUNS = ((("sbtwr_controller.c", "sbtwr_model.c"),
+         ("sbtwr_common.h", "sbtwr_controller.h", "sbtwr_model.h")),
+        (("sbtwr_track.c",), ("sbtwr_common.h", "sbtwr_track.h")))
 
 
 def _cppcheck(d: Path, define: str) -> list[tuple[str, int, str]]:
-    """(file, line, rule) of every misra finding in one configuration (cached)."""
+    """(file, line, rule) of every misra finding in one configuration, over ``RUNS``."""
+    return [f for sources, headers in RUNS for f in _cppcheck_run(d, define, sources, headers)]
+
+
+def _cppcheck_run(d: Path, define: str, sources: tuple[str, ...], headers: tuple[str, ...]
+                  ) -> list[tuple[str, int, str]]:
+    """(file, line, rule) of every misra finding of one cppcheck run (cached)."""
     version = subprocess.run(["cppcheck", "--version"], capture_output=True, text=True,
                              check=True).stdout.strip()
     cmd = ["cppcheck", "--addon=misra", "--std=c99", "--language=c", "-q", define,
-           "--template={file}:{line}:{id}", *SOURCES]
+           "--template={file}:{line}:{id}", *sources]
     key = sha256("misra-v2", version, "\0".join(cmd),
-                 *[(d / f).read_text() for f in (*SOURCES, *HEADERS)])
+                 *[(d / f).read_text() for f in (*sources, *headers)])
     hit = cache_dir() / "misra" / f"{key}.json"
     if hit.is_file():
         return [tuple(f) for f in json.loads(hit.read_text())]
     with tempfile.TemporaryDirectory(prefix="sbtwr-misra-") as td:  # cppcheck writes .dump files
-        for f in (*SOURCES, *HEADERS):
+        for f in (*sources, *headers):
             shutil.copyfile(d / f, Path(td) / f)
         proc = subprocess.run(cmd, cwd=td, capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -31,6 +31,7 @@ from .scenario import feasibility
 from .scenario.scenarios import Scenario
 from .scenario.scenarios import load as load_scenario
 from .sim import faults
+from .sim.dither import Dither
 from .sim.loop import THETA_EVERY, ClosedLoop, Sensing
 from .target.pil_loop import FirmwareLoop
 
@@ -242,16 +243,12 @@ def sensing_for(sc: Scenario) -> Sensing | None:
                    tuple(sorted(odo.overrides(p.names, p.vector()).items())), track=track)
 
 
-def _dither(sc: Scenario, n: int, backend: str) -> np.ndarray | None:
-    """The torque dither of the scenario's reference ([reference] dither, the multisine's) at
-    the n control instants, or None; the host backend only (its loop has the stage)."""
+def _dither(sc: Scenario) -> Dither | None:
+    """The torque dither stage's block of the scenario's reference ([reference] dither, the
+    multisine's), or None; every backend has the stage (``sbtwr.sim.dither``)."""
     if not getattr(sc.reference, "has_dither", False):
         return None
-    if backend != "host":
-        raise InputError(f"{sc.source}: reference.dither: the torque dither runs on the host "
-                         f"backend only (the firmware loops have no dither stage); backend = "
-                         f"{backend!r}")
-    return sc.reference.dither(np.arange(n) * sc.sim.dt)
+    return sc.reference.dither_stage(sc.sim.dt)
 
 
 def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
@@ -270,7 +267,7 @@ def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
         drawn = errors or draw_errors(sensing.spec, len(ref) - 1, sc.sim.dt)
         errors = SensorErrors(faults.host_errors(sc.faults, drawn.table, sc.sim.dt))
     measured = {} if sensing is None else {"xhat0": xhat0, "errors": errors}
-    dither = _dither(sc, len(ref) - 1, backend)
+    dither = _dither(sc)
     if backend == "host":
         return ClosedLoop(ctl, sc.sim, sensing, faults=bool(sc.faults),
                           dither=dither is not None).run(
@@ -280,9 +277,10 @@ def _loop(sc: Scenario, ctl: controllers.Controller, inputs: tuple[Any, ...],
         raise InputError(f"{sc.source}: plant.wheels: unequal wheels run on the host backend "
                          f"only (the firmware loops' C plant has equal wheels); backend = "
                          f"{backend!r}")
-    run = FirmwareLoop(ctl.name, sc.sim, sensing, backend, sc.faults).run_firmware(
+    run = FirmwareLoop(ctl.name, sc.sim, sensing, backend, sc.faults,
+                       dither=dither is not None).run_firmware(
         sc.x0, ref, sc.plant_schedule(), pc, g, theta0, theta_every, drive=sc.drive,
-        **measured)
+        dither=dither, **measured)
     return run.sim, run
 
 

@@ -269,26 +269,9 @@ def test_excite_writes_a_scenario_that_runs_and_expects_intervals(simulated, cap
     assert sc.reference.has_dither and "dither" in design["reference"]
 
 
-def test_the_torque_dither_is_added_to_the_controllers_output():
-    """The dither stage (host loop): with the same state and estimate, the first period's
-    torque differs by the dither exactly; a loop without the stage refuses a dither, and the
-    dither has the stated RMS and band."""
-    from sbtwr.control import controllers
-    from sbtwr.scenario import scenarios
-    from sbtwr.sim.loop import ClosedLoop, SimConfig, SimulationError
-
-    sc = scenarios.load("line").with_changes(duration=0.05)
-    ctl, p, ref = controllers.load("smc"), sc.plant.vector(), sc.reference_samples()
-    d = np.tile([[0.013, -0.021]], (len(ref) - 1, 1))
-    args = (sc.x0, ref, p, p, ctl.gains())
-    plain = ClosedLoop(ctl, SimConfig()).run(*args)
-    dithered = ClosedLoop(ctl, SimConfig(), dither=True).run(*args, dither=d)
-    np.testing.assert_allclose(dithered.u[0] - plain.u[0], d[0], atol=1e-12)
-    assert np.max(np.abs(dithered.x[-1] - plain.x[-1])) > 1e-6
-    with pytest.raises(SimulationError, match="dither"):
-        ClosedLoop(ctl, SimConfig()).run(*args, dither=d)
-    with pytest.raises(SimulationError, match="dither"):
-        ClosedLoop(ctl, SimConfig(), dither=True).run(*args)
+def test_the_torque_dither_has_its_rms_and_band():
+    """The multisine's dither has the stated RMS and band, and a bad dither table is refused
+    (the stage in the loops: tests/test_dither.py)."""
     from sbtwr.scenario import references
 
     spec = {"shape": "multisine", "frequencies": [0.2], "speed_amplitudes": [0.1],

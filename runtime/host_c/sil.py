@@ -46,6 +46,8 @@ from ..sim.step import drive_names, n_voltage, sens_columns
 from . import library as clib
 
 CSRC = Path(__file__).resolve().parent / "csrc"
+#: The torque dither stage's C source (the compiled loop's and the firmware's too).
+DITHER_H = Path(__file__).resolve().parent.parent / "sim" / "csrc" / "sbtwr_dither.h"
 
 
 def _define(name: str, value: Any) -> str:
@@ -170,6 +172,7 @@ def sources(name: str, directory: Path | None = None, estimator: str | None = No
         "sil_plant.h": (CSRC / "sil_plant.h").read_text(),
         "sil_plant.c": (CSRC / "sil_plant.c").read_text(),
         "sil_loop.c": (CSRC / "sil_loop.c").read_text(),
+        "sbtwr_dither.h": DITHER_H.read_text(),
     })
     return out
 
@@ -183,7 +186,7 @@ def _library(name: str, real: str, directory: str, stamp: float, estimator: str 
     dp, ci, cd = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_double
     fn = lib.sil_run
     fn.argtypes = [dp, dp, dp, dp, dp, ci, dp, ci, dp, dp, dp, dp, ci, ci, cd, ci, ci, cd, cd,
-                   cd, dp, dp]
+                   cd, dp, dp, ctypes.c_void_p]
     fn.restype = ci
     return fn
 
@@ -197,7 +200,8 @@ class SilLoop(LoopBackend):
 
     def __init__(self, controller: Any = "smc", cfg: SimConfig | None = None, *,
                  real: str = "double", directory: Path | None = None,
-                 sensing: Sensing | None = None, flags: tuple[str, ...] = ()) -> None:
+                 sensing: Sensing | None = None, flags: tuple[str, ...] = (),
+                 dither: bool = False) -> None:
         self.name = controller if isinstance(controller, str) else controller.name
         self.cfg = cfg or SimConfig()
         self.cfg.validate()
@@ -208,6 +212,7 @@ class SilLoop(LoopBackend):
             raise SimulationError("track = true: the C SIL loop has no track stage; run the "
                                   "gyro's track estimate online in the compiled loop (sbtwr.sim)")
         self.real = real
+        self.takes_dither = dither  # the torque dither stage (csrc/sil_loop.c's hook)
         clib.real_flags(real)
         d = clib.c_dir(directory)
         api = clib.manifest(d)
@@ -265,7 +270,8 @@ class SilLoop(LoopBackend):
                          pp.shape[-1] if pp.ndim == 2 else 0, c(pc),
                          pc.shape[-1] if pc.ndim == 2 else 0, c(args.gains), c(dv), c(sens),
                          c(consts), n, args.theta_every, cfg.dt, cfg.substeps, self.delay,
-                         cfg.torque_limit, cfg.fall_angle, cfg.friction, c(LOG), c(SLOW))
+                         cfg.torque_limit, cfg.fall_angle, cfg.friction, c(LOG), c(SLOW),
+                         None if args.dither is None else ctypes.byref(args.dither.block()))
         if done < 0:
             raise self._refused(done)
         return LOG, SLOW, done

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from ..sim.dither import Dither
 from .trajectory import Reference, ReferenceSpecError
 
 KEYS = {"shape", "ramp", "allow_infeasible", "speed", "frequencies", "speed_amplitudes",
@@ -80,6 +81,13 @@ class MultisineReference(Reference):
     @property
     def has_dither(self) -> bool:
         return self.dither_amplitude > 0.0
+
+    def dither_stage(self, dt: float) -> Dither:
+        """The dither as the loops' stage block at the control period ``dt`` [s]
+        (``sbtwr.sim.dither``: the frequencies rounded to 2^-32 cycles per period)."""
+        n = DITHER_COMPONENTS
+        return Dither.of(np.geomspace(self.dither_band[0], self.dither_band[1], n),
+                         schroeder(n), self.dither_amplitude * np.sqrt(2.0 / n), self.ramp, dt)
 
     def dither(self, t: np.ndarray) -> np.ndarray:
         """(n, 2) the torque dither [N m] on [right, left] at t (module docstring)."""

@@ -12,6 +12,7 @@ import numpy as np
 from ..control.controllers import PERIOD_GAIN
 from ..core import layout
 from .config import SimulationError, finite, vector
+from .dither import Dither
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,7 @@ class RunArgs:
     gains: np.ndarray
     theta0: np.ndarray  # (n_theta,), empty if not adaptive
     theta_every: int
-    dither: np.ndarray | None = None  # (n, n_input) torque dither [N m], host backend only
+    dither: Dither | None = None  # the torque dither stage's block (``sbtwr.sim.dither``)
 
     @property
     def n(self) -> int:

@@ -25,6 +25,7 @@ from .config import (
     vector,
     wheel_tail,
 )
+from .dither import Dither
 from .result import Layout, SimResult, assemble_result
 
 
@@ -69,7 +70,7 @@ class LoopBackend:
         errors: SensorErrors | None = None,
         drive: MotorDrive | None = None,
         wheels: Sequence[float] | None = None,
-        dither: np.ndarray | None = None,
+        dither: Dither | None = None,
     ) -> SimResult:
         """Simulate len(ref) - 1 control periods.
 
@@ -82,9 +83,10 @@ class LoopBackend:
         estimator's initial estimate (default x0), errors the sensor errors of the run
         (default: drawn from the spec's seed). drive: the motors (required with ``output =
         "voltage"`` and only then; the currents start at 0). wheels: the plant's wheel radii
-        [R_right, R_left] (m), required with ``SimConfig.wheels`` and only then. dither (n,
-        n_input): a torque added to the controller's output each period [N m], on a backend
-        built with the dither stage only (``ClosedLoop(..., dither=True)``). Sizes are those of
+        [R_right, R_left] (m), required with ``SimConfig.wheels`` and only then. dither: the
+        torque dither stage's block (``sbtwr.sim.dither.Dither``), added to the controller's
+        output each period, on a backend built with the stage only (``ClosedLoop(...,
+        dither=True)``, ``SilLoop(..., dither=True)``). Sizes are those of
         ``generated/parameters.json``, ``controllers.json`` and ``motors.json``. Raises
         SimulationError on bad input.
         """
@@ -102,22 +104,21 @@ class LoopBackend:
                                est_names=() if est is None else est.est_names,
                                track0=None if meas is None else meas.track0)
 
-    #: The backend has the torque dither stage (only the compiled loop can have it).
+    #: The backend was built with the torque dither stage.
     takes_dither: bool = False
 
-    def _dithered(self, args: RunArgs, dither: np.ndarray | None) -> RunArgs:
+    def _dithered(self, args: RunArgs, dither: Dither | None) -> RunArgs:
         if dither is None and not self.takes_dither:
             return args
         if dither is None or not self.takes_dither:
             raise SimulationError(f"{self.name} on {type(self).__name__}: a torque dither "
-                                  "needs a compiled loop built with its stage "
-                                  "(ClosedLoop(..., dither=True)) and only that loop")
-        d = np.ascontiguousarray(np.asarray(dither, dtype=float))
-        nu = len(layout.inputs())
-        if d.shape != (args.n, nu) or not np.all(np.isfinite(d)):
-            raise SimulationError(f"dither must be finite with shape ({args.n}, {nu}); got "
-                                  f"{d.shape}")
-        return replace(args, dither=d)
+                                  "needs a loop built with its stage (ClosedLoop(..., "
+                                  "dither=True), SilLoop(..., dither=True)) and only that loop")
+        if not isinstance(dither, Dither) or not (np.isfinite(dither.amplitude)
+                                                  and np.isfinite(dither.ramp)):
+            raise SimulationError(f"dither must be a sbtwr.sim.dither.Dither with a finite "
+                                  f"amplitude and ramp; got {dither!r}")
+        return replace(args, dither=dither)
 
     def _execute(self, args: RunArgs, meas: MeasuredInputs | None, drive: MotorDrive | None,
                  wheels: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:

@@ -56,7 +56,7 @@ import casadi as ca
 import numpy as np
 
 from ..control.controllers import Controller
-from ..core import cbuild, layout
+from ..core import artifacts, cbuild, layout
 from ..estimation import estimators
 from ..estimation.sensors import SensorSpec, count_resolution
 from . import track_stage
@@ -79,6 +79,7 @@ from .config import (
     n_motor,
     settings_spec,
 )
+from .dither import Dither
 from .result import Layout, SimResult, assemble_result, reading_sizes
 from .step import build_step, sens_columns, z_parts
 
@@ -148,12 +149,16 @@ class Runner:
 
     def __call__(self, z0: np.ndarray, ref: np.ndarray, pp: np.ndarray, pc: np.ndarray,
                  g: np.ndarray, sens: np.ndarray, consts: np.ndarray, slow_every: int,
-                 chunk: int | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+                 chunk: int | None = None, dither: Dither | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, int]:
         """(LOG (n, n_log), SLOW (n // slow_every, n_slow), steps taken). ref (n, n_ref); pp,
         pc (n_params,) or (n, n_params); sens (n, n_sens), n_sens 0 without sensors. The run
         goes in chunks with Ctrl-C checked between them (``interruptible``): ``chunk`` periods
         each (rounded up to a multiple of ``slow_every``), or by default as many as take
-        about ``CHUNK_SECONDS``; the results are the same whatever the chunks."""
+        about ``CHUNK_SECONDS``; the results are the same whatever the chunks. With ``dither``
+        (a step built with the dither stage), the last n_input columns of sens are zeros the
+        stage's C block (``csrc/sbtwr_dither.h``) fills each period (in the VM: its numpy
+        twin ``Dither.torques``)."""
         n = ref.shape[0]
         nlog, nslow = self.step.size1_out(1), self.step.size1_out(2)
         LOG = np.empty((n, nlog))  # the loop writes every row up to the steps it took
@@ -161,15 +166,19 @@ class Runner:
         fixed = None if chunk is None else -(-max(1, chunk) // slow_every) * slow_every
         with interruptible() as check:
             if self.loop_run is None:
+                if dither is not None:
+                    sens = sens.copy()
+                    sens[:, -len(layout.inputs()):] += dither.torques(n)
                 return LOG, SLOW, self._vm(z0, ref, pp, pc, g, sens, consts, slow_every,
                                            LOG, SLOW, check)
+            block = None if dither is None else ctypes.byref(dither.block())
             z = np.array(z0, dtype=float)  # the C loop writes the state back into it
             size, start = fixed or -(-FIRST_CHUNK // slow_every) * slow_every, 0
             while start < n:
                 m = min(size, n - start)
                 t0 = time.perf_counter()
                 got = self._compiled(z, start, m, ref, pp, pc, g, sens, consts, slow_every,
-                                     LOG, SLOW)
+                                     LOG, SLOW, block)
                 start += got
                 check()
                 if got < m:  # stopped: fell or not finite
@@ -179,9 +188,11 @@ class Runner:
 
     def _compiled(self, z: np.ndarray, start: int, m: int, ref: np.ndarray, pp: np.ndarray,
                   pc: np.ndarray, g: np.ndarray, sens: np.ndarray, consts: np.ndarray,
-                  slow_every: int, LOG: np.ndarray, SLOW: np.ndarray) -> int:
+                  slow_every: int, LOG: np.ndarray, SLOW: np.ndarray, dither: Any = None
+                  ) -> int:
         """Periods start .. start + m - 1 in one call of ``loop_run`` from the state ``z``
-        (updated in place); the steps taken. ``start`` is a multiple of ``slow_every``."""
+        (updated in place); the steps taken. ``start`` is a multiple of ``slow_every``;
+        ``dither`` a pointer to the dither stage's block, or None."""
         ptr = ctypes.POINTER(ctypes.c_double)
         rows = [a[start:] if a.ndim == 2 else a for a in (ref, pp, pc, sens)]
         log, slow = LOG[start:], SLOW[start // slow_every:]
@@ -192,7 +203,8 @@ class Runner:
         r, p_, c_, s_ = rows
         done = self.loop_run(c(z), c(r), c(p_), pp.shape[-1] if pp.ndim == 2 else 0,
                              c(c_), pc.shape[-1] if pc.ndim == 2 else 0, c(g), c(s_),
-                             sens.shape[1], c(consts), m, slow_every, c(log), c(slow))
+                             sens.shape[1], c(consts), m, slow_every, c(log), c(slow),
+                             dither, start)
         if done < 0:
             raise RuntimeError("closed loop could not allocate its work arrays")
         return int(done)
@@ -221,7 +233,10 @@ def driver_sources() -> dict[str, str]:
     layouts): file name -> C text, to compile beside a CasADi-generated ``loop_step``."""
     config = ("/* Written by runtime/sim/loop.py from generated/parameters.json. */\n"
               f"#define LOOP_N_REF {len(layout.reference())}\n")
-    return {"loop.c": _DRIVER.read_text(), "loop_config.h": config}
+    c_dir = artifacts.generated_dir() / "c"
+    return {"loop.c": _DRIVER.read_text(), "loop_config.h": config,
+            "sbtwr_dither.h": (_DRIVER.parent / "sbtwr_dither.h").read_text(),
+            "sbtwr_common.h": (c_dir / "sbtwr_common.h").read_text()}
 
 
 _warned_vm = False
@@ -258,7 +273,8 @@ def compiled_runner(controller: Controller, cfg: SimConfig, shape: LoopShape | N
     lib = ctypes.CDLL(str(cbuild.build_shared(sources, "loop")))
     fn = lib.loop_run
     dp, ci = ctypes.POINTER(ctypes.c_double), ctypes.c_int
-    fn.argtypes = [dp, dp, dp, ci, dp, ci, dp, dp, ci, dp, ci, ci, dp, dp]
+    fn.argtypes = [dp, dp, dp, ci, dp, ci, dp, dp, ci, dp, ci, ci, dp, dp, ctypes.c_void_p,
+                   ci]
     fn.restype = ctypes.c_int
     return Runner(step, fn)
 
@@ -349,7 +365,8 @@ class ClosedLoop(LoopBackend):
             if sens.shape[1] != width:
                 raise SimulationError(f"errors must have {width} columns (faults: "
                                       f"{shape.faults}); got {sens.shape[1]}")
-        if args.dither is not None:
-            sens = np.ascontiguousarray(np.hstack([sens, args.dither]))
+        if args.dither is not None:  # the stage's columns: filled by its C block
+            zeros = np.zeros((args.n, len(layout.inputs())))
+            sens = np.ascontiguousarray(np.hstack([sens, zeros]))
         return self.runner(z0, np.ascontiguousarray(args.ref[:-1]), args.pp, args.pc, g, sens,
-                           consts, args.theta_every)
+                           consts, args.theta_every, dither=args.dither)

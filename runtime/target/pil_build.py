@@ -29,6 +29,8 @@ from ..robot import motors
 from . import qemu
 
 PIL_DIR = Path(__file__).resolve().parent / "pil"
+#: The torque dither stage's C source (shared with the compiled loop and the C SIL).
+DITHER_H = sil.DITHER_H
 #: The flags both builds share (the host adds -fPIC -shared; the chip its -mcpu/-mfpu).
 COMMON_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off")
 _LIBRARY = ("sbtwr_controller", "sbtwr_estimator", "sbtwr_drive", "sbtwr_motors")
@@ -61,7 +63,7 @@ def config_header(controller: str, estimator: str, voltage: bool) -> str:
 def _inputs() -> list[tuple[str, bytes]]:
     c = cctl.c_dir()
     files = sorted([*c.glob("*.c"), *c.glob("*.h"), *(c / "example").glob("*.mk"),
-                    *PIL_DIR.iterdir(), qemu.STARTUP_C, qemu.LINKER_SCRIPT])
+                    *PIL_DIR.iterdir(), qemu.STARTUP_C, qemu.LINKER_SCRIPT, DITHER_H])
     return [(p.name, p.read_bytes()) for p in files if p.is_file()]
 
 
@@ -76,6 +78,7 @@ def firmware(controller: str, estimator: str, voltage: bool) -> Firmware:
         tmp = new_tmp_dir()
         try:
             (tmp / "pil_config.h").write_text(config)
+            shutil.copy(DITHER_H, tmp / DITHER_H.name)  # found by the Makefile's -I.
             qemu.run_tool(["make", "-s", "-f", str(PIL_DIR / "Makefile"),
                             f"SBTWR_DIR={cctl.c_dir().resolve()}"], "building the PIL firmware",
                            cwd=tmp)
@@ -105,6 +108,7 @@ def host_library(controller: str, estimator: str, voltage: bool) -> ctypes.CDLL:
     sources.update({n: (PIL_DIR / n).read_text() for n in ("pil_app.c", "pil_app.h",
                                                            "pil_host.c")})
     sources["pil_config.h"] = config_header(controller, estimator, voltage)
+    sources[DITHER_H.name] = DITHER_H.read_text()
     lib = ctypes.CDLL(str(cbuild.build_shared(sources, "pil_host",
                                               flags=(*COMMON_FLAGS, "-fPIC", "-shared"))))
     lib.pil_app_init.argtypes = [ctypes.c_void_p]

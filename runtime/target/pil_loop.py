@@ -39,6 +39,7 @@ from ..sim.config import (
     SimulationError,
     delay_steps,
 )
+from ..sim.dither import Dither
 from ..sim.faults import Fault, Injector
 from ..sim.result import Layout, SimResult, reading_columns
 from . import pil_bridge, pil_build, pil_plant, pil_profile, qemu
@@ -69,7 +70,7 @@ class FirmwareLoop(LoopBackend):
 
     def __init__(self, controller: str, cfg: SimConfig, sensing: Sensing | None,
                  backend: str = "pil", faults: tuple[Fault, ...] = (), *,
-                 per_insn: bool = False) -> None:
+                 per_insn: bool = False, dither: bool = False) -> None:
         if backend not in BACKENDS:
             raise SimulationError(f"backend = {backend!r}: the firmware loop runs "
                                   f"{' or '.join(BACKENDS)}")
@@ -83,6 +84,7 @@ class FirmwareLoop(LoopBackend):
                                   f"controller {controller!r} (it has {', '.join(in_c)})")
         self.name, self.cfg, self.sensing, self.backend = controller, cfg, sensing, backend
         self.faults, self.per_insn = faults, per_insn  # per_insn: the plugin's exact mode
+        self.takes_dither = dither  # the torque dither stage (pil_app.c's hook)
         self.voltage = cfg.output == "voltage"
         self.delay = delay_steps(sensing.spec, cfg)
         #: send period k + 1's sample before period k's output returns (``_periods``);
@@ -131,18 +133,23 @@ class FirmwareLoop(LoopBackend):
         if drive is not None:
             b["motors"], b["drive"] = drive.m_ctrl, [drive.supply, drive.friction_compensation]
         b["counts0"] = counts0
+        if args.dither is not None:  # the torque dither stage (sbtwr_dither.h)
+            d = args.dither
+            b["dither_n"], b["dither_amplitude"], b["dither_ramp"] = (d.inc.size, d.amplitude,
+                                                                      d.ramp)
+            b["dither_inc"][:d.inc.size], b["dither_off"][:d.off.size] = d.inc, d.off
         return blk
 
     def run_firmware(self, x0: np.ndarray, ref: np.ndarray, p_plant: np.ndarray,
                      p_ctrl: np.ndarray, gains: np.ndarray, theta0: np.ndarray | None = None,
                      theta_every: int = THETA_EVERY, *, xhat0: np.ndarray | None = None,
-                     errors: SensorErrors | None = None, drive: MotorDrive | None = None
-                     ) -> FirmwareRun:
+                     errors: SensorErrors | None = None, drive: MotorDrive | None = None,
+                     dither: Dither | None = None) -> FirmwareRun:
         """``run`` (the arguments of ``LoopBackend.run``; equal wheels only) with the
         firmware's events, statuses, profile and report. Raises SimulationError if the
         firmware refuses its init block."""
         sim = self.run(x0, ref, p_plant, p_ctrl, gains, theta0, theta_every, xhat0=xhat0,
-                       errors=errors, drive=drive)
+                       errors=errors, drive=drive, dither=dither)
         last = self._last
         return FirmwareRun(self.backend, sim, last["events"], last["statuses"],
                            last["wall_s"], last["profile"], last["report"])

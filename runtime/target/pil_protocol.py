@@ -14,6 +14,7 @@ import numpy as np
 from ..core import layout
 from ..host_c import controllers as cctl
 from ..robot import motors
+from ..sim import dither
 
 MAGIC = 0x5042544C
 #: pil_sample.flags
@@ -51,7 +52,9 @@ def blocks(controller: str, estimator: str) -> Blocks:
                      ("theta0", F4, max(spec["n_theta"], 1)),
                      ("est_config", F4, est["n_config"]), ("xhat0", F4, nx),
                      ("motors", F4, len(motors.layout())), ("drive", F4, 2),
-                     ("counts0", I4, n_w)])
+                     ("counts0", I4, n_w), ("dither_n", I4),
+                     ("dither_inc", U4, dither.MAX_SINES), ("dither_off", U4, dither.MAX_SINES),
+                     ("dither_amplitude", F4), ("dither_ramp", F4)])
     sample = np.dtype([("flags", U4), ("factor", F4), ("gyro", F4, sizes["gyro"]),
                        ("accel", F4, sizes["accel"]), ("counts", I4, n_w),
                        ("ref", F4, nref), ("params", F4, npar)])

@@ -13,6 +13,8 @@
  *   plant's exact ones, or those of the estimate) to motor voltages, held over the period, on
  *   the plant with motors; drive = [m_plant; m_ctrl; supply; friction_compensation]. Without:
  *   the torques, clipped to +-torque_limit (with the viscous wheel friction), on the plant.
+ * - dither (not NULL, sbtwr_dither.h): the torque dither stage adds period k's dither to the
+ *   controller's output, as the compiled loop and the firmware do.
  *
  * Row k of LOG and every slow_every steps a row of SLOW are sbtwr.sim.result.Layout's (the
  * columns SIL_COL_* from it). The run stops after the first step that falls (code -1) or whose
@@ -22,6 +24,7 @@
 #include <string.h>
 
 #include "sbtwr_controller.h"
+#include "sbtwr_dither.h"
 #include "sil_config.h"
 #if SIL_MEASURED && !SIL_EST_IDEAL
 #include "sbtwr_estimator.h"
@@ -314,11 +317,22 @@ static int all_finite(const double sn[SIL_N_S], const double u[SBTWR_N_U],
     return finite;
 }
 
+/* The torque dither stage (sbtwr_dither.h) on the controller's output: ur, and u from it. */
+static void dithered(const sbtwr_dither *d, int k, sbtwr_real ur[SBTWR_N_U],
+                     double u[SBTWR_N_U])
+{
+    int i;
+    sbtwr_dither_add(d, (uint32_t)k, ur);
+    for (i = 0; i < (int)SBTWR_N_U; ++i)
+        u[i] = (double)ur[i];
+}
+
 int sil_run(const double *x0, const double *xhat0, const double *theta0, const double *ref,
             const double *pp, int pp_stride, const double *pc, int pc_stride,
             const double *gains, const double *drive, const double *sens, const double *consts,
             int n, int slow_every, double dt, int substeps, int delay_steps,
-            double torque_limit, double fall_angle, double friction, double *LOG, double *SLOW)
+            double torque_limit, double fall_angle, double friction, double *LOG, double *SLOW,
+            const sbtwr_dither *dither)
 {
     sil_side c;
     sbtwr_real ur[SBTWR_N_U];
@@ -361,6 +375,7 @@ int sil_run(const double *x0, const double *xhat0, const double *theta0, const d
         memcpy(xh, s, sizeof xh);
 #endif
         status = control(&c, xh, ref + (size_t)k * SBTWR_N_REF, ur, u, log);
+        dithered(dither, k, ur, u); /* the dither stage's hook */
         /* the output stage measures the plant's wheel rates, or in a measured loop those of
          * the estimate with the controller's parameters */
         stage = SIL_MEASURED ? output(&c, ur, u, xh, pc + (size_t)k * (size_t)pc_stride, drive,

@@ -12,10 +12,15 @@
  * a step without sensors has ns = nc = 0 and takes sens = consts = NULL. z holds the state at
  * the start and, on return, the state after the last step taken, so a long run can be driven in
  * chunks (runtime/sim/loop.py, Runner: Ctrl-C is seen between them) with the same results.
+ * With a dither block (sbtwr_dither.h, the torque dither stage), the last SBTWR_N_U entries of
+ * each period's sens row are that period's dither (k0 + k: the period since the run's start),
+ * written into a copy of the row; the step adds them to the controller's output.
  */
 #include <stdlib.h>
 #include <string.h>
 
+#define SBTWR_DOUBLE /* the dither in double, as the step */
+#include "sbtwr_dither.h"
 #include "loop_config.h"
 #include "loop_step.h"
 
@@ -29,12 +34,12 @@
 int loop_run(double *z, const double *ref, const double *pp, int pp_stride,
              const double *pc, int pc_stride, const double *gains, const double *sens,
              int sens_stride, const double *consts, int n, int slow_every, double *LOG,
-             double *SLOW) {
+             double *SLOW, const sbtwr_dither *dither, int k0) {
     casadi_int sz_arg, sz_res, sz_iw, sz_w;
     const casadi_real *arg[LOOP_MAX_ARG];
     casadi_real *res[LOOP_MAX_RES];
     casadi_int *iw;
-    casadi_real *w, *zbuf, *zcur, *znext, *tmp, *slow;
+    casadi_real *w, *zbuf, *zcur, *znext, *tmp, *slow, *srow;
     int k, done = 0;
     const int nz = (int)loop_step_sparsity_out(0)[0];
     const int nlog = (int)loop_step_sparsity_out(1)[0];
@@ -45,7 +50,8 @@ int loop_run(double *z, const double *ref, const double *pp, int pp_stride,
         return -1;
     iw = (casadi_int *)malloc((size_t)(sz_iw > 0 ? sz_iw : 1) * sizeof(casadi_int));
     w = (casadi_real *)malloc((size_t)(sz_w > 0 ? sz_w : 1) * sizeof(casadi_real));
-    zbuf = (casadi_real *)malloc((2u * (size_t)nz + (size_t)nslow + 1u) * sizeof(casadi_real));
+    zbuf = (casadi_real *)malloc((2u * (size_t)nz + (size_t)nslow + (size_t)sens_stride + 1u) *
+                                 sizeof(casadi_real));
     if (!iw || !w || !zbuf) {
         free(iw);
         free(w);
@@ -55,6 +61,7 @@ int loop_run(double *z, const double *ref, const double *pp, int pp_stride,
     zcur = zbuf;
     znext = zbuf + nz;
     slow = zbuf + 2 * nz;
+    srow = slow + nslow;
     memcpy(zcur, z, (size_t)nz * sizeof(double));
     for (k = 0; k < n; ++k) {
         double *log = LOG + (size_t)k * (size_t)nlog;
@@ -64,6 +71,11 @@ int loop_run(double *z, const double *ref, const double *pp, int pp_stride,
         arg[3] = pc + (size_t)k * (size_t)pc_stride;
         arg[4] = gains;
         arg[5] = sens ? sens + (size_t)k * (size_t)sens_stride : 0;
+        if (dither && sens && sens_stride >= (int)SBTWR_N_U) { /* the dither stage's hook */
+            memcpy(srow, arg[5], (size_t)sens_stride * sizeof(double));
+            sbtwr_dither_add(dither, (uint32_t)(k0 + k), srow + sens_stride - (int)SBTWR_N_U);
+            arg[5] = srow;
+        }
         arg[6] = consts;
         res[0] = znext;
         res[1] = log;

@@ -151,6 +151,7 @@ uint32_t pil_app_period(const pil_sample *in, pil_output *out)
     pil_mark_est();
     out->status_ctl = (int32_t)SIL_STEP(&app.ctl, app.xhat, in->ref, out->u
                                         SIL_DIAG_ARG(out->diag));
+    sbtwr_dither_add(&app.cfg.dither, app.seq - 1u, out->u); /* the dither stage: period k */
     pil_mark_ctl();
     stage_output(out);
     pil_mark_stage();

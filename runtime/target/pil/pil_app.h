@@ -16,6 +16,7 @@
 
 #include "sbtwr_controller.h"
 #include "sbtwr_estimator.h"
+#include "sbtwr_dither.h"
 #include "pil_config.h"
 
 #define PIL_MAGIC 0x5042544Cu /* "LTBP" */
@@ -53,6 +54,7 @@ typedef struct {
     float motors[PIL_N_M];
     float drive[2];
     int32_t counts0[SIL_N_WHEEL]; /* the encoders at t_0 */
+    sbtwr_dither dither;          /* the torque dither stage (n = 0: none) */
 } pil_init_block;
 
 typedef struct {

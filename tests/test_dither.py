@@ -128,3 +128,33 @@ def test_pil_equals_sil_bit_for_bit_with_a_dither(tmp_path) -> None:
     for name in ("x", "u", "xhat", "motor"):
         assert np.array_equal(getattr(pil.sim, name), getattr(sil.sim, name)), name
 
+
+@pytest.mark.tools("cc")
+def test_dither_is_its_own_series(tmp_path) -> None:
+    # timeseries.npz and .csv carry what the stage added; the sensor log's fixed header does
+    # not (its voltages already include it)
+    import csv
+
+    from sbtwr.identify import logs
+    from sbtwr.results.result import load
+
+    sc = _scenario(tmp_path, 0.3)
+    res = run_scenario(sc)
+    n = res.sim.u.shape[0]
+    expected = sc.reference.dither_stage(sc.sim.dt).torques(n)
+    np.testing.assert_array_equal(res.sim.dither, expected)
+    plain = run_scenario(_scenario(tmp_path, 0.3, dither=False))
+    assert plain.sim.dither is None and not plain.has("dither")
+    # the first period's command differs by the dither alone (the same state and estimate)
+    np.testing.assert_allclose(res.sim.u[1] - plain.sim.u[1], expected[1], atol=1e-12)
+    res.save(tmp_path / "run", plots=False, csv=True)
+    with open(tmp_path / "run" / "timeseries.csv") as fh:
+        rows = list(csv.reader(fh))
+    head = rows[0]  # names with their units
+    cols = [head.index("dither_tau_r [N m]"), head.index("dither_tau_l [N m]")]
+    table = np.array([[float(r[c]) for c in cols] for r in rows[1:-1]])
+    np.testing.assert_allclose(table, expected, rtol=1e-6, atol=1e-9)
+    back = load(tmp_path / "run")
+    np.testing.assert_allclose(back.sim.dither, expected, rtol=1e-6, atol=1e-9)
+    log = logs.write(tmp_path / "log.csv", logs.from_result(res))
+    assert tuple(log.read_text().splitlines()[0].split(",")) == logs.COLUMNS

@@ -87,6 +87,10 @@ SERIES: tuple[Series, ...] = (
            lambda r: tuple(u for _, u in MOTOR_SERIES),
            "motors (voltage output): voltages and duties held over [t_k, t_k+1), currents and "
            "wheel torques at t_k+1, 1 where a limit kept the torque from the command"),
+    Series("dither", "t_u", lambda r: tuple(f"dither_{n}" for n in layout.inputs().names),
+           lambda r: layout.inputs().units,
+           "the torque dither ([reference] dither) added to the controller's output over "
+           "[t_k, t_k+1) [N m]: already in u and the motor voltages"),
 )
 
 

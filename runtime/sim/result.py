@@ -41,6 +41,10 @@ class SimResult:
     #: the track stage (``sbtwr.sim.track_stage``): (m, n) its part of z at theta_t (the
     #: filter's est: b, e, b_z, P's upper triangle; then its sums); None without
     track: np.ndarray | None = None
+    #: the torque dither stage (``sbtwr.sim.dither``): (n, n_input) the torque it added to the
+    #: controller's output over [t_k, t_k+1) [N m] (already in ``u`` and the voltages); None
+    #: without the stage
+    dither: np.ndarray | None = None
 
     @property
     def fell(self) -> bool:
@@ -187,4 +191,5 @@ def assemble_result(cfg: SimConfig, args: RunArgs, LOG: np.ndarray, SLOW: np.nda
         est_names=est_names,
         motor=LOG[:m, cols["motor"]] if lay.motors else None,
         track=track,
+        dither=None if args.dither is None else args.dither.torques(m),
     )

@@ -169,9 +169,10 @@ def mc_lines(name: str, n: int) -> list[str]:
 
 def section(seeds: int = 20, mc: int = 500, mc_uncal: int = 40) -> list[str]:
     t0 = time.perf_counter()
-    acc = umbmark_accuracy(seeds)
+    acc = umbmark_accuracy(seeds, straight_runs=3)  # the command's default (--runs 3)
     lines = ["## Odometry calibration (tape and gyro)", "",
-             f"UMBmark (5 runs each way, 4 m squares, 2 mm tape noise) after a 5 m straight run, "
+             "UMBmark (5 runs each way, 4 m squares, 2 mm tape noise) after three 5 m "
+             "straight runs (averaged), two rounds, "
              f"closed loop on the hobby robot (motors, sensors, EKF), wheels 0.5 % unequal and "
              f"b 1 % off, {seeds} seeds, relative errors (`python -m bench.calibration`; "
              "targets: ratio within 0.05 %, b within 0.1 %):", "", *accuracy_lines(acc),

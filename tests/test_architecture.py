@@ -25,7 +25,8 @@ LAZY_IMPORTS = {
                       "the first call, so importing the package's logs stays cheap",
     "sbtwr.identify.commands": "start-up time, as sbtwr.cli: each command imports only what "
                                "it runs",
-    **dict.fromkeys(("sbtwr.commands.options", "sbtwr.commands.output", "sbtwr.commands.run",
+    **dict.fromkeys(("sbtwr.commands.demo", "sbtwr.commands.options", "sbtwr.commands.output",
+                     "sbtwr.commands.run",
                      "sbtwr.commands.studies", "sbtwr.commands.table"),
                     "start-up time, as sbtwr.cli: each command imports only what it runs"),
 }

@@ -9,12 +9,12 @@ from pathlib import Path
 
 from ..core.schema import Number
 from ..identify import commands as identify_commands
+from .demo import cmd_demo
 from .options import Opt, common_opts, figure_opts, force_opt, opt, set_opt
 from .run import cmd_animate, cmd_audit, cmd_calibrate, cmd_pil, cmd_simulate
 from .studies import (
     cmd_adaptive,
     cmd_compare,
-    cmd_demo,
     cmd_estimation,
     cmd_montecarlo,
     cmd_robot,

@@ -66,16 +66,6 @@ def track_one(sc: Any, v: Any, tr: dict[str, Any], out: Path) -> dict[str, Any]:
             "folder": str(folder.relative_to(out))}
 
 
-def tracking(tr: dict[str, Any], out: Path) -> tuple[list[dict[str, Any]], bool]:
-    """The demo's tracking runs one after another (``cmd_demo`` runs them as jobs); returns
-    the rows and whether every judged run met its targets."""
-    from ..core import progress
-
-    rows = [track_one(sc, v, tr, out)
-            for sc, v in progress.track(planned_runs(tr), "tracking runs")]
-    return rows, all(r["passed"] or not r["judged"] for r in rows)
-
-
 def compare_job(study_name: str, out: Path) -> list[dict[str, Any]]:
     """The comparison study into ``out``; its rows."""
     from ..results import export as outdir

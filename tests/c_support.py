@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -10,6 +12,7 @@ import pytest
 import tools
 from sbtwr.core import layout
 from sbtwr.core.artifacts import generated_dir
+from sbtwr.core.cache import cache_dir, new_tmp_dir, publish, sha256
 
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion",
           "-Wdouble-promotion", "-Wshadow")
@@ -35,6 +38,37 @@ def compile_c(cc: str, real: str, sources: list[Path], out: Path, *, include: Pa
     cmd = [need(cc), *flags, *extra, *map(str, sources), "-o", str(out)]
     cmd += ["-lm"] if link else ["-c"]
     return subprocess.run(cmd, capture_output=True, text=True, check=False)
+
+
+@functools.cache
+def _version(cc: str) -> str:
+    return subprocess.run([cc, "--version"], capture_output=True, text=True, check=True).stdout
+
+
+def cached_object(cc: str, flags: list[str], source: Path, out: Path
+                  ) -> subprocess.CompletedProcess:
+    """``cc -std=c99 <flags> -I<source's folder> -c source -o out``, the object taken from the
+    build cache when one was compiled from the same compiler (``--version``), flags, source
+    and headers beside it (their texts hashed: compilers are deterministic, so the object is
+    the one this compile would write). Returns the compile's result (a cached one: returncode
+    0, no output); a failed compile is not cached."""
+    d = source.parent
+    cmd = [need(cc), "-std=c99", *flags, f"-I{d}", "-c"]
+    key = sha256("test-object-v1", _version(cmd[0]), "\0".join(cmd[1:]), source.read_text(),
+                 *[h.read_text() for h in sorted(d.glob("*.h"))])
+    entry = cache_dir() / "test-objects" / key[:24]
+    if (entry / "out.o").is_file():
+        shutil.copyfile(entry / "out.o", out)
+        return subprocess.CompletedProcess(cmd, 0, "", "")
+    tmp = new_tmp_dir()
+    proc = subprocess.run([*cmd, str(source), "-o", str(tmp / "out.o")], capture_output=True,
+                          text=True, check=False)
+    if proc.returncode != 0:
+        shutil.rmtree(tmp, ignore_errors=True)
+        return proc
+    shutil.copyfile(tmp / "out.o", out)
+    publish(tmp, entry)
+    return proc
 
 
 def random_inputs(rng: np.random.Generator, n: int, p0: np.ndarray, gains0: np.ndarray

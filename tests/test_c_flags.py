@@ -52,9 +52,9 @@ def test_no_flag_gives_ok_with_a_non_finite_output(tmp_path, cc, flags, real):
         pytest.skip("GCC has no -fno-honor-nans (its -ffinite-math-only is refused: below)")
     d = c_support.cdir()
     obj = tmp_path / "lib.o"
-    proc = subprocess.run([cc, "-std=c99", *flags.split(), *_real_flag(real), f"-I{d}", "-c",
-                           str(d / "sbtwr_controller.c"), "-o", str(obj)],
-                          capture_output=True, text=True, check=False)
+    # the library compiled once per (compiler, flags, source) and kept in the build cache
+    proc = c_support.cached_object(cc, [*flags.split(), *_real_flag(real)],
+                                   d / "sbtwr_controller.c", obj)
     assert proc.returncode == 0, proc.stderr
     for name, spec in cctl.manifest(d)["controllers"].items():
         work = tmp_path / name
@@ -108,14 +108,12 @@ def test_no_flag_gives_an_estimator_ok_with_a_non_finite_output(tmp_path, cc, fl
         pytest.skip("GCC has no -fno-honor-nans (its -ffinite-math-only is refused: below)")
     d = c_support.cdir()
     obj = tmp_path / "est.o"
-    proc = subprocess.run([cc, "-std=c99", *flags.split(), *_real_flag(real), f"-I{d}", "-c",
-                           str(d / "sbtwr_estimator.c"), "-o", str(obj)],
-                          capture_output=True, text=True, check=False)
+    proc = c_support.cached_object(cc, [*flags.split(), *_real_flag(real)],
+                                   d / "sbtwr_estimator.c", obj)
     assert proc.returncode == 0, proc.stderr
     ctl = tmp_path / "ctl.o"  # sbtwr_table1_params (built without the flags: not under test)
-    subprocess.run([cc, "-std=c99", "-O1", *_real_flag(real), f"-I{d}", "-c",
-                    str(d / "sbtwr_controller.c"), "-o", str(ctl)], check=True,
-                   capture_output=True, text=True)
+    proc = c_support.cached_object(cc, ["-O1", *_real_flag(real)], d / "sbtwr_controller.c", ctl)
+    assert proc.returncode == 0, proc.stderr
     ests = cctl.manifest(d)["estimators"]
     assert ests
     for name, spec in ests.items():
@@ -194,8 +192,12 @@ int main(void) {
 }
 """)
     exe = tmp_path / "main"
+    lib = tmp_path / "lib.o"  # the library under the flags (cached: test_no_flag_gives_ok...)
+    proc = c_support.cached_object("gcc", ["-O2", "-funsafe-math-optimizations"],
+                                   d / "sbtwr_controller.c", lib)
+    assert proc.returncode == 0, proc.stderr
     subprocess.run([c_support.need("gcc"), "-std=c99", "-O2", "-funsafe-math-optimizations",
-                    f"-I{d}", str(main), str(d / "sbtwr_controller.c"), "-lm", "-o", str(exe)],
+                    f"-I{d}", str(main), str(lib), "-lm", "-o", str(exe)],
                    check=True, capture_output=True)
     out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
     status = cctl.manifest(d)["status"]
@@ -216,8 +218,8 @@ def test_a_float_library_does_not_link_into_a_double_application(tmp_path, cc):
     d = c_support.cdir()
     cc = c_support.need(cc)
     lib = tmp_path / "lib.o"
-    subprocess.run([cc, "-std=c99", "-O2", f"-I{d}", "-c", str(d / "sbtwr_controller.c"), "-o",
-                    str(lib)], check=True, capture_output=True)
+    proc = c_support.cached_object(cc, ["-O2"], d / "sbtwr_controller.c", lib)
+    assert proc.returncode == 0, proc.stderr
     mixed = subprocess.run([cc, "-std=c99", "-DSBTWR_DOUBLE", f"-I{d}", str(_app(tmp_path)),
                             str(lib), "-lm", "-o", str(tmp_path / "mixed")],
                            capture_output=True, text=True, check=False)
@@ -237,8 +239,8 @@ def test_cxx_applications_link_against_the_c_library(tmp_path, cxx):
     for src in ("sbtwr_controller.c", "sbtwr_model.c", "sbtwr_estimator.c", "sbtwr_sensors.c",
                 "sbtwr_drive.c", "sbtwr_motors.c"):
         obj = tmp_path / f"{src}.o"
-        subprocess.run([c_support.need("gcc"), "-std=c99", "-O2", f"-I{d}", "-c", str(d / src),
-                        "-o", str(obj)], check=True, capture_output=True)
+        proc = c_support.cached_object("gcc", ["-O2"], d / src, obj)
+        assert proc.returncode == 0, proc.stderr
         objs.append(str(obj))
     app = tmp_path / "app.cpp"
     app.write_text('#include "sbtwr_controller.h"\n#include "sbtwr_model.h"\n'

@@ -45,17 +45,20 @@ def _version(cc: str) -> str:
     return subprocess.run([cc, "--version"], capture_output=True, text=True, check=True).stdout
 
 
-def cached_object(cc: str, flags: list[str], source: Path, out: Path
-                  ) -> subprocess.CompletedProcess:
-    """``cc -std=c99 <flags> -I<source's folder> -c source -o out``, the object taken from the
-    build cache when one was compiled from the same compiler (``--version``), flags, source
-    and headers beside it (their texts hashed: compilers are deterministic, so the object is
-    the one this compile would write). Returns the compile's result (a cached one: returncode
-    0, no output); a failed compile is not cached."""
-    d = source.parent
-    cmd = [need(cc), "-std=c99", *flags, f"-I{d}", "-c"]
-    key = sha256("test-object-v1", _version(cmd[0]), "\0".join(cmd[1:]), source.read_text(),
-                 *[h.read_text() for h in sorted(d.glob("*.h"))])
+def cached_object(cc: str, flags: list[str], source: Path, out: Path,
+                  include: tuple[Path, ...] = ()) -> subprocess.CompletedProcess:
+    """``cc -std=c99 <flags> -I<source's folder> -I<include>... -c source -o out``, the object
+    taken from the build cache when one was compiled from the same compiler (``--version``),
+    flags, source and headers of those folders (their texts hashed: compilers are
+    deterministic, so the object is the one this compile would write). Returns the compile's
+    result (a cached one: returncode 0, no output); a failed compile is not cached."""
+    dirs = (source.parent, *include)
+    cmd = [need(cc), "-std=c99", *flags, *(f"-I{d}" for d in dirs), "-c"]
+    # the folders' names are not hashed (tests compile in fresh temporary folders), their
+    # headers' names and texts are
+    key = sha256("test-object-v1", _version(cmd[0]), "\0".join([*flags, str(len(dirs))]),
+                 source.read_text(), *[f"{h.name}\0{h.read_text()}" for d in dirs
+                                       for h in sorted(d.glob("*.h"))])
     entry = cache_dir() / "test-objects" / key[:24]
     if (entry / "out.o").is_file():
         shutil.copyfile(entry / "out.o", out)

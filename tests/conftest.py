@@ -44,8 +44,6 @@ QUICK_LEFT_OUT = {
     "test_inputs_property.py": "property tests (hypothesis, 2,000+ examples)",
     "test_figure_layout.py": "draws every kind of figure and measures its text and legends "
                              "(a third of the quick run's CPU before it was left out)",
-    "test_c_reentry.py": "compiles the C library three times with an interrupt hooked in "
-                         "(gcc -O2, not cached: 13 s of CPU)",
 }
 _FIGURES = "draws the summary figure (matplotlib: seconds of CPU a figure)"
 #: Single tests ``--quick`` leaves out besides (their function name), and why.
@@ -63,6 +61,13 @@ QUICK_LEFT_OUT_TESTS = {
     "test_a_results_directory_is_written_fresh": _FIGURES,
     "test_plot_kinds_return_figures": _FIGURES,
     "test_no_backend_is_forced": _FIGURES,
+    # a quarter of the quick run's time (measured 24 Dec 2026, junit: 180 of 713 s): the
+    # identification's fits on simulated logs
+    "test_round_trip_of_one_short_log": "identifies a robot from a simulated log (the "
+                                        "longest quick test: 14 % of the quick run)",
+    "test_excite_writes_a_scenario_that_runs_and_expects_intervals": "designs, runs and "
+                                                                     "identifies an excitation "
+                                                                     "(10 % of the quick run)",
 }
 
 

@@ -51,11 +51,11 @@ def _library(work: Path, lib: Path, real: str) -> list[str]:
     """The controller and estimator units compiled with the "interrupt" hooked in."""
     (work / "reentry_hook.h").write_text("void r_isr(void);\n")
     objs = []
+    flags = [f for f in _flags(lib, work, real) if not f.startswith("-I") and f != "-std=c99"]
     for src in ("sbtwr_controller.c", "sbtwr_estimator.c"):
-        obj = work / f"{src}.o"
-        subprocess.run([c_support.need("gcc"), *_flags(lib, work, real), *HOOK, "-c",
-                        str(lib / src), "-o", str(obj)], check=True, capture_output=True,
-                       text=True)
+        obj = work / f"{src}.o"  # from the build cache after the first make test
+        proc = c_support.cached_object("gcc", [*flags, *HOOK], lib / src, obj, include=(work,))
+        assert proc.returncode == 0, proc.stderr
         objs.append(str(obj))
     return objs
 

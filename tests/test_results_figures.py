@@ -184,7 +184,7 @@ SHORT = {"short_line.toml": 'base = "line"\nname = "short_line"\nduration = 2.0\
                      'scenarios = ["short_line.toml", "short_payload.toml"]\n',
          "demo.toml": 'description = "a short demo"\n[tracking]\n'
                       'scenarios = ["short_line.toml", "short_payload.toml"]\n'
-                      'variants = ["", "fbfn", "lqr"]\njudged = []\nanimate = [""]\n'
+                      'variants = ["", "fbfn"]\njudged = []\nanimate = [""]\n'
                       'log_every = 10\n[compare]\nstudy = "cmp.toml"\n[adaptive]\n'
                       '[[montecarlo]]\nout = "mc"\nn = 2\nduration = 0.5\n'
                       'scenario = "short_line.toml"\nvariants = ["smc", "lqr"]\n'}

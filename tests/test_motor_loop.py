@@ -6,12 +6,10 @@ the C controller, output stage and plant equal to the compiled CasADi loop."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
-from sbtwr import run
+from sbtwr import cli, run
 from sbtwr.control import controllers
 from sbtwr.core.errors import InputError
 from sbtwr.host_c.sil_motors import SilMotorLoop
@@ -36,14 +34,15 @@ def _blind(tmp_path) -> str:
 
 @pytest.mark.parametrize("scenario", ["hobby_line", "hobby_circle", "hobby_figure8"])
 @pytest.mark.parametrize("kind", ["smc", "fbfn"])
-def test_hobby_robot_meets_targets_through_its_motors(tmp_path, scenario, kind):
+def test_hobby_robot_meets_targets_through_its_motors(tmp_path, capsys, scenario, kind):
     """The user path: `sbtwr simulate` on the bundled voltage scenarios meets the targets, with
-    the motor metrics and series written."""
+    the motor metrics and series written (the command in this process, as test_cli runs it:
+    a new interpreter each time cost more than the run; `python -m sbtwr` is test_cli's)."""
     out = tmp_path / "o"
-    proc = subprocess.run([sys.executable, "-m", "sbtwr", "simulate", "--scenario", scenario,
-                           "--controller", kind, "--out", str(out), "--no-plots", "--quiet"],
-                          capture_output=True, text=True, check=False)
-    assert proc.returncode == 0, proc.stderr + proc.stdout
+    code = cli.main(["simulate", "--scenario", scenario, "--controller", kind, "--out",
+                     str(out), "--no-plots"])
+    stdout, stderr = capsys.readouterr()
+    assert code == 0, stderr + stdout
     m = json.loads((out / "metrics.json").read_text())
     m = m.get("data", m)
     assert m["verdict"] == "met"

@@ -45,6 +45,7 @@ SPIKE_RATIO = 1.5
 MAX_NOTED = 3
 
 new_figure, file_figure, save = style.new_figure, style.file_figure, style.save
+finish_figure = style.finish_figure
 
 
 # -- helpers shared by the figures ------------------------------------------------------------
@@ -125,20 +126,6 @@ def clip_spike(a: Axes, t: np.ndarray, ys: Sequence[np.ndarray], labels: Sequenc
             notes.append(f"(and {len(found) - MAX_NOTED} smaller)")
     a._sbtwr_note = "off scale: " + "; ".join(notes)  # type: ignore[attr-defined]
     return True
-
-
-def finish_figure(fig: Figure, title: str | None = None) -> Figure:
-    """The figure's title wrapped to its width, then every legend and note placed where it
-    covers no data (``style.place_legends``, ``style.note``)."""
-    if title is not None:
-        fig.suptitle(style.wrap_title(fig, title))
-    style.wrap_titles(fig)
-    style.place_legends(fig)
-    for a in fig.axes:
-        text = getattr(a, "_sbtwr_note", None)
-        if text:
-            style.note(a, style.wrap_note(a, text))
-    return fig
 
 
 def _finish(a: Axes, xlabel: str | None, ylabel: str, title: str, legend: bool = True) -> None:

@@ -37,14 +37,12 @@ SIZES = {"summary": (11, 12), "xy": (7.5, 6), "learned": (11, 9), "estimation": 
 RC = {"font.size": 9, "axes.titlesize": 9.5, "axes.labelsize": 9, "legend.fontsize": 8,
       "xtick.labelsize": 8, "ytick.labelsize": 8, "figure.titlesize": 11,
       "axes.formatter.useoffset": False, "axes.formatter.limits": (-4, 5),
-      "axes.formatter.use_mathtext": True, "mathtext.fontset": "dejavusans",
+      "axes.formatter.use_mathtext": False, "mathtext.fontset": "dejavusans",
       "svg.fonttype": "none", "pdf.fonttype": 42, "legend.framealpha": 0.9}
 #: Robot, reference and commanded lines: the same in every figure.
 ROBOT = {"color": "C0", "lw": 1.8, "alpha": 0.9, "zorder": 3}
 REF = {"color": "k", "ls": "--", "lw": 1.1, "zorder": 5}
 COMMAND = {"color": "C3", "ls": "-.", "lw": 1.2, "zorder": 6}
-#: Lines longer than this are drawn from their min/max envelope (the file keeps every sample).
-MAX_POINTS = 6000
 
 _output: dict[str, Any] = {"formats": ("png",), "dpi": DPI}
 
@@ -107,11 +105,17 @@ def rc() -> Iterator[None]:
 
 def file_figure(figsize: tuple[float, float]) -> Figure:
     """A figure outside pyplot (constrained layout), for writing to a file: it needs no
-    backend, is never shown and is freed with its last reference."""
+    backend, is never shown and is freed with its last reference. It is made at ``dpi()`` on
+    an Agg canvas, so the layout pass that places legends and notes and the PNG's own drawing
+    share one renderer and its measured texts (drawn at another resolution, every text is
+    measured again)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     with rc():
-        return Figure(figsize=figsize, layout="constrained")
+        fig = Figure(figsize=figsize, layout="constrained", dpi=dpi())
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def new_figure(figsize: tuple[float, float]) -> Figure:
@@ -131,14 +135,55 @@ def save(fig: Figure, path: str | Path) -> list[Path]:
     with rc():
         for fmt in formats():
             out = path.with_suffix(f".{fmt}")
-            fig.savefig(out, dpi=dpi() if fmt == "png" else 72,
-                        metadata={"Software": "sbtwr"} if fmt == "png" else None)
+            if fmt == "png" and _own_png(fig):
+                # drawn once: savefig would lay the figure out again first (one more draw)
+                # though the layout is final; the canvas draws it at dpi() as savefig would
+                fig.canvas.print_png(out, metadata={"Software": "sbtwr"})
+            else:
+                fig.savefig(out, dpi=dpi() if fmt == "png" else 72,
+                            metadata={"Software": "sbtwr"} if fmt == "png" else None)
             written.append(out)
     if getattr(fig.canvas, "manager", None) is not None and "matplotlib.pyplot" in sys.modules:
         import matplotlib.pyplot as plt
 
         plt.close(fig)
     return written
+
+
+def _own_png(fig: Figure) -> bool:
+    """Whether ``fig`` is a ``file_figure`` (an Agg canvas at ``dpi()``, outside pyplot)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    return (type(fig.canvas) is FigureCanvasAgg and fig.dpi == dpi()
+            and getattr(fig.canvas, "manager", None) is None)
+
+
+def finish_figure(fig: Figure, title: str | None = None) -> Figure:
+    """The figure's title wrapped to its width, then every legend and note (the text an axes
+    keeps as ``_sbtwr_note``, e.g. ``plots.clip_spike``'s) placed where it covers no data
+    (``place_legends``, ``note``), all from one layout pass; the figure is laid out again only
+    when a legend or note went outside its axes (then every placement is checked again in the
+    new layout). Drawn so, a summary figure costs 3 draws where it cost 6."""
+    if title is not None:
+        fig.suptitle(wrap_title(fig, title))
+    wrap_titles(fig)
+    fig.draw_without_rendering()  # the one layout pass
+    relaid = place_legends(fig, drawn=True, passes=1)
+    notes = {}
+    for a in fig.axes:
+        text = getattr(a, "_sbtwr_note", None)
+        if text:
+            notes[a] = note(a, wrap_note(a, text), drawn=True)
+            relaid |= notes[a] is a.title
+    if relaid:
+        place_legends(fig)
+        renderer = fig._get_renderer()
+        for a, t in notes.items():  # a note inside that the new layout put over data
+            if t is not a.title and covered(t.get_window_extent(renderer), vertices(a)):
+                t.remove()
+                if note(a, t.get_text(), drawn=True) is a.title:
+                    fig.draw_without_rendering()
+    return fig
 
 
 def wrap_title(fig: Figure, text: str, fontsize: float = 11.0) -> str:
@@ -155,28 +200,54 @@ def fill(text: str, chars: int) -> str:
     return textwrap.fill(kept, chars).replace("\0", " ")
 
 
-def thin(t: np.ndarray, y: np.ndarray, n: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
-    """At most about ``n`` points of the line (t, y) for drawing: in each of n/2 buckets its
-    first, lowest and highest sample (every peak and dip kept), in time order."""
-    t, y = np.asarray(t), np.asarray(y)
-    if t.size <= n:
-        return t, y
-    m = int(np.ceil(t.size / (n // 2)))
-    pad = (-t.size) % m
-    yy = np.r_[y, np.full(pad, np.nan)].reshape(-1, m)
-    base = np.arange(yy.shape[0]) * m
-    with np.errstate(invalid="ignore"):
-        full = np.where(np.isnan(yy), np.inf, yy)
-        lo = base + np.argmin(full, axis=1)
-        hi = base + np.argmax(np.where(np.isnan(yy), -np.inf, yy), axis=1)
-    k = np.unique(np.r_[base, lo, hi, t.size - 1])
-    k = k[k < t.size]
-    return t[k], y[k]
+def thin(size: int, coords: Sequence[np.ndarray], columns: int) -> np.ndarray:
+    """Indices (sorted) of the samples of a line of ``size`` points to draw at ``columns``
+    pixel columns: the line cut into ``columns`` runs of ``m = ceil(size / columns)`` samples,
+    and of each run its first and last sample and the samples of the lowest and highest
+    value of each of ``coords`` (arrays of ``size``), and its first NaN (a gap stays a gap).
+
+    This is the min/max envelope per pixel column ("M4" aggregation, Jugel et al., VLDB 2014):
+    drawn at that resolution, the line covers the same pixels as the full one, so every peak
+    and dip stays visible; a sample that is the extreme of its ``m`` neighbours on each side is
+    always kept. With at most ``4 * columns`` samples the line is drawn whole."""
+    if size <= 4 * columns:
+        return np.arange(size)
+    m = int(np.ceil(size / columns))
+    pad = (-size) % m
+    base = np.arange(0, size, m)
+    keep = [base, np.minimum(base + m - 1, size - 1)]
+    for c in coords:
+        runs = np.r_[np.asarray(c, dtype=float), np.full(pad, np.nan)].reshape(-1, m)
+        nan = np.isnan(runs)
+        keep += [base + np.argmin(np.where(nan, np.inf, runs), axis=1),
+                 base + np.argmax(np.where(nan, -np.inf, runs), axis=1)]
+        gaps = nan.any(axis=1)
+        keep.append((base + np.argmax(nan, axis=1))[gaps])
+    k = np.unique(np.concatenate(keep))
+    return k[k < size]
+
+
+def columns(a: Axes) -> int:
+    """Pixel columns ``a`` spans at most in a file written at ``dpi()`` (a vector format counts
+    as that resolution too): the width of its columns of the grid (the whole cell: the layout
+    only takes margins from it), or of its own box (an inset), at the larger of ``dpi()`` and
+    the figure's own resolution."""
+    fig = a.figure
+    spec = a.get_subplotspec() if hasattr(a, "get_subplotspec") else None
+    if spec is not None:
+        width = len(spec.colspan) / spec.get_gridspec().ncols * fig.get_figwidth()
+    else:
+        width = a.get_position().width * fig.get_figwidth()
+    return max(16, int(np.ceil(width * max(dpi(), fig.dpi))))
 
 
 def plot(a: Axes, t: np.ndarray, y: np.ndarray, *args: Any, **kw: Any) -> Any:
-    """``a.plot`` of the line thinned by ``thin``."""
-    return a.plot(*thin(t, y), *args, **kw)
+    """``a.plot`` of the line (t, y) thinned to the pixel columns of ``a`` (``thin``: the
+    extremes of both coordinates, so a path in the plane keeps its envelope too); the data
+    kept in files are every sample."""
+    t, y = np.asarray(t), np.asarray(y)
+    k = thin(t.size, (t, y), columns(a))
+    return a.plot(t[k], y[k], *args, **kw)
 
 
 _PREFIXES = ((1.0, ""), (1e3, "m"), (1e6, "µ"), (1e9, "n"))
@@ -255,18 +326,22 @@ def covered(bbox: Any, pts: np.ndarray, margin: float = 1.0) -> int:
                       & (pts[:, 1] > bbox.y0 - margin) & (pts[:, 1] < bbox.y1 + margin)))
 
 
-def place_legends(fig: Figure, axes: Sequence[Axes] | None = None, **kw: Any) -> None:
+def place_legends(fig: Figure, axes: Sequence[Axes] | None = None, drawn: bool = False,
+                  passes: int = 3, **kw: Any) -> bool:
     """Give each axes with labelled lines a legend inside it where it covers no plotted point
-    (``PLACES`` in order), else outside to its right. A legend moved outside changes the
-    layout, so the placement is checked again (up to three passes). Call when the figure is
-    drawn."""
+    (``PLACES`` in order), else outside to its right. A legend inside changes no layout; one
+    moved outside does, so the figure is laid out again and the placement checked again (up
+    to ``passes`` passes). ``drawn``: the figure is laid out already (no first layout pass).
+    Returns whether the last pass moved a legend outside (the layout is then stale)."""
     todo = [a for a in (axes if axes is not None else fig.axes)
             if a.get_legend_handles_labels()[0]]
     outside: set[int] = set()
-    for _ in range(3):
-        fig.draw_without_rendering()  # the layout, so the points are where they will be
+    relaid = False
+    for k in range(passes):
+        if k or not drawn:
+            fig.draw_without_rendering()  # the layout, so the points are where they will be
         renderer = fig._get_renderer()  # any canvas's (matplotlib >= 3.6)
-        moved = False
+        relaid = False
         for a in todo:
             if id(a) in outside:
                 continue
@@ -274,7 +349,6 @@ def place_legends(fig: Figure, axes: Sequence[Axes] | None = None, **kw: Any) ->
             leg = a.get_legend()
             if leg is not None and covered(leg.get_window_extent(renderer), pts) == 0:
                 continue
-            moved = True
             for loc in PLACES:
                 leg = a.legend(loc=loc, **kw)
                 if covered(leg.get_window_extent(renderer), pts) == 0:
@@ -282,20 +356,22 @@ def place_legends(fig: Figure, axes: Sequence[Axes] | None = None, **kw: Any) ->
             else:
                 a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, **kw)
                 outside.add(id(a))
-        if not moved:
-            return
+                relaid = True
+        if not relaid:
+            return False
+    return relaid
 
 
 def wrap_titles(fig: Figure) -> None:
     """Every axes title wrapped to its axes' width (a title wider than its axes would run
-    into its neighbour or off the canvas)."""
-    fig.draw_without_rendering()
+    into its neighbour or off the canvas). The width is its grid cell's less the margins of
+    the layout's first guess, 10 % narrower, so no layout pass is needed."""
     for a in fig.axes:
         title = a.get_title()
         if not title:
             continue
         size = a.title.get_fontsize()
-        chars = max(16, int(a.bbox.width / (0.56 * size * fig.dpi / 72)))
+        chars = max(16, int(0.9 * a.bbox.width / (0.56 * size * fig.dpi / 72)))
         a.set_title("\n".join(fill(line, chars) for line in title.split("\n")))
 
 
@@ -314,7 +390,8 @@ def free_box(a: Axes, width: float, height: float, avoid: Sequence[Any] = ()
                    (1 - width - 0.02, (1 - height) / 2), ((1 - width) / 2, (1 - height) / 2)):
         box = Bbox.from_bounds(cx, cy, width, height).transformed(a.transAxes)
         # with room for the box's own tick labels (left, below) and title (above)
-        room = Bbox([[box.x0 - 30, box.y0 - 16], [box.x1 + 3, box.y1 + 16]])
+        px = a.figure.dpi / 100  # the margins in pixels at 100 dpi
+        room = Bbox([[box.x0 - 30 * px, box.y0 - 16 * px], [box.x1 + 3 * px, box.y1 + 16 * px]])
         if covered(room, pts) == 0 and not any(room.overlaps(b) for b in avoid):
             return cx, cy
     return None
@@ -333,10 +410,12 @@ def wrap_note(a: Axes, text: str) -> str:
     return "\n".join([*lines, line])
 
 
-def note(a: Axes, text: str, **kw: Any) -> Any:
+def note(a: Axes, text: str, drawn: bool = False, **kw: Any) -> Any:
     """A boxed note inside ``a`` where it covers no plotted point (``PLACES``), else above the
-    axes under its title. Call when the lines are drawn and the limits final."""
-    a.figure.draw_without_rendering()
+    axes under its title (the figure's layout then changes). Call when the lines are drawn and
+    the limits final; ``drawn``: the figure is laid out already (no layout pass)."""
+    if not drawn:
+        a.figure.draw_without_rendering()
     renderer = a.figure._get_renderer()
     pts = vertices(a)
     style = {"fontsize": 7.5, "color": "0.2", "zorder": 10,

@@ -181,7 +181,7 @@ def test_motors_table_in_parameter_files(tmp_path):
     text = (motors.ROBOT_DIR / "hobby.toml").read_text()
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace("resistance = 2.18", "resistance = -2.18"))
-    with pytest.raises(params.ParameterError, match=r"bad\.toml: motors\.resistance = -2\.18"):
+    with pytest.raises(params.ParameterError, match=r"bad\.toml:\d+: motors\.resistance = -2\.18"):
         params.load(bad)
     dup = tmp_path / "dup.toml"
     dup.write_text(text.replace("g = 9.81 ", "g = 9.81\ngear_ratio = 30.0 "))

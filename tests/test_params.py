@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
-from sbtwr.robot import params
+from sbtwr.core.errors import MAX_ERRORS
+from sbtwr.robot import motors, params
 
 
 def test_table_i():
@@ -79,10 +80,10 @@ def test_bad_files(tmp_path):
 
 
 @pytest.mark.parametrize(("line", "needle"), [
-    ("Mb = 70.0", "Mb = -70: must be a number > 0 [kg]"),
-    ("Ixx = 2.1073", "Ixx = 'abc': must be a number > 0 [kg m^2]"),
+    ("Mb = 70.0", "parameters.Mb = -70: must be a number > 0 [kg]"),
+    ("Ixx = 2.1073", "parameters.Ixx = 'abc': must be a number > 0 [kg m^2]"),
 ])
-def test_a_file_error_names_the_file_and_the_field(tmp_path, line, needle):
+def test_a_file_error_names_the_file_its_line_and_the_field(tmp_path, line, needle):
     d = params.table_i().as_dict()
     body = "[parameters]\n" + "\n".join(f"{k} = {v!r}" for k, v in d.items())
     f = tmp_path / "p.toml"
@@ -90,4 +91,47 @@ def test_a_file_error_names_the_file_and_the_field(tmp_path, line, needle):
                                                                else ' = "abc"')))
     with pytest.raises(params.ParameterError) as err:
         params.load(f)
-    assert str(err.value) == f"{f}: {needle}"
+    at = 2 + list(d).index(line.split(" = ")[0])  # the line of the key (after the header)
+    assert str(err.value) == f"{f}:{at}: {needle}"
+
+
+def test_every_table_of_a_robot_file_names_the_line_of_each_problem(tmp_path):
+    """[parameters], [motors] and [odometry] of one file: every problem at once, each as
+    ``file:line: key = value: what is allowed`` (a missing key: its table's header line)."""
+    from sbtwr.robot import files
+
+    text = (files.ROBOT_DIR / "hobby.toml").read_text()
+    for old, new in (("resistance = 2.18", "resistance = -2.18"),
+                     ("inductance = 0.0", "inductanse = 0.0")):
+        assert old in text
+        text = text.replace(old, new)
+    lines = text.splitlines()
+    mb = next(i for i, t in enumerate(lines) if t.startswith("Mb = "))
+    lines[mb] = "Mb = -3"
+    lines += ["", "[odometry]", "radius_right = 0.04", "radius_left = nan"]
+    f = tmp_path / "robot.toml"
+    f.write_text("\n".join(lines) + "\n")
+
+    def at(start: str) -> int:
+        return 1 + next(i for i, t in enumerate(lines) if t.startswith(start))
+
+    with pytest.raises(params.ParameterError) as err:
+        params.load(f)
+    said = [str(e) for e in err.value.errors]
+    assert sorted(said) == sorted([
+        f"{f}:{at('Mb = ')}: parameters.Mb = -3: must be a number > 0 [kg]",
+        f"{f}:{at('resistance = ')}: motors.resistance = -2.18: must be a number > 0 [ohm]",
+        f"{f}:{at('inductanse')}: motors.inductanse = 0.0: unknown key; did you mean "
+        "'inductance'? allowed: " + ", ".join(motors.keys()),
+        f"{f}:{at('radius_left')}: odometry.radius_left = nan: not finite: must be a number "
+        "> 0 [m]",
+        f"{f}:{at('[odometry]')}: odometry.half_track is missing: required (must be a number "
+        "> 0 [m])"]), said
+    assert "\n" not in str(err.value)
+    # up to MAX_ERRORS at once on the command line, one line each
+    many = tmp_path / "many.toml"
+    many.write_text("".join(f"x{i} = {i}\n" for i in range(12)))
+    with pytest.raises(params.ParameterError) as err:
+        params.load(many)
+    assert str(err.value.errors[0]).startswith(f"{many}:1: x0 = 0: unknown parameter")
+    assert len(err.value.errors) > MAX_ERRORS

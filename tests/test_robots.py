@@ -179,7 +179,7 @@ def test_files(tmp_path):
     assert motors.load(no_motors) is None  # torque actuation
     bad = tmp_path / "bad.toml"
     bad.write_text("[motors]\nresistance = 0.0\n")
-    with pytest.raises(motors.MotorError, match=r"bad\.toml: .*motors\.resistance = 0\.0"):
+    with pytest.raises(motors.MotorError, match=r"bad\.toml:2: motors\.resistance = 0\.0"):
         motors.load(bad)
     with pytest.raises(motors.MotorError, match="does not exist"):
         motors.load(tmp_path / "missing.toml")

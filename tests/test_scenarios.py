@@ -147,5 +147,6 @@ def test_a_parameter_file_error_names_both_files(tmp_path):
     f.write_text('base = "circle"\n[plant]\nparameters = "p.toml"\n')
     with pytest.raises(scenarios.ScenarioError) as err:
         scenarios.load(f)
-    assert str(err.value) == (f"{f}:3: plant.parameters = 'p.toml': {p}: Mb = -70: must be a "
-                              "number > 0 [kg]")
+    line = 1 + list(d).index("Mb")  # the user's file and the parameter file, each with its line
+    assert str(err.value) == (f"{f}:3: plant.parameters = 'p.toml': {p}:{line}: Mb = -70: must "
+                              "be a number > 0 [kg]")

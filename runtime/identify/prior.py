@@ -29,6 +29,7 @@ import numpy as np
 from ..core.errors import InputError, describe, did_you_mean
 from ..core.schema import Array, Loc, Map, Number, Table, Text
 from ..estimation import sensors as sensors_mod
+from ..robot import files as robot_files
 from ..robot import motors as motors_mod
 from ..robot import params as params_mod
 from .model import IMU_ENTRIES, motor_names, q_names, q_vector
@@ -147,7 +148,7 @@ def load(path: str | Path) -> Prior:
         data = tomllib.loads(Path(path).read_text())
     except (OSError, tomllib.TOMLDecodeError) as err:  # params.load has read it already
         raise InputError(f"{where}: {err}") from None
-    loc = Loc(where)
+    loc = Loc(where, "", InputError, robot_files.origins(Path(path)))  # file:line
     if "sensors" not in data:
         raise InputError(describe(where, "sensors", None, "is missing: a prior needs the "
                                   "logged robot's [sensors] (imu mount, encoders' "

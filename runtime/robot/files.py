@@ -8,11 +8,13 @@ through ``read``, so a missing file, a directory or bad TOML gives the same one-
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..core.errors import InputError, show
+from ..core.errors import InputError, combined, show
 from ..core.schema import path_kind
+from ..core.toml_lines import key_lines, located
 
 ROBOT_DIR = Path(__file__).resolve().parent / "robots"
 
@@ -64,6 +66,37 @@ def _parsed(path: Path) -> dict[str, Any]:
             _PARSED.clear()
         _PARSED[text] = tomllib.loads(text)
     return _PARSED[text]
+
+
+def origins(path: Path) -> dict[str, str]:
+    """Per dotted key path of a robot file (``motors.resistance``, ``parameters``), the place
+    it is written, ``file:line`` (``core.toml_lines``); read once while the text stays the
+    same."""
+    text = path.read_text()
+    if text not in _LINES:
+        if len(_LINES) >= _PARSED_MAX:
+            _LINES.clear()
+        _LINES[text] = key_lines(text)
+    return located(str(path), [], _LINES[text])
+
+
+_LINES: dict[str, dict[str, int]] = {}
+
+
+def problems(kind: type[InputError], where: str | None, found: Sequence[tuple[str, str]],
+             places: Mapping[str, str] | None = None, prefix: str = "") -> InputError:
+    """One error of ``kind`` for the problems ``found`` ((dotted key path, message without
+    its place) each): each named by the place of its key in ``places`` (``origins``), else of
+    the nearest table around it (a missing key: its table's header), else ``where``; all at
+    once, one line each (``core.errors.combined``, at most ``MAX_ERRORS`` shown)."""
+    places = places or {}
+    errors = []
+    for path, text in found:
+        parts = path.split(".")
+        near = next((places[q] for q in (".".join(parts[:k]) for k in range(len(parts), 0, -1))
+                     if q in places), where)
+        errors.append(kind(": ".join(x for x in (near, prefix + text) if x)))
+    return combined(errors)
 
 
 def _copy(value: Any) -> Any:

@@ -115,36 +115,39 @@ def _allowed(rec: Mapping[str, object]) -> str:
 
 
 def validate(raw: Mapping[str, object], where: str = "[motors]", *,
-             coulomb_speed: float | None = None) -> MotorSet:
-    """Check a [motors] mapping; MotorError names every problem on one line.
+             coulomb_speed: float | None = None,
+             places: Mapping[str, str] | None = None) -> MotorSet:
+    """Check a [motors] mapping; MotorError names every problem at once, one line each.
 
-    ``where``: the file (or other source) for the message. ``coulomb_speed``: the tanh
-    smoothing speed of the Coulomb friction (a simulation setting, not a motor datum; default
-    from motors.json).
+    ``where``: the file (or other source) for the message; ``places``: the ``file:line`` of
+    each key (``files.origins``). ``coulomb_speed``: the tanh smoothing speed of the Coulomb
+    friction (a simulation setting, not a motor datum; default from motors.json).
     """
     if not isinstance(raw, Mapping):
-        raise MotorError(describe(where, "motors", raw, "must be a table of key -> value"))
+        raise MotorError(describe((places or {}).get("motors", where), "motors", raw,
+                                  "must be a table of key -> value"))
     table = table_layout()
     allowed_keys = keys()
-    problems = []
+    found = []
     for k in sorted(set(raw) - set(allowed_keys)):
-        problems.append(describe(None, f"motors.{key(k)}", raw[k],
-                                 f"unknown key; {did_you_mean(str(k), allowed_keys)}"
-                                 "allowed: " + ", ".join(allowed_keys)))
+        found.append((f"motors.{key(k)}", describe(
+            None, f"motors.{key(k)}", raw[k], f"unknown key; {did_you_mean(str(k), allowed_keys)}"
+            "allowed: " + ", ".join(allowed_keys))))
     vals: dict[str, float] = {}
     for rec in table:
         name = str(rec["name"])
         if name not in raw:
             if rec["default"] is None:
-                problems.append(f"motors.{name} is missing: required, {_allowed(rec)}")
+                found.append((f"motors.{name}",
+                              f"motors.{name} is missing: required, {_allowed(rec)}"))
             continue
         try:
             vals[name] = float(_number(rec).check(raw[name], Loc(None, f"motors.{name}",
                                                                  MotorError)))
         except MotorError as err:
-            problems.append(str(err))
-    if problems:
-        raise MotorError(f"{where}: " + "; ".join(problems))
+            found.append((f"motors.{name}", str(err)))
+    if found:
+        raise files.problems(MotorError, where, found, places)
     for rec in table:
         name, default = str(rec["name"]), rec["default"]
         if name not in vals:
@@ -167,7 +170,8 @@ def load(source: str | Path, *, coulomb_speed: float | None = None) -> MotorSet 
     path, data = files.read(source, MotorError)
     if "motors" not in data:
         return None
-    table = data["motors"]
+    table, places = data["motors"], files.origins(path)
     if not isinstance(table, Mapping):
-        raise MotorError(describe(str(path), "motors", table, "must be a table"))
-    return validate(table, str(path), coulomb_speed=coulomb_speed)
+        raise MotorError(describe(places.get("motors", str(path)), "motors", table,
+                                  "must be a table"))
+    return validate(table, str(path), coulomb_speed=coulomb_speed, places=places)

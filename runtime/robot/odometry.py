@@ -53,10 +53,14 @@ def spec() -> Table:
                   for k in SETTINGS}, help="the estimator's odometry (calibrated)")
 
 
-def validate(raw: object, where: str | None = None) -> Odometry:
-    """An [odometry] table, every key required and > 0; OdometryError otherwise."""
+def validate(raw: object, where: str | None = None,
+             places: Mapping[str, str] | None = None) -> Odometry:
+    """An [odometry] table, every key required and > 0; OdometryError otherwise (every
+    problem, each at ``places[key]``, ``file:line``, where given)."""
+    places = dict(places or {})
     if not isinstance(raw, Mapping):
-        raise OdometryError(describe(where, "odometry", raw, "must be a table with keys "
-                                     + ", ".join(SETTINGS)))
-    vals = spec().check(dict(raw), Loc(where, "odometry", OdometryError))
+        raise OdometryError(describe(places.get("odometry", where), "odometry", raw,
+                                     "must be a table with keys " + ", ".join(SETTINGS)))
+    vals = spec().check(dict(raw), Loc(places.get("odometry", where), "odometry",
+                                       OdometryError, places))
     return Odometry(**{k: float(v) for k, v in vals.items()})

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..core import layout
 from ..core.artifacts import load_json
-from ..core.errors import MISSING, InputError, describe, did_you_mean, key
+from ..core.errors import MISSING, InputError, combined, describe, did_you_mean, key
 from ..core.schema import REQUIRED, Loc, Number
 from . import files
 from . import motors as motors_mod
@@ -134,46 +134,53 @@ def table_i() -> ParameterSet:
     return validate({str(p["name"]): float(p["value"]) for p in layout_records()})  # type: ignore[arg-type]
 
 
-def _triangle(vals: dict[str, float]) -> list[str]:
+def _triangle(vals: dict[str, float]) -> list[tuple[str, str]]:
     """Physical-body checks: a rigid body's principal inertias satisfy the triangle
-    inequality; a wheel (a body of revolution) has Iwa <= 2 Iwd."""
+    inequality; a wheel (a body of revolution) has Iwa <= 2 Iwd. (parameter, what is wrong)
+    for each violation."""
     problems = []
     if all(k in vals for k in ("Ixx", "Iyy", "Izz")):
         for n1, n2, n3 in (("Ixx", "Iyy", "Izz"), ("Iyy", "Izz", "Ixx"), ("Izz", "Ixx", "Iyy")):
             if vals[n1] + vals[n2] < vals[n3]:
-                problems.append(describe(None, n3, vals[n3], (
+                problems.append((n3, (
                     f"body inertia violates the triangle inequality: {n1} + {n2} = "
                     f"{vals[n1] + vals[n2]!r} < {n3} = {vals[n3]!r}")))
     if "Iwa" in vals and "Iwd" in vals:
         if 2 * vals["Iwd"] < vals["Iwa"] * (1 - WHEEL_TRIANGLE_RTOL):
-            problems.append(describe(None, "Iwa", vals["Iwa"], (
+            problems.append(("Iwa", (
                 f"wheel inertia violates the triangle inequality: 2 Iwd = "
                 f"{2 * vals['Iwd']!r} < Iwa = {vals['Iwa']!r}")))
     return problems
 
 
-def validate(raw: Mapping[str, object], where: str | None = None,
-             prefix: str = "") -> ParameterSet:
+def validate(raw: Mapping[str, object], where: str | None = None, prefix: str = "",
+             table: str = "", places: Mapping[str, str] | None = None) -> ParameterSet:
     """Check a mapping name -> value; raise ParameterError naming every problem at once, each
-    as ``<field> = <value>: <what is allowed>`` after ``where`` (the file) and ``prefix``."""
+    as ``<place>: <prefix><field> = <value>: <what is allowed>``. ``table``: the table of the
+    file the values are in (``parameters``: the fields are ``parameters.<name>``); ``places``:
+    the ``file:line`` of each field (``files.origins``), else ``where`` (the file)."""
     spec = specs()
-    problems: list[str] = []
+    found: list[tuple[str, str]] = []
     if not isinstance(raw, Mapping):
-        raise ParameterError(describe(where, "parameters", raw, "must be a table of "
+        raise ParameterError(describe(where, table or "parameters", raw, "must be a table of "
                                       "name -> value"))
+
+    def field(name: object) -> str:
+        return f"{table}.{key(name)}" if table else key(name)
+
     for k, v in raw.items():
         if k not in spec:
-            problems.append(describe(None, key(k), v, f"unknown parameter; "
-                                     f"{did_you_mean(k, spec)}parameters: {', '.join(spec)}"))
+            found.append((field(k), describe(None, field(k), v, (
+                f"unknown parameter; {did_you_mean(k, spec)}parameters: {', '.join(spec)}"))))
     vals: dict[str, float] = {}
     for name, s in spec.items():
         try:
-            vals[name] = s.check(raw.get(name, MISSING), Loc(None, name, ParameterError))
+            vals[name] = s.check(raw.get(name, MISSING), Loc(None, field(name), ParameterError))
         except ParameterError as err:
-            problems.append(str(err))
-    problems += _triangle(vals)
-    if problems:
-        raise ParameterError((f"{where}: " if where else "") + prefix + "; ".join(problems))
+            found.append((field(name), str(err)))
+    found += [(field(n), describe(None, field(n), vals[n], text)) for n, text in _triangle(vals)]
+    if found:
+        raise files.problems(ParameterError, where, found, places, prefix)
     return ParameterSet(tuple((n, vals[n]) for n in spec))
 
 
@@ -186,29 +193,37 @@ def load(source: str | Path | Mapping[str, object] | None = None) -> ParameterSe
     if isinstance(source, Mapping):
         return validate(source)
     path, data = files.read(source, ParameterError)
-    has_motors = "motors" in data
+    where, places = str(path), files.origins(path)
     table = data.get("parameters", data)
     if not isinstance(table, Mapping):
-        raise ParameterError(describe(str(path), "parameters", table,
+        raise ParameterError(describe(places.get("parameters", where), "parameters", table,
                                       "must be a table of name -> value"))
-    if "parameters" not in data:  # top-level keys: the other tables are not parameters
+    name = "parameters" if "parameters" in data else ""
+    if not name:  # top-level keys: the other tables are not parameters
         table = {k: v for k, v in table.items() if not isinstance(v, Mapping)}
-    motors = None
-    if has_motors:
-        for k in ROTOR:
-            if k in table:
-                raise ParameterError(describe(str(path), f"parameters.{k}", table[k],
-                                              f"set it in [motors] ({k}), not in "
-                                              "[parameters]: the file has a [motors] table"))
+    found: list[InputError] = []
+    motors = odometry = None
+    if "motors" in data:
+        found += [ParameterError(describe(places.get(f"parameters.{k}", where),
+                                          f"parameters.{k}", table[k],
+                                          f"set it in [motors] ({k}), not in [parameters]: "
+                                          "the file has a [motors] table"))
+                  for k in ROTOR if k in table]
         try:
-            motors = motors_mod.validate(data["motors"], str(path))
+            motors = motors_mod.validate(data["motors"], where, places=places)
+            table = {**table, **dict(motors.rotor)}
         except motors_mod.MotorError as err:
-            raise ParameterError(str(err)) from None
-        table = {**table, **dict(motors.rotor)}
-    odometry = None
+            found.append(err)
     if "odometry" in data:
         try:
-            odometry = odometry_mod.validate(data["odometry"], str(path))
+            odometry = odometry_mod.validate(data["odometry"], where, places)
         except odometry_mod.OdometryError as err:
-            raise ParameterError(str(err)) from None
-    return validate(table, where=str(path)).with_motors_unchecked(motors, odometry)
+            found.append(err)
+    try:
+        pset = validate(table, where, table=name, places=places)
+    except ParameterError as err:
+        found.append(err)
+    if found:  # every table's problems at once, as ParameterError
+        raise combined([ParameterError(str(e)) for err in found
+                        for e in getattr(err, "errors", [err])])
+    return pset.with_motors_unchecked(motors, odometry)

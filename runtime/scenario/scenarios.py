@@ -20,7 +20,7 @@ import numpy as np
 
 from ..control import controllers
 from ..core import layout
-from ..core.errors import InputError, describe, one_line
+from ..core.errors import InputError, combined, describe, one_line
 from ..core.schema import (
     Loc,
     path_kind,
@@ -199,8 +199,9 @@ def _param_set(loc: Loc, spec_: str) -> ParameterSet:
         path = Path(spec_)  # a bundled robot's name (runtime/robot/robots/)
     try:
         return params.load(path)
-    except ParameterError as err:
-        raise ScenarioError(describe(loc.source, loc.field, spec_, str(err))) from None
+    except ParameterError as err:  # each of the file's problems on its own line
+        raise combined([ScenarioError(describe(loc.source, loc.field, spec_, str(e)))
+                        for e in getattr(err, "errors", [err])]) from None
 
 
 def _drive(ct: Mapping[str, Any], pl: Mapping[str, Any], plant: ParameterSet,

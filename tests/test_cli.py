@@ -73,16 +73,17 @@ ERRORS = [
                          "bundled: circle, ..."),
     ((*SIM, "circel"), "--scenario = 'circel': no bundled scenario or file of that name; "
                        "did you mean 'circle'? bundled: circle, ..."),
-    ((*SIM, "a_folder"), "--scenario = 'a_folder': is a directory; give a scenario TOML file "
-                         "or a bundled name"),
-    ((*SIM, "p_neg.toml"), "p_neg.toml:3: plant.parameters = 'neg.toml': neg.toml: Mb = -70: "
-                           "must be a number > 0 [kg]"),
-    ((*SIM, "p_abc.toml"), "p_abc.toml:3: plant.parameters = 'abc.toml': abc.toml: "
-                           "Ixx = 'abc': must be a number > 0 [kg m^2]"),
-    ((*SIM, "p_extra.toml"), "p_extra.toml:3: plant.parameters = 'extra.toml': extra.toml: "
-                             "Mbb = 3.0: unknown parameter; did you mean 'Mb'? parameters: "
-                             "Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, rotor_inertia, "
-                             "gear_ratio"),
+    ((*SIM, "a_folder"), "--scenario = 'a_folder': is a directory, not a scenario file, and no "
+                         "bundled scenario has that name; give a scenario TOML file or a "
+                         "bundled name"),
+    ((*SIM, "p_neg.toml"), "p_neg.toml:3: plant.parameters = 'neg.toml': neg.toml:9: "
+                           "parameters.Mb = -70: must be a number > 0 [kg]"),
+    ((*SIM, "p_abc.toml"), "p_abc.toml:3: plant.parameters = 'abc.toml': abc.toml:2: "
+                           "parameters.Ixx = 'abc': must be a number > 0 [kg m^2]"),
+    ((*SIM, "p_extra.toml"), "p_extra.toml:3: plant.parameters = 'extra.toml': extra.toml:13: "
+                             "parameters.Mbb = 3.0: unknown parameter; did you mean 'Mb'? "
+                             "parameters: Ixx, Iyy, Izz, R, cz, Iwa, Iwd, Mb, Mw, b, g, "
+                             "rotor_inertia, gear_ratio"),
     ((*SIM, "typo.toml"), "typo.toml:2: simulaton = {'dt': 0.001}: unknown key; did you mean "
                           "'simulation'? known keys of the top level: ..."),
     ((*SIM, "typo_key.toml"), "typo_key.toml:3: simulation.dtt = 0.001: unknown key; did you "

@@ -96,6 +96,30 @@ def test_unknown_scenario_lists_the_bundled_ones(tmp_path):
         scenarios.load(tmp_path)
 
 
+def test_a_folder_named_like_a_bundled_scenario_does_not_hide_it(tmp_path, monkeypatch, capsys):
+    """A directory is never a scenario (nor a robot file): ``--scenario line`` beside a folder
+    ``./line`` is the bundled line, ``plant.parameters = "hobby"`` beside ``./hobby`` the
+    bundled robot; a folder with no bundled namesake says both in one line."""
+    from sbtwr import cli
+
+    monkeypatch.chdir(tmp_path)
+    for name in ("line", "hobby", "lines"):
+        (tmp_path / name).mkdir()
+    assert scenarios.resolve("line") == scenarios.SCENARIO_DIR / "line.toml"
+    (tmp_path / "mine.toml").write_text('base = "line"\n[plant]\nparameters = "hobby"\n')
+    assert scenarios.load("mine.toml").plant == scenarios.load("hobby_line").plant
+    code = cli.main(["simulate", "--scenario", "line", "--duration", "0.1", "--out", "o",
+                     "--no-plots", "--quiet"])
+    assert code in (0, 1), capsys.readouterr().err
+    with pytest.raises(scenarios.ScenarioError) as err:
+        scenarios.resolve("lines", None, "--scenario")
+    assert str(err.value) == ("--scenario = 'lines': is a directory, not a scenario file, and "
+                              "no bundled scenario has that name; did you mean 'line'? give a "
+                              "scenario TOML file or a bundled name")
+    with pytest.raises(scenarios.ScenarioError, match="is a directory"):
+        scenarios.resolve("./line")  # a path to the folder: what was asked for is the folder
+
+
 def test_base_and_changes_name_where_a_value_came_from(tmp_path):
     """A field inherited from a base file is blamed on that file; a changed one on the
     change's origin (the CLI's --set)."""

@@ -25,10 +25,11 @@ def bundled() -> tuple[str, ...]:
 
 
 def resolve(source: str | Path) -> Path:
-    """The file of a robot: a bundled name (without ``.toml`` or ``/``) or a path."""
+    """The file of a robot: a bundled name (without ``.toml`` or ``/``) or a path. A
+    directory is never a robot file: a folder named like a bundled robot does not hide it."""
     path = Path(source)
     named = ROBOT_DIR / f"{source}.toml"
-    if (path_kind(path) is None and path.suffix != ".toml" and "/" not in str(source)
+    if (path_kind(path) != "file" and path.suffix != ".toml" and "/" not in str(source)
             and path_kind(named) == "file"):
         return named
     return path

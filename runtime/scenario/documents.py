@@ -38,18 +38,20 @@ def available() -> dict[str, str]:
 def resolve(name_or_file: str | Path, where: str | None = None,
             field: str = "scenario") -> Path:
     """A bundled scenario by name, or a path to a TOML file; ScenarioError (naming ``where``
-    and ``field``) otherwise."""
+    and ``field``) otherwise. A directory is never a scenario: a name that is both a folder
+    here and a bundled scenario (``line`` beside a folder ``./line``) is the bundled one."""
     text = str(name_or_file)
     path = Path(name_or_file)
     kind = path_kind(path)
-    if kind == "dir":
-        raise ScenarioError(describe(where, field, text, "is a directory; give a scenario "
-                                     "TOML file or a bundled name"))
     if kind == "file":
         return path
     bundled = SCENARIO_DIR / f"{text}.toml"
     if path.suffix != ".toml" and "/" not in text and path_kind(bundled) == "file":
         return bundled
+    if kind == "dir":
+        raise ScenarioError(describe(where, field, text, (
+            "is a directory, not a scenario file, and no bundled scenario has that name; "
+            f"{did_you_mean(text, available())}give a scenario TOML file or a bundled name")))
     names = list(available())
     if path.suffix == ".toml" or "/" in text:
         raise ScenarioError(describe(where, field, text, "no such file"))

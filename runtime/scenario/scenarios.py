@@ -195,7 +195,7 @@ def _param_set(loc: Loc, spec_: str) -> ParameterSet:
     where = file_of(loc.source) if loc.source else None  # the file, without its line
     if not path.is_absolute() and where and path_kind(where) == "file":
         path = Path(where).parent / path
-    if path_kind(path) is None and path_kind(motor_tables.ROBOT_DIR / f"{spec_}.toml") == "file":
+    if path_kind(path) != "file" and path_kind(motor_tables.ROBOT_DIR / f"{spec_}.toml") == "file":
         path = Path(spec_)  # a bundled robot's name (runtime/robot/robots/)
     try:
         return params.load(path)

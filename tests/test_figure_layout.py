@@ -1,6 +1,7 @@
-"""Every kind of figure, rendered: no text leaves the canvas, and no legend, inset or boxed note
-covers a plotted point of the axes it sits in (``sbtwr.results.style``); the formats and
-resolution the CLI asks for; the results page in a headless browser with no clipped image."""
+"""Every kind of figure, rendered: no text leaves the canvas, and no legend, inset, boxed note or
+other text (an event's label) covers a plotted point of the axes it sits in
+(``sbtwr.results.style``); the formats and resolution the CLI asks for; the results page in a
+headless browser with no clipped image."""
 
 from __future__ import annotations
 
@@ -60,9 +61,10 @@ def check_layout(fig) -> list[str]:
         covers = []
         if a.get_legend() is not None:
             covers.append(("legend", a.get_legend().get_window_extent(renderer)))
-        for t in a.texts:
-            if t.get_bbox_patch() is not None:
-                covers.append((f"note {t.get_text()[:30]!r}", t.get_window_extent(renderer)))
+        for t in a.texts:  # boxed notes and unboxed text (event labels, markers' words)
+            if t.get_visible() and t.get_text().strip():
+                what = "note" if t.get_bbox_patch() is not None else "text"
+                covers.append((f"{what} {t.get_text()[:30]!r}", t.get_window_extent(renderer)))
         for child in a.child_axes:  # insets
             covers.append(("inset", child.get_tightbbox(renderer)))
         for what, box in covers:
@@ -140,6 +142,9 @@ def test_estimation_study_figure(tmp_path, monkeypatch):
     figs = _captured(monkeypatch, estimation)
     estimation.convergence(tmp_path)
     assert len(figs) == 1 and check_layout(figs[0]) == []
+    a = figs[0].axes
+    assert a[0].get_ylabel() == r"$|\hat\alpha - \alpha|$ [rad]"
+    assert "$b_x$ (ekf)" in a[1].get_legend_handles_labels()[1]
 
 
 def test_identify_figure(tmp_path, monkeypatch):
@@ -159,6 +164,26 @@ def test_identify_figure(tmp_path, monkeypatch):
         "measured": meas, "fitted": model[:n_f], "predicted": model[n_f:],
         "t_rows": [1000, 1000 + n]}, 0.01)
     assert len(figs) == 1 and check_layout(figs[0]) == []
+    labels = [a.get_ylabel() for a in figs[0].axes]
+    assert "$a_x$\n[m s$^{-2}$]" in labels and "$\\omega_z$\n[rad/s]" in labels, labels
+    assert all(lab.startswith("$") for lab in labels), labels  # no plain channel name left
+
+
+def test_an_event_label_crosses_no_curve(runs):
+    """The payload step's label is beside its line where no curve passes (the axes get
+    headroom above the data when no such place is left), in every panel that labels it."""
+    res = runs["adaptive"]
+    fig = plots.summary(res, fig=plots.file_figure(plots.SIZES["summary"]))
+    renderer = _drawn(fig)
+    labelled = [a for a in fig.axes if getattr(a, "_sbtwr_events", ())]
+    assert len(labelled) >= 4
+    for a in labelled:
+        (ann,) = a._sbtwr_events
+        assert ann.get_text() == "plant change: Mb x1.3" and ann.get_rotation() == 0
+        box = ann.get_window_extent(renderer)
+        assert style.covered(box, style.vertices(a), margin=0.0) == 0, a.get_title()
+        assert a.bbox.x0 <= box.x0 and box.x1 <= a.bbox.x1 and a.bbox.y0 <= box.y0 <= box.y1 <= (
+            a.bbox.y1)
 
 
 def test_the_overlap_check_finds_a_legend_over_the_data():

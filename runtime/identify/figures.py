@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ..results import style
 from ..results.plots import file_figure, finish_figure, save
 from .model import CHANNELS
 
@@ -28,7 +29,8 @@ def held_out_figure(path: Path, example: Mapping[str, Any], dt: float) -> Path:
         a.plot(t, meas[:, j], ".", ms=1.5, color="0.5", label="measured")
         a.plot(t[:n_f], fitted[:, j], lw=1.2, label="fitted (past)")
         a.plot(t[n_f:], pred[:, j], lw=1.2, label="predicted 0.2 s ahead")
-        a.set_ylabel(f"{CHANNELS[j]}\n[{UNITS[CHANNELS[j].split('_')[0]]}]", fontsize=8)
+        unit = style.unit_label(UNITS[CHANNELS[j].split("_")[0]])
+        a.set_ylabel(f"{style.symbol(CHANNELS[j])}\n[{unit}]", fontsize=8)
         if k:  # one legend, on the top panel, placed over no data (results.style)
             for line in a.get_lines():
                 line.set_label("_nolegend_")

@@ -130,8 +130,9 @@ class _Scene:
         a_side.set_aspect("equal")
         a_side.set(xlabel="along the path [m]", ylabel="height [m]")
         a_side.set_title("side view (positive tilt: forward)", fontsize=10)
+        # 8 pt: the readout ends left of the axle's vertical (the axes' middle)
         self.readout = add(a_side.text(0.02, 0.97, "", transform=a_side.transAxes, va="top",
-                                       fontsize=9, family="monospace"))
+                                       fontsize=8, family="monospace"))
         fig.suptitle(wrap_title(fig, res.title, 11), fontsize=11)  # the time is in the readout
         self.moving = moving
         self.fig = fig

@@ -72,13 +72,12 @@ def _estimate(res: Result, name: str) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def events(a: Axes, res: Result, label: bool = True) -> None:
-    """Plant events (a payload step, ...) as dotted vertical lines, labelled."""
+    """Plant events (a payload step, ...) as dotted vertical lines, labelled beside the line
+    where the label crosses no curve (placed by ``finish_figure``: ``style.place_events``)."""
     for t, what in res.info.events:
         a.axvline(t, color="0.3", lw=0.9, ls=":", zorder=1)
         if label:
-            a.annotate(f"plant change: {what}", (t, 1.0), xycoords=("data", "axes fraction"),
-                       xytext=(3, -3), textcoords="offset points", va="top", ha="left",
-                       fontsize=7, color="0.3", rotation=90)
+            style.event_label(a, t, f"plant change: {what}")
 
 
 def _excursions(t: np.ndarray, y: np.ndarray, lo: float, hi: float) -> list[tuple[float, float]]:

@@ -57,6 +57,11 @@ SYMBOLS = {
     "c_y": "c_y", "omega_p": r"\omega_p", "omega_y": r"\omega_y", "b_x": "b_x", "b_y": "b_y",
     "b_z": "b_z", "omega_alpha": r"\omega_\alpha", "theta_dot": r"\dot\theta",
     "phi2_dot": r"\dot\varphi_2", "phi3_dot": r"\dot\varphi_3",
+    # the sensors' channels (the measurement registry's names): gyro rates, specific force,
+    # the wheels' angles from the encoders, the motors' currents
+    "gyro_x": r"\omega_x", "gyro_y": r"\omega_y", "gyro_z": r"\omega_z", "accel_x": "a_x",
+    "accel_y": "a_y", "accel_z": "a_z", "enc_r": r"\phi_r", "enc_l": r"\phi_l",
+    "current_r": "i_r", "current_l": "i_l",
 }
 
 
@@ -168,6 +173,7 @@ def finish_figure(fig: Figure, title: str | None = None) -> Figure:
         fig.suptitle(wrap_title(fig, title))
     wrap_titles(fig)
     fig.draw_without_rendering()  # the one layout pass
+    place_events(fig)  # first: it may give an axes headroom, which moves its data
     relaid = place_legends(fig, drawn=True, passes=1)
     notes = {}
     for a in fig.axes:
@@ -184,6 +190,78 @@ def finish_figure(fig: Figure, title: str | None = None) -> Figure:
                 if note(a, t.get_text(), drawn=True) is a.title:
                     fig.draw_without_rendering()
     return fig
+
+
+#: Places of an event's label beside its vertical line: (y [axes fraction], offset [pt],
+#: alignment), tried in order: right of the line at the top, left of it, then at the bottom.
+EVENT_PLACES = ((1.0, (3, -3), "left", "top"), (1.0, (-3, -3), "right", "top"),
+                (0.0, (3, 3), "left", "bottom"), (0.0, (-3, 3), "right", "bottom"))
+
+
+def event_label(a: Axes, t: float, text: str) -> Any:
+    """The label of an event at time ``t`` [s] beside its line, kept in ``a._sbtwr_events``
+    for ``place_events``."""
+    y, offset, ha, va = EVENT_PLACES[0]
+    ann = a.annotate(text, (t, y), xycoords=("data", "axes fraction"), xytext=offset,
+                     textcoords="offset points", va=va, ha=ha, fontsize=7, color="0.3")
+    a._sbtwr_events = [*getattr(a, "_sbtwr_events", []), ann]  # type: ignore[attr-defined]
+    return ann
+
+
+def place_events(fig: Figure) -> None:
+    """Each event label (``event_label``) at the first of ``EVENT_PLACES`` where it crosses no
+    plotted point, box (a legend or note already placed) or other label and stays inside its
+    axes; where there is none,
+    the axes get headroom above the data (their upper limit raised) and the label goes to the
+    top. Call when the figure is laid out."""
+    renderer = fig._get_renderer()
+    for a in fig.axes:
+        labels = getattr(a, "_sbtwr_events", ())
+        if not labels:
+            continue
+        boxes = [t.get_window_extent(renderer) for t in a.texts
+                 if t.get_bbox_patch() is not None]
+        if a.get_legend() is not None:
+            boxes.append(a.get_legend().get_window_extent(renderer))
+        for ann in labels:
+            if not _free_place(a, ann, boxes, renderer):
+                _headroom(a, ann.get_window_extent(renderer).height + 6 * fig.dpi / 72)
+                _event_at(ann, *EVENT_PLACES[0 if _fits(a, ann, 0, renderer) else 1])
+            boxes.append(ann.get_window_extent(renderer))
+
+
+def _event_at(ann: Any, y: float, offset: tuple[float, float], ha: str, va: str) -> None:
+    ann.xy = (ann.xy[0], y)
+    ann.set(position=offset, ha=ha, va=va)
+
+
+def _fits(a: Axes, ann: Any, k: int, renderer: Any) -> bool:
+    """Whether the label at ``EVENT_PLACES[k]`` stays inside the axes' width."""
+    _event_at(ann, *EVENT_PLACES[k])
+    box = ann.get_window_extent(renderer)
+    return a.bbox.x0 <= box.x0 and box.x1 <= a.bbox.x1
+
+
+def _free_place(a: Axes, ann: Any, boxes: Sequence[Any], renderer: Any) -> bool:
+    """Put ``ann`` at the first free place of ``EVENT_PLACES``; whether there was one."""
+    pts = vertices(a)
+    for k in range(len(EVENT_PLACES)):
+        if not _fits(a, ann, k, renderer):
+            continue
+        box = ann.get_window_extent(renderer)
+        if covered(box, pts, margin=0.0) == 0 and not any(box.overlaps(b) for b in boxes):
+            return True
+    return False
+
+
+def _headroom(a: Axes, pixels: float) -> None:
+    """Raise the upper y limit of ``a`` so that a band ``pixels`` high above the data is free
+    (in the axis' scale: linear or log)."""
+    scale = a.yaxis.get_transform()
+    lo, hi = scale.transform(np.array(a.get_ylim()))
+    frac = min(0.4, pixels / max(a.bbox.height, 1.0))
+    top = scale.inverted().transform(np.array([lo + (hi - lo) / (1.0 - frac)]))[0]
+    a.set_ylim(a.get_ylim()[0], top)
 
 
 def wrap_title(fig: Figure, text: str, fontsize: float = 11.0) -> str:
@@ -290,8 +368,18 @@ def power(values: Sequence[np.ndarray] | np.ndarray) -> tuple[float, str]:
 
 
 def unit_label(unit: str) -> str:
-    """``"m/s^2"`` -> ``"m/s²"``: a unit as printed in a label."""
-    return unit.replace("^2", "²").replace("^-1", "⁻¹").replace("^3", "³")
+    """A unit as printed in a label, its powers as mathtext: ``"m/s^2"`` -> ``"m s$^{-2}$"``,
+    ``"kg m^2"`` -> ``"kg m$^{2}$"``; a unit without a power as written (``"rad/s"``)."""
+    if "^" not in unit:
+        return unit
+    num, _, den = unit.partition("/")
+    parts = [(u, 1) for u in num.split()] + [(u, -1) for u in den.split()]
+    out = []
+    for u, sign in parts:
+        base, _, power = u.partition("^")
+        k = sign * int(power or 1)
+        out.append(base if k == 1 else f"{base}$^{{{k}}}$")
+    return " ".join(out)
 
 
 # -- legends, insets and notes where they cover no data ------------------------------------

@@ -34,9 +34,10 @@ from ..core import progress
 from ..estimation import estimators
 from ..estimation.sensors import EncoderSpec, ImuSpec, SensorSpec
 from ..host_c.controllers import manifest
+from ..results import style
 from ..results import tables as report
 from ..results.metrics import metrics
-from ..results.plots import file_figure, save
+from ..results.plots import file_figure, finish_figure, save
 from ..run import gains_for
 from ..scenario import scenarios
 from ..scenario.scenarios import Scenario
@@ -206,17 +207,16 @@ def convergence(out: Path) -> list[dict[str, Any]]:
                 for j, n in enumerate(("b_x", "b_y", "b_z")):
                     ax[1].plot(res.theta_t, res.est[:, res.est_names.index(n)],
                                f"C{j}", ls="-" if est == "ekf" else ":",
-                               label=f"{n} ({est})")
+                               label=f"{style.symbol(n)} ({est})")
     for j, true in enumerate(spec.imu.gyro_bias):
         ax[1].axhline(true, color=f"C{j}", lw=0.6, ls="--")
     ax[0].axhline(0.01, color="k", lw=0.8, ls=":")
-    ax[0].set(xlabel="t [s]", ylabel="|alpha estimate - alpha| [rad]",
+    ax[0].set(xlabel="t [s]", ylabel=r"$|\hat\alpha - \alpha|$ [rad]",
               title="from an initial tilt estimate 0.1 rad wrong (line)")
     ax[1].set(xlabel="t [s]", ylabel="[rad/s]", title="gyro biases (dashed: true)")
     for a in ax:
         a.grid(alpha=0.3, which="both")
-        a.legend(loc="best", fontsize=8)
-    save(fig, out / "convergence.png")
+    save(finish_figure(fig), out / "convergence.png")  # legends where they cover no data
     return rows
 
 

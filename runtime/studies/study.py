@@ -273,7 +273,7 @@ def error_plot(sc: Scenario, variants: Sequence[Variant | str], gains: Mapping[s
                                                 else ""))
     if res is not None:
         plots.events(a, res)
-    a.set(xlabel="t [s]", ylabel="distance to the reference |p - p_r| [m]", title=title)
+    a.set(xlabel="t [s]", ylabel="distance to the reference $|p - p_r|$ [m]", title=title)
     a.grid(alpha=0.3, which="both")
     a.legend(loc="best", fontsize=8)
     return fig

@@ -407,7 +407,7 @@ def _rule_lines(a: Axes, t: np.ndarray, data: np.ndarray, cmap: str = "viridis")
     n = data.shape[1]
     colours = mpl.colormaps[cmap](np.linspace(0, 1, max(n, 2)))
     for k in range(n):
-        a.plot(t, data[:, k], color=colours[k], lw=0.8)
+        style.plot(a, t, data[:, k], color=colours[k], lw=0.8)
     sm = mpl.cm.ScalarMappable(cmap=cmap, norm=mpl.colors.Normalize(0, n - 1))
     a.figure.colorbar(sm, ax=a, label="rule", pad=0.01, aspect=30)
 

@@ -100,6 +100,27 @@ def test_sigint_during_the_commit_is_held_until_it_ends(tmp_path, monkeypatch):
     assert _marker(out)["complete"] is True and (out / "b.txt").read_text() == "2"
 
 
+def test_sigint_during_the_cleanup_still_removes_the_lock(tmp_path, monkeypatch):
+    """Ctrl-C landing in the cleanup after the commit (the SIGINT test found it once in 10
+    runs: the lock left beside the folder): the cleanup runs whole, then the interrupt."""
+    import signal
+
+    out = tmp_path / "r"
+    real = export.shutil.rmtree
+
+    def rmtree_and_signal(path, *args, **kw):
+        if (out / export.MARKER).exists():  # committed: Ctrl-C as the temporary folder goes
+            signal.raise_signal(signal.SIGINT)
+        real(path, *args, **kw)
+
+    monkeypatch.setattr(export.shutil, "rmtree", rmtree_and_signal)
+    with pytest.raises(KeyboardInterrupt):
+        _write(out, {"a.txt": "1"})
+    assert _marker(out)["complete"] is True and (out / "a.txt").read_text() == "1"
+    assert not lock.lock_path(out).exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # nor the temporary folder
+
+
 def test_a_second_writer_is_refused_naming_the_first_ones_pid(tmp_path, capsys):
     out = tmp_path / "outer" / "r"
     _write(out.parent, {"old.txt": "o"})  # a results folder around the locked one

@@ -229,10 +229,12 @@ def results_dir(path: Path, option: str = "--out", command: str | None = None,
         return
     command = command or "python"
     _check_target(path, option, command, force)
-    held = locks.acquire(path, option, command)
     tmp = Path(os.path.abspath(path)).parent / f".{path.name}{TMP}{os.getpid()}"
     txn = _Txn(Path(os.path.abspath(path)), tmp, command)
+    held: Path | None = None
     try:
+        with _signals_held():  # Ctrl-C while locking is raised once the lock is known
+            held = locks.acquire(path, option, command)
         old = _check_target(path, option, command, force)  # again, now that it is ours
         _sweep(path)
         shutil.rmtree(tmp, ignore_errors=True)
@@ -248,8 +250,12 @@ def results_dir(path: Path, option: str = "--out", command: str | None = None,
             _open.remove(txn)
         _commit(txn, old, nested=False)
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-        locks.release(held)
+        # whole, Ctrl-C or not (it is raised after): a Ctrl-C landing here once left the lock
+        # behind (found by the SIGINT test, 1 run in 10)
+        with _signals_held():
+            shutil.rmtree(tmp, ignore_errors=True)
+            if held is not None:
+                locks.release(held)
 
 
 def write_form(folder: Path, name: str, text: str) -> Path:
@@ -277,10 +283,11 @@ def register(path: Path, files: list[Path]) -> None:
     data = read_marker(path)
     if data is None:
         return
-    held = locks.acquire(path, "results", str(data.get("command", "python")))
-    try:
-        rel = {str(Path(f).resolve().relative_to(path.resolve())) for f in files}
-        _write_marker(path, sorted(set(map(str, data["files"])) | rel),
-                      bool(data.get("complete")), str(data.get("command", "python")), path)
-    finally:
-        locks.release(held)
+    with _signals_held():  # milliseconds; Ctrl-C after it, so the lock never stays
+        held = locks.acquire(path, "results", str(data.get("command", "python")))
+        try:
+            rel = {str(Path(f).resolve().relative_to(path.resolve())) for f in files}
+            _write_marker(path, sorted(set(map(str, data["files"])) | rel),
+                          bool(data.get("complete")), str(data.get("command", "python")), path)
+        finally:
+            locks.release(held)

@@ -50,16 +50,21 @@ def _ends(res: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def calibrate_distance(robot: str, changes: Mapping[str, Any], rng: np.random.Generator,
-                       work: Path, length: float = 2.0, tape: float = TAPE) -> Path:
-    """The straight run and its tape measure; the robot file with [odometry] scaled."""
-    distance.forms(robot, work, length)
-    x_end, odo_end = _ends(_drive(work / "straight.toml", changes,
-                                  int(rng.integers(1 << 30)))[1])
-    measured = float(np.hypot(*x_end)) + rng.normal(0.0, tape)
-    lateral = float(x_end[1]) + rng.normal(0.0, tape)
-    odo = distance.arc_length(float(np.hypot(*odo_end)), float(odo_end[1]))
-    write_text(work / "measured.toml", f"length = {length!r}\ndistance = {measured!r}\n"
-               f"lateral = {lateral!r}\nodometry_distance = {odo!r}\n")
+                       work: Path, length: float = 2.0, tape: float = TAPE, runs: int = 1
+                       ) -> Path:
+    """The straight run ``runs`` times and their tape measures; the robot file with
+    [odometry] scaled (by the runs' mean)."""
+    distance.forms(robot, work, length, runs)
+    cols: dict[str, list[float]] = {"distance": [], "lateral": [], "odometry_distance": []}
+    for _ in range(runs):
+        x_end, odo_end = _ends(_drive(work / "straight.toml", changes,
+                                      int(rng.integers(1 << 30)))[1])
+        cols["distance"].append(float(np.hypot(*x_end)) + rng.normal(0.0, tape))
+        cols["lateral"].append(float(x_end[1]) + rng.normal(0.0, tape))
+        cols["odometry_distance"].append(
+            distance.arc_length(float(np.hypot(*odo_end)), float(odo_end[1])))
+    write_text(work / "measured.toml", f"length = {length!r}\n" + "".join(
+        f"{k} = [{', '.join(repr(float(v)) for v in vs)}]\n" for k, vs in cols.items()))
     return distance.calibrate(robot, work / "measured.toml", work / "cal")[0]
 
 
@@ -113,11 +118,12 @@ def fuse(umb: Odometry, fit: Mapping[str, float], gyro: list[TrackEstimate]) -> 
 
 def calibrated(robot: str, changes: Mapping[str, Any], seed: int, *, length: float = 2.0,
                side: float = 2.0, runs: int = umbmark.RUNS, tape: float = TAPE,
-               gyro: bool = True, rounds: int = 1, details: dict[str, Any] | None = None
-               ) -> dict[str, Odometry]:
+               gyro: bool = True, rounds: int = 1, straight_runs: int = 1,
+               details: dict[str, Any] | None = None) -> dict[str, Odometry]:
     """A builder's calibration of ``robot`` whose real robot is the scenario ``changes``
     (``plant.wheels``, ...): the straight run, then UMBmark on its result, ``rounds`` times
-    (each round's squares driven on the previous round's robot file); the [odometry] found:
+    (each round's straight run, ``straight_runs`` times, and squares driven on the previous
+    round's robot file); the [odometry] found:
     "umbmark" (distance and UMBmark's least-squares fit, the last round), "bf" (Borenstein and
     Feng's formulas on the first round's runs), "fused" (the last round's with the gyro's over
     its squares, if ``gyro``). ``details``, if given, receives per round the runs, the
@@ -125,17 +131,22 @@ def calibrated(robot: str, changes: Mapping[str, Any], seed: int, *, length: flo
     rng = np.random.default_rng(seed)
     done: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        current = calibrate_distance(robot, changes, rng, Path(tmp, "distance"), length, tape)
+        current = robot
         for r in range(rounds):
+            # each round's straight run on the last round's ratio: with wheels up to 2 % apart
+            # the first one curves by 0.45 rad over 5 m, and the chord's arc correction
+            # (distance.arc_length) leaves the scale up to 0.14 % off; on a ratio within 0.05 %
+            # the run is straight to 0.01 rad
+            current = str(calibrate_distance(current, changes, rng, Path(tmp, f"distance{r}"),
+                                             length, tape, straight_runs))
             work = Path(tmp, f"umbmark{r}")
-            final, estimates = calibrate_umbmark(str(current), changes, rng, work, side, runs,
-                                                 tape)
+            final, estimates = calibrate_umbmark(current, changes, rng, work, side, runs, tape)
             side_, runs_ = umbmark.read_runs(work / "measured.toml")
             before = umbmark.odometry_of(params.load(current))
             done.append({"runs": runs_, "before": before, "gyro": estimates,
                          "fit": umbmark.fit_runs(side_, runs_, before),
                          "bf": borenstein.fit_runs(side_, runs_, before)})
-            current = final
+            current = str(final)
     odo = done[-1]["fit"]["odometry"]
     out = {"umbmark": odo, "bf": done[0]["bf"]["odometry"]}
     if gyro:

@@ -2,16 +2,16 @@
 
 ``library(real)`` compiles every unit the folder holds (``sbtwr_controller.c`` and, beside it,
 ``sbtwr_estimator.c``, ``sbtwr_model.c``, ``sbtwr_sensors.c``, ``sbtwr_motors.c``,
-``sbtwr_drive.c``) into one shared library, float or double (``-DSBTWR_DOUBLE``), cached by
-content hash (``sbtwr.core.cbuild``), and returns a ``CLibrary``:
+``sbtwr_drive.c``, ``sbtwr_track.c``) into one shared library, float or double
+(``-DSBTWR_DOUBLE``), cached by content hash (``sbtwr.core.cbuild``), and returns a ``CLibrary``:
 
 * ``.controller(name)`` binds one controller ("smc", "fbfn", ...) and ``.estimator(name)`` one
   estimator ("ekf", "cf") from the API manifest ``sbtwr_c.json``; their state structs are
   mirrored as ctypes Structures and checked against the compiler's ``sizeof``/``offsetof`` (a
   tiny shim compiled with the library), so a layout mismatch fails loudly;
-* ``.function(name)`` binds one flat function of the model, sensor, motor or drive units
-  ("dynamics", "sensors", "wheel_rates", "output_stage", ...) with the sizes the manifest
-  gives.
+* ``.function(name)`` binds one flat function of the model, sensor, motor, drive or track
+  units ("dynamics", "sensors", "wheel_rates", "output_stage", "track", ...) with the sizes
+  the manifest gives.
 
 Arrays cross the boundary as ``sbtwr_real`` (float32 or float64); inputs are rounded to that
 type on the way in, outputs returned as float64 numpy arrays.
@@ -40,6 +40,7 @@ UNITS = {
     "sensors": ("sbtwr_sensors.h", "sbtwr_sensors.c", ("sensors",)),
     "motors": ("sbtwr_motors.h", "sbtwr_motors.c", ("motors",)),
     "drive": ("sbtwr_drive.h", "sbtwr_drive.c", ("drive",)),
+    "track": ("sbtwr_track.h", "sbtwr_track.c", ("track",)),
 }
 #: The header every unit includes (sbtwr_real, the status codes, the layouts, the helpers).
 COMMON = "sbtwr_common.h"
@@ -326,6 +327,7 @@ class CEstimator(_Bound):
         sp = ctypes.POINTER(self.struct_type)
         self._init = self._fn(spec["init"], [arr, arr, arr, sp])
         self._set_params = self._fn(spec["set_params"], [arr, sp])
+        self._set_config = self._fn(spec["set_config"], [arr, sp])
         self._step = self._fn(spec["step"], [sp, arr, arr, arr, arr, ctypes.c_uint32, arr])
         est = getattr(lib.cdll, lib.symbol(spec["estimate"]))
         est.argtypes, est.restype = [sp], arr
@@ -343,6 +345,10 @@ class CEstimator(_Bound):
 
     def set_params(self, state: EstState, params: Any) -> int:
         return int(self._set_params(self._array(params, self.lib.api["n_params"], "params"),
+                                    ctypes.byref(state.struct)))
+
+    def set_config(self, state: EstState, config: Any) -> int:
+        return int(self._set_config(self._array(config, self.n_config, "config"),
                                     ctypes.byref(state.struct)))
 
     def valid_mask(self, imu: bool = False, encoders: bool = False, **groups: bool) -> int:

@@ -45,6 +45,7 @@ SPIKE_RATIO = 1.5
 MAX_NOTED = 3
 
 new_figure, file_figure, save = style.new_figure, style.file_figure, style.save
+finish_figure = style.finish_figure
 
 
 # -- helpers shared by the figures ------------------------------------------------------------
@@ -71,13 +72,12 @@ def _estimate(res: Result, name: str) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def events(a: Axes, res: Result, label: bool = True) -> None:
-    """Plant events (a payload step, ...) as dotted vertical lines, labelled."""
+    """Plant events (a payload step, ...) as dotted vertical lines, labelled beside the line
+    where the label crosses no curve (placed by ``finish_figure``: ``style.place_events``)."""
     for t, what in res.info.events:
         a.axvline(t, color="0.3", lw=0.9, ls=":", zorder=1)
         if label:
-            a.annotate(f"plant change: {what}", (t, 1.0), xycoords=("data", "axes fraction"),
-                       xytext=(3, -3), textcoords="offset points", va="top", ha="left",
-                       fontsize=7, color="0.3", rotation=90)
+            style.event_label(a, t, f"plant change: {what}")
 
 
 def _excursions(t: np.ndarray, y: np.ndarray, lo: float, hi: float) -> list[tuple[float, float]]:
@@ -125,20 +125,6 @@ def clip_spike(a: Axes, t: np.ndarray, ys: Sequence[np.ndarray], labels: Sequenc
             notes.append(f"(and {len(found) - MAX_NOTED} smaller)")
     a._sbtwr_note = "off scale: " + "; ".join(notes)  # type: ignore[attr-defined]
     return True
-
-
-def finish_figure(fig: Figure, title: str | None = None) -> Figure:
-    """The figure's title wrapped to its width, then every legend and note placed where it
-    covers no data (``style.place_legends``, ``style.note``)."""
-    if title is not None:
-        fig.suptitle(style.wrap_title(fig, title))
-    style.wrap_titles(fig)
-    style.place_legends(fig)
-    for a in fig.axes:
-        text = getattr(a, "_sbtwr_note", None)
-        if text:
-            style.note(a, style.wrap_note(a, text))
-    return fig
 
 
 def _finish(a: Axes, xlabel: str | None, ylabel: str, title: str, legend: bool = True) -> None:
@@ -421,7 +407,7 @@ def _rule_lines(a: Axes, t: np.ndarray, data: np.ndarray, cmap: str = "viridis")
     n = data.shape[1]
     colours = mpl.colormaps[cmap](np.linspace(0, 1, max(n, 2)))
     for k in range(n):
-        a.plot(t, data[:, k], color=colours[k], lw=0.8)
+        style.plot(a, t, data[:, k], color=colours[k], lw=0.8)
     sm = mpl.cm.ScalarMappable(cmap=cmap, norm=mpl.colors.Normalize(0, n - 1))
     a.figure.colorbar(sm, ax=a, label="rule", pad=0.01, aspect=30)
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..control import controllers
 from ..core import layout
-from ..core.errors import InputError, describe, one_line
+from ..core.errors import InputError, combined, describe, one_line
 from ..core.schema import (
     Loc,
     path_kind,
@@ -195,12 +195,13 @@ def _param_set(loc: Loc, spec_: str) -> ParameterSet:
     where = file_of(loc.source) if loc.source else None  # the file, without its line
     if not path.is_absolute() and where and path_kind(where) == "file":
         path = Path(where).parent / path
-    if path_kind(path) is None and path_kind(motor_tables.ROBOT_DIR / f"{spec_}.toml") == "file":
+    if path_kind(path) != "file" and path_kind(motor_tables.ROBOT_DIR / f"{spec_}.toml") == "file":
         path = Path(spec_)  # a bundled robot's name (runtime/robot/robots/)
     try:
         return params.load(path)
-    except ParameterError as err:
-        raise ScenarioError(describe(loc.source, loc.field, spec_, str(err))) from None
+    except ParameterError as err:  # each of the file's problems on its own line
+        raise combined([ScenarioError(describe(loc.source, loc.field, spec_, str(e)))
+                        for e in getattr(err, "errors", [err])]) from None
 
 
 def _drive(ct: Mapping[str, Any], pl: Mapping[str, Any], plant: ParameterSet,

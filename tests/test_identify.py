@@ -253,6 +253,8 @@ def test_excite_writes_a_scenario_that_runs_and_expects_intervals(simulated, cap
     code, text, err = run(capsys, "excite", "--robot", simulated["prior"], "--out", out,
                           "--duration", "12", "--json")
     assert code == 0, err
+    lines = err.splitlines()  # progress: one line per candidate, under sbtwr's prefix
+    assert lines and all(ln.startswith("sbtwr: excite: candidate ") for ln in lines), err
     design = json.loads(text)
     sc = sbtwr.load_scenario(out / "excite.toml")
     assert sc.reference.shape == "multisine" and sc.sensors.log

@@ -10,7 +10,6 @@ convergence run (minutes); its figure and study code are drawn by tests/test_fig
 
 from __future__ import annotations
 
-import re
 import subprocess
 import sys
 import textwrap
@@ -43,9 +42,6 @@ COMMANDS = {
 PIL = {"pil": ["pil", "--scenario", "hobby_circle_sensors", "--duration", "0.5", "--out",
                "o_pil"]}
 
-#: sbtwr's own lines on stderr without the "sbtwr: " prefix, per command: excite's progress
-#: (one line per candidate experiment, printed even with --quiet: left to its owner).
-OWN = {"excite": re.compile(r"candidate \d+/\d+: ")}
 
 #: The tiny inputs the commands read (written into the scratch folder first).
 INPUTS = {
@@ -117,9 +113,7 @@ def _run(tmp_path, commands: dict) -> dict[str, list[str]]:
             sections.setdefault(current, []).append(line)
     assert proc.returncode == 0 and set(sections) >= set(commands), proc.stderr[-3000:]
     for name, lines in sections.items():
-        own = OWN.get(name)
-        foreign = [ln for ln in lines if ln.strip() and not ln.startswith("sbtwr: ")
-                   and not (own and own.match(ln))]
+        foreign = [ln for ln in lines if ln.strip() and not ln.startswith("sbtwr: ")]
         assert foreign == [], (name, foreign)
         assert not [ln for ln in lines if "Warning" in ln], (name, lines)
     return sections

@@ -64,8 +64,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
 def cmd_excite(args: argparse.Namespace) -> int:
     from . import excite
 
-    design = excite.design(args.robot, args.out, duration=args.duration,
-                           say=lambda *a: print(*a, file=sys.stderr))
+    def say(line: str) -> None:  # progress: stderr, sbtwr's prefix, silent with --quiet
+        if not args.quiet:
+            print(f"sbtwr: excite: {line}", file=sys.stderr)
+
+    design = excite.design(args.robot, args.out, duration=args.duration, say=say)
     if args.json:
         _dump(design)
         return 0

@@ -19,6 +19,7 @@ try:  # Ctrl-C while the command starts: the one line and status 130, no traceba
     from .commands.options import Opt, Parser, checked, scenario_help
     from .commands.output import shown_paths
     from .commands.table import commands
+    from .core import interrupts
     from .core.errors import EXIT, MAX_ERRORS, Error, library_warnings, one_line
 except KeyboardInterrupt:
     print("sbtwr: interrupted", file=sys.stderr)
@@ -93,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if default and main_thread:
             signal.signal(signal.SIGINT, signal.default_int_handler)
-    return _dispatch(args)
+    with interrupts.installed():  # a Ctrl-C that CasADi swallows is delivered again
+        return _dispatch(args)
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -128,6 +130,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         print(f"sbtwr: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        interrupts.taken()
         print("sbtwr: interrupted", file=sys.stderr)
         return EXIT["interrupted"]
     except Exception:

@@ -56,7 +56,7 @@ import casadi as ca
 import numpy as np
 
 from ..control.controllers import Controller
-from ..core import artifacts, cbuild, layout
+from ..core import artifacts, cbuild, interrupts, layout
 from ..estimation import estimators
 from ..estimation.sensors import SensorSpec, count_resolution
 from . import track_stage
@@ -109,8 +109,9 @@ def interruptible() -> Iterator[Callable[[], None]]:
     Inside, SIGINT only sets a flag: a compiled or CasADi call in progress is not broken into
     (CasADi's VM swallowed the KeyboardInterrupt raised inside its calls: measured, Ctrl-C
     ignored for a whole run), and the check runs between chunks. The flag is installed only in
-    the main thread over Python's default handler; a caller with its own SIGINT handling (or a
-    worker thread) keeps it, and the check then does nothing.
+    the main thread over a handler that raises (Python's, or the command's:
+    ``core/interrupts.py``); a caller with its own SIGINT handling (or a worker thread) keeps
+    it, and the check then does nothing.
     """
     got: list[int] = []
 
@@ -119,7 +120,7 @@ def interruptible() -> Iterator[Callable[[], None]]:
             raise KeyboardInterrupt
 
     if (threading.current_thread() is not threading.main_thread()
-            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+            or not interrupts.is_default(signal.getsignal(signal.SIGINT))):
         yield lambda: None
         return
     old = signal.signal(signal.SIGINT, lambda sig, frame: got.append(sig))

@@ -87,7 +87,7 @@ def test_lqr_gains_are_control_lqr_on_the_linearisation_and_stabilise_it():
     Q = np.diag([g[f"q_{z}"] for z in BALANCE])
     K, _, _ = control.lqr(sub.A, sub.B, Q, g["r_tau"] * np.eye(2))
     got = np.array([[g[f"K_{u}_{z}"] for z in BALANCE] for u in ("tau_r", "tau_l")])
-    np.testing.assert_allclose(got, K, rtol=1e-12)
+    np.testing.assert_array_equal(got, K)  # control.lqr's computation, call for call
     assert max(np.linalg.eigvals(sub.A - sub.B @ got).real) < -1.0
     # designed on the controller's model: another body mass gives other gains
     p = sbtwr.load_parameters({**sbtwr.load_parameters().as_dict(), "Mb": 35.0}).vector()

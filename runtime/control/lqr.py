@@ -1,6 +1,6 @@
-"""A plain LQR baseline, controller kind ``lqr``: balance and speed/yaw by ``control.lqr`` on
-the derived model linearised at the upright at rest, under the same kinematic outer loop as
-the paper's controllers.
+"""A plain LQR baseline, controller kind ``lqr``: balance and speed/yaw by an LQR design on the
+derived model linearised at the upright at rest, under the same kinematic outer loop as the
+paper's controllers.
 
     outer loop   e = (11), [v_c, omega_c] = [phi2, phi3]     the generated ``kinematic``
                  function: the law ``smc`` and ``fbfn`` implement (derive/control/kinematic.py)
@@ -9,7 +9,11 @@ the paper's controllers.
 
 A_z, B_z: the rows and columns of ``sbtwr.linearize`` (the derived Jacobians) for z at v = 0,
 omega = 0 with the controller's model parameters; Q = diag(q_alpha, q_omega_alpha, q_v,
-q_omega), R = r_tau I. The upright at any constant v, omega holds with zero torque, so the
+q_omega), R = r_tau I; K = R^-1 B_z^T X with X the stabilising solution of the continuous
+algebraic Riccati equation (``scipy.linalg.solve_continuous_are``): what ``control.lqr``
+computes without slycot, call for call, without importing python-control (with its
+matplotlib and scipy.signal: a second of start-up; tests/test_bench_baselines.py checks the
+two are equal). The upright at any constant v, omega holds with zero torque, so the
 command z_c needs no feedforward torque. What it deliberately lacks (it is the baseline): no
 feedforward of the reference's acceleration (phi2_dot: the tilt a speed change needs), no
 integral action (friction leaves a speed error that the outer loop's k1 e1 must absorb), one
@@ -65,7 +69,7 @@ def gain_records() -> tuple[dict[str, Any], ...]:
         _gain("r_tau", 0.04, "1/(N m)^2", bryson + ", 5 N m per wheel"),
     )
     units = {"alpha": "N m/rad", "omega_alpha": "N m s/rad", "v": "N s", "omega": "N m s/rad"}
-    k = tuple(_gain(f"K_{u}_{z}", 0.0, units[z], "control.lqr of the weights",
+    k = tuple(_gain(f"K_{u}_{z}", 0.0, units[z], "LQR of the weights (design)",
                     positive=False, derived=True)
               for u in layout.inputs().names for z in STATES)
     return shared + weights + k
@@ -86,15 +90,17 @@ def spec() -> dict[str, Any]:
 
 
 def design(values: Mapping[str, float], p: np.ndarray) -> dict[str, float]:
-    """K (named ``K_<input>_<state>``) by ``control.lqr`` on the balance and speed/yaw
-    subsystem of the derived model at rest with parameters ``p``."""
-    import control
-
+    """K (named ``K_<input>_<state>``) of the LQR of the balance and speed/yaw subsystem of
+    the derived model at rest with parameters ``p``: the continuous Riccati equation's
+    stabilising X, K = R^-1 B^T X (as ``control.lqr``: the module's docstring)."""
+    from scipy.linalg import solve_continuous_are
 
     lin = linearize(0.0, 0.0, p, states=STATES)
+    A, B = np.array(lin.A, ndmin=2), np.array(lin.B, ndmin=2)
     Q = np.diag([values[f"q_{z}"] for z in STATES])
-    R = values["r_tau"] * np.eye(lin.B.shape[1])
-    K, _, _ = control.lqr(lin.A, lin.B, Q, R)
+    R = values["r_tau"] * np.eye(B.shape[1])
+    X = solve_continuous_are(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ X)
     return dict(zip(_k_names(), map(float, np.asarray(K).ravel()), strict=True))
 
 

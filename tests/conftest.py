@@ -106,11 +106,22 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         config.hook.pytest_deselected(items=dropped)
         items[:] = keep
         config.stash[QUICK_LEFT] = left
+        if hasattr(config, "workeroutput"):  # an xdist worker: its controller prints the list
+            config.workeroutput["quick_left"] = left
     items.sort(key=lambda item: not (item.get_closest_marker("slow")
                                      or item.get_closest_marker("xdist_group")))
 
 
 QUICK_LEFT = pytest.StashKey[dict]()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error) -> None:
+    """xdist's controller collects nothing itself: it takes ``--quick``'s list of what it left
+    out from a worker (each worker collects, and leaves out, the same tests)."""
+    left = getattr(node, "workeroutput", {}).get("quick_left")
+    if left is not None:
+        node.config.stash[QUICK_LEFT] = left
 
 
 def pytest_runtest_setup(item: pytest.Item) -> None:

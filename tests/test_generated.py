@@ -9,13 +9,20 @@ there, opens for writing are recorded everywhere). From that one run: the output
 byte-identical to the committed generated/, no program other than Python itself was started,
 nothing was opened for writing outside the output directory (bytecode caches aside), and every
 file of the project the derivation read is hashed in MANIFEST.json.
+
+The traced run's output and trace are kept in the build cache under ``derivation_key``: a
+second ``make test`` with nothing changed that the derivation depends on checks the same
+result without deriving again (``SBTWR_TEST_NO_CACHE=1`` derives anyway; a fresh machine, as
+CI's, always derives).
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -24,6 +31,7 @@ from pathlib import Path
 
 import pytest
 from sbtwr.core.artifacts import generated_dir
+from sbtwr.core.cache import cache_dir, new_tmp_dir, publish, sha256
 
 ROOT = Path(__file__).resolve().parent.parent
 HOOK = Path(__file__).resolve().parent / "trace_hook"
@@ -70,9 +78,48 @@ def derivation(tmp_path_factory) -> Derivation:
                            *BUILD_TOOLS],
                           capture_output=True, text=True, check=True).stdout.strip()
     out = base / "generated"
+    entry = cache_dir() / "test-derivations" / derivation_key(ROOT)[:24]
+    if (entry / "trace.json").is_file() and not os.environ.get("SBTWR_TEST_NO_CACHE"):
+        shutil.copytree(entry / "generated", out)
+        cached = json.loads((entry / "trace.json").read_text())
+        return Derivation(out, _rebased(cached["trace"], cached["base"], str(base)), path)
     # PYTHONHASHSEED is unset: derive must pin it itself (it re-executes; the hook follows).
     records, _ = _trace(base, [sys.executable, "-m", "derive", "--out", str(out)], path)
+    tmp = new_tmp_dir()
+    shutil.copytree(out, tmp / "generated")
+    (tmp / "trace.json").write_text(json.dumps({"base": str(base), "trace": records}))
+    publish(tmp, entry)
     return Derivation(out, records, path)
+
+
+def derivation_key(root: Path) -> str:
+    """What the traced derivation's result depends on: every file (name and bytes) under the
+    folders its inputs live in (MANIFEST.json's: derive/ and templates/; a file added there
+    counts, read or not), this harness, the interpreter and every installed distribution's
+    version (the Python installation is all it reads besides, as the trace shows). A cached
+    result is the one a run would give again: the derivation is deterministic (its output is
+    compared byte for byte with the committed one, which was written by another run)."""
+    inputs = json.loads((root / "generated" / "MANIFEST.json").read_text())["data"]["inputs"]
+    tops = sorted({"derive", "templates"} | {rel.split("/")[0] for rel in inputs})
+    files = [p for top in tops for p in sorted((root / top).rglob("*"))
+             if p.is_file() and "__pycache__" not in p.parts]
+    harness = [Path(__file__), PATH_WITHOUT_TOOLS, *sorted(HOOK.glob("*.py"))]
+    dists = sorted(f"{d.metadata['Name']}=={d.version}" for d in importlib.metadata.distributions())
+    return sha256("test-derivation-v1", sys.version, "\n".join(dists), *[
+        part for p in files + harness
+        for part in (p.relative_to(root).as_posix() if p.is_relative_to(root) else p.name,
+                     p.read_bytes())])
+
+
+def _rebased(records: list[dict], old: str, new: str) -> list[dict]:
+    """A cached trace's records with the paths under the old run's folder moved to ``new``."""
+    def move(value):
+        if isinstance(value, list):
+            return [move(v) for v in value]
+        return new + value[len(old):] if isinstance(value, str) and value.startswith(old) \
+            else value
+
+    return [{k: move(v) for k, v in rec.items()} for rec in records]
 
 
 def _tree(root: Path) -> dict[str, bytes]:
@@ -232,3 +279,31 @@ def test_if_stale_detects_changes(derivation):
         assert not fresh and "equations.md" in why
     finally:
         victim.write_bytes(original)
+
+
+def test_the_derivation_key_sees_every_file_of_the_input_folders(tmp_path):
+    """The cached derivation is used only while nothing it depends on changed: an edit, a new
+    file (read or not) or a rename in derive/ or templates/ changes the key; a file elsewhere
+    (a test, the README, runtime/) and a bytecode cache do not."""
+    root = tmp_path / "p"
+    (root / "generated").mkdir(parents=True)
+    (root / "generated" / "MANIFEST.json").write_text(json.dumps(
+        {"data": {"inputs": {"derive/a.py": "0", "templates/c/t.j2": "0"}}}))
+    for rel in ("derive/a.py", "templates/c/t.j2", "runtime/r.py", "README.md"):
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text(rel)
+    key = derivation_key(root)
+    assert derivation_key(root) == key
+    (root / "runtime" / "r.py").write_text("edited")
+    (root / "README.md").write_text("edited")
+    (root / "derive" / "__pycache__").mkdir()
+    (root / "derive" / "__pycache__" / "a.cpython-311.pyc").write_bytes(b"\0")
+    assert derivation_key(root) == key
+    keys = {key}
+    for change in (lambda: (root / "derive" / "a.py").write_text("edited"),
+                   lambda: (root / "templates" / "c" / "new.j2").write_text(""),
+                   lambda: (root / "templates" / "c" / "new.j2").rename(
+                       root / "templates" / "c" / "other.j2")):
+        change()
+        keys.add(derivation_key(root))
+    assert len(keys) == 4

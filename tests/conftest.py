@@ -199,18 +199,57 @@ def _once_per_session(tmp_path_factory, worker_id: str, name: str, compute):
         return value
 
 
+def derive_key() -> str:
+    """What a symbolic result of ``sbtwr.derive`` depends on: every file (name and bytes) of
+    derive/ (the package reads nothing else of the project: tests/test_generated.py), the
+    interpreter and SymPy's version."""
+    import sympy
+
+    from sbtwr.core.cache import sha256
+
+    files = [p for p in sorted((ROOT / "derive").rglob("*"))
+             if p.is_file() and "__pycache__" not in p.parts]
+    return sha256("test-symbolic-v1", sys.version, sympy.__version__,
+                  *[part for p in files for part in (p.relative_to(ROOT).as_posix(),
+                                                     p.read_bytes())])
+
+
+def derived(tmp_path_factory, worker_id: str, name: str, compute):
+    """``compute()`` (a derivation: SymPy, seconds) once per session and, across sessions,
+    from the build cache while ``derive_key`` is unchanged (``SBTWR_TEST_NO_CACHE=1``: not)."""
+    import os
+
+    from sbtwr.core.cache import cache_dir
+
+    if os.environ.get("SBTWR_TEST_NO_CACHE"):
+        return _once_per_session(tmp_path_factory, worker_id, name, compute)
+    path = cache_dir() / "test-symbolic" / f"{name}-{derive_key()[:24]}.pickle"
+
+    def cached():
+        if path.is_file():
+            return pickle.loads(path.read_bytes())
+        value = compute()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_bytes(pickle.dumps(value))
+        os.replace(tmp, path)
+        return value
+
+    return _once_per_session(tmp_path_factory, worker_id, name, cached)
+
+
 @pytest.fixture(scope="session")
 def mech(tmp_path_factory, worker_id):
     from sbtwr.derive.model.mechanics import derive_lagrange
 
-    return _once_per_session(tmp_path_factory, worker_id, "mech", derive_lagrange)
+    return derived(tmp_path_factory, worker_id, "mech", derive_lagrange)
 
 
 @pytest.fixture(scope="session")
 def model(mech, tmp_path_factory, worker_id):
     from sbtwr.derive.model.forms import build_model
 
-    return _once_per_session(tmp_path_factory, worker_id, "model", lambda: build_model(mech))
+    return derived(tmp_path_factory, worker_id, "model", lambda: build_model(mech))
 
 
 @pytest.fixture(scope="session")

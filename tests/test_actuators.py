@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
-from conftest import ProgramEvaluator, random_states
+from conftest import ProgramEvaluator, derived, random_states
 from sbtwr.core import artifacts
 from sbtwr.derive.audit.engine import is_zero_symbolic
 from sbtwr.derive.model import actuators as act
@@ -33,15 +33,17 @@ pytestmark = pytest.mark.xdist_group("actuators")  # one worker derives the moto
 
 
 @pytest.fixture(scope="module")
-def motor_model(mech):
-    return act.derive_motor_model(mech)
+def motor_model(mech, tmp_path_factory, worker_id):
+    return derived(tmp_path_factory, worker_id, "motor_model",
+                   lambda: act.derive_motor_model(mech))
 
 
 @pytest.fixture(scope="module")
-def rotor_model(motor_model):
+def rotor_model(motor_model, tmp_path_factory, worker_id):
     from sbtwr.derive.model.forms import build_model
 
-    return build_model(act.rotor_mechanics(motor_model), groupings=False)
+    return derived(tmp_path_factory, worker_id, "rotor_model", lambda: build_model(
+        act.rotor_mechanics(motor_model), groupings=False))
 
 
 @pytest.fixture(scope="module")

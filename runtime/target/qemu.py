@@ -196,28 +196,44 @@ def _cached_object(source: Path, flags: Sequence[str]) -> tuple[Path, str]:
     The key hashes the *preprocessed* source, so every included header (local
     or system) is covered, together with the flags and the compiler identity.
     The entry holds ``obj.o`` and ``obj.su`` (``-fstack-usage`` is always on).
+    The compiler runs in the source's folder on its bare name, with include
+    folders inside it given relative to it: nothing of the object or the key
+    then depends on where that folder is, so the same sources written into a
+    fresh temporary folder (the tests, the bench) hit the cache (without
+    ``-g`` an object records no folder: only the file's name).
     """
     gcc = require(GCC)
     source = source.resolve()
     if not source.is_file():
         raise BuildError(f"source file not found: {source}")
-    pre = subprocess.run([gcc, *flags, "-E", str(source)], capture_output=True, check=False)
+    here = source.parent
+    flags = [_relative_include(f, here) for f in flags]
+    pre = subprocess.run([gcc, *flags, "-E", source.name], capture_output=True, check=False,
+                         cwd=here)
     if pre.returncode != 0:
         raise BuildError(f"preprocessing {source} failed:\n{pre.stderr.decode(errors='replace')}")
-    key = sha256("obj-v1", tool_identity(GCC), "\0".join(flags), str(source), pre.stdout)
+    key = sha256("obj-v2", tool_identity(GCC), "\0".join(flags), source.name, pre.stdout)
     entry = cache_dir() / "obj" / key[:2] / key
     if (entry / "obj.o").is_file():
         return entry, key
     tmp = new_tmp_dir()
     try:
         run_tool(
-            [gcc, *flags, "-fstack-usage", "-c", str(source), "-o", str(tmp / "obj.o")],
-            f"compiling {source}",
+            [gcc, *flags, "-fstack-usage", "-c", source.name, "-o", str(tmp / "obj.o")],
+            f"compiling {source}", cwd=here,
         )
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return publish(tmp, entry), key
+
+
+def _relative_include(flag: str, here: Path) -> str:
+    """``-I<dir>`` relative to ``here`` when ``dir`` is ``here`` or inside it; else as is."""
+    if not flag.startswith("-I"):
+        return flag
+    d = Path(flag[2:])
+    return f"-I{d.relative_to(here).as_posix() or '.'}" if d.is_relative_to(here) else flag
 
 
 def compile_object(

@@ -137,7 +137,7 @@ def save(fig: Figure, path: str | Path) -> list[Path]:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     written = []
-    with rc():
+    with rc(), _layout_kept(fig):
         for fmt in formats():
             out = path.with_suffix(f".{fmt}")
             if fmt == "png" and _own_png(fig):
@@ -153,6 +153,23 @@ def save(fig: Figure, path: str | Path) -> list[Path]:
 
         plt.close(fig)
     return written
+
+
+@contextmanager
+def _layout_kept(fig: Figure) -> Iterator[None]:
+    """A figure that ``finish_figure`` laid out is written in that layout: the one its legends,
+    notes and labels were placed in (a constrained layout run again as the file is drawn could
+    move the axes under them), and the file costs one draw, not two layout passes and a draw.
+    The figure keeps its layout engine after (a user may change it and draw again)."""
+    engine = fig.get_layout_engine()
+    if not getattr(fig, "_sbtwr_laid_out", False) or engine is None:
+        yield
+        return
+    fig.set_layout_engine("none")
+    try:
+        yield
+    finally:
+        fig.set_layout_engine(engine)
 
 
 def _own_png(fig: Figure) -> bool:
@@ -173,7 +190,10 @@ def finish_figure(fig: Figure, title: str | None = None) -> Figure:
         fig.suptitle(wrap_title(fig, title))
     wrap_titles(fig)
     fig.draw_without_rendering()  # the one layout pass
+    limits = [(a.get_xlim(), a.get_ylim()) for a in fig.axes]
     place_events(fig)  # first: it may give an axes headroom, which moves its data
+    # headroom changes the tick labels, so the layout: then the file's own draw lays it out
+    current = limits == [(a.get_xlim(), a.get_ylim()) for a in fig.axes]
     relaid = place_legends(fig, drawn=True, passes=1)
     notes = {}
     for a in fig.axes:
@@ -182,13 +202,15 @@ def finish_figure(fig: Figure, title: str | None = None) -> Figure:
             notes[a] = note(a, wrap_note(a, text), drawn=True)
             relaid |= notes[a] is a.title
     if relaid:
-        place_legends(fig)
+        current = not place_legends(fig)  # laid out again (events included) unless stale
         renderer = fig._get_renderer()
         for a, t in notes.items():  # a note inside that the new layout put over data
             if t is not a.title and covered(t.get_window_extent(renderer), vertices(a)):
                 t.remove()
                 if note(a, t.get_text(), drawn=True) is a.title:
                     fig.draw_without_rendering()
+                    current = True
+    fig._sbtwr_laid_out = current  # type: ignore[attr-defined]  # see _layout_kept
     return fig
 
 

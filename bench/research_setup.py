@@ -65,15 +65,23 @@ class Research:
 def research() -> Research:
     """Derive (SymPy) and lambdify once per process."""
     t0 = time.perf_counter()
+    from sbtwr.derive.model.forms import build_model
+    from sbtwr.derive.model.mechanics import derive_lagrange
+
+    return research_of(build_model(derive_lagrange()), t0)
+
+
+def research_of(model: object, t0: float | None = None) -> Research:
+    """``research()`` from a model derived already (``build_model(derive_lagrange())``, e.g.
+    the tests' session model): the controller derived, inlined and all lambdified; ``t0``
+    [perf_counter s] is when the derivation began (None: now)."""
+    t0 = time.perf_counter() if t0 is None else t0
     import sympy as sp
     from sbtwr.derive.control.kinematic import derive_kinematic
     from sbtwr.derive.control.laws import controller_program
     from sbtwr.derive.control.sliding import derive_sliding
     from sbtwr.derive.model import symbols as s
-    from sbtwr.derive.model.forms import build_model
-    from sbtwr.derive.model.mechanics import derive_lagrange
 
-    model = build_model(derive_lagrange())
     prog = controller_program(model, derive_kinematic(), derive_sliding(model))
     u_expr, _diag = prog.inlined()
     t1 = time.perf_counter()

@@ -204,7 +204,6 @@ def derive_key() -> str:
     derive/ (the package reads nothing else of the project: tests/test_generated.py), the
     interpreter and SymPy's version."""
     import sympy
-
     from sbtwr.core.cache import sha256
 
     files = [p for p in sorted((ROOT / "derive").rglob("*"))

@@ -14,7 +14,7 @@ from sbtwr.run import run_scenario
 from sbtwr.scenario import scenarios
 
 from bench import pycontrol, scipy_script
-from bench.research_setup import problem, research
+from bench.research_setup import problem, research_of
 
 STEPS = 2000  # 2 s at 1 kHz
 
@@ -29,6 +29,13 @@ def x_ours() -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
+def research(model):
+    """The research script's lambdified model and controller, from the session's model (the
+    bench's ``research()`` derives its own: the same ``build_model(derive_lagrange())``)."""
+    return research_of(model)
+
+
+@pytest.fixture(scope="module")
 def short():
     return problem().shortened(STEPS)
 
@@ -38,17 +45,17 @@ def test_problem_is_runtime_scenario(short, x_ours) -> None:
     np.testing.assert_array_equal(short.x0, x_ours[0])
 
 
-def test_python_rk4_loop_agrees(short, x_ours) -> None:
-    x = scipy_script.simulate_zoh_rk4(research(), short)
+def test_python_rk4_loop_agrees(short, x_ours, research) -> None:
+    x = scipy_script.simulate_zoh_rk4(research, short)
     assert np.max(np.abs(x - x_ours)) < 1e-9
 
 
-def test_python_control_agrees(short, x_ours) -> None:
-    x = pycontrol.simulate(pycontrol.closed_loop(research(), short), short)
+def test_python_control_agrees(short, x_ours, research) -> None:
+    x = pycontrol.simulate(pycontrol.closed_loop(research, short), short)
     assert x.shape == x_ours.shape
     assert np.max(np.abs(x - x_ours)) < 1e-9
 
 
-def test_solve_ivp_zoh_close(short, x_ours) -> None:
-    x, _ = scipy_script.simulate_zoh_ivp(research(), short)
+def test_solve_ivp_zoh_close(short, x_ours, research) -> None:
+    x, _ = scipy_script.simulate_zoh_ivp(research, short)
     assert np.max(np.abs(x - x_ours)) < 1e-6

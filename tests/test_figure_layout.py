@@ -308,20 +308,21 @@ def test_results_page_shows_every_image_unclipped(tmp_path, runs):
     browser = tools.first("chromium", "chromium-browser", "google-chrome", "chrome")
     common = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
               "--window-size=1100,1600", "--virtual-time-budget=10000"]
-    proc = subprocess.run([*common, "--dump-dom", (out / "probe.html").as_uri()],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    found = proc.stdout.split('data-checked="', 1)[1].split('"', 1)[0]
-    count, _, bad = found.partition(";")
-    assert int(count) >= 6 and bad == "", found
     from PIL import Image
 
     for width in (1100, 640):  # a wide window and a narrow one: the images scale down
         shot = tmp_path / f"page{width}.png"
+        # the wide window's launch also dumps the probe's findings (the probe only writes an
+        # attribute: the page looks the same); the narrow one shows the page as users get it
+        page = out / ("probe.html" if width == 1100 else "index.html")
         proc = subprocess.run([*common, f"--window-size={width},1600", f"--screenshot={shot}",
-                               (out / "index.html").as_uri()],
+                               *(["--dump-dom"] if width == 1100 else []), page.as_uri()],
                               capture_output=True, text=True, timeout=120)
         assert proc.returncode == 0 and shot.is_file(), proc.stderr
+        if width == 1100:
+            found = proc.stdout.split('data-checked="', 1)[1].split('"', 1)[0]
+            count, _, bad = found.partition(";")
+            assert int(count) >= 6 and bad == "", found
         with Image.open(shot) as im:
             pixels = np.asarray(im.convert("L"), dtype=int)
         assert pixels.shape[1] == width

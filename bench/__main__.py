@@ -40,6 +40,7 @@ from . import (
     scaling,
     step_cost,
     throughput,
+    waits,
 )
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -340,7 +341,7 @@ def sections(quick: bool) -> dict[str, Any]:
             "derivation": derivation_section, "scaling": scaling_section,
             "embedded": embedded_section, "float-adaptation": float_adaptation.section,
             "identify": identify.section, "pil": pil.section, "pil-rate": pil_rate.section,
-            "calibration": calibration.section}
+            "calibration": calibration.section, "waits": waits.section}
 
 
 def main(argv: list[str] | None = None) -> int:

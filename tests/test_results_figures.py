@@ -292,3 +292,31 @@ def test_the_comparison_covers_every_bundled_scenario():
     st = study.load("compare", study.compare_spec())
     assert set(st["scenarios"]) == set(sbtwr.bundled_scenarios())
     assert [v.label for v in st["variants"]] == ["smc", "fbfn", "lqr"]
+
+
+def test_an_off_scale_note_names_only_what_the_final_limits_cut_off():
+    """clip_spike's note is written at the axes' final limits: headroom for an event label
+    (a raised upper limit) that brings an excursion back onto the axis drops it from the
+    note; a figure whose excursions are all shown again has no note."""
+    from sbtwr.results import style
+
+    t = np.linspace(0.0, 10.0, 2001)
+    y = np.sin(t)
+    y[:5] = 40.0  # the start-up spike, far off scale
+    y[20:25] = 1.8  # a smaller one, also in the first 2 % (the clip's settling time)
+    fig = style.file_figure((6, 3))
+    a = fig.add_subplot()
+    a.plot(t, y, label="tau_r")
+    assert plots.clip_spike(a, t, [y], ["tau_r"], "N m")
+    lo, hi = a.get_ylim()
+    assert hi < 1.8
+    both = a._sbtwr_note()
+    assert "= 40 N m at t = 0 s" in both and "= 1.8 N m at t = 0.1 s" in both, both
+    a.set_ylim(lo, 2.0)  # as an event label's headroom raises it
+    only = a._sbtwr_note()
+    assert "= 40 N m" in only and "1.8" not in only, only
+    a.set_ylim(lo, 50.0)
+    assert a._sbtwr_note() == ""
+    style.finish_figure(fig)
+    assert not [x for x in a.texts if x.get_text().startswith("off scale")]
+    assert not a.get_title().startswith("off scale")

@@ -116,15 +116,25 @@ def clip_spike(a: Axes, t: np.ndarray, ys: Sequence[np.ndarray], labels: Sequenc
     if not (np.isfinite(peak) and peak > SPIKE_RATIO * scale):
         return False
     a.set_ylim(lo, hi)
+    a._sbtwr_note = (  # type: ignore[attr-defined]
+        lambda: offscale_note(t, stacked, labels, unit, *a.get_ylim()))
+    return True
+
+
+def offscale_note(t: np.ndarray, ys: np.ndarray, labels: Sequence[str], unit: str, lo: float,
+                  hi: float) -> str:
+    """"off scale: ..." naming each excursion of the lines ``ys`` (k x n) outside [lo, hi]
+    (the largest ``MAX_NOTED`` per line: value and time), or "" if none is. ``clip_spike``
+    leaves it to be written at the axes' final limits: an event label's headroom (raised upper
+    limit) can bring an excursion back onto the axis."""
     notes = []
-    for y, name in zip(stacked, labels, strict=True):
+    for y, name in zip(ys, labels, strict=True):
         found = sorted(_excursions(t, y, lo, hi), key=lambda e: -abs(e[1]))
         shown = sorted(found[:MAX_NOTED])
         notes += [f"{style.symbol(name)} = {v:.3g} {unit} at t = {tk:.3g} s" for tk, v in shown]
         if len(found) > MAX_NOTED:
             notes.append(f"(and {len(found) - MAX_NOTED} smaller)")
-    a._sbtwr_note = "off scale: " + "; ".join(notes)  # type: ignore[attr-defined]
-    return True
+    return "off scale: " + "; ".join(notes) if notes else ""
 
 
 def _finish(a: Axes, xlabel: str | None, ylabel: str, title: str, legend: bool = True) -> None:

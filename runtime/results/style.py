@@ -182,7 +182,8 @@ def _own_png(fig: Figure) -> bool:
 
 def finish_figure(fig: Figure, title: str | None = None) -> Figure:
     """The figure's title wrapped to its width, then every legend and note (the text an axes
-    keeps as ``_sbtwr_note``, e.g. ``plots.clip_spike``'s) placed where it covers no data
+    keeps as ``_sbtwr_note``, or a function giving it at the axes' final limits, e.g.
+    ``plots.clip_spike``'s) placed where it covers no data
     (``place_legends``, ``note``), all from one layout pass; the figure is laid out again only
     when a legend or note went outside its axes (then every placement is checked again in the
     new layout). Drawn so, a summary figure costs 3 draws where it cost 6."""
@@ -198,6 +199,7 @@ def finish_figure(fig: Figure, title: str | None = None) -> Figure:
     notes = {}
     for a in fig.axes:
         text = getattr(a, "_sbtwr_note", None)
+        text = text() if callable(text) else text  # written at the final limits
         if text:
             notes[a] = note(a, wrap_note(a, text), drawn=True)
             relaid |= notes[a] is a.title

@@ -11,6 +11,15 @@ from sbtwr.core import interrupts
 from sbtwr.results import export
 
 
+@pytest.fixture(autouse=True)
+def _sigint_as_from_a_shell():
+    """Python's own SIGINT handler, as a command started from a shell has it (pytest started
+    in the background, or under nohup, inherits SIGINT ignored, and keeps it so)."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
 class _Swallowed:
     """An argument whose ``shape`` CasADi's SWIG layer reads while it picks an overload: the
     KeyboardInterrupt raised there (a SIGINT landing in that window) never reaches the caller."""

@@ -257,6 +257,14 @@ def _snapshot(folder) -> dict[str, bytes]:
 MOMENTS = (0.8, 1.6, 2.6, 4.0, 6.0)
 
 
+def _sigint_default() -> None:
+    """In the child before it runs: SIGINT as a command started from a shell has it (pytest
+    run in the background or under nohup passes SIGINT on ignored, and Python keeps it so)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 # Also without a C compiler (CI's Python-only pass): the loop in CasADi's VM checks for Ctrl-C
 # after every step (runtime/sim/loop.py, interruptible).
 def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_path, capsys):
@@ -281,7 +289,8 @@ def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_p
         proc = subprocess.Popen([sys.executable, "-m", "sbtwr", "simulate", "--scenario",
                                  "circle", "--duration", "20", "--out", str(out), "--quiet"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
-                                env={**os.environ, "PYTHONFAULTHANDLER": "1"})
+                                env={**os.environ, "PYTHONFAULTHANDLER": "1"},
+                                preexec_fn=_sigint_default)
         time.sleep(delay)
         sent = proc.poll() is None
         proc.send_signal(signal.SIGINT)

@@ -60,10 +60,12 @@ def inline_except(program, opaque: set[sp.Symbol]) -> list[sp.Matrix]:
     return [o.exprs.xreplace(env) for o in program.outs]
 
 
-def test_rotors_in_the_full_lagrangian_equal_the_separate_share(mech, motor_model):
+def test_rotors_in_the_full_lagrangian_equal_the_separate_share(mech, motor_model,
+                                                                tmp_path_factory, worker_id):
     """derive_lagrange(rotors) (all five bodies in one Lagrangian) = derive_lagrange() plus
     derive_rotors(): the cheap path the pipeline takes is the full derivation."""
-    full = derive_lagrange(Rotors(act.J_m, act.N_g, (act.tau_mr, act.tau_ml)))
+    full = derived(tmp_path_factory, worker_id, "mech_rotors", lambda: derive_lagrange(
+        Rotors(act.J_m, act.N_g, (act.tau_mr, act.tau_ml))))
     combined = motor_model.mech
     assert (full.mass - combined.mass).applyfunc(sp.expand) == sp.zeros(3, 3)
     assert (full.forcing - combined.forcing).applyfunc(sp.expand) == sp.zeros(3, 1)

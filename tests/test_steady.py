@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import derived
 from sbtwr.core import artifacts
 from sbtwr.derive.model import symbols as s
 from sbtwr.derive.model.steady import steady_relation
@@ -27,8 +28,8 @@ def test_steady_torques_hold_the_tilt(rng, p_table1):
         assert xdot[6] == pytest.approx(omd, rel=1e-9, abs=1e-9)
 
 
-def test_closed_form_and_slope(model, p_table1):
-    rel = steady_relation(model)
+def test_closed_form_and_slope(model, p_table1, tmp_path_factory, worker_id):
+    rel = derived(tmp_path_factory, worker_id, "steady_relation", lambda: steady_relation(model))
     steady = artifacts.function("steady")
     f = sp.lambdify((s.alpha, s.omega), rel.acceleration.xreplace(s.TABLE_I), "math")
     for alpha, om in ((0.1, 0.0), (-0.3, 1.2), (0.2, -0.7)):

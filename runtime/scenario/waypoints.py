@@ -33,13 +33,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from itertools import pairwise
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import BSpline, PPoly, make_interp_spline
-from scipy.ndimage import minimum_filter1d
 
 from ..core import layout
 from .trajectory import Reference, ReferenceSpecError
+
+if TYPE_CHECKING:
+    from scipy.interpolate import BSpline, PPoly
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
 _TABLE_PER_KNOT = 32  # arc-length table nodes per knot interval
@@ -70,6 +72,10 @@ def rest_to_rest(length: float, cruise: float, accel: float, tau: float,
                  cap: Callable[[np.ndarray], np.ndarray] | None = None) -> Motion:
     """The profile over ``length`` at most ``cruise`` (and ``cap(s)``), |acceleration| <=
     ``accel``, averaged over ``tau`` seconds. Units: length and speeds in m (or rad) and /s."""
+    # here, not at the top: scipy.interpolate is half a second of every command's start-up
+    from scipy.interpolate import PPoly
+    from scipy.ndimage import minimum_filter1d
+
     n = int(np.clip(np.ceil(length / min(0.005, cruise * tau / 40)), 200, 200_000))
     s = np.linspace(0.0, length, n + 1)
     ds = length / n
@@ -155,6 +161,8 @@ def spline_segment(points: np.ndarray, start_tangent: np.ndarray | None = None,
     """The quintic spline through ``points`` (m x 2, consecutive points distinct), periodic if
     ``closed``, else with a unit tangent and zero curvature at each end: the tangent given
     (cusps) or the direction of the end's chord."""
+    from scipy.interpolate import make_interp_spline  # as in rest_to_rest
+
     u = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
     zero = np.zeros(2)
 

@@ -11,9 +11,8 @@ as ours, so the states must agree to round-off.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control as ct
 import numpy as np
 from sbtwr.derive.model import symbols as s
 
@@ -24,9 +23,14 @@ TORQUE_NAMES = ["tau_r", "tau_l"]
 STATE_NAMES = list(s.STATE_NAMES)
 REF_NAMES = [f"ref_{n}" for n in s.REF_NAMES]
 
+if TYPE_CHECKING:
+    import control as ct
+
 
 def closed_loop(R: Research, pr: Problem) -> ct.InterconnectedSystem:
     """Plant (RK4 step, dt = 1 ms) and controller (static) interconnected by signal name."""
+    import control as ct  # here: it imports pyplot and scipy.signal (~1 s)
+
 
     def plant_update(t: float, x: np.ndarray, u: np.ndarray, params: dict) -> np.ndarray:
         return R.rk4(x, u, params["p"], DT)
@@ -47,12 +51,16 @@ def closed_loop(R: Research, pr: Problem) -> ct.InterconnectedSystem:
 
 def simulate(sys: ct.InterconnectedSystem, pr: Problem) -> np.ndarray:
     """input_output_response over the reference samples; the (n+1, 7) states at t_k."""
+    import control as ct  # here: it imports pyplot and scipy.signal (~1 s)
+
     resp = ct.input_output_response(sys, pr.t, pr.ref.T, pr.x0)
     return np.asarray(resp.states).T
 
 
 def run(repeats: int = 5) -> list[dict[str, Any]]:
     import time
+
+    import control as ct  # here: it imports pyplot and scipy.signal (~1 s)
 
     R, pr = research(), problem()
     t0 = time.perf_counter()

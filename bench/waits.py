@@ -8,6 +8,10 @@ so a loaded one is reported as such, not hidden.
 run gets a fresh ``SBTWR_CACHE`` (every C library compiled, as on a new machine), the second
 the same cache. The tests run as the Makefile runs them (``pytest -n <jobs> --dist loadgroup``,
 ``--quick`` for the quick loop) on the machine's own build cache (warm after one run).
+Everything runs with Python's default of writing bytecode caches; where the environment sets
+``PYTHONDONTWRITEBYTECODE`` (some sandboxes do: every process then compiles the project's
+modules and pytest rewrites every test module's asserts again, about 3 s of each worker's
+collection), the tests are timed that way too, reported beside, without a target.
 """
 
 from __future__ import annotations
@@ -61,19 +65,29 @@ def jobs() -> int:
     return min(4, os.cpu_count() or 2)
 
 
+#: The variable that stops Python writing bytecode caches.
+NO_BYTECODE = "PYTHONDONTWRITEBYTECODE"
+
+
 def measure(python: str = sys.executable) -> list[Wait]:
-    """The four waits of ``TARGETS``, in order."""
+    """The four waits of ``TARGETS``, in order, with bytecode caches written (Python's
+    default); then, if the environment sets ``NO_BYTECODE``, the tests again as it has it."""
     out = []
+    default = {k: v for k, v in os.environ.items() if k != NO_BYTECODE}
     with tempfile.TemporaryDirectory(prefix="sbtwr-waits-") as tmp:
-        env = {**os.environ, "SBTWR_CACHE": str(Path(tmp) / "cache")}
+        env = {**default, "SBTWR_CACHE": str(Path(tmp) / "cache")}
         for k, name in enumerate(list(TARGETS)[:2]):
             out.append(timed(name, [[python, "-m", "derive", "--if-stale"],
                                     [python, "-m", "sbtwr", "demo", "--out",
                                      str(Path(tmp) / f"results{k}")]], env))
     pytest = [python, "-m", "pytest", "-n", str(jobs()), "--dist", "loadgroup", "-q",
               "-p", "no:cacheprovider"]
-    out.append(timed("make test-quick", [[*pytest, "--quick"]]))
-    out.append(timed("make test", [pytest]))
+    out.append(timed("make test-quick", [[*pytest, "--quick"]], default))
+    out.append(timed("make test", [pytest], default))
+    if os.environ.get(NO_BYTECODE):
+        for name, argv in (("make test-quick", [*pytest, "--quick"]), ("make test", pytest)):
+            out.append(timed(f"{name}, {NO_BYTECODE}={os.environ[NO_BYTECODE]} (as here)",
+                             [argv]))
     return out
 
 
@@ -97,7 +111,8 @@ def lines(waits: Sequence[Wait]) -> list[str]:
 def section() -> list[str]:
     """BENCHMARKS.md's section."""
     waits = measure()
-    return ["## 9. Waiting: make demo, make test-quick, make test", "", __doc__.split("\n\n")[0]
-            .replace("\n", " "), "", *lines(waits), "",
+    intro = " ".join(__doc__.split("\n\n")[:2]).replace("\n", " ").replace("``", "`")
+    return ["## 9. Waiting: make demo, make test-quick, make test", "", intro, "",
+            *lines(waits), "",
             f"The machine: {os.cpu_count()} cores; the load average is the 1-minute one before "
             "each command (other work on the machine shows there)."]

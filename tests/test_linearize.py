@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import casadi as ca
-import control
 import numpy as np
 import pytest
 import sbtwr
@@ -39,6 +38,8 @@ def test_generated_jacobians_equal_the_expanded_models_and_casadis_ad(model, rng
 
 
 def test_linearize_returns_a_named_statespace_at_an_equilibrium():
+    import control  # here, not at collection: python-control imports pyplot and scipy.signal
+
     sys_ = sbtwr.linearize(v=0.5, omega=0.3)
     assert isinstance(sys_, control.StateSpace)
     assert sys_.state_labels == ["x", "y", "theta", "alpha", "omega_alpha", "v", "omega"]
@@ -81,6 +82,8 @@ def test_linearize_refuses_bad_input():
 
 
 def test_lqr_gains_are_control_lqr_on_the_linearisation_and_stabilise_it():
+    import control
+
     ctl = controllers.load("lqr")
     g = dict(zip(ctl.gain_names, ctl.gains(), strict=True))
     sub = sbtwr.linearize(states=BALANCE)

@@ -95,8 +95,9 @@ def derivation(tmp_path_factory) -> Derivation:
 def derivation_key(root: Path) -> str:
     """What the traced derivation's result depends on: every file (name and bytes) under the
     folders its inputs live in (MANIFEST.json's: derive/ and templates/; a file added there
-    counts, read or not), this harness, the interpreter and every installed distribution's
-    version (the Python installation is all it reads besides, as the trace shows). A cached
+    counts, read or not), this harness, where the project and the interpreter are (the trace
+    records paths), the interpreter's and every installed distribution's version (the Python
+    installation is all it reads besides, as the trace shows). A cached
     result is the one a run would give again: the derivation is deterministic (its output is
     compared byte for byte with the committed one, which was written by another run)."""
     inputs = json.loads((root / "generated" / "MANIFEST.json").read_text())["data"]["inputs"]
@@ -105,7 +106,9 @@ def derivation_key(root: Path) -> str:
              if p.is_file() and "__pycache__" not in p.parts]
     harness = [Path(__file__), PATH_WITHOUT_TOOLS, *sorted(HOOK.glob("*.py"))]
     dists = sorted(f"{d.metadata['Name']}=={d.version}" for d in importlib.metadata.distributions())
-    return sha256("test-derivation-v1", sys.version, "\n".join(dists), *[
+    # the trace names the project's folder and the interpreter: a clone elsewhere is another
+    return sha256("test-derivation-v2", str(root), sys.executable, sys.version,
+                  "\n".join(dists), *[
         part for p in files + harness
         for part in (p.relative_to(root).as_posix() if p.is_relative_to(root) else p.name,
                      p.read_bytes())])
@@ -283,8 +286,9 @@ def test_if_stale_detects_changes(derivation):
 
 def test_the_derivation_key_sees_every_file_of_the_input_folders(tmp_path):
     """The cached derivation is used only while nothing it depends on changed: an edit, a new
-    file (read or not) or a rename in derive/ or templates/ changes the key; a file elsewhere
-    (a test, the README, runtime/) and a bytecode cache do not."""
+    file (read or not) or a rename in derive/ or templates/ changes the key, and so does the
+    same tree in another folder (a clone: the trace records paths); a file elsewhere (a test,
+    the README, runtime/) and a bytecode cache do not."""
     root = tmp_path / "p"
     (root / "generated").mkdir(parents=True)
     (root / "generated" / "MANIFEST.json").write_text(json.dumps(
@@ -307,3 +311,5 @@ def test_the_derivation_key_sees_every_file_of_the_input_folders(tmp_path):
         change()
         keys.add(derivation_key(root))
     assert len(keys) == 4
+    shutil.copytree(root, tmp_path / "clone")  # the same files elsewhere: paths in the trace
+    assert derivation_key(tmp_path / "clone") not in keys

@@ -97,6 +97,14 @@ def test_lqr_gains_are_control_lqr_on_the_linearisation_and_stabilise_it():
     assert not np.allclose(ctl.gains(p=p), ctl.gains())
 
 
+def test_lqr_weights_without_a_stabilising_design_are_an_input_error():
+    """Found by the property tests: q_omega_alpha = 4e29 leaves the Riccati equation without
+    a finite solution (scipy's LinAlgError); that is the user's input, one line."""
+    with pytest.raises(sbtwr.InputError, match="lqr gains: its design has no stabilising "
+                                               "solution"):
+        controllers.load("lqr").gains({"q_omega_alpha": 4.0214323578136254e+29})
+
+
 def test_lqr_gains_cannot_be_set_by_hand_and_weights_are_checked():
     with pytest.raises(sbtwr.InputError, match="K_tau_r_alpha = 1: lqr computes it"):
         controllers.check_gains("lqr", {"K_tau_r_alpha": 1})

@@ -182,8 +182,16 @@ class Controller:
         if dt is not None and PERIOD_GAIN in vals:
             vals[PERIOD_GAIN] = float(dt)
         if self.design is not None:
-
-            vals.update(self.design(vals, table_i().vector() if p is None else np.asarray(p)))
+            try:
+                with np.errstate(all="ignore"):
+                    designed = self.design(vals, table_i().vector() if p is None
+                                           else np.asarray(p))
+                if not np.all(np.isfinite(list(designed.values()))):
+                    raise np.linalg.LinAlgError("a gain came out non-finite")
+            except np.linalg.LinAlgError as err:  # e.g. weights of 1e29: no finite solution
+                raise GainError(f"{self.name} gains: its design has no stabilising solution "
+                                f"with these weights and model parameters ({err})") from None
+            vals.update(designed)
         problems = gain_rules.check(self.name, vals)  # relations, as the C init checks them
         if problems:
             raise GainError(f"{self.name} gains: " + "; ".join(problems))

@@ -4,8 +4,10 @@ tests (``@pytest.mark.tools``, see ``tools.py``)."""
 from __future__ import annotations
 
 import fcntl
+import functools
 import pickle
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -199,6 +201,16 @@ def _once_per_session(tmp_path_factory, worker_id: str, name: str, compute):
         return value
 
 
+def tree_parts(root: Path, tops: Sequence[str]) -> list[str | bytes]:
+    """Every file under the folders ``tops`` of ``root`` (bytecode caches aside) as its path
+    relative to ``root`` and its bytes, in order: a cache key's part that changes with an
+    edit, a new file or a rename there."""
+    files = [p for top in sorted(tops) for p in sorted((root / top).rglob("*"))
+             if p.is_file() and "__pycache__" not in p.parts]
+    return [part for p in files for part in (p.relative_to(root).as_posix(), p.read_bytes())]
+
+
+@functools.cache
 def derive_key() -> str:
     """What a symbolic result of ``sbtwr.derive`` depends on: every file (name and bytes) of
     derive/ (the package reads nothing else of the project: tests/test_generated.py), the
@@ -206,11 +218,8 @@ def derive_key() -> str:
     import sympy
     from sbtwr.core.cache import sha256
 
-    files = [p for p in sorted((ROOT / "derive").rglob("*"))
-             if p.is_file() and "__pycache__" not in p.parts]
     return sha256("test-symbolic-v1", sys.version, sympy.__version__,
-                  *[part for p in files for part in (p.relative_to(ROOT).as_posix(),
-                                                     p.read_bytes())])
+                  *tree_parts(ROOT, ["derive"]))
 
 
 def derived(tmp_path_factory, worker_id: str, name: str, compute):

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from conftest import tree_parts
 from sbtwr.core.artifacts import generated_dir
 from sbtwr.core.cache import cache_dir, new_tmp_dir, publish, sha256
 
@@ -101,17 +102,13 @@ def derivation_key(root: Path) -> str:
     result is the one a run would give again: the derivation is deterministic (its output is
     compared byte for byte with the committed one, which was written by another run)."""
     inputs = json.loads((root / "generated" / "MANIFEST.json").read_text())["data"]["inputs"]
-    tops = sorted({"derive", "templates"} | {rel.split("/")[0] for rel in inputs})
-    files = [p for top in tops for p in sorted((root / top).rglob("*"))
-             if p.is_file() and "__pycache__" not in p.parts]
+    tops = {"derive", "templates"} | {rel.split("/")[0] for rel in inputs}
     harness = [Path(__file__), PATH_WITHOUT_TOOLS, *sorted(HOOK.glob("*.py"))]
     dists = sorted(f"{d.metadata['Name']}=={d.version}" for d in importlib.metadata.distributions())
     # the trace names the project's folder and the interpreter: a clone elsewhere is another
     return sha256("test-derivation-v2", str(root), sys.executable, sys.version,
-                  "\n".join(dists), *[
-        part for p in files + harness
-        for part in (p.relative_to(root).as_posix() if p.is_relative_to(root) else p.name,
-                     p.read_bytes())])
+                  "\n".join(dists), *tree_parts(root, sorted(tops)),
+                  *[part for p in harness for part in (p.name, p.read_bytes())])
 
 
 def _rebased(records: list[dict], old: str, new: str) -> list[dict]:

@@ -186,11 +186,11 @@ class Controller:
                 with np.errstate(all="ignore"):
                     designed = self.design(vals, table_i().vector() if p is None
                                            else np.asarray(p))
-                if not np.all(np.isfinite(list(designed.values()))):
-                    raise np.linalg.LinAlgError("a gain came out non-finite")
-            except np.linalg.LinAlgError as err:  # e.g. weights of 1e29: no finite solution
+            except np.linalg.LinAlgError:  # e.g. weights of 1e29: no finite solution
+                designed = {}
+            if not designed or not np.all(np.isfinite(list(designed.values()))):
                 raise GainError(f"{self.name} gains: its design has no stabilising solution "
-                                f"with these weights and model parameters ({err})") from None
+                                "with these weights and model parameters")
             vals.update(designed)
         problems = gain_rules.check(self.name, vals)  # relations, as the C init checks them
         if problems:

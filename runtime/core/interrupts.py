@@ -5,8 +5,9 @@ Python raises KeyboardInterrupt at the next bytecode after SIGINT arrives, where
 a call into CasADi, SWIG's overload resolution calls back into Python (an argument's ``shape``
 property) and clears any exception raised there, so a Ctrl-C landing in that window is lost
 and the command runs on to its end. That was tests/test_results_folders.py's rare failure:
-traced once in 75 interrupted runs, inside ``casadi.logic_and`` while the loop's step function
-was being built (runtime/sim/step.py, ``status``). A raise that can be swallowed is not enough,
+lost in 2 of 165 interrupted runs, one traced inside ``casadi.logic_and`` while the loop's
+step function was being built (runtime/sim/step.py, ``status``). A raise that can be
+swallowed is not enough,
 so the command's handler raises, and a watcher thread also interrupts the main thread again
 every ``RESEND_S`` until the command says it has taken the interrupt (``taken``, in
 ``cli._dispatch``). Blocks that hold SIGINT with their own handler (the commit of a results

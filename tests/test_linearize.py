@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -95,6 +98,16 @@ def test_lqr_gains_are_control_lqr_on_the_linearisation_and_stabilise_it():
     # designed on the controller's model: another body mass gives other gains
     p = sbtwr.load_parameters({**sbtwr.load_parameters().as_dict(), "Mb": 35.0}).vector()
     assert not np.allclose(ctl.gains(p=p), ctl.gains())
+
+
+def test_lqr_design_does_not_import_python_control():
+    """A run with the LQR baseline designs its gains from ``linear_matrices``: python-control
+    (a second and a half of start-up, with matplotlib.pyplot and scipy.signal) is not loaded."""
+    code = ("import sys\nfrom sbtwr.control import controllers\n"
+            "assert len(controllers.load('lqr').gains()) > 8\n"
+            "assert 'control' not in sys.modules, 'the LQR design imported python-control'")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
 
 
 def test_lqr_weights_without_a_stabilising_design_are_an_input_error():

@@ -78,6 +78,26 @@ def jacobians(x: Sequence[float], u: Sequence[float], p: Any = None
     return np.asarray(A, dtype=float), np.asarray(B, dtype=float)
 
 
+def linear_matrices(v: float = 0.0, omega: float = 0.0, params: Any = None, *,
+                    heading: float = 0.0, states: Sequence[str] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """(A (k, k), B (k, n_input), x0 (n_state,), u0 (n_input,), kept state names (k,)): the
+    matrices of ``linearize`` without python-control (whose import costs a second of start-up;
+    the LQR design needs only these). Arguments as ``linearize``."""
+    x0, u0 = operating_point(v, omega, params, heading)
+    A, B = jacobians(x0, u0, params)
+    names = list(layout.state().names)
+    keep = list(range(len(names)))
+    if states is not None:
+        unknown = [n for n in states if n not in names]
+        if unknown or not states:
+            raise InputError(describe(None, "states", list(states), "must be state names: "
+                                      + ", ".join(names)))
+        keep = [names.index(n) for n in states]
+    A, B = A[np.ix_(keep, keep)], B[keep]
+    return A, B, x0, u0, [names[k] for k in keep]
+
+
 def linearize(v: float = 0.0, omega: float = 0.0, params: Any = None, *,
               heading: float = 0.0, states: Sequence[str] | None = None) -> control.StateSpace:
     """The derived model linearised at the upright, driving at ``v`` and turning at ``omega``.
@@ -105,19 +125,8 @@ def linearize(v: float = 0.0, omega: float = 0.0, params: Any = None, *,
     """
     import control
 
-    x0, u0 = operating_point(v, omega, params, heading)
-    A, B = jacobians(x0, u0, params)
-    names = list(layout.state().names)
-    keep = list(range(len(names)))
-    if states is not None:
-        unknown = [n for n in states if n not in names]
-        if unknown or not states:
-            raise InputError(describe(None, "states", list(states), "must be state names: "
-                                      + ", ".join(names)))
-        keep = [names.index(n) for n in states]
-    A, B = A[np.ix_(keep, keep)], B[keep]
-    kept = [names[k] for k in keep]
-    sys_ = control.ss(A, B, np.eye(len(keep)), np.zeros((len(keep), B.shape[1])),
+    A, B, x0, u0, kept = linear_matrices(v, omega, params, heading=heading, states=states)
+    sys_ = control.ss(A, B, np.eye(len(kept)), np.zeros((len(kept), B.shape[1])),
                       states=kept, inputs=list(layout.inputs().names), outputs=kept,
                       name="sbtwr_upright")
     sys_.x0, sys_.u0 = x0, u0

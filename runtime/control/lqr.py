@@ -7,13 +7,15 @@ paper's controllers.
     inner loop   z = [alpha, omega_alpha, v, omega],  z_c = [0, 0, v_c, omega_c]
                  u = sat(-K (z - z_c), tau_max),  K = lqr(A_z, B_z, Q, R)
 
-A_z, B_z: the rows and columns of ``sbtwr.linearize`` (the derived Jacobians) for z at v = 0,
-omega = 0 with the controller's model parameters; Q = diag(q_alpha, q_omega_alpha, q_v,
-q_omega), R = r_tau I; K = R^-1 B_z^T X with X the stabilising solution of the continuous
-algebraic Riccati equation (``scipy.linalg.solve_continuous_are``): what ``control.lqr``
-computes without slycot, call for call, without importing python-control (with its
-matplotlib and scipy.signal: a second of start-up; tests/test_bench_baselines.py checks the
-two are equal). The upright at any constant v, omega holds with zero torque, so the
+A_z, B_z: the rows and columns for z of the derived Jacobians at v = 0, omega = 0
+(``linear_matrices``: ``sbtwr.linearize``'s matrices, without python-control) with the
+controller's model parameters; Q = diag(q_alpha, q_omega_alpha, q_v, q_omega),
+R = r_tau I; K = R^-1 B_z^T X with X the stabilising solution of the continuous algebraic
+Riccati equation (``scipy.linalg.solve_continuous_are``): what ``control.lqr`` computes
+without slycot, call for call, without importing python-control (with its matplotlib and
+scipy.signal: 1.9 s of start-up; tests/test_bench_baselines.py checks the two are equal,
+tests/test_linearize.py that the design leaves python-control unloaded).
+The upright at any constant v, omega holds with zero torque, so the
 command z_c needs no feedforward torque. What it deliberately lacks (it is the baseline): no
 feedforward of the reference's acceleration (phi2_dot: the tilt a speed change needs), no
 integral action (friction leaves a speed error that the outer loop's k1 e1 must absorb), one
@@ -35,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from ..core import artifacts, layout
-from .linear import linearize
+from .linear import linear_matrices
 
 NAME = "lqr"
 #: The inner loop's states, in the order of z.
@@ -95,8 +97,7 @@ def design(values: Mapping[str, float], p: np.ndarray) -> dict[str, float]:
     stabilising X, K = R^-1 B^T X (as ``control.lqr``: the module's docstring)."""
     from scipy.linalg import solve_continuous_are
 
-    lin = linearize(0.0, 0.0, p, states=STATES)
-    A, B = np.array(lin.A, ndmin=2), np.array(lin.B, ndmin=2)
+    A, B, _, _, _ = linear_matrices(0.0, 0.0, p, states=STATES)
     Q = np.diag([values[f"q_{z}"] for z in STATES])
     R = values["r_tau"] * np.eye(B.shape[1])
     X = solve_continuous_are(A, B, Q, R)

@@ -48,6 +48,26 @@ def test_symbolic_zero_test_is_exact():
     assert not is_zero_symbolic(sp.sin(a) ** 2 + sp.cos(a) ** 2 - 1 + 1e-30 * a)
 
 
+
+def test_symbolic_zero_test_with_other_functions_is_exact(monkeypatch):
+    """|N|, sign ...: an identity in them as opaque values is proved without simplify, a
+    non-identity by an exact non-zero value at a point; only what neither decides reaches
+    simplify, which decides it."""
+    from sbtwr.derive.audit import engine
+
+    N, R = sp.Symbol("N"), sp.Symbol("R", real=True)
+    calls, simplify = [], sp.simplify
+    monkeypatch.setattr(engine.sp, "simplify", lambda e: calls.append(e) or simplify(e))
+    assert is_zero_symbolic(sp.Abs(N) * sp.sin(a) ** 2 + sp.Abs(N) * sp.cos(a) ** 2
+                            - sp.Abs(N))
+    assert not is_zero_symbolic(sp.Abs(N) * sp.sin(a) ** 2 - sp.Abs(N) * sp.cos(a) ** 2)
+    assert calls == []
+    # zero at every point tried (N > 0) but not an identity: simplify says so
+    assert not is_zero_symbolic(sp.Abs(N) - N)
+    # an identity only through sign(R) |R| = R, not for opaque values: simplify proves it
+    assert is_zero_symbolic(sp.sign(R) * sp.Abs(R) - R)
+    assert calls == [sp.Abs(N) - N, sp.sign(R) * sp.Abs(R) - R]
+
 def test_dimensions():
     assert dimension(s.Mb * s.g * s.cz) == (1, 2, -2)
     with pytest.raises(DimensionError):

@@ -93,7 +93,12 @@ def is_zero_symbolic(expr: sp.Expr) -> bool:
 
     sin(k a), cos(k a) are expanded, each angle's sin and cos become polynomial variables S, C
     and the numerator is reduced modulo S^2 + C^2 - 1 (a Groebner basis for independent angles).
-    Falls back to ``simplify`` for anything else (min/max, atan2, ...).
+    Any other function of the symbols (|N|, min/max, atan2, ...) is first taken as an opaque
+    value: zero for every value is zero for its own. Otherwise the expression is evaluated in
+    exact rationals at points that satisfy the symbols' assumptions (each angle at a rational
+    point of the unit circle): a non-zero value there proves it non-zero. Only when neither
+    decides does ``simplify`` (a minute on the motor model's energy balance, where this takes a
+    second).
     """
     e = sp.expand_trig(sp.sympify(expr))
     reps: dict[sp.Expr, sp.Symbol] = {}
@@ -102,17 +107,58 @@ def is_zero_symbolic(expr: sp.Expr) -> bool:
         S, C = sp.symbols(f"_S{i} _C{i}")
         reps[sp.sin(a)] = S
         reps[sp.cos(a)] = C
-        relations.append((S, C))
+        relations.append((a, S, C))
     e = e.xreplace(reps)
-    if e.atoms(sp.Function):
-        return sp.simplify(sp.sympify(expr)) == 0
+    functions = e.atoms(sp.Function)
+    if _reduced_numerator(e.xreplace({f: sp.Dummy() for f in functions}), relations) == 0:
+        return True
+    if not functions:
+        return False
+    if _nonzero_somewhere(e, relations):
+        return False
+    return sp.simplify(sp.sympify(expr)) == 0
+
+
+def _reduced_numerator(e: sp.Expr, relations: Sequence[tuple[sp.Expr, sp.Symbol, sp.Symbol]]
+                       ) -> sp.Expr:
+    """The numerator of ``e`` expanded and reduced modulo S^2 + C^2 - 1 for each angle."""
     num, _ = sp.fraction(sp.together(e))
     num = sp.expand(num)
-    for S, C in relations:
+    for _, S, C in relations:
         if num == 0:
             break
         num = sp.expand(sp.rem(num, C**2 + S**2 - 1, C))
-    return num == 0
+    return num
+
+
+def _nonzero_somewhere(e: sp.Expr, relations: Sequence[tuple[sp.Expr, sp.Symbol, sp.Symbol]],
+                       tries: int = 3) -> bool:
+    """Whether ``e`` (sin/cos of each angle replaced by S, C) is a non-zero rational at one of
+    ``tries`` random exact points: every other symbol a rational allowed by its assumptions,
+    each angle's (S, C) = (2 t, 1 - t^2) / (1 + t^2). A proof only where the angles are
+    distinct symbols (independent); False when it cannot tell (a zero at a point proves
+    nothing)."""
+    angles = [a for a, _, _ in relations]
+    if not all(isinstance(a, sp.Symbol) for a in angles):
+        return False
+    rng = random.Random(20261225)
+    trig = {S for _, S, _ in relations} | {C for _, _, C in relations}
+    free = sorted(e.free_symbols - trig, key=sp.default_sort_key)
+    for _ in range(tries):
+        point: dict[sp.Expr, sp.Expr] = {}
+        for sym in free:
+            if sym.is_integer:
+                v: sp.Expr = sp.Integer(rng.randint(2, 9))
+            else:
+                v = sp.Rational(rng.randint(11, 97), rng.randint(11, 97))
+            point[sym] = -v if sym.is_negative or sym.is_nonpositive else v
+        for _, S, C in relations:
+            t = sp.Rational(rng.randint(1, 30), rng.randint(31, 60))
+            point[S], point[C] = 2 * t / (1 + t**2), (1 - t**2) / (1 + t**2)
+        value = e.xreplace(point)
+        if value.is_Rational and value != 0:
+            return True
+    return False
 
 
 class Probe:

@@ -44,6 +44,7 @@ QUICK_LEFT_OUT = {
     "test_c_concurrency.py": "threaded stress of the C library's snapshots",
     "test_results_figures.py": "renders whole results folders (a short demo, figures, HTML)",
     "test_inputs_property.py": "property tests (hypothesis, 2,000+ examples)",
+    "test_dask.py": "starts a Dask cluster",
     "test_figure_layout.py": "draws every kind of figure and measures its text and legends "
                              "(a third of the quick run's CPU before it was left out)",
 }
@@ -52,8 +53,6 @@ _FIGURES = "draws the summary figure (matplotlib: seconds of CPU a figure)"
 QUICK_LEFT_OUT_TESTS = {
     "test_casadi_vm_within_1e_12": "CasADi's virtual machine on whole scenarios (the compiled "
                                    "loop's golden test runs)",
-    "test_dask_local_cluster_gives_the_same_results": "starts a Dask cluster",
-    "test_local_processes_equal_a_dask_cluster": "starts a Dask cluster",
     "test_the_api_example_runs_verbatim": "runs the README's API example whole",
     "test_the_readme_example_runs_verbatim": "runs the README's Python example whole (an FBFN "
                                              "run and its figures)",

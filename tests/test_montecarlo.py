@@ -1,4 +1,4 @@
-"""Monte Carlo: valid seeded draws, worker-count independence, the Dask path."""
+"""Monte Carlo: valid seeded draws, worker-count independence (the Dask path: test_dask.py)."""
 
 from __future__ import annotations
 
@@ -49,20 +49,6 @@ def test_success_criterion():
                          success_error=0.05)
     # after 2 s the robot is still ~0.3 m off: not a success, though it did not fall
     assert all(not r["fell"] and not r["success"] for r in res)
-
-
-@pytest.mark.filterwarnings("ignore::DeprecationWarning")
-@pytest.mark.filterwarnings("ignore::ResourceWarning")
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
-def test_dask_local_cluster_gives_the_same_results():
-    distributed = pytest.importorskip("dask.distributed")
-    kw = {"n": 3, "seed": 5, "duration": 2.0, "variants": ("smc",)}
-    local = montecarlo.run(workers=1, **kw)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0") as cluster:
-        remote = montecarlo.run(scheduler=cluster.scheduler_address, **kw)
-    assert [r["rms_position_error_m"] for r in remote] == [r["rms_position_error_m"]
-                                                           for r in local]
 
 
 def test_a_variant_told_the_drawn_plant_differs_from_the_nominal_one():

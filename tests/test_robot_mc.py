@@ -1,5 +1,5 @@
 """The whole-robot Monte Carlo (runtime/robot_mc.py): seeded draws within their ranges, the
-Wilson interval, local processes == Dask LocalCluster, and every failed draw written as a
+Wilson interval, local worker processes, and every failed draw written as a
 scenario that `sbtwr simulate` replays exactly."""
 
 from __future__ import annotations
@@ -82,18 +82,6 @@ def test_study_refuses_unmeasured_or_torque_scenarios(tmp_path):
     f.write_text(STUDY.format(err=0.05, extra="").replace("hobby_circle_sensors", "circle"))
     with pytest.raises(InputError, match=r"must have \[sensors\] and controller.output"):
         robot_mc.load(f)
-
-
-def test_local_processes_equal_a_dask_cluster(tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
-    st = _study(tmp_path)
-    local = robot_mc.run(st, workers=1)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0") as cluster:
-        remote = robot_mc.run(st, scheduler=cluster.scheduler_address)
-    assert [r["index"] for r in remote] == [0, 1, 2]
-    assert [r["final_position_error_m"] for r in remote] == [
-        r["final_position_error_m"] for r in local]
 
 
 def test_every_failed_draw_replays_exactly(tmp_path):

@@ -251,10 +251,12 @@ def _snapshot(folder) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
 
-#: Moments [s] after the start of `sbtwr simulate` at which Ctrl-C is sent: loading the
-#: scenario, the feasibility check and the loop, the figures, the commit (on a loaded machine
-#: the later ones land later; each outcome is checked whatever stage it hit).
-MOMENTS = (0.8, 1.6, 2.6, 4.0, 6.0)
+#: Moments [s] after the start of `sbtwr simulate` at which Ctrl-C is sent (unless the run
+#: has finished): on the idle machine (0.45 s to the end of the loop, 3.0 s in all) the
+#: start-up and the scenario's loading, the figures three times, after the commit; on a
+#: loaded one the later ones land in the figures and the commit. Each outcome is checked
+#: whatever stage it hit.
+MOMENTS = (0.3, 0.8, 1.6, 2.6, 4.0)
 
 
 def _sigint_default() -> None:
@@ -272,7 +274,6 @@ def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_p
     within 2 s, the previous results intact (or, once the run has finished, the new ones);
     never a mix, never the notes lost, nothing left beside the folder."""
     import signal
-    import time
 
     old = tmp_path / "old"
     code, _, err = run(capsys, "simulate", "--scenario", "line", "--duration", "0.2", "--out",
@@ -291,7 +292,10 @@ def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_p
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
                                 env={**os.environ, "PYTHONFAULTHANDLER": "1"},
                                 preexec_fn=_sigint_default)
-        time.sleep(delay)
+        try:  # Ctrl-C at the moment, unless the run has finished by then
+            proc.wait(timeout=delay)
+        except subprocess.TimeoutExpired:
+            pass
         sent = proc.poll() is None
         proc.send_signal(signal.SIGINT)
         try:

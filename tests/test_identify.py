@@ -287,3 +287,17 @@ def test_the_torque_dither_has_its_rms_and_band():
     for bad in ({"amplitude": -1.0}, {"amplitude": 0.1, "band": [40.0, 5.0]}, {"amp": 1}):
         with pytest.raises(references.ReferenceSpecError, match="dither"):
             references.make_reference({**spec, "dither": bad})
+
+
+def test_ljung_box_p_value_is_the_chi2_survival_function():
+    """Ljung-Box's Q against chi2 with LAGS degrees of freedom (scipy.special's chdtrc, which
+    scipy.stats.chi2.sf calls): white noise passes, a random walk fails."""
+    from scipy import stats
+    from sbtwr.identify import innovations
+
+    rng = np.random.default_rng(3)
+    white = innovations.ljung_box(rng.standard_normal(2000))
+    assert white["p_value"] == stats.chi2.sf(white["ljung_box_q"], innovations.LAGS)
+    assert white["p_value"] > 0.05
+    walk = innovations.ljung_box(np.cumsum(rng.standard_normal(2000)))
+    assert walk["p_value"] == stats.chi2.sf(walk["ljung_box_q"], innovations.LAGS) < 1e-6

@@ -25,7 +25,7 @@ import functools
 
 import casadi as ca
 import numpy as np
-from scipy import stats
+from scipy import special  # chi2's survival function; scipy.stats: a second of start-up
 
 from .fit import Problem
 from .model import CHANNELS, Model
@@ -101,7 +101,7 @@ def ljung_box(e: np.ndarray, lags: int = LAGS) -> dict[str, float]:
     rho = np.array([float(r[k:] @ r[:-k]) / denom for k in range(1, lags + 1)])
     N = r.size
     Q = float(N * (N + 2) * np.sum(rho ** 2 / (N - np.arange(1, lags + 1))))
-    return {"ljung_box_q": Q, "p_value": float(stats.chi2.sf(Q, lags)),
+    return {"ljung_box_q": Q, "p_value": float(special.chdtrc(lags, Q)),  # = stats.chi2.sf(Q, lags)
             "max_abs_autocorrelation": float(np.max(np.abs(rho))),
             "lags_within_band": float(np.mean(np.abs(rho) <= 1.96 / np.sqrt(N))),
             "samples": int(N)}

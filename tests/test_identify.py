@@ -292,8 +292,8 @@ def test_the_torque_dither_has_its_rms_and_band():
 def test_ljung_box_p_value_is_the_chi2_survival_function():
     """Ljung-Box's Q against chi2 with LAGS degrees of freedom (scipy.special's chdtrc, which
     scipy.stats.chi2.sf calls): white noise passes, a random walk fails."""
-    from scipy import stats
     from sbtwr.identify import innovations
+    from scipy import stats
 
     rng = np.random.default_rng(3)
     white = innovations.ljung_box(rng.standard_normal(2000))

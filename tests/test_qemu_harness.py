@@ -425,6 +425,32 @@ def test_cache_keys_follow_content(tmp_path: Path) -> None:
     assert rc4 == 11 and n4 == n1 + 2                 # header change seen through preprocessing
 
 
+
+def test_an_include_folder_elsewhere_is_keyed_by_content_not_place(tmp_path: Path) -> None:
+    """The same header in two temporary folders (a test's generated header, outside the
+    source's folder): one object; another header's content, or ``__FILE__`` (the path is then
+    in the object): another."""
+    src = tmp_path / "src" / "uses.c"
+    src.parent.mkdir()
+    src.write_text('#include "value.h"\nint value(void) { return VALUE; }\n')
+    obj_dir = qemu.cache_dir() / "obj"
+
+    def compile_with(folder: str, header: str) -> int:
+        inc = tmp_path / folder
+        inc.mkdir(exist_ok=True)
+        (inc / "value.h").write_text(header)
+        qemu.compile_object(src, tmp_path / f"{folder}.o", include_dirs=[inc])
+        return sum(1 for _ in obj_dir.glob("*/*"))
+
+    n1 = compile_with("a", "#define VALUE 5\n")
+    assert compile_with("b", "#define VALUE 5\n") == n1  # same content elsewhere: a hit
+    assert (tmp_path / "a.o").read_bytes() == (tmp_path / "b.o").read_bytes()
+    assert compile_with("c", "#define VALUE 6\n") == n1 + 1
+    # the header's own path, in the object
+    named = 'static const char path[] = __FILE__;\n#define VALUE ((int)sizeof(path))\n'
+    n2 = compile_with("d", named)
+    assert compile_with("ee", named) == n2 + 1
+
 def test_one_tool_identity_for_the_host_and_the_cross_tools():
     # the cross tools' cache keys and the host compiler's come from one function
     # (sbtwr.core.cbuild.tool_identity): the resolved path, then the --version banner

@@ -212,7 +212,8 @@ def _cached_object(source: Path, flags: Sequence[str]) -> tuple[Path, str]:
                          cwd=here)
     if pre.returncode != 0:
         raise BuildError(f"preprocessing {source} failed:\n{pre.stderr.decode(errors='replace')}")
-    key = sha256("obj-v2", tool_identity(GCC), "\0".join(flags), source.name, pre.stdout)
+    keyed_flags, text = _placed_anywhere(flags, pre.stdout)
+    key = sha256("obj-v3", tool_identity(GCC), "\0".join(keyed_flags), source.name, text)
     entry = cache_dir() / "obj" / key[:2] / key
     if (entry / "obj.o").is_file():
         return entry, key
@@ -226,6 +227,27 @@ def _cached_object(source: Path, flags: Sequence[str]) -> tuple[Path, str]:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return publish(tmp, entry), key
+
+
+def _placed_anywhere(flags: Sequence[str], pre: bytes) -> tuple[list[str], bytes]:
+    """The flags and the preprocessed source with each include folder outside the source's
+    (``-I/abs/dir``, e.g. a test's temporary folder holding a generated header) named by its
+    place in the flags instead of its path, in the flags and in the line markers
+    (``# 1 "/abs/dir/golden.h"``) only: the same files in another folder give the same key.
+    A path elsewhere in the text (``__FILE__`` in the code) is kept: it is in the object."""
+    dirs = sorted({f[2:] for f in flags if f.startswith("-I") and Path(f[2:]).is_absolute()},
+                  key=len, reverse=True)  # /a/b before /a
+    if not dirs:
+        return list(flags), pre
+    names = {d: f"<include folder {i}>" for i, d in enumerate(dirs)}
+    keyed = [f"-I{names[f[2:]]}" if f.startswith("-I") and f[2:] in names else f for f in flags]
+    lines = pre.split(b"\n")
+    for k, line in enumerate(lines):
+        if line.startswith(b"# ") and b'"' in line:
+            for d in dirs:
+                line = line.replace(b'"' + d.encode() + b"/", b'"' + names[d].encode() + b"/")
+            lines[k] = line
+    return keyed, b"\n".join(lines)
 
 
 def _relative_include(flag: str, here: Path) -> str:

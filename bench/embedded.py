@@ -8,7 +8,7 @@ the double build:
 * stack: the frames GCC reports (``-fstack-usage``) along each step's call chain (step, eval,
   the largest helper; libm not included), and the high-water mark measured under QEMU by
   painting the stack before one step (libm included);
-* instructions per step on the M4 (``runtime.qemu.instruction_intervals``, exact), one step at
+* instructions per step on the M4 (``target.icount.instruction_intervals``, exact), one step at
   a fixed tracking input after init with Table I and the default gains; likewise for each
   estimator of ``sbtwr_estimator.c`` (when the files hold it): one step with every sample
   delivered after init with Table I, the default config and the same state.
@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from sbtwr.derive.codegen.c import render as c_render
 from sbtwr.derive.codegen.c.render import signed_literal
-from sbtwr.target import qemu, reports
+from sbtwr.target import icount, qemu, reports
 
 #: The step's input: on a 0.5 m/s line along +X, 0.3 m to its right, turned and tilted a little.
 BENCH_X = (0.0, -0.3, -0.2, 0.02, 0.1, 0.3, 0.05)
@@ -85,7 +85,7 @@ def _measure_target(work: Path, real: str) -> dict[str, Any]:
     elf = qemu.build_elf(units,
                          work / f"bench-{real}.elf", include_dirs=[work],
                          defines=_defines(real), opt="-O2")
-    counts = qemu.instruction_intervals(elf, "bench_begin", "bench_end", timeout=120)
+    counts = icount.instruction_intervals(elf, "bench_begin", "bench_end", timeout=120)
     run = qemu.run_elf(elf, timeout=120)
     if run.returncode != 0:
         raise RuntimeError(f"benchmark firmware failed ({run.returncode}): {run.stderr}")
@@ -222,7 +222,7 @@ def measure_distribution(work: Path, spec: dict[str, Any], real: str, states: np
     elf = qemu.build_elf([src, work / "sbtwr_controller.c"],
                          work / f"states-{tag}.elf", include_dirs=[work],
                          defines={**_defines(real), **(defines or {})}, opt="-O2")
-    counts = np.array(qemu.instruction_intervals(elf, "bench_begin", "bench_end",
+    counts = np.array(icount.instruction_intervals(elf, "bench_begin", "bench_end",
                                                  timeout=1800))
     run = qemu.run_elf(elf, timeout=600)
     m = re.search(r"ok=(\d+) n=(\d+)", run.stdout)

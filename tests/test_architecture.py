@@ -7,8 +7,13 @@ module's private name, imports inside functions only for a listed reason, and no
 from __future__ import annotations
 
 import ast
+import functools
 from collections import defaultdict
 from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.xdist_group("architecture")  # one worker parses the sources, once
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {"runtime": "sbtwr", "derive": "sbtwr.derive"}
@@ -84,6 +89,12 @@ def imports(mods: dict[str, tuple[Path, bool]]):
                         yield module, alias.name, None, id(node) in inner
 
 
+@functools.cache
+def import_table() -> tuple[tuple[str, str, str | None, bool], ...]:
+    """``imports`` of every module of the packages, parsed once (three tests read it)."""
+    return tuple(imports(modules()))
+
+
 def cycles(edges: dict[str, set[str]]) -> list[list[str]]:
     """The strongly connected components of more than one module (Tarjan)."""
     index: dict[str, int] = {}
@@ -117,9 +128,8 @@ def cycles(edges: dict[str, set[str]]) -> list[list[str]]:
 
 
 def test_no_import_cycles():
-    mods = modules()
     edges: dict[str, set[str]] = defaultdict(set)
-    for importer, imported, _, _ in imports(mods):
+    for importer, imported, _, _ in import_table():
         if importer != imported and not imported.startswith(importer + "."):
             edges[importer].add(imported)
     assert cycles(edges) == []
@@ -132,19 +142,25 @@ def test_the_cycle_finder_sees_a_cycle():
 
 def test_no_private_names_of_other_modules():
     bad = [(importer, f"{imported}.{name}")
-           for importer, imported, name, _ in imports(modules())
+           for importer, imported, name, _ in import_table()
            if name and name.startswith("_") and not name.startswith("__")
            and imported != importer]
     assert bad == []
 
 
 def test_imports_inside_functions_only_for_a_listed_reason():
-    bad = sorted({(importer, imported) for importer, imported, _, inner in imports(modules())
+    bad = sorted({(importer, imported) for importer, imported, _, inner in import_table()
                   if inner and importer not in LAZY_IMPORTS})
     assert bad == []
 
 
-def _sizes():
+@functools.cache
+def _sizes() -> tuple[tuple[str, str | None, int], ...]:
+    """(file, function name or None for the module, lines) for every module and function."""
+    return tuple(_each_size())
+
+
+def _each_size():
     for folder in ("runtime", "derive", "bench"):
         for path in sorted((ROOT / folder).rglob("*.py")):
             text = path.read_text()

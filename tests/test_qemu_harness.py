@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tools
-from sbtwr.target import qemu, reports
+from sbtwr.target import icount, qemu, reports
 
 pytestmark = pytest.mark.tools(*tools.CORTEX_M4F)
 
@@ -293,9 +293,9 @@ def test_straight_line_count_matches_objdump(tmp_path: Path) -> None:
     assert body >= 8  # the function really does the arithmetic
     expected = _straight_body(funcs["bench_begin"]) + len(region) + body
 
-    counts = {qemu.count_instructions(elf, "bench_begin", "bench_end") for _ in range(3)}
+    counts = {icount.count_instructions(elf, "bench_begin", "bench_end") for _ in range(3)}
     assert counts == {expected}, f"objdump says {expected}"
-    assert qemu.count_instructions(elf, "bench_begin", "bench_end", method="trace") == expected
+    assert icount.count_instructions(elf, "bench_begin", "bench_end", method="trace") == expected
 
 
 LOOP_SRC = MARKERS + r"""
@@ -331,22 +331,22 @@ def test_loop_count_is_linear_in_iterations(tmp_path: Path) -> None:
     elf = _build(tmp_path, LOOP_SRC, name="loop")
     per_iter = _loop_body_length(_disassemble(elf)["loop"])
     ns = [1, 2, 10, 100, 1000]
-    counts = qemu.instruction_intervals(elf, "bench_begin", "bench_end")
+    counts = icount.instruction_intervals(elf, "bench_begin", "bench_end")
     assert len(counts) == len(ns)
     base = counts[0] - per_iter * ns[0]
     assert base > 0
     assert counts == [base + per_iter * n for n in ns], f"per-iteration {per_iter} from objdump"
-    assert qemu.count_instructions(elf, "bench_begin", "bench_end") == sum(counts)
-    assert qemu.instruction_intervals(elf, "bench_begin", "bench_end", method="trace") == counts
+    assert icount.count_instructions(elf, "bench_begin", "bench_end") == sum(counts)
+    assert icount.instruction_intervals(elf, "bench_begin", "bench_end", method="trace") == counts
 
 
 def test_unreached_marker_raises(tmp_path: Path) -> None:
     src = MARKERS + "int main(void) { bench_begin(); return 0; }\n"
     elf = _build(tmp_path, src, name="nomarker")
     with pytest.raises(qemu.QemuError, match="no complete"):
-        qemu.count_instructions(elf, "bench_begin", "bench_end")
+        icount.count_instructions(elf, "bench_begin", "bench_end")
     with pytest.raises(qemu.HarnessError, match="not_a_symbol"):
-        qemu.count_instructions(elf, "bench_begin", "not_a_symbol")
+        icount.count_instructions(elf, "bench_begin", "not_a_symbol")
 
 
 # --------------------------------------------------------------------------

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import pil_build, qemu
+from . import icount, pil_build, qemu
 from .pil_protocol import STOP, Blocks
 
 #: Virtual time: 2**shift ns per instruction, sleep=off (an idle CPU jumps to the next timer),
@@ -90,7 +90,7 @@ class QemuFirmware:
         self.fd_in = os.open(self.dir / "pil.in", os.O_RDWR)
         self.fd_out = os.open(self.dir / "pil.out", os.O_RDWR)
         addrs = ":".join(f"{qemu.symbol_address(fw.elf, m):#x}" for m in MARKS)
-        plugin = ",".join([qemu.qemu_escape(str(qemu.plugin_path())), f"marks={addrs}",
+        plugin = ",".join([qemu.qemu_escape(str(icount.plugin_path())), f"marks={addrs}",
                            f"out={qemu.qemu_escape(str(self.marks_file))}",
                            *(["per_insn=1"] if per_insn else [])])
         exe = shutil.which(qemu.QEMU)

@@ -8,8 +8,8 @@ The harness proves that generated C code runs on an emulated Cortex-M4F
   against newlib + librdimon (semihosting), with a content-hash build cache.
 * :func:`run_elf` runs an ELF, returning the guest's semihosting stdout/stderr
   and its exit status (the value returned by ``main`` or passed to ``exit``).
-* :func:`count_instructions` counts guest instructions executed between two
-  marker functions, exactly, with a small TCG plugin built on first use.
+* ``runtime/target/icount.py`` counts guest instructions executed between two
+  marker functions (below), exactly, with a small TCG plugin built on first use.
 * :func:`section_sizes` and :func:`stack_usage` report code size (bytes) and
   per-function stack usage (bytes) from ``arm-none-eabi-size`` and GCC's
   ``-fstack-usage`` files.
@@ -40,15 +40,12 @@ Only the standard library is used (plus the external tools).
 from __future__ import annotations
 
 import dataclasses
-import re
 import shutil
 import subprocess
-import tempfile
 import time
 import types
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
 
 from ..core import cbuild
 from ..core.cache import cache_dir, new_tmp_dir, publish, sha256
@@ -68,9 +65,8 @@ __all__ = [
     "build_elf",
     "cache_dir",
     "compile_object",
-    "count_instructions",
-    "instruction_intervals",
     "run_elf",
+    "run_qemu",
     "symbol_address",
     "toolchain_available",
 ]
@@ -79,7 +75,6 @@ GCC = "arm-none-eabi-gcc"
 NM = "arm-none-eabi-nm"
 SIZE = "arm-none-eabi-size"
 QEMU = "qemu-system-arm"
-HOST_CC_CANDIDATES = ("gcc", "cc", "clang")
 
 #: Code generation flags for the Cortex-M4F.  ``-std=c99`` (not gnu99) keeps
 #: GCC from contracting a*b+c into a fused multiply-add, so float results match
@@ -102,8 +97,6 @@ LDFLAGS_M4: tuple[str, ...] = (
 TARGET_DIR = Path(__file__).resolve().parent
 STARTUP_C = TARGET_DIR / "startup.c"
 LINKER_SCRIPT = TARGET_DIR / "mps2_an386.ld"
-#: The instruction-count TCG plugin (host C, built on first use by :func:`count_instructions`).
-PLUGIN_C = TARGET_DIR / "sbtwr_icount.c"
 
 #: QEMU command line (before ``-kernel``).  ``-nographic`` is avoided on
 #: purpose: it wires the monitor to stdin and fails when stdin is closed (CI).
@@ -391,7 +384,7 @@ def qemu_escape(value: str) -> str:
     return value.replace(",", ",,")
 
 
-def _run_qemu(elf: Path, extra_args: Sequence[str], timeout: float) -> RunResult:
+def run_qemu(elf: Path, extra_args: Sequence[str], timeout: float) -> RunResult:
     elf = Path(elf)
     if not elf.is_file():
         raise QemuError(f"ELF not found: {elf}")
@@ -444,7 +437,7 @@ def run_elf(elf: Path, *, timeout: float = 60.0) -> RunResult:
     the ELF if QEMU cannot start, rejects the image, or times out.  A non-zero
     guest exit status is *not* an error: check ``RunResult.returncode``.
     """
-    return _run_qemu(Path(elf), (), timeout)
+    return run_qemu(Path(elf), (), timeout)
 
 
 # --------------------------------------------------------------------------
@@ -464,144 +457,3 @@ def symbol_address(elf: Path, name: str) -> int:
     if len(found) > 1:  # e.g. two static functions of that name in different files
         raise HarnessError(f"symbol {name!r} is ambiguous in {elf}: {sorted(map(hex, found))}")
     return found.pop()
-
-
-def _host_cc() -> str:
-    for cc in HOST_CC_CANDIDATES:
-        if shutil.which(cc):
-            return cc
-    raise HarnessError("no host C compiler (gcc/cc/clang) found to build the QEMU plugin")
-
-
-def plugin_path() -> Path:
-    """Build (once, cached by source hash) and return the instruction-count plugin."""
-    cc = _host_cc()
-    key = sha256("plugin-v2", cbuild.tool_identity(cc), tool_identity(QEMU),
-                 PLUGIN_C.read_text())
-    entry = cache_dir() / "plugin" / key[:16]
-    so = entry / "sbtwr_icount.so"
-    if so.is_file():
-        return so
-    tmp = new_tmp_dir()
-    try:
-        run_tool(
-            [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall",
-             str(PLUGIN_C), "-o", str(tmp / "sbtwr_icount.so")],
-            "building the QEMU instruction-count plugin",
-        )
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return publish(tmp, entry) / "sbtwr_icount.so"
-
-
-def _intervals_plugin(
-    elf: Path, begin: int, end: int, timeout: float
-) -> tuple[list[int], RunResult]:
-    plugin = plugin_path()
-    with tempfile.TemporaryDirectory(prefix="sbtwr-icount-") as td:
-        report = Path(td) / "icount.txt"
-        arg = ",".join([
-            qemu_escape(str(plugin)), f"begin={begin:#x}", f"end={end:#x}",
-            f"out={qemu_escape(str(report))}",
-        ])
-        result = _run_qemu(elf, ["-plugin", arg], timeout)
-        text = report.read_text() if report.is_file() else ""
-    lines = text.splitlines()
-    if not lines or not lines[0].startswith("ready"):
-        raise QemuError(f"instruction-count plugin did not load for {elf}:\n{result.stderr}")
-    errors = [ln for ln in lines if ln.startswith("error")]
-    if errors:
-        raise QemuError(f"inconsistent marker calls in {elf}: {errors[0][6:]}")
-    return [int(ln.split()[1]) for ln in lines if ln.startswith("interval ")], result
-
-
-_TRACE_RE = re.compile(r"^Trace \d+: \S+ \[[0-9a-fA-F]+/([0-9a-fA-F]+)/")
-
-
-def _intervals_trace(
-    elf: Path, begin: int, end: int, timeout: float
-) -> tuple[list[int], RunResult]:
-    # One instruction per TB and no TB chaining: every executed instruction logs one line.
-    with tempfile.TemporaryDirectory(prefix="sbtwr-trace-") as td:
-        log = Path(td) / "exec.log"
-        result = _run_qemu(elf, ["-singlestep", "-d", "exec,nochain", "-D", str(log)], timeout)
-        intervals: list[int] = []
-        armed, n = False, 0
-        with log.open() as fh:
-            for line in fh:
-                m = _TRACE_RE.match(line)
-                if not m:
-                    continue
-                pc = int(m.group(1), 16)
-                if pc == end:
-                    if not armed:
-                        raise QemuError(
-                            f"inconsistent marker calls in {elf}: "
-                            "end marker reached before begin marker"
-                        )
-                    intervals.append(n)
-                    armed = False
-                elif pc == begin:
-                    if armed:
-                        raise QemuError(
-                            f"inconsistent marker calls in {elf}: "
-                            "begin marker reached again before end marker"
-                        )
-                    armed, n = True, 0
-                if armed:
-                    n += 1
-    return intervals, result
-
-
-def instruction_intervals(
-    elf: Path,
-    begin_symbol: str,
-    end_symbol: str,
-    *,
-    timeout: float = 60.0,
-    method: str = "plugin",
-    check_exit: bool = True,
-) -> list[int]:
-    """Instruction counts of every begin->end marker interval, in execution order.
-
-    Each count covers [first instruction of ``begin_symbol``, first instruction
-    of ``end_symbol``): begin marker body included, end marker body excluded
-    (see the module docstring).  ``method``: ``"plugin"`` (default; TCG plugin
-    with inline per-instruction counters, fast) or ``"trace"`` (``-singlestep
-    -d exec,nochain`` log, one line per executed instruction; slow, kept as an
-    independent cross-check).  ``timeout`` is host seconds.  Raises
-    :class:`QemuError` if the markers are never reached, are nested or
-    unbalanced, or (with ``check_exit``) the firmware exits non-zero.
-    """
-    elf = Path(elf)
-    begin = symbol_address(elf, begin_symbol)
-    end = symbol_address(elf, end_symbol)
-    if begin == end:
-        raise HarnessError(f"{begin_symbol} and {end_symbol} are the same address in {elf}")
-    if method == "plugin":
-        intervals, result = _intervals_plugin(elf, begin, end, timeout)
-    elif method == "trace":
-        intervals, result = _intervals_trace(elf, begin, end, timeout)
-    else:
-        raise ValueError(f"unknown method {method!r} (use 'plugin' or 'trace')")
-    if check_exit and result.returncode != 0:
-        raise QemuError(
-            f"{elf} exited with status {result.returncode} during instruction counting\n"
-            f"stdout:\n{result.stdout[-2000:]}\nstderr:\n{result.stderr[-2000:]}"
-        )
-    if not intervals:
-        raise QemuError(f"no complete {begin_symbol} -> {end_symbol} interval executed in {elf}")
-    return intervals
-
-
-def count_instructions(elf: Path, begin_symbol: str, end_symbol: str, **options: Any) -> int:
-    """Guest instructions executed from the call of ``begin_symbol`` to the call of ``end_symbol``.
-
-    Exact and deterministic (TCG executes the guest deterministically; no
-    sampling).  If the pair is executed several times the counts are summed;
-    use :func:`instruction_intervals` for the individual counts, whose keyword
-    ``options`` (``timeout``, ``method``, ``check_exit``) it takes.  Included /
-    excluded instructions: see :func:`instruction_intervals`.
-    """
-    return sum(instruction_intervals(elf, begin_symbol, end_symbol, **options))

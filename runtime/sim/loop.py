@@ -213,16 +213,39 @@ class Runner:
     def _vm(self, z0: np.ndarray, ref: np.ndarray, pp: np.ndarray, pc: np.ndarray,
             g: np.ndarray, sens: np.ndarray, consts: np.ndarray, slow_every: int,
             LOG: np.ndarray, SLOW: np.ndarray, check: Callable[[], None]) -> int:
-        """The run in CasADi's VM, one step a call, Ctrl-C checked after each; steps taken."""
+        """The run in CasADi's VM, one step a call, Ctrl-C checked after each; steps taken.
+
+        The step is evaluated through a ``Function.buffer``: its inputs and outputs bound once
+        to arrays that each period refills, so a period costs the VM's own evaluation (8 us
+        for the paper's loop) instead of converting seven arrays to DMs and three back (170
+        us: 95 % of the run). The same evaluation either way (tests/test_loop_vm.py)."""
+        step = self.step
+        if ref.shape[0] == 0:
+            return 0
+        buf, evaluate = step.buffer()
+        rows = (None, ref, pp if pp.ndim == 2 else None, pc if pc.ndim == 2 else None, None,
+                sens, None)
+        ins = [np.array(a[0] if a is not None else v, dtype=float).ravel()
+               for a, v in zip(rows, (z0, None, pp, pc, g, None, consts), strict=True)]
+        for i, a in enumerate(ins):
+            if not step.sparsity_in(i).is_dense() or a.size != step.nnz_in(i):
+                raise ValueError(f"{step.name()}: input {i} is not a dense vector of "
+                                 f"{a.size} (build_step builds dense ones)")
+            buf.set_arg(i, memoryview(a))
+        outs = [np.zeros(step.nnz_out(i)) for i in range(step.n_out())]
+        for i, a in enumerate(outs):
+            buf.set_res(i, memoryview(a))
+        z, log, slow = ins[0], outs[1], outs[2]
         nslow = SLOW.shape[1]
-        z = z0
+        varying = [(ins[i], a) for i, a in enumerate(rows) if a is not None]
         for k in range(ref.shape[0]):
-            zn, log, slow = self.step(z, ref[k], pp[k] if pp.ndim == 2 else pp,
-                                      pc[k] if pc.ndim == 2 else pc, g, sens[k], consts)
-            z = np.asarray(zn).ravel()
-            LOG[k] = np.asarray(log).ravel()
+            for target, series in varying:
+                target[:] = series[k]
+            evaluate()
+            z[:] = outs[0]
+            LOG[k] = log
             if nslow and (k + 1) % slow_every == 0:
-                SLOW[(k + 1) // slow_every - 1] = np.asarray(slow).ravel()
+                SLOW[(k + 1) // slow_every - 1] = slow
             check()
             if LOG[k, -1] < 0.5:
                 return k + 1

@@ -39,6 +39,18 @@ def _config(spec: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _harness(cc: str, real: str, source: Path, config_dir: Path, objects: list[Path],
+             exe: Path) -> None:
+    """The harness ``source`` (built without the flags under test, its config header in
+    ``config_dir``) compiled through the build cache, linked with ``objects`` into ``exe``."""
+    harness = exe.with_suffix(".harness.o")
+    proc = c_support.cached_object(cc, ["-O1", *_real_flag(real)], source, harness,
+                                   include=(c_support.cdir(), config_dir))
+    assert proc.returncode == 0, proc.stderr
+    subprocess.run([cc, "-std=c99", "-O1", str(harness), *map(str, objects), "-lm", "-o",
+                    str(exe)], check=True, capture_output=True, text=True)
+
+
 def _real_flag(real: str) -> list[str]:
     return ["-DSBTWR_DOUBLE"] if real == "double" else []
 
@@ -61,9 +73,7 @@ def test_no_flag_gives_ok_with_a_non_finite_output(tmp_path, cc, flags, real):
         work.mkdir()
         (work / "contract_config.h").write_text(_config(spec))
         exe = work / "harness"
-        subprocess.run([cc, "-std=c99", "-O1", *_real_flag(real), f"-I{d}", f"-I{work}",
-                        str(HARNESS), str(obj), "-lm", "-o", str(exe)], check=True,
-                       capture_output=True, text=True)
+        _harness(cc, real, HARNESS, work, [obj], exe)
         run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
         assert run.returncode == 0, f"{name} {cc} {flags} {real}:\n{run.stdout}"
         m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+)", run.stdout)
@@ -121,9 +131,7 @@ def test_no_flag_gives_an_estimator_ok_with_a_non_finite_output(tmp_path, cc, fl
         work.mkdir()
         (work / "estimator_config.h").write_text(_est_config(spec))
         exe = work / "harness"
-        subprocess.run([cc, "-std=c99", "-O1", *_real_flag(real), f"-I{d}", f"-I{work}",
-                        str(EST_HARNESS), str(obj), str(ctl), "-lm", "-o", str(exe)],
-                       check=True, capture_output=True, text=True)
+        _harness(cc, real, EST_HARNESS, work, [obj, ctl], exe)
         run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
         assert run.returncode == 0, f"{name} {cc} {flags} {real}:\n{run.stdout}"
         m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+) reinit=(\d+)",
@@ -201,15 +209,12 @@ def test_checked_functions_never_ok_with_a_non_finite_output(tmp_path, cc, flags
     d = c_support.cdir()
     unit = CHECKED[name][0]
     obj = tmp_path / f"{unit}.o"
-    proc = subprocess.run([cc, "-std=c99", *flags.split(), *_real_flag(real), f"-I{d}", "-c",
-                           str(d / f"{unit}.c"), "-o", str(obj)],
-                          capture_output=True, text=True, check=False)
+    proc = c_support.cached_object(cc, [*flags.split(), *_real_flag(real)], d / f"{unit}.c",
+                                   obj)
     assert proc.returncode == 0, proc.stderr
     (tmp_path / "checked_config.h").write_text(_checked_config(name))
     exe = tmp_path / "checked"
-    subprocess.run([cc, "-std=c99", "-O1", *_real_flag(real), f"-I{d}", f"-I{tmp_path}",
-                    str(CHECKED_HARNESS), str(obj), "-lm", "-o", str(exe)], check=True,
-                   capture_output=True, text=True)
+    _harness(cc, real, CHECKED_HARNESS, tmp_path, [obj], exe)
     run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
     assert run.returncode == 0, f"{cc} {flags} {real}:\n{run.stdout}"
     m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+)", run.stdout)

@@ -104,10 +104,13 @@ def _build(tmp: Path, name: str, spec: dict, real: str, obj: Path) -> Path:
     work.mkdir()
     (work / "fuzz_config.h").write_text(_config(spec))
     exe = work / "fuzz"
-    cmd = ["clang", "-g", "-O1", "-std=c99", *SANITIZE,
-           *(["-DSBTWR_DOUBLE"] if real == "double" else []), f"-I{d}", f"-I{work}",
-           str(HARNESS), str(obj), "-lm", "-o", str(exe)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    real_flag = ["-DSBTWR_DOUBLE"] if real == "double" else []
+    harness = work / "fuzz_controller.o"  # through the build cache: only the link runs
+    proc = c_support.cached_object("clang", ["-g", "-O1", *SANITIZE, *real_flag], HARNESS,
+                                   harness, include=(d, work))
+    assert proc.returncode == 0, proc.stderr
+    proc = subprocess.run(["clang", "-g", "-O1", *SANITIZE, str(harness), str(obj), "-lm",
+                           "-o", str(exe)], capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
     _seeds(work / "seeds", real, name)
     (work / "corpus").mkdir()
@@ -164,8 +167,12 @@ def test_fuzz_harness_catches_a_broken_contract(tmp_path):
     spec = cctl.manifest(d)["controllers"]["smc"]
     (tmp_path / "fuzz_config.h").write_text(_config(spec))
     exe = tmp_path / "fuzz"
-    subprocess.run(["clang", "-O0", "-std=c99", *SANITIZE, f"-I{broken}", f"-I{tmp_path}",
-                    str(HARNESS), str(broken / "sbtwr_controller.c"), "-lm", "-o", str(exe)],
+    objects = [tmp_path / "broken.o", tmp_path / "harness.o"]  # through the build cache
+    for source, obj, include in ((broken / "sbtwr_controller.c", objects[0], ()),
+                                 (HARNESS, objects[1], (broken, tmp_path))):
+        proc = c_support.cached_object("clang", ["-O0", *SANITIZE], source, obj, include)
+        assert proc.returncode == 0, proc.stderr
+    subprocess.run(["clang", "-O0", *SANITIZE, *map(str, objects), "-lm", "-o", str(exe)],
                    check=True, capture_output=True)
     x = np.array([0, 0, 0, 0, 0, 3e38, 3e38], dtype=np.float32)  # v * omega overflows
     crash = tmp_path / "input"

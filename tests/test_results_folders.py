@@ -297,6 +297,8 @@ def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_p
         except subprocess.TimeoutExpired:
             pass
         sent = proc.poll() is None
+        # committed already: the new marker is in place (the run then only prints and exits)
+        committed = (out / export.MARKER).read_bytes() != before[export.MARKER]
         proc.send_signal(signal.SIGINT)
         try:
             _, stderr = proc.communicate(timeout=2.0)  # the brief allows 2 s (0.5 s idle)
@@ -318,8 +320,11 @@ def test_sigint_at_several_moments_leaves_old_or_new_results_and_exits_130(tmp_p
             if _snapshot(out) == before:
                 outcomes.append("previous")
                 continue
-        else:
-            assert proc.returncode in (0, 1) and not sent, (delay, proc.returncode, stderr)
+        else:  # finished: before the Ctrl-C, or after its commit (as the interpreter shuts
+            # down it runs no Python that could raise KeyboardInterrupt): never before
+            assert proc.returncode in (0, 1) and (not sent or committed), \
+                (delay, proc.returncode, stderr)
+            assert b"Traceback" not in stderr, stderr
         # the new results, complete: exactly the marker's files and the user's notes
         assert set(_snapshot(out)) == {*m["files"], export.MARKER, "my_notes.txt"}
         assert results.load(out).t[-1] == pytest.approx(20.0)

@@ -228,11 +228,11 @@ def _placed_anywhere(flags: Sequence[str], pre: bytes) -> tuple[list[str], bytes
     place in the flags instead of its path, in the flags and in the line markers
     (``# 1 "/abs/dir/golden.h"``) only: the same files in another folder give the same key.
     A path elsewhere in the text (``__FILE__`` in the code) is kept: it is in the object."""
-    dirs = sorted({f[2:] for f in flags if f.startswith("-I") and Path(f[2:]).is_absolute()},
-                  key=len, reverse=True)  # /a/b before /a
-    if not dirs:
+    placed = [f[2:] for f in flags if f.startswith("-I") and Path(f[2:]).is_absolute()]
+    if not placed:
         return list(flags), pre
-    names = {d: f"<include folder {i}>" for i, d in enumerate(dirs)}
+    names = {d: f"<include folder {i}>" for i, d in enumerate(dict.fromkeys(placed))}
+    dirs = sorted(names, key=len, reverse=True)  # /a/b replaced before /a
     keyed = [f"-I{names[f[2:]]}" if f.startswith("-I") and f[2:] in names else f for f in flags]
     lines = pre.split(b"\n")
     for k, line in enumerate(lines):

@@ -74,6 +74,22 @@ def cached_object(cc: str, flags: list[str], source: Path, out: Path,
     return proc
 
 
+def cached_program(cc: str, flags: list[str], sources: list[tuple[Path, tuple[Path, ...]]],
+                   exe: Path, objects: tuple[Path, ...] = ()) -> None:
+    """A test program: each (source, include folders) compiled with ``flags`` through
+    ``cached_object``, linked with ``objects`` (and libm) into ``exe`` with the same flags (a
+    sanitizer's or -pthread's runtime comes with them). Only the link runs on a warm cache."""
+    built = []
+    for source, include in sources:
+        obj = exe.with_name(f"{exe.name}-{source.stem}.o")
+        proc = cached_object(cc, flags, source, obj, include)
+        assert proc.returncode == 0, proc.stderr
+        built.append(obj)
+    proc = subprocess.run([need(cc), *flags, *map(str, [*built, *objects]), "-lm", "-o",
+                           str(exe)], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+
+
 def random_inputs(rng: np.random.Generator, n: int, p0: np.ndarray, gains0: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """States over the operating envelope, references near the robot, parameters and gains

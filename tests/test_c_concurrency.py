@@ -35,13 +35,8 @@ def test_copy_theta_gives_a_consistent_snapshot_while_steps_run(tmp_path, real):
         (tmp_path / "conc_config.h").write_text(_config(spec))
         exe = tmp_path / f"conc-{name}"
         flags = ["-O2", "-pthread", *(["-DSBTWR_DOUBLE"] if real == "double" else [])]
-        objects = [tmp_path / f"{name}-harness.o", tmp_path / "sbtwr_controller.o"]
-        for source, obj, include in ((HARNESS, objects[0], (d, tmp_path)),
-                                     (d / "sbtwr_controller.c", objects[1], ())):
-            proc = c_support.cached_object("gcc", flags, source, obj, include)  # build cache
-            assert proc.returncode == 0, proc.stderr
-        subprocess.run([c_support.need("gcc"), "-pthread", *map(str, objects), "-lm", "-o",
-                        str(exe)], check=True, capture_output=True)
+        c_support.cached_program("gcc", flags, [(HARNESS, (d, tmp_path)),
+                                                (d / "sbtwr_controller.c", ())], exe)
         run = subprocess.run([str(exe)], capture_output=True, text=True, check=False,
                              timeout=300)
         print(name, real, run.stdout.strip())

@@ -39,18 +39,6 @@ def _config(spec: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _harness(cc: str, real: str, source: Path, config_dir: Path, objects: list[Path],
-             exe: Path) -> None:
-    """The harness ``source`` (built without the flags under test, its config header in
-    ``config_dir``) compiled through the build cache, linked with ``objects`` into ``exe``."""
-    harness = exe.with_suffix(".harness.o")
-    proc = c_support.cached_object(cc, ["-O1", *_real_flag(real)], source, harness,
-                                   include=(c_support.cdir(), config_dir))
-    assert proc.returncode == 0, proc.stderr
-    subprocess.run([cc, "-std=c99", "-O1", str(harness), *map(str, objects), "-lm", "-o",
-                    str(exe)], check=True, capture_output=True, text=True)
-
-
 def _real_flag(real: str) -> list[str]:
     return ["-DSBTWR_DOUBLE"] if real == "double" else []
 
@@ -73,7 +61,8 @@ def test_no_flag_gives_ok_with_a_non_finite_output(tmp_path, cc, flags, real):
         work.mkdir()
         (work / "contract_config.h").write_text(_config(spec))
         exe = work / "harness"
-        _harness(cc, real, HARNESS, work, [obj], exe)
+        c_support.cached_program(cc, ["-O1", *_real_flag(real)], [(HARNESS, (d, work))], exe,
+                                 (obj,))
         run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
         assert run.returncode == 0, f"{name} {cc} {flags} {real}:\n{run.stdout}"
         m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+)", run.stdout)
@@ -131,7 +120,8 @@ def test_no_flag_gives_an_estimator_ok_with_a_non_finite_output(tmp_path, cc, fl
         work.mkdir()
         (work / "estimator_config.h").write_text(_est_config(spec))
         exe = work / "harness"
-        _harness(cc, real, EST_HARNESS, work, [obj, ctl], exe)
+        c_support.cached_program(cc, ["-O1", *_real_flag(real)], [(EST_HARNESS, (d, work))],
+                                 exe, (obj, ctl))
         run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
         assert run.returncode == 0, f"{name} {cc} {flags} {real}:\n{run.stdout}"
         m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+) reinit=(\d+)",
@@ -214,7 +204,8 @@ def test_checked_functions_never_ok_with_a_non_finite_output(tmp_path, cc, flags
     assert proc.returncode == 0, proc.stderr
     (tmp_path / "checked_config.h").write_text(_checked_config(name))
     exe = tmp_path / "checked"
-    _harness(cc, real, CHECKED_HARNESS, tmp_path, [obj], exe)
+    c_support.cached_program(cc, ["-O1", *_real_flag(real)],
+                             [(CHECKED_HARNESS, (d, tmp_path))], exe, (obj,))
     run = subprocess.run([str(exe)], capture_output=True, text=True, check=False)
     assert run.returncode == 0, f"{cc} {flags} {real}:\n{run.stdout}"
     m = re.search(r"cases=(\d+) failures=0 ok=(\d+) numeric=(\d+)", run.stdout)

@@ -105,13 +105,8 @@ def _build(tmp: Path, name: str, spec: dict, real: str, obj: Path) -> Path:
     (work / "fuzz_config.h").write_text(_config(spec))
     exe = work / "fuzz"
     real_flag = ["-DSBTWR_DOUBLE"] if real == "double" else []
-    harness = work / "fuzz_controller.o"  # through the build cache: only the link runs
-    proc = c_support.cached_object("clang", ["-g", "-O1", *SANITIZE, *real_flag], HARNESS,
-                                   harness, include=(d, work))
-    assert proc.returncode == 0, proc.stderr
-    proc = subprocess.run(["clang", "-g", "-O1", *SANITIZE, str(harness), str(obj), "-lm",
-                           "-o", str(exe)], capture_output=True, text=True, check=False)
-    assert proc.returncode == 0, proc.stderr
+    c_support.cached_program("clang", ["-g", "-O1", *SANITIZE, *real_flag],
+                             [(HARNESS, (d, work))], exe, (obj,))
     _seeds(work / "seeds", real, name)
     (work / "corpus").mkdir()
     return exe
@@ -167,13 +162,8 @@ def test_fuzz_harness_catches_a_broken_contract(tmp_path):
     spec = cctl.manifest(d)["controllers"]["smc"]
     (tmp_path / "fuzz_config.h").write_text(_config(spec))
     exe = tmp_path / "fuzz"
-    objects = [tmp_path / "broken.o", tmp_path / "harness.o"]  # through the build cache
-    for source, obj, include in ((broken / "sbtwr_controller.c", objects[0], ()),
-                                 (HARNESS, objects[1], (broken, tmp_path))):
-        proc = c_support.cached_object("clang", ["-O0", *SANITIZE], source, obj, include)
-        assert proc.returncode == 0, proc.stderr
-    subprocess.run(["clang", "-O0", *SANITIZE, *map(str, objects), "-lm", "-o", str(exe)],
-                   check=True, capture_output=True)
+    c_support.cached_program("clang", ["-O0", *SANITIZE], [(broken / "sbtwr_controller.c", ()),
+                                                         (HARNESS, (broken, tmp_path))], exe)
     x = np.array([0, 0, 0, 0, 0, 3e38, 3e38], dtype=np.float32)  # v * omega overflows
     crash = tmp_path / "input"
     crash.write_bytes(bytes([0]) + x.tobytes() + np.zeros(7, np.float32).tobytes())

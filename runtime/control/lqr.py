@@ -9,17 +9,16 @@ paper's controllers.
 
 A_z, B_z: the rows and columns for z of the derived Jacobians at v = 0, omega = 0
 (``linear_matrices``: ``sbtwr.linearize``'s matrices, without python-control) with the
-controller's model parameters; Q = diag(q_alpha, q_omega_alpha, q_v, q_omega),
-R = r_tau I; K = R^-1 B_z^T X with X the stabilising solution of the continuous algebraic
-Riccati equation (``scipy.linalg.solve_continuous_are``): what ``control.lqr`` computes
-without slycot, call for call, without importing python-control (with its matplotlib and
-scipy.signal: 1.9 s of start-up; tests/test_bench_baselines.py checks the two are equal,
-tests/test_linearize.py that the design leaves python-control unloaded).
-The upright at any constant v, omega holds with zero torque, so the
-command z_c needs no feedforward torque. What it deliberately lacks (it is the baseline): no
-feedforward of the reference's acceleration (phi2_dot: the tilt a speed change needs), no
-integral action (friction leaves a speed error that the outer loop's k1 e1 must absorb), one
-design point (no gain scheduling), no model of the payload or the friction.
+controller's model parameters; Q = diag(q_alpha, q_omega_alpha, q_v, q_omega), R = r_tau I;
+K = R^-1 B_z^T X with X the stabilising solution of the continuous algebraic Riccati equation
+(``scipy.linalg.solve_continuous_are``): what ``control.lqr`` computes without slycot, call for
+call, without importing python-control (with its matplotlib and scipy.signal: 1.9 s of
+start-up; tests/test_bench_baselines.py checks the two are equal, tests/test_linearize.py that
+the design leaves python-control unloaded). The upright at any constant v, omega holds with
+zero torque, so the command z_c needs no feedforward torque. What it deliberately lacks (it is
+the baseline): no feedforward of the reference's acceleration (phi2_dot: the tilt a speed
+change needs), no integral action (friction leaves a speed error that the outer loop's k1 e1
+must absorb), one design point (no gain scheduling), no model of the payload or the friction.
 
 The gains are data in ``GAINS`` (the layout of this controller, as ``controllers.json`` is
 for the generated ones): the kinematic gains and tau_max of the paper's controllers, the LQR

@@ -3,14 +3,13 @@ the command has taken it.
 
 Python raises KeyboardInterrupt at the next bytecode after SIGINT arrives, wherever that is. In
 a call into CasADi, SWIG's overload resolution calls back into Python (an argument's ``shape``
-property) and clears any exception raised there, so a Ctrl-C landing in that window is lost
-and the command runs on to its end. That was tests/test_results_folders.py's rare failure:
-lost in 2 of 165 interrupted runs, one traced inside ``casadi.logic_and`` while the loop's
-step function was being built (runtime/sim/step.py, ``status``). A raise that can be
-swallowed is not enough,
-so the command's handler raises, and a watcher thread also interrupts the main thread again
-every ``RESEND_S`` until the command says it has taken the interrupt (``taken``, in
-``cli._dispatch``). Blocks that hold SIGINT with their own handler (the commit of a results
+property) and clears any exception raised there, so a Ctrl-C landing in that window is lost and
+the command runs on to its end. That was tests/test_results_folders.py's rare failure: lost in
+2 of 165 interrupted runs, one traced inside ``casadi.logic_and`` while the loop's step
+function was being built (runtime/sim/step.py, ``status``). A raise that can be swallowed is
+not enough, so the command's handler raises, and a watcher thread also interrupts the main
+thread again every ``RESEND_S`` until the command says it has taken the interrupt (``taken``,
+in ``cli._dispatch``). Blocks that hold SIGINT with their own handler (the commit of a results
 folder, the loop's chunks) record the repeats as they record the first and raise once they end.
 A process forked from the command (a study's workers) gets Python's plain behaviour.
 """

@@ -17,8 +17,9 @@ LAMBDAS = fbfn.LAMBDA_NAMES
 def test_linearised_loop_has_the_derived_stiffness():
     rs = fbfn.derive_rate_scaling()
     K, kappa = fbfn.K_lin, rs.stiffness
-    assert sp.expand(rs.characteristic - fbfn.s_lap**2 * (fbfn.s_lap**2 + K * fbfn.s_lap + kappa)
-                     ) == 0
+    target = fbfn.s_lap**2 * (fbfn.s_lap**2 + K * fbfn.s_lap + kappa)
+    assert sp.expand((fbfn.s_lap * sp.eye(4) - rs.matrix).det() - target) == 0  # the loop's
+    assert sp.expand(rs.characteristic - target) == 0  # and the form written to generated/
     # kappa carries each rate with the square of what multiplies it in its law
     d, W = fbfn.Delta_sym, fbfn.W_hat
     assert sp.diff(kappa, fbfn.lam_W_sym) == d**2 * fbfn.Phi_hat**2

@@ -319,10 +319,14 @@ def derive_rate_scaling() -> RateScaling:
         [-lc * d * W_hat * A_p, 0, 0, 0],
         [-lo * d * W_hat * B_p, 0, 0, 0],
     ])
-    char = sp.factor((s_lap * sp.eye(4) - Amat).det())
+    det = (s_lap * sp.eye(4) - Amat).det()
     kappa = d**2 * (lw * Phi_hat**2 + lc * W_hat**2 * A_p**2 + lo * W_hat**2 * B_p**2)
-    if sp.expand(char - s_lap**2 * (s_lap**2 + K_lin * s_lap + kappa)) != 0:
-        raise RuntimeError(f"adaptation loop is not s^2 (s^2 + K s + kappa): {char}")
+    # the factored form written out and proved equal by expansion, not found by sp.factor:
+    # its multivariate factoring picks random evaluation points and, now and then, takes
+    # minutes (measured: 0.01 s in most runs, 1-2 s in one of eight, 250 s once in make test)
+    char = s_lap**2 * (s_lap**2 + K_lin * s_lap + sp.expand(kappa))
+    if sp.expand(det - char) != 0:
+        raise RuntimeError(f"adaptation loop is not s^2 (s^2 + K s + kappa): {sp.expand(det)}")
     return RateScaling(Amat, char, kappa)
 
 
